@@ -1,0 +1,21 @@
+"""Polytopes and the invariant / controllable sets of Chapter 2 (Definitions 2.1-2.9)."""
+
+from .invariant import (
+    InvariantSetResult,
+    is_robust_invariant,
+    maximal_positive_invariant,
+    maximal_robust_positive_invariant,
+    minimal_rpi_outer,
+    pre,
+    robust_controllable_sets,
+    state_input_constraint_set,
+    succ,
+)
+from .polytope import TOL, Box, Polytope, as_polytope, convex_hull
+
+__all__ = [
+    "Polytope", "Box", "as_polytope", "convex_hull", "TOL",
+    "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
+    "maximal_robust_positive_invariant", "minimal_rpi_outer", "robust_controllable_sets",
+    "is_robust_invariant", "state_input_constraint_set",
+]

@@ -1,0 +1,280 @@
+"""Invariant and reachability sets of Definitions 2.1-2.9 for LTI and LPV-vertex models.
+
+Every iterative method has an iteration cap and returns an :class:`InvariantSetResult` with a
+convergence flag, the iteration count and the verdict of the independent invariance check
+:func:`is_robust_invariant`. Convergence is decided by set equality (containment both ways), never
+by object identity. A result that was not verified invariant is never labelled invariant.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import as_matrix, as_positive_int
+from ..errors import EmptySetError, InvalidArgumentError, UnboundedSetError, UnstableSystemError
+from ..systems import spectral_radius
+from ._lp import support_lp
+from .polytope import TOL, Polytope, as_polytope, convex_hull
+
+__all__ = [
+    "InvariantSetResult",
+    "pre",
+    "succ",
+    "maximal_positive_invariant",
+    "maximal_robust_positive_invariant",
+    "minimal_rpi_outer",
+    "robust_controllable_sets",
+    "is_robust_invariant",
+    "state_input_constraint_set",
+]
+
+
+@dataclass
+class InvariantSetResult:
+    """An invariant-set computation and its certificate."""
+
+    set: Polytope
+    converged: bool
+    iterations: int
+    is_invariant: bool
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {**self.set.to_dict(), "iterations": self.iterations, "converged": self.converged,
+                "verified_invariant": self.is_invariant, **self.info}
+
+
+# --------------------------------------------------------------------------- inputs
+def _closed_loop_matrices(system, K) -> list[np.ndarray]:
+    """A_j + B_j K over the model's vertex pairs (one matrix for LTI), validated."""
+    if not hasattr(system, "closed_loop_vertices"):
+        raise InvalidArgumentError(f"system must be an LTISystem or LPVSystem; got {type(system).__name__}")
+    K = as_matrix(K, "K", rows=system.nu, cols=system.nx)
+    return system.closed_loop_vertices(K)
+
+
+def _check_stable(mats: list[np.ndarray]) -> None:
+    for j, M in enumerate(mats):
+        rho = spectral_radius(M)
+        if rho >= 1.0:
+            where = "A + B K" if len(mats) == 1 else f"closed-loop vertex {j} (A_m + B_m K)"
+            raise UnstableSystemError(
+                f"K: {where} has spectral radius {rho:.4g} >= 1; an invariant set is not defined "
+                "for an unstable closed loop (Assumption 3.1)")
+
+
+def _disturbance(W, nx: int) -> Polytope | None:
+    if W is None:
+        return None
+    W = as_polytope(W, "W")
+    if W.dim != nx:
+        from ..errors import DimensionError
+
+        raise DimensionError(f"W has dimension {W.dim}; expected nx = {nx}")
+    if W.is_empty:
+        raise EmptySetError("W is empty")
+    if not W.is_bounded:
+        raise UnboundedSetError("W is unbounded")
+    return W
+
+
+def _bounded_set(S, name: str, nx: int) -> Polytope:
+    S = as_polytope(S, name)
+    if S.dim != nx:
+        from ..errors import DimensionError
+
+        raise DimensionError(f"{name} has dimension {S.dim}; expected nx = {nx}")
+    if S.is_empty:
+        raise EmptySetError(f"{name} is empty")
+    if not S.is_bounded:
+        raise UnboundedSetError(f"{name} is unbounded; the iteration needs a bounded set")
+    return S
+
+
+def state_input_constraint_set(system, K, X, U=None) -> Polytope:
+    """{x in X : K x in U}: the constraint set of the autonomous closed loop u = K x."""
+    X = as_polytope(X, "X")
+    if U is None:
+        return X
+    U = as_polytope(U, "U")
+    if U.dim != system.nu:
+        from ..errors import DimensionError
+
+        raise DimensionError(f"U has dimension {U.dim}; expected nu = {system.nu}")
+    K = as_matrix(K, "K", rows=system.nu, cols=system.nx)
+    return X.intersect(U.preimage(K))
+
+
+# --------------------------------------------------------------------------- one-step operators
+def _pre(S: Polytope, mats: list[np.ndarray], W: Polytope | None) -> Polytope:
+    hW = W.support(S.A) if W is not None else np.zeros(S.n_constraints)
+    A = np.vstack([S.A @ M for M in mats])
+    b = np.concatenate([S.b - hW for _ in mats])
+    return Polytope(A, b)
+
+
+def pre(S, system, K, W=None) -> Polytope:
+    """Robust precursor set (2.1): {x : (A_j + B_j K) x + w in S, for all w in W, all j}."""
+    mats = _closed_loop_matrices(system, K)
+    S = as_polytope(S, "S")
+    return _pre(S, mats, _disturbance(W, system.nx)).remove_redundancy()
+
+
+def succ(S, system, K, W=None) -> Polytope:
+    """Robust successor set (Def. 2.9): (A + B K) S ⊕ W.
+
+    For an LPV model the successor set is a union over the uncertainty; its convex hull,
+    conv(∪_j (A_j + B_j K) S) ⊕ W, is returned (the smallest convex outer approximation).
+    """
+    mats = _closed_loop_matrices(system, K)
+    S = as_polytope(S, "S")
+    W = _disturbance(W, system.nx)
+    image = convex_hull(*[S.affine_map(M) for M in mats]) if len(mats) > 1 else S.affine_map(mats[0])
+    return image if W is None else image.minkowski_sum(W)
+
+
+# --------------------------------------------------------------------------- certificates
+def is_robust_invariant(S, system, W=None, K=None, X=None, U=None, tol: float = 1e-7) -> bool:
+    """Independent check of Definitions 2.1/2.4 (and (3.5) for LPV) by LP containment.
+
+    For each facet H_i x <= h_i of S and each closed-loop vertex M_j, solves
+    max_{x in S} H_i M_j x by an LP on S's own H-representation and checks
+    that value + h_W(H_i) <= h_i. Optionally also S ⊆ X and K S ⊆ U.
+    """
+    S = as_polytope(S, "S")
+    K = np.zeros((system.nu, system.nx)) if K is None else K
+    mats = _closed_loop_matrices(system, K)
+    W = _disturbance(W, system.nx)
+    if S.is_empty:
+        return True
+    for i in range(S.n_constraints):
+        Hi, hi = S.A[i], S.b[i]
+        hw = 0.0 if W is None else support_lp(W.A, W.b, Hi)
+        for M in mats:
+            if support_lp(S.A, S.b, M.T @ Hi) + hw > hi + tol:
+                return False
+    if X is not None and not S.issubset(as_polytope(X, "X"), tol):
+        return False
+    if U is not None:
+        U = as_polytope(U, "U")
+        Kmat = as_matrix(K, "K", rows=system.nu, cols=system.nx)
+        if not all(support_lp(S.A, S.b, Kmat.T @ U.A[i]) <= U.b[i] + tol for i in range(U.n_constraints)):
+            return False
+    return True
+
+
+# --------------------------------------------------------------------------- maximal sets
+def maximal_robust_positive_invariant(system, K, X, U=None, W=None, max_iter: int = 200,
+                                      progress=None) -> InvariantSetResult:
+    """Maximal (robust) positive invariant set (Defs. 2.2, 2.5; (3.5) for LPV models).
+
+    Iterates O_0 = {x in X : K x in U}, O_{k+1} = O_k ∩ Pre(O_k) until O_{k+1} = O_k
+    (tested as O_k ⊆ O_{k+1}), at most ``max_iter`` times; ``iterations`` counts the Pre
+    computations, including the last one that confirmed the fixed point. With ``W=None`` this is the
+    maximal positive invariant set of the nominal closed loop.
+
+    Raises UnstableSystemError if a closed-loop vertex is not Schur stable, and typed errors for
+    empty/unbounded X or W. The result may be empty (then no RPI subset of X exists).
+    """
+    max_iter = as_positive_int(max_iter, "max_iter")
+    mats = _closed_loop_matrices(system, K)
+    _check_stable(mats)
+    X = _bounded_set(X, "X", system.nx)
+    W = _disturbance(W, system.nx)
+    O = state_input_constraint_set(system, K, X, U).remove_redundancy()
+    converged = False
+    k = 0
+    for k in range(1, max_iter + 1):
+        if O.is_empty:
+            converged = True
+            break
+        P = _pre(O, mats, W)
+        # New rows that are not implied by O are the only way O can shrink.
+        if O.issubset(P, TOL):
+            converged = True
+            break
+        O = O.intersect(P)
+        if progress is not None:
+            progress(k, O)
+    if not converged:
+        warnings.warn(f"maximal RPI iteration did not converge in {max_iter} iterations", RuntimeWarning,
+                      stacklevel=2)
+    ok = converged and is_robust_invariant(O, system, W, K, X=X)
+    return InvariantSetResult(O, converged, k, ok, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)"})
+
+
+def maximal_positive_invariant(system, K, X, U=None, max_iter: int = 200) -> InvariantSetResult:
+    """Maximal positive invariant set of x+ = (A + B K) x in {x in X : K x in U} (Def. 2.2)."""
+    return maximal_robust_positive_invariant(system, K, X, U, None, max_iter)
+
+
+# --------------------------------------------------------------------------- minimal RPI
+def minimal_rpi_outer(system, K, W, epsilon: float = 1e-3, max_iter: int = 200) -> InvariantSetResult:
+    """RPI outer ε-approximation of the minimal RPI set (Raković et al., 2005, Algorithm 1).
+
+    For the LTI closed loop A_K = A + B K and W containing the origin in its interior, finds the
+    smallest s with A_K^s W ⊆ α W and α <= ε / (ε + M(s)), and returns
+    F(α, s) = (1 - α)^{-1} ⊕_{i=0}^{s-1} A_K^i W, which is RPI and satisfies
+    F_∞ ⊆ F(α, s) ⊆ F_∞ ⊕ B_∞(ε). The invariance is re-verified independently.
+    """
+    mats = _closed_loop_matrices(system, K)
+    if len(mats) != 1:
+        raise InvalidArgumentError("minimal_rpi_outer is defined here for LTI systems (one closed loop)")
+    _check_stable(mats)
+    if not (np.isfinite(epsilon) and epsilon > 0):
+        raise InvalidArgumentError(f"epsilon must be positive; got {epsilon}")
+    max_iter = as_positive_int(max_iter, "max_iter")
+    AK = mats[0]
+    W = _disturbance(W, system.nx)
+    if np.any(W.b <= TOL):
+        raise InvalidArgumentError("W must contain the origin in its interior for the mRPI approximation")
+    n = system.nx
+    E = np.vstack([np.eye(n), -np.eye(n)])
+    Apow = np.eye(n)
+    sum_e = np.zeros(2 * n)  # Σ_{i<s} h_W((A^i)^T (±e_j))
+    converged, s, alpha = False, 0, np.inf
+    for s in range(1, max_iter + 1):
+        sum_e += W.support(E @ Apow)
+        Apow = AK @ Apow  # now A^s
+        alpha = float(np.max(W.support(W.A @ Apow) / W.b))
+        M = float(np.max(sum_e))
+        if alpha <= epsilon / (epsilon + M):
+            converged = True
+            break
+    if not converged:
+        warnings.warn(f"mRPI approximation did not reach epsilon={epsilon} in {max_iter} terms",
+                      RuntimeWarning, stacklevel=2)
+    F = W
+    Ai = np.eye(n)
+    for _ in range(1, s):
+        Ai = AK @ Ai
+        F = F.minkowski_sum(W.affine_map(Ai))
+    if alpha >= 1.0:
+        return InvariantSetResult(F, False, s, False, {"alpha": alpha, "s": s, "epsilon": epsilon})
+    F = F.scale(1.0 / (1.0 - alpha))
+    ok = is_robust_invariant(F, system, W, K)
+    return InvariantSetResult(F, converged, s, ok,
+                              {"alpha": alpha, "s": s, "epsilon": epsilon,
+                               "method": "Rakovic et al. 2005, Algorithm 1"})
+
+
+# --------------------------------------------------------------------------- controllable sets
+def robust_controllable_sets(target, system, K, X, N: int, U=None, W=None) -> list[Polytope]:
+    """N-step robust controllable sets to ``target`` under u = K x (Definition 2.8).
+
+    Returns [C_0 = S, C_1, ..., C_N] with C_{k+1} = Pre(C_k) ∩ X (∩ {K x in U} when U is given).
+    """
+    N = as_positive_int(N, "N", minimum=0)
+    mats = _closed_loop_matrices(system, K)
+    W = _disturbance(W, system.nx)
+    S = as_polytope(target, "target")
+    C = state_input_constraint_set(system, K, X, U)
+    sets = [S]
+    for _ in range(N):
+        prev = sets[-1]
+        nxt = Polytope.empty(system.nx) if prev.is_empty else _pre(prev, mats, W).intersect(C)
+        sets.append(Polytope.empty(system.nx) if nxt.is_empty else nxt)
+    return sets

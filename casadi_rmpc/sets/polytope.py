@@ -1,0 +1,429 @@
+"""Convex polyhedra in H-representation {x : A x <= b}, with a lazily computed V-representation.
+
+All operations of §2.4 / §5 of SCENARIOS.md that the robust MPC layers need: affine image and
+preimage, Minkowski sum (Def. 2.15), Pontryagin difference (Def. 2.16), intersection, convex hull,
+support function, containment, equality, emptiness, boundedness, volume, Chebyshev center and
+redundancy removal. Degenerate inputs (empty, a point, lower-dimensional, unbounded) give a
+correct answer or a typed error, never a silent wrong one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_bounds, as_matrix, as_vector
+from ..errors import DimensionError, EmptySetError, InvalidArgumentError, UnboundedSetError
+from . import _backend
+from ._lp import chebyshev_ball, infeasibility_margin, support_lp
+
+__all__ = ["Polytope", "Box", "as_polytope", "convex_hull"]
+
+#: Absolute tolerance of set comparisons (containment, redundancy, emptiness).
+TOL = 1e-9
+
+
+class Polytope:
+    """{x : A x <= b}. Rows are stored normalized to unit 2-norm.
+
+    Construct from an H-representation ``Polytope(A, b)``, from points with
+    ``Polytope.from_vertices(V)``, or as a box with ``Box(lower, upper)``. Operators:
+    ``P + Q`` Minkowski sum (or translation by a vector), ``P - Q`` Pontryagin difference,
+    ``M @ P`` linear image, ``P & Q`` intersection, ``s * P`` scaling, ``x in P`` point test.
+    """
+
+    __array_priority__ = 100  # so that ndarray @ Polytope defers to __rmatmul__
+
+    def __init__(self, A, b, *, _vertices: np.ndarray | None = None, _normalized: bool = False):
+        A = as_matrix(A, "A")
+        b = as_vector(b, "b", A.shape[0])
+        if A.shape[1] == 0:
+            raise DimensionError("A has 0 columns; a polytope needs dimension >= 1")
+        if not _normalized:
+            A, b = _normalize(A, b)
+        self._A, self._b = A, b
+        self._vertices = _vertices
+        self._empty: bool | None = None if _vertices is None else len(_vertices) == 0
+        self._bounded: bool | None = None if _vertices is None else True
+
+    # ----------------------------------------------------------------- constructors
+    @classmethod
+    def from_vertices(cls, V) -> "Polytope":
+        """The convex hull of the rows of ``V`` (exact, via cdd)."""
+        V = as_matrix(V, "V")
+        if V.shape[0] == 0:
+            raise EmptySetError("V has no points; use Polytope.empty(n) for the empty set")
+        V = np.unique(V, axis=0)
+        A, b, extreme = _backend.v_to_h(V)
+        P = cls(A, b)
+        if extreme is None:  # lower-dimensional: cdd enumerates the extreme points exactly
+            extreme, _ = _backend.h_to_v(P.A, P.b)
+            extreme = extreme if len(extreme) else V
+        P._vertices, P._empty, P._bounded = extreme, False, True
+        return P
+
+    @classmethod
+    def empty(cls, n: int) -> "Polytope":
+        P = cls(np.zeros((1, n)), np.array([-1.0]), _normalized=True)
+        P._empty, P._bounded, P._vertices = True, True, np.zeros((0, n))
+        return P
+
+    @classmethod
+    def from_pytope(cls, p) -> "Polytope":
+        return as_polytope(p, "p")
+
+    # ----------------------------------------------------------------- representation
+    @property
+    def A(self) -> np.ndarray:
+        return self._A
+
+    @property
+    def b(self) -> np.ndarray:
+        return self._b
+
+    @property
+    def dim(self) -> int:
+        return self._A.shape[1]
+
+    @property
+    def n_constraints(self) -> int:
+        return self._A.shape[0]
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """Vertices (one per row). Raises UnboundedSetError for unbounded polyhedra."""
+        if self._vertices is None:
+            if self.is_empty:
+                self._vertices = np.zeros((0, self.dim))
+            else:
+                V, R = _backend.h_to_v(self._A, self._b, self._full_dim_bounded())
+                if len(R) or len(V) == 0:
+                    self._bounded = False
+                    raise UnboundedSetError("the polyhedron is unbounded; it has no vertex representation")
+                self._vertices = V
+                self._bounded = True
+        elif self._bounded is False:
+            raise UnboundedSetError("the polyhedron is unbounded; it has no vertex representation")
+        return self._vertices
+
+    def to_dict(self) -> dict:
+        """JSON export {"A": [[...]], "b": [...]} (H-representation, A x <= b)."""
+        return {"A": self._A.tolist(), "b": self._b.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Polytope":
+        return cls(d["A"], d["b"])
+
+    def to_pytope(self):
+        """Return a ``pytope.Polytope`` (requires the unmaintained pytope package)."""
+        try:
+            import pytope
+        except ImportError as exc:
+            raise ImportError("to_pytope() needs the 'pytope' package (pip install pytope)") from exc
+        return pytope.Polytope(A=self._A, b=self._b)
+
+    def __repr__(self) -> str:
+        return f"Polytope(dim={self.dim}, constraints={self.n_constraints})"
+
+    # ----------------------------------------------------------------- predicates
+    @property
+    def is_empty(self) -> bool:
+        if self._empty is None:
+            self._empty = infeasibility_margin(self._A, self._b) > TOL
+        return self._empty
+
+    @property
+    def is_bounded(self) -> bool:
+        """Bounded iff the support is finite along ±e_i (the recession cone is {0})."""
+        if self._bounded is None:
+            if self.is_empty:
+                self._bounded = True
+            else:
+                E = np.vstack([np.eye(self.dim), -np.eye(self.dim)])
+                self._bounded = bool(np.all(np.isfinite(self.support(E))))
+        return self._bounded
+
+    def contains(self, x, tol: float = TOL):
+        """Point containment. ``x`` of shape (n,) gives a bool, (k, n) gives k bools."""
+        X = np.asarray(x, float)
+        single = X.ndim == 1
+        X = as_matrix(X.reshape(1, -1) if single else X, "x", cols=self.dim)
+        inside = np.all(X @ self._A.T <= self._b + tol, axis=1)
+        return bool(inside[0]) if single else inside
+
+    def __contains__(self, x) -> bool:
+        return bool(self.contains(x))
+
+    def issubset(self, other: "Polytope", tol: float = TOL) -> bool:
+        """self ⊆ other, tested by the support function of self on other's facet normals."""
+        other = as_polytope(other, "other")
+        _same_dim(self, other)
+        if self.is_empty:
+            return True
+        if other.n_constraints == 0:
+            return True
+        return bool(np.all(self.support(other._A) <= other._b + tol))
+
+    def issuperset(self, other: "Polytope", tol: float = TOL) -> bool:
+        return as_polytope(other, "other").issubset(self, tol)
+
+    def equals(self, other: "Polytope", tol: float = TOL) -> bool:
+        """Set equality: containment both ways."""
+        return self.issubset(other, tol) and self.issuperset(other, tol)
+
+    # ----------------------------------------------------------------- scalar functions
+    def support(self, d) -> np.ndarray | float:
+        """h_P(d) = max_{x in P} d^T x. ``d`` (n,) gives a float; (k, n) gives k values.
+
+        +inf where unbounded in that direction; -inf for every direction of an empty set.
+        """
+        D = np.asarray(d, float)
+        single = D.ndim == 1
+        D = as_matrix(D.reshape(1, -1) if single else D, "d", cols=self.dim)
+        if self.is_empty:
+            out = np.full(D.shape[0], -np.inf)
+        elif self._vertices is not None and self._bounded:
+            out = (D @ self._vertices.T).max(axis=1)
+        else:
+            out = np.array([support_lp(self._A, self._b, di) for di in D])
+        return float(out[0]) if single else out
+
+    def volume(self) -> float:
+        """Lebesgue measure in R^n (0 for lower-dimensional sets)."""
+        V = self._bounded_vertices("volume")
+        if len(V) == 0:
+            return 0.0
+        if self.dim == 1:
+            return float(V.max() - V.min())
+        if np.linalg.matrix_rank(V - V[0], tol=1e-10) < self.dim:
+            return 0.0
+        from scipy.spatial import ConvexHull
+
+        return float(ConvexHull(V).volume)
+
+    def chebyshev_center(self) -> tuple[np.ndarray, float]:
+        """Center and radius of the largest Euclidean ball inside the set."""
+        ball = chebyshev_ball(self._A, self._b)
+        if ball is None or self.is_empty:
+            raise EmptySetError("the Chebyshev center of an empty set is undefined")
+        if ball[1] >= 1e9 * 0.999:
+            raise UnboundedSetError("the set contains arbitrarily large balls")
+        return ball
+
+    # ----------------------------------------------------------------- operations
+    def remove_redundancy(self) -> "Polytope":
+        """An equal polytope without redundant rows (cdd canonicalization, LP fallback)."""
+        if self.is_empty:
+            return Polytope.empty(self.dim)
+        if self.dim >= 2 and self._full_dim_bounded():
+            out = _tight_rows(self._A, self._b, self.vertices)
+        else:
+            out = _backend.canonicalize(self._A, self._b)
+            if out is None:
+                out = _lp_irredundant(self._A, self._b)
+        P = Polytope(*out)
+        P._vertices, P._empty, P._bounded = self._vertices, False, self._bounded
+        return P
+
+    def intersect(self, other: "Polytope") -> "Polytope":
+        other = as_polytope(other, "other")
+        _same_dim(self, other)
+        return Polytope(np.vstack([self._A, other._A]), np.concatenate([self._b, other._b]),
+                        _normalized=True).remove_redundancy()
+
+    def affine_map(self, M, t=None) -> "Polytope":
+        """{M x + t : x in P}. Exact: H-rep for invertible M, vertices otherwise."""
+        M = as_matrix(M, "M", cols=self.dim)
+        t = np.zeros(M.shape[0]) if t is None else as_vector(t, "t", M.shape[0])
+        if self.is_empty:
+            return Polytope.empty(M.shape[0])
+        if M.shape[0] == M.shape[1] and np.linalg.cond(M) < 1e10:
+            Minv = np.linalg.inv(M)
+            A = self._A @ Minv
+            P = Polytope(A, self._b + A @ t)
+            if self._vertices is not None and self._bounded:
+                P._vertices, P._empty, P._bounded = self._vertices @ M.T + t, False, True
+            return P
+        V = self._bounded_vertices("affine_map with a singular or non-square M")
+        return Polytope.from_vertices(V @ M.T + t)
+
+    def preimage(self, M, t=None) -> "Polytope":
+        """{x : M x + t in P} (always exact in H-representation)."""
+        M = as_matrix(M, "M", rows=self.dim)
+        t = np.zeros(self.dim) if t is None else as_vector(t, "t", self.dim)
+        return Polytope(self._A @ M, self._b - self._A @ t)
+
+    def translate(self, t) -> "Polytope":
+        t = as_vector(t, "t", self.dim)
+        P = Polytope(self._A, self._b + self._A @ t, _normalized=True)
+        if self._vertices is not None and self._bounded:
+            P._vertices, P._empty, P._bounded = self._vertices + t, self._empty, True
+        return P
+
+    def scale(self, s: float) -> "Polytope":
+        """{s x : x in P} for s > 0."""
+        if not np.isfinite(s) or s <= 0:
+            raise InvalidArgumentError(f"scale factor must be a positive finite number; got {s}")
+        P = Polytope(self._A, self._b * s, _normalized=True)
+        if self._vertices is not None and self._bounded:
+            P._vertices, P._empty, P._bounded = self._vertices * s, self._empty, True
+        return P
+
+    def minkowski_sum(self, other: "Polytope") -> "Polytope":
+        """P ⊕ Q (Def. 2.15) of two bounded polytopes, by the hull of vertex sums."""
+        other = as_polytope(other, "other")
+        _same_dim(self, other)
+        if self.is_empty or other.is_empty:
+            return Polytope.empty(self.dim)
+        V = self._bounded_vertices("minkowski_sum")
+        W = other._bounded_vertices("minkowski_sum")
+        sums = (V[:, None, :] + W[None, :, :]).reshape(-1, self.dim)
+        return Polytope.from_vertices(sums)
+
+    def pontryagin_difference(self, other: "Polytope") -> "Polytope":
+        """P ⊖ Q = {x : x + q in P for all q in Q} (Def. 2.16) = {x : A x <= b - h_Q(A)}.
+
+        Q must be non-empty and bounded; P may be unbounded. The result may be empty.
+        """
+        other = as_polytope(other, "other")
+        _same_dim(self, other)
+        if other.is_empty:
+            raise EmptySetError("pontryagin_difference: the subtrahend Q is empty")
+        h = other.support(self._A)
+        if not np.all(np.isfinite(h)):
+            raise UnboundedSetError("pontryagin_difference: the subtrahend Q is unbounded")
+        P = Polytope(self._A, self._b - h, _normalized=True)
+        return Polytope.empty(self.dim) if P.is_empty else P.remove_redundancy()
+
+    def plot(self, ax=None, **kwargs):
+        """Fill a 2-D polytope on a matplotlib axis; returns the axis."""
+        from ..plotting import plot_polytope
+
+        return plot_polytope(self, ax=ax, **kwargs)
+
+    # ----------------------------------------------------------------- operators
+    def __add__(self, other):
+        if isinstance(other, Polytope):
+            return self.minkowski_sum(other)
+        return self.translate(other)
+
+    __radd__ = __add__
+
+    def __sub__(self, other):
+        if isinstance(other, Polytope):
+            return self.pontryagin_difference(other)
+        return self.translate(-np.asarray(other, float))
+
+    def __and__(self, other):
+        return self.intersect(other)
+
+    def __rmatmul__(self, M):
+        return self.affine_map(M)
+
+    def __mul__(self, s):
+        return self.scale(float(s))
+
+    __rmul__ = __mul__
+
+    # ----------------------------------------------------------------- helpers
+    def _full_dim_bounded(self) -> bool:
+        if not self.is_bounded:
+            return False
+        ball = chebyshev_ball(self._A, self._b)
+        return ball is not None and ball[1] > 1e-7
+
+    def _bounded_vertices(self, what: str) -> np.ndarray:
+        if not self.is_bounded:
+            raise UnboundedSetError(f"{what} needs a bounded set; this polyhedron is unbounded")
+        return self.vertices
+
+
+def Box(lower, upper) -> Polytope:
+    """The axis-aligned box {x : lower <= x <= upper}."""
+    lo, hi = as_bounds(lower, upper, "Box")
+    n = lo.shape[0]
+    A = np.vstack([np.eye(n), -np.eye(n)])
+    P = Polytope(A, np.concatenate([hi, -lo]), _normalized=True)
+    grid = np.array(np.meshgrid(*[[l, h] for l, h in zip(lo, hi)], indexing="ij")).reshape(n, -1).T
+    P._vertices, P._empty, P._bounded = np.unique(grid, axis=0), False, True
+    return P
+
+
+def convex_hull(*items) -> Polytope:
+    """conv of points (arrays of rows) and/or bounded Polytopes."""
+    pts = []
+    for i, item in enumerate(items):
+        if isinstance(item, Polytope):
+            if not item.is_empty:
+                pts.append(item._bounded_vertices("convex_hull"))
+        else:
+            pts.append(as_matrix(item, f"items[{i}]"))
+    pts = [p for p in pts if len(p)]
+    if not pts:
+        raise EmptySetError("convex_hull of nothing")
+    return Polytope.from_vertices(np.vstack(pts))
+
+
+def as_polytope(obj, name: str = "set") -> Polytope:
+    """Accept a Polytope, or any object with ``A`` and ``b`` (e.g. ``pytope.Polytope``)."""
+    if isinstance(obj, Polytope):
+        return obj
+    A, b = getattr(obj, "A", None), getattr(obj, "b", None)
+    if A is not None and b is not None and np.size(A):
+        return Polytope(A, np.ravel(b))
+    V = getattr(obj, "V", None)
+    if V is not None and np.size(V):
+        return Polytope.from_vertices(V)
+    raise InvalidArgumentError(f"{name} must be a Polytope (or have A and b); got {type(obj).__name__}")
+
+
+def _same_dim(P: Polytope, Q: Polytope) -> None:
+    if P.dim != Q.dim:
+        raise DimensionError(f"sets of different dimension: {P.dim} and {Q.dim}")
+
+
+def _normalize(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-norm rows; rows 0 <= b_i dropped when true, kept (as 0 <= -1) when false."""
+    norms = np.linalg.norm(A, axis=1)
+    zero = norms < 1e-13
+    infeasible = bool(np.any(b[zero] < -TOL))
+    A, b, norms = A[~zero], b[~zero], norms[~zero]
+    A = A / norms[:, None]
+    b = b / norms
+    if infeasible:
+        A = np.vstack([A, np.zeros((1, A.shape[1]))])
+        b = np.append(b, -1.0)
+    return A, b
+
+
+def _tight_rows(A: np.ndarray, b: np.ndarray, V: np.ndarray):
+    """Facets of a full-dimensional polytope: rows tight at >= n vertices, duplicates merged.
+
+    A row tight at fewer than n affinely independent vertices touches the set in a face of
+    dimension < n - 1 and is redundant.
+    """
+    n = A.shape[1]
+    scale = max(1.0, float(np.abs(V).max()))
+    slack = b[:, None] - A @ V.T
+    tight = slack <= 1e-8 * scale
+    keep = []
+    for i in np.argsort(b - b.min()):  # deterministic order
+        T = V[tight[i]]
+        if len(T) < n or np.linalg.matrix_rank(T - T[0], tol=1e-9 * scale) < n - 1:
+            continue
+        if any(np.allclose(A[i], A[j], atol=1e-9) for j in keep):
+            continue
+        keep.append(i)
+    keep.sort()
+    return A[keep], b[keep]
+
+
+def _lp_irredundant(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    keep = np.ones(len(b), bool)
+    for i in range(len(b)):
+        keep[i] = False
+        rows = keep.copy()
+        Ai = np.vstack([A[rows], A[i]])
+        bi = np.append(b[rows], b[i] + 1.0)
+        if support_lp(Ai, bi, A[i]) > b[i] + TOL:
+            keep[i] = True
+    return A[keep], b[keep]
