@@ -2,6 +2,7 @@
 
 from .invariant import (
     InvariantSetResult,
+    disturbance_reachable_sets,
     is_robust_invariant,
     maximal_positive_invariant,
     maximal_robust_positive_invariant,
@@ -17,5 +18,5 @@ __all__ = [
     "Polytope", "Box", "as_polytope", "convex_hull", "TOL",
     "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
     "maximal_robust_positive_invariant", "minimal_rpi_outer", "robust_controllable_sets",
-    "is_robust_invariant", "state_input_constraint_set",
+    "is_robust_invariant", "state_input_constraint_set", "disturbance_reachable_sets",
 ]

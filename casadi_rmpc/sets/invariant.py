@@ -278,3 +278,19 @@ def robust_controllable_sets(target, system, K, X, N: int, U=None, W=None) -> li
         nxt = Polytope.empty(system.nx) if prev.is_empty else _pre(prev, mats, W).intersect(C)
         sets.append(Polytope.empty(system.nx) if nxt.is_empty else nxt)
     return sets
+
+
+def disturbance_reachable_sets(system, K, W, N: int) -> list[Polytope]:
+    """F_i = ⊕_{l=0}^{i-1} (A + B K)^l W for i = 1..N: the shrinking-tube error sets of (2.20c-e)."""
+    mats = _closed_loop_matrices(system, K)
+    if len(mats) != 1:
+        raise InvalidArgumentError("disturbance_reachable_sets is defined for LTI systems")
+    N = as_positive_int(N, "N")
+    W = _disturbance(W, system.nx)
+    out, F, Apow = [], W, np.eye(system.nx)
+    for i in range(1, N + 1):
+        if i > 1:
+            Apow = mats[0] @ Apow
+            F = F.minkowski_sum(W.affine_map(Apow))
+        out.append(F)
+    return out

@@ -1,0 +1,26 @@
+"""The explicit scenario registry: one module per entry of SCENARIOS.md.
+
+Each module defines ``run(fast: bool, seed: int, out: pathlib.Path) -> dict`` and a one-line
+``SUMMARY``. The CLI writes the returned dict as ``results.json``.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = ["REGISTRY", "ids", "load"]
+
+#: scenario id -> module (ids follow SCENARIOS.md)
+REGISTRY: dict[str, str] = {
+    "sets_p2_25": "scenarios.sets_p2_25",
+}
+
+
+def ids() -> list[str]:
+    return list(REGISTRY)
+
+
+def load(scenario_id: str):
+    if scenario_id not in REGISTRY:
+        raise KeyError(f"unknown scenario {scenario_id!r}; known: {', '.join(REGISTRY)}")
+    return importlib.import_module(REGISTRY[scenario_id])
