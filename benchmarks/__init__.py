@@ -1,0 +1,15 @@
+"""Benchmarks (speed is measured here, never asserted in tests). ``casadi-rmpc bench`` runs them."""
+
+from __future__ import annotations
+
+import platform
+
+
+def run_all(fast: bool = False) -> dict:
+    from . import bench_sets
+
+    return {
+        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
+        "fast": fast,
+        "sets": bench_sets.run(fast),
+    }

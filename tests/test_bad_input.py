@@ -1,0 +1,86 @@
+"""QUALITY.md F7: each class of bad input raises a typed error that names the argument."""
+
+import numpy as np
+import pytest
+
+from casadi_rmpc.errors import (
+    DimensionError,
+    EmptySetError,
+    InvalidArgumentError,
+    NonFiniteError,
+    UnboundedSetError,
+    UnstableSystemError,
+)
+from casadi_rmpc.sets import (
+    Box,
+    Polytope,
+    as_polytope,
+    maximal_robust_positive_invariant,
+    minimal_rpi_outer,
+)
+from casadi_rmpc.systems import LPVSystem, LTISystem, dlqr
+
+A = [[1.0, 0.05], [0.0, 1.0]]
+B = [[0.0], [1.1]]
+SYS = LTISystem(A, B)
+K, _ = SYS.lqr(10 * np.eye(2), 2)
+X = Box([-8, -8], [8, 8])
+U = Box([-4], [4])
+W = Box([-0.1, -0.1], [0.1, 0.1])
+
+CASES = {
+    "A not square": (lambda: LTISystem([[1, 2, 3], [4, 5, 6]], B), DimensionError, "A"),
+    "B wrong rows": (lambda: LTISystem(A, [[0], [1], [2]]), DimensionError, "B"),
+    "A has NaN": (lambda: LTISystem([[np.nan, 0], [0, 1]], B), NonFiniteError, "A"),
+    "B has Inf": (lambda: LTISystem(A, [[np.inf], [1]]), NonFiniteError, "B"),
+    "A not numeric": (lambda: LTISystem("A", B), InvalidArgumentError, "A"),
+    "Q not PSD": (lambda: dlqr(A, B, -np.eye(2), 1.0), InvalidArgumentError, "Q"),
+    "R not PD": (lambda: dlqr(A, B, np.eye(2), 0.0), InvalidArgumentError, "R"),
+    "Q wrong size": (lambda: dlqr(A, B, np.eye(3), 1.0), DimensionError, "Q"),
+    "Q not symmetric": (lambda: dlqr(A, B, [[1, 1], [0, 1]], 1.0), InvalidArgumentError, "Q"),
+    "Box lower > upper": (lambda: Box([0, 1], [1, 0]), InvalidArgumentError, "lower bound"),
+    "Polytope b length": (lambda: Polytope([[1, 0], [0, 1]], [1, 2, 3]), DimensionError, "b"),
+    "Polytope A NaN": (lambda: Polytope([[np.nan, 0]], [1]), NonFiniteError, "A"),
+    "Polytope b Inf": (lambda: Polytope([[1, 0]], [np.inf]), NonFiniteError, "b"),
+    "dimension mismatch": (lambda: X + Box([0], [1]), DimensionError, "dimension"),
+    "point of wrong size": (lambda: X.contains([1, 2, 3]), DimensionError, "x"),
+    "negative scale": (lambda: X.scale(-1), InvalidArgumentError, "scale"),
+    "not a set": (lambda: as_polytope(3.0, "W"), InvalidArgumentError, "W"),
+    "unstable closed loop": (lambda: maximal_robust_positive_invariant(SYS, np.zeros((1, 2)), X, U, W),
+                             UnstableSystemError, "K"),
+    "K wrong shape": (lambda: maximal_robust_positive_invariant(SYS, np.zeros((2, 2)), X, U, W), DimensionError, "K"),
+    "W unbounded": (lambda: maximal_robust_positive_invariant(SYS, K, X, U, Polytope([[1, 0]], [0.1])),
+                    UnboundedSetError, "W"),
+    "W empty": (lambda: maximal_robust_positive_invariant(SYS, K, X, U, Polytope([[1, 0], [-1, 0]], [-1, -1])),
+                EmptySetError, "W"),
+    "W wrong dimension": (lambda: maximal_robust_positive_invariant(SYS, K, X, U, Box([-1], [1])),
+                          DimensionError, "W"),
+    "X unbounded": (lambda: maximal_robust_positive_invariant(SYS, K, Polytope([[1, 0]], [8]), U, W),
+                    UnboundedSetError, "X"),
+    "max_iter zero": (lambda: maximal_robust_positive_invariant(SYS, K, X, U, W, max_iter=0),
+                      InvalidArgumentError, "max_iter"),
+    "max_iter float": (lambda: maximal_robust_positive_invariant(SYS, K, X, U, W, max_iter=2.5),
+                       InvalidArgumentError, "max_iter"),
+    "system wrong type": (lambda: maximal_robust_positive_invariant("sys", K, X, U, W), InvalidArgumentError, "system"),
+    "W without origin inside": (lambda: minimal_rpi_outer(SYS, K, Box([0.1, 0.1], [0.2, 0.2])),
+                                InvalidArgumentError, "W"),
+    "epsilon not positive": (lambda: minimal_rpi_outer(SYS, K, W, epsilon=0.0), InvalidArgumentError, "epsilon"),
+    "LPV delta_A shape": (lambda: LPVSystem(A, B, [np.zeros((3, 3))], [np.zeros((2, 1))]), DimensionError, "delta_A"),
+    "LPV no vertices": (lambda: LPVSystem(A, B, [], [np.zeros((2, 1))]), InvalidArgumentError, "delta_A"),
+    "LPV theta dimension": (lambda: LPVSystem.affine(A, B, [np.eye(2)], [np.zeros((2, 1))], Box([0, 0], [1, 1])),
+                            DimensionError, "theta_set"),
+    "empty vertex list": (lambda: Polytope.from_vertices(np.zeros((0, 2))), EmptySetError, "V"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_raises_typed_error_naming_the_argument(case):
+    fn, exc, name = CASES[case]
+    with pytest.raises(exc, match=name):
+        fn()
+
+
+def test_errors_subclass_builtins():
+    assert issubclass(DimensionError, ValueError)
+    assert issubclass(UnstableSystemError, ValueError)
+    assert len(CASES) >= 20

@@ -1,0 +1,40 @@
+"""Every registered scenario runs in fast mode through the CLI and writes its contract."""
+
+import json
+
+import pytest
+
+import scenarios
+from casadi_rmpc.cli import main
+
+REQUIRED_KEYS = {
+    "sets_p2_25": ["mrpi", "max_rpi", "tightened_state_sets", "volumes"],
+}
+
+
+@pytest.mark.parametrize("scenario_id", scenarios.ids())
+def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
+    assert main(["run", scenario_id, "--fast", "--seed", "1", "--out", str(tmp_path)]) == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["scenario"] == scenario_id and results["fast"] is True and results["seed"] == 1
+    for key in REQUIRED_KEYS.get(scenario_id, []):
+        assert key in results, key
+    pngs = list(tmp_path.glob("*.png"))
+    assert pngs, "a scenario writes at least one figure"
+
+
+def test_sets_p2_25_contract(tmp_path):
+    main(["run", "sets_p2_25", "--out", str(tmp_path)])
+    r = json.loads((tmp_path / "results.json").read_text())
+    for key in ("mrpi", "max_rpi"):
+        assert set(r[key]) >= {"A", "b", "iterations", "converged"}
+        assert r[key]["converged"] and r[key]["independently_verified"]
+    assert len(r["tightened_state_sets"]) == r["N"] - 1
+    vols = r["volumes"]["tightened_state_sets"]
+    assert all(a > b for a, b in zip(vols, vols[1:]))  # the tube shrinks along the horizon
+
+
+def test_cli_list_and_unknown(capsys):
+    assert main(["list"]) == 0
+    assert "sets_p2_25" in capsys.readouterr().out.split()
+    assert main(["run", "no_such_scenario"]) == 2
