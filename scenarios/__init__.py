@@ -13,6 +13,9 @@ __all__ = ["REGISTRY", "ids", "load"]
 #: scenario id -> module (ids follow SCENARIOS.md)
 REGISTRY: dict[str, str] = {
     "sets_p2_25": "scenarios.sets_p2_25",
+    "ex2_1_shrinking_vs_rigid": "scenarios.ex2_1_shrinking_vs_rigid",
+    "ex2_2_duality_reformulation": "scenarios.ex2_2_duality_reformulation",
+    "ex2_3_disturbance_feedback_roa": "scenarios.ex2_3_disturbance_feedback_roa",
 }
 
 

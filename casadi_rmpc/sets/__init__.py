@@ -12,6 +12,7 @@ from .invariant import (
     state_input_constraint_set,
     succ,
 )
+from .roa import GridROA, grid_points, grid_roa
 from .polytope import TOL, Box, Polytope, as_polytope, convex_hull
 
 __all__ = [
@@ -19,4 +20,5 @@ __all__ = [
     "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
     "maximal_robust_positive_invariant", "minimal_rpi_outer", "robust_controllable_sets",
     "is_robust_invariant", "state_input_constraint_set", "disturbance_reachable_sets",
+    "GridROA", "grid_points", "grid_roa",
 ]

@@ -1,0 +1,11 @@
+"""Robust MPC declarations: each module builds a QPDeclaration once and never solves it."""
+
+from .declaration import DeclarationBuilder, QPDeclaration
+from .disturbance_feedback import disturbance_feedback_mpc
+from .nominal import nominal_mpc
+from .rigid_tube import RigidTubeSets, rigid_tube_mpc, rigid_tube_sets
+from .shrinking_tube import shrinking_tube_mpc, shrinking_tube_offsets
+
+__all__ = ["QPDeclaration", "DeclarationBuilder", "nominal_mpc", "shrinking_tube_mpc",
+           "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets",
+           "disturbance_feedback_mpc"]

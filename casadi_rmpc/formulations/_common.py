@@ -1,0 +1,58 @@
+"""Input checks and pieces shared by the formulations."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_matrix, as_pd, as_positive_int, as_psd
+from ..errors import DimensionError, InvalidArgumentError
+from ..sets import as_polytope
+from ..systems import LTISystem, dlqr
+
+
+def check_lti(system) -> LTISystem:
+    if not isinstance(system, LTISystem):
+        raise InvalidArgumentError(f"system must be an LTISystem; got {type(system).__name__}")
+    return system
+
+
+def check_weights(system, N, Q, R, P=None):
+    """Horizon and weights; P defaults to the LQR Riccati matrix (a Lyapunov terminal cost)."""
+    N = as_positive_int(N, "N")
+    Q = as_psd(Q, "Q", system.nx)
+    R = as_pd(R, "R", system.nu)
+    if P is None:
+        _, P = dlqr(system.A, system.B, Q, R)
+    P = as_psd(P, "P", system.nx)
+    return N, Q, R, P
+
+
+def check_gain(system, K, name="K") -> np.ndarray:
+    K = as_matrix(K, name, rows=system.nu, cols=system.nx)
+    rho = np.max(np.abs(np.linalg.eigvals(system.A + system.B @ K)))
+    if rho >= 1:
+        from ..errors import UnstableSystemError
+
+        raise UnstableSystemError(f"{name}: A + B {name} has spectral radius {rho:.4g} >= 1")
+    return K
+
+
+def check_set(S, name: str, dim: int, allow_none: bool = False):
+    if S is None and allow_none:
+        return None
+    S = as_polytope(S, name)
+    if S.dim != dim:
+        raise DimensionError(f"{name} has dimension {S.dim}; expected {dim}")
+    from ..errors import EmptySetError, UnboundedSetError
+
+    if S.is_empty:
+        raise EmptySetError(f"{name} is empty")
+    if name == "W" and not S.is_bounded:
+        raise UnboundedSetError(f"{name} is unbounded")
+    return S
+
+
+def stage_cost(x, u, Q, R):
+    from .declaration import quad
+
+    return quad(x, Q) + quad(u, R)

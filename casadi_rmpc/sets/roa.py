@@ -1,0 +1,55 @@
+"""Region-of-attraction approximation by gridding + convex hull (Example 2.1, §3.4.1).
+
+The feasibility oracle is injected (a callable x -> bool), so this module stays independent of
+the solver layer (one-way data flow).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_positive_int
+from ..errors import EmptySetError
+from .polytope import Polytope, as_polytope
+
+__all__ = ["GridROA", "grid_points", "grid_roa"]
+
+
+def grid_points(box, n: int) -> np.ndarray:
+    """n x n (x ... ) uniformly spaced points of a box, both ends included."""
+    box = as_polytope(box, "box")
+    n = as_positive_int(n, "n", minimum=2)
+    V = box.vertices
+    axes = [np.linspace(lo, hi, n) for lo, hi in zip(V.min(axis=0), V.max(axis=0))]
+    return np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(axes), -1).T
+
+
+@dataclass
+class GridROA:
+    points: np.ndarray
+    feasible: np.ndarray  # bool per point
+    hull: Polytope | None  # conv of the feasible points (None if fewer than nx + 1)
+
+    @property
+    def n_feasible(self) -> int:
+        return int(self.feasible.sum())
+
+    def area(self) -> float:
+        return 0.0 if self.hull is None else self.hull.volume()
+
+
+def grid_roa(is_feasible, box, n: int, progress=None) -> GridROA:
+    """Evaluate ``is_feasible`` on an n-per-axis grid of ``box``; hull of the feasible points."""
+    pts = grid_points(box, n)
+    it = pts if progress is None else progress(pts)
+    feas = np.array([bool(is_feasible(x)) for x in it])
+    hull = None
+    good = pts[feas]
+    if len(good) > pts.shape[1]:
+        try:
+            hull = Polytope.from_vertices(good)
+        except EmptySetError:
+            hull = None
+    return GridROA(pts, feas, hull)

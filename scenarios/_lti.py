@@ -1,0 +1,108 @@
+"""Shared machinery of E01/E03: the three robust MPCs of P-2.25, grid ROAs, Monte-Carlo runs."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from casadi_rmpc import plotting
+from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
+from casadi_rmpc.plants import LinearPlant
+from casadi_rmpc.runtime import MPCController, simulate
+from casadi_rmpc.sets import grid_roa
+from casadi_rmpc.solvers import QPSolver
+
+from .problems import p2_25
+
+LABELS = {"shrinking_tube": "Shrinking tube (2.20)", "rigid_tube": "Rigid tube (2.24)",
+          "disturbance_feedback": "Disturbance feedback (2.29)"}
+BUILDERS = {
+    "shrinking_tube": lambda p, K, N: shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N, p.Q, p.R),
+    "rigid_tube": lambda p, K, N: rigid_tube_mpc(p.system, K, p.W, p.X, p.U, N, p.Q, p.R),
+    "disturbance_feedback": lambda p, K, N: disturbance_feedback_mpc(p.system, p.W, p.X, p.U, N, p.Q, p.R, K=K),
+}
+
+
+def progress_bar(desc: str):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return lambda it: tqdm(it, desc=desc, leave=False, mininterval=1.0)
+
+
+def build(methods, N: int = 5):
+    """Declare and build each method's solver once; return (problem, K, {name: solver}, build times)."""
+    prob = p2_25()
+    K, _ = prob.system.lqr(prob.Q, prob.R)
+    solvers, build_s = {}, {}
+    for m in methods:
+        t = time.perf_counter()
+        solvers[m] = QPSolver(BUILDERS[m](prob, K, N))
+        build_s[m] = time.perf_counter() - t
+    return prob, K, solvers, build_s
+
+
+def roas(prob, solvers, n: int):
+    return {m: grid_roa(lambda x, s=s: s.solve(x).success, prob.X, n, progress_bar(f"ROA {m}"))
+            for m, s in solvers.items()}
+
+
+def start_states(hull, n_inside: int, rng) -> np.ndarray:
+    """ROA hull vertices plus points sampled inside the hull (random convex combinations)."""
+    V = hull.vertices
+    inside = rng.dirichlet(np.ones(len(V)), size=n_inside) @ V
+    return np.vstack([V, inside])
+
+
+def monte_carlo(prob, solver, hull, n_inside: int, steps: int, seed: int) -> dict:
+    """Closed loop from ROA vertices and interior points under the three disturbance samplers."""
+    rng = np.random.default_rng(seed)
+    starts = start_states(hull, n_inside, rng)
+    out = {"runs": 0, "steps": 0, "state_violations": 0, "input_violations": 0, "infeasible_steps": 0,
+           "samplers": ["uniform", "vertex", "worst_case"], "seed": seed, "starts": len(starts)}
+    ctrl = MPCController(solver)
+    for sampler in out["samplers"]:
+        for i, x0 in enumerate(starts):
+            plant = LinearPlant(prob.system, prob.W, sampler, seed=seed * 100003 + i, X=prob.X)
+            traj = simulate(ctrl, plant, x0, steps)
+            v = traj.violations(prob.X, prob.U)
+            out["runs"] += 1
+            out["steps"] += len(traj.status)
+            out["state_violations"] += v["state"]
+            out["input_violations"] += v["input"]
+            out["infeasible_steps"] += len(traj.status) - traj.feasible_steps + (steps - len(traj.status))
+    return out
+
+
+def roa_figure(prob, results: dict, path, title: str):
+    fig, ax = plotting.new_axes(title)
+    prob.X.plot(ax, fill=False, color="grey", ls=":", label="X")
+    for m, r in results.items():
+        if r.hull is not None:
+            r.hull.plot(ax, alpha=0.2, label=LABELS[m])
+    ax.legend(fontsize=8, loc="upper right")
+    return plotting.save(fig, path)
+
+
+def trajectory_figure(prob, solvers, x0, steps, seed, path):
+    fig, ax = plotting.new_axes(f"Closed loop from x0 = {np.round(x0, 2).tolist()} (vertex disturbances)")
+    prob.X.plot(ax, fill=False, color="grey", ls=":", label="X")
+    for m, s in solvers.items():
+        traj = simulate(MPCController(s), LinearPlant(prob.system, prob.W, "vertex", seed=seed), x0, steps)
+        ax.plot(traj.x[:, 0], traj.x[:, 1], marker=".", ms=3, label=LABELS[m])
+    ax.legend(fontsize=8)
+    return plotting.save(fig, path)
+
+
+def timings(solvers, xs) -> dict:
+    out = {}
+    for m, s in solvers.items():
+        t = np.array([s.solve(x).solve_time_s for x in xs])
+        out[m] = {"median_s": float(np.median(t)), "p90_s": float(np.percentile(t, 90)), "samples": len(t)}
+    return out
+
+
+def sizes(solvers) -> dict:
+    return {m: s.declaration.size() for m, s in solvers.items()}
