@@ -9,7 +9,18 @@ from casadi_rmpc.cli import main
 
 REQUIRED_KEYS = {
     "sets_p2_25": ["mrpi", "max_rpi", "tightened_state_sets", "volumes"],
+    "ex2_1_shrinking_vs_rigid": ["roa_area", "roa_contains", "feasible_points", "mc"],
+    "ex2_2_duality_reformulation": ["feasible_interval", "M_at_x0_0.5"],
+    "ex2_3_disturbance_feedback_roa": ["roa_area", "roa_contains", "feasible_points", "mc"],
 }
+
+
+def check_lti_roa_claims(r):
+    """The text's claims in E01/E03: nested ROAs and zero violations in closed loop (F1)."""
+    assert all(r["roa_contains"].values()), r["roa_contains"]
+    mc = r["mc"]
+    assert mc["runs"] > 0 and mc["steps"] > 0
+    assert mc["state_violations"] == 0 and mc["input_violations"] == 0 and mc["infeasible_steps"] == 0
 
 
 @pytest.mark.parametrize("scenario_id", scenarios.ids())
@@ -19,6 +30,10 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
     assert results["scenario"] == scenario_id and results["fast"] is True and results["seed"] == 1
     for key in REQUIRED_KEYS.get(scenario_id, []):
         assert key in results, key
+    if "roa_contains" in results:
+        check_lti_roa_claims(results)
+    if scenario_id == "ex2_2_duality_reformulation":
+        assert results["feasible_interval"] == [-1.0, 1.0]
     pngs = list(tmp_path.glob("*.png"))
     assert pngs, "a scenario writes at least one figure"
 

@@ -25,13 +25,13 @@ __all__ = ["disturbance_feedback_mpc"]
 
 
 def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set=None, K=None,
-                             regularization: float = 1e-8) -> QPDeclaration:
+                             regularization: float = 1e-4) -> QPDeclaration:
     """Problem (2.29) with the LP-duality reformulation of Example 2.2.
 
     X may be None (no state constraints along the horizon, as in Example 2.2). The terminal set
     defaults to the maximal RPI set under u = K x (K = LQR gain); terminal cost x̄' P x̄ with P the
     LQR Riccati matrix. The cost (nominal, (2.29)) does not involve M or the multipliers, so its
-    Hessian is only semidefinite: ``regularization`` adds ε(‖M‖² + ‖λ‖²) (ε = 1e-8 by default),
+    Hessian is only semidefinite: ``regularization`` adds ε(‖M‖² + ‖λ‖²) (ε = 1e-4 by default),
     which leaves the feasible set — hence the ROA and the robustness — unchanged and makes the QP
     strictly convex for active-set solvers (daqp, qrqp). Parameters: ``x0``, ``w_offsets``.
     """

@@ -52,6 +52,7 @@ class Solution:
     solve_time_s: float
     solver_status: str
     plan: dict = field(default_factory=dict)
+    solver: str = ""  # the plugin whose answer this is (the fallback's, if it was used)
 
     @property
     def success(self) -> bool:
@@ -62,12 +63,18 @@ class QPSolver:
     """A CasADi qpsol built once from a QPDeclaration.
 
     ``solve(x, **params)`` packs the measured state and any named parameter overrides.
+
+    ``fallback``: a plugin that re-solves the same QP when the primary's answer fails its
+    certificate ("inaccurate" or "failed"). Seen on daqp: it reports success on slightly
+    infeasible QPs (Example 2.2 at x0 = 1.01: constraints violated by 3e-3). HiGHS certifies
+    infeasibility. ``fallback=None`` reports the primary's status as it is.
     """
 
     def __init__(self, declaration, plugin: str = DEFAULT_PLUGIN, options: dict | None = None,
-                 residual_tol: float = 1e-6):
-        if plugin not in PLUGINS:
-            raise InvalidArgumentError(f"plugin {plugin!r} is not supported; valid: {sorted(PLUGINS)}")
+                 residual_tol: float = 1e-6, fallback: str | None = "highs"):
+        for name, value in (("plugin", plugin), ("fallback", fallback)):
+            if value is not None and value not in PLUGINS:
+                raise InvalidArgumentError(f"{name} {value!r} is not supported; valid: {sorted(PLUGINS)}")
         opts = {"error_on_fail": False, **PLUGINS[plugin], **(options or {})}
         self.declaration = d = declaration
         self.plugin = plugin
@@ -81,6 +88,9 @@ class QPSolver:
         self._lbg, self._ubg = ca.DM(d.lbg), ca.DM(d.ubg)
         self._lbz, self._ubz = ca.DM(d.lbz), ca.DM(d.ubz)
         self.nu = d.outputs["u0"].shape[0]
+        self.fallback = fallback if fallback != plugin else None
+        self._fallback_solver = None
+        self.fallback_count = 0
 
     def residual(self, z: np.ndarray, p: np.ndarray) -> float:
         """max violation of lbg <= g(z, p) <= ubg and lbz <= z <= ubz (declaration, not solver)."""
@@ -101,9 +111,18 @@ class QPSolver:
         res = self._qp(p=p, lbg=self._lbg, ubg=self._ubg, lbx=self._lbz, ubx=self._ubz)
         elapsed = time.perf_counter() - t
         stats = self._qp.stats()
-        return self._classify(res, stats, p, elapsed)
+        sol = self._classify(res, stats, p, elapsed, self.plugin)
+        if sol.status in ("inaccurate", "failed") and self.fallback is not None:
+            if self._fallback_solver is None:  # built once, on first need
+                self._fallback_solver = QPSolver(self.declaration, self.fallback, residual_tol=self.residual_tol,
+                                                 fallback=None)
+            self.fallback_count += 1
+            fb = self._fallback_solver.solve_packed(p)
+            fb.solve_time_s += elapsed
+            return fb
+        return sol
 
-    def _classify(self, res, stats, p, elapsed) -> Solution:
+    def _classify(self, res, stats, p, elapsed, plugin) -> Solution:
         z = np.asarray(res["x"]).ravel()
         raw = str(stats.get("return_status", ""))
         ok = bool(stats.get("success", False))
@@ -126,7 +145,7 @@ class QPSolver:
             plan = {n: np.asarray(o).ravel() for n, o in zip(self._out_names, outs)}
             u = plan["u0"]
             obj = float(res["f"])
-        return Solution(status, u, z, obj, resid, elapsed, raw, plan)
+        return Solution(status, u, z, obj, resid, elapsed, raw, plan, plugin)
 
 
 def make_solver(declaration, plugin: str = DEFAULT_PLUGIN, **kwargs) -> QPSolver:
