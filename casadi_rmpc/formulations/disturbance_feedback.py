@@ -25,7 +25,7 @@ __all__ = ["disturbance_feedback_mpc"]
 
 
 def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set=None, K=None,
-                             regularization: float = 1e-4) -> QPDeclaration:
+                             regularization: float = 1e-4, x_ref=None) -> QPDeclaration:
     """Problem (2.29) with the LP-duality reformulation of Example 2.2.
 
     X may be None (no state constraints along the horizon, as in Example 2.2). The terminal set
@@ -55,6 +55,8 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
     b = DeclarationBuilder("disturbance_feedback_mpc")
     x0, _ = b.initial_state(nx)
     hw = b.parameter("w_offsets", W.b)
+    hN = b.parameter("terminal_offsets", XN.b)
+    xr = b.parameter("x_ref", np.zeros(nx) if x_ref is None else np.ravel(x_ref))
     vs = [b.variable(f"v_{k}", nu) for k in range(N)]
     # M_{k,j} for 0 <= j < k <= N-1: strictly block lower triangular (2.28)
     Ms = {(k, j): ca.reshape(b.variable(f"M_{k}_{j}", nu * nx), nu, nx) for k in range(1, N) for j in range(k)}
@@ -79,7 +81,9 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
         center, radius = (h_up - h_lo) / 2, (h_up + h_lo) / 2
 
     def robust_rows(H, h, nominal, coeff):
-        """H (nominal + Σ_j C_j w_j) <= h for all w ∈ W^N, one dual block per (row, stage)."""
+        """H (nominal + Σ_j C_j w_j) <= h for all w ∈ W^N, one dual block per (row, stage).
+
+        ``h`` may be numeric or an SX parameter vector."""
         if box is None:
             for r in range(H.shape[0]):
                 lhs = ca.mtimes(ca.DM(H[r:r + 1]), nominal)
@@ -88,7 +92,7 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
                     duals.append(lam)
                     b.equal(ca.mtimes(ca.DM(Hw.T), lam) - ca.mtimes(Cj.T, ca.DM(H[r])))
                     lhs = lhs + ca.dot(hw, lam)
-                b.leq(lhs, h[r])
+                b.leq(lhs - h[r], 0.0)
             return
         # Box W: the dual of each (row, stage) is |a| (Example 2.2's λ^u - λ^l = a), and a row and
         # its opposite (H_s = -H_r) share it, so one auxiliary t >= |a| serves both.
@@ -106,22 +110,22 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
                     b.leq(-a - abs_a, 0.0)
                 lhs_r = lhs_r + ca.dot(center, a) + ca.dot(radius, abs_a)
                 lhs_s = lhs_s - ca.dot(center, a) + ca.dot(radius, abs_a)
-            b.leq(lhs_r, h[r])
+            b.leq(lhs_r - h[r], 0.0)
             if s_ is not None:
-                b.leq(lhs_s, h[s_])
+                b.leq(lhs_s - h[s_], 0.0)
 
     if X is not None:
         b.leq(X.A @ x0, X.b)  # x_0 ∈ X
         for k in range(1, N):
             robust_rows(X.A, X.b, xbar[k], [(j, D(k, j)) for j in range(k)])
-    robust_rows(XN.A, XN.b, xbar[N], [(j, D(N, j)) for j in range(N)])
+    robust_rows(XN.A, hN, xbar[N], [(j, D(N, j)) for j in range(N)])
     b.leq(U.A @ vs[0], U.b)  # u_0 = v_0 is not a policy (x_t is measured)
     for k in range(1, N):
         robust_rows(U.A, U.b, vs[k], [(j, Ms[(k, j)]) for j in range(k)])
 
     for k in range(N):
-        b.cost += stage_cost(xbar[k], vs[k], Q, R)
-    b.cost += quad(xbar[N], P)
+        b.cost += stage_cost(xbar[k] - xr, vs[k], Q, R)
+    b.cost += quad(xbar[N] - xr, P)
     if regularization > 0:
         for M in Ms.values():
             b.cost += regularization * ca.sumsqr(M)
