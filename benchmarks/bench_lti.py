@@ -32,10 +32,16 @@ def run(fast: bool = False) -> dict:
             plugins = ["daqp", "osqp", "highs"] if not (name == "disturbance_feedback" and N == 10) else ["osqp", "highs"]
             for plugin in plugins:
                 s = QPSolver(d, plugin, fallback=None)
-                sols = [s.solve(x) for x in xs]
+                sols, wall = [], []
+                for x in xs:  # per step in Python: the whole solve() call, packing and checks included
+                    t0 = time.perf_counter()
+                    sols.append(s.solve(x))
+                    wall.append(time.perf_counter() - t0)
                 t = np.array([x.solve_time_s for x in sols])
-                entry["plugins"][plugin] = {"median_us": float(np.median(t) * 1e6),
-                                            "p99_us": float(np.percentile(t, 99) * 1e6),
+                wall = np.array(wall)
+                entry["plugins"][plugin] = {"median_us": float(np.median(wall) * 1e6),
+                                            "p99_us": float(np.percentile(wall, 99) * 1e6),
+                                            "solver_call_median_us": float(np.median(t) * 1e6),
                                             "optimal": sum(x.success for x in sols), "samples": len(sols)}
             base = entry["plugins"]["highs"]["median_us"]
             for v in entry["plugins"].values():

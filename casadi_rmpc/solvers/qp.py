@@ -8,6 +8,7 @@ its input is NaN, never a stale or made-up value flagged as success.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -42,7 +43,10 @@ _INFEASIBLE = {
 
 @dataclass
 class Solution:
-    """The result of one solve, with status, independently checked residual and timing."""
+    """The result of one solve, with status, independently checked residual and timing.
+
+    ``plan`` holds every named output of the declaration (evaluated on first access).
+    """
 
     status: str  # "optimal" | "infeasible" | "failed" | "inaccurate"
     u: np.ndarray  # first input to apply (NaN unless status == "optimal")
@@ -51,8 +55,15 @@ class Solution:
     primal_residual: float
     solve_time_s: float
     solver_status: str
-    plan: dict = field(default_factory=dict)
+    plan_fn: object = field(default=None, repr=False)
     solver: str = ""  # the plugin whose answer this is (the fallback's, if it was used)
+    _plan: dict | None = field(default=None, repr=False)
+
+    @property
+    def plan(self) -> dict:
+        if self._plan is None:
+            self._plan = self.plan_fn() if self.plan_fn is not None else {}
+        return self._plan
 
     @property
     def success(self) -> bool:
@@ -80,38 +91,60 @@ class QPSolver:
         self.plugin = plugin
         self.residual_tol = float(residual_tol)
         self._qp = ca.qpsol(f"{d.name}_{plugin}", plugin, {"x": d.z, "p": d.p, "f": d.f, "g": d.g}, opts)
-        self._g = ca.Function("g", [d.z, d.p], [d.g])
-        self._f = ca.Function("f", [d.z, d.p], [d.f])
-        names = sorted(d.outputs)
-        self._out_names = names
-        self._out = ca.Function("outputs", [d.z, d.p], [d.outputs[n] for n in names])
-        self._lbg, self._ubg = ca.DM(d.lbg), ca.DM(d.ubg)
-        self._lbz, self._ubz = ca.DM(d.lbz), ca.DM(d.ubz)
         self.nu = d.outputs["u0"].shape[0]
         self.fallback = fallback if fallback != plugin else None
         self._fallback_solver = None
         self.fallback_count = 0
+        # Zero-copy calls through CasADi's buffer API: converting numpy arrays to DM costs ~50 µs
+        # a call from Python, the QP itself a few µs (measured on P-2.25). Not thread-safe.
+        self._buf, self._eval = self._qp.buffer()
+        self._in = [np.zeros(d.n_z), d.pack(np.zeros(d.nx)), d.lbz.copy(), d.ubz.copy(), d.lbg.copy(),
+                    d.ubg.copy(), np.zeros(d.n_z), np.zeros(d.n_g)]
+        # z and g share one array so that the residual check is two reductions
+        self._zg = np.zeros(d.n_z + d.n_g)
+        self._zg_lb = np.concatenate([d.lbz, d.lbg])
+        self._zg_ub = np.concatenate([d.ubz, d.ubg])
+        self._res = [self._zg[:d.n_z], np.zeros(1), self._zg[d.n_z:], np.zeros(d.n_z), np.zeros(d.n_g),
+                     np.zeros(d.n_p)]
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._res):
+            self._buf.set_res(i, memoryview(a))
+        self._p_default = self._in[1].copy()
+        self._outputs = _affine_outputs(d)
 
-    def residual(self, z: np.ndarray, p: np.ndarray) -> float:
-        """max violation of lbg <= g(z, p) <= ubg and lbz <= z <= ubz (declaration, not solver)."""
-        g = np.asarray(self._g(z, p)).ravel()
+    def residual(self, z: np.ndarray, p: np.ndarray, g: np.ndarray | None = None) -> float:
+        """max violation of lbg <= g(z, p) <= ubg and lbz <= z <= ubz.
+
+        ``g`` defaults to an evaluation of the declaration's own constraint function.
+        """
         d = self.declaration
-        viol = [np.max(d.lbg - g, initial=0.0), np.max(g - d.ubg, initial=0.0),
-                np.max(d.lbz - z, initial=0.0), np.max(z - d.ubz, initial=0.0)]
-        return float(max(viol))
+        if g is None:
+            g = np.asarray(ca.Function("g", [d.z, d.p], [d.g])(z, p)).ravel()
+        r = 0.0
+        if len(g):
+            r = max(r, (d.lbg - g).max(), (g - d.ubg).max())
+        if len(z):
+            r = max(r, (d.lbz - z).max(), (z - d.ubz).max())
+        return float(r)
 
     def solve(self, x, **params) -> Solution:
         d = self.declaration
         x = as_vector(x, "x", d.nx)
-        p = d.pack(x, **params)
+        if params:
+            p = d.pack(x, **params)
+        else:
+            p = self._p_default.copy()
+            p[d.x0_slice] = x
         return self.solve_packed(p)
 
     def solve_packed(self, p: np.ndarray) -> Solution:
+        self._in[1][:] = p
         t = time.perf_counter()
-        res = self._qp(p=p, lbg=self._lbg, ubg=self._ubg, lbx=self._lbz, ubx=self._ubz)
+        self._eval()
         elapsed = time.perf_counter() - t
-        stats = self._qp.stats()
-        sol = self._classify(res, stats, p, elapsed, self.plugin)
+        stats = self._buf.stats()
+        sol = self._classify(stats, p, elapsed, self.plugin)
         if sol.status in ("inaccurate", "failed") and self.fallback is not None:
             if self._fallback_solver is None:  # built once, on first need
                 self._fallback_solver = QPSolver(self.declaration, self.fallback, residual_tol=self.residual_tol,
@@ -122,30 +155,46 @@ class QPSolver:
             return fb
         return sol
 
-    def _classify(self, res, stats, p, elapsed, plugin) -> Solution:
-        z = np.asarray(res["x"]).ravel()
+    def _classify(self, stats, p, elapsed, plugin) -> Solution:
+        z = self._res[0].copy()
         raw = str(stats.get("return_status", ""))
         ok = bool(stats.get("success", False))
-        finite = bool(np.all(np.isfinite(z)))
-        resid = self.residual(z, p) if finite else np.inf
+        finite = math.isfinite(float(z.sum()))
+        # g as evaluated by CasADi from the declaration's graph at the returned z, not the QP
+        # solver's own report of its residual.
+        zg = self._zg
+        resid = max(0.0, float((self._zg_lb - zg).max()), float((zg - self._zg_ub).max())) if finite else np.inf
         if ok and finite and resid <= self.residual_tol:
             status = "optimal"
         elif ok and finite:
             status = "inaccurate"
-        elif raw in _INFEASIBLE.get(self.plugin, set()):
+        elif raw in _INFEASIBLE.get(plugin, set()):
             status = "infeasible"
         else:
             status = "failed"
-        plan = {}
+        plan_fn = None
         u = np.full(self.nu, np.nan)
         obj = np.nan
         if status == "optimal":
-            outs = self._out(z, p)
-            outs = outs if isinstance(outs, (list, tuple)) else [outs]
-            plan = {n: np.asarray(o).ravel() for n, o in zip(self._out_names, outs)}
-            u = plan["u0"]
-            obj = float(res["f"])
-        return Solution(status, u, z, obj, resid, elapsed, raw, plan, plugin)
+            u = self._outputs["u0"](z, p)
+            plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
+            obj = float(self._res[1][0])
+        return Solution(status, u, z, obj, resid, elapsed, raw, plan_fn, plugin)
+
+
+def _affine_outputs(d):
+    """Outputs are affine in (z, p) for every formulation here: evaluate them with numpy."""
+    maps = {}
+    for name, expr in d.outputs.items():
+        Jz, Jp = ca.jacobian(expr, d.z), ca.jacobian(expr, d.p)
+        if not (Jz.is_constant() and Jp.is_constant()):
+            f = ca.Function(name, [d.z, d.p], [expr])
+            maps[name] = lambda z, p, f=f: np.asarray(f(z, p)).ravel()
+            continue
+        Jz, Jp = np.asarray(ca.evalf(Jz)), np.asarray(ca.evalf(Jp))
+        c = np.asarray(ca.Function("c", [d.z, d.p], [expr])(np.zeros(d.n_z), np.zeros(d.n_p))).ravel()
+        maps[name] = lambda z, p, Jz=Jz, Jp=Jp, c=c: Jz @ z + Jp @ p + c
+    return maps
 
 
 def make_solver(declaration, plugin: str = DEFAULT_PLUGIN, **kwargs) -> QPSolver:
