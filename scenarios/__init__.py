@@ -16,6 +16,9 @@ REGISTRY: dict[str, str] = {
     "ex2_1_shrinking_vs_rigid": "scenarios.ex2_1_shrinking_vs_rigid",
     "ex2_2_duality_reformulation": "scenarios.ex2_2_duality_reformulation",
     "ex2_3_disturbance_feedback_roa": "scenarios.ex2_3_disturbance_feedback_roa",
+    "s7_4_1_support_scaling_counterexample": "scenarios.s7_4_1_support_scaling_counterexample",
+    "s7_5_1_lrbf_dsf_probability": "scenarios.s7_5_1_lrbf_dsf_probability",
+    "s7_5_2_lrbf_performance_loss": "scenarios.s7_5_2_lrbf_performance_loss",
 }
 
 

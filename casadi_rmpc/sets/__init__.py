@@ -13,10 +13,10 @@ from .invariant import (
     succ,
 )
 from .roa import GridROA, grid_points, grid_roa
-from .polytope import TOL, Box, Polytope, as_polytope, convex_hull
+from .polytope import TOL, Box, Polytope, as_polytope, convex_hull, irredundant_indices
 
 __all__ = [
-    "Polytope", "Box", "as_polytope", "convex_hull", "TOL",
+    "Polytope", "Box", "as_polytope", "convex_hull", "TOL", "irredundant_indices",
     "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
     "maximal_robust_positive_invariant", "minimal_rpi_outer", "robust_controllable_sets",
     "is_robust_invariant", "state_input_constraint_set", "disturbance_reachable_sets",

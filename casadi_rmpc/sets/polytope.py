@@ -16,7 +16,7 @@ from ..errors import DimensionError, EmptySetError, InvalidArgumentError, Unboun
 from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin, support_lp
 
-__all__ = ["Polytope", "Box", "as_polytope", "convex_hull"]
+__all__ = ["Polytope", "Box", "as_polytope", "convex_hull", "irredundant_indices"]
 
 #: Absolute tolerance of set comparisons (containment, redundancy, emptiness).
 TOL = 1e-9
@@ -181,6 +181,9 @@ class Polytope:
         D = as_matrix(D.reshape(1, -1) if single else D, "d", cols=self.dim)
         if self.is_empty:
             out = np.full(D.shape[0], -np.inf)
+        elif self._vertices is None and D.shape[0] > 2 * self.dim and self.is_bounded:
+            # many directions: one vertex enumeration is cheaper than one LP per direction
+            out = (D @ self.vertices.T).max(axis=1)
         elif self._vertices is not None and self._bounded:
             out = (D @ self._vertices.T).max(axis=1)
         else:
@@ -215,7 +218,8 @@ class Polytope:
         if self.is_empty:
             return Polytope.empty(self.dim)
         if self.dim >= 2 and self._full_dim_bounded():
-            out = _tight_rows(self._A, self._b, self.vertices)
+            keep = irredundant_indices(self._A, self._b)
+            out = self._A[keep], self._b[keep]
         else:
             out = _backend.canonicalize(self._A, self._b)
             if out is None:
@@ -395,28 +399,6 @@ def _normalize(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return A, b
 
 
-def _tight_rows(A: np.ndarray, b: np.ndarray, V: np.ndarray):
-    """Facets of a full-dimensional polytope: rows tight at >= n vertices, duplicates merged.
-
-    A row tight at fewer than n affinely independent vertices touches the set in a face of
-    dimension < n - 1 and is redundant.
-    """
-    n = A.shape[1]
-    scale = max(1.0, float(np.abs(V).max()))
-    slack = b[:, None] - A @ V.T
-    tight = slack <= 1e-8 * scale
-    keep = []
-    for i in np.argsort(b - b.min()):  # deterministic order
-        T = V[tight[i]]
-        if len(T) < n or np.linalg.matrix_rank(T - T[0], tol=1e-9 * scale) < n - 1:
-            continue
-        if any(np.allclose(A[i], A[j], atol=1e-9) for j in keep):
-            continue
-        keep.append(i)
-    keep.sort()
-    return A[keep], b[keep]
-
-
 def _lp_irredundant(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     keep = np.ones(len(b), bool)
     for i in range(len(b)):
@@ -427,3 +409,35 @@ def _lp_irredundant(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarra
         if support_lp(Ai, bi, A[i]) > b[i] + TOL:
             keep[i] = True
     return A[keep], b[keep]
+
+
+def irredundant_indices(A, b) -> np.ndarray:
+    """Indices of the rows of {A x <= b} that are not implied by the others (same row order).
+
+    Full-dimensional bounded sets: rows tight at >= n affinely independent vertices; otherwise one
+    LP per row. Rows must not be duplicated (the first of equal rows is kept).
+    """
+    P = Polytope(A, b)
+    if P.is_empty:
+        return np.zeros(0, int)
+    A, b = P.A, P.b
+    if P.dim >= 2 and P._full_dim_bounded():
+        V = P.vertices
+        n = P.dim
+        scale = max(1.0, float(np.abs(V).max()))
+        keep = []
+        tight = (b[:, None] - A @ V.T) <= 1e-8 * scale
+        for i in range(len(b)):
+            T = V[tight[i]]
+            if len(T) < n or np.linalg.matrix_rank(T - T[0], tol=1e-9 * scale) < n - 1:
+                continue
+            if any(np.allclose(A[i], A[j], atol=1e-9) for j in keep):
+                continue
+            keep.append(i)
+        return np.array(keep, int)
+    keep = np.ones(len(b), bool)
+    for i in range(len(b)):
+        keep[i] = False
+        if support_lp(np.vstack([A[keep], A[i]]), np.append(b[keep], b[i] + 1.0), A[i]) > b[i] + TOL:
+            keep[i] = True
+    return np.flatnonzero(keep)

@@ -25,7 +25,8 @@ PLUGINS = {
     "daqp": {},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000, "polish": True}},
-    "highs": {"highs": {"output_flag": False}},
+    # limits: HiGHS's QP solver was seen to cycle without end on a near-infeasible DF QP
+    "highs": {"highs": {"output_flag": False, "time_limit": 5.0, "qp_iteration_limit": 20000}},
     "qpoases": {"printLevel": "none"},
 }
 DEFAULT_PLUGIN = "daqp"

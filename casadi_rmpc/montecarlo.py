@@ -1,0 +1,108 @@
+"""Monte-Carlo campaigns of independent closed-loop runs.
+
+``run_campaign(task, seeds)`` runs ``task(seed)`` for every seed on a local process pool (default),
+in this process (``workers=1``), or on a Dask distributed cluster (``scheduler="tcp://host:port"``
+or a ``distributed.Client``). A run is a pure function of its seed, so the results are identical
+whichever backend is used. A run that raises is reported with its seed and traceback — never
+dropped silently.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+
+from ._validate import as_positive_int
+from .errors import InvalidArgumentError
+
+__all__ = ["CampaignResult", "run_campaign"]
+
+
+@dataclass
+class CampaignResult:
+    seeds: list
+    results: dict = field(default_factory=dict)  # seed -> result
+    failures: dict = field(default_factory=dict)  # seed -> traceback text
+    backend: str = "local"
+
+    @property
+    def ok(self) -> list:
+        """Results of the successful runs, in seed order."""
+        return [self.results[s] for s in self.seeds if s in self.results]
+
+
+class _Safe:
+    """Picklable wrapper: returns ("ok", value) or ("error", traceback) so no backend loses a failure."""
+
+    def __init__(self, task):
+        self.task = task
+
+    def __call__(self, seed):
+        try:
+            return seed, "ok", self.task(seed)
+        except Exception:  # noqa: BLE001 - reported to the caller with the seed
+            return seed, "error", traceback.format_exc()
+
+
+def _bar(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, desc=desc, mininterval=1.0, leave=False)
+
+
+def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progress: bool = True,
+                 desc: str = "campaign") -> CampaignResult:
+    """Run ``task(seed)`` for each seed; see the module docstring for the backends.
+
+    ``task`` must be picklable (a module-level function or an instance of a module-level class)
+    for the process-pool and Dask backends.
+    """
+    seeds = list(seeds)
+    if len(set(seeds)) != len(seeds):
+        raise InvalidArgumentError("seeds must be distinct")
+    safe = _Safe(task)
+    out = CampaignResult(seeds)
+    bar = _bar(len(seeds), desc, progress and len(seeds) > 1)
+
+    def collect(item):
+        seed, kind, value = item
+        (out.results if kind == "ok" else out.failures)[seed] = value
+        if bar is not None:
+            bar.update(1)
+
+    if scheduler is not None:
+        out.backend = "dask"
+        from distributed import Client, as_completed as dask_completed
+
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        try:
+            futures = client.map(safe, seeds, pure=False)
+            for fut in dask_completed(futures):
+                collect(fut.result())
+        finally:
+            if client is not scheduler:
+                client.close()
+    else:
+        workers = (os.cpu_count() or 1) if workers is None else as_positive_int(workers, "workers")
+        if workers == 1:
+            out.backend = "in-process"
+            for seed in seeds:
+                collect(safe(seed))
+        else:
+            out.backend = f"local process pool ({workers} workers)"
+            # spawn, not fork: a forked child inherits OpenBLAS's thread pool state and can spin
+            # forever in its first BLAS call (seen here: both workers at 100% CPU, no progress).
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                for fut in as_completed([pool.submit(safe, s) for s in seeds]):
+                    collect(fut.result())
+    if bar is not None:
+        bar.close()
+    return out
