@@ -6,11 +6,12 @@ import platform
 
 
 def run_all(fast: bool = False) -> dict:
-    from . import bench_lti, bench_sets
+    from . import bench_campaign, bench_lti, bench_sets
 
     return {
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
         "fast": fast,
         "sets": bench_sets.run(fast),
         "lti_mpc": bench_lti.run(fast),
+        "campaign": bench_campaign.run(fast),
     }

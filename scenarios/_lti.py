@@ -106,3 +106,33 @@ def timings(solvers, xs) -> dict:
 
 def sizes(solvers) -> dict:
     return {m: s.declaration.size() for m, s in solvers.items()}
+
+
+def compare(methods, fast: bool, seed: int, out, title: str, n_inside: int, steps: int) -> dict:
+    """E01/E03: grid ROAs (50x50, 20x20 in fast mode), containment of the hulls, closed-loop
+    Monte Carlo from ROA vertices and interior points under the three samplers, timings."""
+    n = 20 if fast else 50
+    prob, K, solvers, build_s = build(methods)
+    r = roas(prob, solvers, n)
+    mc = {m: monte_carlo(prob, solvers[m], r[m].hull, n_inside, steps, seed) for m in methods}
+    inner = methods[-1]  # the most conservative method: its ROA vertices start the trajectory plot
+    figs = [roa_figure(prob, r, out / "roa.png", title),
+            trajectory_figure(prob, solvers, r[inner].hull.vertices[0], 40, seed, out / "trajectory.png")]
+    total = {k: sum(mc[m][k] for m in methods)
+             for k in ("runs", "steps", "state_violations", "input_violations", "infeasible_steps")}
+    return {
+        "grid": {"n": n, "extent": "state constraint box X", "fast_mode_note": "20x20 grid" if fast else None},
+        "roa": r,
+        "roa_area": {m: r[m].area() for m in methods},
+        "feasible_points": {m: r[m].n_feasible for m in methods},
+        "mc": {**total, "per_method": mc, "seed": seed},
+        "qp_size": sizes(solvers),
+        "build_time_s": build_s,
+        "online_time_s": timings(solvers, r[inner].points[r[inner].feasible][:200]),
+        "choices": {m: solvers[m].declaration.info for m in methods},
+        "figures": figs,
+    }
+
+
+def no_violations(mc: dict) -> bool:
+    return mc["state_violations"] == 0 and mc["input_violations"] == 0 and mc["infeasible_steps"] == 0

@@ -11,27 +11,10 @@ METHODS = ["shrinking_tube", "rigid_tube"]
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:
-    n = 20 if fast else 50
-    prob, K, solvers, build_s = _lti.build(METHODS)
-    r = _lti.roas(prob, solvers, n)
-    mc = {m: _lti.monte_carlo(prob, solvers[m], r[m].hull, 3 if fast else 20, 15 if fast else 40, seed)
-          for m in METHODS}
-    st, rt = r["shrinking_tube"].hull, r["rigid_tube"].hull
-    figs = [_lti.roa_figure(prob, r, out / "roa.png", "Example 2.1: approximate ROAs (Fig. 2.3)"),
-            _lti.trajectory_figure(prob, solvers, rt.vertices[0], 40, seed, out / "trajectory.png")]
-    mc_total = {k: sum(mc[m][k] for m in METHODS) for k in
-                ("runs", "steps", "state_violations", "input_violations", "infeasible_steps")}
-    return {
-        "grid": {"n": n, "extent": "state constraint box X", "fast_mode_note": "20x20 grid" if fast else None},
-        "roa_area": {m: r[m].area() for m in METHODS},
-        "roa_contains": {"st_contains_rt": bool(rt.issubset(st, tol=1e-7))},
-        "feasible_points": {m: r[m].n_feasible for m in METHODS},
-        "mc": {**mc_total, "per_method": mc, "seed": seed},
-        "claims": {"text": "the shrinking-tube ROA entirely contains the rigid-tube ROA (Fig. 2.3)",
-                   "reproduced": bool(rt.issubset(st, tol=1e-7))},
-        "qp_size": _lti.sizes(solvers),
-        "build_time_s": build_s,
-        "online_time_s": _lti.timings(solvers, r["rigid_tube"].points[r["rigid_tube"].feasible][:200]),
-        "choices": {m: solvers[m].declaration.info for m in METHODS},
-        "figures": figs,
-    }
+    res = _lti.compare(METHODS, fast, seed, out, "Example 2.1: approximate ROAs (Fig. 2.3)",
+                       n_inside=3 if fast else 20, steps=15 if fast else 40)
+    r = res.pop("roa")
+    contains = bool(r["rigid_tube"].hull.issubset(r["shrinking_tube"].hull, tol=1e-7))
+    return {**res, "roa_contains": {"st_contains_rt": contains},
+            "claims": {"text": "the shrinking-tube ROA entirely contains the rigid-tube ROA (Fig. 2.3)",
+                       "reproduced": contains and _lti.no_violations(res["mc"])}}

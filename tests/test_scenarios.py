@@ -12,6 +12,9 @@ REQUIRED_KEYS = {
     "ex2_1_shrinking_vs_rigid": ["roa_area", "roa_contains", "feasible_points", "mc"],
     "ex2_2_duality_reformulation": ["feasible_interval", "M_at_x0_0.5"],
     "ex2_3_disturbance_feedback_roa": ["roa_area", "roa_contains", "feasible_points", "mc"],
+    "s7_4_1_support_scaling_counterexample": ["minimal_scaling"],
+    "s7_5_1_lrbf_dsf_probability": ["cases", "claims"],
+    "s7_5_2_lrbf_performance_loss": ["cases", "claims"],
 }
 
 
@@ -34,6 +37,13 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
         check_lti_roa_claims(results)
     if scenario_id == "ex2_2_duality_reformulation":
         assert results["feasible_interval"] == [-1.0, 1.0]
+    if "cases" in results:  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
+        assert not results["failures"]
+        assert {(c["family"], c["alpha"]) for c in results["cases"]} == {
+            (f, a) for f in ("uniform", "truncated_normal") for a in (0.05, 0.70)}
+        for c in results["cases"]:
+            for key in ("p_dsf_lrbf", "p_dsf_hull", "cost_ratio", "scf_events"):
+                assert len(c[key]) == results["J"]
     pngs = list(tmp_path.glob("*.png"))
     assert pngs, "a scenario writes at least one figure"
 

@@ -62,19 +62,7 @@ def v_to_h(V: np.ndarray):
             mat.rep_type = _cdd.RepType.GENERATOR
             ineq = _cdd.Polyhedron(mat).get_inequalities()
             ineq.canonicalize()
-            rows = np.array(list(ineq), dtype=float).reshape(-1, n + 1)
-            lin = set(ineq.lin_set)
-            A_rows, b_rows = [], []
-            for i, r in enumerate(rows):
-                a, c = -r[1:], r[0]
-                if np.linalg.norm(a) < 1e-14:
-                    continue  # the trivial row 0 <= 1
-                A_rows.append(a)
-                b_rows.append(c)
-                if i in lin:
-                    A_rows.append(-a)
-                    b_rows.append(-c)
-            return np.array(A_rows).reshape(-1, n), np.array(b_rows), None
+            return (*_cdd_hrep(ineq, n), None)
         except RuntimeError as exc:
             raise BackendError(f"cdd failed to compute the facets: {exc}") from exc
     return _v_to_h_qhull(V)
@@ -91,13 +79,19 @@ def canonicalize(A: np.ndarray, b: np.ndarray):
         mat.canonicalize()
     except RuntimeError:
         return None
+    return _cdd_hrep(mat, n)
+
+
+def _cdd_hrep(mat, n: int):
+    """(A, b) of a cdd H-matrix [b, -A]; linearity rows become two inequalities. A row 0 <= c is
+    dropped when true and kept (as 0 <= c) when false, so an empty set stays visibly empty."""
     rows = np.array(list(mat), dtype=float).reshape(-1, n + 1)
     lin = set(mat.lin_set)
     A_rows, b_rows = [], []
     for i, r in enumerate(rows):
         a, c = -r[1:], r[0]
         if np.linalg.norm(a) < 1e-14:
-            if c < 0:  # 0 <= negative: keep the infeasibility visible
+            if c < 0:
                 A_rows.append(np.zeros(n))
                 b_rows.append(c)
             continue

@@ -1,0 +1,37 @@
+"""Campaign throughput (runs per second) on 1 and 2 local workers and a 2-worker Dask LocalCluster,
+as ratios measured in one run (LRBF runs of P-7.5)."""
+
+from __future__ import annotations
+
+import time
+
+from casadi_rmpc.lrbf import LRBFTask
+from casadi_rmpc.montecarlo import run_campaign
+
+
+def run(fast: bool = False) -> dict:
+    task = LRBFTask("lrbf", "uniform", 0.05, 3 if fast else 10)
+    seeds = list(range(6 if fast else 24))
+    out = {}
+    for name, kwargs in (("in_process", {"workers": 1}), ("local_2_workers", {"workers": 2})):
+        t = time.perf_counter()
+        res = run_campaign(task, seeds, progress=False, **kwargs)
+        dt = time.perf_counter() - t
+        out[name] = {"runs": len(res.ok), "seconds": dt, "runs_per_s": len(res.ok) / dt}
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        out["dask_2_workers"] = {"skipped": "distributed is not installed (extra 'dist')"}
+    else:
+        with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as c, \
+                Client(c) as client:
+            t = time.perf_counter()
+            res = run_campaign(task, seeds, scheduler=client, progress=False)
+            dt = time.perf_counter() - t
+        out["dask_2_workers"] = {"runs": len(res.ok), "seconds": dt, "runs_per_s": len(res.ok) / dt}
+    base = out["in_process"]["runs_per_s"]
+    for v in out.values():
+        if "runs_per_s" in v:
+            v["speedup_vs_in_process"] = v["runs_per_s"] / base
+    out["note"] = "pool and cluster times include worker start-up and one QP build per worker"
+    return out

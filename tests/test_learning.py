@@ -1,0 +1,82 @@
+"""Confidence supports (Ch. 7): QUALITY.md F9 coverage, bad input, and the E17 counterexample."""
+
+import numpy as np
+import pytest
+from scipy.stats import binom, truncnorm
+
+from casadi_rmpc.errors import InvalidArgumentError, NonFiniteError
+from casadi_rmpc.learning import confidence_support, convex_hull_support
+from scenarios import s7_4_1_support_scaling_counterexample as e17
+
+REPEATS = 400
+
+
+def binomial_upper(alpha, n, level=1e-3):
+    """A failure count above this is a < 0.1% event if the true failure rate were alpha."""
+    return binom.ppf(1 - level, n, alpha)
+
+
+def covers(W, lo, hi):
+    V = W.vertices
+    return bool(np.all(V.min(axis=0) <= lo + 1e-12) and np.all(V.max(axis=0) >= hi - 1e-12))
+
+
+CASES = [  # family, sampler, true support, samples per learning (bootstrap needs more: it is approximate)
+    ("uniform", lambda rng, n: rng.uniform(-3, 3, (n, 2)), (-3, 3), 10),
+    ("uniform_ab", lambda rng, n: rng.uniform(-1, 2, (n, 2)), (-1, 2), 10),
+    ("truncated_normal", lambda rng, n: truncnorm.rvs(-3, 3, size=(n, 2), random_state=rng), (-3, 3), 80),
+]
+
+
+@pytest.mark.parametrize("family,draw,support,n", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("alpha", [0.05, 0.3])
+def test_confidence_support_failure_rate_within_binomial_margin(family, draw, support, n, alpha):
+    """F9: the share of learned supports that miss the true support is <= α (binomial margin, p = 1e-3)."""
+    rng = np.random.default_rng(2024)
+    fails = sum(not covers(confidence_support(draw(rng, n), alpha, family, rng), *support) for _ in range(REPEATS))
+    assert fails <= binomial_upper(alpha, REPEATS), (family, alpha, fails)
+
+
+def test_uniform_support_is_the_analytic_interval():
+    z = np.array([[0.5, -1.0], [-2.0, 0.25]])
+    W = confidence_support(z, 0.1, "uniform")
+    r = np.array([2.0, 1.0]) / (0.05 ** (1 / 2))  # (7.22): w̄ / (α/d)^{1/n}
+    np.testing.assert_allclose(W.vertices.max(axis=0), r)
+
+
+def test_held_out_samples_fall_outside_with_probability_at_most_alpha():
+    """Proposition 7.1: P(w ∉ Ŵ) <= α for a fresh sample."""
+    rng = np.random.default_rng(7)
+    alpha, outside, total = 0.2, 0, 0
+    for _ in range(300):
+        W = confidence_support(rng.uniform(-3, 3, (5, 2)), alpha, "uniform", rng)
+        held = rng.uniform(-3, 3, (20, 2))
+        outside += int(np.sum(~W.contains(held)))
+        total += 20
+    assert outside <= binomial_upper(alpha, total)
+
+
+def test_convex_hull_baseline():
+    H = convex_hull_support([[0, 0], [1, 0], [0, 1], [0.2, 0.2]])
+    assert H.volume() == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0, -0.1, 1.5, "0.1"])
+def test_bad_alpha(alpha):
+    with pytest.raises(InvalidArgumentError, match="alpha"):
+        confidence_support(np.ones((5, 2)), alpha)
+
+
+def test_bad_samples():
+    with pytest.raises(InvalidArgumentError, match="samples"):
+        confidence_support(np.ones((1, 2)), 0.1, "truncated_normal")
+    with pytest.raises(NonFiniteError, match="samples"):
+        confidence_support([[np.nan, 0.0], [1.0, 1.0]], 0.1)
+    with pytest.raises(InvalidArgumentError, match="family"):
+        confidence_support(np.ones((3, 2)), 0.1, "cauchy")
+
+
+def test_e17_scalings():
+    """E17: 1.5 x C_hull suffices for p1, 6 x C_hull is needed for p2 (α = 0.1)."""
+    assert e17.minimal_scaling(e17.DENSITIES["p1"], 1.0, 0.1) == pytest.approx(1.5, abs=1e-9)
+    assert e17.minimal_scaling(e17.DENSITIES["p2"], 1.0, 0.1) == pytest.approx(6.0, abs=1e-9)
