@@ -1,5 +1,5 @@
 """Runtime: closed-loop simulation now; the fixed-rate loop and fallbacks with the runtime issue."""
 
-from .simulate import MPCController, Trajectory, simulate
+from .simulate import AdaptiveHorizonController, MPCController, Trajectory, simulate
 
-__all__ = ["MPCController", "Trajectory", "simulate"]
+__all__ = ["MPCController", "AdaptiveHorizonController", "Trajectory", "simulate"]

@@ -8,7 +8,7 @@ import numpy as np
 
 from .._validate import as_positive_int
 
-__all__ = ["Trajectory", "MPCController", "simulate"]
+__all__ = ["Trajectory", "MPCController", "AdaptiveHorizonController", "simulate"]
 
 
 class MPCController:
@@ -22,6 +22,31 @@ class MPCController:
     def __call__(self, x) -> tuple[np.ndarray, object]:
         self.last = self.solver.solve(x, **self.params)
         return self.last.u, self.last
+
+
+class AdaptiveHorizonController:
+    """(3.9)-(3.10): solve (3.8) for every N_t and apply the first input of the cheapest feasible.
+
+    ``solvers`` are built once (one per N_t). The returned Solution is the chosen one, with
+    ``plan["N_t"]`` set; if none is feasible the last solution (not optimal) is returned.
+    """
+
+    def __init__(self, solvers):
+        self.solvers = list(solvers)
+        self.last_horizon = None
+
+    def __call__(self, x):
+        best, last = None, None
+        for Nt, s in enumerate(self.solvers, start=1):
+            sol = s.solve(x)
+            last = sol
+            if sol.success and (best is None or sol.objective < best[1].objective):
+                best = (Nt, sol)
+        if best is None:
+            self.last_horizon = None
+            return last.u, last
+        self.last_horizon = best[0]
+        return best[1].u, best[1]
 
 
 @dataclass
