@@ -97,10 +97,17 @@ def trajectory_figure(prob, solvers, x0, steps, seed, path):
 
 
 def timings(solvers, xs) -> dict:
+    """Per-step latency in Python: the whole ``solve()`` call, and the QP call inside it."""
     out = {}
     for m, s in solvers.items():
-        t = np.array([s.solve(x).solve_time_s for x in xs])
-        out[m] = {"median_s": float(np.median(t)), "p90_s": float(np.percentile(t, 90)), "samples": len(t)}
+        wall, qp = [], []
+        for x in xs:
+            t = time.perf_counter()
+            qp.append(s.solve(x).solve_time_s)
+            wall.append(time.perf_counter() - t)
+        wall, qp = np.array(wall), np.array(qp)
+        out[m] = {"median_s": float(np.median(wall)), "p90_s": float(np.percentile(wall, 90)),
+                  "qp_call_median_s": float(np.median(qp)), "samples": len(wall)}
     return out
 
 
