@@ -14,7 +14,7 @@ from casadi_rmpc.formulations import (
 )
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, simulate
-from casadi_rmpc.sets import Box, grid_roa
+from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver, direction_roa
 from casadi_rmpc.solvers.roa import circle_directions
 from scenarios import ex2_2_duality_reformulation

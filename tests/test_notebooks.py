@@ -1,6 +1,5 @@
 """Every notebook is executed in fast mode (CASADI_RMPC_FAST=1)."""
 
-import os
 from pathlib import Path
 
 import nbformat

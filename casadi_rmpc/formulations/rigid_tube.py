@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-import numpy as np
 
 from ..errors import EmptySetError
 from ..sets import Polytope, maximal_positive_invariant, minimal_rpi_outer
