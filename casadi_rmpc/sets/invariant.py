@@ -166,6 +166,22 @@ def is_robust_invariant(S, system, W=None, K=None, X=None, U=None, tol: float = 
     return True
 
 
+def _invariant_by_vertices(S: Polytope, mats, W, tol: float = 1e-7) -> bool:
+    """Containment certificate by vertices: M_j v + w ∈ S for every vertex v of S, every
+    closed-loop vertex matrix M_j and every vertex w of W (exact for convex sets, and independent
+    of the Pre iteration that produced S). Used for the verdict returned with iterative results;
+    ``is_robust_invariant`` is the LP-based check for callers and tests."""
+    if S.is_empty:
+        return True
+    V = S.vertices
+    Wv = np.zeros((1, S.dim)) if W is None else W.vertices
+    for M in mats:
+        succ_pts = ((V @ M.T)[:, None, :] + Wv[None, :, :]).reshape(-1, S.dim)
+        if not np.all(S.contains(succ_pts, tol=tol)):
+            return False
+    return True
+
+
 # --------------------------------------------------------------------------- maximal sets
 def maximal_robust_positive_invariant(system, K, X, U=None, W=None, max_iter: int = 200,
                                       progress=None) -> InvariantSetResult:
@@ -202,7 +218,7 @@ def maximal_robust_positive_invariant(system, K, X, U=None, W=None, max_iter: in
     if not converged:
         warnings.warn(f"maximal RPI iteration did not converge in {max_iter} iterations", RuntimeWarning,
                       stacklevel=2)
-    ok = converged and is_robust_invariant(O, system, W, K, X=X)
+    ok = converged and O.issubset(X) and _invariant_by_vertices(O, mats, W)
     return InvariantSetResult(O, converged, k, ok, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)"})
 
 
@@ -255,7 +271,7 @@ def minimal_rpi_outer(system, K, W, epsilon: float = 1e-3, max_iter: int = 200) 
     if alpha >= 1.0:
         return InvariantSetResult(F, False, s, False, {"alpha": alpha, "s": s, "epsilon": epsilon})
     F = F.scale(1.0 / (1.0 - alpha))
-    ok = is_robust_invariant(F, system, W, K)
+    ok = _invariant_by_vertices(F, mats, W)
     return InvariantSetResult(F, converged, s, ok,
                               {"alpha": alpha, "s": s, "epsilon": epsilon,
                                "method": "Rakovic et al. 2005, Algorithm 1"})

@@ -431,8 +431,8 @@ def irredundant_indices(A, b) -> np.ndarray:
             T = V[tight[i]]
             if len(T) < n or np.linalg.matrix_rank(T - T[0], tol=1e-9 * scale) < n - 1:
                 continue
-            if any(np.allclose(A[i], A[j], atol=1e-9) for j in keep):
-                continue
+            if keep and np.min(np.abs(A[keep] - A[i]).max(axis=1)) <= 1e-9:
+                continue  # a duplicate of a kept row
             keep.append(i)
         return np.array(keep, int)
     keep = np.ones(len(b), bool)
