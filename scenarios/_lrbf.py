@@ -85,7 +85,7 @@ def mean_reduction(a, b):
     return float(1 - np.mean(a) / np.mean(b))
 
 
-def figure(cases, key_a, key_b, ylabel, title, path, labels=("LRBF", "convex hull")):
+def figure(cases, key_a, key_b, ylabel, title, path, labels=("LRBF", "convex hull"), symlog=False):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=False)
@@ -97,6 +97,8 @@ def figure(cases, key_a, key_b, ylabel, title, path, labels=("LRBF", "convex hul
                 ax.plot(j, [np.nan if v is None else v for v in c[key_b]], "s--", ms=3,
                         label=f"{labels[1]}, α={c['alpha']}")
         ax.set_title(fam.replace("_", " "))
+        if symlog:  # LRBF's failure rates are orders of magnitude below the hull's
+            ax.set_yscale("symlog", linthresh=1e-3)
         ax.set_xlabel("iteration j")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)

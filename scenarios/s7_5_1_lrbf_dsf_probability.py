@@ -24,7 +24,8 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
             "p_dsf_below_alpha_every_iteration": all(p <= c["alpha"] for p in lr),
         }
     figs = [_lrbf.figure([c for c in r["cases"]], "p_dsf_lrbf", "p_dsf_hull", "P(DSF)",
-                         "Probability of Disturbance Support Failure (Figs. 7.1-7.2)", out / "dsf.png")]
+                         "Probability of Disturbance Support Failure (Figs. 7.1-7.2)", out / "dsf.png",
+                         symlog=True)]
     return {**r, "claims": claims, "figures": figs,
             "note": "the text's truncated-normal claim is 'at least 99%/96% lower until j = 3, then 0'; "
                     "the measured number here is the mean reduction over j >= 2 for every case"}
