@@ -1,0 +1,20 @@
+"""Generate -> build -> load: a declaration compiled to C through CasADi code generation.
+
+* ``generate(declaration, out_dir)`` writes C sources for two functions of the parameter vector:
+  the QP itself (``<name>``: p -> z, f, g) and its phase-1 problem (``<name>_phase1``: p -> s, the
+  smallest uniform relaxation of the inequalities that makes the QP feasible). A compiled QP only
+  reports pass/fail; the phase-1 optimum certifies *infeasible* (s > tol) versus *failed*.
+* ``build(sources)`` compiles a shared library with gcc ``-O3 -Wall -Werror``, linking the QP
+  solver's library from the CasADi package (daqp: ``-ldaqp``; osqp: ``-losqp``; qrqp: none).
+* ``load(library, declaration)`` returns a :class:`CompiledSolver` whose ``solve(x, **params)``
+  has the interpreted solver's signature and returns the same ``Solution`` type.
+
+Library names carry a hash of the declaration, the plugin and its options (QUALITY.md F10); an
+unchanged declaration is not rebuilt, and loading a library built for another declaration raises.
+Nothing is unpickled: the hash is a C string compiled into the library.
+"""
+
+from .compile import CODEGEN_PLUGINS, CompiledSolver, GeneratedSources, build, compile_solver, generate, load
+
+__all__ = ["generate", "build", "load", "compile_solver", "CompiledSolver", "GeneratedSources",
+           "CODEGEN_PLUGINS"]

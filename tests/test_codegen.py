@@ -1,0 +1,89 @@
+"""Code generation (QUALITY.md F5, F10): compiled and interpreted solvers agree, libraries are hashed."""
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from casadi_rmpc.codegen import build, compile_solver, generate, load
+from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.formulations import (
+    disturbance_feedback_mpc,
+    nominal_mpc,
+    rigid_tube_mpc,
+    shrinking_tube_mpc,
+    simple_robust_mpc,
+)
+from casadi_rmpc.lrbf import LRBFSolver
+from casadi_rmpc.solvers import QPSolver
+from scenarios.problems import p2_25, p2_54
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+# F5 asks for 1000 random states; CI's fast mode uses 200 per formulation (CASADI_RMPC_FAST=1).
+SAMPLES = 200 if os.environ.get("CASADI_RMPC_FAST") == "1" else 1000
+
+A, L = p2_25(), p2_54()
+K, _ = A.system.lqr(A.Q, A.R)
+K_LPV = np.array([[-0.4866, -0.4374]])
+
+
+def declarations():
+    s = A.system
+    out = {
+        "nominal": lambda: nominal_mpc(s, A.X, A.U, 5, A.Q, A.R),
+        "shrinking_tube": lambda: shrinking_tube_mpc(s, K, A.W, A.X, A.U, 5, A.Q, A.R),
+        "rigid_tube": lambda: rigid_tube_mpc(s, K, A.W, A.X, A.U, 5, A.Q, A.R),
+        "disturbance_feedback": lambda: disturbance_feedback_mpc(s, A.W, A.X, A.U, 5, A.Q, A.R, K=K),
+        "lrbf": lambda: LRBFSolver().declaration,
+    }
+    for Nt in (1, 3):
+        out[f"ch3_N{Nt}"] = lambda Nt=Nt: simple_robust_mpc(L.system, K_LPV, L.W, L.X, L.U, Nt, L.Q, L.R).declarations[-1]
+    return out
+
+
+DECLS = declarations()
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    return tmp_path_factory.mktemp("codegen")
+
+
+@pytest.mark.parametrize("name", list(DECLS))
+def test_compiled_matches_interpreted(name, workdir):
+    d = DECLS[name]()
+    compiled = compile_solver(d, workdir)
+    interpreted = QPSolver(d, fallback=None)
+    rng = np.random.default_rng(5)
+    lim = 35.0 if name == "lrbf" else 9.0  # beyond X: infeasible states are part of the sample
+    statuses, diff = set(), 0.0
+    for x in rng.uniform(-lim, lim, size=(SAMPLES, d.nx)):
+        a, b = interpreted.solve(x), compiled.solve(x)
+        assert a.status == b.status, (x, a.status, b.status)
+        statuses.add(a.status)
+        if a.success:
+            diff = max(diff, float(np.max(np.abs(a.u - b.u))))
+    assert diff <= 1e-8
+    assert {"optimal", "infeasible"} <= statuses
+
+
+def test_library_is_named_by_hash_and_reused(workdir):
+    d = DECLS["shrinking_tube"]()
+    src = generate(d, workdir)
+    assert src.hash in src.c_file.name
+    lib = build(src)
+    mtime = lib.stat().st_mtime_ns
+    assert build(generate(d, workdir)) == lib and lib.stat().st_mtime_ns == mtime  # not rebuilt
+    other = DECLS["nominal"]()
+    assert generate(other, workdir).hash != src.hash
+
+
+def test_loading_a_library_of_another_declaration_raises(workdir):
+    d = DECLS["shrinking_tube"]()
+    lib = build(generate(d, workdir))
+    with pytest.raises(InvalidArgumentError, match="hash"):
+        load(lib, DECLS["nominal"]())
+    with pytest.raises(InvalidArgumentError, match="cannot be code generated"):
+        generate(d, workdir, plugin="highs")
