@@ -1,4 +1,4 @@
-"""Command line: ``casadi-rmpc list | run ID [--fast] [--seed S] [--out DIR] | bench [--out FILE]``."""
+"""Command line: ``casadi-rmpc list | run ID [--fast] [--seed S] [--out DIR] | codegen ID [--out DIR] | bench``."""
 
 from __future__ import annotations
 
@@ -61,6 +61,35 @@ def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str |
     return results
 
 
+def _codegen(args) -> int:
+    import scenarios
+    from casadi_rmpc.codegen.harness import codegen_report
+
+    try:
+        module = scenarios.load(args.id)
+    except KeyError as exc:
+        print(f"error: {exc.args[0]}", file=sys.stderr)
+        return 2
+    if not hasattr(module, "codegen_declarations"):
+        print(f"error: scenario {args.id} has no solver to generate", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path("out") / args.id / "codegen")
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"scenario": args.id, "solvers": {}}
+    for name, decl in module.codegen_declarations().items():
+        lim = 35.0 if decl.nx == 2 and "lrbf" in name else 9.0  # beyond X, so infeasible states are sampled
+        entry = codegen_report(name, decl, out, samples=args.samples, lim=lim)
+        report["solvers"][name] = entry
+        print(f"{name}: harness median {entry['harness_median_us']:.1f} us (p99 {entry['harness_p99_us']:.1f}), "
+              f"python compiled {entry['python_compiled_median_us']:.0f} us, interpreted "
+              f"{entry['python_interpreted_median_us']:.0f} us, status mismatches {entry['status_mismatches']}, "
+              f"self-check {'passed' if entry['harness_self_check_passed'] else 'FAILED'}")
+    (out / "codegen.json").write_text(json.dumps(_jsonable(report), indent=1))
+    print(f"codegen report: {out / 'codegen.json'}")
+    ok = all(e["harness_self_check_passed"] and e["status_mismatches"] == 0 for e in report["solvers"].values())
+    return 0 if ok else 1
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="casadi-rmpc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -70,6 +99,10 @@ def main(argv=None) -> int:
     p_run.add_argument("--fast", action="store_true", help="reduced but honest version (stated in results)")
     p_run.add_argument("--seed", type=int, default=0)
     p_run.add_argument("--out", default=None, help="output folder (default out/ID)")
+    p_cg = sub.add_parser("codegen", help="generate, build and self-check a scenario's C solvers")
+    p_cg.add_argument("id")
+    p_cg.add_argument("--out", default=None, help="output folder (default out/ID/codegen)")
+    p_cg.add_argument("--samples", type=int, default=1000, help="random states for the equivalence check")
     p_bench = sub.add_parser("bench", help="run the benchmarks and write their JSON")
     p_bench.add_argument("--out", default="out/bench.json")
     p_bench.add_argument("--fast", action="store_true")
@@ -91,6 +124,8 @@ def main(argv=None) -> int:
         print(_summary(results))
         print(f"results: {out / 'results.json'}")
         return 0
+    if args.command == "codegen":
+        return _codegen(args)
     if args.command == "bench":
         from benchmarks import run_all
 

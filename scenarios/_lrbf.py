@@ -105,3 +105,8 @@ def figure(cases, key_a, key_b, ylabel, title, path, labels=("LRBF", "convex hul
         ax.legend(fontsize=7)
     fig.suptitle(title)
     return plotting.save(fig, path)
+
+
+def codegen_declarations() -> dict:
+    """One declaration serves every iteration, method and draw of E18/E19."""
+    return {"lrbf_mpc_7_4": cached_solver().declaration}

@@ -44,6 +44,13 @@ def build(methods, N: int = 5):
     return prob, K, solvers, build_s
 
 
+def codegen_declarations(methods) -> dict:
+    """The declarations `casadi-rmpc codegen` compiles for E01/E03 (P-2.25, N = 5)."""
+    prob = p2_25()
+    K, _ = prob.system.lqr(prob.Q, prob.R)
+    return {m: BUILDERS[m](prob, K, 5) for m in methods}
+
+
 def roas(prob, solvers, n: int):
     return {m: grid_roa(lambda x, s=s: s.solve(x).success, prob.X, n, progress_bar(f"ROA {m}"))
             for m, s in solvers.items()}

@@ -18,3 +18,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     return {**res, "roa_contains": {"st_contains_rt": contains},
             "claims": {"text": "the shrinking-tube ROA entirely contains the rigid-tube ROA (Fig. 2.3)",
                        "reproduced": contains and _lti.no_violations(res["mc"])}}
+
+
+def codegen_declarations() -> dict:
+    return _lti.codegen_declarations(METHODS)

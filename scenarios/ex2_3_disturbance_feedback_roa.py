@@ -30,3 +30,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                    "reproduced": all(contains.values()) and _lti.no_violations(res["mc"])},
         "choices": {"N": "5 (as Example 2.1; not restated in Example 2.3)", **res["choices"]},
     }
+
+
+def codegen_declarations() -> dict:
+    return _lti.codegen_declarations(METHODS)

@@ -29,3 +29,6 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     return {**r, "claims": claims, "figures": figs,
             "note": "the text's truncated-normal claim is 'at least 99%/96% lower until j = 3, then 0'; "
                     "the measured number here is the mean reduction over j >= 2 for every case"}
+
+
+codegen_declarations = _lrbf.codegen_declarations

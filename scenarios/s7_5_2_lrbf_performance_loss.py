@@ -32,3 +32,6 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
                          "Normalized average closed-loop cost (Figs. 7.3-7.4)", out / "cost.png",
                          labels=("LRBF", ""))]
     return {**r, "claims": claims, "figures": figs}
+
+
+codegen_declarations = _lrbf.codegen_declarations

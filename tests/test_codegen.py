@@ -87,3 +87,27 @@ def test_loading_a_library_of_another_declaration_raises(workdir):
         load(lib, DECLS["nominal"]())
     with pytest.raises(InvalidArgumentError, match="cannot be code generated"):
         generate(d, workdir, plugin="highs")
+
+
+def test_c_harness_builds_and_self_checks(workdir):
+    """The stand-alone harness (codegen/main.c, -Wall -Werror) reproduces the Python answers."""
+    from casadi_rmpc.codegen.harness import codegen_report
+
+    entry = codegen_report("shrinking_tube", DECLS["shrinking_tube"](), workdir, samples=100, lim=9.0)
+    assert entry["harness_self_check_passed"] and entry["harness_cases"] == 100
+    assert entry["status_mismatches"] == 0 and entry["equivalence_max_abs_diff"] <= 1e-8
+    assert entry["harness_median_us"] > 0
+
+
+def test_cli_codegen_writes_report(tmp_path):
+    import json
+
+    from casadi_rmpc.cli import main
+
+    assert main(["codegen", "ex2_1_shrinking_vs_rigid", "--out", str(tmp_path), "--samples", "50"]) == 0
+    report = json.loads((tmp_path / "codegen.json").read_text())
+    for entry in report["solvers"].values():
+        assert set(entry) >= {"library", "hash", "harness_median_us", "harness_p99_us", "python_compiled_median_us",
+                              "python_interpreted_median_us", "equivalence_samples", "equivalence_max_abs_diff",
+                              "status_mismatches"}
+    assert main(["codegen", "sets_p2_25", "--out", str(tmp_path)]) == 2  # no solver in that scenario

@@ -25,6 +25,9 @@ __all__ = ["CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "generate", 
 #: plugins whose qpsol CasADi can generate, and the libraries they link
 CODEGEN_PLUGINS = {"daqp": ["-ldaqp"], "osqp": ["-losqp"], "qrqp": []}
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
+# Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
+# 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.
+PHASE1_REG = 1e-4
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,7 @@ def _qp_function(d, plugin, options, name):
 
 
 def _phase1_function(d, plugin, options, name):
-    """min s^2 + 1e-8 |z|^2 s.t. the inequalities relaxed by s >= 0 (equalities kept exact)."""
+    """min s^2 + PHASE1_REG |z|^2 s.t. the inequalities relaxed by s >= 0 (equalities kept exact)."""
     s = ca.SX.sym("s")
     eq = d.lbg == d.ubg
     lo = np.where(eq, 0.0, -1.0)
@@ -66,7 +69,7 @@ def _phase1_function(d, plugin, options, name):
     g = g[np.flatnonzero(keep).tolist()]
     z = ca.vertcat(d.z, s)
     opts = {"error_on_fail": False, **PLUGINS[plugin], **(options or {})}
-    qp = ca.qpsol(f"{name}_qp", plugin, {"x": z, "p": d.p, "f": s ** 2 + 1e-8 * ca.sumsqr(d.z), "g": g}, opts)
+    qp = ca.qpsol(f"{name}_qp", plugin, {"x": z, "p": d.p, "f": s ** 2 + PHASE1_REG * ca.sumsqr(d.z), "g": g}, opts)
     p = ca.MX.sym("p", d.n_p)
     r = qp(p=p, lbg=lbg[keep], ubg=ubg[keep], lbx=np.concatenate([np.full(d.n_z, -inf), [0.0]]),
            ubx=np.full(d.n_z + 1, inf))

@@ -1,0 +1,97 @@
+"""The stand-alone C harness of top-level ``codegen/``: export test vectors, build, run, compare."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..errors import BackendError
+from ..solvers import QPSolver
+from .compile import CODEGEN_PLUGINS, build, generate, load
+
+__all__ = ["harness_dir", "export_vectors", "build_harness", "run_harness", "codegen_report"]
+
+
+def harness_dir() -> Path:
+    """The repository's ``codegen/`` folder (main.c + Makefile)."""
+    d = Path(__file__).resolve().parents[2] / "codegen"
+    if not (d / "main.c").exists():
+        raise BackendError(f"the C harness is not at {d}: run from a clone of the repository (pip install -e .)")
+    return d
+
+
+def export_vectors(declaration, solver: QPSolver, states, path) -> int:
+    """Write n_p n_z count, then per state: ok p z (ok = interpreted status is optimal)."""
+    rows = []
+    for x in states:
+        sol = solver.solve(x)
+        p = declaration.pack(np.asarray(x, float))
+        z = sol.z if sol.success else np.zeros(declaration.n_z)
+        rows.append(" ".join([str(int(sol.success))] + [repr(float(v)) for v in p] + [repr(float(v)) for v in z]))
+    Path(path).write_text(f"{declaration.n_p} {declaration.n_z} {len(rows)}\n" + "\n".join(rows) + "\n")
+    return len(rows)
+
+
+def build_harness(sources, out_dir) -> Path:
+    out = Path(out_dir) / f"harness_{sources.name}"
+    if out.exists():
+        return out
+    cmd = ["make", "-s", "-C", str(harness_dir()), f"SOLVER={sources.name}", f"SRC={sources.c_file.resolve()}",
+           f"CASADI_DIR={os.path.dirname(ca.__file__)}", f"LIBS={' '.join(CODEGEN_PLUGINS[sources.plugin])}",
+           f"OUT={out.resolve()}"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise BackendError(f"harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
+    return out
+
+
+def run_harness(binary, vectors, repeats: int = 20) -> dict:
+    res = subprocess.run([str(binary), str(vectors), str(repeats)], capture_output=True, text=True)
+    try:
+        out = json.loads(res.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError) as exc:
+        raise BackendError(f"harness printed no result: {res.stdout} {res.stderr}") from exc
+    out["self_check_passed"] = res.returncode == 0
+    return out
+
+
+def _median_us(fn, xs) -> float:
+    t = []
+    for x in xs:
+        t0 = time.perf_counter()
+        fn(x)
+        t.append(time.perf_counter() - t0)
+    return float(np.median(t) * 1e6)
+
+
+def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=None, seed: int = 0) -> dict:
+    """generate + build + harness + self-check for one declaration; the codegen.json entry."""
+    out_dir = Path(out_dir)
+    src = generate(declaration, out_dir)
+    lib = build(src)
+    compiled = load(lib, declaration)
+    interpreted = QPSolver(declaration, fallback=None)
+    rng = np.random.default_rng(seed)
+    lim = lim if lim is not None else 1.2 * float(np.max(np.abs(declaration.info.get("x_box", [10.0]))))
+    xs = rng.uniform(-lim, lim, size=(samples, declaration.nx))
+    mism, diff = 0, 0.0
+    for x in xs:
+        a, b = interpreted.solve(x), compiled.solve(x)
+        mism += a.status != b.status
+        if a.success and b.success:
+            diff = max(diff, float(np.max(np.abs(a.u - b.u))))
+    vec = out_dir / f"{src.name}.vectors.txt"
+    export_vectors(declaration, interpreted, xs[: min(samples, 200)], vec)
+    h = run_harness(build_harness(src, out_dir), vec)
+    return {"solver": name, "library": str(lib), "hash": src.hash,
+            "harness_median_us": h["median_us"], "harness_p99_us": h["p99_us"],
+            "harness_self_check_passed": h["self_check_passed"], "harness_cases": h["cases"],
+            "python_compiled_median_us": _median_us(compiled.solve, xs[:200]),
+            "python_interpreted_median_us": _median_us(interpreted.solve, xs[:200]),
+            "equivalence_samples": samples, "equivalence_max_abs_diff": diff, "status_mismatches": int(mism)}
