@@ -48,6 +48,11 @@ class LinearPlant:
     def nx(self) -> int:
         return self.system.nx
 
+    dt = None  # a discrete-time model: one step per control step
+
+    def state(self) -> np.ndarray:
+        return self.x.copy()
+
     def reset(self, x0) -> np.ndarray:
         self.x = as_vector(x0, "x0", self.nx).copy()
         return self.x.copy()

@@ -1,5 +1,7 @@
-"""Runtime: closed-loop simulation now; the fixed-rate loop and fallbacks with the runtime issue."""
+"""Runtime: closed-loop simulation, the fixed-rate loop, the robust controller and its fallbacks."""
 
+from .loop import Fault, LoopResult, PlantError, RobustController, run_loop
 from .simulate import AdaptiveHorizonController, MPCController, Trajectory, simulate
 
-__all__ = ["MPCController", "AdaptiveHorizonController", "Trajectory", "simulate"]
+__all__ = ["MPCController", "AdaptiveHorizonController", "Trajectory", "simulate", "RobustController",
+           "run_loop", "LoopResult", "Fault", "PlantError"]
