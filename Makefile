@@ -13,9 +13,10 @@ $(STAMP): setup.cfg pyproject.toml
 	$(PY) -m pip install -q -e ".[test]"
 	touch $(STAMP)
 
+# The flagship: Ch. 3 robust MPC of P-2.54 declared, compiled to C, run against MuJoCo; figures in out/.
 demo: $(STAMP)
-	$(VENV)/bin/casadi-rmpc run sets_p2_25 --out $(OUT)/sets_p2_25
-	$(VENV)/bin/casadi-rmpc run ex2_3_disturbance_feedback_roa --out $(OUT)/ex2_3_disturbance_feedback_roa
+	$(VENV)/bin/casadi-rmpc run flagship_ch3_mujoco --out $(OUT)/flagship_ch3_mujoco
+	@echo "outputs: $(OUT)/flagship_ch3_mujoco (results.json, roa.png, trajectories.png, latency.png, codegen/)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"

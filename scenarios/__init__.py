@@ -12,6 +12,7 @@ __all__ = ["REGISTRY", "ids", "load"]
 
 #: scenario id -> module (ids follow SCENARIOS.md)
 REGISTRY: dict[str, str] = {
+    "flagship_ch3_mujoco": "scenarios.flagship_ch3_mujoco",
     "sets_p2_25": "scenarios.sets_p2_25",
     "ex2_1_shrinking_vs_rigid": "scenarios.ex2_1_shrinking_vs_rigid",
     "ex2_2_duality_reformulation": "scenarios.ex2_2_duality_reformulation",

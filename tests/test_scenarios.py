@@ -8,6 +8,7 @@ import scenarios
 from casadi_rmpc.cli import main
 
 REQUIRED_KEYS = {
+    "flagship_ch3_mujoco": ["roa", "identification", "mujoco_loop", "latency_us_per_horizon"],
     "sets_p2_25": ["mrpi", "max_rpi", "tightened_state_sets", "volumes"],
     "ex2_1_shrinking_vs_rigid": ["roa_area", "roa_contains", "feasible_points", "mc"],
     "ex2_2_duality_reformulation": ["feasible_interval", "M_at_x0_0.5"],
@@ -37,6 +38,11 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
         check_lti_roa_claims(results)
     if scenario_id == "ex2_2_duality_reformulation":
         assert results["feasible_interval"] == [-1.0, 1.0]
+    if scenario_id == "flagship_ch3_mujoco":
+        loop, ident = results["mujoco_loop"], results["identification"]
+        assert loop["state_violations"] == 0 and loop["input_violations"] == 0 and loop["fallbacks"] == 0
+        assert ident["delta_A_in_P_A"] and ident["delta_B_in_P_B"] and ident["w_within_W"]
+        assert all(v["status_mismatches"] == 0 for v in results["latency_us_per_horizon"].values())
     if "cases" in results:  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
         assert not results["failures"]
         assert {(c["family"], c["alpha"]) for c in results["cases"]} == {

@@ -70,7 +70,8 @@ def _median_us(fn, xs) -> float:
     return float(np.median(t) * 1e6)
 
 
-def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=None, seed: int = 0) -> dict:
+def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=None, seed: int = 0,
+                   harness_cases: int = 200, repeats: int = 20) -> dict:
     """generate + build + harness + self-check for one declaration; the codegen.json entry."""
     out_dir = Path(out_dir)
     src = generate(declaration, out_dir)
@@ -87,8 +88,8 @@ def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=Non
         if a.success and b.success:
             diff = max(diff, float(np.max(np.abs(a.u - b.u))))
     vec = out_dir / f"{src.name}.vectors.txt"
-    export_vectors(declaration, interpreted, xs[: min(samples, 200)], vec)
-    h = run_harness(build_harness(src, out_dir), vec)
+    export_vectors(declaration, interpreted, xs[: min(samples, harness_cases)], vec)
+    h = run_harness(build_harness(src, out_dir), vec, repeats)
     return {"solver": name, "library": str(lib), "hash": src.hash,
             "harness_median_us": h["median_us"], "harness_p99_us": h["p99_us"],
             "harness_self_check_passed": h["self_check_passed"], "harness_cases": h["cases"],

@@ -35,7 +35,8 @@ class AdaptiveHorizonController:
         self.solvers = list(solvers)
         self.last_horizon = None
 
-    def __call__(self, x):
+    def solve(self, x):
+        """The Solution of the cheapest feasible horizon (3.9), with ``plan["N_t"]``."""
         best, last = None, None
         for Nt, s in enumerate(self.solvers, start=1):
             sol = s.solve(x)
@@ -44,9 +45,14 @@ class AdaptiveHorizonController:
                 best = (Nt, sol)
         if best is None:
             self.last_horizon = None
-            return last.u, last
+            return last
         self.last_horizon = best[0]
-        return best[1].u, best[1]
+        best[1].plan["N_t"] = best[0]
+        return best[1]
+
+    def __call__(self, x):
+        sol = self.solve(x)
+        return sol.u, sol
 
 
 @dataclass

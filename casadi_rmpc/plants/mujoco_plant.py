@@ -1,0 +1,76 @@
+"""MujocoPlant: an MJCF model stepped by MuJoCo, with named readouts, an input map to actuators,
+bounded random disturbance forces, and instability detection (a PlantError for the loop)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_matrix, as_vector
+from ..errors import InvalidArgumentError
+from ..runtime.loop import PlantError
+
+__all__ = ["MujocoPlant"]
+
+
+class MujocoPlant:
+    """A MuJoCo model as a plant of the runtime loop.
+
+    readouts: names of joints whose (qpos, qvel) form the state, in order [qpos..., qvel...].
+    input_map: matrix mapping the controller's input u to the actuator controls (ctrl = input_map @ u).
+    disturbance: None or (body name, max |force| per axis as a 3-vector); a force uniform in the
+      box is drawn every ``hold`` plant steps and applied through xfrc_applied.
+    """
+
+    def __init__(self, xml: str, readouts, input_map, disturbance=None, hold: int = 1, seed: int = 0):
+        import mujoco
+
+        self._mj = mujoco
+        self.model = mujoco.MjModel.from_xml_path(str(xml)) if str(xml).endswith(".xml") else \
+            mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self._qpos, self._qvel = [], []
+        for name in readouts:
+            jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0:
+                raise InvalidArgumentError(f"readouts: no joint named {name!r} in the model")
+            self._qpos.append(int(self.model.jnt_qposadr[jid]))
+            self._qvel.append(int(self.model.jnt_dofadr[jid]))
+        self.input_map = as_matrix(input_map, "input_map", rows=self.model.nu)
+        self.nx = 2 * len(readouts)
+        self.rng = np.random.default_rng(seed)
+        self.hold = int(hold)
+        self._k = 0
+        self._body, self._fmax = None, None
+        if disturbance is not None:
+            body, fmax = disturbance
+            bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+            if bid < 0:
+                raise InvalidArgumentError(f"disturbance: no body named {body!r} in the model")
+            self._body, self._fmax = bid, as_vector(fmax, "disturbance force bound", 3)
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos[self._qpos], self.data.qvel[self._qvel]])
+
+    def reset(self, x0) -> np.ndarray:
+        x0 = as_vector(x0, "x0", self.nx)
+        self._mj.mj_resetData(self.model, self.data)
+        n = len(self._qpos)
+        self.data.qpos[self._qpos] = x0[:n]
+        self.data.qvel[self._qvel] = x0[n:]
+        self._mj.mj_forward(self.model, self.data)
+        self._k = 0
+        return self.state()
+
+    def step(self, u) -> np.ndarray:
+        u = np.atleast_1d(np.asarray(u, float))
+        if self._body is not None and self._k % self.hold == 0:
+            self.data.xfrc_applied[self._body, :3] = self.rng.uniform(-self._fmax, self._fmax)
+        self.data.ctrl[:] = self.input_map @ u
+        self._mj.mj_step(self.model, self.data)
+        self._k += 1
+        x = self.state()
+        unstable = self.data.warning[self._mj.mjtWarning.mjWARN_BADQACC].number > 0
+        if unstable or not np.all(np.isfinite(x)):
+            raise PlantError(f"MuJoCo simulation unstable at step {self._k} (state {x})")
+        return x
