@@ -6,7 +6,7 @@ import platform
 
 
 def run_all(fast: bool = False) -> dict:
-    from . import bench_campaign, bench_lti, bench_sets
+    from . import bench_campaign, bench_codegen, bench_lti, bench_sets
 
     return {
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
@@ -14,4 +14,5 @@ def run_all(fast: bool = False) -> dict:
         "sets": bench_sets.run(fast),
         "lti_mpc": bench_lti.run(fast),
         "campaign": bench_campaign.run(fast),
+        "codegen_runtime": bench_codegen.run(fast),
     }

@@ -70,7 +70,9 @@ class MujocoPlant:
         self._mj.mj_step(self.model, self.data)
         self._k += 1
         x = self.state()
-        unstable = self.data.warning[self._mj.mjtWarning.mjWARN_BADQACC].number > 0
+        w = self._mj.mjtWarning
+        unstable = any(self.data.warning[k].number > 0
+                       for k in (w.mjWARN_BADQACC, w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADCTRL))
         if unstable or not np.all(np.isfinite(x)):
             raise PlantError(f"MuJoCo simulation unstable at step {self._k} (state {x})")
         return x

@@ -1,0 +1,61 @@
+"""Compiled solvers and the runtime: per-step latency (interpreted, compiled from Python, C harness),
+memory growth over many compiled calls (QUALITY.md F6), a paced 100 Hz loop, MuJoCo loop throughput."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from casadi_rmpc.codegen import compile_solver
+from casadi_rmpc.codegen.harness import codegen_report
+from casadi_rmpc.formulations import disturbance_feedback_mpc, shrinking_tube_mpc
+from casadi_rmpc.plants import LinearPlant
+from casadi_rmpc.runtime import RobustController, run_loop
+from scenarios.problems import p2_25
+
+
+def _rss_kib() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+
+
+def run(fast: bool = False) -> dict:
+    p = p2_25()
+    K, _ = p.system.lqr(p.Q, p.R)
+    decls = {"shrinking_tube_N5": shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, 5, p.Q, p.R),
+             "disturbance_feedback_N5": disturbance_feedback_mpc(p.system, p.W, p.X, p.U, 5, p.Q, p.R, K=K)}
+    out = {"latency": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, d in decls.items():
+            out["latency"][name] = codegen_report(name, d, tmp, samples=100 if fast else 1000, lim=9.0,
+                                                  harness_cases=50 if fast else 200, repeats=5 if fast else 20)
+        solver = compile_solver(decls["shrinking_tube_N5"], tmp)
+        calls = 20_000 if fast else 1_000_000
+        solver.solve([1.0, 1.0])
+        before = _rss_kib()
+        t = time.perf_counter()
+        for _ in range(calls):  # the compiled call itself, through the zero-copy buffer
+            solver._eval()
+        dt = time.perf_counter() - t
+        out["memory"] = {"calls": calls, "rss_growth_kib": _rss_kib() - before, "seconds": dt,
+                         "goal": "< 1024 KiB growth over 1e6 calls (F6)"}
+        steps = 500 if fast else 10_000
+        ctrl = RobustController(solver, K, p.U, shift="tube")
+        res = run_loop(ctrl, LinearPlant(p.system, p.W, "uniform", seed=0), steps, 0.01, paced=True, x0=[2.0, 0.0])
+        out["paced_100hz"] = {"steps": steps, "deadline_misses": res.deadline_misses, "fallbacks": len(res.faults),
+                              **res.latency_stats()}
+    try:
+        from scenarios.flagship_ch3_mujoco import make_plant
+    except ImportError:  # pragma: no cover
+        return out
+    plant = make_plant(0, 1.9)
+    plant.reset([0.0, 0.0])
+    n = 2_000 if fast else 50_000
+    t = time.perf_counter()
+    for _ in range(n):
+        plant.step([0.0])
+    out["mujoco_steps_per_s"] = n / (time.perf_counter() - t)
+    return out
