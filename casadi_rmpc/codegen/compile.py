@@ -15,9 +15,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector
 from ..errors import BackendError, InvalidArgumentError
-from ..solvers.qp import PLUGINS, Solution, _affine_outputs
+from ..solvers.qp import PLUGINS, PackedSolver, Solution, _affine_outputs
 
 __all__ = ["CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "generate", "build", "load",
            "compile_solver", "library_hash"]
@@ -116,7 +115,7 @@ def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> P
     return lib
 
 
-class CompiledSolver:
+class CompiledSolver(PackedSolver):
     """A compiled declaration with QPSolver's call signature and Solution type."""
 
     def __init__(self, library, declaration, name: str, expected_hash: str, residual_tol: float = 1e-6):
@@ -151,16 +150,6 @@ class CompiledSolver:
         self._ub = np.concatenate([d.ubz, d.ubg])
         self._p_default = d.pack(np.zeros(d.nx))
         self._outputs = _affine_outputs(d)
-
-    def solve(self, x, **params) -> Solution:
-        d = self.declaration
-        x = as_vector(x, "x", d.nx)
-        if params:
-            p = d.pack(x, **params)
-        else:
-            p = self._p_default.copy()
-            p[d.x0_slice] = x
-        return self.solve_packed(p)
 
     def solve_packed(self, p: np.ndarray) -> Solution:
         d = self.declaration

@@ -18,7 +18,7 @@ import numpy as np
 from .._validate import as_vector, reject_unknown
 from ..errors import InvalidArgumentError
 
-__all__ = ["Solution", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN"]
+__all__ = ["Solution", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN"]
 
 #: qpsol plugins and their quiet options. The first three can be code generated.
 PLUGINS = {
@@ -71,7 +71,30 @@ class Solution:
         return self.status == "optimal"
 
 
-class QPSolver:
+class PackedSolver:
+    """``solve(x, **params)``: pack the measured state and named overrides, then ``solve_packed(p)``.
+
+    Shared by the interpreted and the compiled solvers, which differ only in ``solve_packed``.
+    """
+
+    declaration = None
+    _p_default = None
+
+    def solve(self, x, **params) -> Solution:
+        d = self.declaration
+        x = as_vector(x, "x", d.nx)
+        if params:
+            p = d.pack(x, **params)
+        else:
+            p = self._p_default.copy()
+            p[d.x0_slice] = x
+        return self.solve_packed(p)
+
+    def solve_packed(self, p: np.ndarray) -> Solution:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class QPSolver(PackedSolver):
     """A CasADi qpsol built once from a QPDeclaration.
 
     ``solve(x, **params)`` packs the measured state and any named parameter overrides.
@@ -128,16 +151,6 @@ class QPSolver:
         if len(z):
             r = max(r, (d.lbz - z).max(), (z - d.ubz).max())
         return float(r)
-
-    def solve(self, x, **params) -> Solution:
-        d = self.declaration
-        x = as_vector(x, "x", d.nx)
-        if params:
-            p = d.pack(x, **params)
-        else:
-            p = self._p_default.copy()
-            p[d.x0_slice] = x
-        return self.solve_packed(p)
 
     def solve_packed(self, p: np.ndarray) -> Solution:
         self._in[1][:] = p
