@@ -146,36 +146,24 @@ class CompiledSolver(PackedSolver):
         self._pbuf, self._peval = self._phase1.buffer()
         self._pbuf.set_arg(0, memoryview(self._p))
         self._pbuf.set_res(0, memoryview(self._s))
-        self._lb = np.concatenate([d.lbz, d.lbg])
-        self._ub = np.concatenate([d.ubz, d.ubg])
+        self._zg_lb = np.concatenate([d.lbz, d.lbg])
+        self._zg_ub = np.concatenate([d.ubz, d.ubg])
         self._p_default = d.pack(np.zeros(d.nx))
         self._outputs = _affine_outputs(d)
 
     def solve_packed(self, p: np.ndarray) -> Solution:
-        d = self.declaration
         self._p[:] = p
         t = time.perf_counter()
         self._eval()
         elapsed = time.perf_counter() - t
         ok = self._buf.ret() == 0
-        z = self._zg[:d.n_z].copy()
-        finite = bool(np.all(np.isfinite(self._zg)))
-        resid = max(0.0, float((self._lb - self._zg).max()), float((self._zg - self._ub).max())) if finite else np.inf
-        if ok and finite and resid <= self.residual_tol:
-            status = "optimal"
-        elif ok and finite:
-            status = "inaccurate"
-        else:
+        status, resid = self._certify(ok)
+        if status is None:
             self._peval()  # phase 1: is there any point at all?
-            s = float(self._s[0])
-            status = "infeasible" if (self._pbuf.ret() == 0 and s > PHASE1_TOL) else "failed"
-        u, obj, plan_fn = np.full(self.nu, np.nan), np.nan, None
-        if status == "optimal":
-            u = self._outputs["u0"](z, p)
-            obj = float(self._obj[0])
-            plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
-        return Solution(status, u, z, obj, resid, elapsed, "compiled:" + ("ok" if ok else "fail"), plan_fn,
-                        f"compiled-{self.name}")
+            certified = self._pbuf.ret() == 0 and float(self._s[0]) > PHASE1_TOL
+            status = "infeasible" if certified else "failed"
+        return self._solution(status, p, self._obj[0], resid, elapsed, "compiled:" + ("ok" if ok else "fail"),
+                              f"compiled-{self.name}")
 
 
 def load(library, declaration, plugin: str = "daqp", options: dict | None = None, **kwargs) -> CompiledSolver:

@@ -1,7 +1,7 @@
 """Solvers: QP declarations -> CasADi qpsol, with honest statuses."""
 
-from .qp import CODEGEN_PLUGINS, DEFAULT_PLUGIN, PLUGINS, QPSolver, Solution, make_solver
+from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver, Solution
 from .roa import direction_roa
 
-__all__ = ["QPSolver", "Solution", "make_solver", "PLUGINS", "DEFAULT_PLUGIN", "CODEGEN_PLUGINS",
+__all__ = ["QPSolver", "PackedSolver", "Solution", "PLUGINS", "DEFAULT_PLUGIN",
            "direction_roa"]

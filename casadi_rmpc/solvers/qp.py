@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector, reject_unknown
+from .._validate import as_vector
 from ..errors import InvalidArgumentError
 
 __all__ = ["Solution", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN"]
 
-#: qpsol plugins and their quiet options. The first three can be code generated.
+#: qpsol plugins and their quiet options (casadi_rmpc.codegen lists those that can be generated).
 PLUGINS = {
     "daqp": {},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
@@ -30,7 +30,6 @@ PLUGINS = {
     "qpoases": {"printLevel": "none"},
 }
 DEFAULT_PLUGIN = "daqp"
-CODEGEN_PLUGINS = ("daqp", "qrqp", "osqp")
 
 _INFEASIBLE = {
     "daqp": {"-1"},
@@ -93,6 +92,32 @@ class PackedSolver:
     def solve_packed(self, p: np.ndarray) -> Solution:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    # Set by subclasses: z and g in one array, with their bounds, and the affine output maps.
+    _zg = _zg_lb = _zg_ub = _outputs = None
+    residual_tol = 1e-6
+    nu = 0
+
+    def _certify(self, ok: bool) -> tuple[str | None, float]:
+        """'optimal' or 'inaccurate' when the solver reports success, else None (the caller
+        decides between 'infeasible' and 'failed'); the residual is max violation of
+        lbz <= z <= ubz and lbg <= g <= ubg, with g as CasADi evaluates it from the declaration."""
+        zg = self._zg
+        if not math.isfinite(float(zg.sum())):
+            return None, np.inf
+        resid = max(0.0, float((self._zg_lb - zg).max()), float((zg - self._zg_ub).max()))
+        if not ok:
+            return None, resid
+        return ("optimal" if resid <= self.residual_tol else "inaccurate"), resid
+
+    def _solution(self, status, p, objective, resid, elapsed, raw, solver) -> Solution:
+        """A Solution whose input is NaN unless the status is 'optimal'."""
+        z = self._zg[:self.declaration.n_z].copy()
+        if status != "optimal":
+            return Solution(status, np.full(self.nu, np.nan), z, np.nan, resid, elapsed, raw, None, solver)
+        u = self._outputs["u0"](z, p)
+        plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
+        return Solution(status, u, z, float(objective), resid, elapsed, raw, plan_fn, solver)
+
 
 class QPSolver(PackedSolver):
     """A CasADi qpsol built once from a QPDeclaration.
@@ -137,21 +162,6 @@ class QPSolver(PackedSolver):
         self._p_default = self._in[1].copy()
         self._outputs = _affine_outputs(d)
 
-    def residual(self, z: np.ndarray, p: np.ndarray, g: np.ndarray | None = None) -> float:
-        """max violation of lbg <= g(z, p) <= ubg and lbz <= z <= ubz.
-
-        ``g`` defaults to an evaluation of the declaration's own constraint function.
-        """
-        d = self.declaration
-        if g is None:
-            g = np.asarray(ca.Function("g", [d.z, d.p], [d.g])(z, p)).ravel()
-        r = 0.0
-        if len(g):
-            r = max(r, (d.lbg - g).max(), (g - d.ubg).max())
-        if len(z):
-            r = max(r, (d.lbz - z).max(), (z - d.ubz).max())
-        return float(r)
-
     def solve_packed(self, p: np.ndarray) -> Solution:
         self._in[1][:] = p
         t = time.perf_counter()
@@ -170,30 +180,11 @@ class QPSolver(PackedSolver):
         return sol
 
     def _classify(self, stats, p, elapsed, plugin) -> Solution:
-        z = self._res[0].copy()
         raw = str(stats.get("return_status", ""))
-        ok = bool(stats.get("success", False))
-        finite = math.isfinite(float(z.sum()))
-        # g as evaluated by CasADi from the declaration's graph at the returned z, not the QP
-        # solver's own report of its residual.
-        zg = self._zg
-        resid = max(0.0, float((self._zg_lb - zg).max()), float((zg - self._zg_ub).max())) if finite else np.inf
-        if ok and finite and resid <= self.residual_tol:
-            status = "optimal"
-        elif ok and finite:
-            status = "inaccurate"
-        elif raw in _INFEASIBLE.get(plugin, set()):
-            status = "infeasible"
-        else:
-            status = "failed"
-        plan_fn = None
-        u = np.full(self.nu, np.nan)
-        obj = np.nan
-        if status == "optimal":
-            u = self._outputs["u0"](z, p)
-            plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
-            obj = float(self._res[1][0])
-        return Solution(status, u, z, obj, resid, elapsed, raw, plan_fn, plugin)
+        status, resid = self._certify(bool(stats.get("success", False)))
+        if status is None:
+            status = "infeasible" if raw in _INFEASIBLE.get(plugin, set()) else "failed"
+        return self._solution(status, p, self._res[1][0], resid, elapsed, raw, plugin)
 
 
 def _affine_outputs(d):
@@ -209,8 +200,3 @@ def _affine_outputs(d):
         c = np.asarray(ca.Function("c", [d.z, d.p], [expr])(np.zeros(d.n_z), np.zeros(d.n_p))).ravel()
         maps[name] = lambda z, p, Jz=Jz, Jp=Jp, c=c: Jz @ z + Jp @ p + c
     return maps
-
-
-def make_solver(declaration, plugin: str = DEFAULT_PLUGIN, **kwargs) -> QPSolver:
-    reject_unknown(kwargs, {"options", "residual_tol"}, "make_solver")
-    return QPSolver(declaration, plugin, **kwargs)
