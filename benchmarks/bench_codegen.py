@@ -9,12 +9,12 @@ import time
 
 import numpy as np
 
-from casadi_rmpc.codegen import compile_solver, compile_warm_solver
+from casadi_rmpc.codegen import compile_casadi_solver, compile_solver
 from casadi_rmpc.codegen.harness import codegen_report
 from casadi_rmpc.formulations import disturbance_feedback_mpc, shrinking_tube_mpc
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.runtime import RobustController, run_loop
-from scenarios.problems import p2_25
+from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
+from casadi_rmpc.scenarios.problems import p2_25
 
 
 def _rss_kib() -> int:
@@ -25,43 +25,44 @@ def _rss_kib() -> int:
 def run(fast: bool = False) -> dict:
     p = p2_25()
     K, _ = p.system.lqr(p.Q, p.R)
-    decls = {"shrinking_tube_N5": shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, 5, p.Q, p.R),
-             "disturbance_feedback_N5": disturbance_feedback_mpc(p.system, p.W, p.X, p.U, 5, p.Q, p.R, K=K)}
+    decls = {"shrinking_tube_N5": shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R),
+             "disturbance_feedback_N5": disturbance_feedback_mpc(p.system, K, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R)}
     out = {"latency": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for name, d in decls.items():
             out["latency"][name] = codegen_report(name, d, tmp, samples=100 if fast else 1000, lim=9.0,
                                                   harness_cases=50 if fast else 200, repeats=5 if fast else 20)
-        solver = compile_solver(decls["shrinking_tube_N5"], tmp)
+        solver = compile_casadi_solver(decls["shrinking_tube_N5"], tmp)
         calls = 20_000 if fast else 1_000_000
-        solver.solve([1.0, 1.0])
+        p_vec = decls["shrinking_tube_N5"].pack([1.0, 1.0])
+        solver.solve_packed(p_vec)
         before = _rss_kib()
         t = time.perf_counter()
-        for _ in range(calls):  # the compiled call itself, through the zero-copy buffer
-            solver._eval()
+        for _ in range(calls):  # the whole public path: packed parameters in, a Solution out
+            solver.solve_packed(p_vec)
         dt = time.perf_counter() - t
         out["memory"] = {"calls": calls, "rss_growth_kib": _rss_kib() - before, "seconds": dt,
                          "goal": "< 1024 KiB growth over 1e6 calls (F6)"}
         # the same for the warm-started backend, alternating between two states so that every
         # call changes the data and the working set
-        warm = compile_warm_solver(decls["disturbance_feedback_N5"], tmp)
-        states = [np.array([1.0, 1.0]), np.array([-3.0, 0.5])]
-        warm.solve(states[0])
+        d_df = decls["disturbance_feedback_N5"]
+        warm = compile_solver(d_df, tmp)
+        packed = [d_df.pack([1.0, 1.0]), d_df.pack([-3.0, 0.5])]
+        warm.solve_packed(packed[0])
         before = _rss_kib()
         t = time.perf_counter()
         for i in range(calls):
-            warm._p[warm.declaration.x0_slice] = states[i & 1]
-            warm._solve(*warm._args, 1)
+            warm.solve_packed(packed[i & 1])
         dt = time.perf_counter() - t
         out["memory_warm_daqp"] = {"calls": calls, "rss_growth_kib": _rss_kib() - before, "seconds": dt,
                                    "formulation": "disturbance feedback, P-2.25, N = 5"}
         steps = 500 if fast else 10_000
-        ctrl = RobustController(solver, K, p.U, shift="tube")
+        ctrl = MPCController(solver, fallback=ShiftedPlanFallback(K, p.U, shift="tube"))
         res = run_loop(ctrl, LinearPlant(p.system, p.W, "uniform", seed=0), steps, 0.01, paced=True, x0=[2.0, 0.0])
         out["paced_100hz"] = {"steps": steps, "deadline_misses": res.deadline_misses, "fallbacks": len(res.faults),
                               **res.latency_stats()}
     try:
-        from scenarios.flagship_ch3_mujoco import make_plant
+        from casadi_rmpc.scenarios.flagship_ch3_mujoco import make_plant
     except ImportError:  # pragma: no cover
         return out
     plant = make_plant(0, 1.9)

@@ -14,8 +14,8 @@ import numpy as np
 from casadi_rmpc.formulations import algorithm1, polytopic_tube_mpc, simple_robust_mpc, tightening_bounds
 from casadi_rmpc.sets import maximal_robust_positive_invariant, minimal_rpi_lpv
 from casadi_rmpc.solvers import QPSolver
-from scenarios._lpv import K_CH3, K_CH4, KZ_E09, online_times
-from scenarios.problems import p2_54
+from casadi_rmpc.scenarios._lpv import K_CH3, K_CH4, KZ_E09, online_times
+from casadi_rmpc.scenarios.problems import p2_54
 
 TEXT_TABLE_3_1 = [0.0026, 0.0023, 0.0038, 0.0056, 0.0078]
 TEXT_TABLE_4_1 = [0.0019, 0.0058, 0.0111]
@@ -33,11 +33,11 @@ def run(fast: bool = False) -> dict:
     out = {"states": "uniform in [-4, 4]^2", "samples": len(xs)}
 
     t = time.perf_counter()
-    res = maximal_robust_positive_invariant(p.system, K_CH3, p.X, p.U, p.W)
+    res = maximal_robust_positive_invariant(p.system, K_CH3, X=p.X, U=p.U, W=p.W)
     out["lpv_max_rpi_s"] = {"time_s": time.perf_counter() - t, "iterations": res.iterations,
                             "verified": res.is_invariant, "text_s": 7.12, "goal_s": 1.0}
 
-    bank = simple_robust_mpc(p.system, K_CH3, p.W, p.X, p.U, 5, p.Q, p.R, terminal_set=res.set)
+    bank = simple_robust_mpc(p.system, K_CH3, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R, terminal_set=res.set)
     ch3 = {f"N_t={i + 1}": _latency(QPSolver(d), xs) for i, d in enumerate(bank.declarations)}
     for i, (k, v) in enumerate(ch3.items()):
         v["text_s"], v["speedup_vs_text"] = TEXT_TABLE_3_1[i], TEXT_TABLE_3_1[i] / v["median_s"]
@@ -48,7 +48,7 @@ def run(fast: bool = False) -> dict:
     out["ch3_piqp"] = ch3_piqp
     out["ch3_best_plugin_per_horizon_median_s"] = sum(min(ch3[k]["median_s"], ch3_piqp[k]["median_s"]) for k in ch3)
 
-    alg = algorithm1(p.system, K_CH4, p.W, p.X, p.U, 3, p.Q, p.R)
+    alg = algorithm1(p.system, K_CH4, p.W, p.X, p.U, N=3, Q=p.Q, R=p.R)
     a1 = {f"N_t={i + 1}": _latency(QPSolver(d), xs) for i, d in enumerate(alg.declarations)}
     for i, v in enumerate(a1.values()):
         v["text_s"], v["speedup_vs_text"] = TEXT_TABLE_4_1[i], TEXT_TABLE_4_1[i] / v["median_s"]
@@ -57,11 +57,11 @@ def run(fast: bool = False) -> dict:
     # the warm-started DAQP backend (compiled; H and A set up once) on the same states
     import tempfile
 
-    from casadi_rmpc.codegen import compile_warm_solver
+    from casadi_rmpc.codegen import compile_solver
 
     work = tempfile.mkdtemp(prefix="bench_lpv_")
-    ch3_w = {f"N_t={i + 1}": _latency(compile_warm_solver(d, work), xs) for i, d in enumerate(bank.declarations)}
-    a1_w = {f"N_t={i + 1}": _latency(compile_warm_solver(d, work), xs) for i, d in enumerate(alg.declarations)}
+    ch3_w = {f"N_t={i + 1}": _latency(compile_solver(d, work), xs) for i, d in enumerate(bank.declarations)}
+    a1_w = {f"N_t={i + 1}": _latency(compile_solver(d, work), xs) for i, d in enumerate(alg.declarations)}
     for table, text in ((ch3_w, TEXT_TABLE_3_1), (a1_w, TEXT_TABLE_4_1)):
         for i, v in enumerate(table.values()):
             v["text_s"], v["speedup_vs_text"] = text[i], text[i] / v["median_s"]
@@ -72,7 +72,7 @@ def run(fast: bool = False) -> dict:
     Z = minimal_rpi_lpv(p.system, KZ_E09, p.W, epsilon=1e-2).set
     tube = {}
     for N in ((1, 2) if fast else (1, 3, 5)):
-        d = polytopic_tube_mpc(p.system, Z, p.W, p.X, p.U, N, p.Q, p.R, alg.P_N, alg.terminal_set)
+        d = polytopic_tube_mpc(p.system, p.W, p.X, p.U, Z=Z, N=N, Q=p.Q, R=p.R, P=alg.P, terminal_set=alg.terminal_set)
         tube[f"N={N}"] = _latency(QPSolver(d.feasibility(), plugin="highs", fallback=None),
                                   xs[: 3 if fast else 10] * 0.25)
     out["tube15_lp"] = tube
@@ -89,7 +89,7 @@ def run(fast: bool = False) -> dict:
             if label != "vertex" and cutoff is None:
                 continue
             t = time.perf_counter()
-            tightening_bounds(p.system, p.X, alg.terminal_set, N, cutoff=cutoff)
+            tightening_bounds(p.system, p.X, alg.terminal_set, N=N, cutoff=cutoff)
             row[label + "_s"] = time.perf_counter() - t
         offline[f"N={N}"] = row
     out["bounds_offline_s"] = offline

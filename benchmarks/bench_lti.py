@@ -9,12 +9,12 @@ import numpy as np
 
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
 from casadi_rmpc.solvers import QPSolver
-from scenarios.problems import p2_25
+from casadi_rmpc.scenarios.problems import p2_25
 
 BUILD = {
-    "shrinking_tube": lambda p, K, N: shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N, p.Q, p.R),
-    "rigid_tube": lambda p, K, N: rigid_tube_mpc(p.system, K, p.W, p.X, p.U, N, p.Q, p.R),
-    "disturbance_feedback": lambda p, K, N: disturbance_feedback_mpc(p.system, p.W, p.X, p.U, N, p.Q, p.R, K=K),
+    "shrinking_tube": lambda p, K, N: shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),
+    "rigid_tube": lambda p, K, N: rigid_tube_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),
+    "disturbance_feedback": lambda p, K, N: disturbance_feedback_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),
 }
 
 

@@ -9,7 +9,7 @@ from casadi_rmpc.sets import (
     maximal_robust_positive_invariant,
     minimal_rpi_outer,
 )
-from scenarios.problems import p2_25, p2_54
+from casadi_rmpc.scenarios.problems import p2_25, p2_54
 
 from .timing import measure
 
@@ -25,9 +25,9 @@ def run(fast: bool = False) -> dict:
         "minkowski_sum_box_octagon": measure(lambda: Box([-1, -1], [1, 1]) + octagon, rep),
         "pontryagin_difference_X_mrpi": measure(lambda: a.X - E, rep),
         "support_function_100_dirs": measure(lambda: E.support(np.random.default_rng(0).normal(size=(100, 2))), rep),
-        "p2_25_mrpi_eps_1e-3": measure(lambda: minimal_rpi_outer(a.system, K, a.W, 1e-3, max_iter=1000), rep),
-        "p2_25_max_rpi": measure(lambda: maximal_robust_positive_invariant(a.system, K, a.X, a.U, a.W), rep),
-        "p2_54_lpv_max_rpi": measure(lambda: maximal_robust_positive_invariant(b.system, K_lpv, b.X, b.U, b.W),
+        "p2_25_mrpi_eps_1e-3": measure(lambda: minimal_rpi_outer(a.system, K, a.W, epsilon=1e-3, max_iter=1000), rep),
+        "p2_25_max_rpi": measure(lambda: maximal_robust_positive_invariant(a.system, K, X=a.X, U=a.U, W=a.W), rep),
+        "p2_54_lpv_max_rpi": measure(lambda: maximal_robust_positive_invariant(b.system, K_lpv, X=b.X, U=b.U, W=b.W),
                                      max(2, rep // 3)),
     }
     out["reference"] = {"p2_54_lpv_max_rpi_text_s": 7.12,

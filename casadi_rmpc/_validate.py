@@ -77,6 +77,7 @@ def as_vector(value, name: str, size: int | None = None, allow_inf: bool = False
 
 
 def as_square(value, name: str, size: int | None = None) -> np.ndarray:
+    """A finite square matrix of size n."""
     arr = as_matrix(value, name)
     if arr.shape[0] != arr.shape[1]:
         raise DimensionError(f"{name} must be square; got shape {arr.shape}")
@@ -97,6 +98,7 @@ def as_psd(value, name: str, size: int | None = None, tol: float = 1e-10) -> np.
 
 
 def as_pd(value, name: str, size: int | None = None, tol: float = 1e-12) -> np.ndarray:
+    """A symmetric positive definite matrix of size n (a scalar becomes 1 x 1)."""
     arr = as_psd(value, name, size)
     if np.linalg.eigvalsh(arr).min() <= tol:
         raise InvalidArgumentError(f"{name} must be positive definite")
@@ -104,6 +106,7 @@ def as_pd(value, name: str, size: int | None = None, tol: float = 1e-12) -> np.n
 
 
 def as_positive_int(value, name: str, minimum: int = 1) -> int:
+    """An int >= ``minimum`` (bools and non-integral floats are rejected)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise InvalidArgumentError(f"{name} must be an integer; got {type(value).__name__}")
     if value < minimum:
@@ -121,6 +124,7 @@ def as_probability(value, name: str) -> float:
 
 
 def as_bounds(lower, upper, name: str, size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) as finite vectors of one size with lower <= upper, naming the argument."""
     lo = as_vector(lower, f"{name} lower bound", size)
     hi = as_vector(upper, f"{name} upper bound", lo.shape[0] if size is None else size)
     if (lo > hi).any():

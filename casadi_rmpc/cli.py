@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import UnknownScenarioError
+
 __all__ = ["main"]
 
 
@@ -47,7 +49,7 @@ def _summary(results: dict, limit: int = 12) -> str:
 
 def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None) -> dict:
     """Run one registered scenario and write ``results.json`` and its figures to ``out``."""
-    import scenarios
+    from . import scenarios
 
     module = scenarios.load(scenario_id)
     out = Path(out or Path("out") / scenario_id)
@@ -62,13 +64,13 @@ def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str |
 
 
 def _codegen(args) -> int:
-    import scenarios
+    from . import scenarios
     from casadi_rmpc.codegen.harness import codegen_report
 
     try:
         module = scenarios.load(args.id)
-    except KeyError as exc:
-        print(f"error: {exc.args[0]}", file=sys.stderr)
+    except UnknownScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     if not hasattr(module, "codegen_declarations"):
         print(f"error: scenario {args.id} has no solver to generate", file=sys.stderr)
@@ -91,6 +93,7 @@ def _codegen(args) -> int:
 
 
 def main(argv=None) -> int:
+    """Entry point of ``casadi-rmpc``; returns the exit status."""
     parser = argparse.ArgumentParser(prog="casadi-rmpc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="print the registered scenario ids")
@@ -109,16 +112,17 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "list":
-        import scenarios
+        from . import scenarios
 
         print("\n".join(scenarios.ids()))
         return 0
     if args.command == "run":
-        try:
-            results = run_scenario(args.id, args.fast, args.seed, args.out)
-        except KeyError as exc:
-            print(f"error: {exc.args[0]}", file=sys.stderr)
+        from . import scenarios
+
+        if args.id not in scenarios.REGISTRY:  # checked first: a KeyError inside a scenario is a bug, not an id
+            print(f"error: {UnknownScenarioError(scenarios.unknown_message(args.id))}", file=sys.stderr)
             return 2
+        results = run_scenario(args.id, args.fast, args.seed, args.out)
         out = Path(args.out or Path("out") / args.id)
         print(f"{args.id}: done in {results['wall_time_s']:.1f} s{' (fast mode)' if args.fast else ''}")
         print(_summary(results))
@@ -127,7 +131,7 @@ def main(argv=None) -> int:
     if args.command == "codegen":
         return _codegen(args)
     if args.command == "bench":
-        from benchmarks import run_all
+        from casadi_rmpc.benchmarks import run_all
 
         report = run_all(fast=args.fast)
         path = Path(args.out)

@@ -2,7 +2,10 @@
 
 Every class subclasses a built-in so that callers who catch ``ValueError`` or
 ``RuntimeError`` keep working, while callers who want precision catch ours.
-Messages name the offending argument.
+Messages name the offending argument. Bad arguments are ``ValueError`` subclasses; failures of a
+computation on admissible arguments (a solver, a backend, an artifact on disk, a plant) are
+``RuntimeError`` subclasses. The package raises no built-in exception type directly
+(``tests/test_structure.py`` checks it).
 """
 
 __all__ = [
@@ -13,10 +16,16 @@ __all__ = [
     "EmptySetError",
     "UnboundedSetError",
     "UnstableSystemError",
-    "ConvergenceError",
-    "InfeasibleError",
+    "NotAQPError",
+    "UnknownScenarioError",
+    "UnverifiedSetError",
     "SolverError",
+    "NoEllipsoidError",
     "BackendError",
+    "CodegenUnsupportedError",
+    "ArtifactMismatchError",
+    "MissingDependencyError",
+    "PlantError",
 ]
 
 
@@ -48,17 +57,45 @@ class UnstableSystemError(RmpcError, ValueError):
     """An invariant-set request for a closed loop that is not (robustly) stable."""
 
 
-class ConvergenceError(RmpcError, RuntimeError):
-    """An iterative method did not converge and the caller asked for a converged result."""
+class NotAQPError(RmpcError, ValueError):
+    """A declaration of kind "qp" or "lp" whose cost or constraints are not of that class (or
+    whose data is not affine in the parameters, where a backend needs that)."""
 
 
-class InfeasibleError(RmpcError, RuntimeError):
-    """An optimization problem has no feasible point where one was required."""
+class UnknownScenarioError(RmpcError, KeyError):
+    """A scenario id that is not in the registry."""
+
+    def __str__(self) -> str:  # KeyError would print the message in quotes
+        return str(self.args[0]) if self.args else ""
+
+
+class UnverifiedSetError(RmpcError, RuntimeError):
+    """A set that a formulation needs verified (e.g. a terminal set's invariance) failed its check."""
 
 
 class SolverError(RmpcError, RuntimeError):
-    """A numerical solver failed for a reason other than infeasibility."""
+    """A numerical solver could not be built or failed for a reason other than infeasibility."""
+
+
+class NoEllipsoidError(SolverError):
+    """The SDP of an ellipsoidal set (an LMI baseline) has no certified solution."""
 
 
 class BackendError(RmpcError, RuntimeError):
-    """A numerical backend (cdd, qhull) failed to convert a representation."""
+    """A numerical or build backend (cdd, qhull, gcc) failed."""
+
+
+class CodegenUnsupportedError(RmpcError, ValueError):
+    """A solver plugin that CasADi cannot generate C for (raised before any C is written)."""
+
+
+class ArtifactMismatchError(RmpcError, RuntimeError):
+    """A compiled library on disk does not solve what it is loaded for (hash mismatch)."""
+
+
+class MissingDependencyError(RmpcError, ImportError):
+    """An optional dependency (an extra such as ``sdp`` or ``mujoco``) is not installed."""
+
+
+class PlantError(RmpcError, RuntimeError):
+    """A plant's simulation became unstable or invalid (e.g. MuJoCo warnings, NaN state)."""

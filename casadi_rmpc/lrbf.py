@@ -26,59 +26,13 @@ from ._validate import as_positive_int, as_probability
 from .errors import InvalidArgumentError
 from .formulations import disturbance_feedback_mpc
 from .learning import confidence_support, convex_hull_support
-from .sets import Box, Polytope, irredundant_indices
+from .sets import Box, Polytope, TerminalTemplate
 from .solvers import QPSolver
 from .systems import LTISystem
 
-__all__ = ["TerminalTemplate", "LRBFProblem", "LRBFSolver", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
+__all__ = ["LRBFProblem", "LRBFSolver", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
 
 METHODS = ("lrbf", "hull", "true")
-
-
-class TerminalTemplate:
-    """Rows and offsets of the (T - N)-step robust controllable set (7.5) under u = K x.
-
-    Rows: c_r A_K^i for every row c_r of Z's closed-loop constraints [H_x; H_u K] and i = 0..H.
-    Offset of that row for a support W: h_r - Σ_{m<i} h_W((A_K^m)^T c_r), exactly (7.5).
-    """
-
-    def __init__(self, system: LTISystem, K, X: Polytope, U: Polytope, horizon: int):
-        self.horizon = as_positive_int(horizon, "horizon", minimum=0)
-        AK = system.A + system.B @ K
-        C = np.vstack([X.A, U.A @ K])
-        h = np.concatenate([X.b, U.b])
-        rows, base, dirs = [], [], []
-        P = np.eye(system.nx)
-        powers = [P]
-        for _ in range(self.horizon):
-            powers.append(AK @ powers[-1])
-        for i in range(self.horizon + 1):
-            for r in range(C.shape[0]):
-                rows.append(C[r] @ powers[i])
-                base.append(h[r])
-                # directions (A_K^m)^T c_r, m < i, whose W-support tightens this row
-                dirs.append(np.array([powers[m].T @ C[r] for m in range(i)]).reshape(i, system.nx))
-        norms = np.linalg.norm(rows, axis=1)
-        self.A = np.array(rows) / norms[:, None]
-        self._base, self._norms, self._dirs = np.array(base), norms, dirs
-
-    def offsets(self, W: Polytope) -> np.ndarray:
-        out = self._base.copy()
-        for r, D in enumerate(self._dirs):
-            if len(D):
-                out[r] -= float(np.sum(W.support(D)))
-        return out / self._norms
-
-    def irredundant(self, W: Polytope) -> np.ndarray:
-        return irredundant_indices(self.A, self.offsets(W))
-
-    def exactly_described(self, rows: np.ndarray, W: Polytope, tol: float = 1e-7) -> bool:
-        """Does the sub-template ``rows`` describe the same set as all rows, for support W?"""
-        b = self.offsets(W)
-        sub = Polytope(self.A[rows], b[rows])
-        if sub.is_empty:
-            return Polytope(self.A, b).is_empty
-        return bool(np.all(sub.support(self.A) <= b + tol))
 
 
 @dataclass(frozen=True)
@@ -98,11 +52,13 @@ class LRBFProblem:
     R: float = 2.0
 
     def sets(self):
+        """(X, U, W): the state and input boxes and the true disturbance support."""
         n = len(self.A)
         return (Box(-self.x_lim * np.ones(n), self.x_lim * np.ones(n)), Box([-self.u_lim], [self.u_lim]),
                 Box(-self.w_lim * np.ones(n), self.w_lim * np.ones(n)))
 
     def system(self) -> LTISystem:
+        """The LTISystem (A, B) of the task."""
         return LTISystem(np.array(self.A), np.array(self.B))
 
 
@@ -111,8 +67,12 @@ class LRBFSolver:
 
     SCALES = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 
-    def __init__(self, problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp"):
+    def __init__(self, problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp", solver_factory=None):
+        """``solver_factory(declaration)`` builds the solver (default: ``QPSolver(declaration,
+        plugin)``); e.g. ``lambda d: codegen.compile_solver(d, out_dir)`` runs LRBF on the
+        real-time backend, whose learned offsets are parameter updates of one library."""
         self.problem = problem
+        self.solver_factory = solver_factory or (lambda d: QPSolver(d, plugin))
         self.system = problem.system()
         self.X, self.U, self.W_true = problem.sets()
         nx = self.system.nx
@@ -132,9 +92,9 @@ class LRBFSolver:
         self.rows = rows
         XN = Polytope(self.template.A[rows], self.template.offsets(self.W_true)[rows])
         self.declaration = disturbance_feedback_mpc(
-            self.system, self.W_true, self.X, self.U, p.N, p.Q * np.eye(nx), p.R * np.eye(self.system.nu),
+            self.system, self.K, self.W_true, self.X, self.U, N=p.N, Q=p.Q * np.eye(nx), R=p.R * np.eye(self.system.nu),
             P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref))
-        self.solver = QPSolver(self.declaration, self.plugin)
+        self.solver = self.solver_factory(self.declaration)
         self.builds += 1
 
     def parameters(self, W_hat: Polytope) -> dict:
@@ -252,7 +212,7 @@ def _one_iteration(solver: LRBFSolver, W_ctrl: Polytope, W_exact: Polytope, ws: 
             infeasible = not scf
             break
         u = sol.u
-        cost += 10.0 * float(np.sum((x - x_ref) ** 2)) + 2.0 * float(np.sum(u ** 2))  # (7.8)
+        cost += p.Q * float(np.sum((x - x_ref) ** 2)) + p.R * float(np.sum(u ** 2))  # (7.8) with the problem's Q, R
         w = ws[t]
         dsf += int(not W_exact.contains(w, tol=1e-12))
         x = A @ x + B @ u + w

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from ._validate import as_positive_int
 from .errors import InvalidArgumentError
 
-__all__ = ["CampaignResult", "run_campaign"]
+__all__ = ["CampaignResult", "run_campaign", "ClosedLoopTally"]
 
 
 @dataclass
@@ -106,3 +106,35 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
     if bar is not None:
         bar.close()
     return out
+
+
+@dataclass
+class ClosedLoopTally:
+    """Counts over closed-loop runs (QUALITY.md F1): runs, steps, untightened state and input
+    violations, steps without a certified input, and steps decided by a backup policy.
+
+    ``add(result, X, U, steps)`` counts one LoopResult of a run that was asked for ``steps``
+    steps (steps it never reached count as infeasible: the run stopped without an input)."""
+
+    runs: int = 0
+    steps: int = 0
+    state_violations: int = 0
+    input_violations: int = 0
+    infeasible_steps: int = 0
+    backup_steps: int = 0
+
+    def add(self, result, X, U, steps: int) -> None:
+        """Count one run."""
+        v = result.violations(X, U)
+        status = result.status
+        self.runs += 1
+        self.steps += len(status)
+        self.state_violations += v["state"]
+        self.input_violations += v["input"]
+        self.backup_steps += sum(s == "backup" for s in status)
+        self.infeasible_steps += sum(s not in ("optimal", "backup") for s in status) + steps - len(status)
+
+    def to_dict(self) -> dict:
+        """Plain-JSON counts."""
+        return dict(self.__dict__)
+

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import DimensionError
+
 __all__ = ["plot_polytope", "new_axes", "save"]
 
 
@@ -25,7 +27,7 @@ def plot_polytope(P, ax=None, fill: bool = True, alpha: float = 0.35, label=None
         ax.plot([V.min(), V.max()], [0, 0], lw=4, label=label, **kwargs)
         return ax
     if P.dim != 2:
-        raise ValueError(f"plot_polytope draws 1-D and 2-D sets; this one has dimension {P.dim}")
+        raise DimensionError(f"plot_polytope draws 1-D and 2-D sets; this one has dimension {P.dim}")
     V = _ordered_2d(V)
     closed = np.vstack([V, V[:1]])
     line = ax.plot(closed[:, 0], closed[:, 1], label=label, **kwargs)[0]
@@ -35,6 +37,7 @@ def plot_polytope(P, ax=None, fill: bool = True, alpha: float = 0.35, label=None
 
 
 def new_axes(title: str = "", xlabel: str = "$x_1$", ylabel: str = "$x_2$"):
+    """A new (figure, axis) with title, axis labels and a light grid (Agg backend)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -49,6 +52,7 @@ def new_axes(title: str = "", xlabel: str = "$x_1$", ylabel: str = "$x_2$"):
 
 
 def save(fig, path) -> str:
+    """Save a figure as PNG, close it, return the path."""
     import matplotlib.pyplot as plt
 
     fig.tight_layout()

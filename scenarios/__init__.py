@@ -8,33 +8,42 @@ from __future__ import annotations
 
 import importlib
 
-__all__ = ["REGISTRY", "ids", "load"]
+from casadi_rmpc.errors import UnknownScenarioError
+
+__all__ = ["REGISTRY", "ids", "load", "unknown_message"]
 
 #: scenario id -> module (ids follow SCENARIOS.md)
 REGISTRY: dict[str, str] = {
-    "flagship_ch3_mujoco": "scenarios.flagship_ch3_mujoco",
-    "sets_p2_25": "scenarios.sets_p2_25",
-    "ex2_1_shrinking_vs_rigid": "scenarios.ex2_1_shrinking_vs_rigid",
-    "ex2_2_duality_reformulation": "scenarios.ex2_2_duality_reformulation",
-    "ex2_3_disturbance_feedback_roa": "scenarios.ex2_3_disturbance_feedback_roa",
-    "ex2_4_polytopic_tube_vs_ellipsoidal": "scenarios.ex2_4_polytopic_tube_vs_ellipsoidal",
-    "s3_4_1_simple_rmpc_vs_tube15": "scenarios.s3_4_1_simple_rmpc_vs_tube15",
-    "s3_4_2_simple_rmpc_vs_tube19": "scenarios.s3_4_2_simple_rmpc_vs_tube19",
-    "s3_4_3_rollout_vs_clqr84": "scenarios.s3_4_3_rollout_vs_clqr84",
-    "s4_5_1_alg1_vs_tube15": "scenarios.s4_5_1_alg1_vs_tube15",
-    "s4_5_2_alg1_vs_tube19": "scenarios.s4_5_2_alg1_vs_tube19",
-    "s4_5_3_alg1_vs_ch3": "scenarios.s4_5_3_alg1_vs_ch3",
-    "s7_4_1_support_scaling_counterexample": "scenarios.s7_4_1_support_scaling_counterexample",
-    "s7_5_1_lrbf_dsf_probability": "scenarios.s7_5_1_lrbf_dsf_probability",
-    "s7_5_2_lrbf_performance_loss": "scenarios.s7_5_2_lrbf_performance_loss",
+    "flagship_ch3_mujoco": "casadi_rmpc.scenarios.flagship_ch3_mujoco",
+    "sets_p2_25": "casadi_rmpc.scenarios.sets_p2_25",
+    "ex2_1_shrinking_vs_rigid": "casadi_rmpc.scenarios.ex2_1_shrinking_vs_rigid",
+    "ex2_2_duality_reformulation": "casadi_rmpc.scenarios.ex2_2_duality_reformulation",
+    "ex2_3_disturbance_feedback_roa": "casadi_rmpc.scenarios.ex2_3_disturbance_feedback_roa",
+    "ex2_4_polytopic_tube_vs_ellipsoidal": "casadi_rmpc.scenarios.ex2_4_polytopic_tube_vs_ellipsoidal",
+    "s3_4_1_simple_rmpc_vs_tube15": "casadi_rmpc.scenarios.s3_4_1_simple_rmpc_vs_tube15",
+    "s3_4_2_simple_rmpc_vs_tube19": "casadi_rmpc.scenarios.s3_4_2_simple_rmpc_vs_tube19",
+    "s3_4_3_rollout_vs_clqr84": "casadi_rmpc.scenarios.s3_4_3_rollout_vs_clqr84",
+    "s4_5_1_alg1_vs_tube15": "casadi_rmpc.scenarios.s4_5_1_alg1_vs_tube15",
+    "s4_5_2_alg1_vs_tube19": "casadi_rmpc.scenarios.s4_5_2_alg1_vs_tube19",
+    "s4_5_3_alg1_vs_ch3": "casadi_rmpc.scenarios.s4_5_3_alg1_vs_ch3",
+    "s7_4_1_support_scaling_counterexample": "casadi_rmpc.scenarios.s7_4_1_support_scaling_counterexample",
+    "s7_5_1_lrbf_dsf_probability": "casadi_rmpc.scenarios.s7_5_1_lrbf_dsf_probability",
+    "s7_5_2_lrbf_performance_loss": "casadi_rmpc.scenarios.s7_5_2_lrbf_performance_loss",
 }
 
 
 def ids() -> list[str]:
+    """The registered scenario ids, in registry order."""
     return list(REGISTRY)
 
 
+def unknown_message(scenario_id: str) -> str:
+    """What to say about an id that is not registered."""
+    return f"unknown scenario {scenario_id!r}; known: {', '.join(REGISTRY)}"
+
+
 def load(scenario_id: str):
+    """The module of a registered scenario; UnknownScenarioError for any other id."""
     if scenario_id not in REGISTRY:
-        raise KeyError(f"unknown scenario {scenario_id!r}; known: {', '.join(REGISTRY)}")
+        raise UnknownScenarioError(unknown_message(scenario_id))
     return importlib.import_module(REGISTRY[scenario_id])

@@ -20,18 +20,15 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.formulations import algorithm1, polytopic_tube_mpc, simple_robust_mpc
+from casadi_rmpc.montecarlo import ClosedLoopTally
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.runtime import AdaptiveHorizonController, ShrinkingHorizonController, simulate
-from casadi_rmpc.sets import Polytope, convex_hull, grid_points, minimal_rpi_lpv
-from casadi_rmpc.solvers import QPSolver, circle_directions, direction_roa
+from casadi_rmpc.runtime import MPCController, ShrinkingHorizonController, simulate
+from casadi_rmpc.sets import Polytope, convex_hull, grid_points, minimal_rpi_lpv, share_inside, union_area  # noqa: F401
+from casadi_rmpc.timing import stats, time_calls
+from casadi_rmpc.solvers import QPSolver, SolverBank, circle_directions, direction_roa
 
 from ._lti import progress_bar
-from .problems import p2_54
-
-K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4
-K_CH4 = np.array([[-0.452, -0.418]])  # §4.5
-KZ_E06 = np.array([[-0.7701, -0.7936]])  # §3.4.1: Z of [15]
-KZ_E09 = np.array([[-1.2604, -0.7036]])  # §4.5.1
+from .problems import K_CH3, K_CH4, KZ_E06, KZ_E09, p2_25, p2_54  # noqa: F401 - re-exported for the scenarios
 
 CHOICES = {
     "directions": "n_v unit vectors evenly spaced on the circle (𝒱 unspecified)",
@@ -43,10 +40,9 @@ CHOICES = {
 
 
 def summary(values) -> dict:
-    v = np.asarray(values, float)
-    if v.size == 0:
-        return {"median_s": None, "p90_s": None, "samples": 0}
-    return {"median_s": float(np.median(v)), "p90_s": float(np.percentile(v, 90)), "samples": int(v.size)}
+    """Median and p90 of timing samples (seconds), and their count."""
+    st = stats(values)
+    return {"median_s": st["median_s"], "p90_s": st["p90_s"], "samples": st["samples"]}
 
 
 def n_directions(fast: bool) -> int:
@@ -57,7 +53,7 @@ def n_directions(fast: bool) -> int:
 def ch3(N: int, K=K_CH3, terminal_set=None):
     prob = p2_54()
     t = time.perf_counter()
-    bank = simple_robust_mpc(prob.system, K, prob.W, prob.X, prob.U, N, prob.Q, prob.R, terminal_set=terminal_set)
+    bank = simple_robust_mpc(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=terminal_set)
     offline = time.perf_counter() - t
     return prob, bank, [QPSolver(d) for d in bank.declarations], offline
 
@@ -65,8 +61,7 @@ def ch3(N: int, K=K_CH3, terminal_set=None):
 def alg1(N: int = 3, uncertainty: str = "time_invariant", terminal_set=None):
     prob = p2_54()
     t = time.perf_counter()
-    a = algorithm1(prob.system, K_CH4, prob.W, prob.X, prob.U, N, prob.Q, prob.R, uncertainty=uncertainty,
-                   terminal_set=terminal_set)
+    a = algorithm1(prob.system, K_CH4, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, uncertainty=uncertainty, terminal_set=terminal_set)
     offline = time.perf_counter() - t
     return prob, a, [QPSolver(d) for d in a.declarations], offline
 
@@ -78,32 +73,6 @@ def direction_hull(declaration, n_dirs: int):
     return convex_hull(pts[ok]) if ok.sum() > 2 else None
 
 
-def union_area(polys, box, n: int = 400, within=None) -> float:
-    """Area of the union of convex sets (anything with ``contains(points, tol)``: polygons,
-    ellipsoids), optionally intersected with the union ``within``, by counting the points of an
-    n x n grid of ``box``."""
-    pts = grid_points(box, n)
-    cell = box.volume() / len(pts)
-    inside = np.zeros(len(pts), bool)
-    for P in polys:
-        if P is not None:
-            inside |= P.contains(pts, tol=1e-9)
-    if within is not None:
-        mask = np.zeros(len(pts), bool)
-        for P in within:
-            if P is not None:
-                mask |= P.contains(pts, tol=1e-9)
-        inside &= mask
-    return float(inside.sum() * cell)
-
-
-def share_inside(inner, outer, box) -> float | None:
-    """The share of the union ``inner`` that lies in the union ``outer`` (both on the same grid,
-    so that the ratio does not mix exact and gridded areas)."""
-    total = union_area(inner, box)
-    return union_area(inner, box, within=outer) / total if total > 0 else None
-
-
 def lpv_z(K) -> tuple[Polytope, dict]:
     prob = p2_54()
     t = time.perf_counter()
@@ -112,13 +81,13 @@ def lpv_z(K) -> tuple[Polytope, dict]:
                      "verified_invariant": res.is_invariant, "area": res.set.volume(), "K": np.asarray(K).tolist()}
 
 
-def tube15_roa(Z, terminal_set, P_N, horizons, grid_n: int):
+def tube15_roa(Z, terminal_set, P, horizons, grid_n: int):
     """Grid ROA of the tube MPC for each horizon (feasibility LP), hull and LP times."""
     prob = p2_54()
     pts = grid_points(prob.X, grid_n)
     out = {}
     for N in horizons:
-        d = polytopic_tube_mpc(prob.system, Z, prob.W, prob.X, prob.U, N, prob.Q, prob.R, P_N, terminal_set)
+        d = polytopic_tube_mpc(prob.system, prob.W, prob.X, prob.U, Z=Z, N=N, Q=prob.Q, R=prob.R, P=P, terminal_set=terminal_set)
         s = QPSolver(d.feasibility(), plugin="highs", fallback=None)
         feas, times = [], []
         bar = progress_bar(f"tube [15] N={N}")
@@ -140,20 +109,16 @@ def online_times(solvers, xs) -> dict:
     """Per-N_t solve() wall time (median, p90) at the given states."""
     out = {}
     for Nt, s in enumerate(solvers, start=1):
-        ts = []
-        for x in xs:
-            t = time.perf_counter()
-            s.solve(x)
-            ts.append(time.perf_counter() - t)
-        out[f"N_t={Nt}"] = summary(ts)
+        st = time_calls(s.solve, xs)
+        out[f"N_t={Nt}"] = {"median_s": st["median_s"], "p90_s": st["p90_s"], "samples": st["samples"]}
     return out
 
 
 def warm_online_times(declarations, xs, out) -> dict:
     """online_times with the warm-started DAQP backend (compiled into ``out/codegen``)."""
-    from casadi_rmpc.codegen import compile_warm_solver
+    from casadi_rmpc.codegen import compile_solver
 
-    return online_times([compile_warm_solver(d, out / "codegen") for d in declarations], xs)
+    return online_times([compile_solver(d, out / "codegen") for d in declarations], xs)
 
 
 def starts_from(polys, n_max: int, scale: float = 0.999) -> np.ndarray:
@@ -167,30 +132,24 @@ def monte_carlo(make_controller, starts, steps: int, seed: int, X, U) -> dict:
     """Closed loop from ``starts`` with the LPV model switched among the 16 vertex realizations
     every step, and held at the true (A, B) of (2.54); vertex disturbances."""
     prob = p2_54()
-    true_model = [(np.array([[1.0, 0.05], [0.0, 1.0]]), np.array([[0.0], [1.1]]))]
+    true = p2_25().system  # the true (A, B) of (2.54) is the P-2.25 system
+    true_model = [(true.A, true.B)]
     out = {"steps_per_run": steps, "seed": seed, "starts": len(starts), "disturbance": "vertex of W"}
     for label, models, switching in (("vertex_switching", prob.system.vertex_pairs, True),
                                      ("true_model", true_model, False)):
-        rec = {"runs": 0, "steps": 0, "state_violations": 0, "input_violations": 0, "infeasible_steps": 0,
-               "backup_steps": 0}
+        tally = ClosedLoopTally()
         for i, x0 in enumerate(starts):
-            ctrl = make_controller()
             plant = LinearPlant(prob.system.nominal, prob.W, "vertex", seed=seed * 7919 + i, models=models,
                                 model_switching=switching)
-            tr = simulate(ctrl, plant, x0, steps)
-            v = tr.violations(X, U)
-            rec["runs"] += 1
-            rec["steps"] += len(tr.status)
-            rec["state_violations"] += v["state"]
-            rec["input_violations"] += v["input"]
-            rec["backup_steps"] += sum(s == "backup" for s in tr.status)
-            rec["infeasible_steps"] += sum(s not in ("optimal", "backup") for s in tr.status) + steps - len(tr.status)
-        out[label] = rec
+            tally.add(simulate(make_controller(), plant, x0, steps), X, U, steps)
+        out[label] = tally.to_dict()
     return out
 
 
 def ch3_controller(solvers):
-    return lambda: AdaptiveHorizonController(solvers)
+    """Ch. 3's closed loop: every horizon solved, the cheapest feasible applied (3.9)-(3.10)."""
+    bank = SolverBank(solvers)
+    return lambda: MPCController(bank)
 
 
 def alg1_controller(solvers):
@@ -241,7 +200,7 @@ def no_violations(mc: dict) -> bool:
 def tube19_ellipsoid(fast: bool):
     """The ROA of [19] on this example (Remark 2.7): its LMI ellipsoidal terminal set, with the
     α log-search (40 values in full mode, 12 in fast mode)."""
-    from casadi_rmpc.formulations.ellipsoidal import ellipsoidal_rpi_set
+    from casadi_rmpc.solvers.lmi import ellipsoidal_rpi_set
 
     prob = p2_54()
     alphas = 1.0 - np.logspace(-3, 0, 12 if fast else 40, endpoint=False)

@@ -8,7 +8,9 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
+from casadi_rmpc.montecarlo import ClosedLoopTally
 from casadi_rmpc.plants import LinearPlant
+from casadi_rmpc.timing import time_calls
 from casadi_rmpc.runtime import MPCController, simulate
 from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver
@@ -18,9 +20,9 @@ from .problems import p2_25
 LABELS = {"shrinking_tube": "Shrinking tube (2.20)", "rigid_tube": "Rigid tube (2.24)",
           "disturbance_feedback": "Disturbance feedback (2.29)"}
 BUILDERS = {
-    "shrinking_tube": lambda p, K, N: shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N, p.Q, p.R),
-    "rigid_tube": lambda p, K, N: rigid_tube_mpc(p.system, K, p.W, p.X, p.U, N, p.Q, p.R),
-    "disturbance_feedback": lambda p, K, N: disturbance_feedback_mpc(p.system, p.W, p.X, p.U, N, p.Q, p.R, K=K),
+    "shrinking_tube": lambda p, K, N: shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),
+    "rigid_tube": lambda p, K, N: rigid_tube_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),
+    "disturbance_feedback": lambda p, K, N: disturbance_feedback_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),
 }
 
 
@@ -67,19 +69,14 @@ def monte_carlo(prob, solver, hull, n_inside: int, steps: int, seed: int) -> dic
     """Closed loop from ROA vertices and interior points under the three disturbance samplers."""
     rng = np.random.default_rng(seed)
     starts = start_states(hull, n_inside, rng)
-    out = {"runs": 0, "steps": 0, "state_violations": 0, "input_violations": 0, "infeasible_steps": 0,
-           "samplers": ["uniform", "vertex", "worst_case"], "seed": seed, "starts": len(starts)}
+    tally = ClosedLoopTally()
     ctrl = MPCController(solver)
-    for sampler in out["samplers"]:
+    for sampler in ("uniform", "vertex", "worst_case"):
         for i, x0 in enumerate(starts):
             plant = LinearPlant(prob.system, prob.W, sampler, seed=seed * 100003 + i, X=prob.X)
-            traj = simulate(ctrl, plant, x0, steps)
-            v = traj.violations(prob.X, prob.U)
-            out["runs"] += 1
-            out["steps"] += len(traj.status)
-            out["state_violations"] += v["state"]
-            out["input_violations"] += v["input"]
-            out["infeasible_steps"] += len(traj.status) - traj.feasible_steps + (steps - len(traj.status))
+            tally.add(simulate(ctrl, plant, x0, steps), prob.X, prob.U, steps)
+    out = {k: v for k, v in tally.to_dict().items() if k != "backup_steps"}
+    out.update({"samplers": ["uniform", "vertex", "worst_case"], "seed": seed, "starts": len(starts)})
     return out
 
 
@@ -107,14 +104,10 @@ def timings(solvers, xs) -> dict:
     """Per-step latency in Python: the whole ``solve()`` call, and the QP call inside it."""
     out = {}
     for m, s in solvers.items():
-        wall, qp = [], []
-        for x in xs:
-            t = time.perf_counter()
-            qp.append(s.solve(x).solve_time_s)
-            wall.append(time.perf_counter() - t)
-        wall, qp = np.array(wall), np.array(qp)
-        out[m] = {"median_s": float(np.median(wall)), "p90_s": float(np.percentile(wall, 90)),
-                  "qp_call_median_s": float(np.median(qp)), "samples": len(wall)}
+        qp = []
+        wall = time_calls(lambda x, s=s: qp.append(s.solve(x).solve_time_s), xs)
+        out[m] = {"median_s": wall["median_s"], "p90_s": wall["p90_s"],
+                  "qp_call_median_s": float(np.median(qp)), "samples": wall["samples"]}
     return out
 
 

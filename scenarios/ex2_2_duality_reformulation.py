@@ -21,8 +21,7 @@ def declaration():
     The example has no cost; unit weights are used (they do not affect feasibility).
     """
     sys_ = LTISystem([[1.0]], [[1.0]])
-    return disturbance_feedback_mpc(sys_, Box([-1.0], [1.0]), None, Box([-1.0], [1.0]), 3, 1.0, 1.0,
-                                    P=1.0, terminal_set=Box([-1.0], [1.0]))
+    return disturbance_feedback_mpc(sys_, None, Box([-1.0], [1.0]), None, Box([-1.0], [1.0]), N=3, Q=1.0, R=1.0, P=1.0, terminal_set=Box([-1.0], [1.0]))
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.formulations.ellipsoidal import KothareLMI
+from casadi_rmpc.solvers.lmi import KothareLMI
 from casadi_rmpc.sets import grid_points
 
 from . import _lpv
@@ -24,7 +24,7 @@ X_MAX, U_MAX = 8.0, 4.0  # the largest 2-norm balls inside X and U (2.43)
 
 def run(fast: bool, seed: int, out: Path) -> dict:
     prob = p2_54()
-    lmi = KothareLMI(prob.system, prob.Q, prob.R, X_MAX, U_MAX)
+    lmi = KothareLMI(prob.system, Q=prob.Q, R=prob.R, x_max=X_MAX, u_max=U_MAX)
     status, u, ell_54, t54 = lmi.solve([5.0, 4.0])
     samples = grid_points(prob.X, 4 if fast else 10)
     best, times, feasible = None, [], 0

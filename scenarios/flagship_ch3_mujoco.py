@@ -22,18 +22,19 @@ import numpy as np
 from scipy.optimize import linprog
 
 from casadi_rmpc import plotting
-from casadi_rmpc.codegen import compile_solver, compile_warm_solver
+from casadi_rmpc.codegen import compile_casadi_solver, compile_solver
 from casadi_rmpc.codegen.harness import codegen_report
 from casadi_rmpc.formulations import simple_robust_mpc
-from casadi_rmpc.runtime import AdaptiveHorizonController, RobustController, run_loop
+from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
 from casadi_rmpc.sets import grid_roa
-from casadi_rmpc.solvers import QPSolver
+from casadi_rmpc.solvers import SolverBank
+from casadi_rmpc.timing import time_calls
 
+from .problems import K_CH3 as K
 from .problems import p2_54
 
 SUMMARY = "Flagship: Ch. 3 robust MPC (P-2.54) compiled to C, run against a MuJoCo block on a rail"
 ASSET = Path(__file__).parent / "assets" / "block_rail.xml"
-K = np.array([[-0.4866, -0.4374]])  # §3.4
 N = 5
 CONTROL_DT = 0.05  # the sampling time implied by A = [[1, 0.05], [0, 1]]
 B_GAIN = 1.1  # B = [0, 1.1]^T: u changes the velocity by 1.1 u per control period
@@ -59,8 +60,7 @@ def make_plant(seed: int, force_bound: float):
 
 def identify(plant, rng, samples: int = 200):
     """Least squares on one-control-period transitions without disturbance: x+ = A x + B u."""
-    saved = plant._fmax.copy()
-    plant._fmax[:] = 0.0
+    plant.disturbance_enabled = False
     substeps = int(round(CONTROL_DT / plant.dt))
     X, Y = [], []
     for _ in range(samples):
@@ -70,7 +70,7 @@ def identify(plant, rng, samples: int = 200):
             xn = plant.step(u)
         X.append(np.concatenate([x, u]))
         Y.append(xn)
-    plant._fmax[:] = saved
+    plant.disturbance_enabled = True
     theta, *_ = np.linalg.lstsq(np.array(X), np.array(Y), rcond=None)
     return theta.T[:, :2], theta.T[:, 2:], float(np.abs(np.array(X) @ theta - np.array(Y)).max())
 
@@ -92,22 +92,20 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     prob = p2_54()
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    bank = simple_robust_mpc(prob.system, K, prob.W, prob.X, prob.U, N, prob.Q, prob.R)
+    bank = simple_robust_mpc(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R)
     offline_s = time.perf_counter() - t0
 
     # 2. C solvers, one per horizon (CasADi-generated and warm-started DAQP), and the interpreted ones
     cg_dir = out / "codegen"
     t0 = time.perf_counter()
-    compiled = [compile_solver(d, cg_dir) for d in bank.declarations]
-    warm = [compile_warm_solver(d, cg_dir) for d in bank.declarations]  # the real-time backend
+    compiled = SolverBank([compile_casadi_solver(d, cg_dir) for d in bank.declarations])
+    warm = SolverBank([compile_solver(d, cg_dir) for d in bank.declarations])  # the real-time backend
     build_s = time.perf_counter() - t0
-    interpreted = [QPSolver(d) for d in bank.declarations]
-    ctrl_c, ctrl_i = AdaptiveHorizonController(compiled), AdaptiveHorizonController(interpreted)
-    ctrl_w = AdaptiveHorizonController(warm)
+    interpreted = SolverBank.interpreted(bank.declarations)
 
     # ROA of the adaptive-horizon controller (Def. 3.1: union over N_t), 10x10 grid as §3.4.1
     n = 10 if fast else 25
-    roa = grid_roa(lambda x: ctrl_c.solve(x).success, prob.X, n)
+    roa = grid_roa(lambda x: compiled.solve(x).success, prob.X, n)
 
     # 3. identification and the disturbance bound
     force_bound = 0.95 * 0.1 * MASS / CONTROL_DT  # Δv = F dt / m <= 0.095 < 0.1
@@ -124,7 +122,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     viol_x = viol_u = faults = misses = 0
     lat, trajs = [], []
     for i, x0 in enumerate(starts):
-        ctrl = RobustController(ctrl_w, K, prob.U, shift="open_loop")
+        ctrl = MPCController(warm, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
         res = run_loop(ctrl, make_plant(seed * 1000 + i, force_bound), steps, CONTROL_DT, x0=x0)
         viol_x += int(np.sum(~prob.X.contains(res.x, tol=1e-9)))
         viol_u += int(np.sum(~prob.U.contains(res.u, tol=1e-9)))
@@ -136,7 +134,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     # 5. latency: all five horizons per step, interpreted vs compiled (Python) vs C harness
     xs = roa.points[roa.feasible][: 20 if fast else 200]
     table = {}
-    for Nt, (ci, ii, d) in enumerate(zip(compiled, interpreted, bank.declarations), start=1):
+    for Nt, d in enumerate(bank.declarations, start=1):
         entry = codegen_report(f"N_t={Nt}", d, cg_dir, samples=100 if fast else 1000, lim=9.0, seed=seed,
                                harness_cases=30 if fast else 200, repeats=3 if fast else 5)
         table[f"N_t={Nt}"] = {k: entry[k] for k in ("harness_median_us", "harness_p99_us", "python_compiled_median_us",
@@ -151,7 +149,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     total = {k: sum(v[k] for v in table.values())
              for k in ("harness_median_us", "python_compiled_median_us", "python_interpreted_median_us",
                        "warm_harness_median_us", "warm_python_median_us", "warm_harness_sequence_median_us")}
-    per_step = _per_step_us(ctrl_c, xs), _per_step_us(ctrl_i, xs), _per_step_us(ctrl_w, xs)
+    per_step = _per_step_us(compiled, xs), _per_step_us(interpreted, xs), _per_step_us(warm, xs)
 
     figs = [_roa_figure(prob, roa, bank, out / "roa.png"), _trajectory_figure(prob, trajs, out / "trajectories.png"),
             _latency_figure(table, out / "latency.png")]
@@ -172,19 +170,14 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "per_step_us": {"compiled_bank": per_step[0], "interpreted_bank": per_step[1], "warm_daqp_bank": per_step[2]},
         "text_table_3_1_s": {"N_t=1": 0.0026, "N_t=2": 0.0023, "N_t=3": 0.0038, "N_t=4": 0.0056, "N_t=5": 0.0078},
         "choices": {"norm": "inf", "P_N": "(3.15) with equality", **bank.info,
-                    "fallback": "shifted previous plan, then Kx clipped to U (RobustController)",
+                    "fallback": "shifted previous plan, then Kx clipped to U (ShiftedPlanFallback)",
                     "loop_solvers": "warm-started DAQP (casadi_rmpc.codegen.warm), one library per horizon"},
         "figures": figs,
     }
 
 
-def _per_step_us(ctrl, xs) -> float:
-    t = []
-    for x in xs:
-        t0 = time.perf_counter()
-        ctrl.solve(x)
-        t.append(time.perf_counter() - t0)
-    return float(np.median(t) * 1e6)
+def _per_step_us(bank, xs) -> float:
+    return time_calls(bank.solve, xs)["median_s"] * 1e6
 
 
 def _roa_figure(prob, roa, bank, path):

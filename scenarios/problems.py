@@ -1,24 +1,22 @@
-"""Shared problem definitions of SCENARIOS.md §2 (P-2.25, P-2.54), built once per call."""
+"""The text's benchmark problems (P-2.25, P-2.54) and the gains it gives for them, built once per call.
+
+Every test, benchmark, notebook and scenario takes these numbers from here (one copy).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from casadi_rmpc.sets import Box, Polytope
+from casadi_rmpc.formulations import Problem
+from casadi_rmpc.sets import Box
 from casadi_rmpc.systems import LPVSystem, LTISystem
 
+__all__ = ["Problem", "p2_25", "p2_54", "K_CH3", "K_CH4", "KZ_E06", "KZ_E09"]
 
-@dataclass
-class Problem:
-    system: object
-    X: Polytope
-    U: Polytope
-    W: Polytope
-    Q: np.ndarray
-    R: np.ndarray
-    source: str
+K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
+K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
+KZ_E06 = np.array([[-0.7701, -0.7936]])  # §3.4.1: the gain of Z of [15]
+KZ_E09 = np.array([[-1.2604, -0.7036]])  # §4.5.1
 
 
 def p2_25() -> Problem:

@@ -27,7 +27,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     Z, z_info = _lpv.lpv_z(_lpv.KZ_E06)
     horizons = [1, 2] if fast else list(range(1, N + 1))
     grid_n = 6 if fast else 10
-    tube = _lpv.tube15_roa(Z, bank.terminal_set, bank.P_N, horizons, grid_n)
+    tube = _lpv.tube15_roa(Z, bank.terminal_set, bank.P, horizons, grid_n)
     best_N = max(tube, key=lambda h: tube[h]["area"])
     tube_hull = tube[best_N]["hull"]
     tube_area = tube[best_N]["area"]

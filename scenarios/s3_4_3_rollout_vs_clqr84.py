@@ -31,7 +31,6 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         for i, x0 in enumerate(_lpv.starts_from([P], 4 if fast else 16)):
             plant = LinearPlant(prob.system.nominal, prob.W, "vertex", seed=seed * 1009 + 31 * N0 + i,
                                 models=prob.system.vertex_pairs, model_switching=True)
-            ctrl.reset()
             tr = simulate(ctrl, plant, x0, N0 + (10 if fast else 30))
             v = tr.violations(prob.X, prob.U)
             runs, steps = runs + 1, steps + len(tr.status)

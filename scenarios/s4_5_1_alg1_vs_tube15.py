@@ -31,7 +31,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     tube_N = 3 if fast else TUBE_N  # the text's horizon
     grid_n = 6 if fast else 10
     horizons = [1, tube_N] if fast else list(range(1, TUBE_N + 1))
-    tubes = _lpv.tube15_roa(Z, alg.terminal_set, alg.P_N, horizons, grid_n)
+    tubes = _lpv.tube15_roa(Z, alg.terminal_set, alg.P, horizons, grid_n)
     tube = tubes[tube_N]
     best_N = max(tubes, key=lambda h: tubes[h]["area"])
     ours, theirs, best = hull.volume(), tube["area"], tubes[best_N]["area"]

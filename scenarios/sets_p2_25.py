@@ -33,15 +33,15 @@ def compute(N: int = N, epsilon: float = EPSILON) -> dict:
     timings["mrpi_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    max_rpi = maximal_robust_positive_invariant(sys_, K, prob.X, prob.U, prob.W)
+    max_rpi = maximal_robust_positive_invariant(sys_, K, X=prob.X, U=prob.U, W=prob.W)
     timings["max_rpi_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    mpi = maximal_positive_invariant(sys_, K, prob.X, prob.U)
+    mpi = maximal_positive_invariant(sys_, K, X=prob.X, U=prob.U)
     timings["max_pi_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    F = disturbance_reachable_sets(sys_, K, prob.W, N)
+    F = disturbance_reachable_sets(sys_, K, prob.W, N=N)
     state_sets = [prob.X.pontryagin_difference(Fk) for Fk in F[:-1]]  # (2.20c), k = 1..N-1
     input_sets = [prob.U.pontryagin_difference(Fk.affine_map(K)) for Fk in F[:-1]]  # (2.20d)
     terminal = max_rpi.set.pontryagin_difference(F[-1])  # (2.20e)
@@ -54,8 +54,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     c = compute()
     prob = c["problem"]
     # Independent certificates, not the iteration's own verdict.
-    mrpi_ok = is_robust_invariant(c["mrpi"].set, prob.system, prob.W, c["K"])
-    max_ok = is_robust_invariant(c["max_rpi"].set, prob.system, prob.W, c["K"], X=prob.X, U=prob.U)
+    mrpi_ok = is_robust_invariant(c["mrpi"].set, prob.system, W=prob.W, K=c["K"])
+    max_ok = is_robust_invariant(c["max_rpi"].set, prob.system, W=prob.W, K=c["K"], X=prob.X, U=prob.U)
 
     fig, ax = plotting.new_axes("P-2.25: invariant sets and shrinking-tube tightenings (N = 5)")
     prob.X.plot(ax, label="X", alpha=0.08, color="grey")

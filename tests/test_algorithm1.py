@@ -7,22 +7,23 @@ import scipy.linalg
 from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.formulations import algorithm1, optimized_tightening_mpc, tightening_bounds
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.runtime import ShrinkingHorizonController, consistent_disturbance, simulate
+from casadi_rmpc.learning import consistent_disturbance
+from casadi_rmpc.runtime import ShrinkingHorizonController, simulate
 from casadi_rmpc.sets import convex_hull
 from casadi_rmpc.solvers import QPSolver, circle_directions, direction_roa
 from casadi_rmpc.solvers.qp import Solution
-from scenarios.problems import p2_54
+from casadi_rmpc.scenarios.problems import K_CH4 as K
+from casadi_rmpc.scenarios.problems import p2_54
 
 PROB = p2_54()
 SYS = PROB.system
-K = np.array([[-0.452, -0.418]])  # §4.5
 N = 3
 MODES = ("time_invariant", "time_varying")
 
 
 @pytest.fixture(scope="module", params=MODES)
 def alg(request):
-    a = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N, PROB.Q, PROB.R, uncertainty=request.param)
+    a = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R, uncertainty=request.param)
     solvers = [QPSolver(d) for d in a.declarations]
     pts, ok = direction_roa(a.declarations[-1], circle_directions(16))
     assert ok.all()
@@ -44,7 +45,7 @@ def test_bounds_dominate_sampled_realizations(n, rng):
     """(4.27), (4.31): t_0 >= ||F_i A_δ||_1 and t_w >= ||F_i Ā_v A_Δ||_1 at sampled (A_Δ) sequences,
     constant and switching; and the binomial bounds (4.33)-(4.37) dominate the vertex bounds."""
     XN = algorithm1_terminal()
-    b = tightening_bounds(SYS, PROB.X, XN, n)
+    b = tightening_bounds(SYS, PROB.X, XN, N=n)
     F, _ = _rows(PROB.X, XN, n)
     Abar = SYS.nominal.A
     worst0, worstw = np.zeros(len(F)), np.zeros(len(F))
@@ -69,7 +70,7 @@ def test_bounds_dominate_sampled_realizations(n, rng):
     # the vertex bound is attained (up to the relaxation) by some sample: not vacuous
     assert np.max(worst0) > 0.5 * np.max(b.t0)
     if n >= 3:
-        bb = tightening_bounds(SYS, PROB.X, XN, n, cutoff=2)
+        bb = tightening_bounds(SYS, PROB.X, XN, N=n, cutoff=2)
         assert np.all(bb.t0 >= b.t0 - 1e-12) and np.all(bb.tw >= b.tw - 1e-12)
         assert np.any(bb.t0 > b.t0 + 1e-9)
 
@@ -79,7 +80,7 @@ _XN = {}
 
 def algorithm1_terminal():
     if "XN" not in _XN:
-        _XN["XN"] = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, 1, PROB.Q, PROB.R).terminal_set
+        _XN["XN"] = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N=1, Q=PROB.Q, R=PROB.R).terminal_set
     return _XN["XN"]
 
 
@@ -106,7 +107,7 @@ def test_tightening_is_sufficient_for_the_robust_constraints(alg, rng):
         if not sol.success:
             continue
         v = sol.plan["v"].reshape(N, 1)
-        blocks = a.declarations[-1].info["M_blocks"]
+        blocks = a.declarations[-1].mpc.policy_blocks
         Ms = {kj: sol.plan["M"][2 * i:2 * i + 2].reshape((1, 2), order="F") for i, kj in enumerate(blocks)}
         for _ in range(60):
             if mode == "time_varying":
@@ -188,8 +189,7 @@ def test_remark_4_1_enlarges_the_roa(alg):
     """Remark 4.1 lowers conservatism: the ROA with vertex robustification contains the one
     with the bounds (4.12) (checked on the Algorithm 2 points)."""
     a, _, hull = alg
-    plain = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N, PROB.Q, PROB.R, remark_4_1=False,
-                       terminal_set=a.terminal_set, uncertainty=a.info["uncertainty"])
+    plain = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R, remark_4_1=False, terminal_set=a.terminal_set, uncertainty=a.info["uncertainty"])
     pts, ok = direction_roa(plain.declarations[-1], circle_directions(16))
     assert ok.all()
     assert hull.contains(pts, tol=1e-6).all()
@@ -199,15 +199,15 @@ def test_remark_4_1_enlarges_the_roa(alg):
 def test_bad_input():
     XN = algorithm1_terminal()
     with pytest.raises(InvalidArgumentError):
-        algorithm1(SYS.nominal, K, PROB.W, PROB.X, PROB.U, N, PROB.Q, PROB.R)
+        algorithm1(SYS.nominal, K, PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R)
     with pytest.raises(InvalidArgumentError):
-        tightening_bounds(SYS, PROB.X, XN, 3, uncertainty="sometimes")
+        tightening_bounds(SYS, PROB.X, XN, N=3, uncertainty="sometimes")
     with pytest.raises(InvalidArgumentError):
-        tightening_bounds(SYS, PROB.X, XN, 3, cutoff=3)
-    b2 = tightening_bounds(SYS, PROB.X, XN, 2)
+        tightening_bounds(SYS, PROB.X, XN, N=3, cutoff=3)
+    b2 = tightening_bounds(SYS, PROB.X, XN, N=2)
     with pytest.raises(InvalidArgumentError):
-        optimized_tightening_mpc(SYS, PROB.X, PROB.U, PROB.W, 3, PROB.Q, PROB.R, np.eye(2), XN, b2)
+        optimized_tightening_mpc(SYS, PROB.W, PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=XN, bounds=b2)
     with pytest.raises(InvalidArgumentError):
-        optimized_tightening_mpc(SYS, PROB.X, PROB.U, PROB.W, 1, PROB.Q, PROB.R, np.eye(2), XN, b2)
+        optimized_tightening_mpc(SYS, PROB.W, PROB.X, PROB.U, N=1, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=XN, bounds=b2)
     with pytest.raises(Exception):
-        algorithm1(SYS, [[0.0, 0.0, 0.0]], PROB.W, PROB.X, PROB.U, N, PROB.Q, PROB.R)
+        algorithm1(SYS, [[0.0, 0.0, 0.0]], PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R)

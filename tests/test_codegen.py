@@ -6,8 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from casadi_rmpc.codegen import build, compile_solver, generate, load
-from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.codegen import build, compile_casadi_solver, compile_solver, generate, load
+from casadi_rmpc.errors import ArtifactMismatchError, CodegenUnsupportedError
 from casadi_rmpc.formulations import (
     algorithm1,
     disturbance_feedback_mpc,
@@ -18,7 +18,8 @@ from casadi_rmpc.formulations import (
 )
 from casadi_rmpc.lrbf import LRBFSolver
 from casadi_rmpc.solvers import QPSolver
-from scenarios.problems import p2_25, p2_54
+from casadi_rmpc.scenarios.problems import K_CH4
+from casadi_rmpc.scenarios.problems import p2_25, p2_54
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -33,17 +34,16 @@ K_LPV = np.array([[-0.4866, -0.4374]])
 def declarations():
     s = A.system
     out = {
-        "nominal": lambda: nominal_mpc(s, A.X, A.U, 5, A.Q, A.R),
-        "shrinking_tube": lambda: shrinking_tube_mpc(s, K, A.W, A.X, A.U, 5, A.Q, A.R),
-        "rigid_tube": lambda: rigid_tube_mpc(s, K, A.W, A.X, A.U, 5, A.Q, A.R),
-        "disturbance_feedback": lambda: disturbance_feedback_mpc(s, A.W, A.X, A.U, 5, A.Q, A.R, K=K),
+        "nominal": lambda: nominal_mpc(s, A.X, A.U, N=5, Q=A.Q, R=A.R),
+        "shrinking_tube": lambda: shrinking_tube_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
+        "rigid_tube": lambda: rigid_tube_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
+        "disturbance_feedback": lambda: disturbance_feedback_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
         "lrbf": lambda: LRBFSolver().declaration,
     }
     for Nt in (1, 3):
-        out[f"ch3_N{Nt}"] = lambda Nt=Nt: simple_robust_mpc(L.system, K_LPV, L.W, L.X, L.U, Nt, L.Q, L.R).declarations[-1]
+        out[f"ch3_N{Nt}"] = lambda Nt=Nt: simple_robust_mpc(L.system, K_LPV, L.W, L.X, L.U, N=Nt, Q=L.Q, R=L.R).declarations[-1]
     for Nt in (2, 3):  # Algorithm 1's shrinking-horizon family (N_t = 1 is Ch. 3's (3.6a) above)
-        out[f"alg1_N{Nt}"] = lambda Nt=Nt: algorithm1(L.system, [[-0.452, -0.418]], L.W, L.X, L.U, Nt, L.Q,
-                                                      L.R).declarations[-1]
+        out[f"alg1_N{Nt}"] = lambda Nt=Nt: algorithm1(L.system, K_CH4, L.W, L.X, L.U, N=Nt, Q=L.Q, R=L.R).declarations[-1]
     return out
 
 
@@ -58,7 +58,7 @@ def workdir(tmp_path_factory):
 @pytest.mark.parametrize("name", list(DECLS))
 def test_compiled_matches_interpreted(name, workdir):
     d = DECLS[name]()
-    compiled = compile_solver(d, workdir)
+    compiled = compile_casadi_solver(d, workdir, fallback=None)
     interpreted = QPSolver(d, fallback=None)
     rng = np.random.default_rng(5)
     lim = 35.0 if name == "lrbf" else 9.0  # beyond X: infeasible states are part of the sample
@@ -87,10 +87,14 @@ def test_library_is_named_by_hash_and_reused(workdir):
 def test_loading_a_library_of_another_declaration_raises(workdir):
     d = DECLS["shrinking_tube"]()
     lib = build(generate(d, workdir))
-    with pytest.raises(InvalidArgumentError, match="hash"):
+    with pytest.raises(ArtifactMismatchError, match="hash"):
         load(lib, DECLS["nominal"]())
-    with pytest.raises(InvalidArgumentError, match="cannot be code generated"):
+    before = set(workdir.iterdir())
+    with pytest.raises(CodegenUnsupportedError, match="cannot be code generated"):
         generate(d, workdir, plugin="highs")
+    with pytest.raises(CodegenUnsupportedError, match="cannot be code generated"):
+        generate(d, workdir, plugin="qpoases")
+    assert set(workdir.iterdir()) == before  # refused before any C was written
 
 
 def test_c_harness_builds_and_self_checks(workdir):
@@ -127,7 +131,7 @@ def test_warm_started_daqp_matches_interpreted(name, workdir):
     from casadi_rmpc.codegen import compile_warm_solver
 
     d = DECLS[name]()
-    warm = compile_warm_solver(d, workdir)
+    warm = compile_warm_solver(d, workdir, fallback=None)
     interpreted = QPSolver(d, fallback=None)
     rng = np.random.default_rng(6)
     lim = 35.0 if name == "lrbf" else 9.0
@@ -147,19 +151,65 @@ def test_warm_started_daqp_matches_interpreted(name, workdir):
     assert {"optimal", "infeasible"} <= statuses
 
 
-def test_warm_solver_guards_its_library_and_frozen_parameters(workdir):
+def test_warm_solver_guards_its_library_and_updates_learned_sets_in_place(workdir):
+    """A box W's offsets multiply the dual multipliers, so they enter the constraint matrix: the
+    warm backend rebuilds A in place (one update per change, none when unchanged) and answers
+    as the interpreted solver does for every learned support."""
     from casadi_rmpc.codegen import WarmDaqpSolver, compile_warm_solver
     from casadi_rmpc.codegen.warm import generate_warm
 
     d = DECLS["disturbance_feedback"]()
-    warm = compile_warm_solver(d, workdir)
-    assert warm.frozen == ["w_offsets"]  # a box W's offsets multiply the dual auxiliaries
-    warm.solve([1.0, 0.0], x_ref=[0.5, 0.0])  # x_ref only moves the linear term: allowed
-    with pytest.raises(InvalidArgumentError):
-        warm.solve([1.0, 0.0], w_offsets=0.05 * np.ones(4))
+    warm = compile_warm_solver(d, workdir, fallback=None)
+    interpreted = QPSolver(d, fallback=None)
+    assert warm.matrix_parameters == ["w_offsets"]
+    warm.solve([1.0, 0.0], x_ref=[0.5, 0.0])  # x_ref only moves the linear term
+    n0 = warm.matrix_updates
+    rng = np.random.default_rng(3)
+    compared = 0
+    for k in range(40):
+        h = 0.02 + 0.12 * rng.uniform(size=4)  # a learned box W (offsets of +e_i, then -e_i)
+        for x in rng.uniform(-6, 6, size=(3, 2)):
+            a, b = interpreted.solve(x, w_offsets=h), warm.solve(x, w_offsets=h)
+            if a.status == "failed":
+                continue
+            assert a.status == b.status, (x, h, a.status, b.status)
+            if a.success:
+                compared += 1
+                assert np.max(np.abs(a.u - b.u)) <= 1e-6
+        assert warm.matrix_updates == n0 + k + 1  # once per new support, not per solve
+    assert compared > 50
     lib = build(generate_warm(DECLS["nominal"](), workdir))
-    with pytest.raises(InvalidArgumentError):
+    with pytest.raises(ArtifactMismatchError):
         WarmDaqpSolver(lib, d)
+
+
+def test_lrbf_on_the_real_time_backend_applies_the_interpreted_inputs(workdir):
+    """Algorithm 5 with every learned support a parameter update of one compiled library: the
+    inputs applied are those of the interpreted solver, and nothing is rebuilt."""
+    from casadi_rmpc.lrbf import run_iterations
+
+    class Recorder:
+        def __init__(self, solver):
+            self.solver, self.declaration, self.u = solver, solver.declaration, []
+
+        def solve(self, x, **params):
+            sol = self.solver.solve(x, **params)
+            self.u.append(sol.u)
+            return sol
+
+    runs = {}
+    for name, factory in (("interpreted", lambda d: Recorder(QPSolver(d, fallback=None))),
+                          ("warm", lambda d: Recorder(compile_solver(d, workdir, fallback=None)))):
+        solver = LRBFSolver(solver_factory=factory)
+        runs[name] = (run_iterations(solver, "lrbf", "uniform", 0.05, J=4, seed=2), solver)
+    (ri, si), (rw, sw) = runs["interpreted"], runs["warm"]
+    ui, uw = np.array(si.solver.u), np.array(sw.solver.u)
+    assert ui.shape == uw.shape and len(ui) > 40
+    ok = np.isfinite(ui).all(axis=1)
+    assert np.array_equal(ok, np.isfinite(uw).all(axis=1))
+    assert np.max(np.abs(ui[ok] - uw[ok])) <= 1e-6
+    assert [it.steps for it in ri.iterations] == [it.steps for it in rw.iterations]
+    assert sw.builds == 1 and sw.solver.solver.matrix_updates >= 3
 
 
 def test_warm_harness_builds_and_self_checks(workdir):

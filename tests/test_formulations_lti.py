@@ -17,8 +17,8 @@ from casadi_rmpc.runtime import MPCController, simulate
 from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver, direction_roa
 from casadi_rmpc.solvers.roa import circle_directions
-from scenarios import ex2_2_duality_reformulation
-from scenarios.problems import p2_25
+from casadi_rmpc.scenarios import ex2_2_duality_reformulation
+from casadi_rmpc.scenarios.problems import p2_25
 
 PROB = p2_25()
 K, P = PROB.system.lqr(PROB.Q, PROB.R)
@@ -29,10 +29,10 @@ N = 5
 def declarations():
     s, W, X, U = PROB.system, PROB.W, PROB.X, PROB.U
     return {
-        "nominal": nominal_mpc(s, X, U, N, PROB.Q, PROB.R),
-        "shrinking_tube": shrinking_tube_mpc(s, K, W, X, U, N, PROB.Q, PROB.R),
-        "rigid_tube": rigid_tube_mpc(s, K, W, X, U, N, PROB.Q, PROB.R),
-        "disturbance_feedback": disturbance_feedback_mpc(s, W, X, U, N, PROB.Q, PROB.R, K=K),
+        "nominal": nominal_mpc(s, X, U, N=N, Q=PROB.Q, R=PROB.R),
+        "shrinking_tube": shrinking_tube_mpc(s, K, W, X, U, N=N, Q=PROB.Q, R=PROB.R),
+        "rigid_tube": rigid_tube_mpc(s, K, W, X, U, N=N, Q=PROB.Q, R=PROB.R),
+        "disturbance_feedback": disturbance_feedback_mpc(s, K, W, X, U, N=N, Q=PROB.Q, R=PROB.R),
     }
 
 
@@ -174,21 +174,21 @@ def test_example_2_2_analytic_result():
 
 @pytest.mark.parametrize("N_", [1, 2, 10])
 def test_horizons_including_one(N_):
-    s = QPSolver(shrinking_tube_mpc(PROB.system, K, PROB.W, PROB.X, PROB.U, N_, PROB.Q, PROB.R))
+    s = QPSolver(shrinking_tube_mpc(PROB.system, K, PROB.W, PROB.X, PROB.U, N=N_, Q=PROB.Q, R=PROB.R))
     assert s.solve([1.0, 1.0]).success
-    s = QPSolver(disturbance_feedback_mpc(PROB.system, PROB.W, PROB.X, PROB.U, N_, PROB.Q, PROB.R, K=K))
+    s = QPSolver(disturbance_feedback_mpc(PROB.system, K, PROB.W, PROB.X, PROB.U, N=N_, Q=PROB.Q, R=PROB.R))
     assert s.solve([1.0, 1.0]).success
 
 
 BAD = {
-    "N zero": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.U, 0, PROB.Q, PROB.R), InvalidArgumentError, "N"),
-    "R not PD": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.U, 3, PROB.Q, -1.0), InvalidArgumentError, "R"),
-    "Q wrong size": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.U, 3, np.eye(3), PROB.R), DimensionError, "Q"),
-    "unstable K": (lambda: shrinking_tube_mpc(PROB.system, np.zeros((1, 2)), PROB.W, PROB.X, PROB.U, 3, PROB.Q, PROB.R),
+    "N zero": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.U, N=0, Q=PROB.Q, R=PROB.R), InvalidArgumentError, "N"),
+    "R not PD": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.U, N=3, Q=PROB.Q, R=-1.0), InvalidArgumentError, "R"),
+    "Q wrong size": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.U, N=3, Q=np.eye(3), R=PROB.R), DimensionError, "Q"),
+    "unstable K": (lambda: shrinking_tube_mpc(PROB.system, np.zeros((1, 2)), PROB.W, PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R),
                    UnstableSystemError, "K"),
-    "U wrong dim": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.X, 3, PROB.Q, PROB.R), DimensionError, "U"),
-    "system type": (lambda: nominal_mpc("sys", PROB.X, PROB.U, 3, PROB.Q, PROB.R), InvalidArgumentError, "system"),
-    "unknown plugin": (lambda: QPSolver(nominal_mpc(PROB.system, PROB.X, PROB.U, 3, PROB.Q, PROB.R), "gurobi"),
+    "U wrong dim": (lambda: nominal_mpc(PROB.system, PROB.X, PROB.X, N=3, Q=PROB.Q, R=PROB.R), DimensionError, "U"),
+    "system type": (lambda: nominal_mpc("sys", PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R), InvalidArgumentError, "system"),
+    "unknown plugin": (lambda: QPSolver(nominal_mpc(PROB.system, PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R), "gurobi"),
                        InvalidArgumentError, "plugin"),
 }
 

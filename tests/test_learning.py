@@ -6,7 +6,7 @@ from scipy.stats import binom, truncnorm
 
 from casadi_rmpc.errors import InvalidArgumentError, NonFiniteError
 from casadi_rmpc.learning import confidence_support, convex_hull_support
-from scenarios import s7_4_1_support_scaling_counterexample as e17
+from casadi_rmpc.scenarios import s7_4_1_support_scaling_counterexample as e17
 
 REPEATS = 400
 

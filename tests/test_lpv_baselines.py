@@ -7,12 +7,13 @@ from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.formulations import polytopic_tube_mpc, terminal_cost_matrix
 from casadi_rmpc.sets import Box, is_robust_invariant, maximal_robust_positive_invariant, minimal_rpi_lpv
 from casadi_rmpc.solvers import QPSolver
-from scenarios.problems import p2_54
+from casadi_rmpc.scenarios.problems import K_CH4 as K4
+from casadi_rmpc.scenarios.problems import KZ_E09 as KZ
+from casadi_rmpc.scenarios.problems import p2_54
 
 PROB = p2_54()
 SYS = PROB.system
-KZ = np.array([[-1.2604, -0.7036]])
-K4 = np.array([[-0.452, -0.418]])
+
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,7 @@ def test_lpv_mrpi_is_rpi_and_tight(z_set):
     most 1.01; reachable points of random switching sequences stay in Z; and 0.97 Z is not RPI
     (Z is not a loose outer bound)."""
     Z = z_set.set
-    assert z_set.is_invariant and is_robust_invariant(Z, SYS, PROB.W, KZ)
+    assert z_set.is_invariant and is_robust_invariant(Z, SYS, W=PROB.W, K=KZ)
     assert PROB.W.issubset(Z)
     c = z_set.info["scale"]
     assert 1.0 <= c <= 1.01
@@ -37,17 +38,17 @@ def test_lpv_mrpi_is_rpi_and_tight(z_set):
         x = np.einsum("nij,nj->ni", np.array(mats)[rng.integers(16, size=400)], x) + Wv[rng.integers(4, size=400)]
         assert Z.contains(x, tol=1e-9).all()
     # Z / c is a reachable set inside every RPI set, so no RPI set lies strictly inside it
-    assert not is_robust_invariant(Z.scale(0.97), SYS, PROB.W, KZ)
+    assert not is_robust_invariant(Z.scale(0.97), SYS, W=PROB.W, K=KZ)
 
 
 def test_polytopic_tube_solution_is_a_valid_tube():
     """From an optimal tube: every vertex of X_k, every model vertex and every w vertex lands in
     X_{k+1} under the vertex control; X_k ⊆ X, controls in U, X_N ⊆ X_f (checked by points)."""
     Z = minimal_rpi_lpv(SYS, KZ, PROB.W, epsilon=1e-1).set
-    XN = maximal_robust_positive_invariant(SYS, K4, PROB.X, PROB.U, PROB.W).set
+    XN = maximal_robust_positive_invariant(SYS, K4, X=PROB.X, U=PROB.U, W=PROB.W).set
     PN = terminal_cost_matrix(SYS.nominal.A + SYS.nominal.B @ K4, PROB.Q, PROB.R, K4)
     N = 2
-    d = polytopic_tube_mpc(SYS, Z, PROB.W, PROB.X, PROB.U, N, PROB.Q, PROB.R, PN, XN)
+    d = polytopic_tube_mpc(SYS, PROB.W, PROB.X, PROB.U, Z=Z, N=N, Q=PROB.Q, R=PROB.R, P=PN, terminal_set=XN)
     s = QPSolver(d.feasibility(), plugin="highs", fallback=None)  # as the scenarios solve it
     x0 = np.array([1.5, -1.0])
     sol = s.solve(x0)
@@ -74,18 +75,18 @@ def test_polytopic_tube_solution_is_a_valid_tube():
 def test_polytopic_tube_bad_input():
     Z = Box([0.1, 0.1], [1.0, 1.0])  # does not contain the origin
     with pytest.raises(InvalidArgumentError):
-        polytopic_tube_mpc(SYS, Z, PROB.W, PROB.X, PROB.U, 2, PROB.Q, PROB.R, np.eye(2), PROB.X)
+        polytopic_tube_mpc(SYS, PROB.W, PROB.X, PROB.U, Z=Z, N=2, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=PROB.X)
     with pytest.raises(InvalidArgumentError):
-        polytopic_tube_mpc(SYS.nominal, PROB.W, PROB.W, PROB.X, PROB.U, 2, PROB.Q, PROB.R, np.eye(2), PROB.X)
+        polytopic_tube_mpc(SYS.nominal, PROB.W, PROB.X, PROB.U, Z=PROB.W, N=2, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=PROB.X)
 
 
 def test_kothare_lmi_ellipsoid_is_invariant_and_feasible():
     """(2.44): the ellipsoid {x' Q^-1 x <= 1} contains x_t, is invariant under every vertex closed
     loop (Q - Φ Q Φ' ⪰ 0), keeps ||x⁺||_2 <= x_max and ||Kx||_2 <= u_max on it; γ bounds the cost."""
     pytest.importorskip("cvxpy")
-    from casadi_rmpc.formulations.ellipsoidal import KothareLMI
+    from casadi_rmpc.solvers.lmi import KothareLMI
 
-    lmi = KothareLMI(SYS, PROB.Q, PROB.R, 8.0, 4.0)
+    lmi = KothareLMI(SYS, Q=PROB.Q, R=PROB.R, x_max=8.0, u_max=4.0)
     status, u, ell, _ = lmi.solve([5.0, 4.0])
     assert status == "optimal" and ell.contains(np.array([5.0, 4.0]), tol=1e-6)
     Q, K = ell.Q, ell.K
@@ -101,7 +102,7 @@ def test_kothare_lmi_ellipsoid_is_invariant_and_feasible():
 def test_ellipsoidal_rpi_set_is_robustly_invariant():
     """[19]'s ROA: Φ_i E ⊕ W ⊆ E checked on boundary points and the W vertices; E ⊆ X, K E ⊆ U."""
     pytest.importorskip("cvxpy")
-    from casadi_rmpc.formulations.ellipsoidal import ellipsoidal_rpi_set
+    from casadi_rmpc.solvers.lmi import ellipsoidal_rpi_set
 
     ell, rec = ellipsoidal_rpi_set(SYS, PROB.W, PROB.X, PROB.U, alphas=[0.97, 0.98, 0.99])
     pts = ell.boundary(300)
@@ -121,8 +122,8 @@ def test_highs_keeps_solving_after_seconds_of_use():
     import time
 
     Z = minimal_rpi_lpv(SYS, KZ, PROB.W, epsilon=1e-1).set
-    XN = maximal_robust_positive_invariant(SYS, K4, PROB.X, PROB.U, PROB.W).set
-    d = polytopic_tube_mpc(SYS, Z, PROB.W, PROB.X, PROB.U, 2, PROB.Q, PROB.R, np.eye(2), XN)
+    XN = maximal_robust_positive_invariant(SYS, K4, X=PROB.X, U=PROB.U, W=PROB.W).set
+    d = polytopic_tube_mpc(SYS, PROB.W, PROB.X, PROB.U, Z=Z, N=2, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=XN)
     s = QPSolver(d.feasibility(), plugin="highs", fallback=None)
     t0, statuses = time.perf_counter(), []
     while time.perf_counter() - t0 < 6.0:

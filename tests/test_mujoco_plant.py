@@ -7,8 +7,8 @@ pytest.importorskip("mujoco")
 
 from casadi_rmpc.errors import InvalidArgumentError  # noqa: E402
 from casadi_rmpc.plants import MujocoPlant  # noqa: E402
-from casadi_rmpc.runtime import PlantError  # noqa: E402
-from scenarios.flagship_ch3_mujoco import ASSET  # noqa: E402
+from casadi_rmpc.errors import PlantError  # noqa: E402
+from casadi_rmpc.scenarios.flagship_ch3_mujoco import ASSET  # noqa: E402
 
 
 def test_block_is_a_double_integrator():

@@ -6,13 +6,18 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.errors import InvalidArgumentError, PlantError
 from casadi_rmpc.formulations import shrinking_tube_mpc
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.runtime import PlantError, RobustController, run_loop
+from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, Source, Step, run_loop
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import QPSolver
-from scenarios.problems import p2_25
+from casadi_rmpc.scenarios.problems import p2_25
+
+
+def RobustController(solver, K, U, shift=None):
+    """The linear-MPC controller of these tests: a solver with the shifted-plan fallback."""
+    return MPCController(solver, fallback=ShiftedPlanFallback(K, U, shift))
 
 
 class FakePlant:
@@ -48,7 +53,7 @@ class FakeSolver:
     def __init__(self, script):
         self.script, self.k = list(script), 0
 
-    def solve(self, x):
+    def solve(self, x, **params):
         what = self.script[self.k] if self.k < len(self.script) else "ok"
         self.k += 1
         if what == "raise":
@@ -110,15 +115,16 @@ def test_paced_mode_keeps_the_rate():
 def test_robust_controller_on_a_real_qp_falls_back_outside_the_roa():
     p = p2_25()
     Kl, _ = p.system.lqr(p.Q, p.R)
-    s = QPSolver(shrinking_tube_mpc(p.system, Kl, p.W, p.X, p.U, 5, p.Q, p.R))
+    s = QPSolver(shrinking_tube_mpc(p.system, Kl, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R))
     ctrl = RobustController(s, Kl, p.U, shift="tube")
     plant = LinearPlant(p.system, p.W, "vertex", seed=0)
     res = run_loop(ctrl, plant, 30, 0.05, x0=[7.0, 1.0])
     assert not res.faults  # inside the ROA: no fallback, all QPs solved
     stats = res.latency_stats()
     assert stats["median_us"] > 0 and stats["max_us"] >= stats["p99_us"] >= stats["median_us"]
-    u, info = ctrl([9.5, 0.0])  # outside X: infeasible -> shifted tube plan
-    assert info["fallback"].startswith("shifted plan") and np.all(np.abs(u) <= 4)
+    step = ctrl([9.5, 0.0])  # outside X: infeasible -> shifted tube plan
+    assert step.source is Source.FALLBACK and step.fault.action.startswith("shifted plan")
+    assert np.all(np.abs(step.u) <= 4)
 
 
 def test_iteration_limit_is_a_failed_solve_and_a_logged_fallback():
@@ -126,7 +132,7 @@ def test_iteration_limit_is_a_failed_solve_and_a_logged_fallback():
     success), the controller falls back to the shifted plan, and the next good solve recovers."""
     p = p2_25()
     Kl, _ = p.system.lqr(p.Q, p.R)
-    d = shrinking_tube_mpc(p.system, Kl, p.W, p.X, p.U, 5, p.Q, p.R)
+    d = shrinking_tube_mpc(p.system, Kl, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R)
     good = QPSolver(d)
     starved = QPSolver(d, plugin="osqp", options={"osqp": {"max_iter": 2, "verbose": False, "polish": False}},
                        fallback=None)
@@ -138,7 +144,7 @@ def test_iteration_limit_is_a_failed_solve_and_a_logged_fallback():
         def __init__(self):
             self.k = 0
 
-        def solve(self, x):
+        def solve(self, x, **params):
             self.k += 1
             return (starved if self.k == 2 else good).solve(x)
 
@@ -147,3 +153,125 @@ def test_iteration_limit_is_a_failed_solve_and_a_logged_fallback():
     assert [f.step for f in res.faults] == [1]
     assert res.faults[0].kind in ("failed", "inaccurate") and res.faults[0].action.startswith("shifted plan")
     assert np.all(p.X.contains(res.x, tol=1e-9)) and np.all(p.U.contains(res.u, tol=1e-9))
+
+
+# --------------------------------------------------------------------------- the protocols
+def _mock_plant(nx=2, dt=0.01):
+    """A Plant fake typed by the protocol: x+ = x + dt u."""
+    from unittest.mock import Mock
+
+    from casadi_rmpc.runtime import Plant
+
+    plant = Mock(spec=Plant)
+    plant.dt, plant.nx = dt, nx
+    state = {"x": np.zeros(nx)}
+
+    def reset(x0):
+        state["x"] = np.asarray(x0, float).copy()
+        return state["x"].copy()
+
+    def step(u):
+        state["x"] = state["x"] + dt * np.asarray(u, float)
+        return state["x"].copy()
+
+    plant.reset.side_effect = reset
+    plant.step.side_effect = step
+    plant.state.side_effect = lambda: state["x"].copy()
+    return plant
+
+
+def test_task_owns_measurement_termination_and_success_and_the_observer_estimates():
+    """Output feedback through the one loop: the Task measures y = C x + noise, the Observer
+    turns it into x̂, the controller sees only x̂, the Task ends the episode and judges it."""
+    from unittest.mock import Mock
+
+    from casadi_rmpc import LTISystem
+    from casadi_rmpc.runtime import Controller, LuenbergerObserver, Task
+
+    sys_ = LTISystem([[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]], C=[[1.0, 0.0]], dt=0.1)
+    assert sys_.ny == 1 and sys_.dt == 0.1
+    L = np.array([[0.6], [0.9]])
+    obs = LuenbergerObserver(sys_, L, x0_hat=[0.0, 0.0])
+    rng = np.random.default_rng(0)
+
+    class Plant:
+        dt, nx = 0.1, 2
+
+        def reset(self, x0):
+            self.x = np.asarray(x0, float)
+            return self.x.copy()
+
+        def state(self):
+            return self.x.copy()
+
+        def step(self, u):
+            self.x = sys_.step(self.x, u)
+            return self.x.copy()
+
+    task = Mock(spec=Task)
+    task.measure.side_effect = lambda plant, k: sys_.C @ plant.state() + rng.normal(scale=1e-3, size=1)
+    task.done.side_effect = lambda k, x: np.linalg.norm(x) < 0.05
+    task.success.side_effect = lambda res: res.stop_reason == "task done"
+    Kfb = np.array([[-3.0, -3.5]])
+    seen = []
+    ctrl = Mock(spec=Controller)
+    ctrl.side_effect = lambda y, deadline_s=None: (seen.append(y), Step(Kfb @ y, Source.SOLVER))[1]
+    res = run_loop(ctrl, Plant(), 400, 0.1, x0=[1.0, 0.0], task=task, observer=obs)
+    assert res.success and res.stop_reason == "task done" and len(res.steps) < 400
+    assert all(np.shape(y) == (2,) for y in seen)  # the controller got estimates, not y
+    assert res.estimates.shape == (len(res.steps), 2)
+    assert np.linalg.norm(res.estimates[-1] - res.x[-2]) < 0.05  # the estimate converged
+    assert task.measure.call_count == len(res.steps)
+
+
+def test_observer_rejects_unstable_error_dynamics():
+    from casadi_rmpc import LTISystem
+    from casadi_rmpc.errors import UnstableSystemError
+    from casadi_rmpc.runtime import LuenbergerObserver
+
+    sys_ = LTISystem([[1.1, 0.0], [0.0, 1.0]], [[0.0], [1.0]], C=[[1.0, 0.0]])
+    with pytest.raises(UnstableSystemError, match="L"):
+        LuenbergerObserver(sys_, [[0.5], [0.0]])
+
+
+def test_loop_arguments_and_controller_output_are_checked():
+    plant = _mock_plant()
+    ok = MPCController(FakeSolver([]))
+    with pytest.raises(InvalidArgumentError, match="control_dt"):
+        run_loop(ok, plant, 3, 0.0, x0=[0.0, 0.0])
+    fresh = _mock_plant()
+    fresh.state.side_effect = AttributeError("no state")
+    with pytest.raises(InvalidArgumentError, match="x0"):
+        run_loop(ok, fresh, 3, 0.01)
+    from casadi_rmpc.errors import DimensionError
+
+    with pytest.raises(DimensionError, match="x0"):
+        run_loop(ok, plant, 3, 0.01, x0=[0.0, 0.0, 0.0])  # a 3-vector for a 2-state plant
+    res = run_loop(lambda y, deadline_s=None: "fast", plant, 3, 0.01, x0=[0.0, 0.0])
+    assert res.stopped_early and res.faults[-1].kind == "bad_input" and "str" in res.faults[-1].detail
+    with pytest.raises(InvalidArgumentError, match="solve"):
+        MPCController("not a solver")
+
+
+def test_linear_plant_rejects_a_disturbance_set_of_the_wrong_dimension():
+    from casadi_rmpc.errors import DimensionError
+
+    p = p2_25()
+    with pytest.raises(DimensionError, match="W"):
+        LinearPlant(p.system, Box([-0.1], [0.1]))
+
+
+def test_fallback_policy_is_injectable():
+    """A nonlinear robot's own fallback (here: brake to zero input) replaces the linear one."""
+    class Brake:
+        def observe(self, solution, step):
+            pass
+
+        def __call__(self, x, step):
+            return np.zeros(1), "brake"
+
+    ctrl = MPCController(FakeSolver(["infeasible"]), fallback=Brake())
+    res = run_loop(ctrl, _mock_plant(), 2, 0.01, x0=[1.0, 0.0])
+    assert res.faults[0].action == "brake" and res.u[0] == pytest.approx([0.0])
+    assert res.steps[0].source is Source.FALLBACK and res.steps[1].source is Source.SOLVER
+    assert res.status == ["fallback", "optimal"]

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-import scenarios
+import casadi_rmpc.scenarios as scenarios
 from casadi_rmpc.cli import main
 
 REQUIRED_KEYS = {

@@ -6,28 +6,28 @@ import pytest
 from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.formulations import net_additive_bound, simple_robust_mpc, terminal_cost_matrix
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.runtime import AdaptiveHorizonController, simulate
+from casadi_rmpc.runtime import MPCController, simulate
 from casadi_rmpc.sets import grid_roa
-from casadi_rmpc.solvers import QPSolver
-from scenarios.problems import p2_54
+from casadi_rmpc.scenarios.problems import K_CH3 as K
+from casadi_rmpc.scenarios.problems import p2_25, p2_54
+from casadi_rmpc.solvers import QPSolver, SolverBank
 
 PROB = p2_54()
-K = np.array([[-0.4866, -0.4374]])  # §3.4
 
 
 @pytest.fixture(scope="module")
 def bank():
-    return simple_robust_mpc(PROB.system, K, PROB.W, PROB.X, PROB.U, 4, PROB.Q, PROB.R)
+    return simple_robust_mpc(PROB.system, K, PROB.W, PROB.X, PROB.U, N=4, Q=PROB.Q, R=PROB.R)
 
 
 @pytest.fixture(scope="module")
 def controller(bank):
-    return AdaptiveHorizonController([QPSolver(d) for d in bank.declarations])
+    return MPCController(SolverBank([QPSolver(d) for d in bank.declarations]))
 
 
 def test_net_additive_bound_against_sampling(rng):
     """(2.57): w̃_max bounds ||Δ_A x + Δ_B u + w||_∞ at sampled uncertainty, states and inputs."""
-    wt = net_additive_bound(PROB.system, PROB.X, PROB.U, PROB.W)
+    wt = net_additive_bound(PROB.system, PROB.W, PROB.X, PROB.U)
     assert wt == pytest.approx(0.1 * 8 + 0.1 * 4 + 0.1)  # ||Δ_A||_∞ = ||Δ_B||_∞ = 0.1 on P-2.54
     dA, dB = PROB.system.delta_A, PROB.system.delta_B
     worst = 0.0
@@ -58,9 +58,10 @@ def test_one_step_problem_is_feasible_on_the_terminal_set(bank):
 def test_closed_loop_vertex_switching_theorem_3_1(bank, controller):
     """F1 + Theorem 3.1: from ROA vertices, with the model switched among the vertex pairs every
     step (and at the true model), some horizon stays feasible and no constraint is violated."""
-    roa = grid_roa(lambda x: controller(x)[1].success, PROB.X, 9)
+    roa = grid_roa(lambda x: controller.solver.solve(x).success, PROB.X, 9)
     starts = np.vstack([roa.hull.vertices, roa.hull.vertices.mean(axis=0)])
-    true_model = [(np.array([[1, 0.05], [0, 1]]), np.array([[0], [1.1]]))]
+    true = p2_25().system  # the true (A, B) of (2.54)
+    true_model = [(true.A, true.B)]
     for i, x0 in enumerate(starts):
         for models, switching in ((PROB.system.vertex_pairs, True), (true_model, False)):
             for sampler in ("vertex", "worst_case"):
@@ -73,9 +74,9 @@ def test_closed_loop_vertex_switching_theorem_3_1(bank, controller):
 
 def test_bad_input():
     with pytest.raises(InvalidArgumentError, match="LPVSystem"):
-        simple_robust_mpc(PROB.system.nominal, K, PROB.W, PROB.X, PROB.U, 3, PROB.Q, PROB.R)
+        simple_robust_mpc(PROB.system.nominal, K, PROB.W, PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R)
     with pytest.raises(InvalidArgumentError, match="norm"):
-        net_additive_bound(PROB.system, PROB.X, PROB.U, PROB.W, norm="fro")
+        net_additive_bound(PROB.system, PROB.W, PROB.X, PROB.U, "fro")
 
 
 def test_rollout_policy_3_25_keeps_constraints(bank):

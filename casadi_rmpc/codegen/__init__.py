@@ -1,24 +1,30 @@
-"""Generate -> build -> load: a declaration compiled to C through CasADi code generation.
+"""Generate -> build -> load: a declaration compiled to C.
 
-* ``generate(declaration, out_dir)`` writes C sources for two functions of the parameter vector:
-  the QP itself (``<name>``: p -> z, f, g) and its phase-1 problem (``<name>_phase1``: p -> s, the
-  smallest uniform relaxation of the inequalities that makes the QP feasible). A compiled QP only
-  reports pass/fail; the phase-1 optimum certifies *infeasible* (s > tol) versus *failed*.
-* ``build(sources)`` compiles a shared library with gcc ``-O3 -Wall -Werror``, linking the QP
-  solver's library from the CasADi package (daqp: ``-ldaqp``; osqp: ``-losqp``; qrqp: none).
-* ``load(library, declaration)`` returns a :class:`CompiledSolver` whose ``solve(x, **params)``
-  has the interpreted solver's signature and returns the same ``Solution`` type.
+* ``compile_solver(declaration, out_dir)`` is the default path: for LP/QP the real-time backend
+  (``casadi_rmpc.codegen.warm``: the QP's matrices as constants, DAQP set up once and warm-started,
+  learned sets updated in place), for NLP CasADi's generated ``nlpsol`` (IPOPT, ``sqpmethod`` with
+  ``qrqp``, or FATROP).
+* ``generate(declaration, out_dir, plugin)`` writes C through CasADi's code generation: for QPs
+  the qpsol and its phase-1 problem (``<name>_phase1``: p -> s, the smallest uniform relaxation
+  of the inequalities that makes the QP feasible; a compiled QP only reports pass/fail, so s > tol
+  certifies *infeasible* versus *failed*); for NLPs the nlpsol with its initial guess as inputs.
+  Plugins CasADi cannot generate (qpOASES, HiGHS, ...) raise ``CodegenUnsupportedError`` first.
+* ``build(sources)`` compiles a shared library with gcc ``-O3 -Wall -Werror``, linking the
+  solver's library from the CasADi package (daqp, osqp, ipopt, fatrop + blasfeo; qrqp: none).
+* ``load(library, declaration)`` returns a compiled solver whose ``solve(x, **params)`` has the
+  interpreted solver's signature and returns the same ``Solution`` type, with the same fallback.
+  ``compile_casadi_solver`` is generate + build + load on this path (it re-sets a QP up at every
+  call: slower than the real-time backend on every QP measured here).
 
 Library names carry a hash of the declaration, the plugin and its options (QUALITY.md F10); an
-unchanged declaration is not rebuilt, and loading a library built for another declaration raises.
-Nothing is unpickled: the hash is a C string compiled into the library.
-
-``compile_warm_solver`` (``casadi_rmpc.codegen.warm``) is the real-time backend: the same QP in C
-with DAQP set up once and warm-started between solves (see that module).
+unchanged declaration is not rebuilt, and loading a library built for another declaration raises
+``ArtifactMismatchError``. Nothing is unpickled: the hash is a C string compiled into the library.
 """
 
-from .compile import CODEGEN_PLUGINS, CompiledSolver, GeneratedSources, build, compile_solver, generate, load
-from .warm import WarmDaqpSolver, compile_warm_solver
+from .compile import (CODEGEN_PLUGINS, NLP_CODEGEN_PLUGINS, CompiledNLPSolver, CompiledSolver, GeneratedSources,
+                      build, compile_casadi_solver, generate, load)
+from .warm import WarmDaqpSolver, compile_solver, compile_warm_solver
 
-__all__ = ["generate", "build", "load", "compile_solver", "CompiledSolver", "GeneratedSources",
-           "CODEGEN_PLUGINS", "WarmDaqpSolver", "compile_warm_solver"]
+__all__ = ["compile_solver", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
+           "CompiledNLPSolver", "GeneratedSources", "CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "WarmDaqpSolver",
+           "compile_warm_solver"]

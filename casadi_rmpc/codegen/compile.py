@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import subprocess
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,15 +16,20 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import BackendError, InvalidArgumentError
-from ..solvers.qp import PLUGINS, PackedSolver, Solution, _affine_outputs
+from .._validate import as_vector
+from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
+from ..formulations.declaration import Declaration, ProblemKind
+from ..solvers.nlp import nlp_options
+from ..solvers.qp import NEEDS_DEFINITE, PLUGINS, PackedSolver, Solution, Status, _affine_outputs, definite_cost
 
-__all__ = ["CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "generate", "build", "load",
-           "compile_solver", "library_hash"]
+__all__ = ["CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "CompiledNLPSolver",
+           "generate", "build", "load", "compile_casadi_solver", "library_hash"]
 
-#: plugins whose qpsol CasADi can generate, and the libraries they link
+#: qpsol plugins CasADi can generate, and the libraries they link
 CODEGEN_PLUGINS = {"daqp": ["-ldaqp"], "osqp": ["-losqp"], "qrqp": []}
-_LINK = {**CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"]}  # casadi_rmpc.codegen.warm's sources too
+#: nlpsol plugins CasADi can generate (checked with casadi 3.8.2 and gcc), and their libraries
+NLP_CODEGEN_PLUGINS = {"ipopt": ["-lipopt"], "sqpmethod": [], "fatrop": ["-lfatrop", "-lblasfeo"]}
+_LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"]}  # warm.py's sources too
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
 # Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
 # 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.
@@ -50,7 +56,8 @@ def library_hash(declaration, plugin: str, options: dict | None = None) -> str:
 
 def _qp_function(d, plugin, options, name):
     opts = {"error_on_fail": True, **PLUGINS[plugin], **(options or {})}
-    qp = ca.qpsol(f"{name}_qp", plugin, {"x": d.z, "p": d.p, "f": d.f, "g": d.g}, opts)
+    f = definite_cost(d) if plugin in NEEDS_DEFINITE else d.f
+    qp = ca.qpsol(f"{name}_qp", plugin, {"x": d.z, "p": d.p, "f": f, "g": d.g}, opts)
     p = ca.MX.sym("p", d.n_p)
     r = qp(p=p, lbg=d.lbg, ubg=d.ubg, lbx=d.lbz, ubx=d.ubz)
     return ca.Function(name, [p], [r["x"], r["f"], r["g"]], ["p"], ["z", "f", "g"])
@@ -76,10 +83,39 @@ def _phase1_function(d, plugin, options, name):
     return ca.Function(name, [p], [r["x"][-1]], ["p"], ["s"])
 
 
-def generate(declaration, out_dir, plugin: str = "daqp", options: dict | None = None) -> GeneratedSources:
-    """Write ``<name>.c`` (QP and phase-1 functions, plus the hash) into ``out_dir``."""
-    if plugin not in CODEGEN_PLUGINS:
-        raise InvalidArgumentError(f"plugin {plugin!r} cannot be code generated; valid: {sorted(CODEGEN_PLUGINS)}")
+def _nlp_function(d, plugin, options, name):
+    """p, z_init, lam_z_init, lam_g_init -> z, f, g, lam_g, lam_z; fails (nonzero return) unless
+    the solver reports success."""
+    opts = {**nlp_options(plugin, options), "error_on_fail": True}
+    solver = ca.nlpsol(f"{name}_nlp", plugin, {"x": d.z, "p": d.p, "f": d.f, "g": d.g}, opts)
+    p, z0 = ca.MX.sym("p", d.n_p), ca.MX.sym("z_init", d.n_z)
+    lz, lg = ca.MX.sym("lam_z_init", d.n_z), ca.MX.sym("lam_g_init", d.n_g)
+    r = solver(x0=z0, p=p, lam_x0=lz, lam_g0=lg, lbg=d.lbg, ubg=d.ubg, lbx=d.lbz, ubx=d.ubz)
+    return ca.Function(name, [p, z0, lz, lg], [r["x"], r["f"], r["g"], r["lam_g"], r["lam_x"]],
+                       ["p", "z_init", "lam_z_init", "lam_g_init"], ["z", "f", "g", "lam_g", "lam_z"])
+
+
+def check_codegen_plugin(declaration, plugin: str) -> None:
+    """Raise CodegenUnsupportedError (before any C is written) for a plugin CasADi cannot generate."""
+    if not isinstance(declaration, Declaration):
+        raise InvalidArgumentError(f"code generation needs a Declaration; got {type(declaration).__name__}")
+    valid = NLP_CODEGEN_PLUGINS if declaration.kind is ProblemKind.NLP else CODEGEN_PLUGINS
+    if plugin not in valid:
+        raise CodegenUnsupportedError(f"plugin {plugin!r} cannot be code generated for a {declaration.kind.value} "
+                                      f"declaration; valid: {sorted(valid)}")
+
+
+def default_plugin(declaration) -> str:
+    """daqp for LP/QP, IPOPT for NLP (the interpreted defaults)."""
+    return "ipopt" if declaration.kind is ProblemKind.NLP else "daqp"
+
+
+def generate(declaration, out_dir, plugin: str | None = None, options: dict | None = None) -> GeneratedSources:
+    """Write ``<name>.c`` into ``out_dir``: for LP/QP the qpsol and its phase-1 problem, for NLP
+    the nlpsol with its initial guess as inputs; plus the library's hash. Written to a private
+    temporary name and renamed, so a reader never sees a half-written file."""
+    plugin = plugin or default_plugin(declaration)
+    check_codegen_plugin(declaration, plugin)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = library_hash(declaration, plugin, options)
@@ -87,53 +123,80 @@ def generate(declaration, out_dir, plugin: str = "daqp", options: dict | None = 
     c_file = out_dir / f"{name}.c"
     if not c_file.exists():
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
-        cg.add(_qp_function(declaration, plugin, options, name))
-        cg.add(_phase1_function(declaration, plugin, options, f"{name}_phase1"))
-        cwd = os.getcwd()
-        try:
-            os.chdir(out_dir)
-            cg.generate()
-        finally:
-            os.chdir(cwd)
-        with open(c_file, "a") as fh:  # the library's own record of what it solves (F10)
-            fh.write(f'\nCASADI_SYMBOL_EXPORT const char* casadi_rmpc_library_hash(void) {{ return "{digest}"; }}\n')
+        if declaration.kind is ProblemKind.NLP:
+            cg.add(_nlp_function(declaration, plugin, options, name))
+        else:
+            cg.add(_qp_function(declaration, plugin, options, name))
+            cg.add(_phase1_function(declaration, plugin, options, f"{name}_phase1"))
+        with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+            cwd = os.getcwd()
+            try:
+                os.chdir(tmp)
+                cg.generate()
+            finally:
+                os.chdir(cwd)
+            tmp_c = Path(tmp) / f"{name}.c"
+            with open(tmp_c, "a") as fh:  # the library's own record of what it solves (F10)
+                fh.write(f'\nCASADI_SYMBOL_EXPORT const char* casadi_rmpc_library_hash(void) '
+                         f'{{ return "{digest}"; }}\n')
+            os.replace(Path(tmp) / f"{name}.h", c_file.with_suffix(".h"))
+            os.replace(tmp_c, c_file)
     return GeneratedSources(name, digest, c_file, plugin)
 
 
 def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> Path:
-    """Compile the shared library next to the sources (skipped if it already exists)."""
+    """Compile the shared library next to the sources (skipped if it already exists). gcc writes
+    a private temporary file that is renamed into place, so concurrent builds never race."""
     lib = sources.c_file.with_suffix(".so")
     if lib.exists():
         return lib
     if shutil.which(compiler) is None:
         raise BackendError(f"compiler {compiler!r} not found")
     cdir = os.path.dirname(ca.__file__)
+    fd, tmp = tempfile.mkstemp(suffix=".so", prefix=f".{lib.stem}.", dir=lib.parent)
+    os.close(fd)
     cmd = [compiler, "-O3", "-Wall", "-Werror", "-fPIC", "-shared", str(sources.c_file), "-I", f"{cdir}/include",
-           "-L", cdir, *_LINK[sources.plugin], "-lm", f"-Wl,-rpath,{cdir}", "-o", str(lib), *extra_flags]
+           "-L", cdir, *_LINK[sources.plugin], "-lm", f"-Wl,-rpath,{cdir}", "-o", tmp, *extra_flags]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
+        os.unlink(tmp)
         raise BackendError(f"gcc failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
+    os.replace(tmp, lib)
+    return lib
+
+
+def check_library_hash(library, expected: str) -> ctypes.CDLL:
+    """Open ``library`` and check the hash compiled into it (ArtifactMismatchError if it differs)."""
+    library = Path(library)
+    if not library.exists():
+        raise InvalidArgumentError(f"library {library} does not exist")
+    try:
+        lib = ctypes.CDLL(str(library))
+    except OSError as exc:
+        raise ArtifactMismatchError(f"{library} cannot be loaded ({exc}); delete it to rebuild") from None
+    getter = getattr(lib, "casadi_rmpc_library_hash", None)
+    if getter is None:
+        raise ArtifactMismatchError(f"{library} does not export casadi_rmpc_library_hash: not a casadi_rmpc library")
+    getter.restype = ctypes.c_char_p
+    found = getter().decode()
+    if found != expected:
+        raise ArtifactMismatchError(f"library {library.name} solves hash {found}, not {expected}: "
+                                    "it was built for another declaration or options")
     return lib
 
 
 class CompiledSolver(PackedSolver):
-    """A compiled declaration with QPSolver's call signature and Solution type."""
+    """A compiled LP/QP declaration with QPSolver's call signature, Solution type and fallback."""
 
-    def __init__(self, library, declaration, name: str, expected_hash: str, residual_tol: float = 1e-6):
+    def __init__(self, library, declaration, name: str, expected_hash: str, *, residual_tol: float = 1e-6,
+                 fallback: str | None = "highs"):
         library = Path(library)
-        lib = ctypes.CDLL(str(library))
-        getter = getattr(lib, "casadi_rmpc_library_hash", None)
-        if getter is None:
-            raise BackendError(f"{library} does not export casadi_rmpc_library_hash: not a casadi_rmpc library")
-        getter.restype = ctypes.c_char_p
-        found = getter().decode()
-        if found != expected_hash:
-            raise InvalidArgumentError(f"library {library.name} solves hash {found}, not {expected_hash}: "
-                                       "it was built for another declaration or options")
+        check_library_hash(library, expected_hash)
         self.declaration = d = declaration
-        self.library, self.name, self.hash = library, name, found
+        self.library, self.name, self.hash = library, name, expected_hash
         self.residual_tol = float(residual_tol)
-        self.nu = d.outputs["u0"].shape[0]
+        self.fallback = fallback
+        self.nu = d.nu if d.mpc is not None else 0
         self._f = ca.external(name, str(library))
         self._phase1 = ca.external(f"{name}_phase1", str(library))
         self._p = np.zeros(d.n_p)
@@ -149,10 +212,10 @@ class CompiledSolver(PackedSolver):
         self._pbuf.set_res(0, memoryview(self._s))
         self._zg_lb = np.concatenate([d.lbz, d.lbg])
         self._zg_ub = np.concatenate([d.ubz, d.ubg])
-        self._p_default = d.pack(np.zeros(d.nx))
+        self._p_default = d.pack()
         self._outputs = _affine_outputs(d)
 
-    def solve_packed(self, p: np.ndarray) -> Solution:
+    def _solve_primary(self, p: np.ndarray) -> Solution:
         self._p[:] = p
         t = time.perf_counter()
         self._eval()
@@ -162,19 +225,81 @@ class CompiledSolver(PackedSolver):
         if status is None:
             self._peval()  # phase 1: is there any point at all?
             certified = self._pbuf.ret() == 0 and float(self._s[0]) > PHASE1_TOL
-            status = "infeasible" if certified else "failed"
+            status = Status.INFEASIBLE if certified else Status.FAILED
         return self._solution(status, p, self._obj[0], resid, elapsed, "compiled:" + ("ok" if ok else "fail"),
                               f"compiled-{self.name}")
 
 
-def load(library, declaration, plugin: str = "daqp", options: dict | None = None, **kwargs) -> CompiledSolver:
-    """Load a library built by :func:`build` for ``declaration``; raises if the hash differs."""
+class CompiledNLPSolver(PackedSolver):
+    """A compiled NLP declaration with NLPSolver's call signature and warm starts.
+
+    The generated function reports only success or failure (no return status), so a failed
+    compiled solve is ``failed`` where the interpreted IPOPT may say ``infeasible``."""
+
+    def __init__(self, library, declaration, name: str, expected_hash: str, *, residual_tol: float = 1e-6,
+                 warm_start: bool = True):
+        library = Path(library)
+        check_library_hash(library, expected_hash)
+        self.declaration = d = declaration
+        self.library, self.name, self.hash = library, name, expected_hash
+        self.residual_tol = float(residual_tol)
+        self.warm_start = bool(warm_start)
+        self.nu = d.nu if d.mpc is not None else 0
+        self._f = ca.external(name, str(library))
+        self._zg = np.zeros(d.n_z + d.n_g)
+        self._zg_lb = np.concatenate([d.lbz, d.lbg])
+        self._zg_ub = np.concatenate([d.ubz, d.ubg])
+        self._p_default = d.pack()
+        self._outputs = _affine_outputs(d)
+        self._guess = None
+
+    def reset(self) -> None:
+        """Forget the previous solution: the next solve starts from the declaration's guess."""
+        self._guess = None
+
+    def solve(self, x=None, *, z_init=None, **params) -> Solution:
+        """As NLPSolver.solve; ``z_init`` overrides the primal guess."""
+        if z_init is not None:
+            z_init = as_vector(z_init, "z_init", self.declaration.n_z)
+            self._guess = (z_init, self._guess[1] if self._guess else self.declaration.lam_g_init,
+                           self._guess[2] if self._guess else self.declaration.lam_z_init)
+        return super().solve(x, **params)
+
+    def _solve_primary(self, p: np.ndarray) -> Solution:
+        d = self.declaration
+        z0, lg0, lz0 = self._guess if self._guess is not None else (d.z_init, d.lam_g_init, d.lam_z_init)
+        t = time.perf_counter()
+        try:
+            z, f, g, lam_g, lam_z = (np.asarray(v, float).ravel() for v in self._f(p, z0, lz0, lg0))
+            ok = True
+        except RuntimeError:  # error_on_fail: the generated solver did not succeed
+            z = np.full(d.n_z, np.nan)
+            f, g, lam_g, lam_z, ok = np.array([np.nan]), np.full(d.n_g, np.nan), None, None, False
+        elapsed = time.perf_counter() - t
+        self._zg[:d.n_z] = z
+        self._zg[d.n_z:] = g
+        status, resid = self._certify(ok)
+        status = status or Status.FAILED
+        if status is Status.OPTIMAL and self.warm_start:
+            self._guess = (z.copy(), lam_g.copy(), lam_z.copy())
+        return self._solution(status, p, float(f[0]), resid, elapsed, "compiled:" + ("ok" if ok else "fail"),
+                              f"compiled-{self.name}", lam_g=lam_g, lam_z=lam_z)
+
+
+def load(library, declaration, plugin: str | None = None, options: dict | None = None, **kwargs):
+    """Load a library built by :func:`build` for ``declaration``; raises ArtifactMismatchError if
+    its hash differs. Returns a CompiledSolver (LP/QP) or CompiledNLPSolver (NLP)."""
+    plugin = plugin or default_plugin(declaration)
+    check_codegen_plugin(declaration, plugin)
     digest = library_hash(declaration, plugin, options)
     name = f"{declaration.name}_{plugin}_{digest}"
-    return CompiledSolver(library, declaration, name, digest, **kwargs)
+    cls = CompiledNLPSolver if declaration.kind is ProblemKind.NLP else CompiledSolver
+    return cls(library, declaration, name, digest, **kwargs)
 
 
-def compile_solver(declaration, out_dir, plugin: str = "daqp", options: dict | None = None, **kwargs) -> CompiledSolver:
-    """generate + build + load in one call (each step is skipped when its output exists)."""
+def compile_casadi_solver(declaration, out_dir, plugin: str | None = None, options: dict | None = None, **kwargs):
+    """generate + build + load through CasADi's own code generation (each step skipped when its
+    output exists). For QPs this re-sets the solver up at every call; the real-time QP backend is
+    ``compile_solver`` (``casadi_rmpc.codegen.warm``)."""
     src = generate(declaration, out_dir, plugin, options)
-    return load(build(src), declaration, plugin, options, **kwargs)
+    return load(build(src), declaration, src.plugin, options, **kwargs)

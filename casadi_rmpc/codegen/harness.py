@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import importlib.resources
 import json
 import os
 import subprocess
-import time
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ..errors import BackendError
+from ..timing import time_calls
 from ..solvers import QPSolver
 from .compile import CODEGEN_PLUGINS, build, generate, load
 from .warm import WarmDaqpSolver, generate_warm
@@ -20,10 +21,11 @@ __all__ = ["harness_dir", "export_vectors", "build_harness", "run_harness", "cod
 
 
 def harness_dir() -> Path:
-    """The repository's ``codegen/`` folder (main.c + Makefile)."""
-    d = Path(__file__).resolve().parents[2] / "codegen"
+    """The C harness (main.c, main_warm.c, Makefile): the repository's ``codegen/`` folder,
+    installed as the package data ``casadi_rmpc._harness``."""
+    d = Path(importlib.resources.files("casadi_rmpc._harness"))
     if not (d / "main.c").exists():
-        raise BackendError(f"the C harness is not at {d}: run from a clone of the repository (pip install -e .)")
+        raise BackendError(f"the C harness is not at {d}: the installation is incomplete")
     return d
 
 
@@ -44,6 +46,7 @@ def export_vectors(declaration, solver: QPSolver, states, path) -> int:
 
 
 def build_harness(sources, out_dir) -> Path:
+    """Build the stand-alone C harness for generated sources (skipped if it exists)."""
     out = Path(out_dir) / f"harness_{sources.name}"
     if out.exists():
         return out
@@ -61,6 +64,7 @@ def build_harness(sources, out_dir) -> Path:
 
 
 def run_harness(binary, vectors, repeats: int = 20) -> dict:
+    """Run the harness on a vector file; its timing JSON plus whether its self-check passed."""
     res = subprocess.run([str(binary), str(vectors), str(repeats)], capture_output=True, text=True)
     try:
         out = json.loads(res.stdout.strip().splitlines()[-1])
@@ -71,12 +75,7 @@ def run_harness(binary, vectors, repeats: int = 20) -> dict:
 
 
 def _median_us(fn, xs) -> float:
-    t = []
-    for x in xs:
-        t0 = time.perf_counter()
-        fn(x)
-        t.append(time.perf_counter() - t0)
-    return float(np.median(t) * 1e6)
+    return time_calls(fn, xs)["median_s"] * 1e6
 
 
 def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=None, seed: int = 0,
@@ -88,7 +87,7 @@ def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=Non
     compiled = load(lib, declaration)
     interpreted = QPSolver(declaration, fallback=None)
     rng = np.random.default_rng(seed)
-    lim = lim if lim is not None else 1.2 * float(np.max(np.abs(declaration.info.get("x_box", [10.0]))))
+    lim = 12.0 if lim is None else float(lim)  # states uniform in [-lim, lim]^nx
     xs = rng.uniform(-lim, lim, size=(samples, declaration.nx))
     referee = _Referee(declaration)
     mism, resolved, diff = referee.compare(interpreted, compiled, xs)
@@ -166,4 +165,4 @@ def warm_report(declaration, out_dir, xs, interpreted, harness_cases: int = 200,
             "warm_python_median_us": _median_us(warm.solve, xs[:200]),
             "warm_equivalence_max_abs_diff": diff, "warm_status_mismatches": int(mism),
             "warm_resolved_interpreted_failures": int(resolved),
-            "warm_frozen_parameters": warm.frozen}
+            "warm_matrix_parameters": warm.matrix_parameters}

@@ -1,89 +1,109 @@
-"""A compiled, warm-started DAQP solver for one declaration ("daqp-warm").
+"""A compiled, warm-started DAQP solver for one declaration ("daqp-warm"): the real-time backend.
 
 CasADi's daqp interface sets the problem up again at every call (dense copies of H and A, the
 Cholesky factor of H, the transformed constraint matrix M = A R^-1, a cold working set). In our
-declarations H and A never change between solves: the measured state and the learned offsets
-only move the linear term and the constraint bounds. This backend therefore writes C that
+declarations H never changes between solves, and A changes only when a learned set does: the
+measured state moves only the linear term and the constraint bounds. This backend writes C that
 
 * holds H, A and the affine maps p -> (f, bounds) as constants (extracted exactly from the
-  declaration, which is quadratic in z and affine in p);
+  declaration, which is quadratic in z and affine in p), and A(p) = A0 + Σ p_j A_j for the
+  parameters that enter the constraint matrix (a box W's offsets multiply the multipliers of the
+  LP-dual rows), as the sparse triplets of the entries that move;
 * calls ``setup_daqp`` once, then per solve only ``update_ldp(UPDATE_v | UPDATE_d)`` (two
   matrix-vector products) and ``daqp_solve`` from the previous working set (a warm start);
+* when a matrix parameter changed since the previous solve (a learned set was updated), rebuilds
+  A in place, re-factors with ``update_ldp(UPDATE_M | ...)`` and starts that solve cold; the
+  count is ``WarmDaqpSolver.matrix_updates``;
 * returns z, g(z; p) and the objective including its p-dependent constant, so the Solution (and
   its residual certificate) is the same object the interpreted solver returns.
 
 After any exit other than optimal the next solve starts cold. DAQP's infeasibility exit is its
-dual certificate, as in the interpreted daqp path; a success whose residual fails is "inaccurate".
+dual certificate, as in the interpreted daqp path; a success whose residual fails is "inaccurate"
+and, like every solver here, falls back to an interpreted HiGHS re-solve.
 """
 
 from __future__ import annotations
 
 import ctypes
-import dataclasses
+import os
+import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ..errors import BackendError, InvalidArgumentError
-from ..solvers.qp import PackedSolver, Solution, _affine_outputs
-from .compile import GeneratedSources, build, library_hash
+from ..errors import BackendError, InvalidArgumentError, NotAQPError
+from ..solvers.qp import PackedSolver, Solution, Status, _affine_outputs, definite_cost
+from .compile import GeneratedSources, build, check_library_hash, library_hash
 
-__all__ = ["extract_qp", "generate_warm", "WarmDaqpSolver", "compile_warm_solver", "WARM_PLUGIN"]
+__all__ = ["extract_qp", "matrix_parameters", "generate_warm", "WarmDaqpSolver", "compile_warm_solver",
+           "compile_solver", "WARM_PLUGIN"]
 
 WARM_PLUGIN = "daqp-warm"
 _INF = 1e30  # DAQP_INF
-_EXIT = {1: "optimal", 2: "optimal", -1: "infeasible"}
+_EXIT = {-1: Status.INFEASIBLE}  # DAQP exit flags other than success (1, 2)
 
 
-def frozen_parameters(d) -> list[str]:
-    """Parameters that enter H or the constraint matrix (e.g. a box W's offsets multiply the
-    |a| auxiliaries of a dual): the warm solver fixes them at their defaults."""
-    H = ca.hessian(d.f, d.z)[0]
+def matrix_parameters(d) -> list[str]:
+    """Parameters that enter the constraint matrix (e.g. a box W's offsets multiply the dual
+    multipliers of the LP-dual rows, so a learned support changes A). The warm backend updates
+    A in place when one of them changes (DAQP's ``update_ldp(UPDATE_M)``) and starts that solve
+    cold. Raises NotAQPError for a parameter that enters the Hessian."""
+    H = ca.hessian(definite_cost(d), d.z)[0]
     Jg = ca.jacobian(d.g, d.z)
     out = []
     for name, (sl, _) in d.parameters.items():
         sym = d.p[sl.start:sl.stop]
-        if ca.depends_on(Jg, sym) or ca.depends_on(H, sym):
+        if ca.depends_on(H, sym):
+            raise NotAQPError(f"{d.name}: parameter {name!r} enters the Hessian; the warm backend needs it constant")
+        if ca.depends_on(Jg, sym):
             out.append(name)
     return out
 
 
-def specialize(d, names):
-    """The declaration with the named parameters replaced by their default values."""
-    if not names:
-        return d
-    syms = ca.vertcat(*[d.p[d.parameters[n][0].start:d.parameters[n][0].stop] for n in names])
-    vals = ca.DM(np.concatenate([d.parameters[n][1] for n in names]))
-    sub = lambda e: ca.substitute(e, syms, vals)  # noqa: E731
-    return dataclasses.replace(d, f=sub(d.f), g=sub(d.g), outputs={k: sub(v) for k, v in d.outputs.items()},
-                               info={**d.info, "frozen_parameters": list(names)})
-
-
 def extract_qp(d) -> dict:
-    """min ½ z'Hz + (f0 + Fp p)'z + c(p) s.t. lbg <= A z + b0 + Bp p <= ubg, lbz <= z <= ubz."""
+    """min ½ z'Hz + (f0 + Fp p)'z + c(p) s.t. lbg <= A(p) z + b0 + Bp p <= ubg, lbz <= z <= ubz,
+    with A(p) = A0 + Σ_j p_j A_j over the entries j of the matrix parameters (``AP``: a list of
+    (j, A_j)). The cost is ``definite_cost(d)`` (DAQP needs a definite Hessian)."""
+    f = definite_cost(d)
     z0, p0 = np.zeros(d.n_z), np.zeros(d.n_p)
-    H = ca.hessian(d.f, d.z)[0]
+    H = ca.hessian(f, d.z)[0]
     Jg = ca.jacobian(d.g, d.z)
-    grad = ca.gradient(d.f, d.z)
-    fun = ca.Function("qp_data", [d.z, d.p], [H, Jg, ca.jacobian(grad, d.p), ca.jacobian(d.g, d.p),
-                                             ca.hessian(d.f, d.p)[0], grad, d.g, d.f, ca.gradient(d.f, d.p)])
+    grad = ca.gradient(f, d.z)
+    fun = ca.Function("qp_data", [d.z, d.p], [H, Jg, ca.jacobian(grad, d.p), ca.jacobian(d.g - ca.mtimes(Jg, d.z), d.p),
+                                             ca.hessian(f, d.p)[0], grad, d.g, f, ca.gradient(f, d.p)])
     H_, A_, Fp, Bp, Pp, f0, b0, c0, q = (np.asarray(v, float) for v in fun(z0, p0))
+    jac = ca.Function("A_of_p", [d.p], [ca.substitute(Jg, d.z, ca.DM(z0))])
+    AP = []
+    for name in matrix_parameters(d):
+        sl = d.parameters[name][0]
+        for j in range(sl.start, sl.stop):
+            e = np.zeros(d.n_p)
+            e[j] = 1.0
+            Aj = np.asarray(jac(e), float) - A_
+            if np.any(Aj):
+                AP.append((j, Aj))
     # the declaration must be a QP with p-affine data: check at a random (z, p)
     rng = np.random.default_rng(1)
     zr, pr = rng.normal(size=d.n_z), rng.normal(size=d.n_p)
     H2, A2, Fp2, Bp2, Pp2, _, g2, f2, _ = (np.asarray(v, float) for v in fun(zr, pr))
-    for a, b in ((H_, H2), (A_, A2), (Fp, Fp2), (Bp, Bp2), (Pp, Pp2)):
+    A_pr = A_ + sum((pr[j] * Aj for j, Aj in AP), np.zeros_like(A_))
+    for a, b in ((H_, H2), (A_pr, A2), (Fp, Fp2), (Pp, Pp2)):
         if not np.allclose(a, b, rtol=0, atol=1e-12):
-            raise InvalidArgumentError(f"{d.name}: not a QP with data affine in the parameters")
+            raise NotAQPError(f"{d.name}: not a QP with data affine in the parameters")
     f0, b0, q = f0.ravel(), b0.ravel(), q.ravel()
     f_pred = 0.5 * zr @ H_ @ zr + (f0 + Fp @ pr) @ zr + c0.item() + q @ pr + 0.5 * pr @ Pp @ pr
     if not np.isclose(f_pred, f2.item(), rtol=1e-9, atol=1e-9):
-        raise InvalidArgumentError(f"{d.name}: the objective has z-p cross terms beyond f0 + Fp p")
-    if not np.allclose(A_ @ zr + b0 + Bp @ pr, g2.ravel(), atol=1e-9):
-        raise InvalidArgumentError(f"{d.name}: g is not affine in (z, p)")
-    return {"H": H_, "A": A_, "f0": f0, "Fp": Fp, "c0": c0.item(), "q": q, "Pp": Pp, "b0": b0, "Bp": Bp}
+        raise NotAQPError(f"{d.name}: the objective has z-p cross terms beyond f0 + Fp p")
+    if not np.allclose(A_pr @ zr + b0 + Bp @ pr, g2.ravel(), atol=1e-9):
+        raise NotAQPError(f"{d.name}: g is not affine in z with p-affine data")
+    return {"H": H_, "A": A_, "AP": AP, "f0": f0, "Fp": Fp, "c0": c0.item(), "q": q, "Pp": Pp, "b0": b0, "Bp": Bp}
+
+
+def _int_arr(name, a) -> str:
+    vals = ",".join(str(int(v)) for v in np.ravel(a)) or "0"
+    return f"static const int {name}[{max(np.size(a), 1)}] = {{{vals}}};\n"
 
 
 def _arr(name, a) -> str:
@@ -96,10 +116,9 @@ def _bound(v):
 
 
 def generate_warm(declaration, out_dir) -> GeneratedSources:
-    """Write ``<name>.c`` for the warm-started DAQP solver of ``declaration``."""
+    """Write ``<name>.c`` for the warm-started DAQP solver of ``declaration`` (atomically)."""
     d = declaration
     digest = library_hash(d, WARM_PLUGIN)
-    d = specialize(d, frozen_parameters(d))
     name = f"{d.name}_daqpwarm_{digest}"
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -109,25 +128,35 @@ def generate_warm(declaration, out_dir) -> GeneratedSources:
     q = extract_qp(d)
     nz, ng, npar = d.n_z, d.n_g, d.n_p
     eq = (d.lbz == d.ubz).tolist() + (d.lbg == d.ubg).tolist()
+    # A(p) = A0 + Σ p_j A_j as (flat index into A, j, value) triplets: only the entries that move
+    trip = [(int(k), j, float(Aj.ravel()[k])) for j, Aj in q["AP"] for k in np.flatnonzero(Aj.ravel())]
+    mp = sorted({j for j, _ in q["AP"]})
     src = [f"/* {name}: warm-started DAQP for declaration {d.name} (casadi_rmpc, generated) */\n",
            "#include <string.h>\n#include \"daqp/api.h\"\n#include \"daqp/utils.h\"\n#include \"daqp/auxiliary.h\"\n",
-           f"#define NZ {nz}\n#define NG {ng}\n#define NP {npar}\n",
+           f"#define NZ {nz}\n#define NG {ng}\n#define NP {npar}\n#define NAP {len(trip)}\n#define NMP {len(mp)}\n",
            _arr("H", q["H"]), _arr("A", q["A"]),  # A row-major (numpy C order) as DAQP expects
+           _int_arr("AP_IDX", [t[0] for t in trip]), _int_arr("AP_P", [t[1] for t in trip]),
+           _arr("AP_VAL", [t[2] for t in trip]), _int_arr("MP", mp), _arr("PDEF", d.pack()),
            _arr("F0", q["f0"]), _arr("FP", q["Fp"]), _arr("B0", q["b0"]), _arr("BP", q["Bp"]),
            _arr("QV", q["q"]), _arr("PP", q["Pp"]), f"static const double C0 = {q['c0']!r};\n",
            _arr("LB", _bound(np.concatenate([d.lbz, d.lbg]))), _arr("UB", _bound(np.concatenate([d.ubz, d.ubg]))),
            f"static const int EQ[{nz + ng}] = {{{','.join(str(int(e)) for e in eq)}}};\n",
            _TEMPLATE.replace("PREFIX", "casadi_rmpc_warm").replace("HASH", digest)]
-    c_file.write_text("".join(src))
+    fd, tmp = tempfile.mkstemp(suffix=".c", prefix=f".{name}.", dir=out_dir)
+    with os.fdopen(fd, "w") as fh:
+        fh.write("".join(src))
+    os.replace(tmp, c_file)
     return GeneratedSources(name, digest, c_file, WARM_PLUGIN)
 
 
 _TEMPLATE = r"""
 static double Hw[NZ * NZ], Aw[NG * NZ + 1], f[NZ], bl[NZ + NG], bu[NZ + NG], b[NG + 1], lam[NZ + NG];
 static int sense[NZ + NG];
+static double mp_last[NMP + 1];
 static DAQPProblem qp;
 static DAQPWorkspace work;
-static int ready = 0, cold = 1;
+static int ready = 0, cold = 1, have_mp = 0;
+static long matrix_updates = 0;
 
 const char* casadi_rmpc_library_hash(void) { return "HASH"; }
 
@@ -135,10 +164,26 @@ int PREFIX_sizes(int* nz, int* ng, int* np) { *nz = NZ; *ng = NG; *np = NP; retu
 
 void PREFIX_reset(void) { cold = 1; }  /* the next solve starts from the equalities only */
 
+long PREFIX_matrix_updates(void) { return matrix_updates; }
+
+/* A(p) = A0 + sum_j p_j A_j for the matrix parameters; 1 if it changed since the last solve */
+static int set_matrix(const double* p) {
+  if (NMP == 0) return 0;
+  int changed = !have_mp;
+  for (int k = 0; k < NMP && !changed; ++k) changed = p[MP[k]] != mp_last[k];
+  if (!changed) return 0;
+  for (int k = 0; k < NMP; ++k) mp_last[k] = p[MP[k]];
+  have_mp = 1;
+  memcpy(Aw, A, sizeof(double) * NG * NZ);
+  for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] += p[AP_P[k]] * AP_VAL[k];
+  return 1;
+}
+
 int PREFIX_init(void) {
   if (ready) return 1;
   memcpy(Hw, H, sizeof(Hw));
   if (NG) memcpy(Aw, A, sizeof(double) * NG * NZ);
+  set_matrix(PDEF);  /* set up with the default learned quantities, not with them zeroed */
   for (int i = 0; i < NZ; ++i) f[i] = F0[i];
   for (int i = 0; i < NZ + NG; ++i) { bl[i] = LB[i]; bu[i] = UB[i]; sense[i] = EQ[i] ? 5 : 0; }
   for (int i = 0; i < NG; ++i) { bl[NZ + i] -= B0[i]; bu[NZ + i] -= B0[i]; }
@@ -166,7 +211,14 @@ int PREFIX_solve(const double* p, double* z, double* g, double* obj, int* iters,
     bl[NZ + i] = LB[NZ + i] <= -1e30 ? -1e30 : LB[NZ + i] - s;
     bu[NZ + i] = UB[NZ + i] >= 1e30 ? 1e30 : UB[NZ + i] - s;
   }
-  update_ldp(UPDATE_v + UPDATE_d, &work);
+  int moved = set_matrix(p);
+  if (moved) {  /* a learned set changed the constraint matrix: refactor M = A R^-1, start cold */
+    update_ldp(UPDATE_M + UPDATE_v + UPDATE_d, &work);
+    ++matrix_updates;
+    cold = 1;
+  } else {
+    update_ldp(UPDATE_v + UPDATE_d, &work);
+  }
   if (!warm || cold) {
     deactivate_constraints(&work);
     reset_daqp_workspace(&work);
@@ -192,7 +244,7 @@ int PREFIX_solve(const double* p, double* z, double* g, double* obj, int* iters,
   *obj = o;
   for (int i = 0; i < NG; ++i) {
     double s = b[i];
-    for (int j = 0; j < NZ; ++j) s += A[i * NZ + j] * z[j];
+    for (int j = 0; j < NZ; ++j) s += Aw[i * NZ + j] * z[j];
     g[i] = s;
   }
   return res.exitflag;
@@ -206,22 +258,22 @@ class WarmDaqpSolver(PackedSolver):
     The workspace is global to the loaded library: instances of the same library share the
     working set. That affects speed only (a working set is just where DAQP starts), not answers."""
 
-    def __init__(self, library, declaration, warm: bool = True, residual_tol: float = 1e-6):
+    def __init__(self, library, declaration, *, warm: bool = True, residual_tol: float = 1e-6,
+                 fallback: str | None = "highs"):
         expected = library_hash(declaration, WARM_PLUGIN)
-        self.frozen = frozen_parameters(declaration)
-        d = specialize(declaration, self.frozen)
-        lib = ctypes.CDLL(str(library))
-        lib.casadi_rmpc_library_hash.restype = ctypes.c_char_p
-        found = lib.casadi_rmpc_library_hash().decode()
-        if found != expected:
-            raise InvalidArgumentError(f"library {Path(library).name} solves hash {found}, not {expected}")
-        self.declaration, self.library, self.hash = d, Path(library), found
+        d = declaration
+        self.matrix_parameters = matrix_parameters(d)
+        lib = check_library_hash(library, expected)
+        self.declaration, self.library, self.hash = d, Path(library), expected
         self.warm = bool(warm)
         self.residual_tol = float(residual_tol)
-        self.nu = d.outputs["u0"].shape[0]
+        self.fallback = fallback
+        self.nu = d.nu if d.mpc is not None else 0
         if lib.casadi_rmpc_warm_init() < 0:
             raise BackendError(f"{self.library.name}: DAQP setup failed (is H positive definite?)")
         self._reset = lib.casadi_rmpc_warm_reset
+        self._updates = lib.casadi_rmpc_warm_matrix_updates
+        self._updates.restype = ctypes.c_long
         self._solve = lib.casadi_rmpc_warm_solve
         self._solve.restype = ctypes.c_int
         dp = ctypes.POINTER(ctypes.c_double)
@@ -234,31 +286,46 @@ class WarmDaqpSolver(PackedSolver):
                       self._zg[d.n_z:].ctypes.data_as(dp), self._obj.ctypes.data_as(dp), ctypes.byref(self._iters))
         self._zg_lb = np.concatenate([d.lbz, d.lbg])
         self._zg_ub = np.concatenate([d.ubz, d.ubg])
-        self._p_default = d.pack(np.zeros(d.nx))
+        self._p_default = d.pack()
         self._outputs = _affine_outputs(d)
 
     def reset(self) -> None:
         """Forget the working set: the next solve starts cold."""
         self._reset()
 
-    def solve(self, x, **params) -> Solution:
-        for name in set(params) & set(self.frozen):
-            if not np.array_equal(np.ravel(params[name]), self.declaration.parameters[name][1]):
-                raise InvalidArgumentError(f"{self.declaration.name}: parameter {name!r} enters the QP matrices and "
-                                           "is fixed in the warm-started solver; use QPSolver or compile_solver")
-        return super().solve(x, **params)
+    @property
+    def matrix_updates(self) -> int:
+        """How many solves re-factored the constraint matrix because a matrix parameter changed
+        (shared by every instance of the same library)."""
+        return int(self._updates())
 
-    def solve_packed(self, p: np.ndarray) -> Solution:
+    def _solve_primary(self, p: np.ndarray) -> Solution:
         self._p[:] = p
         t = time.perf_counter()
         flag = self._solve(*self._args, int(self.warm))
         elapsed = time.perf_counter() - t
         status, resid = self._certify(flag in (1, 2))
         if status is None:
-            status = _EXIT.get(flag, "failed")
-        return self._solution(status, p, self._obj[0], resid, elapsed, f"daqp-warm:{flag}", WARM_PLUGIN)
+            status = _EXIT.get(flag, Status.FAILED)
+        return self._solution(status, p, self._obj[0], resid, elapsed, f"daqp-warm:{flag}", WARM_PLUGIN,
+                              iterations=self._iters.value)
 
 
-def compile_warm_solver(declaration, out_dir, warm: bool = True, **kwargs) -> WarmDaqpSolver:
+def compile_warm_solver(declaration, out_dir, *, warm: bool = True, **kwargs) -> WarmDaqpSolver:
     """generate + build + load (each skipped when its output exists)."""
     return WarmDaqpSolver(build(generate_warm(declaration, out_dir)), declaration, warm=warm, **kwargs)
+
+
+def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
+    """The default compile path: the real-time backend for LP/QP (warm-started DAQP, its matrices
+    compiled as constants and updated in place when a learned set changes them) and CasADi's
+    generated nlpsol for NLP (``plugin``: ipopt, sqpmethod or fatrop)."""
+    from ..formulations.declaration import ProblemKind
+    from .compile import compile_casadi_solver
+
+    if declaration.kind is ProblemKind.NLP:
+        return compile_casadi_solver(declaration, out_dir, plugin, **kwargs)
+    if plugin not in (None, WARM_PLUGIN, "daqp"):
+        raise InvalidArgumentError(f"compile_solver builds the warm DAQP backend for QPs; for plugin {plugin!r} "
+                                   "use compile_casadi_solver")
+    return compile_warm_solver(declaration, out_dir, **kwargs)

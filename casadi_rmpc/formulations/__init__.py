@@ -1,16 +1,19 @@
-"""Robust MPC declarations: each module builds a QPDeclaration once and never solves it."""
+"""Problem declarations: each module builds a Declaration (LP, QP or NLP) once and never solves it."""
 
-from .declaration import DeclarationBuilder, QPDeclaration
+from .bank import DeclarationBank
+from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind, QPDeclaration
 from .disturbance_feedback import disturbance_feedback_mpc
 from .nominal import nominal_mpc
 from .optimized_tightening import (Algorithm1MPC, TighteningBounds, algorithm1, optimized_tightening_mpc,
                                    tightening_bounds)
 from .polytopic_tube import polytopic_tube_mpc
+from .problem import Problem
 from .rigid_tube import RigidTubeSets, rigid_tube_mpc, rigid_tube_sets
 from .shrinking_tube import shrinking_tube_mpc, shrinking_tube_offsets
 from .simple_lpv import SimpleRobustMPC, net_additive_bound, simple_robust_mpc, terminal_cost_matrix
 
-__all__ = ["QPDeclaration", "DeclarationBuilder", "nominal_mpc", "shrinking_tube_mpc",
+__all__ = ["Declaration", "QPDeclaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank",
+           "Problem", "nominal_mpc", "shrinking_tube_mpc",
            "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets",
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",
            "terminal_cost_matrix", "algorithm1", "Algorithm1MPC", "optimized_tightening_mpc",

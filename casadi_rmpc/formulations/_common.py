@@ -8,6 +8,7 @@ from .._validate import as_matrix, as_pd, as_positive_int, as_psd
 from ..errors import DimensionError, InvalidArgumentError
 from ..sets import as_polytope
 from ..systems import LTISystem, dlqr
+from ..systems.lti import spectral_radius
 
 
 def check_lti(system) -> LTISystem:
@@ -29,7 +30,7 @@ def check_weights(system, N, Q, R, P=None):
 
 def check_gain(system, K, name="K") -> np.ndarray:
     K = as_matrix(K, name, rows=system.nu, cols=system.nx)
-    rho = np.max(np.abs(np.linalg.eigvals(system.A + system.B @ K)))
+    rho = spectral_radius(system.A + system.B @ K)
     if rho >= 1:
         from ..errors import UnstableSystemError
 

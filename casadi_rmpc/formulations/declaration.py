@@ -1,8 +1,14 @@
 """Inert problem declarations: decision variables, parameters, cost and constraints as CasADi graphs.
 
-A declaration never solves anything. ``casadi_rmpc.solvers`` turns it into a callable solver and
-``casadi_rmpc.codegen`` into C. Every quantity that changes between solves (the measured state,
-learned set offsets) is a named *parameter*, so one declaration serves a whole closed loop.
+One type for every problem: ``Declaration`` with a ``kind`` (LP, QP or NLP). A declaration never
+solves anything: ``casadi_rmpc.solvers`` turns it into a callable solver (``qpsol`` for LP/QP,
+``nlpsol`` for NLP) and ``casadi_rmpc.codegen`` into C. Every quantity that changes between solves
+(the measured state, learned set offsets, a trajectory's initial state or target) is a named
+*parameter*, so one declaration serves a whole closed loop or a whole family of offline problems.
+
+A closed loop talks to a declaration only through its typed :class:`MPCInterface`: which
+parameter receives the measured state, which decision variables are x_0 and which constraint rows
+pin them, which output is the applied input, and the block order of a disturbance-feedback policy.
 """
 
 from __future__ import annotations
@@ -10,23 +16,64 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from dataclasses import dataclass, field
+from enum import Enum
 
 import casadi as ca
 import numpy as np
 
 from .._validate import as_vector
-from ..errors import DimensionError, InvalidArgumentError
+from ..errors import DimensionError, InvalidArgumentError, NonFiniteError, NotAQPError
 
-__all__ = ["QPDeclaration", "DeclarationBuilder"]
+__all__ = ["ProblemKind", "MPCInterface", "Declaration", "QPDeclaration", "DeclarationBuilder",
+           "STATE_PARAMETER", "RESERVED_NAMES"]
+
+#: the parameter that receives the measured state (not ``x0``: that is nlpsol's initial guess)
+STATE_PARAMETER = "x_meas"
+#: names of CasADi solver arguments; a parameter named like one of them would be ambiguous
+RESERVED_NAMES = frozenset({"x0", "p", "lbx", "ubx", "lbg", "ubg", "lam_x0", "lam_g0"})
+
+
+class ProblemKind(str, Enum):
+    """What class of problem a declaration is; solvers and code generation dispatch on it."""
+
+    LP = "lp"
+    QP = "qp"
+    NLP = "nlp"
+
+
+@dataclass(frozen=True)
+class MPCInterface:
+    """How a closed loop talks to a declaration (no string keys in ``info``).
+
+    ``state_parameter``: the parameter that receives the measured state x_t; ``state_variable``:
+    the slice of z holding x_0; ``state_rows``: the rows of g that pin x_0 to x_t (relaxed by
+    Algorithm 2's direction LPs); ``input_output``: the output applied to the plant;
+    ``policy_blocks``: the (k, j) order of the blocks M_kj stacked in the output ``"M"`` of a
+    disturbance-feedback policy (empty for other policies).
+    """
+
+    state_variable: slice
+    state_rows: np.ndarray
+    nx: int
+    nu: int
+    state_parameter: str = STATE_PARAMETER
+    input_output: str = "u0"
+    policy_blocks: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
-class QPDeclaration:
-    """min f(z; p) s.t. lbg <= g(z; p) <= ubg, lbz <= z <= ubz, with f quadratic and g affine in z.
+class Declaration:
+    """min f(z; p) s.t. lbg <= g(z; p) <= ubg, lbz <= z <= ubz.
 
-    ``parameters`` maps a name to (slice into p, default value); ``outputs`` maps a name to an
-    SX expression of (z, p) (``"u0"`` is the input applied to the plant). ``x0_rows`` are the rows
-    of g that pin the initial-state variable to the measured state (relaxed by Algorithm 2).
+    ``kind`` says what f and g are: LP (both affine in z), QP (f quadratic, g affine in z) or NLP.
+    ``parameters`` maps a name to (slice into p, default value); ``outputs`` maps a name to an SX
+    expression of (z, p). ``z_init``, ``lam_g_init``, ``lam_z_init`` are the initial guess (primal
+    and dual) that a solver uses on its first call. ``mpc`` is the closed-loop interface (None for
+    problems that are not receding-horizon controllers, e.g. an offline trajectory).
+
+    Construction checks everything once (shapes, bounds, the parameter layout, free symbols, the
+    kind, the interface) and raises ``DimensionError``, ``InvalidArgumentError`` or
+    ``NotAQPError``; solvers and code generation rely on it.
     """
 
     name: str
@@ -40,10 +87,95 @@ class QPDeclaration:
     ubz: np.ndarray
     parameters: dict
     outputs: dict
-    x0_slice: slice
-    x0_rows: np.ndarray
+    kind: ProblemKind = ProblemKind.QP
+    mpc: MPCInterface | None = None
+    z_init: np.ndarray | None = None
+    lam_g_init: np.ndarray | None = None
+    lam_z_init: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    set_parameters: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        try:
+            set_("kind", ProblemKind(self.kind))
+        except ValueError:
+            raise InvalidArgumentError(f"{self.name}: kind {self.kind!r} unknown; valid: "
+                                       f"{[k.value for k in ProblemKind]}") from None
+        for sym in ("z", "p", "g"):
+            v = getattr(self, sym)
+            if not isinstance(v, ca.SX) or v.shape[1] != 1 and v.numel() > 0:
+                raise DimensionError(f"{self.name}: {sym} must be an SX column vector")
+        if ca.SX(self.f).numel() != 1:
+            raise DimensionError(f"{self.name}: the cost f must be scalar; got shape {ca.SX(self.f).shape}")
+        for lo, hi, n, what in (("lbz", "ubz", self.n_z, "z"), ("lbg", "ubg", self.n_g, "g")):
+            a, b = (np.asarray(getattr(self, k), float).ravel() for k in (lo, hi))
+            for k, arr in ((lo, a), (hi, b)):
+                if arr.shape != (n,):
+                    raise DimensionError(f"{self.name}: {k} has length {arr.size}; expected {n} (size of {what})")
+                if np.isnan(arr).any():
+                    raise NonFiniteError(f"{self.name}: {k} contains NaN")
+            if np.any(a > b):
+                i = int(np.argmax(a > b))
+                raise InvalidArgumentError(f"{self.name}: {lo}[{i}] = {a[i]} > {hi}[{i}] = {b[i]}")
+            set_(lo, a)
+            set_(hi, b)
+        self._check_parameters()
+        # free symbols (a variable used but not declared) make this raise
+        try:
+            ca.Function("check", [self.z, self.p], [self.f, self.g, *self.outputs.values()])
+        except RuntimeError as exc:
+            raise InvalidArgumentError(f"{self.name}: cost, constraints or outputs use symbols that are "
+                                       f"neither variables nor parameters ({str(exc).splitlines()[-1]})") from None
+        self._check_kind()
+        self._check_mpc()
+        for k, n in (("z_init", self.n_z), ("lam_g_init", self.n_g), ("lam_z_init", self.n_z)):
+            v = getattr(self, k)
+            set_(k, np.zeros(n) if v is None else as_vector(v, f"{self.name}: {k}", n).copy())
+
+    def _check_parameters(self) -> None:
+        start = 0
+        for name, (sl, default) in sorted(self.parameters.items(), key=lambda kv: kv[1][0].start):
+            if name in RESERVED_NAMES:
+                raise InvalidArgumentError(f"{self.name}: parameter name {name!r} is reserved "
+                                           f"(a CasADi solver argument); reserved: {sorted(RESERVED_NAMES)}")
+            if sl.start != start or np.size(default) != sl.stop - sl.start:
+                raise DimensionError(f"{self.name}: parameter {name!r} occupies p[{sl.start}:{sl.stop}] with a "
+                                     f"default of size {np.size(default)}; parameters must tile p contiguously")
+            start = sl.stop
+        if start != self.n_p:
+            raise DimensionError(f"{self.name}: parameters cover {start} entries of p; p has {self.n_p}")
+
+    def _check_kind(self) -> None:
+        if self.kind is ProblemKind.NLP:
+            return
+        if self.n_g and not ca.is_linear(self.g, self.z):
+            raise NotAQPError(f"{self.name}: declared {self.kind.value} but g is not affine in z")
+        f = ca.SX(self.f)
+        ok = ca.is_linear(f, self.z) if self.kind is ProblemKind.LP else ca.is_quadratic(f, self.z)
+        if not ok and not f.is_constant():
+            what = "affine" if self.kind is ProblemKind.LP else "quadratic"
+            raise NotAQPError(f"{self.name}: declared {self.kind.value} but the cost is not {what} in z")
+
+    def _check_mpc(self) -> None:
+        m = self.mpc
+        if m is None:
+            return
+        if m.state_parameter not in self.parameters:
+            raise InvalidArgumentError(f"{self.name}: the MPC interface names the state parameter "
+                                       f"{m.state_parameter!r}, which is not declared")
+        sl = self.parameters[m.state_parameter][0]
+        if sl.stop - sl.start != m.nx or m.state_variable.stop - m.state_variable.start != m.nx:
+            raise DimensionError(f"{self.name}: the state parameter and x_0 must both have nx = {m.nx} entries")
+        if m.input_output not in self.outputs:
+            raise InvalidArgumentError(f"{self.name}: the declaration must define the output {m.input_output!r}")
+        if self.outputs[m.input_output].shape[0] != m.nu:
+            raise DimensionError(f"{self.name}: output {m.input_output!r} has {self.outputs[m.input_output].shape[0]} "
+                                 f"entries; expected nu = {m.nu}")
+        if len(m.state_rows) and (np.min(m.state_rows) < 0 or np.max(m.state_rows) >= self.n_g):
+            raise DimensionError(f"{self.name}: state_rows index outside g (n_g = {self.n_g})")
+
+    # -- sizes
     @property
     def n_z(self) -> int:
         return self.z.shape[0]
@@ -58,38 +190,74 @@ class QPDeclaration:
 
     @property
     def nx(self) -> int:
-        return self.x0_slice.stop - self.x0_slice.start
+        """State dimension of the MPC interface (raises for a declaration without one)."""
+        return self._interface().nx
+
+    @property
+    def nu(self) -> int:
+        return self._interface().nu
+
+    @property
+    def state_slice(self) -> slice:
+        """The slice of p that receives the measured state."""
+        return self.parameters[self._interface().state_parameter][0]
+
+    def _interface(self) -> MPCInterface:
+        if self.mpc is None:
+            raise InvalidArgumentError(f"{self.name}: this declaration has no MPC interface (no measured state)")
+        return self.mpc
 
     def size(self) -> dict:
-        """QP size: variables, general constraints (equalities counted once), bounds."""
+        """Problem size: variables, general constraints (equalities counted once), bounds."""
         eq = int(np.sum(self.lbg == self.ubg))
-        return {"variables": self.n_z, "constraints": self.n_g, "equalities": eq,
+        return {"kind": self.kind.value, "variables": self.n_z, "constraints": self.n_g, "equalities": eq,
                 "inequalities": self.n_g - eq,
                 "bounded_variables": int(np.sum(np.isfinite(self.lbz) | np.isfinite(self.ubz))),
                 "parameters": self.n_p}
 
-    def pack(self, x, **params) -> np.ndarray:
-        """The parameter vector for measured state ``x`` and optional named overrides."""
+    def pack(self, x=None, **params) -> np.ndarray:
+        """The parameter vector for measured state ``x`` (if the declaration has an MPC interface)
+        and optional named overrides; unknown names raise and list the valid ones."""
         unknown = set(params) - set(self.parameters)
         if unknown:
             raise InvalidArgumentError(f"{self.name}: unknown parameter(s) {sorted(unknown)}; "
                                        f"valid: {sorted(self.parameters)}")
+        state = self.mpc.state_parameter if self.mpc is not None else None
+        if state is not None and state in params:
+            raise InvalidArgumentError(f"{self.name}: pass the measured state as x, not as {state!r}")
         p = np.empty(self.n_p)
         for name, (sl, default) in self.parameters.items():
-            value = x if name == "x0" else params.get(name, default)
+            value = (default if x is None else x) if name == state else params.get(name, default)
             p[sl] = as_vector(np.ravel(value), name, sl.stop - sl.start)
+            if name in self.set_parameters and name in params:
+                self._check_nonempty(name, p[sl])
         return p
 
-    def feasibility(self) -> "QPDeclaration":
+    def _check_nonempty(self, name: str, h: np.ndarray) -> None:
+        cache = self.__dict__.setdefault("_nonempty_checked", {})
+        key = (name, h.tobytes())
+        if key in cache:
+            return
+        from ..sets import Polytope
+
+        if Polytope(self.set_parameters[name], h).is_empty:
+            raise InvalidArgumentError(f"{self.name}: {name} = {np.round(h, 6).tolist()} describes an empty set; "
+                                       "every robust constraint over it would hold vacuously")
+        if len(cache) > 64:
+            cache.clear()
+        cache[key] = True
+
+    def feasibility(self) -> "Declaration":
         """The same constraints with a zero objective: an LP whose success certifies feasibility
         (used for grid ROAs of problems too large for a QP solver, e.g. the polytopic tube)."""
-        return dataclasses.replace(self, name=f"{self.name}_feasibility", f=ca.SX(0),
+        return dataclasses.replace(self, name=f"{self.name}_feasibility", f=ca.SX(0), kind=ProblemKind.LP,
                                    info={**self.info, "objective": "zero (feasibility LP)"})
 
     def fingerprint(self) -> str:
-        """A hash of what this declaration solves (graphs, bounds, defaults)."""
+        """A hash of what this declaration solves (kind, graphs, bounds, parameter layout, defaults)."""
         h = hashlib.sha256()
         fun = ca.Function("decl", [self.z, self.p], [self.f, self.g])
+        h.update(self.kind.value.encode())
         h.update(fun.serialize().encode())
         for arr in (self.lbg, self.ubg, self.lbz, self.ubz):
             h.update(np.ascontiguousarray(arr, float).tobytes())
@@ -99,13 +267,18 @@ class QPDeclaration:
         return h.hexdigest()[:16]
 
 
-class DeclarationBuilder:
-    """Collects variables, parameters and constraints, then freezes them into a QPDeclaration."""
+#: the QP case keeps its historical name
+QPDeclaration = Declaration
 
-    def __init__(self, name: str):
+
+class DeclarationBuilder:
+    """Collects variables, parameters and constraints, then freezes them into a Declaration."""
+
+    def __init__(self, name: str, kind: ProblemKind | str = ProblemKind.QP):
         self.name = name
-        self._z, self._lbz, self._ubz = [], [], []
-        self._p, self._params = [], {}
+        self.kind = ProblemKind(kind)
+        self._z, self._lbz, self._ubz, self._zinit = [], [], [], []
+        self._p, self._params, self._set_params = [], {}, {}
         self._g, self._lbg, self._ubg = [], [], []
         self._nz = self._np = self._ng = 0
         self.cost = ca.SX(0)
@@ -114,36 +287,42 @@ class DeclarationBuilder:
         self._x0_rows = None
 
     # -- variables and parameters
-    def variable(self, name: str, n: int, lb=-np.inf, ub=np.inf) -> ca.SX:
+    def variable(self, name: str, n: int, lb=-np.inf, ub=np.inf, init=0.0) -> ca.SX:
+        """n decision variables with bounds and an initial guess (scalars broadcast)."""
         v = ca.SX.sym(name, n)
         self._z.append(v)
-        self._lbz.append(np.broadcast_to(np.asarray(lb, float), (n,)).copy())
-        self._ubz.append(np.broadcast_to(np.asarray(ub, float), (n,)).copy())
+        for store, val in ((self._lbz, lb), (self._ubz, ub), (self._zinit, init)):
+            store.append(np.broadcast_to(np.asarray(val, float).ravel() if np.ndim(val) else val, (n,)).copy())
         self._nz += n
         return v
 
-    def parameter(self, name: str, default) -> ca.SX:
+    def parameter(self, name: str, default, set_normals=None) -> ca.SX:
+        """A named parameter with its default value (its size is the default's). ``set_normals``:
+        the parameter is the offset vector h of the set {w : set_normals w <= h} (checked non-empty
+        whenever it is overridden)."""
         default = np.asarray(default, float).ravel()
         if name in self._params:
             raise InvalidArgumentError(f"parameter {name!r} declared twice")
+        if name in RESERVED_NAMES:
+            raise InvalidArgumentError(f"parameter name {name!r} is reserved (a CasADi solver argument); "
+                                       f"reserved: {sorted(RESERVED_NAMES)}")
         s = ca.SX.sym(name, default.size)
         self._p.append(s)
         self._params[name] = (slice(self._np, self._np + default.size), default)
         self._np += default.size
+        if set_normals is not None:
+            self._set_params[name] = np.asarray(set_normals, float)
         return s
 
     def initial_state(self, nx: int) -> tuple[ca.SX, ca.SX]:
-        """Decision variable x_0 pinned to the parameter ``x0`` by equality rows (relaxable)."""
-        x0_p = self.parameter("x0", np.zeros(nx))
+        """Decision variable x_0 pinned to the measured-state parameter by equality rows
+        (relaxable: Algorithm 2 drops exactly these rows)."""
+        x0_p = self.parameter(STATE_PARAMETER, np.zeros(nx))
         x0 = self.variable("x_0", nx)
         self._x0 = slice(self._nz - nx, self._nz)
         start = self._ng
         self.equal(x0 - x0_p)
         self._x0_rows = np.arange(start, self._ng)
-        # Zero on the feasible set (x_0 = x0), but it makes the Hessian definite along x_0 for
-        # formulations whose cost does not involve x_0 (rigid tube, disturbance feedback), which
-        # active-set solvers such as daqp require.
-        self.cost += ca.sumsqr(x0 - x0_p)
         return x0, x0_p
 
     # -- constraints
@@ -152,13 +331,21 @@ class DeclarationBuilder:
         self._add(expr, -np.inf, ub)
 
     def equal(self, expr, value=0.0) -> None:
+        """expr == value (row-wise)."""
         self._add(expr, value, value)
+
+    def between(self, lb, expr, ub) -> None:
+        """lb <= expr <= ub (row-wise)."""
+        self._add(expr, lb, ub)
 
     def _add(self, expr, lb, ub) -> None:
         expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
         n = expr.shape[0]
         if n == 0:
             return
+        if any(isinstance(v, (ca.SX, ca.MX, ca.DM)) for v in (lb, ub)):
+            raise InvalidArgumentError(f"{self.name}: constraint bounds must be numbers; move parameters into "
+                                       "the expression (e.g. leq(expr - p, 0))")
         self._g.append(expr)
         lbv = np.broadcast_to(np.asarray(lb, float).ravel() if np.ndim(lb) else lb, (n,)).copy()
         ubv = np.broadcast_to(np.asarray(ub, float).ravel() if np.ndim(ub) else ub, (n,)).copy()
@@ -166,19 +353,24 @@ class DeclarationBuilder:
         self._ubg.append(ubv)
         self._ng += n
 
-    def build(self, info: dict | None = None) -> QPDeclaration:
-        if self._x0 is None:
-            raise InvalidArgumentError(f"{self.name}: the declaration has no initial state")
-        if "u0" not in self.outputs:
-            raise DimensionError(f"{self.name}: the declaration must define the output 'u0'")
-        return QPDeclaration(
-            name=self.name,
-            z=ca.vertcat(*self._z), p=ca.vertcat(*self._p), f=ca.SX(self.cost),
-            g=ca.vertcat(*self._g),
-            lbg=np.concatenate(self._lbg), ubg=np.concatenate(self._ubg),
-            lbz=np.concatenate(self._lbz), ubz=np.concatenate(self._ubz),
-            parameters=dict(self._params), outputs=dict(self.outputs),
-            x0_slice=self._x0, x0_rows=self._x0_rows, info=dict(info or {}),
+    def build(self, info: dict | None = None, policy_blocks=()) -> Declaration:
+        """Freeze into a Declaration (checked at construction). A builder with an initial state
+        yields an MPC declaration, which must define the output ``"u0"``."""
+        mpc = None
+        if self._x0 is not None:
+            if "u0" not in self.outputs:
+                raise DimensionError(f"{self.name}: an MPC declaration must define the output 'u0'")
+            mpc = MPCInterface(state_variable=self._x0, state_rows=self._x0_rows,
+                               nx=self._x0.stop - self._x0.start, nu=int(self.outputs["u0"].shape[0]),
+                               policy_blocks=tuple(policy_blocks))
+        cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
+        return Declaration(
+            name=self.name, kind=self.kind,
+            z=ca.vertcat(*self._z), p=ca.vertcat(*self._p) if self._p else ca.SX(0, 1), f=ca.SX(self.cost),
+            g=ca.vertcat(*self._g) if self._g else ca.SX(0, 1),
+            lbg=cat(self._lbg), ubg=cat(self._ubg), lbz=cat(self._lbz), ubz=cat(self._ubz),
+            parameters=dict(self._params), outputs=dict(self.outputs), mpc=mpc, z_init=cat(self._zinit),
+            info=dict(info or {}), set_parameters=dict(self._set_params),
         )
 
 

@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from .._validate import as_positive_int
+from ..errors import InvalidArgumentError
 from ..sets import maximal_robust_positive_invariant
 from ._common import check_lti, check_set, check_weights, stage_cost
 from ._duality import RobustRows
@@ -19,7 +20,7 @@ from .declaration import DeclarationBuilder, QPDeclaration, quad
 __all__ = ["disturbance_feedback_mpc"]
 
 
-def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set=None, K=None,
+def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
                              regularization: float = 1e-4, x_ref=None) -> QPDeclaration:
     """Problem (2.29) with the LP-duality reformulation of Example 2.2.
 
@@ -28,7 +29,7 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
     LQR Riccati matrix. The cost (nominal, (2.29)) does not involve M or the multipliers, so its
     Hessian is only semidefinite: ``regularization`` adds ε(‖M‖² + ‖λ‖²) (ε = 1e-4 by default),
     which leaves the feasible set — hence the ROA and the robustness — unchanged and makes the QP
-    strictly convex for active-set solvers (daqp, qrqp). Parameters: ``x0``, ``w_offsets``.
+    strictly convex for active-set solvers (daqp, qrqp). Parameters: the measured state, ``w_offsets``, ``terminal_offsets``, ``x_ref``.
     """
     system = check_lti(system)
     N, Q, R, P = check_weights(system, N, Q, R, P)
@@ -37,9 +38,9 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
     U = check_set(U, "U", system.nu)
     if terminal_set is None:
         if X is None:
-            raise ValueError("terminal_set is required when X is None")
+            raise InvalidArgumentError("terminal_set is required when X is None")
         K = system.lqr(Q, R)[0] if K is None else K
-        terminal_set = maximal_robust_positive_invariant(system, K, X, U, W).set
+        terminal_set = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W).set
     XN = check_set(terminal_set, "terminal_set", system.nx)
     N = as_positive_int(N, "N")
     nx, nu = system.nx, system.nu
@@ -47,7 +48,7 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
 
     b = DeclarationBuilder("disturbance_feedback_mpc")
     x0, _ = b.initial_state(nx)
-    hw = b.parameter("w_offsets", W.b)
+    hw = b.parameter("w_offsets", W.b, set_normals=W.A)
     hN = b.parameter("terminal_offsets", XN.b)
     xr = b.parameter("x_ref", np.zeros(nx) if x_ref is None else np.ravel(x_ref))
     vs = [b.variable(f"v_{k}", nu) for k in range(N)]
@@ -93,7 +94,7 @@ def disturbance_feedback_mpc(system, W, X, U, N: int, Q, R, P=None, terminal_set
     return b.build({"formulation": "disturbance feedback MPC (2.29), dual form of Example 2.2",
                     "N": N, "terminal_cost": "LQR Riccati matrix P",
                     "terminal_set": "maximal RPI under u = Kx (LQR K)" if K is not None else "given",
-                    "regularization": regularization, "M_blocks": sorted(Ms),
+                    "regularization": regularization,
                     "w_representation": robust.representation,
-                    "dual_blocks": len(robust.duals)})
+                    "dual_blocks": len(robust.duals)}, policy_blocks=sorted(Ms))
 

@@ -9,7 +9,7 @@ from .declaration import DeclarationBuilder, QPDeclaration, quad
 __all__ = ["nominal_mpc"]
 
 
-def nominal_mpc(system, X, U, N: int, Q, R, P=None, terminal_set=None, K=None) -> QPDeclaration:
+def nominal_mpc(system, X, U, *, N: int, Q, R, P=None, terminal_set=None, K=None) -> QPDeclaration:
     """min Σ ℓ(x_k, u_k) + x_N' P x_N s.t. x+ = A x + B u, x_k ∈ X, u_k ∈ U, x_N ∈ X_N.
 
     The terminal set defaults to the maximal positive invariant set under the LQR gain.
@@ -20,7 +20,7 @@ def nominal_mpc(system, X, U, N: int, Q, R, P=None, terminal_set=None, K=None) -
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
     if terminal_set is None:
         K = system.lqr(Q, R)[0] if K is None else K
-        terminal_set = maximal_positive_invariant(system, K, X, U).set
+        terminal_set = maximal_positive_invariant(system, K, X=X, U=U).set
     XN = check_set(terminal_set, "terminal_set", system.nx)
 
     b = DeclarationBuilder("nominal_mpc")

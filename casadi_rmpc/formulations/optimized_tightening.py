@@ -44,11 +44,12 @@ import casadi as ca
 import numpy as np
 
 from .._validate import as_matrix, as_positive_int, as_psd
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, UnverifiedSetError
 from ..sets import Polytope, maximal_robust_positive_invariant
 from ..systems import LPVSystem
 from ._common import check_set, stage_cost
 from ._duality import RobustRows
+from .bank import DeclarationBank
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 from .simple_lpv import one_step_vertex_mpc, terminal_cost_matrix
 
@@ -79,6 +80,7 @@ class TighteningBounds:
     info: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """Plain-JSON form of the bounds."""
         return {"N": self.N, "method": self.method, "cutoff": self.cutoff, "uncertainty": self.uncertainty,
                 "time_s": self.time_s, **{k: getattr(self, k).tolist()
                                           for k in ("t0", "t1", "t2", "t3", "tw", "tdA", "tdB")}}
@@ -101,7 +103,7 @@ def _vertex_products(mats: list[np.ndarray], d: int) -> np.ndarray:
     return np.array(out)
 
 
-def tightening_bounds(system: LPVSystem, X, terminal_set, N: int, cutoff: int | None = None,
+def tightening_bounds(system: LPVSystem, X, terminal_set, *, N: int, cutoff: int | None = None,
                       uncertainty: str = "time_invariant") -> TighteningBounds:
     """Offline bounds t_w, t_1, t_2, t_3 (4.27)-(4.31) and t_δA, t_δB (4.12) for horizon N.
 
@@ -174,7 +176,7 @@ def _vertex_groups(system: LPVSystem):
     return [list(zip(system.delta_A, system.delta_B))]
 
 
-def optimized_tightening_mpc(system: LPVSystem, X, U, W, N_t: int, P, R, P_N, terminal_set,
+def optimized_tightening_mpc(system: LPVSystem, W, X, U, *, N: int, Q, R, P, terminal_set,
                              bounds: TighteningBounds, remark_4_1: bool = True,
                              regularization: float = 1e-4) -> QPDeclaration:
     """Problem (4.14) for a horizon N_t >= 2: (4.9a) with f_tight (4.10), (4.13), x̄_{t|t} = x_t.
@@ -185,7 +187,7 @@ def optimized_tightening_mpc(system: LPVSystem, X, U, W, N_t: int, P, R, P_N, te
     ``regularization`` adds ε‖·‖² on M and every auxiliary (feasible set unchanged), which makes
     the QP strictly convex for active-set solvers.
     """
-    N_t = as_positive_int(N_t, "N_t")
+    N_t = as_positive_int(N, "N")
     if N_t < 2:
         raise InvalidArgumentError("N_t = 1 is the exact problem (4.40): use one_step_vertex_mpc")
     if bounds.N != N_t:
@@ -200,7 +202,7 @@ def optimized_tightening_mpc(system: LPVSystem, X, U, W, N_t: int, P, R, P_N, te
 
     b = DeclarationBuilder(f"alg1_N{N_t}")
     x0, _ = b.initial_state(nx)
-    hw = b.parameter("w_offsets", W.b)
+    hw = b.parameter("w_offsets", W.b, set_normals=W.A)
     hN = b.parameter("terminal_offsets", XN.b)
     us = [b.variable(f"ubar_{k}", nu) for k in range(N_t)]
     Ms = {(k, j): ca.reshape(b.variable(f"M_{k}_{j}", nu * nx), nu, nx) for k in range(1, N_t) for j in range(k)}
@@ -293,8 +295,8 @@ def optimized_tightening_mpc(system: LPVSystem, X, U, W, N_t: int, P, R, P_N, te
         robust.add(U.A, U.b, us[k], [(j, Ms[(k, j)]) for j in range(k)])
 
     for k in range(N_t):
-        b.cost += stage_cost(xbar[k], us[k], P, R)
-    b.cost += quad(xbar[N_t], P_N)
+        b.cost += stage_cost(xbar[k], us[k], Q, R)
+    b.cost += quad(xbar[N_t], P)
     if regularization > 0:
         for v in list(Ms.values()) + aux + robust.duals:
             b.cost += regularization * ca.sumsqr(v)
@@ -303,8 +305,14 @@ def optimized_tightening_mpc(system: LPVSystem, X, U, W, N_t: int, P, R, P_N, te
     b.outputs["M"] = ca.vertcat(*[ca.vec(M) for M in Ms.values()]) if Ms else ca.SX(0, 1)
     return b.build({"formulation": "Algorithm 1 (4.14), optimization-based tightening (4.9a)-(4.13)",
                     "N": N_t, "remark_4_1": remark_4_1, "uncertainty": mode, "norm": "inf",
-                    "bounds": bounds.method, "w_max": w_max, "M_blocks": sorted(Ms),
-                    "regularization": regularization, "w_representation": robust.representation})
+                    "bounds": bounds.method, "w_max": w_max,
+                    "regularization": regularization, "w_representation": robust.representation},
+                   policy_blocks=sorted(Ms))
+
+
+def horizon_4_8(t: int, N: int) -> int:
+    """The shrinking-horizon rule (4.8): N_t = N - t for t <= N - 2, else 1."""
+    return N - t if t <= N - 2 else 1
 
 
 @dataclass
@@ -315,13 +323,18 @@ class Algorithm1MPC:
     bounds: dict  # N_t -> TighteningBounds (N_t >= 2)
     terminal_set: Polytope
     K: np.ndarray
-    P_N: np.ndarray
+    P: np.ndarray  # terminal weight (3.15)
     N: int
     info: dict
 
+    @property
+    def bank(self):
+        """The declarations as a DeclarationBank (selection: the shrinking horizon (4.8))."""
+        return DeclarationBank(self.declarations, selection="shrinking horizon (4.8)")
+
     def horizon(self, t: int) -> int:
         """N_t of the shrinking-horizon rule (4.8)."""
-        return self.N - t if t <= self.N - 2 else 1
+        return horizon_4_8(t, self.N)
 
     @property
     def offline_time_s(self) -> dict:
@@ -329,12 +342,13 @@ class Algorithm1MPC:
                 **{f"bounds_N{n}": b.time_s for n, b in self.bounds.items()}}
 
 
-def algorithm1(system: LPVSystem, K, W, X, U, N: int, P, R, P_N=None, terminal_set=None,
+def algorithm1(system: LPVSystem, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
                cutoff: int | None = None, remark_4_1: bool = True, uncertainty: str = "time_invariant",
                max_iter: int = 200) -> Algorithm1MPC:
     """Declare Algorithm 1's problem (4.14) for every horizon N_t ∈ {1..N} once.
 
-    Terminal set: the maximal RPI set (3.5) under u = K x (§3.2.2); P_N solves (3.15) with
+    Stage weights Q, R; terminal weight P. Terminal set: the maximal RPI set (3.5) under u = K x
+    (§3.2.2); P solves (3.15) with
     equality (Assumption 3.4; the text leaves it unspecified). Bounds: (4.27)-(4.31), or
     (4.33)-(4.37) with ``cutoff`` Ñ. See the module docstring for ``uncertainty``.
     """
@@ -342,28 +356,29 @@ def algorithm1(system: LPVSystem, K, W, X, U, N: int, P, R, P_N=None, terminal_s
         raise InvalidArgumentError(f"system must be an LPVSystem; got {type(system).__name__}")
     N = as_positive_int(N, "N")
     K = as_matrix(K, "K", rows=system.nu, cols=system.nx)
-    P, R = as_psd(P, "P", system.nx), as_psd(R, "R", system.nu)
+    Q, R = as_psd(Q, "Q", system.nx), as_psd(R, "R", system.nu)
     W = check_set(W, "W", system.nx)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
     nominal = system.nominal
-    P_N = terminal_cost_matrix(nominal.A + nominal.B @ K, P, R, K) if P_N is None else as_psd(P_N, "P_N", system.nx)
+    P = terminal_cost_matrix(nominal.A + nominal.B @ K, Q, R, K) if P is None else as_psd(P, "P", system.nx)
     info = {}
     if terminal_set is None:
         t0 = time.perf_counter()
-        res = maximal_robust_positive_invariant(system, K, X, U, W, max_iter=max_iter)
+        res = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W, max_iter=max_iter)
         if not res.is_invariant:
-            raise InvalidArgumentError("the LPV maximal RPI terminal set (3.5) did not converge to a verified set")
+            raise UnverifiedSetError("the LPV maximal RPI terminal set (3.5) did not converge to a verified set")
         terminal_set = res.set
         info["terminal_set_time_s"] = time.perf_counter() - t0
         info["terminal_set"] = {"iterations": res.iterations, "verified_invariant": res.is_invariant}
     XN = check_set(terminal_set, "terminal_set", system.nx)
-    decls = [one_step_vertex_mpc(system, X, U, W, P, R, P_N, XN)]  # (4.40) = (3.6a)
+    decls = [one_step_vertex_mpc(system, W, X, U, Q=Q, R=R, P=P, terminal_set=XN)]  # (4.40) = (3.6a)
     bounds = {}
     for Nt in range(2, N + 1):
         c = cutoff if (cutoff is not None and cutoff < Nt) else None
-        bounds[Nt] = tightening_bounds(system, X, XN, Nt, cutoff=c, uncertainty=uncertainty)
-        decls.append(optimized_tightening_mpc(system, X, U, W, Nt, P, R, P_N, XN, bounds[Nt], remark_4_1=remark_4_1))
-    info.update({"P_N": "solves (3.15) with equality", "norm": "inf", "remark_4_1": remark_4_1,
+        bounds[Nt] = tightening_bounds(system, X, XN, N=Nt, cutoff=c, uncertainty=uncertainty)
+        decls.append(optimized_tightening_mpc(system, W, X, U, N=Nt, Q=Q, R=R, P=P, terminal_set=XN, bounds=bounds[Nt],
+                                              remark_4_1=remark_4_1))
+    info.update({"P": "solves (3.15) with equality", "norm": "inf", "remark_4_1": remark_4_1,
                  "uncertainty": uncertainty, "bounds": "binomial (4.33)-(4.37)" if cutoff else "vertex (4.27)-(4.31)",
                  "cutoff": cutoff})
-    return Algorithm1MPC(decls, bounds, XN, K, P_N, N, info)
+    return Algorithm1MPC(decls, bounds, XN, K, P, N, info)

@@ -36,7 +36,7 @@ from .declaration import DeclarationBuilder, QPDeclaration, quad
 __all__ = ["polytopic_tube_mpc"]
 
 
-def polytopic_tube_mpc(system: LPVSystem, Z, W, X, U, N: int, Q, R, P, terminal_set,
+def polytopic_tube_mpc(system: LPVSystem, W, X, U, *, Z, N: int, Q, R, P, terminal_set,
                        regularization: float = 1e-4) -> QPDeclaration:
     """Declare the tube MPC of [15, §5] (see the module docstring) for horizon N."""
     if not isinstance(system, LPVSystem):

@@ -25,7 +25,7 @@ class RigidTubeSets:
     info: dict
 
 
-def rigid_tube_sets(system, K, K_e, W, X, U, epsilon: float = 1e-3, E=None, terminal_set=None) -> RigidTubeSets:
+def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float = 1e-3, E=None, terminal_set=None) -> RigidTubeSets:
     """E = mRPI outer ε-approximation of e+ = (A + B K_e) e + w (Example 2.1), the tightened sets
     (2.23a)-(2.23b), and X̄_N = maximal positive invariant set of x̄+ = (A + BK) x̄ in
     {x̄ ∈ X ⊖ E : K x̄ ∈ U ⊖ K_e E} (Example 2.1)."""
@@ -41,13 +41,13 @@ def rigid_tube_sets(system, K, K_e, W, X, U, epsilon: float = 1e-3, E=None, term
         if Xt.is_empty or Ut.is_empty:
             terminal_set = Polytope.empty(system.nx)
         else:
-            res = maximal_positive_invariant(system, K, Xt, Ut)
+            res = maximal_positive_invariant(system, K, X=Xt, U=Ut)
             terminal_set = res.set
             info["terminal_set"] = {"iterations": res.iterations, "verified_invariant": res.is_invariant}
     return RigidTubeSets(E, Xt, Ut, terminal_set, info)
 
 
-def rigid_tube_mpc(system, K, W, X, U, N: int, Q, R, P=None, K_e=None, sets: RigidTubeSets | None = None,
+def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: RigidTubeSets | None = None,
                    epsilon: float = 1e-3) -> QPDeclaration:
     """Problem (2.24). Decision variables x̄_{t|t} and v_0..v_{N-1}; x_t − x̄_{t|t} ∈ E (2.24g).
 
@@ -62,7 +62,7 @@ def rigid_tube_mpc(system, K, W, X, U, N: int, Q, R, P=None, K_e=None, sets: Rig
     K_e = K if K_e is None else check_gain(system, K_e, "K_e")
     W = check_set(W, "W", system.nx)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
-    sets = sets or rigid_tube_sets(system, K, K_e, W, X, U, epsilon)
+    sets = sets or rigid_tube_sets(system, K, W, X, U, K_e=K_e, epsilon=epsilon)
     E, XN = sets.E, sets.terminal_set
     if XN.is_empty:
         raise EmptySetError("rigid tube: the terminal set in X ⊖ E is empty (E does not fit in X, U)")

@@ -12,7 +12,7 @@ from .declaration import DeclarationBuilder, QPDeclaration, quad
 __all__ = ["shrinking_tube_mpc", "shrinking_tube_offsets"]
 
 
-def shrinking_tube_offsets(system, K, W, X, U, terminal_set, N: int) -> dict:
+def shrinking_tube_offsets(system, K, W, X, U, *, terminal_set, N: int) -> dict:
     """Right-hand sides of (2.20c)-(2.20e) for the fixed facet normals of X, U and X_N.
 
     With F_k = ⊕_{i<k} (A+BK)^i W (F_0 = {0}):
@@ -20,7 +20,7 @@ def shrinking_tube_offsets(system, K, W, X, U, terminal_set, N: int) -> dict:
     terminal rows: h_N - h_{F_N}(H_N). A learning layer recomputes these for a new W and passes
     them as parameters; the declaration is not rebuilt.
     """
-    F = disturbance_reachable_sets(system, K, W, N)
+    F = disturbance_reachable_sets(system, K, W, N=N)
     zero = np.zeros
     state = [X.b] + [X.b - F[k - 1].support(X.A) for k in range(1, N)]
     inp = [U.b] + [U.b - F[k - 1].support(U.A @ K) for k in range(1, N)]
@@ -29,7 +29,7 @@ def shrinking_tube_offsets(system, K, W, X, U, terminal_set, N: int) -> dict:
             "terminal_offsets": term if len(term) else zero(0)}
 
 
-def shrinking_tube_mpc(system, K, W, X, U, N: int, Q, R, P=None, terminal_set=None) -> QPDeclaration:
+def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None) -> QPDeclaration:
     """Problem (2.20). Decision variables v_0..v_{N-1}; x̄_0 = x_t (2.20g).
 
     Choices where the text is open (recorded in ``info``):
@@ -46,9 +46,9 @@ def shrinking_tube_mpc(system, K, W, X, U, N: int, Q, R, P=None, terminal_set=No
     W = check_set(W, "W", system.nx)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
     if terminal_set is None:
-        terminal_set = maximal_robust_positive_invariant(system, K, X, U, W).set
+        terminal_set = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W).set
     XN = check_set(terminal_set, "terminal_set", system.nx)
-    offsets = shrinking_tube_offsets(system, K, W, X, U, XN, N)
+    offsets = shrinking_tube_offsets(system, K, W, X, U, terminal_set=XN, N=N)
     Acl = system.A + system.B @ K
 
     b = DeclarationBuilder("shrinking_tube_mpc")

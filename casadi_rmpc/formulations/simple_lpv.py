@@ -18,10 +18,12 @@ import numpy as np
 import scipy.linalg
 
 from .._validate import as_matrix, as_positive_int, as_psd
-from ..errors import InvalidArgumentError, UnstableSystemError
+from ..errors import InvalidArgumentError, UnstableSystemError, UnverifiedSetError
 from ..sets import Box, Polytope, maximal_robust_positive_invariant
 from ..systems import LPVSystem
+from ..systems.lti import spectral_radius
 from ._common import check_set, stage_cost
+from .bank import DeclarationBank
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 from .disturbance_feedback import disturbance_feedback_mpc
 
@@ -31,7 +33,7 @@ __all__ = ["net_additive_bound", "terminal_cost_matrix", "one_step_vertex_mpc", 
 _NORMS = {"inf": (np.inf, np.inf), "1": (1, 1), "2": (2, 2)}
 
 
-def net_additive_bound(system: LPVSystem, X, U, W, norm: str = "inf") -> float:
+def net_additive_bound(system: LPVSystem, W, X, U, norm: str = "inf") -> float:
     """w̃_max of (2.57c): max over vertices of ||Δ_A||_p ||x||_max + ||Δ_B||_p ||u||_max + ||w||_max.
 
     Norms of a convex set are maximized at its vertices, and the induced norms are convex in Δ,
@@ -48,15 +50,15 @@ def net_additive_bound(system: LPVSystem, X, U, W, norm: str = "inf") -> float:
     return float(dA * xmax + dB * umax + wmax)
 
 
-def terminal_cost_matrix(A_cl: np.ndarray, P: np.ndarray, R: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """P_N solving A_cl' P_N A_cl - P_N + (P + K' R K) = 0, which satisfies (3.15) with equality."""
-    rho = np.max(np.abs(np.linalg.eigvals(A_cl)))
+def terminal_cost_matrix(A_cl: np.ndarray, Q: np.ndarray, R: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """The terminal weight P solving A_cl' P A_cl - P + (Q + K' R K) = 0: (3.15) with equality."""
+    rho = spectral_radius(A_cl)
     if rho >= 1:
         raise UnstableSystemError(f"K: Ā + B̄K has spectral radius {rho:.4g} >= 1; (3.15) has no solution")
-    return scipy.linalg.solve_discrete_lyapunov(A_cl.T, P + K.T @ R @ K)
+    return scipy.linalg.solve_discrete_lyapunov(A_cl.T, Q + K.T @ R @ K)
 
 
-def one_step_vertex_mpc(system: LPVSystem, X, U, W, P, R, P_N, terminal_set) -> QPDeclaration:
+def one_step_vertex_mpc(system: LPVSystem, W, X, U, *, Q, R, P, terminal_set) -> QPDeclaration:
     """(3.8) with N_t = 1: (3.6a) for every vertex pair (A_j, B_j) and all w ∈ W, (3.7), x_t ∈ X."""
     b = DeclarationBuilder("simple_rmpc_N1")
     x0, _ = b.initial_state(system.nx)
@@ -69,7 +71,7 @@ def one_step_vertex_mpc(system: LPVSystem, X, U, W, P, R, P_N, terminal_set) -> 
     for A, B in system.vertex_pairs:  # (3.6a): exact over the vertices, affine in (x, u)
         b.leq(XN.A @ (A @ x0 + B @ u) + hW - hN, 0.0)
     xbar1 = system.nominal.A @ x0 + system.nominal.B @ u
-    b.cost += stage_cost(x0, u, P, R) + quad(xbar1, P_N)
+    b.cost += stage_cost(x0, u, Q, R) + quad(xbar1, P)
     b.outputs["u0"] = u
     b.outputs["v"] = u
     return b.build({"formulation": "Ch. 3 simple robust MPC, N_t = 1 (3.6a)", "N": 1})
@@ -84,15 +86,20 @@ class SimpleRobustMPC:
     w_tilde_max: float
     norm: str
     K: np.ndarray
-    P_N: np.ndarray
+    P: np.ndarray  # terminal weight (3.15)
     info: dict
 
+    @property
+    def bank(self):
+        """The declarations as a DeclarationBank (selection: the cheapest feasible horizon, (3.9))."""
+        return DeclarationBank(self.declarations, selection="cheapest feasible horizon (3.9)")
 
-def simple_robust_mpc(system: LPVSystem, K, W, X, U, N: int, P, R, P_N=None, norm: str = "inf",
+
+def simple_robust_mpc(system: LPVSystem, K, W, X, U, *, N: int, Q, R, P=None, norm: str = "inf",
                       terminal_set=None, max_iter: int = 200) -> SimpleRobustMPC:
     """Declare (3.8) for every horizon N_t ∈ {1..N} (Chapter 3).
 
-    P, R: stage weights of ℓ(x, u) = x'Px + u'Ru; P_N defaults to the solution of (3.15) with
+    Q, R: stage weights of ℓ(x, u) = x'Qx + u'Ru; the terminal weight P defaults to the solution of (3.15) with
     equality; the terminal set defaults to the maximal RPI set (3.5) of the LPV closed loop.
     Only the ∞-norm gives a box W̃ (the form the disturbance-feedback QP dualizes in closed form);
     other norms are rejected until their dual cones are implemented.
@@ -103,26 +110,26 @@ def simple_robust_mpc(system: LPVSystem, K, W, X, U, N: int, P, R, P_N=None, nor
         raise InvalidArgumentError(f"norm {norm!r}: only 'inf' is implemented (a box W̃)")
     N = as_positive_int(N, "N")
     K = as_matrix(K, "K", rows=system.nu, cols=system.nx)
-    P = as_psd(P, "P", system.nx)
+    Q = as_psd(Q, "Q", system.nx)
     R = as_psd(R, "R", system.nu)
     W = check_set(W, "W", system.nx)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
     nominal = system.nominal
     A_cl = nominal.A + nominal.B @ K
-    P_N = terminal_cost_matrix(A_cl, P, R, K) if P_N is None else as_psd(P_N, "P_N", system.nx)
+    P = terminal_cost_matrix(A_cl, Q, R, K) if P is None else as_psd(P, "P", system.nx)
     info = {}
     if terminal_set is None:
-        res = maximal_robust_positive_invariant(system, K, X, U, W, max_iter=max_iter)
+        res = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W, max_iter=max_iter)
         if not res.is_invariant:
-            raise InvalidArgumentError("the LPV maximal RPI terminal set (3.5) did not converge to a verified set")
+            raise UnverifiedSetError("the LPV maximal RPI terminal set (3.5) did not converge to a verified set")
         terminal_set = res.set
         info["terminal_set"] = {"iterations": res.iterations, "verified_invariant": res.is_invariant}
     XN = check_set(terminal_set, "terminal_set", system.nx)
-    w_tilde = net_additive_bound(system, X, U, W, norm)
+    w_tilde = net_additive_bound(system, W, X, U, norm)
     W_tilde = Box(-w_tilde * np.ones(system.nx), w_tilde * np.ones(system.nx))
-    decls = [one_step_vertex_mpc(system, X, U, W, P, R, P_N, XN)]
+    decls = [one_step_vertex_mpc(system, W, X, U, Q=Q, R=R, P=P, terminal_set=XN)]
     for Nt in range(2, N + 1):
-        d = disturbance_feedback_mpc(nominal, W_tilde, X, U, Nt, P, R, P=P_N, terminal_set=XN)
+        d = disturbance_feedback_mpc(nominal, None, W_tilde, X, U, N=Nt, Q=Q, R=R, P=P, terminal_set=XN)
         decls.append(d)
-    info.update({"w_tilde_max": w_tilde, "norm": norm, "P_N": "solves (3.15) with equality"})
-    return SimpleRobustMPC(decls, XN, w_tilde, norm, K, P_N, info)
+    info.update({"w_tilde_max": w_tilde, "norm": norm, "P": "solves (3.15) with equality"})
+    return SimpleRobustMPC(decls, XN, w_tilde, norm, K, P, info)

@@ -1,4 +1,4 @@
-"""Learning: data -> sets (confidence supports of Ch. 7)."""
+"""Learning: data -> sets (confidence supports of Ch. 7; disturbances consistent with data)."""
 
 from .confidence import (
     FAMILIES,
@@ -8,6 +8,7 @@ from .confidence import (
     confidence_support,
     convex_hull_support,
 )
+from .consistency import consistent_disturbance
 
 __all__ = ["confidence_support", "convex_hull_support", "SymmetricUniform", "Uniform", "TruncatedNormal",
-           "FAMILIES"]
+           "FAMILIES", "consistent_disturbance"]

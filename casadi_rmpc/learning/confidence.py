@@ -30,6 +30,7 @@ class SymmetricUniform:
     min_samples: int = 1
 
     def support_interval(self, z: np.ndarray, alpha_q: float, rng=None) -> tuple[float, float]:
+        """(lo, hi) of the (1 - alpha_q)-confidence support of this family from samples z."""
         wbar = float(np.max(np.abs(z)))
         theta_hi = wbar / alpha_q ** (1.0 / len(z))
         return -theta_hi, theta_hi
@@ -48,6 +49,7 @@ class Uniform:
     min_samples: int = 2
 
     def support_interval(self, z: np.ndarray, alpha_q: float, rng=None) -> tuple[float, float]:
+        """(lo, hi) of the (1 - alpha_q)-confidence support of this family from samples z."""
         n = len(z)
         lo, hi = float(np.min(z)), float(np.max(z))
         R = hi - lo
@@ -85,6 +87,7 @@ class TruncatedNormal:
         return float(np.sqrt(1 - 2 * k * norm.pdf(k) / (2 * norm.cdf(k) - 1)))
 
     def support_interval(self, z: np.ndarray, alpha_q: float, rng=None) -> tuple[float, float]:
+        """(lo, hi) of the (1 - alpha_q)-confidence support of this family from samples z."""
         rng = np.random.default_rng(rng)
         idx = rng.integers(0, len(z), size=(self.resamples, len(z)))
         boot = z[idx]

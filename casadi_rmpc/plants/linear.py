@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_vector
-from ..errors import InvalidArgumentError
+from ..errors import BackendError, DimensionError, InvalidArgumentError
 from ..sets import as_polytope
 
 __all__ = ["LinearPlant", "SAMPLERS"]
@@ -33,6 +33,8 @@ class LinearPlant:
             raise InvalidArgumentError(f"sampler {sampler!r} unknown; valid: {SAMPLERS}")
         self.system = system
         self.W = as_polytope(W, "W")
+        if self.W.dim != system.nx:
+            raise DimensionError(f"W has dimension {self.W.dim}; expected nx = {system.nx}")
         self.sampler = sampler
         self.rng = np.random.default_rng(seed)
         self.X = None if X is None else as_polytope(X, "X")
@@ -51,13 +53,16 @@ class LinearPlant:
     dt = None  # a discrete-time model: one step per control step
 
     def state(self) -> np.ndarray:
+        """The true state."""
         return self.x.copy()
 
     def reset(self, x0) -> np.ndarray:
+        """Set the state to x0 and return it."""
         self.x = as_vector(x0, "x0", self.nx).copy()
         return self.x.copy()
 
     def sample_w(self, x_next_nominal: np.ndarray) -> np.ndarray:
+        """One disturbance from the plant's sampler (the worst case needs the next nominal state)."""
         if self.sampler == "zero":
             return np.zeros(self.nx)
         if self.sampler == "vertex":
@@ -67,12 +72,13 @@ class LinearPlant:
                 w = self.rng.uniform(self._lo, self._hi)
                 if self.W.contains(w):
                     return w
-            raise RuntimeError("rejection sampling of W failed")
+            raise BackendError("rejection sampling of W failed: W fills less than 0.1% of its bounding box")
         slack = self.X.b - self.X.A @ x_next_nominal
         row = self.X.A[int(np.argmin(slack))]
         return self._Wv[int(np.argmax(self._Wv @ row))].copy()
 
     def step(self, u) -> np.ndarray:
+        """x+ = A_j x + B_j u + w for the drawn model j and disturbance w."""
         u = np.atleast_1d(np.asarray(u, float))
         j = self.rng.integers(len(self.models)) if self.model_switching else 0
         A, B = self.models[j]

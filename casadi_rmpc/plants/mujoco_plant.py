@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_matrix, as_vector
-from ..errors import InvalidArgumentError
-from ..runtime.loop import PlantError
+from ..errors import InvalidArgumentError, MissingDependencyError, PlantError
 
 __all__ = ["MujocoPlant"]
 
@@ -22,7 +21,10 @@ class MujocoPlant:
     """
 
     def __init__(self, xml: str, readouts, input_map, disturbance=None, hold: int = 1, seed: int = 0):
-        import mujoco
+        try:
+            import mujoco
+        except ImportError:
+            raise MissingDependencyError("MujocoPlant needs MuJoCo: pip install 'casadi_rmpc[mujoco]'") from None
 
         self._mj = mujoco
         self.model = mujoco.MjModel.from_xml_path(str(xml)) if str(xml).endswith(".xml") else \
@@ -42,6 +44,8 @@ class MujocoPlant:
         self.hold = int(hold)
         self._k = 0
         self._body, self._fmax = None, None
+        #: switch the random disturbance force off (e.g. to identify the model) and on again
+        self.disturbance_enabled = True
         if disturbance is not None:
             body, fmax = disturbance
             bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
@@ -50,9 +54,11 @@ class MujocoPlant:
             self._body, self._fmax = bid, as_vector(fmax, "disturbance force bound", 3)
 
     def state(self) -> np.ndarray:
+        """The readout joints' positions and velocities."""
         return np.concatenate([self.data.qpos[self._qpos], self.data.qvel[self._qvel]])
 
     def reset(self, x0) -> np.ndarray:
+        """Reset MuJoCo's data and set the readout joints to x0."""
         x0 = as_vector(x0, "x0", self.nx)
         self._mj.mj_resetData(self.model, self.data)
         n = len(self._qpos)
@@ -63,9 +69,11 @@ class MujocoPlant:
         return self.state()
 
     def step(self, u) -> np.ndarray:
+        """One MuJoCo step under ctrl = input_map @ u (plus the disturbance force); PlantError if unstable."""
         u = np.atleast_1d(np.asarray(u, float))
         if self._body is not None and self._k % self.hold == 0:
-            self.data.xfrc_applied[self._body, :3] = self.rng.uniform(-self._fmax, self._fmax)
+            force = self.rng.uniform(-self._fmax, self._fmax)  # drawn even when off: same random stream
+            self.data.xfrc_applied[self._body, :3] = force if self.disturbance_enabled else 0.0
         self.data.ctrl[:] = self.input_map @ u
         self._mj.mj_step(self.model, self.data)
         self._k += 1

@@ -1,10 +1,12 @@
-"""Runtime: closed-loop simulation, the fixed-rate loop, the robust controller and its fallbacks."""
+"""Runtime: the one closed loop, its protocols, the MPC controller and its fallbacks, observers."""
 
-from .loop import Fault, LoopResult, PlantError, RobustController, run_loop
+from .controllers import MPCController, ShiftedPlanFallback
+from .loop import LoopResult, run_loop, simulate
+from .observers import LuenbergerObserver
+from .protocols import Controller, FallbackPolicy, Fault, Observer, Plant, Source, Step, Task
 from .rollout import RolloutController
-from .shrinking import ShrinkingHorizonController, consistent_disturbance
-from .simulate import AdaptiveHorizonController, MPCController, Trajectory, simulate
+from .shrinking import ShrinkingHorizonController
 
-__all__ = ["MPCController", "AdaptiveHorizonController", "Trajectory", "simulate", "RobustController",
-           "run_loop", "LoopResult", "Fault", "PlantError", "ShrinkingHorizonController",
-           "consistent_disturbance", "RolloutController"]
+__all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
+           "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "LuenbergerObserver",
+           "ShrinkingHorizonController", "RolloutController"]

@@ -1,21 +1,15 @@
-"""The fixed-rate control loop, the robust controller with its documented fallbacks, and faults.
+"""The one closed loop: ``run_loop`` (fixed rate, optionally paced) and ``simulate`` (its unpaced form).
 
-``run_loop(controller, plant, steps, control_dt)`` applies each input with a zero-order hold for
-control_dt / plant.dt plant steps (an integer, checked), records the trajectory, the solve
-latencies (median, p99, max) and deadline misses against a real-time budget. ``paced=True`` waits
-for the wall clock between ticks; the default runs as fast as possible.
+Per control step k: the Task measures the plant (default: the true state), the Observer turns the
+measurement into an estimate (default: none), the Controller returns a ``Step``, the input is
+held for control_dt / plant.dt plant steps (an integer, checked), and the Task says whether the
+episode is over. Every step is recorded (input, source, Solution, latency, fault); the latencies
+give median, p99 and max and the deadline misses against a real-time budget. ``paced=True``
+waits for the wall clock between ticks; the default runs as fast as possible.
 
-``RobustController`` wraps an interpreted or compiled solver (anything with ``solve(x)``). Its
-fallback, used on an infeasible or failed QP, an exception in the solver, a NaN measurement or a
-deadline overrun, is documented and logged (QUALITY.md F8):
-
-1. the time-shifted previous plan, where the declaration has one: for tube formulations
-   u = K x + v_{k|t-k} (the shrinking-tube candidate of the shifting argument), for disturbance
-   feedback the nominal v_{k|t-k};
-2. otherwise, or once the previous plan is used up, u = K x clipped to the box hull of U.
-
-A NaN measurement is replaced by the last finite one (the backup needs a state). The next step
-solves normally again: a fault never disables the controller.
+The loop stops early, keeping what it has, when the controller returns a non-finite input (a
+robust MPC that reports infeasible inside its ROA is a failure the caller must see), when the
+plant raises ``PlantError``, or when the Task is done.
 """
 
 from __future__ import annotations
@@ -25,99 +19,53 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_positive_int
-from ..errors import InvalidArgumentError, RmpcError
+from .._validate import as_positive_int, as_vector
+from ..errors import InvalidArgumentError, PlantError
+from .protocols import Fault, Source, Step
 
-__all__ = ["PlantError", "Fault", "LoopResult", "RobustController", "run_loop"]
-
-
-class PlantError(RmpcError, RuntimeError):
-    """A plant's simulation became unstable or invalid (e.g. MuJoCo warnings, NaN state)."""
-
-
-@dataclass
-class Fault:
-    step: int
-    kind: str  # "infeasible" | "failed" | "exception" | "nan_measurement" | "deadline" | "plant"
-    action: str
-    detail: str = ""
-
-
-class RobustController:
-    """solver + fallback policy. ``__call__(x, deadline_s=None) -> (u, info)``."""
-
-    def __init__(self, solver, K, U, shift: str | None = None):
-        """shift: "tube" (u = Kx + v_k), "open_loop" (u = v_k) or None (no plan shifting)."""
-        if shift not in (None, "tube", "open_loop"):
-            raise InvalidArgumentError(f"shift {shift!r} unknown; valid: None, 'tube', 'open_loop'")
-        self.solver = solver
-        self.K = np.atleast_2d(np.asarray(K, float))
-        V = U.vertices
-        self.u_lo, self.u_hi = V.min(axis=0), V.max(axis=0)
-        self.shift = shift
-        self.faults: list[Fault] = []
-        self.step = 0
-        self._plan = None  # (v sequence, step it was computed at)
-        self._last_x = None
-
-    def backup(self, x) -> tuple[np.ndarray, str]:
-        if self._plan is not None and self.shift is not None:
-            v, t0 = self._plan
-            k = self.step - t0
-            if k < len(v):
-                u = self.K @ x + v[k] if self.shift == "tube" else v[k]
-                return np.clip(np.atleast_1d(u), self.u_lo, self.u_hi), f"shifted plan (k = {k})"
-        return np.clip(self.K @ x, self.u_lo, self.u_hi), "u = Kx clipped to U"
-
-    def __call__(self, x, deadline_s: float | None = None):
-        x = np.asarray(x, float)
-        info = {"fallback": None}
-        if not np.all(np.isfinite(x)):
-            x_used = self._last_x if self._last_x is not None else np.zeros_like(x)
-            u, action = self.backup(x_used)
-            self._log("nan_measurement", action)
-            info["fallback"] = action
-            self.step += 1
-            return u, info
-        self._last_x = x
-        t0 = time.perf_counter()
-        try:
-            sol = self.solver.solve(x)
-        except Exception as exc:  # noqa: BLE001 - every solver error becomes a logged fallback
-            sol, err = None, f"{type(exc).__name__}: {exc}"
-        else:
-            err = ""
-        latency = time.perf_counter() - t0
-        info["latency_s"] = latency
-        if sol is not None and sol.success and (deadline_s is None or latency <= deadline_s):
-            nu = len(sol.u)
-            v = sol.plan.get("v")
-            if v is not None:
-                self._plan = (np.asarray(v).reshape(-1, nu), self.step)
-            info["solution"] = sol
-            self.step += 1
-            return sol.u, info
-        kind = ("exception" if sol is None else "deadline" if sol.success else sol.status)
-        u, action = self.backup(x)
-        self._log(kind, action, err or (f"{latency * 1e6:.0f} us" if kind == "deadline" else ""))
-        info["fallback"] = action
-        self.step += 1
-        return u, info
-
-    def _log(self, kind, action, detail=""):
-        self.faults.append(Fault(self.step, kind, action, detail))
+__all__ = ["LoopResult", "run_loop", "simulate"]
 
 
 @dataclass
 class LoopResult:
+    """A closed-loop run: true states x (T+1, nx), inputs u (T, nu), one Step per control step,
+    latencies, deadline misses, faults, why it stopped, and the Task's verdict (None without one)."""
+
     x: np.ndarray
     u: np.ndarray
+    steps: list
     latency_s: np.ndarray
     deadline_misses: int
     faults: list = field(default_factory=list)
     stopped_early: bool = False
+    stop_reason: str = ""
+    success: bool | None = None
+    estimates: np.ndarray | None = None
+
+    @property
+    def status(self) -> list[str]:
+        """Per step: the solver's status, or the source of a policy step ("backup", "rollout")."""
+        return [s.status for s in self.steps]
+
+    @property
+    def solve_time_s(self) -> np.ndarray:
+        """Per step: the solver's own solve time (0 for steps without a Solution)."""
+        return np.array([getattr(s.solution, "solve_time_s", 0.0) for s in self.steps])
+
+    @property
+    def feasible_steps(self) -> int:
+        """Steps whose solver answer was optimal."""
+        return sum(s == "optimal" for s in self.status)
+
+    def violations(self, X, U, tol: float = 1e-9) -> dict:
+        """Counts of untightened state and input constraint violations (QUALITY.md F1)."""
+        xs = self.x[np.all(np.isfinite(self.x), axis=1)]
+        us = self.u[np.all(np.isfinite(self.u), axis=1)]
+        return {"state": int(np.sum(~X.contains(xs, tol=tol))) if len(xs) else 0,
+                "input": int(np.sum(~U.contains(us, tol=tol))) if len(us) else 0}
 
     def latency_stats(self) -> dict:
+        """Median, p99 and max controller latency in microseconds (None when nothing was timed)."""
         lat = self.latency_s[np.isfinite(self.latency_s)]
         if len(lat) == 0:
             return {"median_us": None, "p99_us": None, "max_us": None}
@@ -125,43 +73,97 @@ class LoopResult:
                 "max_us": float(lat.max() * 1e6)}
 
 
-def run_loop(controller, plant, steps: int, control_dt: float, budget_s: float | None = None,
-             paced: bool = False, x0=None) -> LoopResult:
-    """Run ``steps`` control steps of ``controller`` on ``plant`` (see the module docstring)."""
+def _as_input(u, k: int):
+    try:
+        return np.atleast_1d(np.asarray(u, dtype=float)), None
+    except (TypeError, ValueError):
+        return None, Fault(k, "bad_input", "run stopped", f"the controller returned {type(u).__name__}: {u!r}"[:200])
+
+
+def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, budget_s: float | None = None,
+             paced: bool = False, x0=None, task=None, observer=None, reset: bool = True) -> LoopResult:
+    """Run ``steps`` control steps of ``controller`` on ``plant`` (see the module docstring).
+
+    control_dt: seconds per control step, an integer multiple of ``plant.dt`` (None: one plant
+    step per control step, no deadline). budget_s: the controller's deadline per step (default
+    control_dt). x0: initial state (required unless the plant already has one). reset: call the
+    controller's ``reset()`` (where it has one) first, so a stateful controller starts a new run.
+    """
     steps = as_positive_int(steps, "steps")
-    plant_dt = float(getattr(plant, "dt", None) or control_dt)
-    ratio = control_dt / plant_dt
-    if not (control_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
-        raise InvalidArgumentError(f"control_dt = {control_dt} must be a positive integer multiple of the "
-                                   f"plant step {plant_dt}")
-    substeps = int(round(ratio))
-    budget = control_dt if budget_s is None else float(budget_s)
-    x = plant.reset(x0) if x0 is not None else plant.state()
-    xs, us, lats, faults, misses = [x], [], [], [], 0
+    plant_dt = getattr(plant, "dt", None)
+    if control_dt is None:
+        substeps, budget = 1, budget_s
+    else:
+        if isinstance(control_dt, bool) or not isinstance(control_dt, (int, float)) or not control_dt > 0:
+            raise InvalidArgumentError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+        ratio = control_dt / float(plant_dt or control_dt)
+        if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+            raise InvalidArgumentError(f"control_dt = {control_dt} must be a positive integer multiple of the "
+                                       f"plant step {plant_dt}")
+        substeps, budget = int(round(ratio)), (control_dt if budget_s is None else float(budget_s))
+    if x0 is not None:
+        x = plant.reset(as_vector(x0, "x0", getattr(plant, "nx", np.size(x0))))
+    else:
+        try:
+            x = plant.state()
+        except (AttributeError, TypeError):  # a fresh plant has no state yet
+            raise InvalidArgumentError("run_loop: pass x0 (the plant has not been reset to a state)") from None
+    if reset and callable(getattr(controller, "reset", None)):
+        controller.reset()
+    measure = (lambda k: task.measure(plant, k)) if task is not None else \
+        (lambda k: plant.measure() if hasattr(plant, "measure") else x)
+    xs, us, records, lats, faults, misses, est = [x], [], [], [], [], 0, []
+    stopped, reason = False, ""
     next_tick = time.perf_counter()
-    stopped = False
+    u_prev = None
     for k in range(steps):
         t0 = time.perf_counter()
-        u, info = controller(plant.measure() if hasattr(plant, "measure") else x, deadline_s=budget)
-        lat = info.get("latency_s", time.perf_counter() - t0)
+        y = measure(k)
+        if observer is not None:
+            y = observer.reset(y) if k == 0 else observer.update(y, u_prev)
+            est.append(np.asarray(y, float))
+        step = controller(y, deadline_s=budget)
+        if not isinstance(step, Step):  # a bare function u = f(x): record it as a solver step
+            step = Step(step, Source.SOLVER)
+        lat = step.latency_s if np.isfinite(step.latency_s) else time.perf_counter() - t0
+        u, bad = _as_input(step.u, k)
+        if bad is not None:
+            faults.append(bad)
+            stopped, reason = True, "the controller returned a non-numeric input"
+            break
+        records.append(step)
         lats.append(lat)
-        if lat > budget:
-            misses += 1
-        us.append(np.asarray(u, float))
+        misses += int(budget is not None and lat > budget)
+        us.append(u)
+        if not np.all(np.isfinite(u)):
+            stopped, reason = True, f"no input at step {k} ({step.status})"
+            break
         try:
             for _ in range(substeps):
                 x = plant.step(u)
         except PlantError as exc:
             faults.append(Fault(k, "plant", "run stopped", str(exc)))
-            stopped = True
+            stopped, reason = True, "plant error"
             break
         xs.append(x)
+        u_prev = u
+        if task is not None and task.done(k, x):
+            reason = "task done"
+            break
         if paced:
             next_tick += control_dt
             delay = next_tick - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-    faults = list(getattr(controller, "faults", [])) + faults
-    nu = len(us[0]) if us else 0
-    return LoopResult(np.array(xs), np.array(us).reshape(-1, nu), np.array(lats), misses, faults, stopped)
+    faults = [s.fault for s in records if s.fault is not None] + faults
+    u_arr = np.array(us).reshape(len(us), -1) if us else np.zeros((0, 0))
+    result = LoopResult(np.array(xs), u_arr, records, np.array(lats), misses, faults,
+                        stopped, reason, None, np.array(est) if est else None)
+    if task is not None:
+        result.success = bool(task.success(result))
+    return result
 
+
+def simulate(controller, plant, x0, T: int, **kwargs) -> LoopResult:
+    """The unpaced loop with one plant step per control step and no deadline: ``run_loop``."""
+    return run_loop(controller, plant, T, x0=x0, **kwargs)

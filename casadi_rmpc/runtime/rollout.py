@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..solvers.qp import Solution
+from .protocols import Source, Step
 from .shrinking import decode_policy
 
 __all__ = ["RolloutController"]
@@ -27,12 +27,13 @@ class RolloutController:
         self.reset()
 
     def reset(self) -> None:
+        """Back to t = 0 with no plan."""
         self.t = 0
         self._plan = None
         self._w = []
         self._last = None
 
-    def __call__(self, x):
+    def __call__(self, x, deadline_s: float | None = None) -> Step:
         x = np.asarray(x, float)
         if self._last is not None and self._plan is not None:
             xp, up = self._last
@@ -41,15 +42,15 @@ class RolloutController:
             sol = self.solver.solve(x)
             if not sol.success:
                 self.t += 1
-                return sol.u, sol
+                return Step(sol.u, Source.SOLVER, sol, sol.solve_time_s)
             self._plan = decode_policy(sol, self.solver.declaration, self.B.shape[1], self.A.shape[0])
-            u, status = sol.u, "optimal"
+            step = Step(sol.u, Source.SOLVER, sol, sol.solve_time_s)
         elif self._plan is not None and self.t < len(self._plan[0]):
             v, Ms = self._plan
             u = v[self.t] + sum((Ms[(self.t, j)] @ self._w[j] for j in range(self.t)), np.zeros(v.shape[1]))
-            status = "rollout"
+            step = Step(u, Source.ROLLOUT)
         else:
-            u, status = self.K @ x, "terminal"
-        self._last = (x, np.asarray(u, float))
+            step = Step(self.K @ x, Source.TERMINAL)
+        self._last = (x, np.asarray(step.u, float))
         self.t += 1
-        return u, Solution(status, u, np.zeros(0), np.nan, 0.0, 0.0, status)
+        return step

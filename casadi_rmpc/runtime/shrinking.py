@@ -18,63 +18,33 @@ model) is reported through ``model_mismatch`` (the LP minimizes the residual ins
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog
 
-from ..solvers.qp import Solution
+from ..formulations.optimized_tightening import horizon_4_8
+from ..learning import consistent_disturbance
+from .protocols import Source, Step
 
-__all__ = ["ShrinkingHorizonController", "consistent_disturbance", "decode_policy"]
+__all__ = ["ShrinkingHorizonController", "decode_policy"]
 
 
 def decode_policy(sol, declaration, nu: int, nx: int):
     """(ū_0..ū_{N-1}, {(k, j): M_kj}) of a disturbance-feedback Solution (outputs "v", "M")."""
     v = np.asarray(sol.plan["v"]).reshape(-1, nu)
     Mvec = np.asarray(sol.plan.get("M", np.zeros(0)))
-    blocks = declaration.info.get("M_blocks", [])
+    blocks = declaration.mpc.policy_blocks
     Ms = {kj: Mvec[i * nu * nx:(i + 1) * nu * nx].reshape((nu, nx), order="F") for i, kj in enumerate(blocks)}
     return v, Ms
-
-
-def consistent_disturbance(system, W, x, u, x_next) -> tuple[np.ndarray, float]:
-    """Some w ∈ W with x⁺ = (Ā + Δ_A) x + (B̄ + Δ_B) u + w, Δ_A ∈ P_A, Δ_B ∈ P_B (an LP).
-
-    Returns (w, residual): the residual ||slack||_1 is 0 when the transition is consistent."""
-    nx = system.nx
-    Abar, Bbar = system.nominal.A, system.nominal.B
-    r = np.asarray(x_next) - Abar @ x - Bbar @ u
-    if system.form == "vertex":
-        cols = [dA @ x for dA in system.delta_A] + [dB @ u for dB in system.delta_B]
-        groups = [len(system.delta_A), len(system.delta_B)]
-    else:
-        cols = [dA @ x + dB @ u for dA, dB in zip(system.delta_A, system.delta_B)]
-        groups = [len(cols)]
-    nl = len(cols)
-    # variables: λ (nl), w (nx), slack+ (nx), slack- (nx)
-    n = nl + 3 * nx
-    A_eq = np.zeros((nx + len(groups), n))
-    A_eq[:nx, :nl] = np.column_stack(cols)
-    A_eq[:nx, nl:nl + nx] = np.eye(nx)
-    A_eq[:nx, nl + nx:nl + 2 * nx] = np.eye(nx)
-    A_eq[:nx, nl + 2 * nx:] = -np.eye(nx)
-    start = 0
-    for g, size in enumerate(groups):  # each group's weights form a simplex
-        A_eq[nx + g, start:start + size] = 1.0
-        start += size
-    b_eq = np.concatenate([r, np.ones(len(groups))])
-    A_ub = np.zeros((W.A.shape[0], n))
-    A_ub[:, nl:nl + nx] = W.A
-    c = np.concatenate([np.zeros(nl + nx), np.ones(2 * nx)])
-    bounds = [(0, None)] * nl + [(None, None)] * nx + [(0, None)] * (2 * nx)
-    res = linprog(c, A_ub=A_ub, b_ub=W.b, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    if res.status != 0:  # cannot happen for a bounded W (slacks make it feasible); keep the residual
-        return np.zeros(nx), float("inf")
-    return res.x[nl:nl + nx], float(res.fun)
 
 
 class ShrinkingHorizonController:
     """Algorithm 1: ``solvers[N_t - 1]`` solves (4.14) for horizon N_t (built once, outside).
 
-    Call ``reset()`` before a new run. Each call returns (u, Solution); a backup step has status
-    ``"backup"``. ``log`` records, per step, N_t, the status and whether the backup was used.
+    State, and how it evolves: ``t`` (the time index, +1 per call), the plan of the latest
+    feasible step t_f (its ū and M_kj), and the transitions measured since t_f (for the backup's
+    disturbance reconstruction). A call at time t uses horizon (4.8) N_t; a feasible solve replaces
+    the plan and clears the transitions; an infeasible one applies the backup (4.15) of the stored
+    plan. ``run_loop`` calls ``reset()`` at the start of every run. ``first_step(x)`` evaluates the
+    t = 0 step at a state without touching this state (e.g. over a grid of initial states).
+    ``log`` records, per step, N_t, the status and whether the backup was used.
     """
 
     def __init__(self, solvers, system, W, N: int | None = None, mismatch_tol: float = 1e-7):
@@ -85,6 +55,7 @@ class ShrinkingHorizonController:
         self.reset()
 
     def reset(self) -> None:
+        """Back to t = 0 with no plan, no history and an empty log."""
         self.t = 0
         self._plan = None  # (t_f, ū (N_t x nu), {(k, j): M_kj}, N_t)
         self._history = []  # transitions since t_f: (x, u)
@@ -94,29 +65,35 @@ class ShrinkingHorizonController:
 
     def horizon(self, t: int) -> int:
         """(4.8)."""
-        return self.N - t if t <= self.N - 2 else 1
+        return horizon_4_8(t, self.N)
 
-    def __call__(self, x):
+    def first_step(self, x) -> Step:
+        """The t = 0 step at ``x`` (horizon N), without changing the controller's state."""
+        sol = self.solvers[self.horizon(0) - 1].solve(np.asarray(x, float))
+        return Step(sol.u, Source.SOLVER, sol, sol.solve_time_s, horizon=self.horizon(0))
+
+    def __call__(self, x, deadline_s: float | None = None) -> Step:
         x = np.asarray(x, float)
         if self._history and len(self._history[-1]) == 2:  # close the previous transition
             xp, up = self._history[-1]
             self._history[-1] = (xp, up, x)
         Nt = self.horizon(self.t)
         sol = self.solvers[Nt - 1].solve(x)
+        source = Source.SOLVER
         if sol.success:
             self._store_plan(sol, Nt)
-            u, used_backup = sol.u, False
+            u = sol.u
         else:
-            u = self._backup(x)
-            used_backup = u is not None
-            if used_backup:
-                sol = Solution("backup", u, sol.z, np.nan, 0.0, sol.solve_time_s, sol.solver_status)
+            backup = self._backup(x)
+            if backup is not None:
+                u, source = backup, Source.BACKUP
             else:
                 u = sol.u  # NaN: no certificate left (outside the guarantees of Theorem 4.1)
         self._history.append((x, np.asarray(u, float)))
-        self.log.append({"t": self.t, "N_t": Nt, "status": sol.status, "backup": used_backup})
+        step = Step(u, source, sol, sol.solve_time_s, horizon=Nt)
+        self.log.append({"t": self.t, "N_t": Nt, "status": step.status, "backup": source is Source.BACKUP})
         self.t += 1
-        return u, sol
+        return step
 
     def _store_plan(self, sol, Nt) -> None:
         v, Ms = decode_policy(sol, self.solvers[Nt - 1].declaration, self.system.nu, self.system.nx)

@@ -44,6 +44,7 @@ class InvariantSetResult:
     info: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """Plain-JSON form of the result (the set as H-representation)."""
         return {**self.set.to_dict(), "iterations": self.iterations, "converged": self.converged,
                 "verified_invariant": self.is_invariant, **self.info}
 
@@ -138,7 +139,7 @@ def succ(S, system, K, W=None) -> Polytope:
 
 
 # --------------------------------------------------------------------------- certificates
-def is_robust_invariant(S, system, W=None, K=None, X=None, U=None, tol: float = 1e-7) -> bool:
+def is_robust_invariant(S, system, *, K=None, W=None, X=None, U=None, tol: float = 1e-7) -> bool:
     """Independent check of Definitions 2.1/2.4 (and (3.5) for LPV) by LP containment.
 
     For each facet H_i x <= h_i of S and each closed-loop vertex M_j, solves
@@ -184,7 +185,7 @@ def _invariant_by_vertices(S: Polytope, mats, W, tol: float = 1e-7) -> bool:
 
 
 # --------------------------------------------------------------------------- maximal sets
-def maximal_robust_positive_invariant(system, K, X, U=None, W=None, max_iter: int = 200,
+def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter: int = 200,
                                       progress=None) -> InvariantSetResult:
     """Maximal (robust) positive invariant set (Defs. 2.2, 2.5; (3.5) for LPV models).
 
@@ -223,13 +224,13 @@ def maximal_robust_positive_invariant(system, K, X, U=None, W=None, max_iter: in
     return InvariantSetResult(O, converged, k, ok, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)"})
 
 
-def maximal_positive_invariant(system, K, X, U=None, max_iter: int = 200) -> InvariantSetResult:
+def maximal_positive_invariant(system, K, *, X, U=None, max_iter: int = 200) -> InvariantSetResult:
     """Maximal positive invariant set of x+ = (A + B K) x in {x in X : K x in U} (Def. 2.2)."""
-    return maximal_robust_positive_invariant(system, K, X, U, None, max_iter)
+    return maximal_robust_positive_invariant(system, K, X=X, U=U, W=None, max_iter=max_iter)
 
 
 # --------------------------------------------------------------------------- minimal RPI
-def minimal_rpi_outer(system, K, W, epsilon: float = 1e-3, max_iter: int = 200) -> InvariantSetResult:
+def minimal_rpi_outer(system, K, W, *, epsilon: float = 1e-3, max_iter: int = 200) -> InvariantSetResult:
     """RPI outer ε-approximation of the minimal RPI set (Raković et al., 2005, Algorithm 1).
 
     For the LTI closed loop A_K = A + B K and W containing the origin in its interior, finds the
@@ -278,7 +279,7 @@ def minimal_rpi_outer(system, K, W, epsilon: float = 1e-3, max_iter: int = 200) 
                                "method": "Rakovic et al. 2005, Algorithm 1"})
 
 
-def minimal_rpi_lpv(system, K, W, epsilon: float = 1e-2, max_iter: int = 200) -> InvariantSetResult:
+def minimal_rpi_lpv(system, K, W, *, epsilon: float = 1e-2, max_iter: int = 200) -> InvariantSetResult:
     """RPI outer approximation of the minimal RPI set of an LPV closed loop (also LTI).
 
     Iterates the reachable sets S_0 = W, S_{k+1} = conv(∪_j M_j S_k) ⊕ W over the closed-loop
@@ -323,7 +324,7 @@ def minimal_rpi_lpv(system, K, W, epsilon: float = 1e-2, max_iter: int = 200) ->
 
 
 # --------------------------------------------------------------------------- controllable sets
-def robust_controllable_sets(target, system, K, X, N: int, U=None, W=None) -> list[Polytope]:
+def robust_controllable_sets(system, K, *, target, X, N: int, U=None, W=None) -> list[Polytope]:
     """N-step robust controllable sets to ``target`` under u = K x (Definition 2.8).
 
     Returns [C_0 = S, C_1, ..., C_N] with C_{k+1} = Pre(C_k) ∩ X (∩ {K x in U} when U is given).
@@ -341,7 +342,7 @@ def robust_controllable_sets(target, system, K, X, N: int, U=None, W=None) -> li
     return sets
 
 
-def disturbance_reachable_sets(system, K, W, N: int) -> list[Polytope]:
+def disturbance_reachable_sets(system, K, W, *, N: int) -> list[Polytope]:
     """F_i = ⊕_{l=0}^{i-1} (A + B K)^l W for i = 1..N: the shrinking-tube error sets of (2.20c-e)."""
     mats = _closed_loop_matrices(system, K)
     if len(mats) != 1:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_bounds, as_matrix, as_vector
-from ..errors import DimensionError, EmptySetError, InvalidArgumentError, UnboundedSetError
+from ..errors import DimensionError, EmptySetError, InvalidArgumentError, MissingDependencyError, UnboundedSetError
 from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin, support_lp
 
@@ -118,7 +118,7 @@ class Polytope:
         try:
             import pytope
         except ImportError as exc:
-            raise ImportError("to_pytope() needs the 'pytope' package (pip install pytope)") from exc
+            raise MissingDependencyError("to_pytope() needs the 'pytope' package (pip install pytope)") from exc
         return pytope.Polytope(A=self._A, b=self._b)
 
     def __repr__(self) -> str:
@@ -164,6 +164,7 @@ class Polytope:
         return bool(np.all(self.support(other._A) <= other._b + tol))
 
     def issuperset(self, other: "Polytope", tol: float = TOL) -> bool:
+        """Q ⊆ P."""
         return as_polytope(other, "other").issubset(self, tol)
 
     def equals(self, other: "Polytope", tol: float = TOL) -> bool:
@@ -229,6 +230,7 @@ class Polytope:
         return P
 
     def intersect(self, other: "Polytope") -> "Polytope":
+        """P ∩ Q (redundant rows removed)."""
         other = as_polytope(other, "other")
         _same_dim(self, other)
         return Polytope(np.vstack([self._A, other._A]), np.concatenate([self._b, other._b]),
@@ -257,6 +259,7 @@ class Polytope:
         return Polytope(self._A @ M, self._b - self._A @ t)
 
     def translate(self, t) -> "Polytope":
+        """P + t."""
         t = as_vector(t, "t", self.dim)
         P = Polytope(self._A, self._b + self._A @ t, _normalized=True)
         if self._vertices is not None and self._bounded:

@@ -14,7 +14,7 @@ from .._validate import as_positive_int
 from ..errors import EmptySetError
 from .polytope import Polytope, as_polytope
 
-__all__ = ["GridROA", "grid_points", "grid_roa"]
+__all__ = ["GridROA", "grid_points", "grid_roa", "union_area", "share_inside"]
 
 
 def grid_points(box, n: int) -> np.ndarray:
@@ -37,6 +37,7 @@ class GridROA:
         return int(self.feasible.sum())
 
     def area(self) -> float:
+        """Area (volume) of the hull of the feasible grid points."""
         return 0.0 if self.hull is None else self.hull.volume()
 
 
@@ -53,3 +54,29 @@ def grid_roa(is_feasible, box, n: int, progress=None) -> GridROA:
         except EmptySetError:
             hull = None
     return GridROA(pts, feas, hull)
+
+
+def union_area(polys, box, n: int = 400, within=None) -> float:
+    """Area of the union of convex sets (anything with ``contains(points, tol)``: polygons,
+    ellipsoids), optionally intersected with the union ``within``, by counting the points of an
+    n x n grid of ``box``."""
+    pts = grid_points(box, n)
+    cell = box.volume() / len(pts)
+    inside = np.zeros(len(pts), bool)
+    for P in polys:
+        if P is not None:
+            inside |= P.contains(pts, tol=1e-9)
+    if within is not None:
+        mask = np.zeros(len(pts), bool)
+        for P in within:
+            if P is not None:
+                mask |= P.contains(pts, tol=1e-9)
+        inside &= mask
+    return float(inside.sum() * cell)
+
+
+def share_inside(inner, outer, box) -> float | None:
+    """The share of the union ``inner`` that lies in the union ``outer`` (both on the same grid,
+    so that the ratio does not mix exact and gridded areas)."""
+    total = union_area(inner, box)
+    return union_area(inner, box, within=outer) / total if total > 0 else None

@@ -1,7 +1,19 @@
-"""Solvers: QP declarations -> CasADi qpsol, with honest statuses."""
+"""Solvers: declarations -> CasADi qpsol (LP/QP) or nlpsol (NLP), with honest statuses."""
 
-from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver, Solution
+from .bank import BankSolution, SolverBank
+from .nlp import DEFAULT_NLP_PLUGIN, NLP_PLUGINS, NLPSolver
+from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver
 from .roa import circle_directions, direction_roa
+from .solution import Solution, Status
 
-__all__ = ["QPSolver", "PackedSolver", "Solution", "PLUGINS", "DEFAULT_PLUGIN",
-           "direction_roa", "circle_directions"]
+__all__ = ["QPSolver", "NLPSolver", "SolverBank", "BankSolution", "PackedSolver", "Solution", "Status", "PLUGINS", "DEFAULT_PLUGIN",
+           "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "direction_roa", "circle_directions", "make_solver"]
+
+
+def make_solver(declaration, plugin: str | None = None, **options):
+    """The interpreted solver for a declaration's kind: ``QPSolver`` for LP/QP, ``NLPSolver`` for NLP."""
+    from ..formulations.declaration import ProblemKind
+
+    if getattr(declaration, "kind", None) is ProblemKind.NLP:
+        return NLPSolver(declaration, plugin or DEFAULT_NLP_PLUGIN, **options)
+    return QPSolver(declaration, plugin or DEFAULT_PLUGIN, **options)

@@ -8,17 +8,20 @@ its input is NaN, never a stale or made-up value flagged as success.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from .._validate import as_vector
-from ..errors import InvalidArgumentError
+from ..errors import InvalidArgumentError, NotAQPError, SolverError
+from ..formulations.declaration import Declaration, ProblemKind
+from .solution import Solution, Status
 
-__all__ = ["Solution", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN"]
+__all__ = ["Solution", "Status", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN", "NEEDS_DEFINITE",
+           "definite_cost", "check_declaration"]
 
 #: qpsol plugins and their quiet options (casadi_rmpc.codegen lists those that can be generated).
 PLUGINS = {
@@ -35,6 +38,8 @@ PLUGINS = {
     "piqp": {},
 }
 DEFAULT_PLUGIN = "daqp"
+#: active-set solvers that reject a semidefinite Hessian (see ``definite_cost``)
+NEEDS_DEFINITE = frozenset({"daqp", "qrqp"})
 
 _INFEASIBLE = {
     "daqp": {"-1"},
@@ -47,55 +52,72 @@ _INFEASIBLE = {
 }
 
 
-@dataclass
-class Solution:
-    """The result of one solve, with status, independently checked residual and timing.
+def definite_cost(d) -> ca.SX:
+    """The cost plus |x_0 - x_meas|^2 for solvers that need a definite Hessian (daqp, qrqp).
 
-    ``plan`` holds every named output of the declaration (evaluated on first access).
-    """
+    Zero on the feasible set (x_0 = x_meas is an equality), so the optimum and the objective are
+    unchanged; it makes the Hessian definite along x_0 for formulations whose cost does not
+    involve x_0 (rigid tube, disturbance feedback). Declarations without an MPC interface are
+    returned as they are."""
+    if d.mpc is None:
+        return d.f
+    sv, sp = d.mpc.state_variable, d.state_slice
+    return d.f + ca.sumsqr(d.z[sv.start:sv.stop] - d.p[sp.start:sp.stop])
 
-    status: str  # "optimal" | "infeasible" | "failed" | "inaccurate"
-    u: np.ndarray  # first input to apply (NaN unless status == "optimal")
-    z: np.ndarray
-    objective: float
-    primal_residual: float
-    solve_time_s: float
-    solver_status: str
-    plan_fn: object = field(default=None, repr=False)
-    solver: str = ""  # the plugin whose answer this is (the fallback's, if it was used)
-    _plan: dict | None = field(default=None, repr=False)
 
-    @property
-    def plan(self) -> dict:
-        if self._plan is None:
-            self._plan = self.plan_fn() if self.plan_fn is not None else {}
-        return self._plan
-
-    @property
-    def success(self) -> bool:
-        return self.status == "optimal"
+def check_declaration(declaration, kinds, who: str):
+    """The declaration if it is a Declaration of one of ``kinds``, else a typed error."""
+    if not isinstance(declaration, Declaration):
+        raise InvalidArgumentError(f"{who} needs a Declaration; got {type(declaration).__name__}")
+    if declaration.kind not in kinds:
+        raise NotAQPError(f"{who} solves {'/'.join(k.value for k in kinds)} declarations; "
+                          f"{declaration.name} is of kind {declaration.kind.value}")
+    return declaration
 
 
 class PackedSolver:
     """``solve(x, **params)``: pack the measured state and named overrides, then ``solve_packed(p)``.
 
-    Shared by the interpreted and the compiled solvers, which differ only in ``solve_packed``.
+    Shared by the interpreted and every compiled solver, which differ only in ``_solve_primary``.
+    Each of them falls back the same way: when the primary answer fails its certificate
+    ("inaccurate" or "failed") and ``fallback`` names a plugin, that interpreted plugin re-solves
+    the same problem (built once, on first need) and its answer is returned.
     """
 
     declaration = None
     _p_default = None
+    fallback: str | None = None
+    _fallback_solver = None
+    fallback_count = 0
 
-    def solve(self, x, **params) -> Solution:
+    def solve(self, x=None, **params) -> Solution:
+        """Solve for measured state ``x`` (MPC declarations) and named parameter overrides."""
         d = self.declaration
-        x = as_vector(x, "x", d.nx)
+        if d.mpc is not None:
+            x = as_vector(x, "x", d.nx)
+        elif x is not None:
+            raise InvalidArgumentError(f"{d.name} has no measured state; pass parameters by name")
         if params:
             p = d.pack(x, **params)
         else:
             p = self._p_default.copy()
-            p[d.x0_slice] = x
+            if x is not None:
+                p[d.state_slice] = x
         return self.solve_packed(p)
 
-    def solve_packed(self, p: np.ndarray) -> Solution:  # pragma: no cover - abstract
+    def solve_packed(self, p: np.ndarray) -> Solution:
+        """Solve for a packed parameter vector (see ``Declaration.pack``)."""
+        sol = self._solve_primary(p)
+        if sol.status in (Status.INACCURATE, Status.FAILED) and self.fallback is not None:
+            if self._fallback_solver is None:
+                self._fallback_solver = QPSolver(self.declaration, self.fallback, residual_tol=self.residual_tol,
+                                                 fallback=None)
+            self.fallback_count += 1
+            fb = self._fallback_solver.solve_packed(p)
+            return dataclasses.replace(fb, solve_time_s=fb.solve_time_s + sol.solve_time_s)
+        return sol
+
+    def _solve_primary(self, p: np.ndarray) -> Solution:  # pragma: no cover - abstract
         raise NotImplementedError
 
     # Set by subclasses: z and g in one array, with their bounds, and the affine output maps.
@@ -103,30 +125,36 @@ class PackedSolver:
     residual_tol = 1e-6
     nu = 0
 
-    def _certify(self, ok: bool) -> tuple[str | None, float]:
+    def _certify(self, ok: bool) -> tuple[Status | None, float]:
         """'optimal' or 'inaccurate' when the solver reports success, else None (the caller
         decides between 'infeasible' and 'failed'); the residual is max violation of
         lbz <= z <= ubz and lbg <= g <= ubg, with g as CasADi evaluates it from the declaration."""
         zg = self._zg
         if not math.isfinite(float(zg.sum())):
             return None, np.inf
-        resid = max(0.0, float((self._zg_lb - zg).max()), float((zg - self._zg_ub).max()))
+        resid = max(0.0, float((self._zg_lb - zg).max(initial=0.0)), float((zg - self._zg_ub).max(initial=0.0)))
         if not ok:
             return None, resid
-        return ("optimal" if resid <= self.residual_tol else "inaccurate"), resid
+        return (Status.OPTIMAL if resid <= self.residual_tol else Status.INACCURATE), resid
 
-    def _solution(self, status, p, objective, resid, elapsed, raw, solver) -> Solution:
+    def _solution(self, status, p, objective, resid, elapsed, raw, solver, lam_g=None, lam_z=None,
+                  iterations=-1, dual_residual=float("nan")) -> Solution:
         """A Solution whose input is NaN unless the status is 'optimal'."""
+        status = Status(status)
         z = self._zg[:self.declaration.n_z].copy()
-        if status != "optimal":
-            return Solution(status, np.full(self.nu, np.nan), z, np.nan, resid, elapsed, raw, None, solver)
-        u = self._outputs["u0"](z, p)
+        common = dict(solver_status=raw, solver=solver, iterations=int(iterations),
+                      lam_g=None if lam_g is None else np.array(lam_g, float),
+                      lam_z=None if lam_z is None else np.array(lam_z, float), dual_residual=dual_residual)
+        if status is not Status.OPTIMAL:
+            return Solution(status, np.full(self.nu, np.nan), z, np.nan, resid, elapsed, **common)
+        p = p.copy()
+        u = self._outputs["u0"](z, p) if "u0" in self._outputs else np.zeros(0)
         plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
-        return Solution(status, u, z, float(objective), resid, elapsed, raw, plan_fn, solver)
+        return Solution(status, u, z, float(objective), resid, elapsed, plan_fn=plan_fn, **common)
 
 
 class QPSolver(PackedSolver):
-    """A CasADi qpsol built once from a QPDeclaration.
+    """A CasADi qpsol built once from an LP or QP Declaration.
 
     ``solve(x, **params)`` packs the measured state and any named parameter overrides.
 
@@ -136,25 +164,32 @@ class QPSolver(PackedSolver):
     infeasibility. ``fallback=None`` reports the primary's status as it is.
     """
 
-    def __init__(self, declaration, plugin: str = DEFAULT_PLUGIN, options: dict | None = None,
+    def __init__(self, declaration, plugin: str = DEFAULT_PLUGIN, *, options: dict | None = None,
                  residual_tol: float = 1e-6, fallback: str | None = "highs"):
+        d = check_declaration(declaration, (ProblemKind.LP, ProblemKind.QP), "QPSolver")
         for name, value in (("plugin", plugin), ("fallback", fallback)):
             if value is not None and value not in PLUGINS:
                 raise InvalidArgumentError(f"{name} {value!r} is not supported; valid: {sorted(PLUGINS)}")
+        if not (isinstance(residual_tol, (int, float)) and 0 < residual_tol < 1):
+            raise InvalidArgumentError(f"residual_tol must be in (0, 1); got {residual_tol!r}")
         opts = {"error_on_fail": False, **PLUGINS[plugin], **(options or {})}
-        self.declaration = d = declaration
+        self.declaration = d
         self.plugin = plugin
         self.residual_tol = float(residual_tol)
-        self._qp = ca.qpsol(f"{d.name}_{plugin}", plugin, {"x": d.z, "p": d.p, "f": d.f, "g": d.g}, opts)
-        self.nu = d.outputs["u0"].shape[0]
+        f = definite_cost(d) if plugin in NEEDS_DEFINITE else d.f
+        try:
+            self._qp = ca.qpsol(f"{d.name}_{plugin}", plugin, {"x": d.z, "p": d.p, "f": f, "g": d.g}, opts)
+        except RuntimeError as exc:  # e.g. an unknown option: CasADi's message names it
+            raise SolverError(f"qpsol({plugin!r}) for {d.name}: {str(exc).strip().splitlines()[-1]}") from None
+        self.nu = d.nu if d.mpc is not None else 0
         self.fallback = fallback if fallback != plugin else None
         self._fallback_solver = None
         self.fallback_count = 0
         # Zero-copy calls through CasADi's buffer API: converting numpy arrays to DM costs ~50 µs
         # a call from Python, the QP itself a few µs (measured on P-2.25). Not thread-safe.
         self._buf, self._eval = self._qp.buffer()
-        self._in = [np.zeros(d.n_z), d.pack(np.zeros(d.nx)), d.lbz.copy(), d.ubz.copy(), d.lbg.copy(),
-                    d.ubg.copy(), np.zeros(d.n_z), np.zeros(d.n_g)]
+        self._in = [d.z_init.copy(), d.pack(), d.lbz.copy(), d.ubz.copy(), d.lbg.copy(),
+                    d.ubg.copy(), d.lam_z_init.copy(), d.lam_g_init.copy()]
         # z and g share one array so that the residual check is two reductions
         self._zg = np.zeros(d.n_z + d.n_g)
         self._zg_lb = np.concatenate([d.lbz, d.lbg])
@@ -168,29 +203,18 @@ class QPSolver(PackedSolver):
         self._p_default = self._in[1].copy()
         self._outputs = _affine_outputs(d)
 
-    def solve_packed(self, p: np.ndarray) -> Solution:
+    def _solve_primary(self, p: np.ndarray) -> Solution:
         self._in[1][:] = p
         t = time.perf_counter()
         self._eval()
         elapsed = time.perf_counter() - t
         stats = self._buf.stats()
-        sol = self._classify(stats, p, elapsed, self.plugin)
-        if sol.status in ("inaccurate", "failed") and self.fallback is not None:
-            if self._fallback_solver is None:  # built once, on first need
-                self._fallback_solver = QPSolver(self.declaration, self.fallback, residual_tol=self.residual_tol,
-                                                 fallback=None)
-            self.fallback_count += 1
-            fb = self._fallback_solver.solve_packed(p)
-            fb.solve_time_s += elapsed
-            return fb
-        return sol
-
-    def _classify(self, stats, p, elapsed, plugin) -> Solution:
         raw = str(stats.get("return_status", ""))
         status, resid = self._certify(bool(stats.get("success", False)))
         if status is None:
-            status = "infeasible" if raw in _INFEASIBLE.get(plugin, set()) else "failed"
-        return self._solution(status, p, self._res[1][0], resid, elapsed, raw, plugin)
+            status = Status.INFEASIBLE if raw in _INFEASIBLE.get(self.plugin, set()) else Status.FAILED
+        return self._solution(status, p, self._res[1][0], resid, elapsed, raw, self.plugin,
+                              lam_g=self._res[4], lam_z=self._res[3], iterations=stats.get("iter_count", -1))
 
 
 def _affine_outputs(d):

@@ -17,6 +17,7 @@ __all__ = ["direction_roa", "circle_directions"]
 
 
 def circle_directions(n: int) -> np.ndarray:
+    """n unit vectors evenly spaced on the circle."""
     ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
     return np.column_stack([np.cos(ang), np.sin(ang)])
 
@@ -33,8 +34,9 @@ def direction_roa(declaration, directions, plugin: str = "highs", params: dict |
     s = ca.SX.sym("s")
     dirp = ca.SX.sym("direction", d.nx)
     z = ca.vertcat(d.z, s)
-    x0 = d.z[d.x0_slice.start:d.x0_slice.stop]
-    keep = np.setdiff1d(np.arange(d.n_g), d.x0_rows)
+    sv = d.mpc.state_variable
+    x0 = d.z[sv.start:sv.stop]
+    keep = np.setdiff1d(np.arange(d.n_g), d.mpc.state_rows)
     g = ca.vertcat(d.g[keep.tolist()], x0 - s * dirp)
     lbg = np.concatenate([d.lbg[keep], np.zeros(d.nx)])
     ubg = np.concatenate([d.ubg[keep], np.zeros(d.nx)])
@@ -45,7 +47,7 @@ def direction_roa(declaration, directions, plugin: str = "highs", params: dict |
 
     opts = {"error_on_fail": False, **PLUGINS[plugin]}
     lp = ca.qpsol(f"{d.name}_alg2", plugin, {"x": z, "p": ca.vertcat(d.p, dirp), "f": f, "g": g}, opts)
-    p0 = d.pack(np.zeros(d.nx), **(params or {}))
+    p0 = d.pack(None, **(params or {}))
     lbz = np.concatenate([d.lbz, [0.0]])
     ubz = np.concatenate([d.ubz, [1e6]])
     pts, ok = [], []

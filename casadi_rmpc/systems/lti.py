@@ -8,30 +8,46 @@ import numpy as np
 import scipy.linalg
 
 from .._validate import as_matrix, as_psd, as_pd
-from ..errors import InvalidArgumentError
+from ..errors import DimensionError, InvalidArgumentError
 
 __all__ = ["LTISystem", "dlqr", "spectral_radius"]
 
 
 def spectral_radius(M: np.ndarray) -> float:
+    """max |eig(M)| (0 for an empty matrix)."""
     return float(np.max(np.abs(np.linalg.eigvals(M)))) if M.size else 0.0
 
 
 @dataclass(frozen=True, eq=False)
 class LTISystem:
-    """x_{t+1} = A x_t + B u_t + w_t (2.9). ``A`` is nx x nx, ``B`` is nx x nu."""
+    """x_{t+1} = A x_t + B u_t + w_t (2.9), y_t = C x_t.
+
+    ``A`` is nx x nx, ``B`` is nx x nu, ``C`` is ny x nx (default: the identity, state
+    feedback); ``dt`` is the sampling time in seconds (None: a discrete-time model without one).
+    """
 
     A: np.ndarray
     B: np.ndarray
+    C: np.ndarray
+    dt: float | None
 
-    def __init__(self, A, B):
+    def __init__(self, A, B, C=None, dt: float | None = None):
         A = as_matrix(A, "A")
         if A.shape[0] != A.shape[1]:
-            from ..errors import DimensionError
             raise DimensionError(f"A must be square; got shape {A.shape}")
         B = as_matrix(B, "B", rows=A.shape[0], cols=None if np.ndim(B) != 1 else 1)
+        C = np.eye(A.shape[0]) if C is None else as_matrix(C, "C", cols=A.shape[0])
+        if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0
+                               or not np.isfinite(dt)):
+            raise InvalidArgumentError(f"dt must be a positive number of seconds or None; got {dt!r}")
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", B)
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "dt", None if dt is None else float(dt))
+
+    @property
+    def ny(self) -> int:
+        return self.C.shape[0]
 
     @property
     def nx(self) -> int:
@@ -51,6 +67,7 @@ class LTISystem:
         return [self.closed_loop(K)]
 
     def step(self, x, u, w=None) -> np.ndarray:
+        """A x + B u (+ w)."""
         x = np.asarray(x, float)
         xn = self.A @ x + self.B @ np.atleast_1d(np.asarray(u, float))
         return xn if w is None else xn + np.asarray(w, float)

@@ -1,0 +1,142 @@
+"""The MPC controller of the loop and its injectable fallback policies.
+
+``MPCController(solver, fallback=...)`` wraps anything with ``solve(x, **params)`` returning a
+Solution (an interpreted or compiled solver, a ``SolverBank``). On an infeasible or failed solve,
+an exception in the solver, a NaN measurement or a deadline overrun it applies its fallback
+policy and logs a Fault (QUALITY.md F8); the next step solves normally again. Without a
+fallback, a failed solve yields a NaN input (the loop stops and the failure is visible), which is
+what the reproductions use: a robust MPC that fails inside its ROA must not be papered over.
+
+``ShiftedPlanFallback(K, U, shift)`` is the linear-systems fallback:
+
+1. the time-shifted previous plan, where the declaration has one: for tube formulations
+   u = K x + v_{k|t-k} (the shrinking-tube candidate of the shifting argument), for disturbance
+   feedback the nominal v_{k|t-k};
+2. otherwise, or once the previous plan is used up, u = K x clipped to the box hull of U.
+
+A nonlinear robot injects its own policy (anything with ``observe`` and ``__call__``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._validate import as_matrix
+from ..errors import InvalidArgumentError
+from ..sets import as_polytope
+from .protocols import Fault, Source, Step
+
+__all__ = ["MPCController", "ShiftedPlanFallback"]
+
+
+class ShiftedPlanFallback:
+    """Fallback for linear MPC: the shifted previous plan, else u = K x clipped to U's box."""
+
+    def __init__(self, K, U, shift: str | None = None):
+        """shift: "tube" (u = Kx + v_k), "open_loop" (u = v_k) or None (no plan shifting)."""
+        if shift not in (None, "tube", "open_loop"):
+            raise InvalidArgumentError(f"shift {shift!r} unknown; valid: None, 'tube', 'open_loop'")
+        U = as_polytope(U, "U")
+        self.K = as_matrix(K, "K", rows=U.dim)
+        V = U.vertices
+        self.u_lo, self.u_hi = V.min(axis=0), V.max(axis=0)
+        self.shift = shift
+        self._plan = None  # (v sequence, step it was computed at)
+
+    def reset(self) -> None:
+        """Forget the stored plan."""
+        self._plan = None
+
+    def observe(self, solution, step: int) -> None:
+        """Remember the nominal input sequence ``v`` of an optimal solution."""
+        v = solution.plan.get("v") if self.shift is not None else None
+        if v is not None:
+            self._plan = (np.asarray(v).reshape(-1, len(solution.u)), step)
+
+    def __call__(self, x, step: int) -> tuple[np.ndarray, str]:
+        x = np.asarray(x, float)
+        if x.shape != (self.K.shape[1],):
+            raise InvalidArgumentError(f"fallback: x has shape {x.shape}; expected ({self.K.shape[1]},)")
+        if self._plan is not None:
+            v, t0 = self._plan
+            k = step - t0
+            if 0 <= k < len(v):
+                u = self.K @ x + v[k] if self.shift == "tube" else v[k]
+                return np.clip(np.atleast_1d(u), self.u_lo, self.u_hi), f"shifted plan (k = {k})"
+        return np.clip(self.K @ x, self.u_lo, self.u_hi), "u = Kx clipped to U"
+
+
+class MPCController:
+    """``solver`` + optional ``fallback`` policy; ``__call__(x, deadline_s=None) -> Step``.
+
+    ``params`` are passed to every solve (e.g. learned offsets); ``set_params`` replaces them
+    (a learning update is a parameter update, never a new solver). ``faults`` lists every fault
+    so far; ``step`` counts calls (the time index a fallback's shifted plan refers to)."""
+
+    def __init__(self, solver, fallback=None, **params):
+        if not callable(getattr(solver, "solve", None)):
+            raise InvalidArgumentError(f"solver must have a solve(x) method; got {type(solver).__name__}")
+        self.solver = solver
+        self.fallback = fallback
+        self.params = params
+        self.faults: list[Fault] = []
+        self.step = 0
+        self.last = None
+        self._last_x = None
+
+    def set_params(self, **params) -> None:
+        """Replace the parameters passed to every solve."""
+        self.params = params
+
+    def reset(self) -> None:
+        """Forget the step count, the last measurement, the faults and the fallback's plan (a new run)."""
+        self.faults, self.step, self.last, self._last_x = [], 0, None, None
+        if callable(getattr(self.fallback, "reset", None)):
+            self.fallback.reset()
+
+    def __call__(self, x, deadline_s: float | None = None) -> Step:
+        x = np.asarray(x, float)
+        k = self.step
+        self.step += 1
+        if not np.all(np.isfinite(x)):
+            if self.fallback is None:
+                return Step(np.full(self._nu(), np.nan), Source.SOLVER,
+                            fault=self._log(k, "nan_measurement", "none (no fallback)"))
+            x_used = self._last_x if self._last_x is not None else np.zeros_like(x)
+            u, action = self.fallback(x_used, k)
+            return Step(u, Source.FALLBACK, fault=self._log(k, "nan_measurement", action))
+        self._last_x = x
+        t0 = time.perf_counter()
+        try:
+            sol = self.solver.solve(x, **self.params)
+        except Exception as exc:  # noqa: BLE001 - every solver error becomes a logged fault
+            sol, err = None, f"{type(exc).__name__}: {exc}"
+            if self.fallback is None:
+                raise
+        else:
+            err = ""
+        latency = time.perf_counter() - t0
+        self.last = sol
+        horizon = getattr(sol, "horizon", None)
+        if sol is not None and sol.success and (deadline_s is None or latency <= deadline_s):
+            if self.fallback is not None:
+                self.fallback.observe(sol, k)
+            return Step(sol.u, Source.SOLVER, sol, latency, horizon=horizon)
+        kind = "exception" if sol is None else "deadline" if sol.success else str(sol.status)
+        if self.fallback is None:  # deadline without fallback: apply the (late) answer, logged
+            u = sol.u
+            return Step(u, Source.SOLVER, sol, latency, self._log(k, kind, "none (no fallback)"), horizon)
+        u, action = self.fallback(x, k)
+        detail = err or (f"{latency * 1e6:.0f} us" if kind == "deadline" else "")
+        return Step(u, Source.FALLBACK, sol, latency, self._log(k, kind, action, detail), horizon)
+
+    def _nu(self) -> int:
+        d = getattr(self.solver, "declaration", None)
+        return d.nu if d is not None and d.mpc is not None else 1
+
+    def _log(self, step, kind, action, detail="") -> Fault:
+        fault = Fault(step, kind, action, detail)
+        self.faults.append(fault)
+        return fault

@@ -1,0 +1,133 @@
+"""Tests that guard the structure docs/architecture.md draws: the one-way data flow between
+layers, a docstring on everything public, one error hierarchy that is actually used."""
+
+import ast
+import importlib
+import inspect
+import pkgutil
+import re
+from pathlib import Path
+
+import pytest
+
+import casadi_rmpc
+from casadi_rmpc import errors
+
+ROOT = Path(casadi_rmpc.__file__).parent
+
+#: the layers of docs/architecture.md, left to right; a module may import only from its own layer
+#: or layers to its left. The top layer (scenarios, CLI, campaigns, applications) may import anything.
+LAYERS = [
+    {"errors", "_validate", "_optional", "plotting", "timing"},  # utilities that know no domain type
+    {"systems"},
+    {"sets"},
+    {"learning"},
+    {"formulations"},
+    {"solvers"},
+    {"codegen"},
+    {"runtime"},
+    {"plants"},
+]
+RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+TOP = len(LAYERS)
+
+
+def _layer_of(module: str) -> str:
+    """casadi_rmpc.sets.polytope -> sets."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def _package_modules():
+    for path in ROOT.rglob("*.py"):
+        rel = path.relative_to(ROOT).with_suffix("")
+        parts = ["casadi_rmpc", *rel.parts]
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        yield ".".join(parts), path
+
+
+def _imports(module: str, path: Path):
+    tree = ast.parse(path.read_text())
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("casadi_rmpc"):
+                    yield a.name, node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.startswith("casadi_rmpc"):
+                if target == "casadi_rmpc" or (node.level and not node.module):
+                    for a in node.names:  # from .. import sets
+                        yield f"{target}.{a.name}", node.lineno
+                else:
+                    yield target, node.lineno
+
+
+def test_imports_follow_the_data_flow():
+    bad = []
+    for module, path in _package_modules():
+        src = RANK.get(_layer_of(module), TOP)
+        if src == TOP:
+            continue
+        for target, line in _imports(module, path):
+            dst = RANK.get(_layer_of(target), TOP)
+            if dst > src:
+                bad.append(f"{path.relative_to(ROOT.parent)}:{line} ({_layer_of(module)}) imports {target}")
+    assert not bad, "imports against the data flow:\n" + "\n".join(bad)
+
+
+def _public_objects():
+    for info in pkgutil.walk_packages(casadi_rmpc.__path__, "casadi_rmpc."):
+        if info.name.startswith(("casadi_rmpc.benchmarks", "casadi_rmpc._harness")):
+            continue
+        try:
+            mod = importlib.import_module(info.name)
+        except ImportError as exc:  # an optional extra that is not installed
+            pytest.skip(f"{info.name}: {exc}")
+        for name in getattr(mod, "__all__", []):
+            obj = getattr(mod, name, None)
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ == mod.__name__:
+                yield f"{mod.__name__}.{name}", obj
+                if inspect.isclass(obj):
+                    for meth, f in vars(obj).items():
+                        if inspect.isfunction(f) and not meth.startswith("_"):
+                            yield f"{mod.__name__}.{name}.{meth}", f
+
+
+def test_every_public_function_and_class_has_a_docstring():
+    missing = sorted(name for name, obj in _public_objects() if not (obj.__doc__ or "").strip()
+                     and not _inherits_doc(name, obj))
+    assert not missing, "no docstring: " + ", ".join(missing)
+
+
+def _inherits_doc(name, obj):  # a protocol method implemented by a class: documented on the protocol
+    return inspect.getdoc(obj) not in (None, "")
+
+
+def _sources():
+    return [(p, p.read_text()) for p in ROOT.rglob("*.py")]
+
+
+def test_no_builtin_exception_is_raised_directly():
+    allowed = {"NotImplementedError", "AttributeError"}  # the abstract-method and module __getattr__ protocols
+    bad = []
+    for path, text in _sources():
+        for m in re.finditer(r"raise (ValueError|RuntimeError|TypeError|KeyError|Exception|ImportError|"
+                             r"AttributeError|NotImplementedError|OSError|IndexError)\b", text):
+            if m.group(1) not in allowed:
+                bad.append(f"{path.relative_to(ROOT.parent)}: {m.group(0)}")
+    assert not bad, bad
+
+
+def test_every_error_class_is_raised_somewhere():
+    text = "\n".join(t for _, t in _sources())
+    unused = [name for name in errors.__all__ if name != "RmpcError" and not re.search(rf"\b{name}\(", text.replace(
+        f"class {name}(", ""))]
+    assert not unused, f"error classes never raised: {unused}"
