@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from ._validate import as_positive_int
 from .errors import InvalidArgumentError
 
-__all__ = ["CampaignResult", "run_campaign", "ClosedLoopTally"]
+__all__ = ["CampaignResult", "run_campaign", "ClosedLoopTally", "wilson_interval", "rate"]
 
 
 @dataclass
@@ -137,4 +137,26 @@ class ClosedLoopTally:
     def to_dict(self) -> dict:
         """Plain-JSON counts."""
         return dict(self.__dict__)
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95 % for the default z; QUALITY.md F12)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    d = 1 + z * z / trials
+    c = (p + z * z / (2 * trials)) / d
+    h = z * ((p * (1 - p) / trials + z * z / (4 * trials * trials)) ** 0.5) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def rate(successes: int, trials: int, seed, text_value: float | None = None) -> dict:
+    """A rate as results.json reports it: value, trials, seed, its 95 % Wilson interval and, for a
+    figure of the text, whether the text's value lies inside the interval."""
+    lo, hi = wilson_interval(int(successes), int(trials))
+    out = {"value": successes / trials if trials else None, "successes": int(successes), "trials": int(trials),
+           "seed": seed, "wilson95": [lo, hi]}
+    if text_value is not None:
+        out.update({"text": text_value, "text_inside_interval": bool(lo <= text_value <= hi)})
+    return out
 

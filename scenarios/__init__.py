@@ -29,6 +29,7 @@ REGISTRY: dict[str, str] = {
     "s7_4_1_support_scaling_counterexample": "casadi_rmpc.scenarios.s7_4_1_support_scaling_counterexample",
     "s7_5_1_lrbf_dsf_probability": "casadi_rmpc.scenarios.s7_5_1_lrbf_dsf_probability",
     "s7_5_2_lrbf_performance_loss": "casadi_rmpc.scenarios.s7_5_2_lrbf_performance_loss",
+    "s9_2_swingup_rollouts": "casadi_rmpc.scenarios.s9_2_swingup_rollouts",
 }
 
 

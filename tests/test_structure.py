@@ -24,7 +24,7 @@ LAYERS = [
     {"learning"},
     {"formulations"},
     {"solvers"},
-    {"codegen"},
+    {"codegen", "trajopt"},  # trajopt declares with formulations and solves with solvers
     {"runtime"},
     {"plants"},
 ]

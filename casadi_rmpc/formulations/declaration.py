@@ -283,13 +283,18 @@ class DeclarationBuilder:
         self._nz = self._np = self._ng = 0
         self.cost = ca.SX(0)
         self.outputs: dict = {}
+        #: where each named variable sits in z
+        self.variable_slices: dict = {}
         self._x0 = None
         self._x0_rows = None
 
     # -- variables and parameters
     def variable(self, name: str, n: int, lb=-np.inf, ub=np.inf, init=0.0) -> ca.SX:
         """n decision variables with bounds and an initial guess (scalars broadcast)."""
+        if name in self.variable_slices:
+            raise InvalidArgumentError(f"{self.name}: variable {name!r} declared twice")
         v = ca.SX.sym(name, n)
+        self.variable_slices[name] = slice(self._nz, self._nz + n)
         self._z.append(v)
         for store, val in ((self._lbz, lb), (self._ubz, ub), (self._zinit, init)):
             store.append(np.broadcast_to(np.asarray(val, float).ravel() if np.ndim(val) else val, (n,)).copy())

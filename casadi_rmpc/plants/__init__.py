@@ -2,7 +2,7 @@
 
 from .linear import SAMPLERS, LinearPlant
 
-__all__ = ["LinearPlant", "SAMPLERS", "MujocoPlant"]
+__all__ = ["LinearPlant", "SAMPLERS", "MujocoPlant", "CupBallPlant"]
 
 
 def __getattr__(name):  # MuJoCo is optional: import it only when asked for
@@ -10,4 +10,8 @@ def __getattr__(name):  # MuJoCo is optional: import it only when asked for
         from .mujoco_plant import MujocoPlant
 
         return MujocoPlant
+    if name == "CupBallPlant":
+        from .cup_ball import CupBallPlant
+
+        return CupBallPlant
     raise AttributeError(name)

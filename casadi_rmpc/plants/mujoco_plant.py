@@ -53,13 +53,21 @@ class MujocoPlant:
                 raise InvalidArgumentError(f"disturbance: no body named {body!r} in the model")
             self._body, self._fmax = bid, as_vector(fmax, "disturbance force bound", 3)
 
-    def state(self) -> np.ndarray:
-        """The readout joints' positions and velocities."""
+    def joint_state(self) -> np.ndarray:
+        """The readout joints' positions and velocities, [qpos..., qvel...]."""
         return np.concatenate([self.data.qpos[self._qpos], self.data.qvel[self._qvel]])
+
+    def state(self) -> np.ndarray:
+        """The plant's state: the readout joints' positions and velocities (subclasses map them)."""
+        return self.joint_state()
 
     def reset(self, x0) -> np.ndarray:
         """Reset MuJoCo's data and set the readout joints to x0."""
-        x0 = as_vector(x0, "x0", self.nx)
+        return self.reset_joints(x0)
+
+    def reset_joints(self, x0) -> np.ndarray:
+        """Reset MuJoCo's data and set the readout joints' [qpos..., qvel...] to x0."""
+        x0 = as_vector(x0, "x0", 2 * len(self._qpos))
         self._mj.mj_resetData(self.model, self.data)
         n = len(self._qpos)
         self.data.qpos[self._qpos] = x0[:n]

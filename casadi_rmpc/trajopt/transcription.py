@@ -1,0 +1,165 @@
+"""Transcriptions of an OCP into one NLP Declaration: multiple shooting and direct collocation.
+
+Both declare the NLP once, with the initial state and the OCP's parameters as Declaration
+parameters, and record where each x_k and u_k sits in the decision vector (``TrajectoryLayout``),
+so a solution is read back, and a guess written in, without knowing the transcription.
+
+* ``MultipleShooting(method="rk4" | "euler", substeps=1)``: x_{k+1} = F(x_k, u_k), F the explicit
+  integrator of the model (Euler is the text's (9.3)).
+* ``DirectCollocation(degree=3, scheme="legendre" | "radau")``: on every interval the state is
+  the Lagrange polynomial through x_k and ``degree`` collocation states; the dynamics hold at the
+  collocation points and the polynomial's end value is x_{k+1}. Piecewise-constant inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InvalidArgumentError
+from ..formulations.declaration import Declaration, DeclarationBuilder
+from .ocp import OCP
+
+__all__ = ["MultipleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe"]
+
+
+@dataclass(frozen=True)
+class MultipleShooting:
+    """x_{k+1} = F(x_k, u_k) with an explicit integrator (``method``, ``substeps``)."""
+
+    method: str = "rk4"
+    substeps: int = 1
+
+    def describe(self) -> str:
+        """A one-line name of the transcription (for results.json)."""
+        return f"multiple shooting, {self.method}, {self.substeps} substep(s)"
+
+
+@dataclass(frozen=True)
+class DirectCollocation:
+    """Lagrange-polynomial collocation of ``degree`` at Legendre or Radau points."""
+
+    degree: int = 3
+    scheme: str = "legendre"
+
+    def __post_init__(self):
+        if self.scheme not in ("legendre", "radau"):
+            raise InvalidArgumentError(f"scheme {self.scheme!r} unknown; valid: legendre, radau")
+        if not (isinstance(self.degree, int) and 1 <= self.degree <= 9):
+            raise InvalidArgumentError(f"degree must be an integer in 1..9; got {self.degree!r}")
+
+    def describe(self) -> str:
+        """A one-line name of the transcription (for results.json)."""
+        return f"direct collocation, {self.scheme}, degree {self.degree}"
+
+    def coefficients(self):
+        """(C, D): C[r, j] = dℓ_r/dτ(τ_j) for j = 1..d, D[r] = ℓ_r(1), with τ_0 = 0."""
+        tau = np.append(0.0, ca.collocation_points(self.degree, self.scheme))
+        d = self.degree
+        C, D = np.zeros((d + 1, d + 1)), np.zeros(d + 1)
+        for r in range(d + 1):
+            coeff = np.array([1.0])
+            for m in range(d + 1):
+                if m != r:
+                    coeff = np.convolve(coeff, [1.0, -tau[m]]) / (tau[r] - tau[m])
+            poly = np.poly1d(coeff)
+            D[r] = poly(1.0)
+            dpoly = np.polyder(poly)
+            for j in range(d + 1):
+                C[r, j] = dpoly(tau[j])
+        return C, D
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectoryLayout:
+    """The NLP Declaration and where x_k (N+1 x nx), u_k (N x nu) and the extra variables sit in z."""
+
+    declaration: Declaration
+    x_index: np.ndarray
+    u_index: np.ndarray
+    extra_index: dict
+    transcription: object
+    ocp: OCP
+
+    def unpack(self, z):
+        """(xs, us, extras) from a decision vector."""
+        z = np.asarray(z, float)
+        return z[self.x_index], z[self.u_index], {k: z[v] for k, v in self.extra_index.items()}
+
+    def pack_guess(self, xs=None, us=None, extras=None) -> np.ndarray:
+        """A decision vector from a state/input trajectory (collocation states take the interval's
+        start state); missing parts keep the declaration's own guess."""
+        z = self.declaration.z_init.copy()
+        if xs is not None:
+            xs = np.asarray(xs, float)
+            z[self.x_index] = xs
+            for k, idx in enumerate(self._colloc_index):
+                z[idx] = xs[k]
+        if us is not None:
+            z[self.u_index] = np.asarray(us, float).reshape(self.u_index.shape)
+        for k, v in (extras or {}).items():
+            z[self.extra_index[k]] = v
+        return z
+
+    @property
+    def _colloc_index(self):
+        return self.__dict__.get("_colloc", [])
+
+
+def transcribe(ocp: OCP, transcription=None) -> TrajectoryLayout:
+    """Declare the NLP of ``ocp`` under ``transcription`` (default: multiple shooting with RK4)."""
+    tr = transcription or MultipleShooting()
+    sys_ = ocp.system
+    nx, nu, N = sys_.nx, sys_.nu, ocp.N
+    b = DeclarationBuilder(f"{ocp.name}_{type(tr).__name__.lower()}", kind="nlp")
+    P = {"x_init": b.parameter("x_init", np.zeros(nx))}
+    for name, default in ocp.parameters.items():
+        P[name] = b.parameter(name, default)
+    p_model = b.parameter("model_p", sys_.p_default) if sys_.n_p else ca.SX(0, 1)
+    E = {name: b.variable(name, size, lb, ub, init) for name, (size, lb, ub, init) in ocp.extra_variables.items()}
+    xlo, xhi = ocp.x_bounds
+    ulo, uhi = ocp.u_bounds
+    xs = [b.variable("x_0", nx)]
+    b.equal(xs[0] - P["x_init"])
+    us, colloc = [], []
+    if isinstance(tr, MultipleShooting):
+        F = sys_.discretize(ocp.dt, tr.method, tr.substeps)
+    elif isinstance(tr, DirectCollocation):
+        C, D = tr.coefficients()
+    else:
+        raise InvalidArgumentError(f"transcription must be MultipleShooting or DirectCollocation; got {tr!r}")
+    for k in range(N):
+        u = b.variable(f"u_{k}", nu, ulo, uhi)
+        us.append(u)
+        if isinstance(tr, MultipleShooting):
+            x_end = F(xs[k], u, p_model)
+        else:
+            Xc = [b.variable(f"xc_{k}_{j}", nx, xlo, xhi) for j in range(1, tr.degree + 1)]
+            colloc.append(Xc)
+            pts = [xs[k]] + Xc
+            for j in range(1, tr.degree + 1):
+                xp = sum(C[r, j] * pts[r] for r in range(tr.degree + 1))
+                b.equal(xp - ocp.dt * sys_.f(pts[j], u, p_model))
+            x_end = sum(D[r] * pts[r] for r in range(tr.degree + 1))
+        x_next = b.variable(f"x_{k + 1}", nx, xlo, xhi)
+        b.equal(x_next - x_end)
+        xs.append(x_next)
+        if ocp.stage_cost is not None:
+            b.cost += ocp.stage_cost(xs[k], u, P)
+        for expr, lo, hi in (ocp.path_constraints(xs[k], u, P) if ocp.path_constraints else []):
+            b.between(lo, expr, hi)
+    if ocp.terminal_cost is not None:
+        b.cost += ocp.terminal_cost(xs[N], P, E)
+    for expr, lo, hi in (ocp.terminal_constraints(xs[N], P, E) if ocp.terminal_constraints else []):
+        b.between(lo, expr, hi)
+    b.outputs["x"] = ca.vertcat(*xs)
+    b.outputs["u"] = ca.vertcat(*us)
+    decl = b.build({"ocp": ocp.name, "N": N, "dt": ocp.dt, "transcription": tr.describe()})
+    at = lambda name: np.arange(b.variable_slices[name].start, b.variable_slices[name].stop)  # noqa: E731
+    layout = TrajectoryLayout(decl, np.array([at(f"x_{k}") for k in range(N + 1)]),
+                              np.array([at(f"u_{k}") for k in range(N)]), {k: at(k) for k in E}, tr, ocp)
+    layout.__dict__["_colloc"] = [np.array([at(f"xc_{k}_{j}") for j in range(1, tr.degree + 1)])
+                                  for k in range(len(colloc))]
+    return layout
