@@ -6,7 +6,7 @@ import platform
 
 
 def run_all(fast: bool = False) -> dict:
-    from . import bench_campaign, bench_codegen, bench_lpv, bench_lti, bench_sets
+    from . import bench_campaign, bench_codegen, bench_lpv, bench_lti, bench_sets, bench_trajopt
 
     return {
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
@@ -16,4 +16,5 @@ def run_all(fast: bool = False) -> dict:
         "lpv_mpc": bench_lpv.run(fast),
         "campaign": bench_campaign.run(fast),
         "codegen_runtime": bench_codegen.run(fast),
+        "trajopt_swingup": bench_trajopt.run(fast),
     }

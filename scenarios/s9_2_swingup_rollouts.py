@@ -224,7 +224,7 @@ def _figure(traj, balls, balls_end, e_open, e_fb, path):
     ax1.set_ylabel("z [m]")
     ax1.set_aspect("equal")
     ax1.set_title("Fig. 9.2: swing-up in MuJoCo")
-    ax1.legend(fontsize=7, loc="lower left")
+    ax1.legend(fontsize=7, loc="upper left")
     lo, hi = TEXT_E_TR
     ax2.add_patch(plt.Rectangle(lo, hi[0] - lo[0], hi[1] - lo[1], fill=False, ls="--", color="k",
                                 label="text's $E_{tr}$"))
