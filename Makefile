@@ -2,29 +2,35 @@
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
 OUT    ?= out
 
 .PHONY: demo test test-all bench clean
 
-$(STAMP): setup.cfg pyproject.toml
+# `make demo` installs only what the demo needs (the package and MuJoCo); `make test` the test extra.
+$(VENV)/.installed-demo: setup.cfg pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[mujoco]"
+	touch $@
+
+$(VENV)/.installed-test: setup.cfg pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[test]"
-	touch $(STAMP)
+	touch $@
 
 # The flagship: Ch. 3 robust MPC of P-2.54 declared, compiled to C, run against MuJoCo; figures in out/.
-demo: $(STAMP)
+demo: $(VENV)/.installed-demo
 	$(VENV)/bin/casadi-rmpc run flagship_ch3_mujoco --out $(OUT)/flagship_ch3_mujoco
 	@echo "outputs: $(OUT)/flagship_ch3_mujoco (results.json, roa.png, trajectories.png, latency.png, codegen/)"
 
-test: $(STAMP)
+test: $(VENV)/.installed-test
 	$(PY) -m pytest -q -m "not slow"
 
-test-all: $(STAMP)
+test-all: $(VENV)/.installed-test
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
+bench: $(VENV)/.installed-test
 	$(VENV)/bin/casadi-rmpc bench --out $(OUT)/bench.json
 
 clean:

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .errors import UnknownScenarioError
+from .errors import RmpcError, RunFolderError, UnknownScenarioError
 
 __all__ = ["main"]
 
@@ -47,25 +46,43 @@ def _summary(results: dict, limit: int = 12) -> str:
     return "\n".join(lines)
 
 
-def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None) -> dict:
-    """Run one registered scenario and write ``results.json`` and its figures to ``out``."""
+def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
+                 force: bool = False) -> dict:
+    """Run one registered scenario and write ``results.json`` and its figures to ``out`` (a
+    RunFolder: locked while it runs, ``run.json`` says whether it completed)."""
     from . import scenarios
+    from .outputs import RunFolder
 
     module = scenarios.load(scenario_id)
     out = Path(out or Path("out") / scenario_id)
-    out.mkdir(parents=True, exist_ok=True)
-    np.random.seed(seed)
-    t0 = time.perf_counter()
-    results = module.run(fast=fast, seed=seed, out=out)
-    results = {"scenario": scenario_id, "fast": bool(fast), "seed": int(seed), **results,
-               "wall_time_s": time.perf_counter() - t0}
-    (out / "results.json").write_text(json.dumps(_jsonable(results), indent=1))
+    with RunFolder(out, scenario_id, seed, fast, force=force) as folder:
+        np.random.seed(seed)
+        t0 = time.perf_counter()
+        results = module.run(fast=fast, seed=seed, out=out)
+        results = {"scenario": scenario_id, "fast": bool(fast), "seed": int(seed), **results,
+                   "wall_time_s": time.perf_counter() - t0}
+        folder.complete(_jsonable(results))
     return results
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer; got {text!r}") from None
+    if not 0 <= value < 2 ** 32:
+        raise argparse.ArgumentTypeError(f"--seed must be in [0, 2^32); got {value}")
+    return value
+
+
+def _interrupted(signum, frame):  # SIGTERM ends a run like Ctrl-C: marked interrupted, exit 128 + signal
+    raise KeyboardInterrupt(signum)
 
 
 def _codegen(args) -> int:
     from . import scenarios
-    from casadi_rmpc.codegen.harness import codegen_report
+    from .codegen.harness import codegen_report
+    from .outputs import write_json
 
     try:
         module = scenarios.load(args.id)
@@ -76,17 +93,23 @@ def _codegen(args) -> int:
         print(f"error: scenario {args.id} has no solver to generate", file=sys.stderr)
         return 2
     out = Path(args.out or Path("out") / args.id / "codegen")
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     report = {"scenario": args.id, "solvers": {}}
-    for name, decl in module.codegen_declarations().items():
+    decls = module.codegen_declarations()
+    for i, (name, decl) in enumerate(decls.items(), start=1):
+        print(f"[{i}/{len(decls)}] {name}: generate, build (gcc), check {args.samples} states against the "
+              "interpreted solver, run the C harness ...", flush=True)
         lim = 35.0 if decl.nx == 2 and "lrbf" in name else 9.0  # beyond X, so infeasible states are sampled
         entry = codegen_report(name, decl, out, samples=args.samples, lim=lim)
         report["solvers"][name] = entry
-        print(f"{name}: harness median {entry['harness_median_us']:.1f} us (p99 {entry['harness_p99_us']:.1f}), "
+        print(f"    harness median {entry['harness_median_us']:.1f} us (p99 {entry['harness_p99_us']:.1f}), "
               f"python compiled {entry['python_compiled_median_us']:.0f} us, interpreted "
-              f"{entry['python_interpreted_median_us']:.0f} us, status mismatches {entry['status_mismatches']}, "
-              f"self-check {'passed' if entry['harness_self_check_passed'] else 'FAILED'}")
-    (out / "codegen.json").write_text(json.dumps(_jsonable(report), indent=1))
+              f"{entry['python_interpreted_median_us']:.0f} us, warm-started {entry['warm_python_median_us']:.0f} us, "
+              f"status mismatches {entry['status_mismatches']}, "
+              f"self-check {'passed' if entry['harness_self_check_passed'] else 'FAILED'}", flush=True)
+    write_json(out / "codegen.json", _jsonable(report))
     print(f"codegen report: {out / 'codegen.json'}")
     ok = all(e["harness_self_check_passed"] and e["status_mismatches"] == 0 for e in report["solvers"].values())
     return 0 if ok else 1
@@ -94,27 +117,51 @@ def _codegen(args) -> int:
 
 def main(argv=None) -> int:
     """Entry point of ``casadi-rmpc``; returns the exit status."""
+    import signal
+
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="casadi-rmpc", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"casadi-rmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="print the registered scenario ids")
-    p_run = sub.add_parser("run", help="run one scenario")
-    p_run.add_argument("id")
+    p_list = sub.add_parser("list", help="the registered scenarios: id, title, what each supports")
+    p_list.add_argument("--ids", action="store_true", help="print only the ids, one per line")
+    p_run = sub.add_parser("run", help="run one scenario, write results.json and figures")
+    p_run.add_argument("id", help="a scenario id (see `casadi-rmpc list`)")
     p_run.add_argument("--fast", action="store_true", help="reduced but honest version (stated in results)")
-    p_run.add_argument("--seed", type=int, default=0)
+    p_run.add_argument("--seed", type=_seed, default=0, help="random seed, an integer in [0, 2^32) (default 0)")
     p_run.add_argument("--out", default=None, help="output folder (default out/ID)")
+    p_run.add_argument("--force", action="store_true",
+                       help="write into a folder that holds another scenario's outputs")
     p_cg = sub.add_parser("codegen", help="generate, build and self-check a scenario's C solvers")
-    p_cg.add_argument("id")
+    p_cg.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`)")
     p_cg.add_argument("--out", default=None, help="output folder (default out/ID/codegen)")
     p_cg.add_argument("--samples", type=int, default=1000, help="random states for the equivalence check")
     p_bench = sub.add_parser("bench", help="run the benchmarks and write their JSON")
-    p_bench.add_argument("--out", default="out/bench.json")
-    p_bench.add_argument("--fast", action="store_true")
+    p_bench.add_argument("--out", default="out/bench.json", help="the JSON file to write (default out/bench.json)")
+    p_bench.add_argument("--fast", action="store_true", help="fewer repetitions")
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _interrupted)
+    try:
+        return _dispatch(args)
+    except KeyboardInterrupt as exc:
+        code = 128 + (exc.args[0] if exc.args and isinstance(exc.args[0], int) else signal.SIGINT)
+        where = f" ({args.out or 'out/' + args.id} is marked interrupted in run.json)" if args.command == "run" else ""
+        print(f"\ncasadi-rmpc {args.command}: interrupted{where}", file=sys.stderr)  # after a progress bar
+        return code
+    except RmpcError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
+
+def _dispatch(args) -> int:
     if args.command == "list":
         from . import scenarios
 
-        print("\n".join(scenarios.ids()))
+        for sid in scenarios.ids():
+            print(sid if args.ids else "\t".join([sid, *scenarios.describe(sid)]))
         return 0
     if args.command == "run":
         from . import scenarios
@@ -122,7 +169,7 @@ def main(argv=None) -> int:
         if args.id not in scenarios.REGISTRY:  # checked first: a KeyError inside a scenario is a bug, not an id
             print(f"error: {UnknownScenarioError(scenarios.unknown_message(args.id))}", file=sys.stderr)
             return 2
-        results = run_scenario(args.id, args.fast, args.seed, args.out)
+        results = run_scenario(args.id, args.fast, args.seed, args.out, force=args.force)
         out = Path(args.out or Path("out") / args.id)
         print(f"{args.id}: done in {results['wall_time_s']:.1f} s{' (fast mode)' if args.fast else ''}")
         print(_summary(results))
@@ -131,12 +178,22 @@ def main(argv=None) -> int:
     if args.command == "codegen":
         return _codegen(args)
     if args.command == "bench":
+        path = Path(args.out)
+        if path.is_dir():
+            raise RunFolderError(f"--out {path} is a folder; give a file name")
+        try:  # fail before an hour of benchmarks, not after
+            path.parent.mkdir(parents=True, exist_ok=True)
+            probe = path.with_name(f".{path.name}.probe")
+            probe.write_text("")
+            probe.unlink()
+        except OSError as exc:
+            raise RunFolderError(f"--out {path} cannot be written ({exc.strerror})") from None
         from casadi_rmpc.benchmarks import run_all
 
+        from .outputs import write_json
+
         report = run_all(fast=args.fast)
-        path = Path(args.out)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(_jsonable(report), indent=1))
+        write_json(path, _jsonable(report))
         print(f"benchmarks written to {path}")
         return 0
     return 1

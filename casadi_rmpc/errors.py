@@ -26,6 +26,7 @@ __all__ = [
     "ArtifactMismatchError",
     "MissingDependencyError",
     "PlantError",
+    "RunFolderError",
 ]
 
 
@@ -99,3 +100,9 @@ class MissingDependencyError(RmpcError, ImportError):
 
 class PlantError(RmpcError, RuntimeError):
     """A plant's simulation became unstable or invalid (e.g. MuJoCo warnings, NaN state)."""
+
+
+class RunFolderError(RmpcError, RuntimeError):
+    """An output folder cannot be used: not a folder, locked by another run, or it holds another
+    scenario's outputs."""
+

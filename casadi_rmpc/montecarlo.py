@@ -57,6 +57,12 @@ def _bar(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, mininterval=1.0, leave=False)
 
 
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progress: bool = True,
                  desc: str = "campaign") -> CampaignResult:
     """Run ``task(seed)`` for each seed; see the module docstring for the backends.
@@ -100,9 +106,15 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
             # spawn, not fork: a forked child inherits OpenBLAS's thread pool state and can spin
             # forever in its first BLAS call (seen here: both workers at 100% CPU, no progress).
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                for fut in as_completed([pool.submit(safe, s) for s in seeds]):
-                    collect(fut.result())
+            # workers ignore Ctrl-C: the parent gets it, cancels what has not started and says so once
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint) as pool:
+                futures = [pool.submit(safe, s) for s in seeds]
+                try:
+                    for fut in as_completed(futures):
+                        collect(fut.result())
+                except KeyboardInterrupt:
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
     if bar is not None:
         bar.close()
     return out

@@ -10,7 +10,7 @@ import importlib
 
 from casadi_rmpc.errors import UnknownScenarioError
 
-__all__ = ["REGISTRY", "ids", "load", "unknown_message"]
+__all__ = ["REGISTRY", "ids", "load", "describe", "unknown_message"]
 
 #: scenario id -> module (ids follow SCENARIOS.md)
 REGISTRY: dict[str, str] = {
@@ -36,6 +36,17 @@ REGISTRY: dict[str, str] = {
 def ids() -> list[str]:
     """The registered scenario ids, in registry order."""
     return list(REGISTRY)
+
+
+def describe(scenario_id: str) -> tuple[str, str]:
+    """(title, what it supports) of a registered scenario, for ``casadi-rmpc list``."""
+    import inspect
+
+    module = load(scenario_id)
+    supports = [name for name, ok in (("codegen", hasattr(module, "codegen_declarations")),
+                                      ("mujoco", getattr(module, "USES_MUJOCO", False)),
+                                      ("campaign", "workers" in inspect.signature(module.run).parameters)) if ok]
+    return module.SUMMARY, "supports: " + (", ".join(supports) or "run")
 
 
 def unknown_message(scenario_id: str) -> str:

@@ -26,6 +26,13 @@ BUILDERS = {
 }
 
 
+def stage(scenario: str, k: int, n: int, what: str) -> None:
+    """One line on stderr per stage of a long scenario (so a long run is never silent)."""
+    import sys
+
+    print(f"[{scenario} {k}/{n}] {what}", file=sys.stderr, flush=True)
+
+
 def progress_bar(desc: str):
     try:
         from tqdm import tqdm

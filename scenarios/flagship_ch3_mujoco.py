@@ -30,10 +30,12 @@ from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import SolverBank
 from casadi_rmpc.timing import time_calls
 
+from ._lti import stage
 from .problems import K_CH3 as K
 from .problems import p2_54
 
 SUMMARY = "Flagship: Ch. 3 robust MPC (P-2.54) compiled to C, run against a MuJoCo block on a rail"
+USES_MUJOCO = True
 ASSET = Path(__file__).parent / "assets" / "block_rail.xml"
 N = 5
 CONTROL_DT = 0.05  # the sampling time implied by A = [[1, 0.05], [0, 1]]
@@ -91,11 +93,13 @@ def disturbance_residual(plant, A, B, rng, samples: int = 300) -> float:
 def run(fast: bool, seed: int, out: Path) -> dict:
     prob = p2_54()
     rng = np.random.default_rng(seed)
+    stage("flagship", 1, 6, "declaring (3.8) for N_t = 1..5 and the terminal set (3.5)")
     t0 = time.perf_counter()
     bank = simple_robust_mpc(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R)
     offline_s = time.perf_counter() - t0
 
     # 2. C solvers, one per horizon (CasADi-generated and warm-started DAQP), and the interpreted ones
+    stage("flagship", 2, 6, "generating and building C solvers for N_t = 1..5 (two backends, gcc)")
     cg_dir = out / "codegen"
     t0 = time.perf_counter()
     compiled = SolverBank([compile_casadi_solver(d, cg_dir) for d in bank.declarations])
@@ -104,10 +108,12 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     interpreted = SolverBank.interpreted(bank.declarations)
 
     # ROA of the adaptive-horizon controller (Def. 3.1: union over N_t), 10x10 grid as §3.4.1
+    stage("flagship", 3, 6, "gridding the region of attraction with the compiled bank")
     n = 10 if fast else 25
     roa = grid_roa(lambda x: compiled.solve(x).success, prob.X, n)
 
     # 3. identification and the disturbance bound
+    stage("flagship", 4, 6, "identifying (A, B) of the MuJoCo block and checking it lies in the LPV set")
     force_bound = 0.95 * 0.1 * MASS / CONTROL_DT  # Δv = F dt / m <= 0.095 < 0.1
     plant = make_plant(seed, force_bound)
     A_id, B_id, fit_resid = identify(plant, rng)
@@ -117,9 +123,11 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     w_resid = disturbance_residual(plant, A_id, B_id, rng, 100 if fast else 400)
 
     # 4. closed loop on MuJoCo from the ROA vertices
+    stage("flagship", 5, 6, "closed loop on MuJoCo from the ROA vertices (warm-started DAQP bank)")
     steps = 40 if fast else 200
     starts = roa.hull.vertices if not fast else roa.hull.vertices[:3]
     viol_x = viol_u = faults = misses = 0
+    fault_kinds = []
     lat, trajs = [], []
     for i, x0 in enumerate(starts):
         ctrl = MPCController(warm, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
@@ -127,11 +135,13 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         viol_x += int(np.sum(~prob.X.contains(res.x, tol=1e-9)))
         viol_u += int(np.sum(~prob.U.contains(res.u, tol=1e-9)))
         faults += len(res.faults)
+        fault_kinds.extend(f"{f.kind}: {f.action}" for f in res.faults)
         misses += res.deadline_misses
         lat.extend(res.latency_s.tolist())
         trajs.append(res.x)
 
     # 5. latency: all five horizons per step, interpreted vs compiled (Python) vs C harness
+    stage("flagship", 6, 6, "latency: interpreted vs compiled vs the stand-alone C harness, per horizon")
     xs = roa.points[roa.feasible][: 20 if fast else 200]
     table = {}
     for Nt, d in enumerate(bank.declarations, start=1):
@@ -163,11 +173,21 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                            "max_abs_w_under_disturbance": w_resid, "w_bound": 0.1,
                            "w_within_W": w_resid <= 0.1},
         "mujoco_loop": {"runs": len(starts), "steps_per_run": steps, "state_violations": viol_x,
-                        "input_violations": viol_u, "fallbacks": faults, "deadline_misses": misses,
+                        "input_violations": viol_u, "fallbacks": faults, "fallback_kinds": sorted(set(fault_kinds)),
+                        "deadline_misses": misses,
                         "control_dt_s": CONTROL_DT, "plant_dt_s": 0.01,
                         "latency_median_us": float(np.median(lat) * 1e6), "latency_p99_us": float(np.percentile(lat, 99) * 1e6)},
         "latency_us_per_horizon": table, "latency_us_all_horizons": total,
         "per_step_us": {"compiled_bank": per_step[0], "interpreted_bank": per_step[1], "warm_daqp_bank": per_step[2]},
+        "loop_backend": {
+            "ran": "warm-started DAQP (codegen.compile_solver), the fastest per step: "
+                   f"{per_step[2]:.0f} us for the five horizons vs {per_step[1]:.0f} us interpreted and "
+                   f"{per_step[0]:.0f} us CasADi-generated",
+            "why_others_are_slower": "CasADi's generated qpsol (and the interpreted daqp) set DAQP up again at every "
+                                     "call: dense copies of H and A, the Cholesky factor, M = A R^-1, a cold working "
+                                     "set; the warm backend does that once and starts from the previous working set. "
+                                     "The generated code is not faster than the interpreted call because that setup, "
+                                     "not Python, dominates on these QPs"},
         "text_table_3_1_s": {"N_t=1": 0.0026, "N_t=2": 0.0023, "N_t=3": 0.0038, "N_t=4": 0.0056, "N_t=5": 0.0078},
         "choices": {"norm": "inf", "P_N": "(3.15) with equality", **bank.info,
                     "fallback": "shifted previous plan, then Kx clipped to U (ShiftedPlanFallback)",

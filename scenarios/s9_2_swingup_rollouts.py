@@ -33,6 +33,7 @@ from casadi_rmpc.systems import cart_pendulum
 from casadi_rmpc.trajopt import OCP, DirectCollocation, MultipleShooting, TrajectoryOptimizer
 
 SUMMARY = "§9.2: cup-and-ball swing-up NLP (9.3) with IPOPT, 100 open-loop MuJoCo roll-outs (Fig. 9.2, E_tr)"
+USES_MUJOCO = True
 TEXT_E_TR = ([-0.316, -0.2095], [0.349, 0.2457])  # §9.4.1: [x lo, z lo], [x hi, z hi] in m
 PHI_F, PHIDOT_F = 2.44, 4.18  # §9.2: the terminal swing state
 L, G, DT, N = 0.43, 9.81, 0.01, 150

@@ -219,3 +219,52 @@ def test_warm_harness_builds_and_self_checks(workdir):
                            harness_cases=50, repeats=3)
     assert entry["warm_harness_self_check_passed"] and entry["warm_status_mismatches"] == 0
     assert entry["warm_harness_median_us"] > 0
+
+
+@pytest.mark.parametrize("cut", ["empty", "1000", "half", "flipped"])
+def test_a_truncated_or_corrupt_cached_library_is_detected_and_rebuilt(cut, tmp_path):
+    """F11: a damaged cached library is never loaded (loading one crashed the process with a bus
+    error); load() refuses it with a typed error and build() rebuilds it."""
+    from casadi_rmpc.codegen.compile import library_is_intact
+
+    d = DECLS["shrinking_tube"]()
+    src = generate(d, tmp_path)
+    lib = build(src)
+    data = lib.read_bytes()
+    damaged = {"empty": b"", "1000": data[:1000], "half": data[: len(data) // 2],
+               "flipped": data[:5000] + bytes([data[5000] ^ 0xFF]) + data[5001:]}[cut]
+    lib.write_bytes(damaged)
+    assert not library_is_intact(lib)
+    with pytest.raises(ArtifactMismatchError, match="checksum"):
+        load(lib, d)
+    rebuilt = build(src)
+    assert library_is_intact(rebuilt) and load(rebuilt, d).solve([1.0, 0.0]).success
+    # the warm backend, damaged on disk between two processes (a loaded library is never rewritten
+    # in place: builds rename a new file into place)
+    import subprocess
+    import sys
+
+    from casadi_rmpc.codegen.warm import generate_warm
+
+    warm_lib = build(generate_warm(d, tmp_path))
+    warm_lib.write_bytes(warm_lib.read_bytes()[:1000])
+    code = ("from casadi_rmpc.codegen import compile_solver; from casadi_rmpc.formulations import shrinking_tube_mpc;"
+            "from casadi_rmpc.scenarios.problems import p2_25; p = p2_25(); K, _ = p.system.lqr(p.Q, p.R);"
+            "d = shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R);"
+            f"assert compile_solver(d, {str(tmp_path)!r}).solve([1.0, 0.0]).success")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert library_is_intact(warm_lib)
+
+
+def test_concurrent_codegen_into_one_folder_does_not_race(tmp_path):
+    """F11: two processes generating and building the same solvers into one folder both succeed."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from casadi_rmpc.cli import main; "
+            f"sys.exit(main(['codegen', 'ex2_1_shrinking_vs_rigid', '--out', {str(tmp_path)!r}, '--samples', '20']))")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]

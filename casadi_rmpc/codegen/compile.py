@@ -23,7 +23,7 @@ from ..solvers.nlp import nlp_options
 from ..solvers.qp import NEEDS_DEFINITE, PLUGINS, PackedSolver, Solution, Status, _affine_outputs, definite_cost
 
 __all__ = ["CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "CompiledNLPSolver",
-           "generate", "build", "load", "compile_casadi_solver", "library_hash"]
+           "generate", "build", "load", "compile_casadi_solver", "library_hash", "library_is_intact"]
 
 #: qpsol plugins CasADi can generate, and the libraries they link
 CODEGEN_PLUGINS = {"daqp": ["-ldaqp"], "osqp": ["-losqp"], "qrqp": []}
@@ -144,11 +144,35 @@ def generate(declaration, out_dir, plugin: str | None = None, options: dict | No
     return GeneratedSources(name, digest, c_file, plugin)
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _sidecar(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def library_is_intact(lib) -> bool:
+    """The library exists and its bytes match the checksum written beside it at build time (a
+    truncated, corrupt or half-copied file is never loaded: loading one can crash the process)."""
+    lib = Path(lib)
+    side = _sidecar(lib)
+    if not (lib.exists() and side.exists()):
+        return False
+    recorded = side.read_text().split()
+    return bool(recorded) and recorded[0] == _sha256(lib)
+
+
 def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> Path:
-    """Compile the shared library next to the sources (skipped if it already exists). gcc writes
-    a private temporary file that is renamed into place, so concurrent builds never race."""
+    """Compile the shared library next to the sources; reused when it exists and its checksum
+    matches, rebuilt otherwise. gcc writes a private temporary file that is renamed into place
+    (then its checksum beside it), so concurrent builds into one folder never race."""
     lib = sources.c_file.with_suffix(".so")
-    if lib.exists():
+    if library_is_intact(lib):
         return lib
     if shutil.which(compiler) is None:
         raise BackendError(f"compiler {compiler!r} not found")
@@ -161,7 +185,12 @@ def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> P
     if res.returncode != 0:
         os.unlink(tmp)
         raise BackendError(f"gcc failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")
+    digest = _sha256(Path(tmp))
+    fd, tmp_side = tempfile.mkstemp(suffix=".sha256", prefix=f".{lib.stem}.", dir=lib.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(f"{digest} {sources.hash}\n")
     os.replace(tmp, lib)
+    os.replace(tmp_side, _sidecar(lib))
     return lib
 
 
@@ -170,6 +199,9 @@ def check_library_hash(library, expected: str) -> ctypes.CDLL:
     library = Path(library)
     if not library.exists():
         raise InvalidArgumentError(f"library {library} does not exist")
+    if not library_is_intact(library):
+        raise ArtifactMismatchError(f"{library} does not match the checksum written when it was built (truncated, "
+                                    "corrupt or not built by casadi_rmpc): build() rebuilds it")
     try:
         lib = ctypes.CDLL(str(library))
     except OSError as exc:
@@ -214,6 +246,7 @@ class CompiledSolver(PackedSolver):
         self._zg_ub = np.concatenate([d.ubz, d.ubg])
         self._p_default = d.pack()
         self._outputs = _affine_outputs(d)
+        self.prepare_fallback()
 
     def _solve_primary(self, p: np.ndarray) -> Solution:
         self._p[:] = p

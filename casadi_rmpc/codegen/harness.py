@@ -46,20 +46,24 @@ def export_vectors(declaration, solver: QPSolver, states, path) -> int:
 
 
 def build_harness(sources, out_dir) -> Path:
-    """Build the stand-alone C harness for generated sources (skipped if it exists)."""
+    """Build the stand-alone C harness for generated sources (skipped if it exists), into a
+    private temporary name renamed into place (a concurrent run never executes a half-written binary)."""
     out = Path(out_dir) / f"harness_{sources.name}"
     if out.exists():
         return out
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp").resolve()
     if sources.plugin == "daqp-warm":
         cmd = ["make", "-s", "-C", str(harness_dir()), "warm", f"SRC={sources.c_file.resolve()}",
-               f"CASADI_DIR={os.path.dirname(ca.__file__)}", f"OUT={out.resolve()}"]
+               f"CASADI_DIR={os.path.dirname(ca.__file__)}", f"OUT={tmp}"]
     else:
         cmd = ["make", "-s", "-C", str(harness_dir()), f"SOLVER={sources.name}", f"SRC={sources.c_file.resolve()}",
                f"CASADI_DIR={os.path.dirname(ca.__file__)}", f"LIBS={' '.join(CODEGEN_PLUGINS[sources.plugin])}",
-               f"OUT={out.resolve()}"]
+               f"OUT={tmp}"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
+        tmp.unlink(missing_ok=True)
         raise BackendError(f"harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
+    os.replace(tmp, out)
     return out
 
 

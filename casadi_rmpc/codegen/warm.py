@@ -288,6 +288,7 @@ class WarmDaqpSolver(PackedSolver):
         self._zg_ub = np.concatenate([d.ubz, d.ubg])
         self._p_default = d.pack()
         self._outputs = _affine_outputs(d)
+        self.prepare_fallback()
 
     def reset(self) -> None:
         """Forget the working set: the next solve starts cold."""

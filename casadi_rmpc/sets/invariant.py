@@ -186,7 +186,7 @@ def _invariant_by_vertices(S: Polytope, mats, W, tol: float = 1e-7) -> bool:
 
 # --------------------------------------------------------------------------- maximal sets
 def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter: int = 200,
-                                      progress=None) -> InvariantSetResult:
+                                      progress=None, allow_empty: bool = False) -> InvariantSetResult:
     """Maximal (robust) positive invariant set (Defs. 2.2, 2.5; (3.5) for LPV models).
 
     Iterates O_0 = {x in X : K x in U}, O_{k+1} = O_k ∩ Pre(O_k) until O_{k+1} = O_k
@@ -195,7 +195,10 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     maximal positive invariant set of the nominal closed loop.
 
     Raises UnstableSystemError if a closed-loop vertex is not Schur stable, and typed errors for
-    empty/unbounded X or W. The result may be empty (then no RPI subset of X exists).
+    empty/unbounded X or W. If no RPI subset of X exists (W too large for X, or X and {Kx ∈ U}
+    without a common invariant point such as the origin) it raises EmptySetError, unless
+    ``allow_empty``: then the empty set is returned with ``is_invariant=False`` and
+    ``info["empty"] = True`` (an empty set is never labelled a usable invariant set).
     """
     max_iter = as_positive_int(max_iter, "max_iter")
     mats = _closed_loop_matrices(system, K)
@@ -220,6 +223,13 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     if not converged:
         warnings.warn(f"maximal RPI iteration did not converge in {max_iter} iterations", RuntimeWarning,
                       stacklevel=2)
+    if O.is_empty:
+        if not allow_empty:
+            raise EmptySetError(f"no robust positively invariant subset of X exists under this K (found after {k} "
+                                "iteration(s)): W is too large for X, or X ∩ {x : Kx ∈ U} holds no invariant point "
+                                "(e.g. X does not contain the origin); pass allow_empty=True to get the empty set")
+        return InvariantSetResult(O, converged, k, False, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)",
+                                                           "empty": True})
     ok = converged and O.issubset(X) and _invariant_by_vertices(O, mats, W)
     return InvariantSetResult(O, converged, k, ok, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)"})
 

@@ -111,6 +111,12 @@ class Polytope:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Polytope":
+        """The inverse of ``to_dict``: {"A": [[...]], "b": [...]}."""
+        if not isinstance(d, dict):
+            raise InvalidArgumentError(f"a polytope dict must be a dict with keys 'A' and 'b'; got {type(d).__name__}")
+        missing = [k for k in ("A", "b") if k not in d]
+        if missing:
+            raise InvalidArgumentError(f"polytope dict lacks {missing}: expected {{'A': [[...]], 'b': [...]}} (A x <= b)")
         return cls(d["A"], d["b"])
 
     def to_pytope(self):
@@ -144,7 +150,12 @@ class Polytope:
 
     def contains(self, x, tol: float = TOL):
         """Point containment. ``x`` of shape (n,) gives a bool, (k, n) gives k bools."""
-        X = np.asarray(x, float)
+        if isinstance(x, (str, bytes)):
+            raise InvalidArgumentError(f"x must be a point (numbers); got {type(x).__name__} {x!r}")
+        try:
+            X = np.asarray(x, float)
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"x must be a point (numbers); got {type(x).__name__}") from None
         single = X.ndim == 1
         X = as_matrix(X.reshape(1, -1) if single else X, "x", cols=self.dim)
         inside = np.all(X @ self._A.T <= self._b + tol, axis=1)
@@ -311,14 +322,14 @@ class Polytope:
     def __add__(self, other):
         if isinstance(other, Polytope):
             return self.minkowski_sum(other)
-        return self.translate(other)
+        return self.translate(_offset(other, self.dim, "+"))
 
     __radd__ = __add__
 
     def __sub__(self, other):
         if isinstance(other, Polytope):
             return self.pontryagin_difference(other)
-        return self.translate(-np.asarray(other, float))
+        return self.translate(-_offset(other, self.dim, "-"))
 
     def __and__(self, other):
         return self.intersect(other)
@@ -381,6 +392,18 @@ def as_polytope(obj, name: str = "set") -> Polytope:
     if V is not None and np.size(V):
         return Polytope.from_vertices(V)
     raise InvalidArgumentError(f"{name} must be a Polytope (or have A and b); got {type(obj).__name__}")
+
+
+def _offset(t, dim: int, op: str) -> np.ndarray:
+    """The vector of ``P + t`` / ``P - t``, with an error that names the operation."""
+    try:
+        v = np.asarray(t, float).ravel()
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"P {op} t needs a polytope or a vector; got {type(t).__name__}") from None
+    if v.size != dim:
+        raise DimensionError(f"P {op} t: the offset has {v.size} entries; the polytope has dimension {dim} "
+                             "(a scalar is not broadcast: give a vector)")
+    return v
 
 
 def _same_dim(P: Polytope, Q: Polytope) -> None:

@@ -8,8 +8,12 @@ its input is NaN, never a stale or made-up value flagged as success.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
+import sys
+import tempfile
 import time
 
 import casadi as ca
@@ -105,13 +109,18 @@ class PackedSolver:
                 p[d.state_slice] = x
         return self.solve_packed(p)
 
+    def prepare_fallback(self) -> None:
+        """Build the fallback solver now (compiled solvers do so at construction: a control loop
+        must never build a solver inside a step)."""
+        if self.fallback is not None and self._fallback_solver is None:
+            self._fallback_solver = QPSolver(self.declaration, self.fallback, residual_tol=self.residual_tol,
+                                             fallback=None)
+
     def solve_packed(self, p: np.ndarray) -> Solution:
         """Solve for a packed parameter vector (see ``Declaration.pack``)."""
         sol = self._solve_primary(p)
         if sol.status in (Status.INACCURATE, Status.FAILED) and self.fallback is not None:
-            if self._fallback_solver is None:
-                self._fallback_solver = QPSolver(self.declaration, self.fallback, residual_tol=self.residual_tol,
-                                                 fallback=None)
+            self.prepare_fallback()  # the interpreted solver builds it on first need
             self.fallback_count += 1
             fb = self._fallback_solver.solve_packed(p)
             return dataclasses.replace(fb, solve_time_s=fb.solve_time_s + sol.solve_time_s)
@@ -206,15 +215,45 @@ class QPSolver(PackedSolver):
     def _solve_primary(self, p: np.ndarray) -> Solution:
         self._in[1][:] = p
         t = time.perf_counter()
-        self._eval()
+        if self.plugin in _PRINTS_TO_STDOUT:
+            with _captured_stdout() as printed:
+                self._eval()
+        else:
+            printed = None
+            self._eval()
         elapsed = time.perf_counter() - t
         stats = self._buf.stats()
         raw = str(stats.get("return_status", ""))
+        if printed:  # kept with the answer, not on the user's terminal
+            lines = printed.decode(errors="replace").splitlines()
+            raw += f" (printed {len(lines)} line(s), e.g. {lines[0][:60]!r})"
         status, resid = self._certify(bool(stats.get("success", False)))
         if status is None:
             status = Status.INFEASIBLE if raw in _INFEASIBLE.get(self.plugin, set()) else Status.FAILED
         return self._solution(status, p, self._res[1][0], resid, elapsed, raw, self.plugin,
                               lam_g=self._res[4], lam_z=self._res[3], iterations=stats.get("iter_count", -1))
+
+
+#: plugins whose C code prints to stdout whatever its options say: HiGHS's QP solver printed
+#: "dimension mismatch" 3830 times in one cycling solve of an LRBF QP (output_flag off)
+_PRINTS_TO_STDOUT = frozenset({"highs"})
+
+
+@contextlib.contextmanager
+def _captured_stdout():
+    """Capture what C code writes to file descriptor 1 (the bytes are yielded in a list)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    out = bytearray()
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 1)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            tmp.seek(0)
+            out.extend(tmp.read())
 
 
 def _affine_outputs(d):

@@ -10,6 +10,7 @@ callers must not use it as a result (an inaccurate ellipse was seen to poke outs
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 from .._optional import require
@@ -52,7 +53,9 @@ def solve_sdp(problem, solver: str | None = None) -> SDPResult:
     for name in [first] + others[:1]:
         used = name
         try:
-            problem.solve(solver=name)
+            with warnings.catch_warnings():  # "Solution may be inaccurate": reported as the status instead
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=name)
             raw = str(problem.status)
         except cp.SolverError:
             raw = "solver_error"

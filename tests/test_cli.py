@@ -1,0 +1,109 @@
+"""The CLI's contracts for a new user (F11): nothing lost or corrupt, typed errors before any work,
+an interrupted run marked as such, readable listing and help."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from casadi_rmpc.cli import main
+
+RUN = [sys.executable, "-m", "casadi_rmpc.cli"]
+
+
+def test_run_folder_says_what_wrote_it_and_keeps_the_previous_result_until_done(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "ex2_2_duality_reformulation", "--out", str(out)]) == 0
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["status"] == "complete" and rec["scenario"] == "ex2_2_duality_reformulation" and rec["seed"] == 0
+    assert "version" in rec and (out / "results.json").exists() and not (out / "results.previous.json").exists()
+    assert main(["run", "ex2_2_duality_reformulation", "--out", str(out), "--seed", "3"]) == 0
+    assert json.loads((out / "results.json").read_text())["seed"] == 3
+
+
+def test_two_scenarios_are_not_mixed_in_one_folder_without_force(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", "ex2_2_duality_reformulation", "--out", str(out)]) == 0
+    assert main(["run", "s7_4_1_support_scaling_counterexample", "--out", str(out)]) == 2
+    assert "holds the outputs of 'ex2_2_duality_reformulation'" in capsys.readouterr().err
+    assert main(["run", "s7_4_1_support_scaling_counterexample", "--out", str(out), "--force"]) == 0
+
+
+def test_two_runs_at_once_into_one_folder_the_second_is_refused(tmp_path):
+    out = tmp_path / "o"
+    first = subprocess.Popen(RUN + ["run", "s7_5_1_lrbf_dsf_probability", "--fast", "--out", str(out)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(200):  # until the first run holds the folder
+            if (out / "run.json").exists():
+                break
+            time.sleep(0.05)
+        second = subprocess.run(RUN + ["run", "s7_5_1_lrbf_dsf_probability", "--fast", "--out", str(out)],
+                                capture_output=True, text=True)
+        assert second.returncode == 2 and "another run is writing" in second.stderr
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
+
+
+def test_ctrl_c_prints_one_line_exits_130_and_marks_the_run_interrupted(tmp_path):
+    out = tmp_path / "p"
+    proc = subprocess.Popen(RUN + ["run", "s7_5_1_lrbf_dsf_probability", "--fast", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(400):
+        if (out / "run.json").exists():
+            break
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip() and "it/s" not in ln and "%|" not in ln]
+    assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err, lines
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["status"] == "interrupted" and not (out / "results.json").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "sets_p2_25", "--seed", "-1"], "--seed"),
+    (["run", "sets_p2_25", "--seed", "x"], "--seed"),
+    (["run", "no_such_scenario"], "unknown scenario"),
+    (["codegen", "no_such_scenario"], "unknown scenario"),
+])
+def test_bad_arguments_are_refused_before_any_work(argv, message, capsys):
+    with pytest.raises(SystemExit) if "--seed" in argv else _noop():
+        assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_out_that_is_a_file_or_unwritable_is_refused(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["run", "sets_p2_25", "--fast", "--out", str(f)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert main(["bench", "--out", "/proc/no/such/dir/bench.json"]) == 2
+    assert "cannot be written" in capsys.readouterr().err
+
+
+def test_list_shows_titles_and_supports_and_version(capsys):
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    flagship = next(ln for ln in lines if ln.startswith("flagship_ch3_mujoco\t"))
+    assert "mujoco" in flagship and "MuJoCo" in flagship
+    assert any("codegen" in ln for ln in lines) and any("campaign" in ln for ln in lines)
+    assert main(["list", "--ids"]) == 0
+    assert "flagship_ch3_mujoco" in capsys.readouterr().out.splitlines()
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert "casadi-rmpc" in capsys.readouterr().out
+
+
+class _noop:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
