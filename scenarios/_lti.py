@@ -88,11 +88,17 @@ def monte_carlo(prob, solver, hull, n_inside: int, steps: int, seed: int) -> dic
 
 
 def roa_figure(prob, results: dict, path, title: str):
-    fig, ax = plotting.new_axes(title)
+    """The grid ROA hulls; series that coincide get distinct line styles and say so in the legend."""
+    fig, ax = plotting.new_axes(title, xlabel="$x_1$", ylabel="$x_2$")
     prob.X.plot(ax, fill=False, color="grey", ls=":", label="X")
-    for m, r in results.items():
-        if r.hull is not None:
-            r.hull.plot(ax, alpha=0.2, label=LABELS[m])
+    drawn = []
+    for i, (m, r) in enumerate(results.items()):
+        if r.hull is None:
+            continue
+        same = [LABELS[o] for o, h in drawn if h.equals(r.hull, tol=1e-7)]
+        label = LABELS[m] + (f" (coincides with {', '.join(same)})" if same else "")
+        r.hull.plot(ax, alpha=0.2, label=label, ls=("-", "--", "-.")[i % 3], lw=1 + 1.2 * (len(results) - i))
+        drawn.append((m, r.hull))
     ax.legend(fontsize=8, loc="upper right")
     return plotting.save(fig, path)
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.solvers.lmi import KothareLMI
-from casadi_rmpc.sets import grid_points
+from casadi_rmpc.sets import grid_points, union_area
 
 from . import _lpv
 from .problems import p2_54
@@ -36,7 +36,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             if best is None or ell.area > best.area:
                 best = ell
     e19, rec = _lpv.tube19_ellipsoid(fast)
-    fig, ax = plotting.new_axes("E04: ellipsoidal ROA of [71] and the ROA of [19] (Fig. 2.5)")
+    fig, ax = plotting.new_axes("Fig. 2.5 (Example 2.4): ellipsoidal ROA of [71] and the ROA of [19]")
     prob.X.plot(ax, fill=False, color="grey", ls=":", label="X")
     for e, lab in ((ell_54, "[71] at x_t = [5, 4]"), (best, "[71], largest of the samples"), (e19, "[19] terminal set")):
         if e is not None:
@@ -44,6 +44,9 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             ax.plot(B[:, 0], B[:, 1], label=lab)
     ax.legend(fontsize=8)
     figs = [plotting.save(fig, out / "ellipsoids.png")]
+    # independent check: every drawn ellipse lies in X (its support in X's facet normals <= b)
+    inside = {lab: bool(np.all(e.support(prob.X.A) <= prob.X.b + 1e-6))
+              for e, lab in ((ell_54, "lmi71_at_5_4"), (best, "lmi71_largest_sample"), (e19, "tube19")) if e is not None}
     a54 = ell_54.area if ell_54 is not None else None
     return {
         "problem": prob.source, "fast": fast,
@@ -56,6 +59,11 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "online_time_s": {"lmi71": _lpv.summary(times), "tube19_single_lmi_s": rec["single_lmi_time_s"]},
         "offline_time_s": {"tube19_alpha_search": rec["search_time_s"]},
         "tube19": rec,
+        "ellipses_inside_X": inside,
+        # (2.44b) bounds the successor states, not E itself: E may extend beyond X, and only E ∩ X
+        # holds admissible initial states (area on a 400 x 400 grid of X)
+        "roa_volume_within_X": {"lmi71_at_5_4": union_area([ell_54], prob.X) if ell_54 is not None else None,
+                                "tube19": union_area([e19], prob.X)},
         "text": {"ratio_tube19_vs_lmi71": 2.0},
         "choices": {"x_max": X_MAX, "u_max": U_MAX, "Q_s": "10 I (from (2.54))", "R": 2,
                     "vertex_pairing": "all 16 joint vertices (P_A x P_B)",

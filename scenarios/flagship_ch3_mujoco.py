@@ -128,7 +128,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     starts = roa.hull.vertices if not fast else roa.hull.vertices[:3]
     viol_x = viol_u = faults = misses = 0
     fault_kinds = []
-    lat, trajs = [], []
+    lat, trajs, inputs = [], [], []
     for i, x0 in enumerate(starts):
         ctrl = MPCController(warm, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
         res = run_loop(ctrl, make_plant(seed * 1000 + i, force_bound), steps, CONTROL_DT, x0=x0)
@@ -139,6 +139,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         misses += res.deadline_misses
         lat.extend(res.latency_s.tolist())
         trajs.append(res.x)
+        inputs.append(res.u)
 
     # 5. latency: all five horizons per step, interpreted vs compiled (Python) vs C harness
     stage("flagship", 6, 6, "latency: interpreted vs compiled vs the stand-alone C harness, per horizon")
@@ -161,7 +162,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                        "warm_harness_median_us", "warm_python_median_us", "warm_harness_sequence_median_us")}
     per_step = _per_step_us(compiled, xs), _per_step_us(interpreted, xs), _per_step_us(warm, xs)
 
-    figs = [_roa_figure(prob, roa, bank, out / "roa.png"), _trajectory_figure(prob, trajs, out / "trajectories.png"),
+    figs = [_roa_figure(prob, roa, bank, n, out / "roa.png"), _trajectory_figure(prob, trajs, inputs, out / "trajectories.png"),
             _latency_figure(table, out / "latency.png")]
     return {
         "problem": prob.source, "N": N, "K": K.tolist(), "w_tilde_max": bank.w_tilde_max,
@@ -200,32 +201,37 @@ def _per_step_us(bank, xs) -> float:
     return time_calls(bank.solve, xs)["median_s"] * 1e6
 
 
-def _roa_figure(prob, roa, bank, path):
+def _roa_figure(prob, roa, bank, n, path):
     fig, ax = plotting.new_axes("Ch. 3 robust MPC on P-2.54: approximate ROA (union over N_t)")
     prob.X.plot(ax, fill=False, color="grey", ls=":", label="X")
-    roa.hull.plot(ax, alpha=0.25, label="approx. ROA (N = 5)")
+    roa.hull.plot(ax, alpha=0.25, label=f"ROA, inner approx.: hull of the feasible points of a {n}x{n} grid")
     bank.terminal_set.plot(ax, alpha=0.25, label="terminal set $X_N$ (3.5)")
-    ax.plot(*roa.points[roa.feasible].T, "k.", ms=2)
-    ax.legend(fontsize=8)
+    ax.plot(*roa.points[roa.feasible].T, "k.", ms=2, label="feasible grid points")
+    ax.set_xlabel("position $x_1$ [m]")
+    ax.set_ylabel("velocity $x_2$ [m/s]")
+    ax.legend(fontsize=7, title="$X_N$ lies in the ROA; the grid hull may not cover all of it", title_fontsize=7)
     return plotting.save(fig, path)
 
 
-def _trajectory_figure(prob, trajs, path):
+def _trajectory_figure(prob, trajs, inputs, path):
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    plotting.new_axes()  # selects the Agg backend
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     prob.X.plot(axes[0], fill=False, color="grey", ls=":", label="X")
-    for x in trajs:
-        axes[0].plot(x[:, 0], x[:, 1], lw=1)
-        axes[1].plot(np.arange(len(x)) * CONTROL_DT, x[:, 1], lw=1)
+    for x, u in zip(trajs, inputs):
+        line = axes[0].plot(x[:, 0], x[:, 1], lw=1)[0]
+        axes[1].plot(np.arange(len(x)) * CONTROL_DT, x[:, 1], lw=1, color=line.get_color())
+        axes[2].step(np.arange(len(u)) * CONTROL_DT, u[:, 0], where="post", lw=1, color=line.get_color())
     axes[0].set_title("MuJoCo closed loop from the ROA vertices")
-    axes[0].set_xlabel("position $x_1$")
-    axes[0].set_ylabel("velocity $x_2$")
-    axes[1].axhline(8, color="r", ls="--")
-    axes[1].axhline(-8, color="r", ls="--", label="constraint")
-    axes[1].set_xlabel("time [s]")
-    axes[1].set_ylabel("velocity $x_2$")
-    axes[1].legend()
+    axes[0].set_xlabel("position $x_1$ [m]")
+    axes[0].set_ylabel("velocity $x_2$ [m/s]")
+    for ax, bound, what in ((axes[1], 8, "velocity $x_2$ [m/s]"), (axes[2], 4, "input $u$ (B u is the velocity change per step)")):
+        ax.axhline(bound, color="r", ls="--")
+        ax.axhline(-bound, color="r", ls="--", label="constraint")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(what)
+        ax.legend(fontsize=7)
     return plotting.save(fig, path)
 
 

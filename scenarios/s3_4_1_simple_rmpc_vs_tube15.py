@@ -50,12 +50,12 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 
     figs = [_lpv.roa_figure([("Proposed robust MPC (Ch. 3), N = 5", polys),
                              (f"Tube MPC [15], N = {best_N}", [tube_hull])], out / "roa.png",
-                            "E06: approximate ROAs (Fig. 3.1)"),
+                            "Fig. 3.1 (§3.4.1): approximate ROAs"),
             _lpv.time_table_figure({"proposed (per N_t)": {h: ours_t[f"N_t={h}"]["median_s"] for h in range(1, N + 1)},
                                     "tube [15] (LP)": {h: tube_t[f"N={h}"]["median_s"] for h in tube},
                                     "text: proposed": dict(zip(range(1, 6), TEXT_TABLE_3_1["proposed"])),
                                     "text: tube [15]": dict(zip(range(1, 6), TEXT_TABLE_3_1["tube15"]))},
-                                   out / "online_times.png", "E06: online times (Table 3.1)")]
+                                   out / "online_times.png", "Table 3.1 (§3.4.1): online times")]
     return {
         "problem": prob.source, "N": N, "K": _lpv.K_CH3.tolist(), "fast": fast,
         "roa_volume": {"proposed_ch3": ours, "proposed_ch3_hull": _hull_area(polys),

@@ -22,7 +22,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     xs = _lpv.starts_from(polys, 30 if fast else 200, scale=0.98)
     times = _lpv.online_times(solvers, xs)
     figs = [_lpv.roa_figure([("Proposed robust MPC (Ch. 3), N = 5", polys)], out / "roa.png",
-                            "E07: approximate ROA vs the ROA of [19] (Fig. 3.2)", ell, "ROA of [19] (ellipsoid)")]
+                            "Fig. 3.2 (§3.4.2): approximate ROA vs the ROA of [19]", ell, "ROA of [19] (ellipsoid)")]
     return {
         "problem": prob.source, "N": N, "fast": fast,
         "roa_volume": {"proposed_ch3": ours, "tube19": ell.area},

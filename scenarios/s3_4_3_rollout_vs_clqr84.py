@@ -37,7 +37,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             viol += v["state"] + v["input"]
             not_in_terminal += int(np.sum(~bank.terminal_set.contains(tr.x[N0:], tol=1e-7)))
     figs = [_lpv.roa_figure([(f"Approx. {k}-step robust controllable set", [P]) for k, P in enumerate(polys, 1)],
-                            out / "rollout_sets.png", "E08: sets where a safe open-loop policy (3.25) exists")]
+                            out / "rollout_sets.png", "Fig. 3.3 (§3.4.3): sets where a safe open-loop policy (3.25) exists")]
     return {
         "problem": prob.source, "N": N, "fast": fast,
         "roa_volume": {f"N0={k}": (0.0 if P is None else P.volume()) for k, P in enumerate(polys, 1)},

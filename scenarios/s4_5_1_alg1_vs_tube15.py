@@ -55,12 +55,12 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 
     figs = [_lpv.roa_figure([("Algorithm 1, N = 3", [hull]), (f"Tube MPC [15], N = {best_N}", [tubes[best_N]["hull"]]),
                              (f"Tube MPC [15], N = {tube_N}", [tube["hull"]])],
-                            out / "roa.png", "E09: approximate ROAs (Fig. 4.1)"),
+                            out / "roa.png", "Fig. 4.1 (§4.5.1): approximate ROAs"),
             _lpv.time_table_figure({"Algorithm 1": {h: ours_t[f"N_t={h}"]["median_s"] for h in range(1, N + 1)},
                                     f"tube [15] N={tube_N} (LP)": {1: tube_t["median_s"]},
                                     "text: Algorithm 1": dict(zip(range(1, 4), TEXT_TABLE_4_1["alg1_online"])),
                                     "text: tube [15]": dict(zip(range(1, 4), TEXT_TABLE_4_1["tube15_online"]))},
-                                   out / "online_times.png", "E09: online times (Table 4.1)")]
+                                   out / "online_times.png", "Table 4.1 (§4.5.1): online times")]
     return {
         "problem": prob.source, "N": N, "K": _lpv.K_CH4.tolist(), "fast": fast,
         "roa_volume": {"alg1": ours, "alg1_time_varying_bounds": hull_tv.volume(), "tube15": theirs,

@@ -23,7 +23,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     xs = np.vstack([hull.vertices * 0.98, rng.dirichlet(np.ones(len(hull.vertices)), 20 if fast else 150) @ hull.vertices])
     times = _lpv.online_times(solvers, xs)
     figs = [_lpv.roa_figure([("Algorithm 1, N = 3", [hull])], out / "roa.png",
-                            "E10: approximate ROA vs the ROA of [19] (Fig. 4.2)", ell, "ROA of [19] (ellipsoid)")]
+                            "Fig. 4.2 (§4.5.2): approximate ROA vs the ROA of [19]", ell, "ROA of [19] (ellipsoid)")]
     return {
         "problem": prob.source, "N": N, "fast": fast,
         "roa_volume": {"alg1": hull.volume(), "tube19": ell.area},

@@ -35,7 +35,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
           "ch3": _lpv.monte_carlo(_lpv.ch3_controller(ch3_solvers), _lpv.starts_from(polys, 6 if fast else 30),
                                   steps, seed, prob.X, prob.U)}
     figs = [_lpv.roa_figure([("Algorithm 1, N = 3", [hull]), ("Robust MPC of Ch. 3, N = 3", polys)],
-                            out / "roa.png", "E11: approximate ROAs (Fig. 4.3)")]
+                            out / "roa.png", "Fig. 4.3 (§4.5.3): approximate ROAs")]
     return {
         "problem": prob.source, "N": N, "fast": fast,
         "roa_volume": {"alg1": ours, "alg1_grid_estimate": ours_grid, "ch3": ch3_area,

@@ -70,6 +70,14 @@ CASES = {
     "LPV theta dimension": (lambda: LPVSystem.affine(A, B, [np.eye(2)], [np.zeros((2, 1))], Box([0, 0], [1, 1])),
                             DimensionError, "theta_set"),
     "empty vertex list": (lambda: Polytope.from_vertices(np.zeros((0, 2))), EmptySetError, "V"),
+    # what a new user hit (the new-user issue): each a typed error naming the user's argument
+    "W larger than X": (lambda: maximal_robust_positive_invariant(SYS, K, X=X, U=U, W=Box([-9, -9], [9, 9])),
+                        EmptySetError, "no robust positively invariant subset"),
+    "X without the origin": (lambda: maximal_robust_positive_invariant(SYS, K, X=Box([1, 1], [2, 2]), U=U, W=W),
+                             EmptySetError, "origin"),
+    "dict without b": (lambda: Polytope.from_dict({"A": [[1.0, 0.0]]}), InvalidArgumentError, "'b'"),
+    "contains a string": (lambda: X.contains("ab"), InvalidArgumentError, "x must be a point"),
+    "scalar offset": (lambda: X + 3, DimensionError, "P \\+ t"),
 }
 
 
@@ -78,6 +86,22 @@ def test_bad_input_raises_typed_error_naming_the_argument(case):
     fn, exc, name = CASES[case]
     with pytest.raises(exc, match=name):
         fn()
+
+
+def test_an_empty_maximal_rpi_set_is_never_labelled_invariant():
+    res = maximal_robust_positive_invariant(SYS, K, X=X, U=U, W=Box([-9, -9], [9, 9]), allow_empty=True)
+    assert res.set.is_empty and not res.is_invariant and res.info["empty"]
+
+
+def test_c_level_prints_are_captured_with_the_answer():
+    """HiGHS's QP solver prints to file descriptor 1 whatever its options: captured at the source."""
+    import os
+
+    from casadi_rmpc.solvers.qp import _captured_stdout
+
+    with _captured_stdout() as printed:
+        os.write(1, b"dimension mismatch\n")
+    assert bytes(printed) == b"dimension mismatch\n"
 
 
 def test_errors_subclass_builtins():

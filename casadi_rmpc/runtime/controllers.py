@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from .._validate import as_matrix
-from ..errors import InvalidArgumentError
+from ..errors import DimensionError, InvalidArgumentError
 from ..sets import as_polytope
 from .protocols import Fault, Source, Step
 
@@ -98,6 +98,9 @@ class MPCController:
 
     def __call__(self, x, deadline_s: float | None = None) -> Step:
         x = np.asarray(x, float)
+        d = getattr(self.solver, "declaration", None)
+        if d is not None and getattr(d, "mpc", None) is not None and x.shape != (d.nx,):
+            raise DimensionError(f"x has shape {x.shape}; the controller's declaration expects nx = {d.nx}")
         k = self.step
         self.step += 1
         if not np.all(np.isfinite(x)):
