@@ -240,7 +240,14 @@ class Declaration:
             return
         from ..sets import Polytope
 
-        if Polytope(self.set_parameters[name], h).is_empty:
+        A = self.set_parameters[name]
+        boxes = self.__dict__.setdefault("_box_pairs", {})
+        if name not in boxes:
+            boxes[name] = _box_pairs(A)
+        pairs = boxes[name]
+        empty = bool(np.any(h[pairs[:, 0]] + h[pairs[:, 1]] < -1e-12)) if pairs is not None else \
+            Polytope(A, h).is_empty  # a box: O(n); otherwise one LP
+        if empty:
             raise InvalidArgumentError(f"{self.name}: {name} = {np.round(h, 6).tolist()} describes an empty set; "
                                        "every robust constraint over it would hold vacuously")
         if len(cache) > 64:
@@ -265,6 +272,23 @@ class Declaration:
             h.update(f"{name}:{sl.start}:{sl.stop}".encode())
             h.update(np.ascontiguousarray(default, float).tobytes())
         return h.hexdigest()[:16]
+
+
+def _box_pairs(A: np.ndarray):
+    """Index pairs (i, j) with A_j = -A_i = ±e_k covering every row, if A is a box template."""
+    n_rows, n = A.shape
+    if n_rows != 2 * n:
+        return None
+    pairs = []
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = 1.0
+        pos = np.flatnonzero(np.all(np.isclose(A, e), axis=1))
+        neg = np.flatnonzero(np.all(np.isclose(A, -e), axis=1))
+        if len(pos) != 1 or len(neg) != 1:
+            return None
+        pairs.append((pos[0], neg[0]))
+    return np.array(pairs)
 
 
 #: the QP case keeps its historical name
