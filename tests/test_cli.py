@@ -51,8 +51,10 @@ def test_two_runs_at_once_into_one_folder_the_second_is_refused(tmp_path):
 
 def test_ctrl_c_prints_one_line_exits_130_and_marks_the_run_interrupted(tmp_path):
     out = tmp_path / "p"
+    # a child of a background job inherits SIGINT ignored (then Python installs no handler): restore it
     proc = subprocess.Popen(RUN + ["run", "s7_5_1_lrbf_dsf_probability", "--fast", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     for _ in range(400):
         if (out / "run.json").exists():
             break
