@@ -209,7 +209,8 @@ def _roa_figure(prob, roa, bank, n, path):
     ax.plot(*roa.points[roa.feasible].T, "k.", ms=2, label="feasible grid points")
     ax.set_xlabel("position $x_1$ [m]")
     ax.set_ylabel("velocity $x_2$ [m/s]")
-    ax.legend(fontsize=7, title="$X_N$ lies in the ROA; the grid hull may not cover all of it", title_fontsize=7)
+    ax.legend(fontsize=7, title="$X_N$ lies in the ROA; the grid hull may not cover all of it", title_fontsize=7,
+              loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
     return plotting.save(fig, path)
 
 

@@ -13,7 +13,7 @@ def nominal_mpc(system, X, U, *, N: int, Q, R, P=None, terminal_set=None, K=None
     """min Σ ℓ(x_k, u_k) + x_N' P x_N s.t. x+ = A x + B u, x_k ∈ X, u_k ∈ U, x_N ∈ X_N.
 
     The terminal set defaults to the maximal positive invariant set under the LQR gain.
-    Parameters: ``x0``.
+    Parameters: the measured state (``x_meas``).
     """
     system = check_lti(system)
     N, Q, R, P = check_weights(system, N, Q, R, P)

@@ -38,7 +38,7 @@ def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set
     * stage cost ℓ(x̄, ū) with ū = K x̄ + v, the input penalized in (2.25); terminal cost x̄' P x̄
       with P the LQR Riccati matrix, a Lyapunov function of x+ = (A+BK)x;
     * terminal set X_N: the maximal RPI set under u = Kx in {x ∈ X : Kx ∈ U} unless given.
-    Parameters: ``x0``, ``state_offsets``, ``input_offsets``, ``terminal_offsets``.
+    Parameters: the measured state (``x_meas``), ``state_offsets``, ``input_offsets``, ``terminal_offsets``.
     """
     system = check_lti(system)
     N, Q, R, P = check_weights(system, N, Q, R, P)
