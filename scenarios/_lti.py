@@ -104,12 +104,27 @@ def roa_figure(prob, results: dict, path, title: str):
 
 
 def trajectory_figure(prob, solvers, x0, steps, seed, path):
-    fig, ax = plotting.new_axes(f"Closed loop from x0 = {np.round(x0, 2).tolist()} (vertex disturbances)")
+    """Closed-loop states in the plane and the inputs over time, each with its constraint."""
+    import matplotlib.pyplot as plt
+
+    plotting.new_axes()  # selects the Agg backend
+    fig, (ax, ax_u) = plt.subplots(1, 2, figsize=(11, 4.5))
+    ax.set_title(f"Closed loop from x0 = {np.round(x0, 2).tolist()} (vertex disturbances)")
     prob.X.plot(ax, fill=False, color="grey", ls=":", label="X")
-    for m, s in solvers.items():
+    u_max = float(np.max(np.abs(prob.U.vertices)))
+    for i, (m, s) in enumerate(solvers.items()):
         traj = simulate(MPCController(s), LinearPlant(prob.system, prob.W, "vertex", seed=seed), x0, steps)
-        ax.plot(traj.x[:, 0], traj.x[:, 1], marker=".", ms=3, label=LABELS[m])
+        line = ax.plot(traj.x[:, 0], traj.x[:, 1], marker=".", ms=3, ls=("-", "--", "-.")[i % 3], label=LABELS[m])[0]
+        ax_u.step(np.arange(len(traj.u)), traj.u[:, 0], where="post", color=line.get_color(),
+                  ls=("-", "--", "-.")[i % 3], label=LABELS[m])
+    ax.set_xlabel("$x_1$")
+    ax.set_ylabel("$x_2$")
     ax.legend(fontsize=8)
+    for bound in (u_max, -u_max):
+        ax_u.axhline(bound, color="r", ls=":")
+    ax_u.set_xlabel("time step t")
+    ax_u.set_ylabel(f"input u (constraint |u| <= {u_max:g}, dotted)")
+    ax_u.legend(fontsize=8)
     return plotting.save(fig, path)
 
 
