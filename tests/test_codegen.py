@@ -107,12 +107,14 @@ def test_c_harness_builds_and_self_checks(workdir):
     assert entry["harness_median_us"] > 0
 
 
-def test_cli_codegen_writes_report(tmp_path):
+def test_cli_codegen_writes_report(tmp_path, capsys):
     import json
 
     from casadi_rmpc.cli import main
 
     assert main(["codegen", "ex2_1_shrinking_vs_rigid", "--out", str(tmp_path), "--samples", "50"]) == 0
+    printed = capsys.readouterr().out
+    assert "[1/2]" in printed and "[2/2]" in printed  # a long build is never silent
     report = json.loads((tmp_path / "codegen.json").read_text())
     for entry in report["solvers"].values():
         assert set(entry) >= {"library", "hash", "harness_median_us", "harness_p99_us", "python_compiled_median_us",
