@@ -141,7 +141,10 @@ def main(argv=None) -> int:
     p_bench.add_argument("--out", default="out/bench.json", help="the JSON file to write (default out/bench.json)")
     p_bench.add_argument("--fast", action="store_true", help="fewer repetitions")
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _interrupted)
+    try:
+        previous = signal.signal(signal.SIGTERM, _interrupted)
+    except ValueError:  # not the main thread (main() called from a worker thread): keep the default
+        previous = None
     try:
         return _dispatch(args)
     except KeyboardInterrupt as exc:
@@ -153,7 +156,8 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _dispatch(args) -> int:

@@ -36,6 +36,7 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     W = check_set(W, "W", system.nx)
     X = check_set(X, "X", system.nx, allow_none=True)
     U = check_set(U, "U", system.nu)
+    terminal_given = terminal_set is not None
     if terminal_set is None:
         if X is None:
             raise InvalidArgumentError("terminal_set is required when X is None")
@@ -93,7 +94,7 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     b.outputs["M"] = ca.vertcat(*[ca.vec(M) for M in Ms.values()]) if Ms else ca.SX(0, 1)
     return b.build({"formulation": "disturbance feedback MPC (2.29), dual form of Example 2.2",
                     "N": N, "terminal_cost": "LQR Riccati matrix P",
-                    "terminal_set": "maximal RPI under u = Kx (LQR K)" if K is not None else "given",
+                    "terminal_set": "given" if terminal_given else "maximal RPI under u = Kx (LQR K if K is None)",
                     "regularization": regularization,
                     "w_representation": robust.representation,
                     "dual_blocks": len(robust.duals)}, policy_blocks=sorted(Ms))
