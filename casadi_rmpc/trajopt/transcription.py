@@ -74,7 +74,8 @@ class DirectCollocation:
 
 @dataclass(frozen=True, eq=False)
 class TrajectoryLayout:
-    """The NLP Declaration and where x_k (N+1 x nx), u_k (N x nu) and the extra variables sit in z."""
+    """The NLP Declaration and where x_k (N+1 x nx), u_k (N x nu), the extra variables and (for
+    collocation) the collocation states of each interval (degree x nx) sit in z."""
 
     declaration: Declaration
     x_index: np.ndarray
@@ -82,6 +83,7 @@ class TrajectoryLayout:
     extra_index: dict
     transcription: object
     ocp: OCP
+    colloc_index: tuple = ()
 
     def unpack(self, z):
         """(xs, us, extras) from a decision vector."""
@@ -95,17 +97,13 @@ class TrajectoryLayout:
         if xs is not None:
             xs = np.asarray(xs, float)
             z[self.x_index] = xs
-            for k, idx in enumerate(self._colloc_index):
+            for k, idx in enumerate(self.colloc_index):
                 z[idx] = xs[k]
         if us is not None:
             z[self.u_index] = np.asarray(us, float).reshape(self.u_index.shape)
         for k, v in (extras or {}).items():
             z[self.extra_index[k]] = v
         return z
-
-    @property
-    def _colloc_index(self):
-        return self.__dict__.get("_colloc", [])
 
 
 def transcribe(ocp: OCP, transcription=None) -> TrajectoryLayout:
@@ -158,8 +156,6 @@ def transcribe(ocp: OCP, transcription=None) -> TrajectoryLayout:
     b.outputs["u"] = ca.vertcat(*us)
     decl = b.build({"ocp": ocp.name, "N": N, "dt": ocp.dt, "transcription": tr.describe()})
     at = lambda name: np.arange(b.variable_slices[name].start, b.variable_slices[name].stop)  # noqa: E731
-    layout = TrajectoryLayout(decl, np.array([at(f"x_{k}") for k in range(N + 1)]),
-                              np.array([at(f"u_{k}") for k in range(N)]), {k: at(k) for k in E}, tr, ocp)
-    layout.__dict__["_colloc"] = [np.array([at(f"xc_{k}_{j}") for j in range(1, tr.degree + 1)])
-                                  for k in range(len(colloc))]
-    return layout
+    colloc_index = tuple(np.array([at(f"xc_{k}_{j}") for j in range(1, tr.degree + 1)]) for k in range(len(colloc)))
+    return TrajectoryLayout(decl, np.array([at(f"x_{k}") for k in range(N + 1)]),
+                            np.array([at(f"u_{k}") for k in range(N)]), {k: at(k) for k in E}, tr, ocp, colloc_index)
