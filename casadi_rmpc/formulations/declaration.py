@@ -23,6 +23,7 @@ import numpy as np
 
 from .._validate import as_vector
 from ..errors import DimensionError, InvalidArgumentError, NonFiniteError, NotAQPError
+from ..sets import Polytope
 
 __all__ = ["ProblemKind", "MPCInterface", "Declaration", "QPDeclaration", "DeclarationBuilder",
            "STATE_PARAMETER", "RESERVED_NAMES"]
@@ -234,12 +235,12 @@ class Declaration:
         return p
 
     def _check_nonempty(self, name: str, h: np.ndarray) -> None:
+        # caches beside the frozen fields (not part of what the declaration solves): a learned support
+        # is checked once, not at every solve
         cache = self.__dict__.setdefault("_nonempty_checked", {})
         key = (name, h.tobytes())
         if key in cache:
             return
-        from ..sets import Polytope
-
         A = self.set_parameters[name]
         boxes = self.__dict__.setdefault("_box_pairs", {})
         if name not in boxes:
