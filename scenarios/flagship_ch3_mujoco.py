@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from casadi_rmpc import plotting
-from casadi_rmpc.codegen import compile_casadi_solver, compile_solver
+from casadi_rmpc.codegen import compile_bank, compile_casadi_solver
 from casadi_rmpc.codegen.harness import codegen_report
 from casadi_rmpc.formulations import simple_robust_mpc
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
@@ -103,7 +103,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     cg_dir = out / "codegen"
     t0 = time.perf_counter()
     compiled = SolverBank([compile_casadi_solver(d, cg_dir) for d in bank.declarations])
-    warm = SolverBank([compile_solver(d, cg_dir) for d in bank.declarations])  # the real-time backend
+    warm = compile_bank(bank.bank, cg_dir)  # the real-time backend, one library per horizon
     build_s = time.perf_counter() - t0
     interpreted = SolverBank.interpreted(bank.declarations)
 

@@ -39,3 +39,15 @@ def test_bank_checks_its_arguments():
     with pytest.raises(InvalidArgumentError):
         DeclarationBank(CH3.declarations, labels=(1, 2))
     assert len(CH3.bank) == 3 and CH3.bank.labels == (1, 2, 3)
+
+
+def test_a_bank_compiles_as_a_whole(tmp_path):
+    from casadi_rmpc.codegen import compile_bank
+
+    compiled = compile_bank(CH3.bank, tmp_path)
+    interpreted = SolverBank.interpreted(CH3.bank)
+    for x in ([1.0, 0.5], [-3.0, 2.0], [7.9, 7.9]):
+        a, b = interpreted.solve(x), compiled.solve(x)
+        assert a.statuses() == b.statuses() and a.horizon == b.horizon
+        if a.success:
+            assert np.allclose(a.u, b.u, atol=1e-6)

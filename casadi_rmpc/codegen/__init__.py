@@ -23,8 +23,8 @@ unchanged declaration is not rebuilt, and loading a library built for another de
 
 from .compile import (CODEGEN_PLUGINS, NLP_CODEGEN_PLUGINS, CompiledNLPSolver, CompiledSolver, GeneratedSources,
                       build, compile_casadi_solver, generate, load)
-from .warm import WarmDaqpSolver, compile_solver, compile_warm_solver
+from .warm import WarmDaqpSolver, compile_bank, compile_solver, compile_warm_solver
 
-__all__ = ["compile_solver", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
+__all__ = ["compile_solver", "compile_bank", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
            "CompiledNLPSolver", "GeneratedSources", "CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "WarmDaqpSolver",
            "compile_warm_solver"]

@@ -38,7 +38,7 @@ from ..solvers.qp import PackedSolver, Solution, Status, _affine_outputs, defini
 from .compile import GeneratedSources, build, check_library_hash, library_hash
 
 __all__ = ["extract_qp", "matrix_parameters", "generate_warm", "WarmDaqpSolver", "compile_warm_solver",
-           "compile_solver", "WARM_PLUGIN"]
+           "compile_solver", "compile_bank", "WARM_PLUGIN"]
 
 WARM_PLUGIN = "daqp-warm"
 _INF = 1e30  # DAQP_INF
@@ -330,3 +330,13 @@ def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
         raise InvalidArgumentError(f"compile_solver builds the warm DAQP backend for QPs; for plugin {plugin!r} "
                                    "use compile_casadi_solver")
     return compile_warm_solver(declaration, out_dir, **kwargs)
+
+
+def compile_bank(bank, out_dir, plugin: str | None = None, **kwargs):
+    """A DeclarationBank (or a list of declarations) compiled as a whole: one ``compile_solver``
+    library per member, returned as a ``solvers.SolverBank`` with the bank's labels."""
+    from ..solvers.bank import SolverBank
+
+    labels = getattr(bank, "labels", None)
+    return SolverBank([compile_solver(d, out_dir, plugin, **kwargs) for d in bank], labels)
+
