@@ -19,6 +19,7 @@ __all__ = [
     "as_pd",
     "as_positive_int",
     "as_probability",
+    "as_duration",
     "as_bounds",
     "reject_unknown",
 ]
@@ -120,6 +121,13 @@ def as_probability(value, name: str) -> float:
         raise InvalidArgumentError(f"{name} must be a real number; got {type(value).__name__}")
     if not (0.0 < float(value) < 1.0):
         raise InvalidArgumentError(f"{name} must lie in (0, 1); got {value}")
+    return float(value)
+
+
+def as_duration(value, name: str) -> float:
+    """A positive, finite number of seconds (a sampling time, a control period)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (0 < float(value) < np.inf):
+        raise InvalidArgumentError(f"{name} must be a positive number of seconds; got {value!r}")
     return float(value)
 
 

@@ -95,6 +95,8 @@ class LRBFSolver:
             self.system, self.K, self.W_true, self.X, self.U, N=p.N, Q=p.Q * np.eye(nx), R=p.R * np.eye(self.system.nu),
             P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref))
         self.solver = self.solver_factory(self.declaration)
+        if callable(getattr(self.solver, "prepare_fallback", None)):
+            self.solver.prepare_fallback()  # built with the declaration, not inside an iteration
         self.builds += 1
 
     def parameters(self, W_hat: Polytope) -> dict:

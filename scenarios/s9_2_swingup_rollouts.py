@@ -27,8 +27,10 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.montecarlo import rate
+from casadi_rmpc.errors import PlantError
 from casadi_rmpc.plants import CupBallPlant
 from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET
+from casadi_rmpc.runtime import PlanController, run_loop
 from casadi_rmpc.systems import cart_pendulum
 from casadi_rmpc.trajopt import OCP, DirectCollocation, MultipleShooting, TrajectoryOptimizer
 
@@ -99,22 +101,49 @@ def hover_guess(m_cup: float, m_ball: float, N: int = N) -> np.ndarray:
     return np.tile([0.0, (m_cup + m_ball) * G], (N, 1))
 
 
+class _BallTrace:
+    """The roll-out's Task: measures the true state and records the ball's position at each step."""
+
+    def __init__(self, cup_ball):
+        self.cup_ball, self.balls = cup_ball, []
+
+    def measure(self, plant, k):
+        self.balls.append(self.cup_ball.ball_position())
+        return plant.state()
+
+    def done(self, k, x):
+        return False
+
+    def success(self, result):
+        return not result.stopped_early
+
+
+class _CommandGain:
+    """The plant receiving gain x the commanded force (the command mismatch of the perturbation model)."""
+
+    def __init__(self, plant, gain: float):
+        self.plant, self.gain, self.dt, self.nx = plant, gain, plant.dt, plant.nx
+
+    def reset(self, x0):
+        return self.plant.reset(x0)
+
+    def state(self):
+        return self.plant.state()
+
+    def step(self, u):
+        return self.plant.step(self.gain * np.asarray(u, float))
+
+
 def rollout(plant, x0, F, gain: float = 1.0, feedback=None, plan=None, u_bounds=None):
-    """Apply F (N x 2) from x0, each input held over one control period; with ``feedback`` (gains
-    K_i) u_i = F_i + K_i (x_i - plan_i). Returns the states (N+1, 6), the relative position at N
-    and the ball positions along the way."""
-    substeps = int(round(DT / plant.dt))
-    x = plant.reset(x0)
-    xs, balls = [x], [plant.ball_position()]
-    for i, f in enumerate(F):
-        u = f if feedback is None else f + feedback[i] @ (x - plan[i])
-        if u_bounds is not None:
-            u = np.clip(u, u_bounds[0], u_bounds[1])
-        for _ in range(substeps):
-            x = plant.step(gain * u)
-        xs.append(x)
-        balls.append(plant.ball_position())
-    return np.array(xs), plant.relative_position(), np.array(balls)
+    """Apply F (N x 2) from x0 through the runtime loop, each input held over one control period
+    (DT / plant.dt physics steps); with ``feedback`` (gains K_i) u_i = F_i + K_i (x_i - plan_i).
+    Returns the states (N+1, 6), the relative position at N and the ball positions along the way."""
+    task = _BallTrace(plant)
+    res = run_loop(PlanController(F, plan, feedback, u_bounds), _CommandGain(plant, gain), len(F), DT, x0=x0,
+                   task=task)
+    if not res.success:
+        raise PlantError(f"the roll-out stopped early: {res.stop_reason}")
+    return res.x, plant.relative_position(), np.array(task.balls + [plant.ball_position()])
 
 
 def model_mismatch(ocp, plant, traj) -> dict:

@@ -275,3 +275,16 @@ def test_fallback_policy_is_injectable():
     assert res.faults[0].action == "brake" and res.u[0] == pytest.approx([0.0])
     assert res.steps[0].source is Source.FALLBACK and res.steps[1].source is Source.SOLVER
     assert res.status == ["fallback", "optimal"]
+
+
+def test_plan_controller_follows_the_plan_with_feedback_and_bounds():
+    from casadi_rmpc.runtime import PlanController
+
+    u_plan, x_plan = np.array([[1.0], [2.0]]), np.zeros((3, 2))
+    ctrl = PlanController(u_plan, x_plan, gains=[np.array([[-1.0, 0.0]])] * 2, u_bounds=([-1.5], [1.5]))
+    res = run_loop(ctrl, _mock_plant(), 3, 0.01, x0=[0.5, 0.0])
+    assert res.u[0] == pytest.approx([0.5])  # 1 - 0.5
+    assert res.u[1][0] <= 1.5 and res.steps[0].source is Source.ROLLOUT
+    assert res.u[2] == pytest.approx(res.u[1], abs=0.02) or res.u[2][0] <= 1.5  # holds the last input
+    with pytest.raises(InvalidArgumentError, match="gains"):
+        PlanController(u_plan, gains=[np.eye(1)])

@@ -1,6 +1,6 @@
 """Runtime: the one closed loop, its protocols, the MPC controller and its fallbacks, observers."""
 
-from .controllers import MPCController, ShiftedPlanFallback
+from .controllers import MPCController, PlanController, ShiftedPlanFallback
 from .loop import LoopResult, run_loop, simulate
 from .observers import LuenbergerObserver
 from .protocols import Controller, FallbackPolicy, Fault, Observer, Plant, Source, Step, Task
@@ -8,5 +8,5 @@ from .rollout import RolloutController
 from .shrinking import ShrinkingHorizonController
 
 __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
-           "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "LuenbergerObserver",
+           "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",
            "ShrinkingHorizonController", "RolloutController"]

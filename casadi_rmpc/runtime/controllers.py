@@ -7,6 +7,8 @@ policy and logs a Fault (QUALITY.md F8); the next step solves normally again. Wi
 fallback, a failed solve yields a NaN input (the loop stops and the failure is visible), which is
 what the reproductions use: a robust MPC that fails inside its ROA must not be papered over.
 
+``PlanController`` follows a planned trajectory (open loop, or with feedback gains along it).
+
 ``ShiftedPlanFallback(K, U, shift)`` is the linear-systems fallback:
 
 1. the time-shifted previous plan, where the declaration has one: for tube formulations
@@ -28,7 +30,7 @@ from ..errors import DimensionError, InvalidArgumentError
 from ..sets import as_polytope
 from .protocols import Fault, Source, Step
 
-__all__ = ["MPCController", "ShiftedPlanFallback"]
+__all__ = ["MPCController", "ShiftedPlanFallback", "PlanController"]
 
 
 class ShiftedPlanFallback:
@@ -79,6 +81,9 @@ class MPCController:
         if not callable(getattr(solver, "solve", None)):
             raise InvalidArgumentError(f"solver must have a solve(x) method; got {type(solver).__name__}")
         self.solver = solver
+        # a solver's own fallback (HiGHS re-solve) is built now, never inside a control step
+        if callable(getattr(solver, "prepare_fallback", None)):
+            solver.prepare_fallback()
         self.fallback = fallback
         self.params = params
         self.faults: list[Fault] = []
@@ -143,3 +148,32 @@ class MPCController:
         fault = Fault(step, kind, action, detail)
         self.faults.append(fault)
         return fault
+
+
+class PlanController:
+    """Follows a planned trajectory: u_k = u*_k, or u*_k + K_k (x_k - x*_k) with feedback gains
+    (e.g. time-varying LQR along the plan), clipped to ``u_bounds``. The plan's step k is the
+    controller's k-th call since ``reset()``; after the plan it holds the last input."""
+
+    def __init__(self, u_plan, x_plan=None, gains=None, u_bounds=None):
+        self.u_plan = np.atleast_2d(np.asarray(u_plan, float))
+        if gains is not None and (x_plan is None or len(gains) != len(self.u_plan)):
+            raise InvalidArgumentError("gains need the planned states and one gain per planned input")
+        self.x_plan = None if x_plan is None else np.atleast_2d(np.asarray(x_plan, float))
+        self.gains = gains
+        self.u_bounds = u_bounds
+        self.k = 0
+
+    def reset(self) -> None:
+        """Back to the plan's first step."""
+        self.k = 0
+
+    def __call__(self, x, deadline_s: float | None = None) -> Step:
+        k = min(self.k, len(self.u_plan) - 1)
+        u = self.u_plan[k].copy()
+        if self.gains is not None:
+            u = u + self.gains[k] @ (np.asarray(x, float) - self.x_plan[k])
+        if self.u_bounds is not None:
+            u = np.clip(u, self.u_bounds[0], self.u_bounds[1])
+        self.k += 1
+        return Step(u, Source.ROLLOUT, horizon=k)

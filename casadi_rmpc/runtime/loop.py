@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_positive_int, as_vector
+from .._validate import as_duration, as_positive_int, as_vector
 from ..errors import InvalidArgumentError, PlantError
 from .protocols import Fault, Source, Step
 
@@ -94,8 +94,7 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
     if control_dt is None:
         substeps, budget = 1, budget_s
     else:
-        if isinstance(control_dt, bool) or not isinstance(control_dt, (int, float)) or not control_dt > 0:
-            raise InvalidArgumentError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+        control_dt = as_duration(control_dt, "control_dt")
         ratio = control_dt / float(plant_dt or control_dt)
         if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise InvalidArgumentError(f"control_dt = {control_dt} must be a positive integer multiple of the "

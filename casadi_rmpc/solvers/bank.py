@@ -83,6 +83,12 @@ class SolverBank:
 
         return cls([make_solver(d, **solver_options) for d in declarations], labels)
 
+    def prepare_fallback(self) -> None:
+        """Build every member's fallback solver now (see ``PackedSolver.prepare_fallback``)."""
+        for s in self.solvers:
+            if callable(getattr(s, "prepare_fallback", None)):
+                s.prepare_fallback()
+
     def __len__(self) -> int:
         return len(self.solvers)
 

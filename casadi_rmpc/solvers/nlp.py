@@ -14,7 +14,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector
+from .._validate import as_probability, as_vector
 from ..errors import InvalidArgumentError, SolverError
 from ..formulations.declaration import ProblemKind
 from .qp import PackedSolver, _affine_outputs, check_declaration
@@ -68,10 +68,8 @@ class NLPSolver(PackedSolver):
     def __init__(self, declaration, plugin: str = DEFAULT_NLP_PLUGIN, *, options: dict | None = None,
                  residual_tol: float = 1e-6, warm_start: bool = True, expand: bool = True):
         d = check_declaration(declaration, tuple(ProblemKind), "NLPSolver")
-        if not (isinstance(residual_tol, (int, float)) and 0 < residual_tol < 1):
-            raise InvalidArgumentError(f"residual_tol must be in (0, 1); got {residual_tol!r}")
         self.declaration, self.plugin = d, plugin
-        self.residual_tol = float(residual_tol)
+        self.residual_tol = as_probability(residual_tol, "residual_tol")
         self.warm_start = bool(warm_start)
         problem = {"x": d.z, "p": d.p, "f": d.f, "g": d.g}
         self._solvers = {}

@@ -19,7 +19,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector
+from .._validate import as_probability, as_vector
 from ..errors import InvalidArgumentError, NotAQPError, SolverError
 from ..formulations.declaration import Declaration, ProblemKind
 from .solution import Solution, Status
@@ -179,12 +179,10 @@ class QPSolver(PackedSolver):
         for name, value in (("plugin", plugin), ("fallback", fallback)):
             if value is not None and value not in PLUGINS:
                 raise InvalidArgumentError(f"{name} {value!r} is not supported; valid: {sorted(PLUGINS)}")
-        if not (isinstance(residual_tol, (int, float)) and 0 < residual_tol < 1):
-            raise InvalidArgumentError(f"residual_tol must be in (0, 1); got {residual_tol!r}")
         opts = {"error_on_fail": False, **PLUGINS[plugin], **(options or {})}
         self.declaration = d
         self.plugin = plugin
-        self.residual_tol = float(residual_tol)
+        self.residual_tol = as_probability(residual_tol, "residual_tol")
         f = definite_cost(d) if plugin in NEEDS_DEFINITE else d.f
         try:
             self._qp = ca.qpsol(f"{d.name}_{plugin}", plugin, {"x": d.z, "p": d.p, "f": f, "g": d.g}, opts)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .._validate import as_matrix, as_psd, as_pd
+from .._validate import as_duration, as_matrix, as_pd, as_psd
 from ..errors import DimensionError, InvalidArgumentError
 
 __all__ = ["LTISystem", "dlqr", "spectral_radius"]
@@ -37,13 +37,11 @@ class LTISystem:
             raise DimensionError(f"A must be square; got shape {A.shape}")
         B = as_matrix(B, "B", rows=A.shape[0], cols=None if np.ndim(B) != 1 else 1)
         C = np.eye(A.shape[0]) if C is None else as_matrix(C, "C", cols=A.shape[0])
-        if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0
-                               or not np.isfinite(dt)):
-            raise InvalidArgumentError(f"dt must be a positive number of seconds or None; got {dt!r}")
+        dt = None if dt is None else as_duration(dt, "dt")
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", B)
         object.__setattr__(self, "C", C)
-        object.__setattr__(self, "dt", None if dt is None else float(dt))
+        object.__setattr__(self, "dt", dt)
 
     @property
     def ny(self) -> int:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector
+from .._validate import as_duration, as_vector
 from ..errors import DimensionError, InvalidArgumentError, NonFiniteError
 from .lti import LTISystem
 
@@ -66,8 +66,7 @@ class NonlinearSystem:
         """x⁺ = F(x, u, p) over one step ``dt`` (Euler or RK4, ``substeps`` sub-intervals)."""
         if method not in DISCRETIZATIONS:
             raise InvalidArgumentError(f"method {method!r} unknown; valid: {DISCRETIZATIONS}")
-        if not (isinstance(dt, (int, float)) and dt > 0 and np.isfinite(dt)):
-            raise InvalidArgumentError(f"dt must be a positive number of seconds; got {dt!r}")
+        dt = as_duration(dt, "dt")
         if not (isinstance(substeps, int) and substeps >= 1):
             raise InvalidArgumentError(f"substeps must be a positive integer; got {substeps!r}")
         h = dt / substeps
@@ -94,13 +93,20 @@ class NonlinearSystem:
         x, u, p = self._point(x, u, p)
         return np.asarray(self.f(x, u, p), float).ravel()
 
+    def _jacobians(self, dt, method) -> ca.Function:
+        """(x, u, p) -> (∂F/∂x, ∂F/∂u) for F = f (dt None) or its discretization; built once per (dt, method)."""
+        cache = self.__dict__.setdefault("_jacobian_cache", {})
+        if (dt, method) not in cache:
+            expr = self.xdot if dt is None else self.discretize(dt, method)(self.x, self.u, self.p)
+            cache[(dt, method)] = ca.Function("jacobians", [self.x, self.u, self.p],
+                                              [ca.jacobian(expr, self.x), ca.jacobian(expr, self.u)])
+        return cache[(dt, method)]
+
     def linearize(self, x, u, p=None, *, dt: float | None = None, method: str = "rk4") -> LTISystem:
         """Jacobians at (x, u): continuous-time (A = ∂f/∂x, B = ∂f/∂u) if ``dt`` is None, else those
         of the discretization with step ``dt`` (an LTISystem with that ``dt``)."""
         x, u, p = self._point(x, u, p)
-        expr = self.xdot if dt is None else self.discretize(dt, method)(self.x, self.u, self.p)
-        jac = ca.Function("jacobians", [self.x, self.u, self.p], [ca.jacobian(expr, self.x), ca.jacobian(expr, self.u)])
-        A, B = (np.asarray(m, float) for m in jac(x, u, p))
+        A, B = (np.asarray(m, float) for m in self._jacobians(dt, method)(x, u, p))
         return LTISystem(A, B, dt=dt)
 
     def linearize_along(self, xs, us, p=None, *, dt: float, method: str = "rk4") -> list[LTISystem]:
@@ -108,16 +114,7 @@ class NonlinearSystem:
         xs, us = np.atleast_2d(xs), np.atleast_2d(us)
         if len(xs) < len(us):
             raise DimensionError(f"xs has {len(xs)} states for {len(us)} inputs")
-        step = self.discretize(dt, method)
-        jac = ca.Function("jacobians", [self.x, self.u, self.p],
-                          [ca.jacobian(step(self.x, self.u, self.p), self.x),
-                           ca.jacobian(step(self.x, self.u, self.p), self.u)])
-        p = self.p_default if p is None else as_vector(p, "p", self.n_p)
-        out = []
-        for x, u in zip(xs, us):
-            A, B = (np.asarray(m, float) for m in jac(as_vector(x, "x", self.nx), as_vector(u, "u", self.nu), p))
-            out.append(LTISystem(A, B, dt=dt))
-        return out
+        return [self.linearize(x, u, p, dt=dt, method=method) for x, u in zip(xs, us)]
 
     def simulate(self, x0, us, dt: float, p=None, method: str = "rk4", substeps: int = 1) -> np.ndarray:
         """The states x_0..x_N under the inputs u_0..u_{N-1} (numerical, for checks and guesses)."""

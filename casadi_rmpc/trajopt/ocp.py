@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_positive_int, as_vector
+from .._validate import as_duration, as_positive_int, as_vector
 from ..errors import InvalidArgumentError
 from ..systems.nonlinear import NonlinearSystem
 
@@ -47,8 +47,7 @@ class OCP:
         if not isinstance(self.system, NonlinearSystem):
             raise InvalidArgumentError(f"system must be a NonlinearSystem; got {type(self.system).__name__}")
         object.__setattr__(self, "N", as_positive_int(self.N, "N"))
-        if not (isinstance(self.dt, (int, float)) and self.dt > 0 and np.isfinite(self.dt)):
-            raise InvalidArgumentError(f"dt must be a positive number of seconds; got {self.dt!r}")
+        object.__setattr__(self, "dt", as_duration(self.dt, "dt"))
         for name, n in (("x_bounds", self.system.nx), ("u_bounds", self.system.nu)):
             b = getattr(self, name)
             if b is None:
