@@ -281,10 +281,12 @@ def test_plan_controller_follows_the_plan_with_feedback_and_bounds():
     from casadi_rmpc.runtime import PlanController
 
     u_plan, x_plan = np.array([[1.0], [2.0]]), np.zeros((3, 2))
-    ctrl = PlanController(u_plan, x_plan, gains=[np.array([[-1.0, 0.0]])] * 2, u_bounds=([-1.5], [1.5]))
+    ctrl = PlanController(u_plan, x_plan, gains=[np.array([[-1.0, 0.0]])] * 2, u_bounds=([-1.5], [1.45]))
     res = run_loop(ctrl, _mock_plant(), 3, 0.01, x0=[0.5, 0.0])
-    assert res.u[0] == pytest.approx([0.5])  # 1 - 0.5
-    assert res.u[1][0] <= 1.5 and res.steps[0].source is Source.ROLLOUT
-    assert res.u[2] == pytest.approx(res.u[1], abs=0.02) or res.u[2][0] <= 1.5  # holds the last input
+    x = res.x[:, 0]
+    assert res.u[0] == pytest.approx([1.0 - x[0]])  # u*_0 + K (x_0 - x*_0)
+    assert res.u[1] == pytest.approx([1.45])  # 2 - x_1 = 1.495, clipped to the bound
+    assert res.u[2] == pytest.approx([min(2.0 - x[2], 1.45)])  # after the plan: its last input and gain
+    assert all(step.source is Source.ROLLOUT for step in res.steps)
     with pytest.raises(InvalidArgumentError, match="gains"):
         PlanController(u_plan, gains=[np.eye(1)])
