@@ -131,12 +131,14 @@ def generate_warm(declaration, out_dir) -> GeneratedSources:
     # A(p) = A0 + Σ p_j A_j as (flat index into A, j, value) triplets: only the entries that move
     trip = [(int(k), j, float(Aj.ravel()[k])) for j, Aj in q["AP"] for k in np.flatnonzero(Aj.ravel())]
     mp = sorted({j for j, _ in q["AP"]})
+    crows = sorted({t[0] // nz for t in trip}) if nz else []  # general rows whose A entries move
     src = [f"/* {name}: warm-started DAQP for declaration {d.name} (casadi_rmpc, generated) */\n",
-           "#include <string.h>\n#include \"daqp/api.h\"\n#include \"daqp/utils.h\"\n#include \"daqp/auxiliary.h\"\n",
+           "#include <math.h>\n#include <string.h>\n#include \"daqp/api.h\"\n#include \"daqp/utils.h\"\n#include \"daqp/auxiliary.h\"\n",
            f"#define NZ {nz}\n#define NG {ng}\n#define NP {npar}\n#define NAP {len(trip)}\n#define NMP {len(mp)}\n",
            _arr("H", q["H"]), _arr("A", q["A"]),  # A row-major (numpy C order) as DAQP expects
            _int_arr("AP_IDX", [t[0] for t in trip]), _int_arr("AP_P", [t[1] for t in trip]),
-           _arr("AP_VAL", [t[2] for t in trip]), _int_arr("MP", mp), _arr("PDEF", d.pack()),
+           _arr("AP_VAL", [t[2] for t in trip]), _int_arr("MP", mp),
+           f"#define NCR {len(crows)}\n", _int_arr("CROWS", crows), _arr("PDEF", d.pack()),
            _arr("F0", q["f0"]), _arr("FP", q["Fp"]), _arr("B0", q["b0"]), _arr("BP", q["Bp"]),
            _arr("QV", q["q"]), _arr("PP", q["Pp"]), f"static const double C0 = {q['c0']!r};\n",
            _arr("LB", _bound(np.concatenate([d.lbz, d.lbg]))), _arr("UB", _bound(np.concatenate([d.ubz, d.ubg]))),
@@ -174,9 +176,41 @@ static int set_matrix(const double* p) {
   if (!changed) return 0;
   for (int k = 0; k < NMP; ++k) mp_last[k] = p[MP[k]];
   have_mp = 1;
-  memcpy(Aw, A, sizeof(double) * NG * NZ);
+  for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] = A[AP_IDX[k]];  /* only the entries that move */
   for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] += p[AP_P[k]] * AP_VAL[k];
   return 1;
+}
+
+/* DAQP's update_M + normalize_M (DAQP 0.5, utils.c) restricted to the general rows CROWS that
+   moved: M_r = A_r R^-1 (undoing the simple-bound scaling folded into Rinv), then the row's unit
+   scaling. Returns -1 (caller does the full update) for a row that became zero. */
+static int update_rows(void) {
+  const int n = work.n, stop_id = work.n - work.ms;
+  for (int q = 0; q < NCR; ++q) {
+    const int r = CROWS[q];
+    double* M = work.M;
+    const double* Ar = Aw;
+    if (work.Rinv != NULL) {
+      int disp2 = n * (r + 1) - 1, disp = n * (n + 1) / 2, j = 0;
+      for (; j < stop_id; ++j) {
+        for (int i = 0; i < j; ++i) M[disp2 - i] += work.Rinv[--disp] * Ar[disp2 - j];
+        M[disp2 - j] = work.Rinv[--disp] * Ar[disp2 - j];
+      }
+      for (; j < n; ++j) {
+        for (int i = 0; i < j; ++i) M[disp2 - i] += (work.Rinv[--disp] / work.scaling[n - j - 1]) * Ar[disp2 - j];
+        M[disp2 - j] = (work.Rinv[--disp] / work.scaling[n - j - 1]) * Ar[disp2 - j];
+      }
+    } else {
+      for (int i = 0; i < n; ++i) M[r * n + i] = Ar[r * n + i] * (work.RinvD != NULL ? work.RinvD[i] : 1.0);
+    }
+    double s = 0;
+    for (int i = 0; i < n; ++i) s += M[r * n + i] * M[r * n + i];
+    if (s < work.settings->zero_tol) return -1;
+    s = 1.0 / sqrt(s);
+    work.scaling[work.ms + r] = s;
+    for (int i = 0; i < n; ++i) M[r * n + i] *= s;
+  }
+  return 0;
 }
 
 int PREFIX_init(void) {
@@ -212,10 +246,20 @@ int PREFIX_solve(const double* p, double* z, double* g, double* obj, int* iters,
     bu[NZ + i] = UB[NZ + i] >= 1e30 ? 1e30 : UB[NZ + i] - s;
   }
   int moved = set_matrix(p);
-  if (moved) {  /* a learned set changed the constraint matrix: refactor M = A R^-1, start cold */
-    update_ldp(UPDATE_M + UPDATE_v + UPDATE_d, &work);
+  if (moved) {  /* a learned set changed the constraint matrix: M = A R^-1 on the rows that moved */
+    if (2 * NCR < NG && update_rows() == 0) {
+      reset_daqp_workspace(&work);  /* the working set's factorization used the old rows */
+      update_ldp(UPDATE_v + UPDATE_d, &work);
+    } else {
+      update_ldp(UPDATE_M + UPDATE_v + UPDATE_d, &work);
+    }
     ++matrix_updates;
-    cold = 1;
+    /* warm: re-factor the previous working set with the new rows; cold: the equalities only */
+    if (!(warm && !cold && activate_constraints(&work) >= 0)) {
+      for (int i = 0; i < NZ + NG; ++i) if (!(work.sense[i] & 4)) work.sense[i] &= ~1;
+      reset_daqp_workspace(&work);
+      activate_constraints(&work);
+    }
   } else {
     update_ldp(UPDATE_v + UPDATE_d, &work);
   }

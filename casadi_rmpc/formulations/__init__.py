@@ -1,5 +1,6 @@
 """Problem declarations: each module builds a Declaration (LP, QP or NLP) once and never solves it."""
 
+from .adaptive_offset import offset_adaptive_mpc, offset_terminal_set
 from .bank import DeclarationBank
 from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind, QPDeclaration
 from .disturbance_feedback import disturbance_feedback_mpc
@@ -17,4 +18,5 @@ __all__ = ["Declaration", "QPDeclaration", "ProblemKind", "MPCInterface", "Decla
            "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets",
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",
            "terminal_cost_matrix", "algorithm1", "Algorithm1MPC", "optimized_tightening_mpc",
-           "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc"]
+           "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc", "offset_adaptive_mpc",
+           "offset_terminal_set"]

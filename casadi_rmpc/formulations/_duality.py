@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["RobustRows", "box_template", "opposite_pairs"]
+__all__ = ["RobustRows", "ParametricSupport", "box_template", "opposite_pairs"]
 
 
 class RobustRows:
@@ -78,6 +78,52 @@ class RobustRows:
     @property
     def representation(self) -> str:
         return "box (closed-form dual)" if self.box is not None else "H-polytope (LP dual)"
+
+
+class ParametricSupport:
+    """The support function h_S(a) = max{a' s : T s <= c} of a polytope with fixed normals T and
+    offsets c that are parameters (SX), as an expression the QP can bound from above exactly.
+
+    For the box template (T = ±e_i): h_S(a) = m'a + r'|a| with centre m and radius r read from c,
+    one |a| auxiliary shared by a and -a. Otherwise the LP dual: h_S(a) = min{c'λ : T'λ = a,
+    λ >= 0}, so "row + h_S(a) <= b" holds iff some λ makes "row + c'λ <= b". Used by the
+    parameter sets of Ch. 6, whose offsets are learned online."""
+
+    def __init__(self, builder, T, c, tag: str = "s"):
+        self.b, self.T, self.c, self.tag = builder, np.asarray(T, float), c, tag
+        self.duals: list = []
+        self.box = box_template(_Normals(self.T))
+        if self.box is not None:
+            h_up, h_lo = c[self.box[0].tolist()], c[self.box[1].tolist()]
+            self.center, self.radius = (h_up - h_lo) / 2, (h_up + h_lo) / 2
+
+    def pair(self, a):
+        """(h_S(a), h_S(-a)) for an SX column a."""
+        b = self.b
+        if self.box is not None:
+            if a.is_constant():
+                abs_a = ca.DM(np.abs(np.asarray(ca.evalf(a)).ravel()))
+            else:
+                abs_a = b.variable(f"{self.tag}_abs_{len(self.duals)}", self.T.shape[1])
+                self.duals.append(abs_a)
+                b.leq(a - abs_a, 0.0)
+                b.leq(-a - abs_a, 0.0)
+            lin, rad = ca.dot(self.center, a), ca.dot(self.radius, abs_a)
+            return lin + rad, -lin + rad
+        out = []
+        for sign in (1.0, -1.0):
+            lam = b.variable(f"{self.tag}_lam_{len(self.duals)}", self.T.shape[0], lb=0.0)
+            self.duals.append(lam)
+            b.equal(ca.mtimes(ca.DM(self.T.T), lam) - sign * a)
+            out.append(ca.dot(self.c, lam))
+        return tuple(out)
+
+
+class _Normals:
+    """Adapter: ``box_template`` reads ``.A``, ``.dim`` and ``.n_constraints``."""
+
+    def __init__(self, T):
+        self.A, self.dim, self.n_constraints = T, T.shape[1], T.shape[0]
 
 
 def box_template(W):

@@ -17,7 +17,32 @@ from ._common import check_lti, check_set, check_weights, stage_cost
 from ._duality import RobustRows
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 
-__all__ = ["disturbance_feedback_mpc"]
+__all__ = ["disturbance_feedback_mpc", "policy_prediction"]
+
+
+def policy_prediction(b, A, B, x0, N: int):
+    """The policy (2.27)-(2.28) and the nominal prediction it implies, declared on builder ``b``.
+
+    Returns (v, M, x̄, D): the inputs v_k, the strictly block lower-triangular gains M_{k,j}
+    (0 <= j < k <= N-1), the nominal states x̄_0..x̄_N (x̄_0 = x0) and ``D(k, j)``, the affine
+    dependence of x_k on the disturbance of stage j: x_k = x̄_k + Σ_{j<k} D(k, j) w_j with
+    D(k, j) = A^{k-1-j} + Σ_{i=j+1}^{k-1} A^{k-1-i} B M_{i,j}.
+    """
+    nx, nu = A.shape[0], B.shape[1]
+    vs = [b.variable(f"v_{k}", nu) for k in range(N)]
+    Ms = {(k, j): ca.reshape(b.variable(f"M_{k}_{j}", nu * nx), nu, nx) for k in range(1, N) for j in range(k)}
+    xbar = [x0]
+    for k in range(N):
+        xbar.append(A @ xbar[-1] + B @ vs[k])
+    Apow = [np.linalg.matrix_power(A, i) for i in range(N + 1)]
+
+    def D(k, j):
+        out = ca.SX(ca.DM(Apow[k - 1 - j]))
+        for i in range(j + 1, k):
+            out = out + ca.mtimes(ca.DM(Apow[k - 1 - i] @ B), Ms[(i, j)])
+        return out
+
+    return vs, Ms, xbar, D
 
 
 def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
@@ -52,22 +77,7 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     hw = b.parameter("w_offsets", W.b, set_normals=W.A)
     hN = b.parameter("terminal_offsets", XN.b)
     xr = b.parameter("x_ref", np.zeros(nx) if x_ref is None else np.ravel(x_ref))
-    vs = [b.variable(f"v_{k}", nu) for k in range(N)]
-    # M_{k,j} for 0 <= j < k <= N-1: strictly block lower triangular (2.28)
-    Ms = {(k, j): ca.reshape(b.variable(f"M_{k}_{j}", nu * nx), nu, nx) for k in range(1, N) for j in range(k)}
-
-    # Nominal prediction and the affine dependence of x_k on each w_j:
-    # x_k = xbar_k + Σ_{j<k} D_kj w_j with D_kj = A^{k-1-j} + Σ_{i=j+1}^{k-1} A^{k-1-i} B M_ij.
-    xbar = [x0]
-    for k in range(N):
-        xbar.append(A @ xbar[-1] + B @ vs[k])
-    Apow = [np.linalg.matrix_power(A, i) for i in range(N + 1)]
-
-    def D(k, j):
-        out = ca.SX(ca.DM(Apow[k - 1 - j]))
-        for i in range(j + 1, k):
-            out = out + ca.mtimes(ca.DM(Apow[k - 1 - i] @ B), Ms[(i, j)])
-        return out
+    vs, Ms, xbar, D = policy_prediction(b, A, B, x0, N)
 
     robust = RobustRows(b, W, hw)
     robust_rows = robust.add

@@ -1,4 +1,5 @@
-"""Learning: data -> sets (confidence supports of Ch. 7; disturbances consistent with data)."""
+"""Learning: data -> sets (confidence supports of Ch. 7; disturbances consistent with data;
+set-membership parameter sets of Ch. 6)."""
 
 from .confidence import (
     FAMILIES,
@@ -9,6 +10,9 @@ from .confidence import (
     convex_hull_support,
 )
 from .consistency import consistent_disturbance
+from .set_membership import (FORMS, LPVParameterSet, OffsetParameterSet, UpdateRecord, box_template, lms_estimate,
+                             rate_bounds)
 
 __all__ = ["confidence_support", "convex_hull_support", "SymmetricUniform", "Uniform", "TruncatedNormal",
-           "FAMILIES", "consistent_disturbance"]
+           "FAMILIES", "consistent_disturbance", "OffsetParameterSet", "LPVParameterSet", "UpdateRecord",
+           "rate_bounds", "box_template", "lms_estimate", "FORMS"]

@@ -1,8 +1,8 @@
-"""Plants: LinearPlant (disturbance samplers) and MujocoPlant (needs the ``mujoco`` extra)."""
+"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1) and MujocoPlant (needs the ``mujoco`` extra)."""
 
-from .linear import SAMPLERS, LinearPlant
+from .linear import SAMPLERS, LinearPlant, OffsetPlant
 
-__all__ = ["LinearPlant", "SAMPLERS", "MujocoPlant", "CupBallPlant"]
+__all__ = ["LinearPlant", "OffsetPlant", "SAMPLERS", "MujocoPlant", "CupBallPlant"]
 
 
 def __getattr__(name):  # MuJoCo is optional: import it only when asked for

@@ -9,7 +9,7 @@ from .._validate import as_vector
 from ..errors import BackendError, DimensionError, InvalidArgumentError
 from ..sets import as_polytope
 
-__all__ = ["LinearPlant", "SAMPLERS"]
+__all__ = ["LinearPlant", "OffsetPlant", "SAMPLERS"]
 
 SAMPLERS = ("uniform", "vertex", "worst_case", "zero")
 
@@ -84,4 +84,36 @@ class LinearPlant:
         A, B = self.models[j]
         nominal = A @ self.x + B @ u
         self.x = nominal + self.sample_w(nominal)
+        return self.x.copy()
+
+
+class OffsetPlant(LinearPlant):
+    """x+ = A x + B u + E θ_t + w (6.1) with a true offset θ_t that moves by ``rate(t)`` per step
+    (a constant vector or a callable t -> Δθ_{t+1}). ``theta`` is the current true offset, and
+    ``theta_history`` every offset applied since ``reset``."""
+
+    def __init__(self, system, W, E, theta0, rate, sampler: str = "uniform", seed: int = 0, X=None):
+        super().__init__(system, W, sampler=sampler, seed=seed, X=X)
+        self.E = np.asarray(E, float)
+        if self.E.ndim != 2 or self.E.shape[0] != system.nx:
+            raise DimensionError(f"E must have {system.nx} rows; got shape {self.E.shape}")
+        self.theta0 = as_vector(theta0, "theta0", self.E.shape[1])
+        self.rate = rate if callable(rate) else (lambda t, r=as_vector(rate, "rate", self.E.shape[1]): r)
+        self.theta = self.theta0.copy()
+        self.theta_history: list[np.ndarray] = []
+        self._t = 0
+
+    def reset(self, x0) -> np.ndarray:
+        """State x0, offset θ_0, time 0."""
+        self.theta, self.theta_history, self._t = self.theta0.copy(), [self.theta0.copy()], 0
+        return super().reset(x0)
+
+    def step(self, u) -> np.ndarray:
+        """x+ = A x + B u + E θ_t + w, then θ_{t+1} = θ_t + Δθ_{t+1}."""
+        u = np.atleast_1d(np.asarray(u, float))
+        nominal = self.system.A @ self.x + self.system.B @ u + self.E @ self.theta
+        self.x = nominal + self.sample_w(nominal)
+        self._t += 1
+        self.theta = self.theta + as_vector(self.rate(self._t), "rate", self.E.shape[1])
+        self.theta_history.append(self.theta.copy())
         return self.x.copy()

@@ -1,5 +1,6 @@
 """Runtime: the one closed loop, its protocols, the MPC controller and its fallbacks, observers."""
 
+from .adaptive import AdaptiveController
 from .controllers import MPCController, PlanController, ShiftedPlanFallback
 from .loop import LoopResult, run_loop, simulate
 from .observers import LuenbergerObserver
@@ -9,4 +10,4 @@ from .shrinking import ShrinkingHorizonController
 
 __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
            "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",
-           "ShrinkingHorizonController", "RolloutController"]
+           "ShrinkingHorizonController", "RolloutController", "AdaptiveController"]
