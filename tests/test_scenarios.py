@@ -24,7 +24,12 @@ REQUIRED_KEYS = {
     "s4_5_1_alg1_vs_tube15": ["roa_volume", "roa_ratio_vs_tube15", "online_time_s", "offline_time_s", "mc"],
     "s4_5_2_alg1_vs_tube19": ["roa_volume", "roa_ratio_vs_tube19", "online_time_s", "offline_time_s"],
     "s4_5_3_alg1_vs_ch3": ["roa_volume", "roa_ratio_alg1_vs_ch3", "mc"],
+    "s6_6_offset_adaptation": ["mc", "theta_contains_truth", "rebuilds", "facets_per_step", "online_time_s",
+                               "choices", "figures"],
+    "s6_7_1_lpv_roa_enlargement": ["theta_contains_truth", "roa_area_initial", "roa_area_final", "mc", "choices"],
+    "s6_7_2_lpv_computation_times": ["online_time_s", "text_table_6_1_s", "speedup_vs_table_6_1", "choices"],
 }
+CH6 = {"s6_6_offset_adaptation", "s6_7_1_lpv_roa_enlargement", "s6_7_2_lpv_computation_times"}
 LPV_MC = {"s3_4_1_simple_rmpc_vs_tube15", "s4_5_3_alg1_vs_ch3", "s4_5_1_alg1_vs_tube15"}
 
 
@@ -61,6 +66,11 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
         check_lpv_mc(results["mc"])
     if "roa_volume" in results:
         assert all(v is None or v >= 0 for v in results["roa_volume"].values() if not isinstance(v, (list, dict)))
+    if scenario_id in CH6:  # Prop. 6.1 and Theorem 6.1 in closed loop; every claim the scenario checks
+        assert all(results["claims"].values()), results["claims"]
+        if "mc" in results:
+            assert results["mc"]["state_violations"] == 0 and results["mc"]["input_violations"] == 0
+            assert results["mc"]["infeasible_steps"] == 0 and results["theta_contains_truth"]
     if scenario_id == "ex2_2_duality_reformulation":
         assert results["feasible_interval"] == [-1.0, 1.0]
     if scenario_id == "flagship_ch3_mujoco":

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import scipy.linalg
 
@@ -27,7 +28,7 @@ from .bank import DeclarationBank
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 from .disturbance_feedback import disturbance_feedback_mpc
 
-__all__ = ["net_additive_bound", "terminal_cost_matrix", "one_step_vertex_mpc", "SimpleRobustMPC",
+__all__ = ["net_additive_bound", "net_additive_bound_of", "terminal_cost_matrix", "one_step_vertex_mpc", "vertex_vector", "SimpleRobustMPC",
            "simple_robust_mpc"]
 
 _NORMS = {"inf": (np.inf, np.inf), "1": (1, 1), "2": (2, 2)}
@@ -39,15 +40,18 @@ def net_additive_bound(system: LPVSystem, W, X, U, norm: str = "inf") -> float:
     Norms of a convex set are maximized at its vertices, and the induced norms are convex in Δ,
     so evaluating at the vertex matrices and set vertices is exact for (2.57c).
     """
+    return net_additive_bound_of(system.delta_A, system.delta_B, W, X, U, norm)
+
+
+def net_additive_bound_of(delta_A, delta_B, W, X, U, norm: str = "inf") -> float:
+    """(2.57c) from vertex perturbations given as arrays (k, nx, nx) and (k, nx, nu), e.g. those
+    of a learned parameter set (§6.7), without building an LPVSystem."""
     if norm not in _NORMS:
         raise InvalidArgumentError(f"norm {norm!r} unknown; valid: {sorted(_NORMS)}")
     p_vec, p_mat = _NORMS[norm]
-    xmax = max(np.linalg.norm(v, p_vec) for v in X.vertices)
-    umax = max(np.linalg.norm(v, p_vec) for v in U.vertices)
-    wmax = max(np.linalg.norm(v, p_vec) for v in W.vertices)
-    dA = max(np.linalg.norm(d, p_mat) for d in system.delta_A)
-    dB = max(np.linalg.norm(d, p_mat) for d in system.delta_B)
-    return float(dA * xmax + dB * umax + wmax)
+    xmax, umax, wmax = (float(np.linalg.norm(S.vertices, p_vec, axis=1).max()) for S in (X, U, W))
+    dA, dB = (float(np.linalg.norm(np.asarray(d, float), p_mat, axis=(1, 2)).max()) for d in (delta_A, delta_B))
+    return dA * xmax + dB * umax + wmax
 
 
 def terminal_cost_matrix(A_cl: np.ndarray, Q: np.ndarray, R: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -58,8 +62,12 @@ def terminal_cost_matrix(A_cl: np.ndarray, Q: np.ndarray, R: np.ndarray, K: np.n
     return scipy.linalg.solve_discrete_lyapunov(A_cl.T, Q + K.T @ R @ K)
 
 
-def one_step_vertex_mpc(system: LPVSystem, W, X, U, *, Q, R, P, terminal_set) -> QPDeclaration:
-    """(3.8) with N_t = 1: (3.6a) for every vertex pair (A_j, B_j) and all w ∈ W, (3.7), x_t ∈ X."""
+def one_step_vertex_mpc(system: LPVSystem, W, X, U, *, Q, R, P, terminal_set, learned_vertices: int | None = None) -> QPDeclaration:
+    """(3.8) with N_t = 1: (3.6a) for every vertex pair (A_j, B_j) and all w ∈ W, (3.7), x_t ∈ X.
+
+    ``learned_vertices``: declare that many vertex pairs as the parameter ``vertex_models``
+    (stacked [vec(A_j); vec(B_j)], column-major), so a learned parameter set (§6.7) updates them
+    without a rebuild; its default repeats the system's pairs to fill the count."""
     b = DeclarationBuilder("simple_rmpc_N1")
     x0, _ = b.initial_state(system.nx)
     u = b.variable("u_0", system.nu)
@@ -68,13 +76,31 @@ def one_step_vertex_mpc(system: LPVSystem, W, X, U, *, Q, R, P, terminal_set) ->
     hW = W.support(XN.A)
     b.leq(X.A @ x0, X.b)
     b.leq(U.A @ u, U.b)  # (3.7)
-    for A, B in system.vertex_pairs:  # (3.6a): exact over the vertices, affine in (x, u)
-        b.leq(XN.A @ (A @ x0 + B @ u) + hW - hN, 0.0)
+    pairs = system.vertex_pairs
+    if learned_vertices is not None:
+        nx, nu = system.nx, system.nu
+        n_v = as_positive_int(learned_vertices, "learned_vertices")
+        default = [pairs[i % len(pairs)] for i in range(n_v)]
+        vm = b.parameter("vertex_models", vertex_vector(default))
+        size = nx * nx + nx * nu
+        pairs = [(ca.reshape(vm[i * size:i * size + nx * nx], nx, nx), ca.reshape(vm[i * size + nx * nx:(i + 1) * size], nx, nu))
+                 for i in range(n_v)]
+    for A, B in pairs:  # (3.6a): exact over the vertices, affine in (x, u)
+        b.leq(ca.mtimes(ca.DM(XN.A), ca.mtimes(A, x0) + ca.mtimes(B, u)) + hW - hN, 0.0)
     xbar1 = system.nominal.A @ x0 + system.nominal.B @ u
     b.cost += stage_cost(x0, u, Q, R) + quad(xbar1, P)
     b.outputs["u0"] = u
     b.outputs["v"] = u
-    return b.build({"formulation": "Ch. 3 simple robust MPC, N_t = 1 (3.6a)", "N": 1})
+    return b.build({"formulation": "Ch. 3 simple robust MPC, N_t = 1 (3.6a)", "N": 1,
+                    "vertex_models": "parameter" if learned_vertices is not None else "constant"})
+
+
+def vertex_vector(pairs) -> np.ndarray:
+    """The ``vertex_models`` parameter of ``one_step_vertex_mpc``: [vec(A_j); vec(B_j)] per pair
+    (column-major, CasADi's reshape order)."""
+    A = np.asarray([a for a, _ in pairs], float)
+    B = np.asarray([b for _, b in pairs], float)
+    return np.concatenate([A.transpose(0, 2, 1).reshape(len(A), -1), B.transpose(0, 2, 1).reshape(len(B), -1)], axis=1).ravel()
 
 
 @dataclass
@@ -96,13 +122,17 @@ class SimpleRobustMPC:
 
 
 def simple_robust_mpc(system: LPVSystem, K, W, X, U, *, N: int, Q, R, P=None, norm: str = "inf",
-                      terminal_set=None, max_iter: int = 200) -> SimpleRobustMPC:
+                      terminal_set=None, max_iter: int = 200, learned_vertices: int | None = None) -> SimpleRobustMPC:
     """Declare (3.8) for every horizon N_t ∈ {1..N} (Chapter 3).
 
     Q, R: stage weights of ℓ(x, u) = x'Qx + u'Ru; the terminal weight P defaults to the solution of (3.15) with
     equality; the terminal set defaults to the maximal RPI set (3.5) of the LPV closed loop.
     Only the ∞-norm gives a box W̃ (the form the disturbance-feedback QP dualizes in closed form);
     other norms are rejected until their dual cones are implemented.
+
+    ``learned_vertices`` (§6.7): the N_t = 1 problem takes that many vertex pairs as a parameter
+    (``vertex_models``) and the N_t >= 2 problems take w̃_max through ``w_offsets``, so a learned
+    parameter set re-parameterizes the whole bank without a rebuild.
     """
     if not isinstance(system, LPVSystem):
         raise InvalidArgumentError(f"system must be an LPVSystem; got {type(system).__name__}")
@@ -127,7 +157,7 @@ def simple_robust_mpc(system: LPVSystem, K, W, X, U, *, N: int, Q, R, P=None, no
     XN = check_set(terminal_set, "terminal_set", system.nx)
     w_tilde = net_additive_bound(system, W, X, U, norm)
     W_tilde = Box(-w_tilde * np.ones(system.nx), w_tilde * np.ones(system.nx))
-    decls = [one_step_vertex_mpc(system, W, X, U, Q=Q, R=R, P=P, terminal_set=XN)]
+    decls = [one_step_vertex_mpc(system, W, X, U, Q=Q, R=R, P=P, terminal_set=XN, learned_vertices=learned_vertices)]
     for Nt in range(2, N + 1):
         d = disturbance_feedback_mpc(nominal, None, W_tilde, X, U, N=Nt, Q=Q, R=R, P=P, terminal_set=XN)
         decls.append(d)

@@ -29,6 +29,9 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
+from itertools import combinations, product
+from math import comb
 
 import numpy as np
 
@@ -42,6 +45,13 @@ __all__ = ["rate_bounds", "box_template", "UpdateRecord", "OffsetParameterSet", 
 
 FORMS = ("growing", "template")
 _TOL = 1e-9
+_MAX_BASES = 4096  # vertex enumeration instead of LPs up to this many row bases
+
+
+@lru_cache(maxsize=64)
+def _bases(m: int, p: int) -> np.ndarray:
+    """All p-subsets of m rows, as an index array (k, p)."""
+    return np.array(list(combinations(range(m), p)), dtype=int).reshape(-1, p)
 
 
 def rate_bounds(E, rate_set) -> tuple[np.ndarray, np.ndarray]:
@@ -120,9 +130,24 @@ class _ParameterSet:
             if np.any(lo > hi + _TOL):
                 return None
             return np.where(self._t_sign > 0, hi[self._t_axis], -lo[self._t_axis])
+        if self.p <= 4 and comb(len(A), self.p) <= _MAX_BASES:
+            return self._hull_by_vertices(A, b)
         if infeasibility_margin(A, b) > _TOL:
             return None
         return np.array([support_lp(A, b, t) for t in self.T])
+
+    def _hull_by_vertices(self, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """Exact for a bounded set in few dimensions: every basis of p rows gives a candidate
+        vertex, the feasible ones are the vertices, the template offsets are their maxima (one
+        vectorized pass instead of one LP per template row). None if no vertex is feasible."""
+        bases = _bases(len(A), self.p)
+        sub = A[bases]
+        ok = np.abs(np.linalg.det(sub)) > 1e-12
+        V = np.linalg.solve(sub[ok], b[bases[ok]][..., None])[..., 0]
+        feasible = np.all(V @ A.T <= b + _TOL * (1.0 + np.abs(b)), axis=1)
+        if not feasible.any():
+            return None
+        return (self.T @ V[feasible].T).max(axis=1)
 
     def _interval_plan(self, A: np.ndarray):
         """For a box template and axis-aligned rows: per axis, the rows bounding it from above and
@@ -153,7 +178,18 @@ class _ParameterSet:
 
     def contains(self, theta, tol: float = 1e-9) -> bool:
         """θ ∈ Θ_t."""
-        return bool(self.set.contains(as_vector(theta, "theta", self.p), tol))
+        th = as_vector(theta, "theta", self.p)
+        if self.form == "template":
+            return bool(np.all(self.T @ th <= self.offsets + tol))
+        return bool(np.all(self._H @ th <= self._h + tol))
+
+    def vertices(self) -> np.ndarray:
+        """Θ_t's vertices (for the box template: the 2^p corners, without an enumeration)."""
+        if self.form == "template" and self._box:
+            hi = self.offsets[self._t_sign > 0][np.argsort(self._t_axis[self._t_sign > 0])]
+            lo = -self.offsets[self._t_sign < 0][np.argsort(self._t_axis[self._t_sign < 0])]
+            return np.array(list(product(*zip(lo, hi))))
+        return self.set.vertices
 
 
 class OffsetParameterSet(_ParameterSet):
@@ -312,7 +348,15 @@ class LPVParameterSet(_ParameterSet):
 
     def vertex_models(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(A(θ_v), B(θ_v)) at every vertex θ_v of Θ_t: the joint vertex pairs of §3.2."""
-        return [self.model(v) for v in self.set.vertices]
+        dA, dB = self.vertex_perturbations()
+        return [(self.A0 + a, self.B0 + b) for a, b in zip(dA, dB)]
+
+    def vertex_perturbations(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Σ θ_v,i A_i, Σ θ_v,i B_i) at every vertex θ_v, as arrays (k, nx, nx) and (k, nx, nu)."""
+        V = self.vertices()
+        if not hasattr(self, "_stacks"):
+            self._stacks = (np.array(self.As), np.array(self.Bs))
+        return np.einsum("vi,ijk->vjk", V, self._stacks[0]), np.einsum("vi,ijk->vjk", V, self._stacks[1])
 
 
 def lms_estimate(theta_bar, E, x, x_pred, mu: float, Omega) -> np.ndarray:

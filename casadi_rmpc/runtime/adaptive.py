@@ -12,6 +12,7 @@ The learning and the solve are timed separately (``update_times_s``, the step's 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -50,15 +51,24 @@ class AdaptiveController:
             self.controller.reset()
 
     def __call__(self, x, deadline_s: float | None = None) -> Step:
+        """One step; the Step's latency is the whole step (learning, parameters and solve), its
+        ``detail`` splits it into ``update_s``, ``parameters_s`` and ``solve_s``."""
+        t0 = time.perf_counter()
         x = np.asarray(x, float)
+        update_s = 0.0
         if self._last is not None and np.all(np.isfinite(x)):
-            t0 = time.perf_counter()
             self.learner.update(self._last[0], self._last[1], x)
-            self.update_times_s.append(time.perf_counter() - t0)
+            update_s = time.perf_counter() - t0
+            self.update_times_s.append(update_s)
         if self.needs_rebuild is not None and self.needs_rebuild(self.learner):
             self.controller = self.rebuild(self.learner)
             self.rebuilds += 1
-        self.controller.set_params(**self.parameters(self.learner))
-        step = self.controller(x, deadline_s)
+        t1 = time.perf_counter()
+        params = self.parameters(self.learner)
+        t2 = time.perf_counter()
+        remaining = None if deadline_s is None else deadline_s - (t2 - t0)
+        self.controller.set_params(**params)
+        step = self.controller(x, remaining)
         self._last = (x, np.asarray(step.u, float))
-        return step
+        detail = {**step.detail, "update_s": update_s, "parameters_s": t2 - t1, "solve_s": step.latency_s}
+        return dataclasses.replace(step, latency_s=time.perf_counter() - t0, detail=detail)

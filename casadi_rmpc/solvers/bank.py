@@ -99,8 +99,17 @@ class SolverBank:
         return iter(self.solvers)
 
     def solve_all(self, x=None, **params) -> tuple:
-        """Every member's Solution."""
-        return tuple(s.solve(x, **params) for s in self.solvers)
+        """Every member's Solution. Each member receives the parameters it declares (a learned
+        quantity may enter only some horizons); a name no member declares raises."""
+        if params:
+            declared = [set(getattr(getattr(s, "declaration", None), "parameters", params)) for s in self.solvers]
+            unknown = set(params) - set().union(*declared)
+            if unknown:
+                raise InvalidArgumentError(f"unknown parameter(s) {sorted(unknown)} for every member of the bank; "
+                                           f"valid: {sorted(set().union(*declared))}")
+            return tuple(s.solve(x, **{k: v for k, v in params.items() if k in names})
+                         for s, names in zip(self.solvers, declared))
+        return tuple(s.solve(x) for s in self.solvers)
 
     def solve(self, x=None, **params) -> BankSolution:
         """(3.9): every member solved, the cheapest optimal one chosen."""
