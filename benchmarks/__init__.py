@@ -6,14 +6,15 @@ import platform
 
 
 def run_all(fast: bool = False) -> dict:
-    from . import bench_campaign, bench_codegen, bench_lpv, bench_lti, bench_sets, bench_trajopt
+    from . import bench_adaptive, bench_campaign, bench_codegen, bench_lpv, bench_lti, bench_sets, bench_trajopt
 
     import sys
 
     out = {"machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
            "fast": fast}
     parts = (("sets", bench_sets), ("lti_mpc", bench_lti), ("lpv_mpc", bench_lpv), ("campaign", bench_campaign),
-             ("codegen_runtime", bench_codegen), ("trajopt_swingup", bench_trajopt))
+             ("codegen_runtime", bench_codegen), ("trajopt_swingup", bench_trajopt),
+             ("adaptive_ch6", bench_adaptive))
     for i, (name, mod) in enumerate(parts, start=1):
         print(f"[bench {i}/{len(parts)}] {name}: {(mod.__doc__ or '').strip().splitlines()[0]}", file=sys.stderr,
               flush=True)

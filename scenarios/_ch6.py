@@ -325,6 +325,10 @@ def lpv_set_volumes(prob, xs, us):
         out["template"].append(tmpl.set.volume())
         out["growing_facets"].append(grow.facets)
     out["truth_inside_both"] = grow.contains(prob["theta_true"]) and tmpl.contains(prob["theta_true"])
+    from casadi_rmpc.formulations.simple_lpv import net_additive_bound_of
+
+    for label, L in (("growing", grow), ("template", tmpl)):  # w̃_max each final set would give Ch. 3
+        out[f"w_tilde_final_{label}"] = net_additive_bound_of(*L.vertex_perturbations(), prob["W"], prob["X"], prob["U"])
     return out
 
 

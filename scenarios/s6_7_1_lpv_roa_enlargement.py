@@ -2,9 +2,11 @@
 MPC; Θ_t shrinks and the approximate ROA grows (Figs. 6.3, 6.4). No numbers in the text.
 
 The text cites [12, §3.1] for the update without equations: the update used is the standard one
-(see ``learning.LPVParameterSet``). The disturbance law is unspecified: at the regulated state the
-regressor A_i x + B_i u vanishes, so a disturbance uniform in W teaches little; the primary run
-draws w from W's vertices (still inside W), and the uniform run is reported beside it.
+(see ``learning.LPVParameterSet``). The controller uses the fixed-complexity form (a box in R^3,
+8 vertex models, one declared bank); the text's growing form runs on the same data beside it, for
+what the box costs. The disturbance law is unspecified: the primary run draws w from W's vertices
+(every measurement then cuts Θ_t through the truth and the box converges to it), the uniform run
+is reported beside it (there the recursive box keeps much more volume than the exact set).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             "theta_contains_truth": bool(all(par.inside)),
             "theta_volume": vols["template"], "theta_volume_growing": vols["growing"],
             "growing_facets": vols["growing_facets"],
+            "w_tilde_final": {"template": vols["w_tilde_final_template"], "growing": vols["w_tilde_final_growing"]},
             "theta_volume_shrinks_monotonically": bool(np.all(np.diff(vols["template"]) <= 1e-9)),
             "w_tilde_max": [par.w_tilde[0], par.w_tilde[-1]],
             "roa_area_initial": area0, "roa_area_final": area1,
