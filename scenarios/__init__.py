@@ -32,6 +32,8 @@ REGISTRY: dict[str, str] = {
     "s7_4_1_support_scaling_counterexample": "casadi_rmpc.scenarios.s7_4_1_support_scaling_counterexample",
     "s7_5_1_lrbf_dsf_probability": "casadi_rmpc.scenarios.s7_5_1_lrbf_dsf_probability",
     "s7_5_2_lrbf_performance_loss": "casadi_rmpc.scenarios.s7_5_2_lrbf_performance_loss",
+    "s8_5_1_icl_failure_probability": "casadi_rmpc.scenarios.s8_5_1_icl_failure_probability",
+    "s8_5_2_icl_safety_performance": "casadi_rmpc.scenarios.s8_5_2_icl_safety_performance",
     "s9_2_swingup_rollouts": "casadi_rmpc.scenarios.s9_2_swingup_rollouts",
 }
 

@@ -28,7 +28,10 @@ REQUIRED_KEYS = {
                                "choices", "figures"],
     "s6_7_1_lpv_roa_enlargement": ["theta_contains_truth", "roa_area_initial", "roa_area_final", "mc", "choices"],
     "s6_7_2_lpv_computation_times": ["online_time_s", "text_table_6_1_s", "speedup_vs_table_6_1", "choices"],
+    "s8_5_1_icl_failure_probability": ["cases", "rebuilds", "choices", "figures"],
+    "s8_5_2_icl_safety_performance": ["cases", "rebuilds", "choices", "figures"],
 }
+ICL = {"s8_5_1_icl_failure_probability", "s8_5_2_icl_safety_performance"}
 CH6 = {"s6_6_offset_adaptation", "s6_7_1_lpv_roa_enlargement", "s6_7_2_lpv_computation_times"}
 LPV_MC = {"s3_4_1_simple_rmpc_vs_tube15", "s4_5_3_alg1_vs_ch3", "s4_5_1_alg1_vs_tube15"}
 
@@ -80,7 +83,13 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
         assert all(v["status_mismatches"] == 0 for v in results["latency_us_per_horizon"].values())
         assert all(v["warm_status_mismatches"] == 0 and v["warm_harness_self_check_passed"]
                    for v in results["latency_us_per_horizon"].values())
-    if "cases" in results:  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
+    if scenario_id in ICL:  # one case per ε, each with the keys of the issue
+        assert [c["epsilon"] for c in results["cases"]] == [0.0, 0.3, 0.5]
+        for c in results["cases"]:
+            assert {"epsilon", "j_bar", "eps_hat", "eps_hat_ci95", "cost_ratio", "certificate"} <= set(c)
+        hull = results["cases"][0]
+        assert hull["eps_hat"] == 0.0 and hull["set_inside_true_constraints"]  # Prop. 8.2
+    elif "cases" in results:  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
         assert not results["failures"]
         assert {(c["family"], c["alpha"]) for c in results["cases"]} == {
             (f, a) for f in ("uniform", "truncated_normal") for a in (0.05, 0.70)}

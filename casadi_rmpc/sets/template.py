@@ -40,8 +40,10 @@ class TerminalTemplate:
                 # directions (A_K^m)^T c_r, m < i, whose W-support tightens this row
                 dirs.append(np.array([powers[m].T @ C[r] for m in range(i)]).reshape(i, system.nx))
         norms = np.linalg.norm(rows, axis=1)
-        self.A = np.array(rows) / norms[:, None]
-        self._base, self._norms, self._dirs = np.array(base), norms, dirs
+        keep = norms > 1e-12 * max(1.0, norms.max())  # a row c A_K^i that vanished constrains nothing
+        self.A = np.array(rows)[keep] / norms[keep, None]
+        self._base, self._norms = np.array(base)[keep], norms[keep]
+        self._dirs = [d for d, k in zip(dirs, keep) if k]
 
     def offsets(self, W: Polytope) -> np.ndarray:
         """Offsets of every template row for support W, exactly (7.5)."""
