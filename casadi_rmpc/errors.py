@@ -27,6 +27,7 @@ __all__ = [
     "MissingDependencyError",
     "PlantError",
     "RunFolderError",
+    "InconsistentDataError",
 ]
 
 
@@ -106,3 +107,8 @@ class RunFolderError(RmpcError, RuntimeError):
     """An output folder cannot be used: not a folder, locked by another run, or it holds another
     scenario's outputs."""
 
+
+
+class InconsistentDataError(RmpcError, ValueError):
+    """Measured data contradict a model assumption the learning relies on (e.g. two samples of
+    d(x) further apart than the Lipschitz constant allows: the constant is too small)."""

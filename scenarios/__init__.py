@@ -26,6 +26,8 @@ REGISTRY: dict[str, str] = {
     "s4_5_1_alg1_vs_tube15": "casadi_rmpc.scenarios.s4_5_1_alg1_vs_tube15",
     "s4_5_2_alg1_vs_tube19": "casadi_rmpc.scenarios.s4_5_2_alg1_vs_tube19",
     "s4_5_3_alg1_vs_ch3": "casadi_rmpc.scenarios.s4_5_3_alg1_vs_ch3",
+    "s5_5_1_lipschitz_exploration": "casadi_rmpc.scenarios.s5_5_1_lipschitz_exploration",
+    "s5_5_2_lipschitz_robust_control": "casadi_rmpc.scenarios.s5_5_2_lipschitz_robust_control",
     "s6_6_offset_adaptation": "casadi_rmpc.scenarios.s6_6_offset_adaptation",
     "s6_7_1_lpv_roa_enlargement": "casadi_rmpc.scenarios.s6_7_1_lpv_roa_enlargement",
     "s6_7_2_lpv_computation_times": "casadi_rmpc.scenarios.s6_7_2_lpv_computation_times",

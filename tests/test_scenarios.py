@@ -28,11 +28,14 @@ REQUIRED_KEYS = {
                                "choices", "figures"],
     "s6_7_1_lpv_roa_enlargement": ["theta_contains_truth", "roa_area_initial", "roa_area_final", "mc", "choices"],
     "s6_7_2_lpv_computation_times": ["online_time_s", "text_table_6_1_s", "speedup_vs_table_6_1", "choices"],
+    "s5_5_1_lipschitz_exploration": ["j_terminal_nonempty", "truth_inside_all", "intersections_shrink",
+                                     "terminal_set_area", "choices", "figures"],
+    "s5_5_2_lipschitz_robust_control": ["terminal_set_area", "mc", "per_step_ms", "choices", "figures"],
     "s8_5_1_icl_failure_probability": ["cases", "rebuilds", "choices", "figures"],
     "s8_5_2_icl_safety_performance": ["cases", "rebuilds", "choices", "figures"],
 }
 ICL = {"s8_5_1_icl_failure_probability", "s8_5_2_icl_safety_performance"}
-CH6 = {"s6_6_offset_adaptation", "s6_7_1_lpv_roa_enlargement", "s6_7_2_lpv_computation_times"}
+CH6 = {"s5_5_1_lipschitz_exploration", "s5_5_2_lipschitz_robust_control", "s6_6_offset_adaptation", "s6_7_1_lpv_roa_enlargement", "s6_7_2_lpv_computation_times"}
 LPV_MC = {"s3_4_1_simple_rmpc_vs_tube15", "s4_5_3_alg1_vs_ch3", "s4_5_1_alg1_vs_tube15"}
 
 
@@ -69,11 +72,11 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
         check_lpv_mc(results["mc"])
     if "roa_volume" in results:
         assert all(v is None or v >= 0 for v in results["roa_volume"].values() if not isinstance(v, (list, dict)))
-    if scenario_id in CH6:  # Prop. 6.1 and Theorem 6.1 in closed loop; every claim the scenario checks
+    if scenario_id in CH6:  # Ch. 5-6: Props. 5.2/6.1, Theorems 5.1/6.1 in closed loop; every claim checked
         assert all(results["claims"].values()), results["claims"]
         if "mc" in results:
             assert results["mc"]["state_violations"] == 0 and results["mc"]["input_violations"] == 0
-            assert results["mc"]["infeasible_steps"] == 0 and results["theta_contains_truth"]
+            assert results["mc"]["infeasible_steps"] == 0 and results.get("theta_contains_truth", True)
     if scenario_id == "ex2_2_duality_reformulation":
         assert results["feasible_interval"] == [-1.0, 1.0]
     if scenario_id == "flagship_ch3_mujoco":

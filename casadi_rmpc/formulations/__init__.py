@@ -2,6 +2,7 @@
 
 from .adaptive_offset import offset_adaptive_mpc, offset_terminal_set
 from .bank import DeclarationBank
+from .lipschitz import UncertaintySDP, lipschitz_adaptive_mpc
 from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind, QPDeclaration
 from .disturbance_feedback import disturbance_feedback_mpc
 from .nominal import nominal_mpc
@@ -19,4 +20,4 @@ __all__ = ["Declaration", "QPDeclaration", "ProblemKind", "MPCInterface", "Decla
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",
            "terminal_cost_matrix", "algorithm1", "Algorithm1MPC", "optimized_tightening_mpc",
            "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc", "offset_adaptive_mpc",
-           "offset_terminal_set"]
+           "offset_terminal_set", "UncertaintySDP", "lipschitz_adaptive_mpc"]

@@ -43,14 +43,15 @@ class SDPResult:
         return self.status is Status.OPTIMAL
 
 
-def solve_sdp(problem, solver: str | None = None) -> SDPResult:
-    """Solve a cvxpy problem; re-solve once with the other solver when the answer is inaccurate."""
+def solve_sdp(problem, solver: str | None = None, retry: bool = True) -> SDPResult:
+    """Solve a cvxpy problem; re-solve once with the other solver when the answer is inaccurate
+    (``retry=False``: report it inaccurate at once, for callers with a safe fallback of their own)."""
     cp = cvxpy()
     first = solver or default_sdp_solver()
     others = [s for s in ("CLARABEL", "SCS") if s != first and s in cp.installed_solvers()]
     t0 = time.perf_counter()
     raw, used = "solver_error", first
-    for name in [first] + others[:1]:
+    for name in [first] + others[:1 if retry else 0]:
         used = name
         try:
             with warnings.catch_warnings():  # "Solution may be inaccurate": reported as the status instead
