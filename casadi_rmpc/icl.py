@@ -185,6 +185,7 @@ class ICLRun:
     data_points: int = 0
 
     def to_dict(self) -> dict:
+        """Plain JSON: the outcome, every iteration and the final set."""
         return {"epsilon": self.epsilon, "j_bar": self.j_bar, "terminated_by": self.terminated_by,
                 "certificate": self.certificate, "rebuilds": self.rebuilds, "data_points": self.data_points,
                 "iterations_run": len(self.iterations), "iterations": self.iterations,

@@ -16,7 +16,19 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["RobustRows", "ParametricSupport", "box_template", "opposite_pairs"]
+__all__ = ["RobustRows", "ParametricSupport", "abs_bound", "box_template", "opposite_pairs"]
+
+
+def abs_bound(builder, a, name: str, duals: list):
+    """|a| for an SX column a: numeric when a is constant, else a new variable t with t >= a and
+    t >= -a (appended to ``duals``), which the worst case r'|a| (r >= 0) may use in its place."""
+    if a.is_constant():
+        return ca.DM(np.abs(np.asarray(ca.evalf(a)).ravel()))
+    t = builder.variable(name, a.shape[0])  # t >= |a| implies t >= 0
+    duals.append(t)
+    builder.leq(a - t, 0.0)
+    builder.leq(-a - t, 0.0)
+    return t
 
 
 class RobustRows:
@@ -58,13 +70,7 @@ class RobustRows:
             lhs_s = -lhs_r
             for _, Cj in coeff:
                 a = ca.mtimes(ca.SX(Cj).T, ca.DM(H[r]))
-                if a.is_constant():
-                    abs_a = ca.DM(np.abs(np.asarray(ca.evalf(a)).ravel()))
-                else:
-                    abs_a = b.variable(f"t_{len(self.duals)}", self.nx)  # t >= |a| implies t >= 0
-                    self.duals.append(abs_a)
-                    b.leq(a - abs_a, 0.0)
-                    b.leq(-a - abs_a, 0.0)
+                abs_a = abs_bound(b, a, f"t_{len(self.duals)}", self.duals)
                 lhs_r = lhs_r + ca.dot(self.center, a) + ca.dot(self.radius, abs_a)
                 lhs_s = lhs_s - ca.dot(self.center, a) + ca.dot(self.radius, abs_a)
             self._leq(lhs_r, extra[r], h[r])
@@ -101,13 +107,7 @@ class ParametricSupport:
         """(h_S(a), h_S(-a)) for an SX column a."""
         b = self.b
         if self.box is not None:
-            if a.is_constant():
-                abs_a = ca.DM(np.abs(np.asarray(ca.evalf(a)).ravel()))
-            else:
-                abs_a = b.variable(f"{self.tag}_abs_{len(self.duals)}", self.T.shape[1])
-                self.duals.append(abs_a)
-                b.leq(a - abs_a, 0.0)
-                b.leq(-a - abs_a, 0.0)
+            abs_a = abs_bound(b, a, f"{self.tag}_abs_{len(self.duals)}", self.duals)
             lin, rad = ca.dot(self.center, a), ca.dot(self.radius, abs_a)
             return lin + rad, -lin + rad
         out = []

@@ -20,10 +20,10 @@ import numpy as np
 from .._validate import as_matrix
 from ..errors import EmptySetError, InvalidArgumentError
 from ..sets import as_polytope, maximal_robust_positive_invariant
-from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
-from ._duality import ParametricSupport, RobustRows, opposite_pairs
-from .declaration import DeclarationBuilder, QPDeclaration, quad
-from .disturbance_feedback import policy_prediction
+from ._common import check_gain, check_lti, check_set, check_weights
+from ._duality import ParametricSupport, RobustRows, abs_bound, opposite_pairs
+from .declaration import DeclarationBuilder, QPDeclaration
+from .disturbance_feedback import policy_cost_and_outputs, policy_prediction
 from .simple_lpv import terminal_cost_matrix
 
 __all__ = ["offset_terminal_set", "offset_adaptive_mpc"]
@@ -59,6 +59,8 @@ def offset_adaptive_mpc(system, K, W, X, U, *, E, Omega, N: int, Q, R, P=None, t
     Omega = check_set(Omega, "Omega", E.shape[1])
     p = E.shape[1]
     T = np.vstack([np.eye(p), -np.eye(p)]) if theta_normals is None else as_matrix(theta_normals, "theta_normals", cols=p)
+    if not np.all(np.isfinite(Omega.support(T))):
+        raise InvalidArgumentError("Omega is unbounded along a parameter-set normal")
     A, B = system.A, system.B
     P = terminal_cost_matrix(A + B @ K, Q, R, K) if P is None else check_weights(system, N, Q, R, P)[3]
     XN = offset_terminal_set(system, K, W, E, Omega, X, U) if terminal_set is None else \
@@ -84,13 +86,7 @@ def offset_adaptive_mpc(system, K, W, X, U, *, E, Omega, N: int, Q, R, P=None, t
             lhs_s = -lhs_r
             for j, Cj in coeff:
                 a = ca.mtimes(ca.SX(Cj).T, ca.DM(H[r]))
-                if a.is_constant():
-                    abs_a = ca.DM(np.abs(np.asarray(ca.evalf(a)).ravel()))
-                else:
-                    abs_a = b.variable(f"d_abs_{len(aux)}", system.nx)  # t >= |a| implies t >= 0
-                    aux.append(abs_a)
-                    b.leq(a - abs_a, 0.0)
-                    b.leq(-a - abs_a, 0.0)
+                abs_a = abs_bound(b, a, f"d_abs_{len(aux)}", aux)
                 centre = robust.center + ca.mtimes(ca.DM(E), theta[j].center)
                 radius = robust.radius + ca.mtimes(ca.DM(np.abs(E)), theta[j].radius)
                 lhs_r = lhs_r + ca.dot(centre, a) + ca.dot(radius, abs_a)
@@ -124,20 +120,8 @@ def offset_adaptive_mpc(system, K, W, X, U, *, E, Omega, N: int, Q, R, P=None, t
     for k in range(1, N):
         rows(U.A, U.b, vs[k], [(j, Ms[(k, j)]) for j in range(k)])
 
-    for k in range(N):
-        b.cost += stage_cost(xbar[k], vs[k], Q, R)
-    b.cost += quad(xbar[N], P)
     duals = aux + robust.duals + [d for s in theta for d in s.duals]
-    if regularization > 0:
-        for M in Ms.values():
-            b.cost += regularization * ca.sumsqr(M)
-        for lam in duals:
-            b.cost += regularization * ca.sumsqr(lam)
-    b.outputs["u0"] = vs[0]
-    b.outputs["v"] = ca.vertcat(*vs)
-    b.outputs["M"] = ca.vertcat(*[ca.vec(M) for M in Ms.values()]) if Ms else ca.SX(0, 1)
-    if len(T) and not np.all(np.isfinite(Omega.support(T))):
-        raise InvalidArgumentError("Omega is unbounded along a parameter-set normal")
+    policy_cost_and_outputs(b, xbar, vs, Ms, Q, R, P, duals, regularization)
     return b.build({"formulation": "robust adaptive MPC (6.15), dual form (6.27)", "N": N,
                     "theta_normals": T.tolist(), "theta_rows": len(T),
                     "theta_representation": ("box, merged with W (one closed-form dual)" if merged else

@@ -17,7 +17,24 @@ from ._common import check_lti, check_set, check_weights, stage_cost
 from ._duality import RobustRows
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 
-__all__ = ["disturbance_feedback_mpc", "policy_prediction"]
+__all__ = ["disturbance_feedback_mpc", "policy_prediction", "policy_cost_and_outputs"]
+
+
+def policy_cost_and_outputs(b, xbar, vs, Ms, Q, R, P, duals, regularization: float) -> None:
+    """The nominal cost Σ ℓ(x̄_k, v_k) + x̄_N' P x̄_N, the regularization ε(‖M‖² + ‖λ‖²) that makes
+    a disturbance-feedback QP strictly convex without changing its feasible set, and the outputs
+    u0, v, M, on builder ``b``."""
+    for k in range(len(vs)):
+        b.cost += stage_cost(xbar[k], vs[k], Q, R)
+    b.cost += quad(xbar[len(vs)], P)
+    if regularization > 0:
+        for M in Ms.values():
+            b.cost += regularization * ca.sumsqr(M)
+        for lam in duals:
+            b.cost += regularization * ca.sumsqr(lam)
+    b.outputs["u0"] = vs[0]
+    b.outputs["v"] = ca.vertcat(*vs)
+    b.outputs["M"] = ca.vertcat(*[ca.vec(M) for M in Ms.values()]) if Ms else ca.SX(0, 1)
 
 
 def policy_prediction(b, A, B, x0, N: int):
@@ -91,17 +108,7 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     for k in range(1, N):
         robust_rows(U.A, U.b, vs[k], [(j, Ms[(k, j)]) for j in range(k)])
 
-    for k in range(N):
-        b.cost += stage_cost(xbar[k] - xr, vs[k], Q, R)
-    b.cost += quad(xbar[N] - xr, P)
-    if regularization > 0:
-        for M in Ms.values():
-            b.cost += regularization * ca.sumsqr(M)
-        for lam in robust.duals:
-            b.cost += regularization * ca.sumsqr(lam)
-    b.outputs["u0"] = vs[0]
-    b.outputs["v"] = ca.vertcat(*vs)
-    b.outputs["M"] = ca.vertcat(*[ca.vec(M) for M in Ms.values()]) if Ms else ca.SX(0, 1)
+    policy_cost_and_outputs(b, [x - xr for x in xbar], vs, Ms, Q, R, P, robust.duals, regularization)
     return b.build({"formulation": "disturbance feedback MPC (2.29), dual form of Example 2.2",
                     "N": N, "terminal_cost": "LQR Riccati matrix P",
                     "terminal_set": "given" if terminal_given else "maximal RPI under u = Kx (LQR K if K is None)",

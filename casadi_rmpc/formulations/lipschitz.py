@@ -25,10 +25,10 @@ import numpy as np
 from .._optional import require
 from .._validate import as_positive_int
 from ..errors import InvalidArgumentError
-from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
+from ._common import check_gain, check_lti, check_set, check_weights
 from ._duality import ParametricSupport, opposite_pairs
-from .declaration import DeclarationBuilder, QPDeclaration, quad
-from .disturbance_feedback import policy_prediction
+from .declaration import DeclarationBuilder, QPDeclaration
+from .disturbance_feedback import policy_cost_and_outputs, policy_prediction
 
 __all__ = ["UncertaintySDP", "lipschitz_adaptive_mpc"]
 
@@ -165,18 +165,8 @@ def lipschitz_adaptive_mpc(system, K, X, U, *, N: int, Q, R, P=None, terminal_se
     xbar = [x0]
     for k in range(N):
         xbar.append(ca.mtimes(ca.DM(A), xbar[-1]) + ca.mtimes(ca.DM(B), vs[k]) + centres[k])
-    for k in range(N):
-        b.cost += stage_cost(xbar[k], vs[k], Q, R)
-    b.cost += quad(xbar[N], P)
     duals = [d for box in boxes for d in box.duals]
-    if regularization > 0:
-        for M in Ms.values():
-            b.cost += regularization * ca.sumsqr(M)
-        for lam in duals:
-            b.cost += regularization * ca.sumsqr(lam)
-    b.outputs["u0"] = vs[0]
-    b.outputs["v"] = ca.vertcat(*vs)
-    b.outputs["M"] = ca.vertcat(*[ca.vec(M) for M in Ms.values()]) if Ms else ca.SX(0, 1)
+    policy_cost_and_outputs(b, xbar, vs, Ms, Q, R, P, duals, regularization)
     return b.build({"formulation": "robust adaptive MPC with Lipschitz uncertainty (5.14)", "N": N,
                     "uncertainty_sets": "per-stage boxes (5.11)-(5.12), parameter d_offsets",
                     "terminal_set": "(5.13) fixed per declaration", "regularization": regularization,

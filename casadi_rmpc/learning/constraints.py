@@ -77,6 +77,7 @@ class IterationCertificate:
             self.resets.append(int(iteration))
 
     def to_dict(self) -> dict:
+        """Plain JSON: ε, β, N_it, the count, whether certified, the resets."""
         return {"epsilon": self.epsilon, "beta": self.beta, "required": self.required, "count": self.count,
                 "certified": self.certified, "resets": list(self.resets)}
 
