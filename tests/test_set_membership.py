@@ -8,7 +8,7 @@ own policy; the compiled backend against the interpreted solver.
 import numpy as np
 import pytest
 
-from casadi_rmpc.errors import EmptySetError, InvalidArgumentError
+from casadi_rmpc.errors import EmptySetError, InvalidArgumentError, NonFiniteError
 from casadi_rmpc.formulations import offset_adaptive_mpc, offset_terminal_set
 from casadi_rmpc.learning import LPVParameterSet, OffsetParameterSet, lms_estimate, rate_bounds
 from casadi_rmpc.plants import OffsetPlant
@@ -111,6 +111,9 @@ def test_bad_input_raises():
     with pytest.raises(InvalidArgumentError, match="inside Omega"):
         OffsetParameterSet(s.A, s.B, np.eye(2), prob["w_bar"], prob["Omega"], rate_set=prob["rate_set"],
                            Theta0=Box([-1, -1], [1, 1]))
+    with pytest.raises(NonFiniteError):
+        OffsetParameterSet(s.A, s.B, np.eye(2), prob["w_bar"], prob["Omega"], rate_set=prob["rate_set"],
+                           form="template").update([0.0, np.nan], [0.0], [0.0, 0.0])
     with pytest.raises(InvalidArgumentError, match="form"):
         OffsetParameterSet(s.A, s.B, np.eye(2), prob["w_bar"], prob["Omega"], rate_set=prob["rate_set"], form="grown")
     with pytest.raises(InvalidArgumentError, match="rate_set"):

@@ -36,7 +36,7 @@ from math import comb
 import numpy as np
 
 from .._validate import as_matrix, as_vector
-from ..errors import DimensionError, EmptySetError, InvalidArgumentError, UnboundedSetError
+from ..errors import DimensionError, EmptySetError, InvalidArgumentError, NonFiniteError, UnboundedSetError
 from ..sets import Polytope, as_polytope
 from ..sets._lp import infeasibility_margin, support_lp
 
@@ -251,6 +251,8 @@ class OffsetParameterSet(_ParameterSet):
         u = np.asarray(u, float).ravel()
         if x.shape != self.w_bar.shape or x_next.shape != self.w_bar.shape or u.shape != (self.B.shape[1],):
             raise DimensionError(f"update: x, x_next must have {len(self.w_bar)} entries and u {self.B.shape[1]}")
+        if not (np.isfinite(x).all() and np.isfinite(x_next).all() and np.isfinite(u).all()):
+            raise NonFiniteError("update: a measurement or input is NaN/inf; Θ_t is left unchanged")
         r = x_next - self.A @ x - self.B @ u  # E θ_{t+1} lies in r + [-w̄ + ν̲, w̄ + ν̄]
         H_new = np.vstack([-self.E, self.E])
         h_new = np.concatenate([-r + self.w_bar - self.nu_lo, r + self.w_bar + self.nu_hi])
