@@ -41,7 +41,11 @@ def export_vectors(declaration, solver: QPSolver, states, path) -> int:
         ok = sol.status in ("optimal", "inaccurate")
         z = sol.z if ok else np.zeros(declaration.n_z)
         rows.append(" ".join([str(int(ok))] + [repr(float(v)) for v in p] + [repr(float(v)) for v in z]))
-    Path(path).write_text(f"{declaration.n_p} {declaration.n_z} {len(rows)}\n" + "\n".join(rows) + "\n")
+    # atomically: a concurrent run into the same folder must never read a half-written file
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(f"{declaration.n_p} {declaration.n_z} {len(rows)}\n" + "\n".join(rows) + "\n")
+    os.replace(tmp, path)
     return len(rows)
 
 
