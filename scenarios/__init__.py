@@ -37,6 +37,7 @@ REGISTRY: dict[str, str] = {
     "s8_5_1_icl_failure_probability": "casadi_rmpc.scenarios.s8_5_1_icl_failure_probability",
     "s8_5_2_icl_safety_performance": "casadi_rmpc.scenarios.s8_5_2_icl_safety_performance",
     "s9_2_swingup_rollouts": "casadi_rmpc.scenarios.s9_2_swingup_rollouts",
+    "s9_3_3_camera_noise_histogram": "casadi_rmpc.scenarios.s9_3_3_camera_noise_histogram",
 }
 
 

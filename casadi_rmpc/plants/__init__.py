@@ -1,8 +1,9 @@
-"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1) and MujocoPlant (needs the ``mujoco`` extra)."""
+"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1), Camera (9.15) and MujocoPlant (needs the ``mujoco`` extra)."""
 
+from .camera import Camera
 from .linear import SAMPLERS, LinearPlant, OffsetPlant
 
-__all__ = ["LinearPlant", "OffsetPlant", "SAMPLERS", "MujocoPlant", "CupBallPlant"]
+__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant"]
 
 
 def __getattr__(name):  # MuJoCo is optional: import it only when asked for
