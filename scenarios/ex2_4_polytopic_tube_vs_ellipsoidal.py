@@ -69,5 +69,38 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                     "vertex_pairing": "all 16 joint vertices (P_A x P_B)",
                     "samples": "uniform grid of X (the text: 100 sampled states, distribution unspecified)",
                     "fast_mode": "4x4 sample grid, 12 values of α" if fast else None},
+        "ratio_range": _ratio_range(prob, e19, fast),
         "figures": figs,
     }
+
+
+def _ratio_range(prob, e19, fast: bool) -> dict:
+    """Issue 18: which open choice drives the [19]/[71] ratio. For every combination of the 2-norm
+    bound x_max (the ball inscribed in X, 8, or circumscribing it, 8√2), the weights (Q_s, R) and
+    the vertex pairing (all 16 joint vertices, or the 4 pairs (ΔA_i, ΔB_i)), the largest [71]
+    ellipse over the sampled states and the ratio area([19]) / area([71])."""
+    from casadi_rmpc.systems import LPVSystem
+
+    s = prob.system
+    paired = LPVSystem.affine(s.nominal.A, s.nominal.B, s.delta_A, s.delta_B, np.eye(len(s.delta_A)))
+    systems = {"16 joint vertices": s, "4 pairs (ΔA_i, ΔB_i)": paired}
+    weights = {"Q_s = 10 I, R = 2": (prob.Q, prob.R), "Q_s = I, R = 1": (np.eye(2), np.eye(1)),
+               "Q_s = I, R = 0.01": (np.eye(2), 0.01 * np.eye(1))}
+    x_maxes = {"8 (inscribed)": X_MAX, "8√2 (circumscribed)": X_MAX * np.sqrt(2)}
+    if fast:
+        weights = dict(list(weights.items())[:1])
+    samples = grid_points(prob.X, 3 if fast else 8)
+    rows = []
+    for (pl, sysv), (wl, (Q, R)), (xl, xm) in ((a, b, c) for a in systems.items() for b in weights.items()
+                                               for c in x_maxes.items()):
+        lmi = KothareLMI(sysv, Q=Q, R=R, x_max=xm, u_max=U_MAX)
+        areas = [e.area for e in (lmi.solve(x)[2] for x in samples) if e is not None]
+        best = max(areas) if areas else None
+        rows.append({"vertex_pairing": pl, "weights": wl, "x_max": xl, "lmi71_largest_area": best,
+                     "ratio_tube19_vs_lmi71": e19.area / best if best else None})
+    ratios = [r["ratio_tube19_vs_lmi71"] for r in rows if r["ratio_tube19_vs_lmi71"] is not None]
+    near_text = [r for r in rows if r["ratio_tube19_vs_lmi71"] is not None and 1.8 <= r["ratio_tube19_vs_lmi71"] <= 2.2]
+    return {"cases": rows, "min": min(ratios) if ratios else None, "max": max(ratios) if ratios else None,
+            "samples_per_case": len(samples), "text": 2.0,
+            "cases_within_10pct_of_text": near_text,
+            "note": "the [19] terminal set is held fixed; only the [71] side's open choices vary"}

@@ -16,7 +16,7 @@ REQUIRED_KEYS = {
     "s7_4_1_support_scaling_counterexample": ["minimal_scaling"],
     "s7_5_1_lrbf_dsf_probability": ["cases", "claims"],
     "s7_5_2_lrbf_performance_loss": ["cases", "claims"],
-    "ex2_4_polytopic_tube_vs_ellipsoidal": ["roa_volume", "ratio_tube19_vs_lmi71_at_5_4", "online_time_s"],
+    "ex2_4_polytopic_tube_vs_ellipsoidal": ["roa_volume", "ratio_tube19_vs_lmi71_at_5_4", "online_time_s", "ratio_range"],
     "s3_4_1_simple_rmpc_vs_tube15": ["roa_volume", "roa_ratio_vs_tube15", "roa_containment_vs_tube15",
                                      "online_time_s", "offline_time_s", "mc"],
     "s3_4_2_simple_rmpc_vs_tube19": ["roa_volume", "roa_ratio_vs_tube19", "online_time_s", "offline_time_s"],
