@@ -32,6 +32,7 @@ REQUIRED_KEYS = {
                                      "terminal_set_area", "choices", "figures"],
     "s5_5_2_lipschitz_robust_control": ["terminal_set_area", "mc", "per_step_ms", "choices", "figures"],
     "s8_5_1_icl_failure_probability": ["cases", "rebuilds", "choices", "figures"],
+    "s9_3_3_camera_noise_histogram": ["cases", "noise_model", "stale_frame_share_at_100Hz", "choices", "figures"],
     "s8_5_2_icl_safety_performance": ["cases", "rebuilds", "choices", "figures"],
 }
 ICL = {"s8_5_1_icl_failure_probability", "s8_5_2_icl_safety_performance"}
@@ -92,7 +93,9 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
             assert {"epsilon", "j_bar", "eps_hat", "eps_hat_ci95", "cost_ratio", "certificate"} <= set(c)
         hull = results["cases"][0]
         assert hull["eps_hat"] == 0.0 and hull["set_inside_true_constraints"]  # Prop. 8.2
-    elif "cases" in results:  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
+    elif scenario_id == "s9_3_3_camera_noise_histogram":  # (9.16) holds within each interval
+        assert results["claims"]["failure_rate_within_epsilon"] and results["cases"]
+    elif scenario_id.startswith("s7_5_"):  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
         assert not results["failures"]
         assert {(c["family"], c["alpha"]) for c in results["cases"]} == {
             (f, a) for f in ("uniform", "truncated_normal") for a in (0.05, 0.70)}
