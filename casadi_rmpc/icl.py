@@ -290,7 +290,7 @@ def validate(ctrl: ICLController, X_hat: Polytope, trials: int, seed) -> dict:
     """§8.5.1-8.5.2: ``trials`` offline iterations with X̂ fixed, disturbance sequence m seeded by
     (seed, 999, m), identical across estimates: the fraction that violates the true constraints
     (ε̂) and the average closed-loop cost."""
-    X_used, scale = ctrl.use_scaled(X_hat)
+    _, scale = ctrl.use_scaled(X_hat)
     violated, costs, stopped = 0, [], 0
     for m in range(as_positive_int(trials, "trials")):
         res = ctrl.iteration(_disturbances(ctrl.problem, [seed, 999], m))

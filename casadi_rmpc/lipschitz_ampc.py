@@ -193,10 +193,12 @@ class LipschitzAMPC:
         return True
 
     # ------------------------------------------------------------------ Algorithm 3
-    def explore(self, rng, j_cap: int = 200, d_true=None, callback=None) -> dict:
+    def explore(self, rng, j_cap: int = 200, d_true=None, callback=None, refresh: int = 5) -> dict:
         """Lines 1-4: random inputs until X_N is non-empty, and on until (5.14) is feasible at x_S
         (Theorem 5.1's premise). Returns the sample counts at which each happened.
-        ``callback(j, self)`` runs after every sample (e.g. to bound d at query points)."""
+        ``callback(j, self)`` runs after every sample (e.g. to bound d at query points). Once X_N
+        exists it is recomputed (and (5.14) re-declared) every ``refresh`` samples, not at every
+        one; in between, feasibility is checked with the new data's horizon boxes."""
         d_true = d_true or self.problem.d
         A, B = self.system.A, self.system.B
         x_S = np.array(self.problem.x_S, float)
@@ -210,7 +212,8 @@ class LipschitzAMPC:
                 x = x_S.copy()
             if callback is not None:
                 callback(j, self)
-            if self.refresh_terminal() and out["j_terminal_nonempty"] is None:
+            first = out["j_terminal_nonempty"]
+            if (first is None or (j - first) % refresh == 0) and self.refresh_terminal() and first is None:
                 out["j_terminal_nonempty"] = j
             if out["j_terminal_nonempty"] is not None and self.feasible_at(x_S):
                 out["j_feasible_at_x_S"] = j

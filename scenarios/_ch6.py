@@ -25,6 +25,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.formulations import offset_adaptive_mpc, offset_terminal_set
+from casadi_rmpc.formulations.simple_lpv import net_additive_bound_of, vertex_vector
 from casadi_rmpc.learning import OffsetParameterSet
 from casadi_rmpc.plants import OffsetPlant
 from casadi_rmpc.runtime import AdaptiveController, MPCController, simulate
@@ -269,8 +270,6 @@ class LPVParameters:
         self.bounds, self.inside, self.w_tilde = [], [], []
 
     def __call__(self, learner) -> dict:
-        from casadi_rmpc.formulations.simple_lpv import net_additive_bound_of, vertex_vector
-
         p = self.prob
         dA, dB = learner.vertex_perturbations()  # about (A_0, B_0): the nominal θ = 0
         wt = net_additive_bound_of(dA, dB, p["W"], p["X"], p["U"])
@@ -325,8 +324,6 @@ def lpv_set_volumes(prob, xs, us):
         out["template"].append(tmpl.set.volume())
         out["growing_facets"].append(grow.facets)
     out["truth_inside_both"] = grow.contains(prob["theta_true"]) and tmpl.contains(prob["theta_true"])
-    from casadi_rmpc.formulations.simple_lpv import net_additive_bound_of
-
     for label, L in (("growing", grow), ("template", tmpl)):  # w̃_max each final set would give Ch. 3
         out[f"w_tilde_final_{label}"] = net_additive_bound_of(*L.vertex_perturbations(), prob["W"], prob["X"], prob["U"])
     return out

@@ -37,7 +37,7 @@ import numpy as np
 
 from .._validate import as_matrix, as_vector
 from ..errors import DimensionError, EmptySetError, InvalidArgumentError, NonFiniteError, UnboundedSetError
-from ..sets import Polytope, as_polytope
+from ..sets import Polytope, as_bounded_polytope, as_polytope
 from ..sets._lp import infeasibility_margin, support_lp
 
 __all__ = ["rate_bounds", "box_template", "UpdateRecord", "OffsetParameterSet", "LPVParameterSet",
@@ -88,13 +88,7 @@ class _ParameterSet:
     """Shared machinery: Ω, the representation, the history of updates."""
 
     def __init__(self, Omega, p: int, form: str, template, rate_set):
-        Omega = as_polytope(Omega, "Omega")
-        if Omega.dim != p:
-            raise DimensionError(f"Omega has dimension {Omega.dim}; expected p = {p}")
-        if Omega.is_empty:
-            raise EmptySetError("Omega is empty")
-        if not Omega.is_bounded:
-            raise UnboundedSetError("Omega must be bounded (Assumption 6.2)")
+        Omega = as_bounded_polytope(Omega, "Omega", p)  # Assumption 6.2
         if form not in FORMS:
             raise InvalidArgumentError(f"form {form!r} unknown; valid: {FORMS}")
         self.p, self.form, self.Omega = p, form, Omega

@@ -16,14 +16,14 @@ from .invariant import (
 from .ellipsoid import Ellipsoid
 from .template import TerminalTemplate
 from .roa import GridROA, grid_points, grid_roa, share_inside, union_area
-from .polytope import TOL, Box, Polytope, as_polytope, convex_hull, irredundant_indices
+from .polytope import TOL, Box, Polytope, as_bounded_polytope, as_polytope, convex_hull, irredundant_indices
 
 __all__ = [
     "TerminalTemplate",
     "union_area",
     "share_inside",
     "Ellipsoid",
-    "Polytope", "Box", "as_polytope", "convex_hull", "TOL", "irredundant_indices",
+    "Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "TOL", "irredundant_indices",
     "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
     "maximal_robust_positive_invariant", "minimal_rpi_outer", "minimal_rpi_lpv", "robust_controllable_sets",
     "is_robust_invariant", "state_input_constraint_set", "disturbance_reachable_sets",

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_matrix, as_positive_int
-from ..errors import EmptySetError, InvalidArgumentError, UnboundedSetError, UnstableSystemError
+from ..errors import DimensionError, EmptySetError, InvalidArgumentError, UnstableSystemError
 from ..systems import spectral_radius
 from ._lp import support_lp
-from .polytope import TOL, Polytope, as_polytope, convex_hull
+from .polytope import TOL, Polytope, as_bounded_polytope, as_polytope, convex_hull
 
 __all__ = [
     "InvariantSetResult",
@@ -69,31 +69,7 @@ def _check_stable(mats: list[np.ndarray]) -> None:
 
 
 def _disturbance(W, nx: int) -> Polytope | None:
-    if W is None:
-        return None
-    W = as_polytope(W, "W")
-    if W.dim != nx:
-        from ..errors import DimensionError
-
-        raise DimensionError(f"W has dimension {W.dim}; expected nx = {nx}")
-    if W.is_empty:
-        raise EmptySetError("W is empty")
-    if not W.is_bounded:
-        raise UnboundedSetError("W is unbounded")
-    return W
-
-
-def _bounded_set(S, name: str, nx: int) -> Polytope:
-    S = as_polytope(S, name)
-    if S.dim != nx:
-        from ..errors import DimensionError
-
-        raise DimensionError(f"{name} has dimension {S.dim}; expected nx = {nx}")
-    if S.is_empty:
-        raise EmptySetError(f"{name} is empty")
-    if not S.is_bounded:
-        raise UnboundedSetError(f"{name} is unbounded; the iteration needs a bounded set")
-    return S
+    return None if W is None else as_bounded_polytope(W, "W", nx)
 
 
 def state_input_constraint_set(system, K, X, U=None) -> Polytope:
@@ -103,8 +79,6 @@ def state_input_constraint_set(system, K, X, U=None) -> Polytope:
         return X
     U = as_polytope(U, "U")
     if U.dim != system.nu:
-        from ..errors import DimensionError
-
         raise DimensionError(f"U has dimension {U.dim}; expected nu = {system.nu}")
     K = as_matrix(K, "K", rows=system.nu, cols=system.nx)
     return X.intersect(U.preimage(K))
@@ -203,7 +177,7 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     max_iter = as_positive_int(max_iter, "max_iter")
     mats = _closed_loop_matrices(system, K)
     _check_stable(mats)
-    X = _bounded_set(X, "X", system.nx)
+    X = as_bounded_polytope(X, "X", system.nx)  # the iteration needs a bounded set
     W = _disturbance(W, system.nx)
     O = state_input_constraint_set(system, K, X, U).remove_redundancy()
     converged = False

@@ -16,7 +16,7 @@ from ..errors import DimensionError, EmptySetError, InvalidArgumentError, Missin
 from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin, support_lp
 
-__all__ = ["Polytope", "Box", "as_polytope", "convex_hull", "irredundant_indices"]
+__all__ = ["Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "irredundant_indices"]
 
 #: Absolute tolerance of set comparisons (containment, redundancy, emptiness).
 TOL = 1e-9
@@ -379,6 +379,19 @@ def convex_hull(*items) -> Polytope:
     if not pts:
         raise EmptySetError("convex_hull of nothing")
     return Polytope.from_vertices(np.vstack(pts))
+
+
+def as_bounded_polytope(obj, name: str, dim: int) -> Polytope:
+    """``as_polytope``, then checks: dimension ``dim`` (DimensionError), non-empty (EmptySetError),
+    bounded (UnboundedSetError). For sets a computation takes maxima over (W, Ω, ...)."""
+    P = as_polytope(obj, name)
+    if P.dim != dim:
+        raise DimensionError(f"{name} has dimension {P.dim}; expected {dim}")
+    if P.is_empty:
+        raise EmptySetError(f"{name} is empty")
+    if not P.is_bounded:
+        raise UnboundedSetError(f"{name} is unbounded")
+    return P
 
 
 def as_polytope(obj, name: str = "set") -> Polytope:
