@@ -6,6 +6,8 @@ from .lipschitz import UncertaintySDP, lipschitz_adaptive_mpc
 from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind, QPDeclaration
 from .disturbance_feedback import disturbance_feedback_mpc
 from .nominal import nominal_mpc
+from .output_feedback import (OutputFeedbackTubeSets, initial_estimate, output_feedback_tube_mpc,
+                              output_feedback_tube_sets, stage_offsets)
 from .optimized_tightening import (Algorithm1MPC, TighteningBounds, algorithm1, optimized_tightening_mpc,
                                    tightening_bounds)
 from .polytopic_tube import polytopic_tube_mpc
@@ -20,4 +22,6 @@ __all__ = ["Declaration", "QPDeclaration", "ProblemKind", "MPCInterface", "Decla
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",
            "terminal_cost_matrix", "algorithm1", "Algorithm1MPC", "optimized_tightening_mpc",
            "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc", "offset_adaptive_mpc",
-           "offset_terminal_set", "UncertaintySDP", "lipschitz_adaptive_mpc"]
+           "offset_terminal_set", "UncertaintySDP", "lipschitz_adaptive_mpc",
+           "OutputFeedbackTubeSets", "output_feedback_tube_sets", "output_feedback_tube_mpc", "initial_estimate",
+           "stage_offsets"]

@@ -3,7 +3,7 @@
 from .camera import Camera
 from .linear import SAMPLERS, LinearPlant, OffsetPlant
 
-__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant"]
+__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo"]
 
 
 def __getattr__(name):  # MuJoCo is optional: import it only when asked for
@@ -11,8 +11,8 @@ def __getattr__(name):  # MuJoCo is optional: import it only when asked for
         from .mujoco_plant import MujocoPlant
 
         return MujocoPlant
-    if name == "CupBallPlant":
-        from .cup_ball import CupBallPlant
+    if name in ("CupBallPlant", "CupVelocityServo"):
+        from . import cup_ball
 
-        return CupBallPlant
+        return getattr(cup_ball, name)
     raise AttributeError(name)

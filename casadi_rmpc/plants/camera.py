@@ -30,6 +30,8 @@ class Camera:
         self.k, self.rate_hz = float(k), float(rate_hz)
         self.rng = np.random.default_rng(seed)
         self._frame, self._noise = None, None  # the current frame's index and its reading
+        #: when the current frame's position was recorded (its first read), s
+        self.stamp = None
 
     @property
     def support(self) -> tuple[np.ndarray, np.ndarray]:
@@ -56,8 +58,9 @@ class Camera:
         if frame != self._frame:
             self._frame = frame
             self._noise = as_vector(position, "position", len(self.sigma)) + self.noise(1)[0]
+            self.stamp = float(t)
         return self._noise.copy()
 
     def reset(self) -> None:
         """Forget the current frame (a new episode)."""
-        self._frame, self._noise = None, None
+        self._frame, self._noise, self.stamp = None, None, None

@@ -18,12 +18,14 @@ from .._validate import as_vector
 from ..errors import InvalidArgumentError
 from .mujoco_plant import MujocoPlant
 
-__all__ = ["CupBallPlant", "cup_ball_asset", "STRING_LENGTH", "ANCHOR_OFFSET"]
+__all__ = ["CupBallPlant", "CupVelocityServo", "cup_ball_asset", "STRING_LENGTH", "ANCHOR_OFFSET", "REST_OFFSET"]
 
 STRING_LENGTH = 0.43  # the tendon's upper limit, m
 ANCHOR_OFFSET = np.array([0.0, -0.09])  # anchor in the cup frame (x, z), m
 _CUP_HOME = np.array([0.0, 0.6])  # the cup body's position at qpos = 0
 _BALL_HOME = np.array([0.0, 0.08])  # the ball body's position at qpos = 0 (hanging: 0.6 - 0.09 - 0.43)
+#: e = cup - ball with the ball at rest on the cup's lips (measured in the MJCF: 1500 steps held still)
+REST_OFFSET = np.array([0.0, 0.0277])
 
 
 def cup_ball_asset(actuation: str = "force"):
@@ -85,3 +87,34 @@ class CupBallPlant(MujocoPlant):
     def ball_position(self) -> np.ndarray:
         """The ball centre in world (x, z)."""
         return self._points()[1]
+
+
+class CupVelocityServo:
+    """The cup commanded by velocity, as a robot's low-level controller does: a Plant whose input
+    is the cup's desired velocity v_des (x, z) [m/s]. Every physics step it applies
+    F = m_c (v_des - v_cup) / tau + (m_c + m_b) g ẑ to the force-actuated cup (``actuation="force"``),
+    a first-order velocity loop with time constant ``tau``; the commanded/realized mismatch it
+    leaves is the text's model uncertainty (ii) of §9.3. ``state()`` is the cup-and-ball state."""
+
+    def __init__(self, plant: CupBallPlant, tau: float = 0.004):
+        if plant.actuation != "force":
+            raise InvalidArgumentError("CupVelocityServo drives the force-actuated cup-and-ball")
+        if not (tau >= 1.01 * plant.dt / 2):  # the discrete loop is stable for dt / tau < 2
+            raise InvalidArgumentError(f"tau = {tau}: must exceed half the physics step {plant.dt}")
+        self.plant, self.tau, self.dt, self.nx = plant, float(tau), plant.dt, plant.nx
+        self._weight = np.array([0.0, (plant.cup_mass + plant.ball_mass) * 9.81])
+
+    def reset(self, x0):
+        return self.plant.reset(x0)
+
+    def state(self):
+        return self.plant.state()
+
+    def cup_velocity(self) -> np.ndarray:
+        """The cup's realized velocity (x, z)."""
+        return self.plant.joint_state()[4:6]
+
+    def step(self, v_des):
+        v_des = as_vector(v_des, "v_des", 2)
+        force = self.plant.cup_mass * (v_des - self.cup_velocity()) / self.tau + self._weight
+        return self.plant.step(force)

@@ -4,10 +4,12 @@ from .adaptive import AdaptiveController
 from .controllers import MPCController, PlanController, ShiftedPlanFallback
 from .loop import LoopResult, run_loop, simulate
 from .observers import LuenbergerObserver
+from .output_feedback import OutputFeedbackTubeController
 from .protocols import Controller, FallbackPolicy, Fault, Observer, Plant, Source, Step, Task
 from .rollout import RolloutController
 from .shrinking import ShrinkingHorizonController
 
 __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
            "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",
-           "ShrinkingHorizonController", "RolloutController", "AdaptiveController"]
+           "ShrinkingHorizonController", "RolloutController", "AdaptiveController",
+           "OutputFeedbackTubeController"]

@@ -2,7 +2,9 @@
      simulation (planar x-z, gravity -9.81, physics step 0.002 s, cup on slide joints x and z with
      damping 5e-4, a U of three capsules, string anchor at (0, 0, -0.09), a target box at (0, 0, -0.05),
      a 0.005 kg ball on slide joints x and z, a spatial tendon limited to [0, 0.43] m).
-     This variant is actuated by forces on the cup (ours: the NLP (9.3) plans forces F). -->
+     This variant is actuated by forces on the cup (ours: the NLP (9.3) plans forces F). The force
+     limit is wide (1000 N): the swing-up bounds its own forces, and the catch's velocity servo needs
+     the velocity authority that Assumption 9.3 grants the manipulator. -->
 <mujoco model="cup_ball_force">
   <option timestep="0.002" gravity="0 0 -9.81"/>
   <worldbody>
@@ -30,7 +32,7 @@
     </spatial>
   </tendon>
   <actuator>
-    <motor name="force_x" joint="cup_x" gear="1" ctrllimited="true" ctrlrange="-60 60"/>
-    <motor name="force_z" joint="cup_z" gear="1" ctrllimited="true" ctrlrange="-60 60"/>
+    <motor name="force_x" joint="cup_x" gear="1" ctrllimited="true" ctrlrange="-1000 1000"/>
+    <motor name="force_z" joint="cup_z" gear="1" ctrllimited="true" ctrlrange="-1000 1000"/>
   </actuator>
 </mujoco>

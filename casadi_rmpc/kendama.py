@@ -1,0 +1,354 @@
+"""The cup-and-ball catch of Ch. 9 (§9.3-§9.4): output-feedback tube MPC with a learned
+camera-noise support V̂(n), closing a 100 Hz loop against the MuJoCo cup-and-ball.
+
+One roll-out is one MuJoCo episode in up to two phases, each a ``run_loop``:
+
+1. swing-up (optional, ``SwingUpPlan``): the IPOPT plan of (9.3) with its TVLQR feedback, forces
+   on the cup, until i = N, where the string goes slack (§9.2);
+2. catch and after: the relative model (9.4), e = cup - ball, u = the relative velocity, driven
+   through ``RelativeVelocityPlant`` (the cup's velocity command is u plus the ball's predicted
+   velocity, Assumption 9.3, tracked by the cup's velocity servo). The camera (9.15) at 60 FPS
+   gives y = e + v through ``CatchTask``; the ``prediction``-form Luenberger observer of §9.3.2
+   starts from the a-priori estimate (9.14); for t < T the compiled (9.12) gives (9.13)
+   (``OutputFeedbackTubeController``); after T the post-catch policy of the variant runs until
+   the roll-out ends.
+
+Post-catch variants (the text's task ends at T and says nothing of what follows):
+
+- ``"hold"`` (the text's, as in the author's simulation): the cup stops and holds still;
+- ``"match"`` (ours, named separately): the cup keeps following the ball in free fall and closes
+  the remaining relative offset to the ball's resting position on the lips at a decaying
+  relative speed, then decelerates at ``DECELERATION`` (below what the lips can hold laterally).
+
+Success (§9.3.4, "the ball successfully ending up inside the cup at the end of a roll-out"),
+made precise on the MJCF: at the end, the ball rests on the lips, |e - REST_OFFSET| <= 1 cm per
+axis with relative speed <= 0.1 m/s. The author's simulation criterion is recorded beside it: the
+ball never falls more than 0.3 m below the cup's target site within 1 s of the catch's start.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import EmptySetError, InvalidArgumentError
+from .formulations.output_feedback import initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets
+from .runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
+from .sets import Box, Polytope
+from .systems import LTISystem
+
+__all__ = ["CatchDesign", "design_catch", "catch_declaration", "state_set", "BallPredictor", "RelativeVelocityPlant",
+           "CatchTask", "CatchController", "SwingUpPlan", "catch_rollout", "RolloutOutcome", "author_initial_state",
+           "DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "AUTHOR_E_TR", "DECELERATION", "GRAVITY"]
+
+DT, T = 0.01, 25  # §9.3.1, §9.4.2
+GRAVITY = 9.81
+#: gains and weights open in the text: the author's simulation's (LRC.py); (9.18) gives Q, R, U
+K_GAIN = -29.65 * np.eye(2)
+L_GAIN = np.diag([0.25, 0.267])
+Q, R, U_MAX = 500.0 * np.eye(2), 0.4 * np.eye(2), 8.0
+#: the author's initial-error box; the text's E_tr (§9.4.1) prints it as [-0.316, 0.349] x
+#: [-0.2095, 0.2457], which reads as these magnitudes with garbled signs
+AUTHOR_E_TR = Box([-0.3492, -0.2457], [-0.3158, -0.2095])
+DECELERATION = 3.0  # m/s² per axis after the "match" variant's contact: the lips hold ≈ 5.6 m/s² laterally
+APPROACH_TIME = 0.03  # s, the "match" variant's relative approach time constant
+ROLLOUT_S = 1.0  # catch start to the end of a roll-out
+SUCCESS_TOL, SUCCESS_SPEED = 0.01, 0.1  # m, m/s
+AUTHOR_DROP = 0.3  # m below the target site (the author's criterion)
+TARGET_BELOW_CUP = 0.05  # the target site in the cup frame
+
+
+def system() -> LTISystem:
+    """(9.4): e⁺ = e + dt u."""
+    return LTISystem(np.eye(2), DT * np.eye(2), dt=DT)
+
+
+def state_set(E_tr: Polytope) -> Polytope:
+    """(9.5): E = {-γ <= e <= γ}, γ^(i) the largest |vertex coordinate i| of E_tr."""
+    gamma = np.abs(E_tr.vertices).max(axis=0)
+    return Box(-gamma, gamma)
+
+
+@dataclass
+class CatchDesign:
+    """The sets of one V̂(n): (9.9)-(9.11), E (9.5), U, and the a-priori estimate ê_0 (9.14)."""
+
+    V_hat: Polytope
+    E_tr: Polytope
+    E: Polytope
+    U: Polytope
+    sets: object
+    e0_hat: np.ndarray | None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        """Ē(n), Ū(n) non-empty and (9.14) has a point: else every roll-out starts with (P2)."""
+        return self.sets.feasible and self.e0_hat is not None
+
+    def summary(self) -> dict:
+        """Plain-JSON half-widths of the sets."""
+        half = lambda P: ((P.vertices.max(axis=0) - P.vertices.min(axis=0)) / 2).tolist() if not P.is_empty else None  # noqa: E731
+        return {"V_hat": [self.V_hat.vertices.min(axis=0).tolist(), self.V_hat.vertices.max(axis=0).tolist()],
+                "R_est_half_width": half(self.sets.R_est), "R_con_half_width": half(self.sets.R_con),
+                "E_bar_half_width": half(self.sets.E_bar), "U_bar_half_width": half(self.sets.U_bar),
+                "e0_hat": None if self.e0_hat is None else self.e0_hat.tolist(), "feasible": self.feasible}
+
+
+def design_catch(V_hat: Polytope, E_tr: Polytope = AUTHOR_E_TR, W=None) -> CatchDesign:
+    """The catch's sets for noise support V̂(n) and initial-error set E_tr."""
+    sys_ = system()
+    E, U = state_set(E_tr), Box(-U_MAX * np.ones(2), U_MAX * np.ones(2))
+    sets = output_feedback_tube_sets(sys_, K_GAIN, L_GAIN, E, U, V_hat, W)
+    try:
+        e0 = initial_estimate(sets.R_est, E_tr)
+    except EmptySetError:
+        e0 = None
+    return CatchDesign(V_hat, E_tr, E, U, sets, e0)
+
+
+def catch_declaration(design: CatchDesign):
+    """(9.12) for the whole task, declared once (the offsets of any V̂(n) are its parameters)."""
+    return output_feedback_tube_mpc(system(), K_GAIN, design.sets, T=T, Q=Q, R=R)
+
+
+class BallPredictor:
+    """Assumption 9.3: the ball in free fall from its velocity at the catch's start."""
+
+    def __init__(self, v0, t0: float = 0.0):
+        self.v0, self.t0 = np.asarray(v0, float), float(t0)
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self.v0 + np.array([0.0, -GRAVITY]) * (t - self.t0)
+
+    def mean_velocity(self, t: float, dt: float) -> np.ndarray:
+        """The mean velocity over [t, t + dt] (the displacement over dt divided by dt)."""
+        return self.velocity(t + dt / 2)
+
+    def displacement(self, t_a: float, t_b: float) -> np.ndarray:
+        return self.mean_velocity(t_a, t_b - t_a) * (t_b - t_a)
+
+
+class RelativeVelocityPlant:
+    """The cup-and-ball seen as (9.4): state e (the true relative position), input u (the relative
+    velocity). Each physics step commands the cup's servo with u + the ball's predicted mean
+    velocity over that step, so that in free fall with a perfect servo e⁺ = e + dt u exactly;
+    what the servo and the ball's contacts leave over is the model uncertainty w of (9.4a)."""
+
+    nx = 2
+
+    def __init__(self, servo, predictor: BallPredictor, t0: float = 0.0):
+        self.servo, self.cup_ball, self.predictor = servo, servo.plant, predictor
+        self.dt, self.time = servo.dt, float(t0)
+        self.last_command = np.zeros(2)
+
+    def reset(self, x0):
+        raise InvalidArgumentError("RelativeVelocityPlant continues an episode; run the loop with x0=None")
+
+    def state(self) -> np.ndarray:
+        return self.cup_ball.relative_position()
+
+    def step(self, u):
+        self.last_command = np.asarray(u, float) + self.predictor.mean_velocity(self.time, self.dt)
+        self.servo.step(self.last_command)
+        self.time += self.dt
+        return self.state()
+
+
+class CatchTask:
+    """The catch's Task: y_t = e_t + v_t from the camera, and what the roll-out records.
+
+    The camera sees the ball (the cup's position is known, Assumption 9.1); a stale frame is
+    brought to the present with the predicted free-fall displacement since it was recorded (its
+    time stamp is known). Records per step the true e, the noise y - e, the ball and target
+    heights, and the relative velocity; ``done`` after ``steps`` steps."""
+
+    def __init__(self, camera, plant: RelativeVelocityPlant, steps: int):
+        self.camera, self.plant, self.steps = camera, plant, int(steps)
+        self.e, self.noise, self.ball_z, self.target_z = [], [], [], []
+
+    def measure(self, plant, k):
+        cb, t = self.plant.cup_ball, self.plant.time
+        frame = self.camera.measure(t, cb.ball_position())
+        ball_now = frame + self.plant.predictor.displacement(self.camera.stamp, t)
+        cup = cb.relative_position() + cb.ball_position()
+        y = cup - ball_now
+        e = cb.relative_position()
+        self.e.append(e)
+        self.noise.append(y - e)
+        self.ball_z.append(cb.ball_position()[1])
+        self.target_z.append(cup[1] - TARGET_BELOW_CUP)
+        return y
+
+    def done(self, k, x):
+        return k + 1 >= self.steps
+
+    def success(self, result):
+        return not result.stopped_early
+
+
+class CatchController:
+    """(9.12)/(9.13) for t < T, then the post-catch ``variant`` ("hold" or "match")."""
+
+    def __init__(self, tube: OutputFeedbackTubeController, predictor_ref, variant: str = "hold"):
+        if variant not in ("hold", "match"):
+            raise InvalidArgumentError(f"variant {variant!r} unknown; valid: hold, match")
+        self.tube, self.variant, self.plant = tube, variant, predictor_ref
+        self.reset()
+
+    def reset(self):
+        self.k, self.tube_steps, self._decel_from = 0, [], None
+        self.tube.reset()
+
+    def __call__(self, e_hat, deadline_s=None) -> Step:
+        k = self.k
+        self.k += 1
+        if k < self.tube.T:
+            step = self.tube(e_hat, deadline_s)
+            self.tube_steps.append(step)
+            return step
+        t0 = time.perf_counter()
+        predictor, t = self.plant.predictor, self.plant.time
+        v_ball = predictor.mean_velocity(t, DT)
+        if self.variant == "hold":
+            u = -v_ball  # cup velocity 0
+        else:
+            from .plants.cup_ball import REST_OFFSET
+
+            gap = REST_OFFSET - np.asarray(e_hat, float)
+            if self._decel_from is None and np.max(np.abs(gap)) > 0.004 and k < self.tube.T + 15:
+                u = np.clip(gap / APPROACH_TIME, -U_MAX, U_MAX)  # close to the resting offset
+            else:
+                if self._decel_from is None:
+                    self._decel_from = (t, self.plant.last_command.copy())
+                t_s, v_s = self._decel_from
+                dv = DECELERATION * (t - t_s + DT)
+                v_cup = np.sign(v_s) * np.maximum(np.abs(v_s) - dv, 0.0)
+                u = v_cup - v_ball
+        return Step(u, Source.TERMINAL, latency_s=time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class SwingUpPlan:
+    """The swing-up of (9.3): planned inputs u (N x 2), states x (N+1 x 6), TVLQR gains, bounds."""
+
+    u: np.ndarray
+    x: np.ndarray
+    gains: list
+    u_bounds: tuple
+
+
+@dataclass
+class RolloutOutcome:
+    """One roll-out: success by the text's and the author's criterion, Def. 9.1's trial failure,
+    the faults, the QP latencies, the relative velocity at impact, e at the catch's start."""
+
+    success: bool
+    author_success: bool
+    trial_failure: bool
+    infeasible_steps: int
+    e0: list
+    e_final: list
+    impact_velocity_z: float | None
+    qp_latency_s: list
+    faults: list
+    swing_up: bool
+    error: str = ""
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def author_initial_state(rng) -> tuple[np.ndarray, np.ndarray]:
+    """The author's post-swing-up start: the ball's offset from the cup x ~ U[0.3158, 0.3492],
+    z ~ U[0.2095, 0.2457] m and velocity ẋ ~ U[-1.4, -0.5], ż ~ U[0.5, 1.4] m/s, the cup at rest.
+    Returns the MuJoCo joints (qpos 4, qvel 4) relative to the MJCF's home positions."""
+    from .plants.cup_ball import _BALL_HOME, _CUP_HOME
+
+    offset = np.array([rng.uniform(0.3158, 0.3492), rng.uniform(0.2095, 0.2457)])
+    v = np.array([rng.uniform(-1.4, -0.5), rng.uniform(0.5, 1.4)])
+    qpos = np.r_[0.0, 0.0, _CUP_HOME + offset - _BALL_HOME]
+    return qpos, np.r_[0.0, 0.0, v]
+
+
+def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, variant: str = "hold", swingup=None,
+                  swingup_x0=None, swingup_gain: float = 1.0, initial=None) -> RolloutOutcome:
+    """One roll-out (see the module docstring) on ``cup_ball`` (a force-actuated CupBallPlant).
+
+    swingup: a ``SwingUpPlan`` run from ``swingup_x0`` with command gain ``swingup_gain`` first
+    (end to end); else ``initial`` = (qpos, qvel) from ``author_initial_state``, with the string
+    slack-free (its limit switched off: the author's offsets exceed its 0.43 m)."""
+    from .plants.cup_ball import REST_OFFSET, CupVelocityServo
+
+    if swingup is not None:
+        cup_ball.model.tendon_limited[:] = 1
+        run = run_loop(PlanController(swingup.u, swingup.x, swingup.gains, swingup.u_bounds),
+                       _Gain(cup_ball, swingup_gain), len(swingup.u), DT, x0=swingup_x0)
+        if run.stopped_early:
+            return _failed(run.stop_reason, True)
+    else:
+        qpos, qvel = initial
+        cup_ball.model.tendon_limited[:] = 0
+        cup_ball.reset_joints(np.r_[qpos, qvel])
+    e0 = cup_ball.relative_position()
+    predictor = BallPredictor(cup_ball.joint_state()[6:8])
+    plant = RelativeVelocityPlant(CupVelocityServo(cup_ball), predictor)
+    steps = int(round(ROLLOUT_S / DT))
+    camera.reset()
+    task = CatchTask(camera, plant, steps)
+    tube = OutputFeedbackTubeController(solver, design.sets, T=T, K=K_GAIN, U=design.U)
+    controller = CatchController(tube, plant, variant)
+    e0_hat = design.e0_hat if design.e0_hat is not None else np.zeros(2)
+    observer = LuenbergerObserver(system(), L_GAIN, x0_hat=e0_hat, form="prediction")
+    res = run_loop(controller, plant, steps, DT, task=task, observer=observer)
+    E = np.array(task.e)
+    trial_failure = bool(np.any(~design.E.contains(E[:T + 1], tol=1e-9)) or tube.faults)
+    v_rel = _relative_velocity(cup_ball)
+    e_end = cup_ball.relative_position()
+    ok = bool(not res.stopped_early and np.all(np.abs(e_end - REST_OFFSET) <= SUCCESS_TOL)
+              and np.linalg.norm(v_rel) <= SUCCESS_SPEED)
+    drop = np.array(task.target_z) - np.array(task.ball_z)
+    author_ok = bool(not res.stopped_early and np.all(drop <= AUTHOR_DROP))
+    lat = [s.latency_s for s in controller.tube_steps if s.solution is not None]
+    impact = _impact_velocity_z(E, res.u[:len(E)])
+    return RolloutOutcome(ok, author_ok, trial_failure, len(tube.faults), e0.tolist(), e_end.tolist(), impact, lat,
+                          [f"{f.step}:{f.kind}" for f in tube.faults], swingup is not None,
+                          res.stop_reason if res.stopped_early else "")
+
+
+def _failed(reason: str, swing: bool) -> RolloutOutcome:
+    return RolloutOutcome(False, False, True, 0, [], [], None, [], [], swing, reason)
+
+
+def _relative_velocity(cup_ball) -> np.ndarray:
+    q = cup_ball.joint_state()
+    return q[4:6] - q[6:8]
+
+
+def _impact_velocity_z(E: np.ndarray, U: np.ndarray) -> float | None:
+    """(u*_{T_im - 1})_z of Fig. 9.6: the commanded relative z velocity at the last step before
+    the ball first comes within 5 mm of its resting offset (None if it never does)."""
+    from .plants.cup_ball import REST_OFFSET
+
+    near = np.flatnonzero(np.max(np.abs(E - REST_OFFSET), axis=1) <= 0.005)
+    if len(near) == 0 or near[0] == 0 or near[0] - 1 >= len(U):
+        return None
+    return float(U[near[0] - 1][1])
+
+
+class _Gain:
+    """The cup receiving gain x the commanded force (command mismatch)."""
+
+    def __init__(self, plant, gain):
+        self.plant, self.gain, self.dt, self.nx = plant, gain, plant.dt, plant.nx
+
+    def reset(self, x0):
+        return self.plant.reset(x0)
+
+    def state(self):
+        return self.plant.state()
+
+    def step(self, u):
+        return self.plant.step(self.gain * np.asarray(u, float))
