@@ -13,17 +13,22 @@ One roll-out is one MuJoCo episode in up to two phases, each a ``run_loop``:
    (``OutputFeedbackTubeController``); after T the post-catch policy of the variant runs until
    the roll-out ends.
 
-Post-catch variants (the text's task ends at T and says nothing of what follows):
+Variants (the text's task ends at T and says nothing of what follows; it also does not say which
+point of the cup e refers to):
 
-- ``"hold"`` (the text's, as in the author's simulation): the cup stops and holds still;
-- ``"match"`` (ours, named separately): the cup keeps following the ball in free fall and closes
-  the remaining relative offset to the ball's resting position on the lips at a decaying
-  relative speed, then decelerates at ``DECELERATION`` (below what the lips can hold laterally).
+- ``"text"``: e refers to the cup's target site (where the swing-up of E22 aims the ball and the
+  author's criterion is measured), so ē_T = 0 brings the ball onto the lips within T; after T
+  the cup stops and holds still (as the author's simulation does);
+- ``"soft"`` (ours, a named improvement): e refers to where a caught ball's centre rests on the
+  lips, so the nominal approach ends at zero relative velocity on contact; after T the cup keeps
+  following the ball in free fall, closes what gap is left, then decelerates at
+  ``DECELERATION`` per axis (below what the lips hold laterally).
 
 Success (§9.3.4, "the ball successfully ending up inside the cup at the end of a roll-out"),
-made precise on the MJCF: at the end, the ball rests on the lips, |e - REST_OFFSET| <= 1 cm per
-axis with relative speed <= 0.1 m/s. The author's simulation criterion is recorded beside it: the
-ball never falls more than 0.3 m below the cup's target site within 1 s of the catch's start.
+made precise on the MJCF: at the end of the roll-out (1 s after the catch's start) the ball
+rests on the lips, within 1 cm per axis of its resting position, with relative speed <= 0.1 m/s.
+The author's simulation criterion is recorded beside it: the ball never falls more than 0.3 m
+below the cup's target site within that 1 s.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ from .systems import LTISystem
 
 __all__ = ["CatchDesign", "design_catch", "catch_declaration", "state_set", "BallPredictor", "RelativeVelocityPlant",
            "CatchTask", "CatchController", "SwingUpPlan", "catch_rollout", "RolloutOutcome", "author_initial_state",
+           "CatchCase", "CatchCampaign", "swingup_perturbation", "relative_position", "rest_offset", "author_e_tr",
+           "VARIANTS", "CUP_POINTS",
            "DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "AUTHOR_E_TR", "DECELERATION", "GRAVITY"]
 
 DT, T = 0.01, 25  # §9.3.1, §9.4.2
@@ -52,12 +59,43 @@ Q, R, U_MAX = 500.0 * np.eye(2), 0.4 * np.eye(2), 8.0
 #: the author's initial-error box; the text's E_tr (§9.4.1) prints it as [-0.316, 0.349] x
 #: [-0.2095, 0.2457], which reads as these magnitudes with garbled signs
 AUTHOR_E_TR = Box([-0.3492, -0.2457], [-0.3158, -0.2095])
-DECELERATION = 3.0  # m/s² per axis after the "match" variant's contact: the lips hold ≈ 5.6 m/s² laterally
-APPROACH_TIME = 0.03  # s, the "match" variant's relative approach time constant
+DECELERATION = 3.0  # m/s² per axis, "soft" variant after T: the lips hold ≈ 5.6 m/s² laterally
+APPROACH_TIME = 0.03  # s, the "soft" variant's relative approach time constant after T
 ROLLOUT_S = 1.0  # catch start to the end of a roll-out
 SUCCESS_TOL, SUCCESS_SPEED = 0.01, 0.1  # m, m/s
 AUTHOR_DROP = 0.3  # m below the target site (the author's criterion)
 TARGET_BELOW_CUP = 0.05  # the target site in the cup frame
+
+
+#: the cup's reference point of e per variant, in the cup frame (x, z): the target site, or where
+#: a caught ball's centre rests (the MJCF's REST_OFFSET below the cup body)
+CUP_POINTS = {"text": (0.0, -TARGET_BELOW_CUP), "soft": (0.0, -0.0277)}
+VARIANTS = tuple(CUP_POINTS)
+#: e of the author's initial-error box is measured from the target site
+_AUTHOR_POINT = CUP_POINTS["text"]
+
+
+def _point(variant: str) -> np.ndarray:
+    if variant not in CUP_POINTS:
+        raise InvalidArgumentError(f"variant {variant!r} unknown; valid: {', '.join(CUP_POINTS)}")
+    return np.asarray(CUP_POINTS[variant], float)
+
+
+def relative_position(cup_ball, variant: str = "text") -> np.ndarray:
+    """e of (9.4): the variant's cup point minus the ball centre."""
+    return cup_ball.relative_position() + _point(variant)
+
+
+def rest_offset(variant: str = "text") -> np.ndarray:
+    """e with the ball at rest on the lips."""
+    from .plants.cup_ball import REST_OFFSET
+
+    return REST_OFFSET + _point(variant)
+
+
+def author_e_tr(variant: str = "text") -> Polytope:
+    """The author's initial-error box in the variant's coordinates."""
+    return AUTHOR_E_TR.translate(_point(variant) - np.asarray(_AUTHOR_POINT))
 
 
 def system() -> LTISystem:
@@ -81,6 +119,7 @@ class CatchDesign:
     U: Polytope
     sets: object
     e0_hat: np.ndarray | None
+    variant: str = "text"
     info: dict = field(default_factory=dict)
 
     @property
@@ -97,8 +136,10 @@ class CatchDesign:
                 "e0_hat": None if self.e0_hat is None else self.e0_hat.tolist(), "feasible": self.feasible}
 
 
-def design_catch(V_hat: Polytope, E_tr: Polytope = AUTHOR_E_TR, W=None) -> CatchDesign:
-    """The catch's sets for noise support V̂(n) and initial-error set E_tr."""
+def design_catch(V_hat: Polytope, E_tr: Polytope | None = None, W=None, variant: str = "text") -> CatchDesign:
+    """The catch's sets for noise support V̂(n) and initial-error set E_tr (in the variant's
+    coordinates; default the author's box)."""
+    E_tr = author_e_tr(variant) if E_tr is None else E_tr
     sys_ = system()
     E, U = state_set(E_tr), Box(-U_MAX * np.ones(2), U_MAX * np.ones(2))
     sets = output_feedback_tube_sets(sys_, K_GAIN, L_GAIN, E, U, V_hat, W)
@@ -106,7 +147,7 @@ def design_catch(V_hat: Polytope, E_tr: Polytope = AUTHOR_E_TR, W=None) -> Catch
         e0 = initial_estimate(sets.R_est, E_tr)
     except EmptySetError:
         e0 = None
-    return CatchDesign(V_hat, E_tr, E, U, sets, e0)
+    return CatchDesign(V_hat, E_tr, E, U, sets, e0, variant)
 
 
 def catch_declaration(design: CatchDesign):
@@ -139,8 +180,8 @@ class RelativeVelocityPlant:
 
     nx = 2
 
-    def __init__(self, servo, predictor: BallPredictor, t0: float = 0.0):
-        self.servo, self.cup_ball, self.predictor = servo, servo.plant, predictor
+    def __init__(self, servo, predictor: BallPredictor, t0: float = 0.0, variant: str = "text"):
+        self.servo, self.cup_ball, self.predictor, self.variant = servo, servo.plant, predictor, variant
         self.dt, self.time = servo.dt, float(t0)
         self.last_command = np.zeros(2)
 
@@ -148,7 +189,7 @@ class RelativeVelocityPlant:
         raise InvalidArgumentError("RelativeVelocityPlant continues an episode; run the loop with x0=None")
 
     def state(self) -> np.ndarray:
-        return self.cup_ball.relative_position()
+        return relative_position(self.cup_ball, self.variant)
 
     def step(self, u):
         self.last_command = np.asarray(u, float) + self.predictor.mean_velocity(self.time, self.dt)
@@ -167,19 +208,20 @@ class CatchTask:
 
     def __init__(self, camera, plant: RelativeVelocityPlant, steps: int):
         self.camera, self.plant, self.steps = camera, plant, int(steps)
-        self.e, self.noise, self.ball_z, self.target_z = [], [], [], []
+        self.e, self.noise, self.ball_z, self.target_z, self.contact = [], [], [], [], []
 
     def measure(self, plant, k):
         cb, t = self.plant.cup_ball, self.plant.time
         frame = self.camera.measure(t, cb.ball_position())
         ball_now = frame + self.plant.predictor.displacement(self.camera.stamp, t)
-        cup = cb.relative_position() + cb.ball_position()
+        e = relative_position(cb, self.plant.variant)
+        cup = e + cb.ball_position()  # the cup's reference point, known (Assumption 9.1)
         y = cup - ball_now
-        e = cb.relative_position()
         self.e.append(e)
         self.noise.append(y - e)
         self.ball_z.append(cb.ball_position()[1])
-        self.target_z.append(cup[1] - TARGET_BELOW_CUP)
+        self.target_z.append(cup[1] - TARGET_BELOW_CUP - _point(self.plant.variant)[1])
+        self.contact.append(cb.ball_touches_cup())
         return y
 
     def done(self, k, x):
@@ -190,12 +232,11 @@ class CatchTask:
 
 
 class CatchController:
-    """(9.12)/(9.13) for t < T, then the post-catch ``variant`` ("hold" or "match")."""
+    """(9.12)/(9.13) for t < T, then the post-catch policy of the variant (module docstring)."""
 
-    def __init__(self, tube: OutputFeedbackTubeController, predictor_ref, variant: str = "hold"):
-        if variant not in ("hold", "match"):
-            raise InvalidArgumentError(f"variant {variant!r} unknown; valid: hold, match")
-        self.tube, self.variant, self.plant = tube, variant, predictor_ref
+    def __init__(self, tube: OutputFeedbackTubeController, plant: RelativeVelocityPlant, variant: str = "text"):
+        _point(variant)
+        self.tube, self.variant, self.plant = tube, variant, plant
         self.reset()
 
     def reset(self):
@@ -210,16 +251,14 @@ class CatchController:
             self.tube_steps.append(step)
             return step
         t0 = time.perf_counter()
-        predictor, t = self.plant.predictor, self.plant.time
-        v_ball = predictor.mean_velocity(t, DT)
-        if self.variant == "hold":
-            u = -v_ball  # cup velocity 0
+        t = self.plant.time
+        v_ball = self.plant.predictor.mean_velocity(t, DT)
+        if self.variant == "text":
+            u = -v_ball  # the cup stops: its velocity command is 0
         else:
-            from .plants.cup_ball import REST_OFFSET
-
-            gap = REST_OFFSET - np.asarray(e_hat, float)
+            gap = rest_offset(self.variant) - np.asarray(e_hat, float)
             if self._decel_from is None and np.max(np.abs(gap)) > 0.004 and k < self.tube.T + 15:
-                u = np.clip(gap / APPROACH_TIME, -U_MAX, U_MAX)  # close to the resting offset
+                u = np.clip(gap / APPROACH_TIME, -U_MAX, U_MAX)  # keep following the ball, close the gap
             else:
                 if self._decel_from is None:
                     self._decel_from = (t, self.plant.last_command.copy())
@@ -256,45 +295,49 @@ class RolloutOutcome:
     faults: list
     swing_up: bool
     error: str = ""
+    trace: dict | None = None
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
 
 def author_initial_state(rng) -> tuple[np.ndarray, np.ndarray]:
-    """The author's post-swing-up start: the ball's offset from the cup x ~ U[0.3158, 0.3492],
+    """The author's post-swing-up start: the ball's offset from the cup's point x ~ U[0.3158, 0.3492],
     z ~ U[0.2095, 0.2457] m and velocity ẋ ~ U[-1.4, -0.5], ż ~ U[0.5, 1.4] m/s, the cup at rest.
     Returns the MuJoCo joints (qpos 4, qvel 4) relative to the MJCF's home positions."""
     from .plants.cup_ball import _BALL_HOME, _CUP_HOME
 
-    offset = np.array([rng.uniform(0.3158, 0.3492), rng.uniform(0.2095, 0.2457)])
+    offset = np.array([rng.uniform(0.3158, 0.3492), rng.uniform(0.2095, 0.2457)])  # from the cup's point
     v = np.array([rng.uniform(-1.4, -0.5), rng.uniform(0.5, 1.4)])
-    qpos = np.r_[0.0, 0.0, _CUP_HOME + offset - _BALL_HOME]
+    qpos = np.r_[0.0, 0.0, _CUP_HOME + np.asarray(_AUTHOR_POINT) + offset - _BALL_HOME]
     return qpos, np.r_[0.0, 0.0, v]
 
 
-def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, variant: str = "hold", swingup=None,
-                  swingup_x0=None, swingup_gain: float = 1.0, initial=None) -> RolloutOutcome:
-    """One roll-out (see the module docstring) on ``cup_ball`` (a force-actuated CupBallPlant).
+def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None,
+                  swingup_x0=None, swingup_gain: float = 1.0, initial=None, record: bool = False) -> RolloutOutcome:
+    """One roll-out (see the module docstring) on ``cup_ball`` (a force-actuated CupBallPlant),
+    in the variant of ``design``.
 
     swingup: a ``SwingUpPlan`` run from ``swingup_x0`` with command gain ``swingup_gain`` first
     (end to end); else ``initial`` = (qpos, qvel) from ``author_initial_state``, with the string
-    slack-free (its limit switched off: the author's offsets exceed its 0.43 m)."""
-    from .plants.cup_ball import REST_OFFSET, CupVelocityServo
+    slack-free (its limit switched off: the author's offsets exceed its 0.43 m). ``record``: keep
+    the roll-out's e, y, ê and u in ``trace``."""
+    from .plants.cup_ball import CommandGain, CupVelocityServo
 
     if swingup is not None:
         cup_ball.model.tendon_limited[:] = 1
         run = run_loop(PlanController(swingup.u, swingup.x, swingup.gains, swingup.u_bounds),
-                       _Gain(cup_ball, swingup_gain), len(swingup.u), DT, x0=swingup_x0)
+                       CommandGain(cup_ball, swingup_gain), len(swingup.u), DT, x0=swingup_x0)
         if run.stopped_early:
             return _failed(run.stop_reason, True)
     else:
         qpos, qvel = initial
         cup_ball.model.tendon_limited[:] = 0
         cup_ball.reset_joints(np.r_[qpos, qvel])
-    e0 = cup_ball.relative_position()
+    variant = design.variant
+    e0 = relative_position(cup_ball, variant)
     predictor = BallPredictor(cup_ball.joint_state()[6:8])
-    plant = RelativeVelocityPlant(CupVelocityServo(cup_ball), predictor)
+    plant = RelativeVelocityPlant(CupVelocityServo(cup_ball), predictor, variant=variant)
     steps = int(round(ROLLOUT_S / DT))
     camera.reset()
     task = CatchTask(camera, plant, steps)
@@ -306,16 +349,20 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, variant: str
     E = np.array(task.e)
     trial_failure = bool(np.any(~design.E.contains(E[:T + 1], tol=1e-9)) or tube.faults)
     v_rel = _relative_velocity(cup_ball)
-    e_end = cup_ball.relative_position()
-    ok = bool(not res.stopped_early and np.all(np.abs(e_end - REST_OFFSET) <= SUCCESS_TOL)
+    e_end = relative_position(cup_ball, variant)
+    ok = bool(not res.stopped_early and np.all(np.abs(e_end - rest_offset(variant)) <= SUCCESS_TOL)
               and np.linalg.norm(v_rel) <= SUCCESS_SPEED)
     drop = np.array(task.target_z) - np.array(task.ball_z)
     author_ok = bool(not res.stopped_early and np.all(drop <= AUTHOR_DROP))
     lat = [s.latency_s for s in controller.tube_steps if s.solution is not None]
-    impact = _impact_velocity_z(E, res.u[:len(E)])
+    impact = _impact_velocity_z(task.contact, res.u)
+    trace = None
+    if record:
+        trace = {"e": E.tolist(), "y": (E + np.array(task.noise)).tolist(),
+                 "e_hat": [] if res.estimates is None else res.estimates.tolist(), "u": res.u.tolist()}
     return RolloutOutcome(ok, author_ok, trial_failure, len(tube.faults), e0.tolist(), e_end.tolist(), impact, lat,
                           [f"{f.step}:{f.kind}" for f in tube.faults], swingup is not None,
-                          res.stop_reason if res.stopped_early else "")
+                          res.stop_reason if res.stopped_early else "", trace)
 
 
 def _failed(reason: str, swing: bool) -> RolloutOutcome:
@@ -327,28 +374,84 @@ def _relative_velocity(cup_ball) -> np.ndarray:
     return q[4:6] - q[6:8]
 
 
-def _impact_velocity_z(E: np.ndarray, U: np.ndarray) -> float | None:
-    """(u*_{T_im - 1})_z of Fig. 9.6: the commanded relative z velocity at the last step before
-    the ball first comes within 5 mm of its resting offset (None if it never does)."""
-    from .plants.cup_ball import REST_OFFSET
-
-    near = np.flatnonzero(np.max(np.abs(E - REST_OFFSET), axis=1) <= 0.005)
-    if len(near) == 0 or near[0] == 0 or near[0] - 1 >= len(U):
+def _impact_velocity_z(contact, U: np.ndarray) -> float | None:
+    """(u*_{T_im - 1})_z of Fig. 9.6: the commanded relative z velocity (9.13) at the step before
+    the ball first touches the cup (MuJoCo contact), T_im <= T; None if it touches later or never."""
+    hits = np.flatnonzero(np.asarray(contact, bool))
+    if len(hits) == 0 or hits[0] == 0 or hits[0] > T or hits[0] - 1 >= len(U):
         return None
-    return float(U[near[0] - 1][1])
+    return float(U[hits[0] - 1][1])
 
 
-class _Gain:
-    """The cup receiving gain x the commanded force (command mismatch)."""
+@dataclass(frozen=True)
+class CatchCase:
+    """One cell of a campaign: the noise support V̂(n) (lower, upper), the initial-error set
+    E_tr (lower, upper) in the variant's coordinates, the start ("end_to_end" or "post_swingup")
+    and the variant ("text" or "soft")."""
 
-    def __init__(self, plant, gain):
-        self.plant, self.gain, self.dt, self.nx = plant, gain, plant.dt, plant.nx
+    n: int
+    V_hat: tuple
+    E_tr: tuple
+    start: str
+    variant: str
 
-    def reset(self, x0):
-        return self.plant.reset(x0)
 
-    def state(self):
-        return self.plant.state()
+@dataclass(frozen=True)
+class CatchCampaign:
+    """A picklable ``run_campaign`` task over ``cases``: seed = case index * STRIDE + roll-out r.
 
-    def step(self, u):
-        return self.plant.step(self.gain * np.asarray(u, float))
+    Each worker process builds its plant, loads the one compiled (9.12) from ``codegen_dir``
+    (declared from ``reference`` = (V̂, E_tr) bounds, the same in every process) and caches the
+    designs. Roll-out r of every case draws the same initial state, swing-up perturbation and
+    camera noise (common random numbers: cases differ only in what they are meant to compare)."""
+
+    cases: tuple
+    reference: tuple
+    codegen_dir: str
+    sigma: tuple
+    seed: int
+    swingup: SwingUpPlan | None = None
+    x_init: tuple = ()
+    record: int = 0  # roll-outs r < record keep their trace
+
+    STRIDE = 100_000
+
+    def __call__(self, seed: int) -> dict:
+        from .plants import Camera
+        from .plants.cup_ball import CupBallPlant
+
+        c, r = divmod(int(seed), self.STRIDE)
+        case = self.cases[c]
+        cache = _WORKER.setdefault((self.codegen_dir, self.reference, self.seed), {})
+        if "solver" not in cache:
+            from .codegen import compile_solver
+
+            ref = design_catch(Box(*self.reference[0]), Box(*self.reference[1]))
+            cache["solver"] = compile_solver(catch_declaration(ref), self.codegen_dir)
+            cache["plant"] = CupBallPlant("force")
+        design = cache.get(("design", c))
+        if design is None:
+            design = cache[("design", c)] = design_catch(Box(*case.V_hat), Box(*case.E_tr), variant=case.variant)
+        rng = np.random.default_rng([self.seed, r])
+        camera = Camera(np.asarray(self.sigma), seed=int(rng.integers(2 ** 31)))
+        kwargs = {"record": r < self.record}
+        if case.start == "end_to_end":
+            if self.swingup is None:
+                raise InvalidArgumentError("an end-to-end case needs the swing-up plan")
+            dx0, gain = swingup_perturbation(rng)
+            kwargs.update(swingup=self.swingup, swingup_x0=np.asarray(self.x_init) + dx0, swingup_gain=gain)
+        else:
+            kwargs["initial"] = author_initial_state(rng)
+        out = catch_rollout(cache["plant"], camera, cache["solver"], design, **kwargs)
+        return out.to_dict()
+
+
+_WORKER: dict = {}
+
+
+def swingup_perturbation(rng) -> tuple[np.ndarray, float]:
+    """E22's perturbation of a swing-up: φ_0 ~ U(±0.05 rad), φ̇_0 ~ U(±0.1 rad/s), anchor ~ U(±2 mm),
+    command gain ~ U(1 ± 0.02)."""
+    dx0 = np.array([rng.uniform(-0.002, 0.002), rng.uniform(-0.002, 0.002), rng.uniform(-0.05, 0.05), 0.0, 0.0,
+                    rng.uniform(-0.1, 0.1)])
+    return dx0, float(rng.uniform(0.98, 1.02))

@@ -38,6 +38,7 @@ REGISTRY: dict[str, str] = {
     "s8_5_2_icl_safety_performance": "casadi_rmpc.scenarios.s8_5_2_icl_safety_performance",
     "s9_2_swingup_rollouts": "casadi_rmpc.scenarios.s9_2_swingup_rollouts",
     "s9_3_3_camera_noise_histogram": "casadi_rmpc.scenarios.s9_3_3_camera_noise_histogram",
+    "s9_4_2_mujoco_catches": "casadi_rmpc.scenarios.s9_4_2_mujoco_catches",
 }
 
 

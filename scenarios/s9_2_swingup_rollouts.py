@@ -29,7 +29,8 @@ from casadi_rmpc import plotting
 from casadi_rmpc.montecarlo import rate
 from casadi_rmpc.errors import PlantError
 from casadi_rmpc.plants import CupBallPlant
-from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET
+from casadi_rmpc.kendama import swingup_perturbation
+from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET, CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop
 from casadi_rmpc.systems import cart_pendulum
 from casadi_rmpc.trajopt import OCP, DirectCollocation, MultipleShooting, TrajectoryOptimizer
@@ -118,28 +119,12 @@ class _BallTrace:
         return not result.stopped_early
 
 
-class _CommandGain:
-    """The plant receiving gain x the commanded force (the command mismatch of the perturbation model)."""
-
-    def __init__(self, plant, gain: float):
-        self.plant, self.gain, self.dt, self.nx = plant, gain, plant.dt, plant.nx
-
-    def reset(self, x0):
-        return self.plant.reset(x0)
-
-    def state(self):
-        return self.plant.state()
-
-    def step(self, u):
-        return self.plant.step(self.gain * np.asarray(u, float))
-
-
 def rollout(plant, x0, F, gain: float = 1.0, feedback=None, plan=None, u_bounds=None):
     """Apply F (N x 2) from x0 through the runtime loop, each input held over one control period
     (DT / plant.dt physics steps); with ``feedback`` (gains K_i) u_i = F_i + K_i (x_i - plan_i).
     Returns the states (N+1, 6), the relative position at N and the ball positions along the way."""
     task = _BallTrace(plant)
-    res = run_loop(PlanController(F, plan, feedback, u_bounds), _CommandGain(plant, gain), len(F), DT, x0=x0,
+    res = run_loop(PlanController(F, plan, feedback, u_bounds), CommandGain(plant, gain), len(F), DT, x0=x0,
                    task=task)
     if not res.success:
         raise PlantError(f"the roll-out stopped early: {res.stop_reason}")
@@ -195,9 +180,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     n_roll = 20 if fast else 100
     e_open, e_fb, balls_end, first_balls = [], [], [], None
     for r in range(n_roll):
-        dx0 = np.array([rng.uniform(-0.002, 0.002), rng.uniform(-0.002, 0.002), rng.uniform(-0.05, 0.05), 0.0, 0.0,
-                        rng.uniform(-0.1, 0.1)])
-        gain = rng.uniform(0.98, 1.02)
+        dx0, gain = swingup_perturbation(rng)
         xs, e, balls = rollout(plant, x0 + dx0, traj.u, gain)
         e_open.append(e)
         balls_end.append(balls[-1])

@@ -3,7 +3,7 @@
 from .camera import Camera
 from .linear import SAMPLERS, LinearPlant, OffsetPlant
 
-__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo"]
+__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo", "CommandGain"]
 
 
 def __getattr__(name):  # MuJoCo is optional: import it only when asked for
@@ -11,7 +11,7 @@ def __getattr__(name):  # MuJoCo is optional: import it only when asked for
         from .mujoco_plant import MujocoPlant
 
         return MujocoPlant
-    if name in ("CupBallPlant", "CupVelocityServo"):
+    if name in ("CupBallPlant", "CupVelocityServo", "CommandGain"):
         from . import cup_ball
 
         return getattr(cup_ball, name)

@@ -18,7 +18,7 @@ from .._validate import as_vector
 from ..errors import InvalidArgumentError
 from .mujoco_plant import MujocoPlant
 
-__all__ = ["CupBallPlant", "CupVelocityServo", "cup_ball_asset", "STRING_LENGTH", "ANCHOR_OFFSET", "REST_OFFSET"]
+__all__ = ["CupBallPlant", "CupVelocityServo", "CommandGain", "cup_ball_asset", "STRING_LENGTH", "ANCHOR_OFFSET", "REST_OFFSET"]
 
 STRING_LENGTH = 0.43  # the tendon's upper limit, m
 ANCHOR_OFFSET = np.array([0.0, -0.09])  # anchor in the cup frame (x, z), m
@@ -84,6 +84,18 @@ class CupBallPlant(MujocoPlant):
         a, b, _, _ = self._points()
         return float(np.linalg.norm(b - a))
 
+    def ball_touches_cup(self) -> bool:
+        """Whether MuJoCo reports a contact between the ball and any of the cup's geoms."""
+        if not hasattr(self, "_cup_geoms"):
+            cup = self.model.body("cup").id
+            self._cup_geoms = {g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == cup}
+            self._ball_geom = self.model.geom("ball_geom").id
+        for c in self.data.contact[:self.data.ncon]:
+            pair = {int(c.geom1), int(c.geom2)}
+            if self._ball_geom in pair and pair & self._cup_geoms:
+                return True
+        return False
+
     def ball_position(self) -> np.ndarray:
         """The ball centre in world (x, z)."""
         return self._points()[1]
@@ -118,3 +130,19 @@ class CupVelocityServo:
         v_des = as_vector(v_des, "v_des", 2)
         force = self.plant.cup_mass * (v_des - self.cup_velocity()) / self.tau + self._weight
         return self.plant.step(force)
+
+
+class CommandGain:
+    """A plant receiving ``gain`` x the commanded input (a command mismatch, §9.2's uncertainty (iv))."""
+
+    def __init__(self, plant, gain: float):
+        self.plant, self.gain, self.dt, self.nx = plant, float(gain), plant.dt, plant.nx
+
+    def reset(self, x0):
+        return self.plant.reset(x0)
+
+    def state(self):
+        return self.plant.state()
+
+    def step(self, u):
+        return self.plant.step(self.gain * np.asarray(u, float))

@@ -1,0 +1,266 @@
+"""E24 — §9.4.2: cup-and-ball catches in MuJoCo with V̂(n) learned from n camera-noise samples
+(Fig. 9.4: 46.9% of 1000 roll-outs at n = 50, 68.3% at n = 2000).
+
+1. The swing-up of E22: NLP (9.3) solved once by IPOPT, applied with its TVLQR feedback.
+2. E_tr, as the text builds it (Fig. 9.2): the bounding box of the relative position at i = N
+   over calibration swing-ups (seeds of their own); E from (9.5).
+3. For each n: n static camera samples (the noise of E23), V̂(n) the (1 - ε) truncated-normal
+   confidence support of Ch. 7 (7.23); the sets (9.9)-(9.11) and ê_0 (9.14) for it.
+4. (9.12) declared once and compiled once (the real-time backend); every V̂(n) and every step of
+   the shrinking horizon is a parameter update of that one solver.
+5. Roll-outs through ``run_campaign`` (``casadi_rmpc.kendama``): per n and per variant, the same
+   seeds (initial states, perturbations and camera noise shared across n: a paired comparison).
+
+Variants: the start (``end_to_end``: swing-up and catch in one MuJoCo episode; ``post_swingup``:
+the author's simulation's random post-swing-up state) x the catch (``text``: e measured from the
+cup's target site, the cup stops after T, as the author's simulation; ``soft``: ours, e measured
+from the ball's resting position on the lips, the cup follows the falling ball after T, then
+decelerates; see ``casadi_rmpc.kendama``). The text's configuration is end_to_end / text.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from casadi_rmpc import kendama as kd
+from casadi_rmpc import plotting
+from casadi_rmpc.codegen import compile_solver
+from casadi_rmpc.learning import confidence_support
+from casadi_rmpc.montecarlo import rate, run_campaign
+from casadi_rmpc.plants import Camera, CupBallPlant
+from casadi_rmpc.plants.cup_ball import CommandGain
+from casadi_rmpc.runtime import PlanController, run_loop
+from casadi_rmpc.sets import Box
+from casadi_rmpc.trajopt import MultipleShooting, TrajectoryOptimizer
+
+from .s9_2_swingup_rollouts import hover_guess, swingup_ocp, x_init
+from .s9_3_3_camera_noise_histogram import SIGMA
+
+SUMMARY = "§9.4.2: output-feedback tube MPC catches in MuJoCo, catch rate vs noise samples n (Fig. 9.4)"
+USES_MUJOCO = True
+N_GRID = (50, 100, 200, 500, 1000, 2000)
+EPSILON = 0.05
+TEXT_RATES = {50: 0.469, 2000: 0.683}
+AUTHOR_SIM_RATE = 0.423  # the author's simulation, unmodified, on MuJoCo 4.0.1 (issue 13), post-swing-up start
+VARIANTS = (("end_to_end", "text"), ("end_to_end", "soft"), ("post_swingup", "text"), ("post_swingup", "soft"))
+PRIMARY = "end_to_end/text"
+CALIBRATION_SWINGUPS = 100
+CHOICES = {
+    "model": "(9.4) with A = I, B = dt I, dt = 0.01 s; u = cup velocity - the ball's predicted mean velocity over "
+             "the step (free fall from its velocity at the catch's start, Assumption 9.3); W = {0} ((9.18) ignores it)",
+    "gains": "K = -29.65 I, L = diag(0.25, 0.267) (the author's simulation; the text leaves them open)",
+    "weights": "(9.18): Q = 500 I, R = 0.4 I, |u| <= 8 m/s, T = 25; terminal ē_T = 0 (its cost is then zero)",
+    "E_tr": "bounding box of e at i = N over 100 calibration swing-ups with TVLQR (Fig. 9.2's procedure); "
+            "post_swingup: the author's initial-error box [-0.3492, -0.3158] x [-0.2457, -0.2095] m, which the "
+            "text prints as [-0.316, 0.349] x [-0.2095, 0.2457] (the same magnitudes, signs garbled)",
+    "E": "(9.5) from E_tr",
+    "9.14": "as printed, ê_0 ∈ -(R^est ⊖ E) is empty; with E_tr for E it is the set of a-priori estimates whose "
+            "initial error lies in R^est for every e_0 ∈ E_tr; its point nearest the origin (1-norm)",
+    "observer": "ê⁺ = ê + B u + L (y - ê) (§9.3.2's prediction form), started at ê_0 of (9.14)",
+    "noise": "E23's camera: 60 FPS, read at 100 Hz, truncated normal (9.15) with μ = 0, σ = 0.05/3 m, k = 3; a "
+             "stale frame is moved to the present by the ball's predicted free-fall displacement (known time stamp)",
+    "V_hat": f"Ch. 7 truncated-normal confidence support (7.23), ε = {EPSILON} (open in the text), one sample set "
+             "per n (the text's procedure)",
+    "sets": "mRPI outer ε-approximations (ε = 1e-4) of (9.10), (9.11); all sets are boxes, so every V̂(n) is a "
+            "parameter update of the one compiled (9.12)",
+    "servo": "the cup's velocity command tracked by a 4 ms first-order servo on the force-actuated MJCF",
+    "infeasible": "a logged fault and a Trial Failure (P1/P2); the input is the latest feasible plan's "
+                  "ū_s + K(ê - ē_s), or K ê, clipped to U",
+    "cup_point": "text: e = the cup's target site (0.05 m below the cup body: where E22 aims the ball, where the "
+                 "author's criterion is measured) - the ball centre; soft: e = the resting ball centre's position "
+                 "(0.0277 m below the cup body) - the ball centre",
+    "post_catch": "text: the cup stops after T (the author's simulation); soft (ours): the cup keeps the ball's "
+                  "free-fall velocity and closes the gap to the resting offset with a 30 ms time constant "
+                  "(at most 15 steps), then decelerates at 3 m/s² per axis",
+    "success": "the text's: at the end of the 1 s roll-out the ball rests on the cup (|e - (0, 0.0277)| <= 1 cm "
+               "per axis, relative speed <= 0.1 m/s); the author's: the ball never falls more than 0.3 m below "
+               "the target site within the 1 s",
+    "trial_failure": "Def. 9.1: e_t ∉ E for some t <= T, or (9.12) infeasible at some step",
+    "post_swingup_string": "the string's limit is switched off (the author's offsets exceed its 0.43 m)",
+    "paired": "roll-out r draws the same initial state, perturbation and camera noise for every n and variant",
+}
+
+
+def _bounds(P) -> tuple:
+    V = P.vertices
+    return (tuple(float(v) for v in V.min(axis=0)), tuple(float(v) for v in V.max(axis=0)))
+
+
+def _swingup(plant):
+    ocp = swingup_ocp(plant.cup_mass, plant.ball_mass)
+    opt = TrajectoryOptimizer(ocp, MultipleShooting("rk4"))
+    traj = opt.solve(x_init(), us=hover_guess(plant.cup_mass, plant.ball_mass))
+    if not traj.success:
+        raise RuntimeError(f"the swing-up NLP was not solved: {traj.solution.status}")
+    gains = opt.tvlqr_gains(traj, np.diag([10.0, 10.0, 10.0, 1.0, 1.0, 1.0]), 1e-2 * np.eye(2))
+    return kd.SwingUpPlan(traj.u, traj.x, gains, ocp.u_bounds), traj
+
+
+def _calibrate_e_tr(plant, plan, count: int, seed: int):
+    """Fig. 9.2's E_tr: the box of e at i = N over ``count`` perturbed swing-ups, per variant."""
+    rng = np.random.default_rng([seed, 92])
+    es = []
+    for _ in range(count):
+        dx0, gain = kd.swingup_perturbation(rng)
+        plant.model.tendon_limited[:] = 1
+        run_loop(PlanController(plan.u, plan.x, plan.gains, plan.u_bounds), CommandGain(plant, gain), len(plan.u),
+                 kd.DT, x0=x_init() + dx0)
+        es.append(plant.relative_position())
+    es = np.array(es)
+    return {v: Box(es.min(axis=0) + kd.CUP_POINTS[v], es.max(axis=0) + kd.CUP_POINTS[v]) for v in kd.VARIANTS}, es
+
+
+def support(n: int, seed: int):
+    """V̂(n) from n static camera samples (seeded by n)."""
+    Z = Camera(SIGMA, seed=int(np.random.SeedSequence([seed, n, 24]).generate_state(1)[0])).static_samples(n)
+    return confidence_support(Z, EPSILON, "truncated_normal", rng=np.random.default_rng([seed, n, 25]))
+
+
+def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
+    t0 = time.perf_counter()
+    plant = CupBallPlant("force", seed=seed)
+    plan, traj = _swingup(plant)
+    e_tr_e2e, e_cal = _calibrate_e_tr(plant, plan, 20 if fast else CALIBRATION_SWINGUPS, seed)
+    grid = (50, 2000) if fast else N_GRID
+    rollouts = 24 if fast else 1000
+    supports = {n: support(n, seed) for n in grid}
+    e_trs = {(start, v): e_tr_e2e[v] if start == "end_to_end" else kd.author_e_tr(v) for start, v in VARIANTS}
+    designs = {(start, v, n): kd.design_catch(supports[n], e_trs[(start, v)], variant=v) for start, v in VARIANTS
+               for n in grid}
+    reference = (_bounds(supports[grid[-1]]), _bounds(kd.AUTHOR_E_TR))
+    tb = time.perf_counter()
+    ref_design = kd.design_catch(Box(*reference[0]), Box(*reference[1]))
+    decl = kd.catch_declaration(ref_design)
+    solver = compile_solver(decl, out / "codegen")
+    build_s = time.perf_counter() - tb
+    cases = tuple(kd.CatchCase(n, _bounds(supports[n]), _bounds(e_trs[(start, v)]), start, v)
+                  for start, v in VARIANTS for n in grid)
+    task = kd.CatchCampaign(cases, reference, str(out / "codegen"), tuple(SIGMA), seed, plan, tuple(x_init()),
+                            record=3)
+    seeds = [c * task.STRIDE + r for c in range(len(cases)) for r in range(rollouts)]
+    tc = time.perf_counter()
+    res = run_campaign(task, seeds, workers=workers, scheduler=scheduler, desc="catches")
+    campaign_s = time.perf_counter() - tc
+    by_case = {c: [res.results[c * task.STRIDE + r] for r in range(rollouts) if c * task.STRIDE + r in res.results]
+               for c in range(len(cases))}
+    variants, latencies = {}, []
+    for c, case in enumerate(cases):
+        outs = by_case[c]
+        name = f"{case.start}/{case.variant}"
+        if name == PRIMARY:
+            latencies += [x for o in outs for x in o["qp_latency_s"]]
+        variants.setdefault(name, []).append(_case_summary(case, outs, rollouts, seed,
+                                                           designs[(case.start, case.variant, case.n)]))
+    errors = {str(s): tb_.strip().splitlines()[-1] for s, tb_ in res.failures.items()}
+    lat = np.array(latencies) * 1e6
+    primary = variants[PRIMARY]
+    claims = {
+        "text": "46.9% of 1000 roll-outs catch at n = 50, 68.3% at n = 2000 (Fig. 9.4)",
+        "goal_text_rate_at_n_max": bool(primary[-1]["catch_rate"] >= TEXT_RATES[2000]) if not fast else None,
+        "rate_rises_with_n": bool(primary[-1]["ci95"][0] > primary[0]["ci95"][1]),
+        "text_values_inside_intervals": {str(c["n"]): c["text_inside_interval"] for c in primary
+                                         if c["n"] in TEXT_RATES},
+        "beats_author_simulation": bool(max(c["author_criterion_rate"] for c in variants["post_swingup/text"])
+                                        > AUTHOR_SIM_RATE),
+        "best_variant_at_n_max": max(variants, key=lambda v: variants[v][-1]["catch_rate"]),
+        "no_campaign_crash": not errors,
+    }
+    drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1])]
+    traces = [(res.results[c * task.STRIDE + r]["trace"], cases[c]) for c in drawn
+              for r in range(min(3, rollouts)) if c * task.STRIDE + r in res.results]
+    figs = [_rate_figure(variants, out / "fig9_4_catch_rate.png"),
+            _impact_figure(variants, out / "fig9_6_impact_velocity.png"),
+            _rollout_figure(traces, designs, out / "catch_rollouts.png")]
+    return {
+        "fast": fast, "seed": seed, "cases": primary, "variants": variants, "primary": PRIMARY,
+        "end_to_end": True, "epsilon": EPSILON, "n_grid": list(grid), "rollouts_per_case": rollouts,
+        "swingup": {"status": str(traj.solution.status), "iterations": traj.solution.iterations,
+                    "solve_time_s": traj.solution.solve_time_s},
+        "E_tr": {f"{start}/{v}": [list(b) for b in _bounds(e_trs[(start, v)])] for start, v in VARIANTS},
+        "calibration_swingups": len(e_cal),
+        "designs": {f"{start}/{v}/{n}": d.summary() for (start, v, n), d in designs.items()},
+        "qp": {"size": decl.size(), "build_s": build_s, "backend": type(solver).__name__, "builds": 1},
+        "qp_latency_us": {"median": float(np.median(lat)) if len(lat) else None,
+                          "p99": float(np.percentile(lat, 99)) if len(lat) else None, "solves": int(len(lat)),
+                          "what": "controller step (solve and its Python call) in the loop, primary variant"},
+        "campaign_time_s": campaign_s, "total_time_s": time.perf_counter() - t0, "backend": res.backend,
+        "rollout_errors": errors, "choices": CHOICES, "claims": claims, "figures": figs,
+    }
+
+
+def _case_summary(case, outs, requested, seed, design) -> dict:
+    n_ok = len(outs)
+    catches = sum(o["success"] for o in outs)
+    r = rate(catches, n_ok, [seed, case.n], TEXT_RATES.get(case.n))
+    a = rate(sum(o["author_success"] for o in outs), n_ok, [seed, case.n])
+    trial_failures = sum(o["trial_failure"] for o in outs)
+    impact = [o["impact_velocity_z"] for o in outs if o["impact_velocity_z"] is not None]
+    beta = (1 - EPSILON) ** (kd.T - 1)
+    return {"n": case.n, "rollouts": n_ok, "requested": requested, "catches": catches, "catch_rate": r["value"],
+            "ci95": r["wilson95"], "text": r.get("text"), "text_inside_interval": r.get("text_inside_interval"),
+            "author_criterion_rate": a["value"], "author_criterion_ci95": a["wilson95"],
+            "trial_failures": trial_failures, "trial_failure_rate": trial_failures / n_ok if n_ok else None,
+            "trial_failure_bound": 1 - beta, "infeasible_steps": sum(o["infeasible_steps"] for o in outs),
+            "rollout_errors": sum(bool(o["error"]) for o in outs),
+            "impact_velocity_z": {"mean": float(np.mean(impact)) if impact else None,
+                                  "std": float(np.std(impact)) if impact else None, "count": len(impact)},
+            "design_feasible": design.feasible, "V_hat": [list(b) for b in _bounds(design.V_hat)]}
+
+
+def _rate_figure(variants, path) -> str:
+    fig, ax = plotting.new_axes("Fig. 9.4: successful catches vs sample size n", "n (noise samples)",
+                                "successful catches [%]")
+    for name, cs in variants.items():
+        ns = [c["n"] for c in cs]
+        p = np.array([c["catch_rate"] for c in cs]) * 100
+        ci = np.array([c["ci95"] for c in cs]).T * 100
+        ax.errorbar(ns, p, yerr=np.abs(ci - p), fmt="o-", capsize=3, label=name)
+    ax.plot(list(TEXT_RATES), [v * 100 for v in TEXT_RATES.values()], "k*", ms=12, label="text (Fig. 9.4)")
+    ax.set_xscale("log")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8)
+    return plotting.save(fig, path)
+
+
+def _impact_figure(variants, path) -> str:
+    fig, ax = plotting.new_axes("Fig. 9.6 analogue: commanded z relative velocity before impact",
+                                "n (noise samples)", "[u*_{T_im-1}]_z [m/s]")
+    for name, cs in variants.items():
+        ns = [c["n"] for c in cs]
+        m = [c["impact_velocity_z"]["mean"] for c in cs]
+        s = [c["impact_velocity_z"]["std"] for c in cs]
+        if all(v is not None for v in m):
+            ax.errorbar(ns, m, yerr=s, fmt="o-", capsize=3, label=name)
+    ax.set_xscale("log")
+    ax.legend(fontsize=8)
+    return plotting.save(fig, path)
+
+
+def _rollout_figure(traces, designs, path) -> str:
+    import matplotlib.pyplot as plt
+
+    plotting.new_axes()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
+    for ax, start in zip(axes, ("end_to_end", "post_swingup")):
+        drawn = False
+        for trace, case in traces:
+            if trace is None or case.start != start or case.variant != "text":
+                continue
+            e, y = np.array(trace["e"]), np.array(trace["y"])
+            ax.plot(e[:, 0], e[:, 1], "-", lw=1.2, label=f"e (n = {case.n}, {case.variant})")
+            ax.plot(y[:kd.T, 0], y[:kd.T, 1], ".", ms=3, alpha=0.5)
+            d = designs[(start, case.variant, case.n)]
+            if not drawn:
+                d.E.plot(ax=ax, fill=False, ls="--", label="E (9.5)")
+                if not d.sets.E_bar.is_empty:
+                    d.sets.E_bar.plot(ax=ax, fill=False, ls=":", label="Ē(n) (9.9a)")
+                d.E_tr.plot(ax=ax, fill=False, color="r", label="$E_{tr}$")
+                drawn = True
+        ax.set_title(f"{start}: relative position, dots = camera y")
+        ax.set_xlabel("$x_{cup} - x_{ball}$ [m]")
+        ax.set_ylabel("$z_{cup} - z_{ball}$ [m]")
+        ax.legend(fontsize=6)
+    return plotting.save(fig, path)
