@@ -347,7 +347,8 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     observer = LuenbergerObserver(system(), L_GAIN, x0_hat=e0_hat, form="prediction")
     res = run_loop(controller, plant, steps, DT, task=task, observer=observer)
     E = np.array(task.e)
-    trial_failure = bool(np.any(~design.E.contains(E[:T + 1], tol=1e-9)) or tube.faults)
+    # Def. 9.1: e_t ∉ E for some t <= T; (P1)/(P2): (9.12) infeasible at some step, or no design
+    trial_failure = bool(np.any(~design.E.contains(E[:T + 1], tol=1e-9)) or tube.faults or not design.feasible)
     v_rel = _relative_velocity(cup_ball)
     e_end = relative_position(cup_ball, variant)
     ok = bool(not res.stopped_early and np.all(np.abs(e_end - rest_offset(variant)) <= SUCCESS_TOL)
