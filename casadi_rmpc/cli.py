@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RmpcError, RunFolderError, UnknownScenarioError
+from .errors import InvalidArgumentError, RmpcError, RunFolderError, UnknownScenarioError
 
 __all__ = ["main"]
 
@@ -47,18 +47,24 @@ def _summary(results: dict, limit: int = 12) -> str:
 
 
 def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
-                 force: bool = False) -> dict:
+                 force: bool = False, workers: int | None = None, scheduler: str | None = None) -> dict:
     """Run one registered scenario and write ``results.json`` and its figures to ``out`` (a
-    RunFolder: locked while it runs, ``run.json`` says whether it completed)."""
+    RunFolder: locked while it runs, ``run.json`` says whether it completed). ``workers`` and
+    ``scheduler`` (a Dask address) go to scenarios that run campaigns; others refuse them."""
+    import inspect
+
     from . import scenarios
     from .outputs import RunFolder
 
     module = scenarios.load(scenario_id)
+    campaign = {k: v for k, v in (("workers", workers), ("scheduler", scheduler)) if v is not None}
+    if campaign and "workers" not in inspect.signature(module.run).parameters:
+        raise InvalidArgumentError(f"{scenario_id} runs no campaign: --workers/--scheduler do not apply")
     out = Path(out or Path("out") / scenario_id)
     with RunFolder(out, scenario_id, seed, fast, force=force) as folder:
         np.random.seed(seed)
         t0 = time.perf_counter()
-        results = module.run(fast=fast, seed=seed, out=out)
+        results = module.run(fast=fast, seed=seed, out=out, **campaign)
         results = {"scenario": scenario_id, "fast": bool(fast), "seed": int(seed), **results,
                    "wall_time_s": time.perf_counter() - t0}
         folder.complete(_jsonable(results))
@@ -131,6 +137,9 @@ def main(argv=None) -> int:
     p_run.add_argument("--fast", action="store_true", help="reduced but honest version (stated in results)")
     p_run.add_argument("--seed", type=_seed, default=0, help="random seed, an integer in [0, 2^32) (default 0)")
     p_run.add_argument("--out", default=None, help="output folder (default out/ID)")
+    p_run.add_argument("--workers", type=int, default=None,
+                       help="campaign scenarios: local worker processes (default: one per core)")
+    p_run.add_argument("--scheduler", default=None, help="campaign scenarios: a Dask scheduler address")
     p_run.add_argument("--force", action="store_true",
                        help="write into a folder that holds another scenario's outputs")
     p_cg = sub.add_parser("codegen", help="generate, build and self-check a scenario's C solvers")
@@ -173,7 +182,8 @@ def _dispatch(args) -> int:
         if args.id not in scenarios.REGISTRY:  # checked first: a KeyError inside a scenario is a bug, not an id
             print(f"error: {UnknownScenarioError(scenarios.unknown_message(args.id))}", file=sys.stderr)
             return 2
-        results = run_scenario(args.id, args.fast, args.seed, args.out, force=args.force)
+        results = run_scenario(args.id, args.fast, args.seed, args.out, force=args.force, workers=args.workers,
+                               scheduler=args.scheduler)
         out = Path(args.out or Path("out") / args.id)
         print(f"{args.id}: done in {results['wall_time_s']:.1f} s{' (fast mode)' if args.fast else ''}")
         print(_summary(results))

@@ -155,6 +155,8 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         variants.setdefault(name, []).append(_case_summary(case, outs, rollouts, seed,
                                                            designs[(case.start, case.variant, case.n)]))
     errors = {str(s): tb_.strip().splitlines()[-1] for s, tb_ in res.failures.items()}
+    harness = _harness_latency(plant, plan, decl, designs[(*VARIANTS[0], grid[-1])], out / "codegen", seed,
+                               3 if fast else 20)
     lat = np.array(latencies) * 1e6
     primary = variants[PRIMARY]
     claims = {
@@ -186,9 +188,42 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "qp_latency_us": {"median": float(np.median(lat)) if len(lat) else None,
                           "p99": float(np.percentile(lat, 99)) if len(lat) else None, "solves": int(len(lat)),
                           "what": "controller step (solve and its Python call) in the loop, primary variant"},
+        "qp_harness_us": harness,
         "campaign_time_s": campaign_s, "total_time_s": time.perf_counter() - t0, "backend": res.backend,
         "rollout_errors": errors, "choices": CHOICES, "claims": claims, "figures": figs,
     }
+
+
+class _Recording:
+    """A solver that remembers every call (state and parameters), for the C harness."""
+
+    def __init__(self, solver):
+        self.solver, self.calls = solver, []
+
+    def solve(self, x, **params):
+        self.calls.append((np.array(x, float), params))
+        return self.solver.solve(x, **params)
+
+
+def _harness_latency(plant, plan, decl, design, codegen_dir, seed, rollouts) -> dict:
+    """(9.12) in the stand-alone C harness along the sequences of real roll-outs (end to end)."""
+    from casadi_rmpc.codegen.harness import build_harness, export_vectors, run_harness
+    from casadi_rmpc.codegen.warm import generate_warm
+
+    rec = _Recording(compile_solver(decl, codegen_dir))
+    rng = np.random.default_rng([seed, 77])
+    for r in range(rollouts):
+        dx0, gain = kd.swingup_perturbation(rng)
+        kd.catch_rollout(plant, Camera(SIGMA, seed=seed + r), rec, design, swingup=plan, swingup_x0=x_init() + dx0,
+                         swingup_gain=gain)
+    src = generate_warm(decl, codegen_dir)
+    fresh = compile_solver(decl, codegen_dir)
+    fresh.reset()
+    vec = Path(codegen_dir) / "catch_sequence.vectors.txt"
+    export_vectors(decl, fresh, [x for x, _ in rec.calls], vec, params=[p for _, p in rec.calls])
+    h = run_harness(build_harness(src, codegen_dir), vec, 20)
+    return {"median": h["median_us"], "p99": h["p99_us"], "cases": len(rec.calls),
+            "self_check_passed": h["self_check_passed"], "what": f"{rollouts} end-to-end roll-outs' solves in order"}
 
 
 def _case_summary(case, outs, requested, seed, design) -> dict:

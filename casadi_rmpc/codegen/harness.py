@@ -11,7 +11,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import BackendError
+from ..errors import BackendError, InvalidArgumentError
 from ..timing import time_calls
 from ..solvers import QPSolver
 from .compile import CODEGEN_PLUGINS, build, generate, load
@@ -29,15 +29,19 @@ def harness_dir() -> Path:
     return d
 
 
-def export_vectors(declaration, solver: QPSolver, states, path) -> int:
-    """Write n_p n_z count, then per state: ok p z.
+def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> int:
+    """Write n_p n_z count, then per state: ok p z. ``params``: per state, the named parameters
+    of that solve (e.g. a shrinking horizon's offsets), default the declaration's.
 
     ok = the solver itself reported success (status optimal, or inaccurate: success reported but
     the residual certificate failed), which is what the C flag reproduces."""
     rows = []
-    for x in states:
-        sol = solver.solve(x)
-        p = declaration.pack(np.asarray(x, float))
+    params = [{}] * len(states) if params is None else list(params)
+    if len(params) != len(states):
+        raise InvalidArgumentError(f"params: {len(params)} entries for {len(states)} states")
+    for x, kw in zip(states, params):
+        sol = solver.solve(x, **kw)
+        p = declaration.pack(np.asarray(x, float), **kw)
         ok = sol.status in ("optimal", "inaccurate")
         z = sol.z if ok else np.zeros(declaration.n_z)
         rows.append(" ".join([str(int(ok))] + [repr(float(v)) for v in p] + [repr(float(v)) for v in z]))
