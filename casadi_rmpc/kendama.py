@@ -193,7 +193,7 @@ class RelativeVelocityPlant:
 
     def step(self, u):
         self.last_command = np.asarray(u, float) + self.predictor.mean_velocity(self.time, self.dt)
-        self.servo.step(self.last_command)
+        self.servo.advance(self.last_command)
         self.time += self.dt
         return self.state()
 

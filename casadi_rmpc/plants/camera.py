@@ -30,6 +30,7 @@ class Camera:
         self.k, self.rate_hz = float(k), float(rate_hz)
         self.rng = np.random.default_rng(seed)
         self._frame, self._noise = None, None  # the current frame's index and its reading
+        self._batch = np.zeros((0, len(self.sigma)))  # frames' noise, drawn in batches (one scipy call each)
         #: when the current frame's position was recorded (its first read), s
         self.stamp = None
 
@@ -57,7 +58,10 @@ class Camera:
         frame = int(np.floor(float(t) * self.rate_hz + 1e-9))
         if frame != self._frame:
             self._frame = frame
-            self._noise = as_vector(position, "position", len(self.sigma)) + self.noise(1)[0]
+            if len(self._batch) == 0:
+                self._batch = self.noise(256)
+            self._noise = as_vector(position, "position", len(self.sigma)) + self._batch[0]
+            self._batch = self._batch[1:]
             self.stamp = float(t)
         return self._noise.copy()
 

@@ -86,15 +86,12 @@ class CupBallPlant(MujocoPlant):
 
     def ball_touches_cup(self) -> bool:
         """Whether MuJoCo reports a contact between the ball and any of the cup's geoms."""
-        if not hasattr(self, "_cup_geoms"):
-            cup = self.model.body("cup").id
-            self._cup_geoms = {g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == cup}
+        if not hasattr(self, "_cup_geom"):
+            self._cup_geom = self.model.geom_bodyid == self.model.body("cup").id  # per geom: on the cup?
             self._ball_geom = self.model.geom("ball_geom").id
-        for c in self.data.contact[:self.data.ncon]:
-            pair = {int(c.geom1), int(c.geom2)}
-            if self._ball_geom in pair and pair & self._cup_geoms:
-                return True
-        return False
+        c = self.data.contact
+        g1, g2 = c.geom1, c.geom2
+        return bool(np.any(((g1 == self._ball_geom) & self._cup_geom[g2]) | ((g2 == self._ball_geom) & self._cup_geom[g1])))
 
     def ball_position(self) -> np.ndarray:
         """The ball centre in world (x, z)."""
@@ -127,9 +124,14 @@ class CupVelocityServo:
         return self.plant.joint_state()[4:6]
 
     def step(self, v_des):
+        self.advance(v_des)
+        return self.plant.state()
+
+    def advance(self, v_des) -> None:
+        """One physics step toward v_des without computing the state."""
         v_des = as_vector(v_des, "v_des", 2)
         force = self.plant.cup_mass * (v_des - self.cup_velocity()) / self.tau + self._weight
-        return self.plant.step(force)
+        self.plant.advance(force)
 
 
 class CommandGain:

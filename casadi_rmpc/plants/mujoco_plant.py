@@ -3,6 +3,8 @@ bounded random disturbance forces, and instability detection (a PlantError for t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._validate import as_matrix, as_vector
@@ -38,6 +40,10 @@ class MujocoPlant:
                 raise InvalidArgumentError(f"readouts: no joint named {name!r} in the model")
             self._qpos.append(int(self.model.jnt_qposadr[jid]))
             self._qvel.append(int(self.model.jnt_dofadr[jid]))
+        self._qpos, self._qvel = np.array(self._qpos, int), np.array(self._qvel, int)
+        w = mujoco.mjtWarning
+        self._warnings = np.array([int(k) for k in (w.mjWARN_BADQACC, w.mjWARN_BADQPOS, w.mjWARN_BADQVEL,
+                                                    w.mjWARN_BADCTRL)])
         self.input_map = as_matrix(input_map, "input_map", rows=self.model.nu)
         self.nx = 2 * len(readouts)
         self.rng = np.random.default_rng(seed)
@@ -78,6 +84,11 @@ class MujocoPlant:
 
     def step(self, u) -> np.ndarray:
         """One MuJoCo step under ctrl = input_map @ u (plus the disturbance force); PlantError if unstable."""
+        self.advance(u)
+        return self.state()
+
+    def advance(self, u) -> None:
+        """``step`` without computing the state (for inner loops that read only what they need)."""
         u = np.atleast_1d(np.asarray(u, float))
         if self._body is not None and self._k % self.hold == 0:
             force = self.rng.uniform(-self._fmax, self._fmax)  # drawn even when off: same random stream
@@ -85,10 +96,6 @@ class MujocoPlant:
         self.data.ctrl[:] = self.input_map @ u
         self._mj.mj_step(self.model, self.data)
         self._k += 1
-        x = self.state()
-        w = self._mj.mjtWarning
-        unstable = any(self.data.warning[k].number > 0
-                       for k in (w.mjWARN_BADQACC, w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADCTRL))
-        if unstable or not np.all(np.isfinite(x)):
-            raise PlantError(f"MuJoCo simulation unstable at step {self._k} (state {x})")
-        return x
+        unstable = self.data.warning.number[self._warnings].any()
+        if unstable or not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()):  # one NaN poisons the sum
+            raise PlantError(f"MuJoCo simulation unstable at step {self._k} (qpos {self.data.qpos})")
