@@ -162,6 +162,7 @@ class BallPredictor:
         self.v0, self.t0 = np.asarray(v0, float), float(t0)
 
     def velocity(self, t: float) -> np.ndarray:
+        """The predicted velocity at time t."""
         return self.v0 + np.array([0.0, -GRAVITY]) * (t - self.t0)
 
     def mean_velocity(self, t: float, dt: float) -> np.ndarray:
@@ -169,6 +170,7 @@ class BallPredictor:
         return self.velocity(t + dt / 2)
 
     def displacement(self, t_a: float, t_b: float) -> np.ndarray:
+        """The predicted displacement from t_a to t_b."""
         return self.mean_velocity(t_a, t_b - t_a) * (t_b - t_a)
 
 
@@ -186,12 +188,15 @@ class RelativeVelocityPlant:
         self.last_command = np.zeros(2)
 
     def reset(self, x0):
+        """Refused: this plant continues the episode its cup-and-ball is in."""
         raise InvalidArgumentError("RelativeVelocityPlant continues an episode; run the loop with x0=None")
 
     def state(self) -> np.ndarray:
+        """The true relative position e."""
         return relative_position(self.cup_ball, self.variant)
 
     def step(self, u):
+        """One physics step under relative velocity u."""
         self.last_command = np.asarray(u, float) + self.predictor.mean_velocity(self.time, self.dt)
         self.servo.advance(self.last_command)
         self.time += self.dt
@@ -211,6 +216,7 @@ class CatchTask:
         self.e, self.noise, self.ball_z, self.target_z, self.contact = [], [], [], [], []
 
     def measure(self, plant, k):
+        """y_t from the camera's latest frame, brought to the present; records the step."""
         cb, t = self.plant.cup_ball, self.plant.time
         frame = self.camera.measure(t, cb.ball_position())
         ball_now = frame + self.plant.predictor.displacement(self.camera.stamp, t)
@@ -225,9 +231,11 @@ class CatchTask:
         return y
 
     def done(self, k, x):
+        """After ``steps`` control steps."""
         return k + 1 >= self.steps
 
     def success(self, result):
+        """The loop ran to its end (the catch's own verdict is ``catch_rollout``'s)."""
         return not result.stopped_early
 
 
@@ -240,6 +248,7 @@ class CatchController:
         self.reset()
 
     def reset(self):
+        """A new roll-out: t = 0, the tube controller reset."""
         self.k, self.tube_steps, self._decel_from = 0, [], None
         self.tube.reset()
 
@@ -298,6 +307,7 @@ class RolloutOutcome:
     trace: dict | None = None
 
     def to_dict(self) -> dict:
+        """Plain fields (picklable, JSON-able)."""
         return dict(self.__dict__)
 
 

@@ -194,23 +194,12 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     }
 
 
-class _Recording:
-    """A solver that remembers every call (state and parameters), for the C harness."""
-
-    def __init__(self, solver):
-        self.solver, self.calls = solver, []
-
-    def solve(self, x, **params):
-        self.calls.append((np.array(x, float), params))
-        return self.solver.solve(x, **params)
-
-
 def _harness_latency(plant, plan, decl, design, codegen_dir, seed, rollouts) -> dict:
     """(9.12) in the stand-alone C harness along the sequences of real roll-outs (end to end)."""
-    from casadi_rmpc.codegen.harness import build_harness, export_vectors, run_harness
+    from casadi_rmpc.codegen.harness import RecordingSolver, build_harness, export_vectors, run_harness
     from casadi_rmpc.codegen.warm import generate_warm
 
-    rec = _Recording(compile_solver(decl, codegen_dir))
+    rec = RecordingSolver(compile_solver(decl, codegen_dir))
     rng = np.random.default_rng([seed, 77])
     for r in range(rollouts):
         dx0, gain = kd.swingup_perturbation(rng)

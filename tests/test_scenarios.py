@@ -34,6 +34,8 @@ REQUIRED_KEYS = {
     "s8_5_1_icl_failure_probability": ["cases", "rebuilds", "choices", "figures"],
     "s9_3_3_camera_noise_histogram": ["cases", "noise_model", "stale_frame_share_at_100Hz", "choices", "figures"],
     "s8_5_2_icl_safety_performance": ["cases", "rebuilds", "choices", "figures"],
+    "s9_4_2_mujoco_catches": ["cases", "end_to_end", "variants", "qp_latency_us", "qp_harness_us", "campaign_time_s",
+                              "choices", "figures"],
 }
 ICL = {"s8_5_1_icl_failure_probability", "s8_5_2_icl_safety_performance"}
 CH6 = {"s5_5_1_lipschitz_exploration", "s5_5_2_lipschitz_robust_control", "s6_6_offset_adaptation", "s6_7_1_lpv_roa_enlargement", "s6_7_2_lpv_computation_times"}
@@ -93,6 +95,16 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
             assert {"epsilon", "j_bar", "eps_hat", "eps_hat_ci95", "cost_ratio", "certificate"} <= set(c)
         hull = results["cases"][0]
         assert hull["eps_hat"] == 0.0 and hull["set_inside_true_constraints"]  # Prop. 8.2
+    elif scenario_id == "s9_4_2_mujoco_catches":  # one case per n with the keys; nothing lost
+        assert not results["rollout_errors"] and results["claims"]["no_campaign_crash"]
+        assert results["qp_harness_us"]["self_check_passed"] and results["qp"]["builds"] == 1
+        for cases in results["variants"].values():
+            assert [c["n"] for c in cases] == results["n_grid"]
+            for c in cases:
+                assert {"n", "rollouts", "catches", "catch_rate", "ci95", "author_criterion_rate",
+                        "trial_failures"} <= set(c) and c["rollouts"] == c["requested"]
+                assert c["ci95"][0] <= c["catch_rate"] <= c["ci95"][1]
+                assert c["infeasible_steps"] == 0 and c["design_feasible"]  # V̂(n) ⊇ V: (9.12) never lost
     elif scenario_id == "s9_3_3_camera_noise_histogram":  # (9.16) holds within each interval
         assert results["claims"]["failure_rate_within_epsilon"] and results["cases"]
     elif scenario_id.startswith("s7_5_"):  # LRBF: one entry per (family, α), per-iteration lists, no lost runs

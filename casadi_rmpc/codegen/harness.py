@@ -17,7 +17,7 @@ from ..solvers import QPSolver
 from .compile import CODEGEN_PLUGINS, build, generate, load
 from .warm import WarmDaqpSolver, generate_warm
 
-__all__ = ["harness_dir", "export_vectors", "build_harness", "run_harness", "codegen_report", "warm_report"]
+__all__ = ["harness_dir", "RecordingSolver", "export_vectors", "build_harness", "run_harness", "codegen_report", "warm_report"]
 
 
 def harness_dir() -> Path:
@@ -27,6 +27,23 @@ def harness_dir() -> Path:
     if not (d / "main.c").exists():
         raise BackendError(f"the C harness is not at {d}: the installation is incomplete")
     return d
+
+
+class RecordingSolver:
+    """A solver that remembers every call (state and named parameters): the sequence a control
+    loop asked for, to replay in the C harness (``export_vectors(..., params=...)``) or in a benchmark."""
+
+    def __init__(self, solver):
+        self.solver, self.calls = solver, []
+
+    @property
+    def declaration(self):
+        return self.solver.declaration
+
+    def solve(self, x, **params):
+        """Record the call, then solve it."""
+        self.calls.append((np.array(x, float), params))
+        return self.solver.solve(x, **params)
 
 
 def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> int:

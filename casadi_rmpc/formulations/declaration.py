@@ -226,12 +226,29 @@ class Declaration:
         state = self.mpc.state_parameter if self.mpc is not None else None
         if state is not None and state in params:
             raise InvalidArgumentError(f"{self.name}: pass the measured state as x, not as {state!r}")
-        p = np.empty(self.n_p)
-        for name, (sl, default) in self.parameters.items():
-            value = (default if x is None else x) if name == state else params.get(name, default)
-            p[sl] = as_vector(np.ravel(value), name, sl.stop - sl.start)
-            if name in self.set_parameters and name in params:
-                self._check_nonempty(name, p[sl])
+        defaults = self.__dict__.get("_packed_defaults")
+        if defaults is None:  # packed once, beside the frozen fields
+            defaults = np.empty(self.n_p)
+            for sl, default in self.parameters.values():
+                defaults[sl] = default
+            self.__dict__["_packed_defaults"] = defaults
+        p = defaults.copy()
+        given = dict(params)
+        if state is not None and x is not None:
+            given[state] = x
+        for name, value in given.items():
+            sl = self.parameters[name][0]
+            v = np.asarray(value, dtype=float).ravel() if not isinstance(value, np.ndarray) or value.dtype != float \
+                else value.ravel()
+            if v.size != sl.stop - sl.start:
+                as_vector(v, name, sl.stop - sl.start)  # raises the dimension error
+            p[sl] = v
+        if not np.isfinite(p).all():
+            for name in given:  # the standard error, naming the parameter
+                as_vector(p[self.parameters[name][0]], name)
+        for name in params:
+            if name in self.set_parameters:
+                self._check_nonempty(name, p[self.parameters[name][0]])
         return p
 
     def _check_nonempty(self, name: str, h: np.ndarray) -> None:

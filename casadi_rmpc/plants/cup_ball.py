@@ -114,9 +114,11 @@ class CupVelocityServo:
         self._weight = np.array([0.0, (plant.cup_mass + plant.ball_mass) * 9.81])
 
     def reset(self, x0):
+        """Reset the cup-and-ball to model state x0."""
         return self.plant.reset(x0)
 
     def state(self):
+        """The cup-and-ball's state."""
         return self.plant.state()
 
     def cup_velocity(self) -> np.ndarray:
@@ -124,6 +126,7 @@ class CupVelocityServo:
         return self.plant.joint_state()[4:6]
 
     def step(self, v_des):
+        """One physics step toward cup velocity v_des; the new state."""
         self.advance(v_des)
         return self.plant.state()
 
@@ -141,10 +144,13 @@ class CommandGain:
         self.plant, self.gain, self.dt, self.nx = plant, float(gain), plant.dt, plant.nx
 
     def reset(self, x0):
+        """Reset the wrapped plant."""
         return self.plant.reset(x0)
 
     def state(self):
+        """The wrapped plant's state."""
         return self.plant.state()
 
     def step(self, u):
+        """Step the wrapped plant under gain x u."""
         return self.plant.step(self.gain * np.asarray(u, float))
