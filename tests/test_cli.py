@@ -109,3 +109,9 @@ class _noop:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_workers_only_for_campaign_scenarios(tmp_path, capsys):
+    assert main(["run", "sets_p2_25", "--workers", "2", "--out", str(tmp_path / "a")]) == 2
+    assert "runs no campaign" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "results.json").exists()
