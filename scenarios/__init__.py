@@ -39,6 +39,8 @@ REGISTRY: dict[str, str] = {
     "s9_2_swingup_rollouts": "casadi_rmpc.scenarios.s9_2_swingup_rollouts",
     "s9_3_3_camera_noise_histogram": "casadi_rmpc.scenarios.s9_3_3_camera_noise_histogram",
     "s9_4_2_mujoco_catches": "casadi_rmpc.scenarios.s9_4_2_mujoco_catches",
+    "s10_4_2_strategy_trajectories": "casadi_rmpc.scenarios.s10_4_2_strategy_trajectories",
+    "s10_4_3_strategy_100_trials": "casadi_rmpc.scenarios.s10_4_3_strategy_100_trials",
 }
 
 

@@ -1,0 +1,82 @@
+"""The leader's MPC of Ch. 10 in its tractable form (10.19), declared once as an NLP.
+
+min Σ_{k=1}^N (T(S_k) - S_tar)' Q_s (T(S_k) - S_tar) + u_{k-1}' Q_i u_{k-1}
+      + Σ_{i=1}^d Σ_j mask_j ℓ(‖α_i [S_k,1; S_k,3] + (1 - α_i) R_k - c_j‖)
+s.t.  S_k = S_{k-1} + T_s f_c(S_{k-1}, u_{k-1}, K_2 u_{k-1})   (Euler, (10.10c): v = f_1(u) = K_2 u)
+      u_k ∈ U (10.5),  S_0 = Ŝ_t^(l)
+
+- The obstacle set C_{l,t} is a point cloud: a fixed-capacity parameter buffer ``obstacles``
+  (capacity x 2) with a 0/1 ``obstacle_mask``, so new points never rebuild the solver (the caller
+  keeps the points nearest the rod in the buffer).
+- dist(x, C) of (10.19) is a minimum over the cloud, which is not smooth; ℓ is applied to every
+  point's distance and summed. ℓ(d) = w_obs max(0, d_s - d)² / (d + ε) vanishes beyond d_s, so the
+  sum differs from ℓ(dist) only where several points are within d_s, and it is C¹ (IPOPT needs
+  derivatives; the author's ℓ, 6/(0.001 + d) within 0.3 m and 0.1 outside, is discontinuous).
+- T(S) is the tracked state: S itself, or (after a role switch, ``track_follower`` = 1) the
+  follower's [X_f, Ẋ_f, Y_f, Ẏ_f, θ + π, θ̇]: "penalizing the deviation of the initial leader from
+  S_tar" (§10.3.6).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InvalidArgumentError
+from ..systems.rod import RodParameters, rod_transport
+from .declaration import Declaration, DeclarationBuilder, ProblemKind, quad
+
+__all__ = ["leader_nmpc", "obstacle_cost", "ALPHAS"]
+
+#: α samples along the rod (d = 11: both robots and nine points between)
+ALPHAS = tuple(np.linspace(0.0, 1.0, 11))
+
+
+def obstacle_cost(d, d_s: float = 0.3, weight: float = 150.0, eps: float = 0.01):
+    """ℓ of (10.19) (see the module docstring); works on CasADi and numpy values."""
+    gap = d_s - d
+    if isinstance(d, (ca.SX, ca.MX, ca.DM)):
+        return weight * ca.fmax(gap, 0) ** 2 / (d + eps)
+    return weight * np.maximum(gap, 0.0) ** 2 / (np.asarray(d) + eps)
+
+
+def leader_nmpc(*, N: int = 3, dt: float = 0.03, K2: float = 0.5, capacity: int = 96,
+                Q_s=(120.0, 4.0, 120.0, 4.0, 0.0, 0.01), Q_i=(0.05, 0.05, 0.01), u_max=(5.0, 5.0, 0.5),
+                params: RodParameters = RodParameters(), alphas=ALPHAS, d_s: float = 0.3,
+                weight: float = 150.0) -> Declaration:
+    """(10.19) with Table 10.1's N, T_s, K_2 and §10.4.1's weights (see the module docstring)."""
+    if not (0.0 <= K2 < 1.0):
+        raise InvalidArgumentError(f"K2 = {K2}: §10.3.1 takes K_2 in [0, 1)")
+    if capacity < 1 or N < 1:
+        raise InvalidArgumentError("N and capacity must be positive")
+    model = rod_transport(params)
+    f = model.f
+    Qs, Qi = np.diag(Q_s), np.diag(Q_i)
+    L = params.length
+    b = DeclarationBuilder("leader_nmpc", ProblemKind.NLP)
+    S, _ = b.initial_state(6)
+    obs = b.parameter("obstacles", np.zeros(2 * capacity))
+    mask = b.parameter("obstacle_mask", np.zeros(capacity))
+    target = b.parameter("target", [3.0, 0.0, 3.95, 0.0, 0.0, 0.0])
+    w = b.parameter("track_follower", [0.0])
+    C = ca.reshape(obs, 2, capacity)
+    us = []
+    for k in range(N):
+        u = b.variable(f"u_{k}", 3, lb=-np.asarray(u_max), ub=np.asarray(u_max))
+        us.append(u)
+        S = S + dt * f(S, ca.vertcat(u, K2 * u), ca.DM.zeros(0, 1))  # Euler, v = K_2 u
+        th, thd = S[4], S[5]
+        lead = ca.vertcat(S[0], S[2])
+        R = lead - L * ca.vertcat(ca.cos(th), ca.sin(th))
+        fol = ca.vertcat(R[0], S[1] + L * ca.sin(th) * thd, R[1], S[3] - L * ca.cos(th) * thd, th + np.pi, thd)
+        tracked = (1 - w) * S + w * fol
+        b.cost += quad(tracked - target, Qs) + quad(u, Qi)
+        for a in alphas:
+            p = a * lead + (1 - a) * R
+            dist = ca.sqrt(ca.sum1((C - ca.repmat(p, 1, capacity)) ** 2) + 1e-9)
+            b.cost += ca.dot(mask, obstacle_cost(dist.T, d_s, weight))
+    b.outputs["u0"] = us[0]
+    b.outputs["u"] = ca.vertcat(*us)
+    return b.build({"formulation": "leader MPC (10.19)", "N": N, "T_s": dt, "K2": K2, "capacity": capacity,
+                    "alphas": list(alphas), "obstacle_cost": f"{weight} max(0, {d_s} - d)^2 / (d + 0.01), summed",
+                    "discretization": "Euler at T_s (the author's), v = K_2 u"})

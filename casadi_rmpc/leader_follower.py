@@ -1,0 +1,421 @@
+"""Algorithm 7 — collaborative obstacle avoidance with environment learning (Ch. 10).
+
+Two point robots carry a rod through obstacles they only see with short-range lidars, without
+communicating. Per sampling period T_s (Algorithm 7, with Table 10.1's δ):
+
+1. the leader senses, then solves its MPC (10.19) (``formulations.leader_nmpc``, declared once;
+   its point cloud is a parameter buffer) and applies u_t (10.11) over the whole period;
+2. on [t, t + δ) the follower keeps its previous input; at t + δ it infers û_t from its own
+   measurements (Appendix: the Euler step over δ is linear in u), senses, finds its critical
+   obstacle point (10.6) and applies (10.13) on [t + δ, t + T_s);
+3. at t + T_s the leader infers v̂ from the step over [t + δ, t + T_s) (the footnote's μ = T_s - δ:
+   with Table 10.1's δ = 0.02 s > T_s / 2, t + 2δ lies past the period), and where v̂ departs from
+   K_2 u it recovers φ̂, d̂ (10.20) and the critical point (10.15), added to its obstacles (10.16);
+4. both evaluate the switch (10.18) with their own estimates; a switch exchanges the roles, the
+   obstacle memories, and which robot the cost tracks.
+
+Strategies (§10.4): ``no_learning`` (the leader uses only what it sees), ``no_switching``
+(learning, fixed roles), ``algorithm7``.
+
+Choices the text leaves open (``CHOICES``): d_cr = 1.1 m (the prose and the author's code; Table
+10.1's 1.4 m exceeds the 1.2 m lidar range, so points between could never be seen); the reaction
+of (10.8) pushes the follower *away* from the critical point (as printed, [cos φ, -sin φ] in the
+rod frame points at it; the author's code adds π to φ); the obstacle layout of the author's code.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InvalidArgumentError
+from .formulations.leader_nmpc import leader_nmpc
+from .systems.rod import RodParameters, follower_state, rod_transport, swap_roles
+
+__all__ = ["Layout", "random_layout", "lidar_scan", "rod_hits", "ObstacleMemory", "Config", "TrialResult",
+           "run_trial", "follower_reaction", "infer_critical_point", "STRATEGIES", "LeaderFollowerTrial", "CHOICES", "S0", "S_TAR"]
+
+STRATEGIES = ("no_learning", "no_switching", "algorithm7")
+S0 = np.array([7.5, 0.0, 7.2, 0.0, 0.1, 0.0])
+S_TAR = np.array([3.0, 0.0, 3.95, 0.0, 0.0, 0.0])
+CHOICES = {
+    "d_cr": "1.1 m (prose, author's code); Table 10.1 says 1.4 m, beyond the 1.2 m lidar range",
+    "reaction_sign": "(10.8)'s reaction pushes the follower away from its critical point (φ + π, as the author's code)",
+    "K1": "diag(F̄_a (1 - K_2) / d_cr, F̄_p (1 - K_2) / d_cr, 0) (the text's; the author's code uses 0.75 F̄ / d_cr)",
+    "discretization": "Euler, as the author's code: [t, t + δ) with (u_t, v_prev), [t + δ, t + T_s) with (u_t, v_t)",
+    "leader_inference": "at t + T_s from the step over [t + δ, t + T_s) (μ = T_s - δ; t + 2δ > t + T_s for δ = 0.02)",
+    "inference_threshold": "the leader infers a critical point when |v̂ - K_2 u| >= 0.05 N (the author's code: 1 N)",
+    "obstacle_cost": "ℓ(d) = 150 max(0, 0.3 - d)² / (d + 0.01), summed over the cloud (smooth; the author's is not)",
+    "buffer": "the NLP sees the 96 stored points nearest the rod within 1 m (points on a 2 cm grid)",
+    "layout": "the author's code: Obs1 [3.8+a, 3.9+a] x [6-b, 7-b], Obs2 [5.1-c, 5.8-c] x [4.5+e, 5+e], "
+              "Obs3 [6.5, 8] x [3, 6]; a ~ U(0, 0.2), b ~ U(0, 0.5), c ~ U(0, 0.4), e ~ U(0, 0.2)",
+    "lidar": "100 rays at 3.6° (endpoint excluded), range 1.2 m, first hit per ray",
+    "success": "no collision (the rod segment meets no obstacle) and the initial leader within 0.5 m of S_tar "
+               "within 90 steps",
+    "solver": "IPOPT, warm-started from the shifted previous solution",
+}
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Axis-aligned box obstacles (x_lo, x_hi, y_lo, y_hi) in a room [0, size]²."""
+
+    boxes: tuple
+    size: float = 10.0
+
+    def contains(self, p) -> bool:
+        """Whether point p lies inside (or on) an obstacle."""
+        x, y = float(p[0]), float(p[1])
+        return any(a <= x <= b and c <= y <= d for a, b, c, d in self.boxes)
+
+
+def random_layout(rng) -> Layout:
+    """The author's randomized layout (see ``CHOICES``)."""
+    a, b = rng.uniform(0, 0.2), rng.uniform(0, 0.5)
+    c, e = rng.uniform(0, 0.4), rng.uniform(0, 0.2)
+    return Layout(((3.8 + a, 3.9 + a, 6.0 - b, 7.0 - b), (5.1 - c, 5.8 - c, 4.5 + e, 5.0 + e), (6.5, 8.0, 3.0, 6.0)))
+
+
+def lidar_scan(p, layout: Layout, rays: int = 100, reach: float = 1.2) -> np.ndarray:
+    """First hits of ``rays`` rays from p within ``reach`` (slab method): an (k, 2) point cloud."""
+    p = np.asarray(p, float)
+    ang = np.linspace(0.0, 2 * np.pi, rays, endpoint=False)
+    d = np.c_[np.cos(ang), np.sin(ang)]
+    best = np.full(rays, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        for a, b, c, e in layout.boxes:
+            t1, t2 = (a - p[0]) * inv[:, 0], (b - p[0]) * inv[:, 0]
+            t3, t4 = (c - p[1]) * inv[:, 1], (e - p[1]) * inv[:, 1]
+            tmin = np.maximum(np.nan_to_num(np.minimum(t1, t2), nan=-np.inf), np.nan_to_num(np.minimum(t3, t4), nan=-np.inf))
+            tmax = np.minimum(np.nan_to_num(np.maximum(t1, t2), nan=np.inf), np.nan_to_num(np.maximum(t3, t4), nan=np.inf))
+            hit = (tmax >= np.maximum(tmin, 0.0))
+            t = np.where(tmin >= 0, tmin, 0.0)  # inside a box: distance 0
+            best = np.where(hit & (t < best), t, best)
+    ok = best <= reach
+    return p + d[ok] * best[ok, None]
+
+
+def rod_hits(S, layout: Layout, params: RodParameters = RodParameters()) -> bool:
+    """Whether the rod segment (both robots included) meets an obstacle (Liang-Barsky clipping)."""
+    lead = np.array([S[0], S[2]])
+    fol = lead - params.length * np.array([np.cos(S[4]), np.sin(S[4])])
+    d = lead - fol
+    for a, b, c, e in layout.boxes:
+        t0, t1 = 0.0, 1.0
+        ok = True
+        for pk, qk in ((-d[0], fol[0] - a), (d[0], b - fol[0]), (-d[1], fol[1] - c), (d[1], e - fol[1])):
+            if abs(pk) < 1e-15:
+                if qk < 0:
+                    ok = False
+                    break
+                continue
+            r = qk / pk
+            if pk < 0:
+                t0 = max(t0, r)
+            else:
+                t1 = min(t1, r)
+            if t0 > t1:
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+class ObstacleMemory:
+    """Stored obstacle points (a 2 cm grid: one point per cell), and the buffer an NLP sees."""
+
+    def __init__(self, cell: float = 0.02):
+        self.cell, self._cells = cell, {}
+
+    def add(self, points) -> int:
+        """Store finite points; returns how many non-finite ones were dropped (a NaN lidar return)."""
+        pts = np.asarray(points, float).reshape(-1, 2)
+        finite = np.all(np.isfinite(pts), axis=1)
+        for q in pts[finite]:
+            self._cells.setdefault((int(np.floor(q[0] / self.cell)), int(np.floor(q[1] / self.cell))), q)
+        return int(np.sum(~finite))
+
+    @property
+    def points(self) -> np.ndarray:
+        return np.array(list(self._cells.values())).reshape(-1, 2)
+
+    def __len__(self) -> int:
+        return len(self._cells)
+
+    def buffer(self, S, capacity: int, params: RodParameters, radius: float = 1.0):
+        """(obstacles, mask, overflow): the points nearest the rod within ``radius``."""
+        obs, mask = np.zeros((capacity, 2)), np.zeros(capacity)
+        P = self.points
+        if len(P) == 0:
+            return obs.ravel(), mask, 0
+        lead = np.array([S[0], S[2]])
+        fol = lead - params.length * np.array([np.cos(S[4]), np.sin(S[4])])
+        d = lead - fol
+        t = np.clip(((P - fol) @ d) / (d @ d), 0.0, 1.0)
+        dist = np.linalg.norm(P - (fol + t[:, None] * d), axis=1)
+        near = np.flatnonzero(dist <= radius)
+        near = near[np.argsort(dist[near])]
+        keep = near[:capacity]
+        obs[:len(keep)], mask[:len(keep)] = P[keep], 1.0
+        return obs.ravel(), mask, int(max(0, len(near) - capacity))
+
+
+@dataclass(frozen=True)
+class Config:
+    """Table 10.1 and §10.4.1 (see ``CHOICES`` for what the text leaves open)."""
+
+    dt: float = 0.03
+    delta: float = 0.02
+    K2: float = 0.5
+    d_cr: float = 1.1
+    d_thr: float = 0.8
+    F_a: float = 5.0
+    F_p: float = 5.0
+    tau: float = 0.5
+    steps: int = 90
+    reach: float = 1.2
+    rays: int = 100
+    goal_radius: float = 0.5
+    infer_threshold: float = 0.05
+    params: RodParameters = RodParameters()
+
+    @property
+    def K1(self) -> np.ndarray:
+        return np.diag([self.F_a * (1 - self.K2) / self.d_cr, self.F_p * (1 - self.K2) / self.d_cr, 0.0])
+
+
+@dataclass
+class TrialResult:
+    """One trial: outcome ("success", "collision", "timeout", "invalid_start", "blocked_target"),
+    steps, the trajectory, switches, inferred and true critical points, solver statistics."""
+
+    strategy: str
+    outcome: str
+    steps: int
+    states: list = field(default_factory=list)
+    leader_is_initial: list = field(default_factory=list)
+    switches: list = field(default_factory=list)
+    inferred_points: list = field(default_factory=list)
+    true_critical_points: list = field(default_factory=list)
+    leader_points: list = field(default_factory=list)
+    solve_ms: list = field(default_factory=list)
+    solver_failures: int = 0
+    dropped_returns: int = 0
+    buffer_overflow: int = 0
+    follower_inference_error: float = 0.0
+    leader_inference_error: float = 0.0
+    switch_mismatches: int = 0
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _critical_point(R, Rdot, cloud, d_cr):
+    """(10.6): the nearest point within d_cr (ties: the largest velocity component toward it)."""
+    if len(cloud) == 0:
+        return None
+    dist = np.linalg.norm(cloud - R, axis=1)
+    inside = np.flatnonzero(dist <= d_cr)
+    if len(inside) == 0:
+        return None
+    dmin = dist[inside].min()
+    ties = inside[dist[inside] <= dmin + 1e-9]
+    if len(ties) > 1 and np.linalg.norm(Rdot) > 0:
+        score = [(Rdot @ (cloud[i] - R)) / (np.linalg.norm(Rdot) * dist[i]) for i in ties]
+        return cloud[ties[int(np.argmax(score))]]
+    return cloud[ties[0]]
+
+
+def follower_reaction(R, lead, crit, cfg: Config) -> tuple[np.ndarray, float]:
+    """(10.8)'s reaction K_1 (d_cr - d)[cos ψ, -sin ψ, 0] in the rod frame, ψ = φ + π (away from
+    the critical point; see ``CHOICES``), φ the angle from (lead - R) to (crit - R); and d."""
+    to_obs, to_lead = np.asarray(crit) - R, np.asarray(lead) - R
+    d = float(np.linalg.norm(to_obs))
+    phi = np.arctan2(to_obs[0] * to_lead[1] - to_obs[1] * to_lead[0], to_obs @ to_lead)
+    psi = phi + np.pi
+    return cfg.K1 @ ((cfg.d_cr - d) * np.array([np.cos(psi), -np.sin(psi), 0.0])), d
+
+
+def infer_critical_point(S, diff, cfg: Config) -> tuple[np.ndarray, float]:
+    """The leader's (10.20a)-(10.20b) and (10.14)-(10.15): from the follower's inferred extra force
+    ``diff`` = (v̂ - K_2 u)[:2] at joint state S, the critical point Ĉ and its distance d̂."""
+    mag = float(np.linalg.norm(diff))
+    psi = -np.arctan2(diff[1], diff[0])  # (10.20a): the reaction's angle ψ = φ + π
+    k1a, k1p = cfg.K1[0, 0], cfg.K1[1, 1]
+    d_hat = cfg.d_cr - mag / np.sqrt((k1a * np.cos(psi)) ** 2 + (k1p * np.sin(psi)) ** 2)  # (10.20b)
+    phi_hat, th = psi - np.pi, S[4]
+    R = np.array([S[0], S[2]]) - cfg.params.length * np.array([np.cos(th), np.sin(th)])  # (10.14)
+    return R + d_hat * np.array([np.cos(th - phi_hat), np.sin(th - phi_hat)]), d_hat  # (10.15)
+
+
+class _Model:
+    """The joint model's pieces the robots use: f_c and its input Jacobians (linear in u and v)."""
+
+    def __init__(self, params):
+        import casadi as ca
+
+        sys_ = rod_transport(params)
+        self.f = sys_.f
+        w = sys_.u
+        jac = ca.jacobian(sys_.xdot, w)
+        self.B = ca.Function("B", [sys_.x, w], [jac])
+        self.params = params
+
+    def xdot(self, S, u, v):
+        return np.asarray(self.f(S, np.r_[u, v], []), float).ravel()
+
+    def infer(self, S_a, S_b, h, known, which):
+        """The unknown robot's input from an Euler step S_b = S_a + h f_c(S_a, u, v): the velocity
+        rows (2, 4, 6) are affine in it with an invertible 3x3 block (Assumptions 10.4-10.5)."""
+        rows = [1, 3, 5]
+        zeros = np.zeros(3)
+        w0 = np.r_[zeros, known] if which == "leader" else np.r_[known, zeros]
+        base = self.xdot(S_a, w0[:3], w0[3:])[rows]
+        B = np.asarray(self.B(S_a, w0), float)[rows]
+        Bx = B[:, :3] if which == "leader" else B[:, 3:]
+        acc = (np.asarray(S_b) - np.asarray(S_a))[rows] / h
+        return np.linalg.solve(Bx, acc - base)
+
+
+def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, capacity: int | None = None,
+              record: bool = False) -> TrialResult:
+    """One trial of ``strategy`` on ``layout`` with the leader's NLP ``solver`` (declared by
+    ``leader_nmpc``; interpreted or compiled)."""
+    if strategy not in STRATEGIES:
+        raise InvalidArgumentError(f"strategy {strategy!r} unknown; valid: {', '.join(STRATEGIES)}")
+    p = cfg.params
+    model = _Model(p)
+    cap = capacity or len(solver.declaration.parameters["obstacle_mask"][1])
+    res = TrialResult(strategy, "timeout", 0)
+    S = S0.copy()
+    if layout.contains(S_TAR[[0, 2]]):
+        res.outcome = "blocked_target"
+        return res
+    if rod_hits(S, layout, p):
+        res.outcome = "invalid_start"
+        return res
+    lead_mem, fol_mem, inferred = ObstacleMemory(), ObstacleMemory(), ObstacleMemory()
+    v_prev = np.zeros(3)
+    initial_leads = True  # is the current leader the initial one?
+    plan = None
+    f_err, l_err = [], []
+    for k in range(cfg.steps):
+        lead_pos = np.array([S[0], S[2]])
+        res.dropped_returns += lead_mem.add(lidar_scan(lead_pos, layout, cfg.rays, cfg.reach))
+        known = ObstacleMemory()
+        known._cells = dict(lead_mem._cells)
+        if strategy != "no_learning":
+            known._cells.update(inferred._cells)
+        obs, mask, over = known.buffer(S, cap, p)
+        res.buffer_overflow = max(res.buffer_overflow, over)
+        target = S_TAR
+        z0 = None
+        if plan is not None:
+            z0 = np.r_[S, plan[3:], plan[-3:]]  # the shifted previous solution: x_0, u_1.., u_{N-1}, u_{N-1}
+        t0 = time.perf_counter()
+        sol = solver.solve(S, obstacles=obs, obstacle_mask=mask, target=target,
+                           track_follower=[0.0 if initial_leads else 1.0], **({"z_init": z0} if z0 is not None else {}))
+        res.solve_ms.append((time.perf_counter() - t0) * 1e3)
+        if sol.success:
+            plan = np.asarray(sol.plan["u"]).ravel()
+            u = plan[:3].copy()
+        else:  # a logged fallback: the previous plan's next input, else nothing
+            res.solver_failures += 1
+            u = plan[3:6].copy() if plan is not None else np.zeros(3)
+            plan = None if plan is None else np.r_[plan[3:], plan[-3:]]
+        u = np.clip(u, -np.array([cfg.F_a, cfg.F_p, cfg.tau]), [cfg.F_a, cfg.F_p, cfg.tau])
+        # [t, t + δ): the follower keeps its previous input
+        S_d = S + cfg.delta * model.xdot(S, u, v_prev)
+        # t + δ: the follower infers û, senses, reacts (10.13)
+        u_hat = model.infer(S, S_d, cfg.delta, v_prev, "leader")
+        f_err.append(float(np.max(np.abs(u_hat - u))))
+        fs = follower_state(S_d, p)
+        R, Rdot = fs[[0, 2]], fs[[1, 3]]
+        res.dropped_returns += fol_mem.add(lidar_scan(R, layout, cfg.rays, cfg.reach))
+        crit = _critical_point(R, Rdot, fol_mem.points, cfg.d_cr)
+        v = cfg.K2 * u_hat
+        fol_switch = False
+        if crit is not None:
+            reaction, d = follower_reaction(R, np.array([S_d[0], S_d[2]]), crit, cfg)
+            v = v + reaction
+            fol_switch = d <= cfg.d_thr
+            if record:
+                res.true_critical_points.append(crit.tolist())
+        v = np.clip(v, -np.array([cfg.F_a, cfg.F_p, cfg.tau]), [cfg.F_a, cfg.F_p, cfg.tau])
+        # [t + δ, t + T_s)
+        h = cfg.dt - cfg.delta
+        S_next = S_d + h * model.xdot(S_d, u, v)
+        # t + T_s: the leader infers v̂ and, where it departs from K_2 u, the critical point (10.14)-(10.16)
+        v_hat = model.infer(S_d, S_next, h, u, "follower")
+        l_err.append(float(np.max(np.abs(v_hat - v))))
+        lead_switch = False
+        diff = v_hat[:2] - cfg.K2 * u[:2]
+        mag = float(np.linalg.norm(diff))
+        if strategy != "no_learning" and mag >= cfg.infer_threshold:
+            c_hat, d_hat = infer_critical_point(S_d, diff, cfg)
+            inferred.add(c_hat[None, :])
+            if record:
+                res.inferred_points.append(c_hat.tolist())
+            lead_switch = d_hat <= cfg.d_thr
+        v_prev = v
+        S = S_next
+        if strategy == "algorithm7":
+            res.switch_mismatches += int(lead_switch != fol_switch)
+            if lead_switch and fol_switch:  # (10.18), simultaneous
+                S = swap_roles(S, p)
+                lead_mem, fol_mem = fol_mem, lead_mem
+                inferred = ObstacleMemory()  # the new leader's inferred points are its own now
+                initial_leads = not initial_leads
+                plan = None
+                res.switches.append(k + 1)
+        if record:
+            res.states.append(S.tolist())
+            res.leader_is_initial.append(initial_leads)
+            res.leader_points = lead_mem.points.tolist() if initial_leads else fol_mem.points.tolist()
+        res.steps = k + 1
+        if rod_hits(S, layout, p):
+            res.outcome = "collision"
+            break
+        first = np.array([S[0], S[2]]) if initial_leads else follower_state(S, p)[[0, 2]]
+        if np.linalg.norm(first - S_TAR[[0, 2]]) <= cfg.goal_radius:
+            res.outcome = "success"
+            break
+    res.follower_inference_error = max(f_err) if f_err else 0.0
+    res.leader_inference_error = max(l_err) if l_err else 0.0
+    return res
+
+
+@dataclass(frozen=True)
+class LeaderFollowerTrial:
+    """A picklable campaign task: seed = layout index * 10 + strategy index (one interpreted or
+    compiled leader NLP per worker process)."""
+
+    seed: int
+    codegen_dir: str = ""
+    capacity: int = 96
+
+    def __call__(self, s: int) -> dict:
+        layout_id, j = divmod(int(s), 10)
+        cache = _WORKER.setdefault((self.codegen_dir, self.capacity), {})
+        if "solver" not in cache:
+            from .solvers import NLPSolver
+
+            decl = leader_nmpc(capacity=self.capacity)
+            if self.codegen_dir:
+                from .codegen import compile_solver
+
+                cache["solver"] = compile_solver(decl, self.codegen_dir)
+            else:
+                cache["solver"] = NLPSolver(decl)
+        layout = random_layout(np.random.default_rng([self.seed, layout_id]))
+        out = run_trial(STRATEGIES[j], layout, cache["solver"]).to_dict()
+        out["layout"] = [list(b) for b in layout.boxes]
+        out["layout_id"] = layout_id
+        return out
+
+
+_WORKER: dict = {}

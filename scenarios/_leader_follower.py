@@ -1,0 +1,78 @@
+"""Ch. 10's scenarios (E26, E27): Algorithm 7 and its two ablations on the text's model."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from casadi_rmpc import leader_follower as lf
+from casadi_rmpc import plotting
+from casadi_rmpc.systems.rod import RodParameters, follower_state
+
+TEXT_TABLE_10_2 = {"no_learning": {"success": 0.00, "collision": 1.00, "timeout": 0.00, "avg_steps_cft": None},
+                   "no_switching": {"success": 0.24, "collision": 0.56, "timeout": 0.20, "avg_steps_cft": 87},
+                   "algorithm7": {"success": 0.86, "collision": 0.14, "timeout": 0.00, "avg_steps_cft": 49}}
+LABELS = {"no_learning": "Strategy 1: no environment learning", "no_switching": "Strategy 2: no role switching",
+          "algorithm7": "Strategy 3: Algorithm 7"}
+
+
+def draw_trial(ax, trial: dict, layout, title: str) -> None:
+    """Rod snapshots (yellow), leader (red) and follower (blue) dots, the leader's own obstacle
+    points (red x), inferred critical points (blue x), the target (red star)."""
+    import matplotlib.patches as mpatches
+
+    p = RodParameters()
+    for a, b, c, e in layout.boxes:
+        ax.add_patch(mpatches.Rectangle((a, c), b - a, e - c, color="0.6"))
+    S = np.array(trial["states"])
+    lead_initial = np.array(trial["leader_is_initial"], bool)
+    for k in range(0, len(S), 3):
+        lead = np.array([S[k, 0], S[k, 2]])
+        fol = follower_state(S[k], p)[[0, 2]]
+        first, second = (lead, fol) if lead_initial[k] else (fol, lead)
+        ax.plot([lead[0], fol[0]], [lead[1], fol[1]], "-y", lw=1)
+        ax.plot(*first, "or", ms=3)
+        ax.plot(*second, "ob", ms=3)
+    pts = np.array(trial["leader_points"]).reshape(-1, 2)
+    if len(pts):
+        ax.plot(pts[:, 0], pts[:, 1], "xr", ms=2)
+    inf = np.array(trial["inferred_points"]).reshape(-1, 2)
+    if len(inf):
+        ax.plot(inf[:, 0], inf[:, 1], "xb", ms=4)
+    ax.plot(lf.S_TAR[0], lf.S_TAR[2], "*r", ms=12)
+    ax.set_xlim(2.5, 8.5)
+    ax.set_ylim(3.5, 8.5)
+    ax.set_aspect("equal")
+    ax.set_title(f"{title}\n{trial['outcome']} after {trial['steps']} steps, {len(trial['switches'])} switches",
+                 fontsize=8)
+
+
+def rates(trials: list, seed) -> dict:
+    """Table 10.2's rows for one strategy, with Wilson intervals."""
+    from casadi_rmpc.montecarlo import rate
+
+    n = len(trials)
+    out = {"trials": n}
+    for key in ("success", "collision", "timeout"):
+        r = rate(sum(t["outcome"] == key for t in trials), n, seed)
+        out[key], out[f"{key}_ci95"] = r["value"], r["wilson95"]
+    out["ci95"] = out["success_ci95"]
+    cft = [t["steps"] for t in trials if t["outcome"] != "collision"]
+    out["avg_steps_cft"] = float(np.mean(cft)) if cft else None
+    out["other"] = sum(t["outcome"] not in ("success", "collision", "timeout") for t in trials)
+    out["switches_per_trial"] = float(np.mean([len(t["switches"]) for t in trials])) if trials else None
+    out["solver_failures"] = sum(t["solver_failures"] for t in trials)
+    out["switch_mismatches"] = sum(t["switch_mismatches"] for t in trials)
+    return out
+
+
+def table_figure(table: dict, path) -> str:
+    fig, ax = plotting.new_axes("Table 10.2: outcomes per strategy (measured vs text)", "", "share of trials")
+    xs = np.arange(3)
+    for i, key in enumerate(("success", "collision", "timeout")):
+        vals = [table[s][key] for s in lf.STRATEGIES]
+        ci = np.array([table[s][f"{key}_ci95"] for s in lf.STRATEGIES]).T
+        ax.bar(xs + (i - 1) * 0.27, vals, 0.25, yerr=np.abs(ci - vals), capsize=3, label=f"{key} (measured)")
+        ax.plot(xs + (i - 1) * 0.27, [TEXT_TABLE_10_2[s][key] for s in lf.STRATEGIES], "k*", ms=9)
+    ax.set_xticks(xs, [LABELS[s].split(": ")[1] for s in lf.STRATEGIES])
+    ax.legend(fontsize=8, title="* = text")
+    return plotting.save(fig, path)

@@ -1,0 +1,163 @@
+"""Ch. 10: the joint model against rigid-body mechanics, the input inferences and (10.15) as exact
+inverses, lidar and collision geometry checked independently, the NLP (10.19), the strategies'
+outcomes on one layout, and bad input and faults."""
+
+import numpy as np
+import pytest
+
+from casadi_rmpc import leader_follower as lf
+from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.formulations.leader_nmpc import leader_nmpc, obstacle_cost
+from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.systems.rod import RodParameters, follower_state, rod_transport, swap_roles
+
+P = RodParameters()
+CFG = lf.Config()
+
+
+@pytest.fixture(scope="module")
+def solver():
+    return NLPSolver(leader_nmpc(capacity=48))
+
+
+def test_centre_of_mass_obeys_newton(rng):
+    """(10.2)-(10.3): with equal end masses the centre of mass is the rod's middle, and its
+    acceleration is the total force over m whatever the torques (independent of the model's form)."""
+    sys_ = rod_transport(P)
+    for _ in range(20):
+        S = rng.uniform(-1, 1, 6)
+        w = rng.uniform(-5, 5, 6)
+        a = sys_.derivative(S, w)
+        th, thd, thdd = S[4], S[5], a[5]
+        half = P.length / 2
+        # X_cm = X_l - (L/2) cos θ, Y_cm = Y_l - (L/2) sin θ, differentiated twice
+        acc_cm = np.array([a[1] + half * (np.sin(th) * thdd + np.cos(th) * thd ** 2),
+                           a[3] - half * (np.cos(th) * thdd - np.sin(th) * thd ** 2)])
+        axial, perp = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+        force = (w[0] + w[3]) * axial + (w[1] + w[4]) * perp
+        assert np.allclose(acc_cm, force / P.mass, atol=1e-9)
+        # θ̈ = (F_pl l_l - F_pf l_f + τ_l + τ_f) / J
+        assert thdd == pytest.approx((w[1] * P.l_l - w[4] * P.l_f + w[2] + w[5]) / P.inertia)
+
+
+def test_inferences_are_exact_inverses(rng):
+    """Appendix: the follower recovers u, the leader recovers v, from one Euler step each."""
+    m = lf._Model(P)
+    for _ in range(20):
+        S = rng.uniform(-1, 1, 6)
+        u, v = rng.uniform(-5, 5, 3), rng.uniform(-5, 5, 3)
+        S_b = S + 0.02 * m.xdot(S, u, v)
+        assert np.allclose(m.infer(S, S_b, 0.02, v, "leader"), u, atol=1e-9)
+        assert np.allclose(m.infer(S, S_b, 0.02, u, "follower"), v, atol=1e-9)
+
+
+def test_critical_point_inference_recovers_the_point(rng):
+    """(10.20) and (10.15) invert the follower's reaction (10.8): the leader finds the point."""
+    for _ in range(50):
+        S = np.r_[rng.uniform(3, 8), 0.0, rng.uniform(3, 8), 0.0, rng.uniform(-np.pi, np.pi), 0.0]
+        R = follower_state(S, P)[[0, 2]]
+        ang, d = rng.uniform(-np.pi, np.pi), rng.uniform(0.05, CFG.d_cr - 0.01)
+        crit = R + d * np.array([np.cos(ang), np.sin(ang)])
+        reaction, d_true = lf.follower_reaction(R, np.array([S[0], S[2]]), crit, CFG)
+        assert d_true == pytest.approx(d)
+        c_hat, d_hat = lf.infer_critical_point(S, reaction[:2], CFG)
+        assert np.allclose(c_hat, crit, atol=1e-9) and d_hat == pytest.approx(d)
+        assert (crit - R) @ np.array([[np.cos(S[4]), -np.sin(S[4])], [np.sin(S[4]), np.cos(S[4])]]) @ reaction[:2] < 0
+
+
+def test_swap_roles_keeps_the_rod():
+    S = np.array([5.0, 0.3, 6.0, -0.2, 0.4, 0.1])
+    T = swap_roles(S, P)
+    assert np.allclose(follower_state(T, P)[[0, 2]], [S[0], S[2]])
+    assert np.allclose(follower_state(T, P)[[1, 3]], [S[1], S[3]])
+
+
+def test_lidar_hits_match_geometry():
+    lay = lf.Layout(((5.0, 6.0, 4.0, 6.0),))
+    pts = lf.lidar_scan([4.5, 5.0], lay)
+    assert len(pts) > 0 and np.allclose(pts[:, 0], 5.0)  # every hit on the near face
+    assert np.all(np.linalg.norm(pts - [4.5, 5.0], axis=1) <= 1.2 + 1e-12)
+    ray0 = pts[np.argmin(np.abs(pts[:, 1] - 5.0))]
+    assert np.allclose(ray0, [5.0, 5.0])
+    assert len(lf.lidar_scan([1.0, 1.0], lay)) == 0  # out of range
+    assert len(lf.lidar_scan([5.5, 5.0], lay)) == 100  # inside an obstacle: every ray at distance 0
+
+
+def test_rod_collision_against_dense_sampling(rng):
+    lay = lf.random_layout(np.random.default_rng(3))
+    for _ in range(300):
+        S = np.r_[rng.uniform(3, 8), 0.0, rng.uniform(3, 8), 0.0, rng.uniform(-np.pi, np.pi), 0.0]
+        lead = np.array([S[0], S[2]])
+        fol = follower_state(S, P)[[0, 2]]
+        samples = lead + np.linspace(0, 1, 4001)[:, None] * (fol - lead)
+        dense = any(lay.contains(q) for q in samples)
+        assert lf.rod_hits(S, lay, P) == dense
+
+
+def test_obstacle_memory_buffer_and_bad_returns():
+    mem = lf.ObstacleMemory()
+    assert mem.add([[np.nan, 1.0], [5.0, 5.0], [5.001, 5.001]]) == 1  # NaN dropped; two points share a cell
+    assert len(mem) == 1
+    S = np.array([5.5, 0, 5.0, 0, 0.0, 0])
+    obs, mask, over = mem.buffer(S, 4, P)
+    assert mask.sum() == 1 and np.allclose(obs[:2], [5.0, 5.0]) and over == 0
+    obs, mask, over = lf.ObstacleMemory().buffer(S, 4, P)  # an empty cloud: nothing active
+    assert mask.sum() == 0
+
+
+def test_obstacle_cost_is_zero_beyond_its_radius():
+    d = np.linspace(0, 1, 101)
+    c = obstacle_cost(d)
+    assert np.all(c[d >= 0.3] == 0) and np.all(np.diff(c[d < 0.3]) < 0)
+
+
+def test_nmpc_avoids_a_known_wall(solver):
+    """(10.19): the planned rod keeps off a wall of known points that the straight path would hit."""
+    cap = 48
+    wall = np.c_[np.full(cap, 6.4), np.linspace(6.6, 7.8, cap)]
+    S = np.array([7.5, -2.0, 7.2, 0.0, 0.1, 0.0])  # moving left, toward the wall
+    free = solver.solve(S, obstacles=np.zeros(2 * cap), obstacle_mask=np.zeros(cap))
+    blocked = solver.solve(S, obstacles=wall.ravel(), obstacle_mask=np.ones(cap))
+    assert free.success and blocked.success
+    assert blocked.u[0] > free.u[0] + 0.5 or abs(blocked.u[1] - free.u[1]) > 0.5  # it reacts to the wall
+
+
+def test_three_strategies_on_one_layout(solver):
+    """Figs. 10.3-10.5: no learning and no switching collide, Algorithm 7 reaches the target."""
+    lay = lf.random_layout(np.random.default_rng([0, 0]))
+    out = {s: lf.run_trial(s, lay, solver) for s in lf.STRATEGIES}
+    assert out["no_learning"].outcome == "collision" and out["no_switching"].outcome == "collision"
+    assert out["algorithm7"].outcome == "success" and out["algorithm7"].switches
+    assert all(r.follower_inference_error < 1e-9 and r.leader_inference_error < 1e-9 for r in out.values())
+    assert out["algorithm7"].switch_mismatches == 0
+
+
+class _FailingAt:
+    """A solver that fails (NaN, status 'failed') at given calls."""
+
+    def __init__(self, solver, fail):
+        self.solver, self.fail, self.calls = solver, set(fail), 0
+        self.declaration = solver.declaration
+
+    def solve(self, x, **kw):
+        self.calls += 1
+        sol = self.solver.solve(x, **kw)
+        if self.calls in self.fail:
+            import dataclasses
+
+            from casadi_rmpc.solvers import Status
+
+            return dataclasses.replace(sol, status=Status.FAILED, u=np.full(3, np.nan))
+        return sol
+
+
+def test_bad_input_and_faults(solver):
+    with pytest.raises(InvalidArgumentError):
+        lf.run_trial("teleport", lf.random_layout(np.random.default_rng(0)), solver)
+    blocked = lf.Layout(((2.5, 3.5, 3.5, 4.5),))
+    assert lf.run_trial("algorithm7", blocked, solver).outcome == "blocked_target"
+    inside = lf.Layout(((7.0, 8.0, 7.0, 7.5),))
+    assert lf.run_trial("algorithm7", inside, solver).outcome == "invalid_start"
+    flaky = _FailingAt(solver, {3, 4})
+    r = lf.run_trial("no_learning", lf.Layout(()), flaky)
+    assert r.solver_failures == 2 and r.outcome in ("success", "timeout")
