@@ -141,6 +141,7 @@ class ObstacleMemory:
 
     @property
     def points(self) -> np.ndarray:
+        """The stored points (k, 2)."""
         return np.array(list(self._cells.values())).reshape(-1, 2)
 
     def __len__(self) -> int:
@@ -185,6 +186,7 @@ class Config:
 
     @property
     def K1(self) -> np.ndarray:
+        """§10.3.1's K_1 = diag(F̄_a (1 - K_2) / d_cr, F̄_p (1 - K_2) / d_cr, 0)."""
         return np.diag([self.F_a * (1 - self.K2) / self.d_cr, self.F_p * (1 - self.K2) / self.d_cr, 0.0])
 
 
@@ -211,6 +213,7 @@ class TrialResult:
     switch_mismatches: int = 0
 
     def to_dict(self) -> dict:
+        """Plain fields (picklable, JSON-able)."""
         return dict(self.__dict__)
 
 

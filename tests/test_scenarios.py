@@ -34,6 +34,9 @@ REQUIRED_KEYS = {
     "s8_5_1_icl_failure_probability": ["cases", "rebuilds", "choices", "figures"],
     "s9_3_3_camera_noise_histogram": ["cases", "noise_model", "stale_frame_share_at_100Hz", "choices", "figures"],
     "s8_5_2_icl_safety_performance": ["cases", "rebuilds", "choices", "figures"],
+    "s10_4_2_strategy_trajectories": ["layout", "strategies", "claims", "choices", "figures"],
+    "s10_4_3_strategy_100_trials": ["strategies", "plant", "leader_solve_ms", "follower_inference_error",
+                                    "choices", "figures"],
     "s9_4_2_mujoco_catches": ["cases", "end_to_end", "variants", "qp_latency_us", "qp_harness_us", "campaign_time_s",
                               "choices", "figures"],
 }
@@ -105,6 +108,13 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
                         "trial_failures"} <= set(c) and c["rollouts"] == c["requested"]
                 assert c["ci95"][0] <= c["catch_rate"] <= c["ci95"][1]
                 assert c["infeasible_steps"] == 0 and c["design_feasible"]  # V̂(n) ⊇ V: (9.12) never lost
+    elif scenario_id == "s10_4_2_strategy_trajectories":  # Figs. 10.3-10.5: collide, collide, succeed
+        assert results["claims"]["outcomes_as_in_text"], results["strategies"]
+    elif scenario_id == "s10_4_3_strategy_100_trials":  # Table 10.2's keys per strategy, nothing lost
+        assert not results["trial_errors"] and results["follower_inference_error"] < 1e-9
+        for row in results["strategies"].values():
+            assert {"trials", "success", "collision", "timeout", "avg_steps_cft", "ci95"} <= set(row)
+            assert row["trials"] == results["layouts"] and row["other"] == 0
     elif scenario_id == "s9_3_3_camera_noise_histogram":  # (9.16) holds within each interval
         assert results["claims"]["failure_rate_within_epsilon"] and results["cases"]
     elif scenario_id.startswith("s7_5_"):  # LRBF: one entry per (family, α), per-iteration lists, no lost runs

@@ -32,10 +32,12 @@ class RodParameters:
 
     @property
     def length(self) -> float:
+        """l_l + l_f."""
         return self.l_l + self.l_f
 
     @property
     def mass(self) -> float:
+        """m = m_r + m_l + m_f."""
         return self.m_r + self.m_l + self.m_f
 
     @property
