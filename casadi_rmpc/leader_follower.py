@@ -35,7 +35,7 @@ from .formulations.leader_nmpc import leader_nmpc
 from .systems.rod import RodParameters, follower_state, rod_transport, swap_roles
 
 __all__ = ["Layout", "random_layout", "lidar_scan", "rod_hits", "ObstacleMemory", "Config", "TrialResult",
-           "run_trial", "follower_reaction", "infer_critical_point", "STRATEGIES", "LeaderFollowerTrial", "CHOICES", "S0", "S_TAR"]
+           "run_trial", "RodModelPlant", "follower_reaction", "infer_critical_point", "STRATEGIES", "LeaderFollowerTrial", "CHOICES", "S0", "S_TAR"]
 
 STRATEGIES = ("no_learning", "no_switching", "algorithm7")
 S0 = np.array([7.5, 0.0, 7.2, 0.0, 0.1, 0.0])
@@ -255,6 +255,40 @@ def infer_critical_point(S, diff, cfg: Config) -> tuple[np.ndarray, float]:
     return R + d_hat * np.array([np.cos(th - phi_hat), np.sin(th - phi_hat)]), d_hat  # (10.15)
 
 
+class RodModelPlant:
+    """The text's model (10.3) as the plant: Euler over each sub-interval, the geometric lidar and
+    collision check of this module. Same interface as ``plants.MujocoRodPlant``."""
+
+    def __init__(self, layout: Layout, params: RodParameters = RodParameters()):
+        self.layout, self.params, self._model = layout, params, _Model(params)
+        self.S = S0.copy()
+
+    def reset(self, S) -> np.ndarray:
+        """Set the joint state."""
+        self.S = np.asarray(S, float).copy()
+        return self.S.copy()
+
+    def state(self) -> np.ndarray:
+        """The joint state S seen from the current leader."""
+        return self.S.copy()
+
+    def advance(self, u, v, h: float) -> None:
+        """One Euler step of length h under (u, v)."""
+        self.S = self.S + h * self._model.xdot(self.S, u, v)
+
+    def scan(self, p, rays: int = 100, reach: float = 1.2) -> np.ndarray:
+        """``lidar_scan`` from p."""
+        return lidar_scan(p, self.layout, rays, reach)
+
+    def collides(self) -> bool:
+        """``rod_hits`` at the current state."""
+        return rod_hits(self.S, self.layout, self.params)
+
+    def swap(self) -> None:
+        """The follower becomes the leader."""
+        self.S = swap_roles(self.S, self.params)
+
+
 class _Model:
     """The joint model's pieces the robots use: f_c and its input Jacobians (linear in u and v)."""
 
@@ -285,16 +319,18 @@ class _Model:
 
 
 def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, capacity: int | None = None,
-              record: bool = False) -> TrialResult:
+              record: bool = False, plant=None) -> TrialResult:
     """One trial of ``strategy`` on ``layout`` with the leader's NLP ``solver`` (declared by
-    ``leader_nmpc``; interpreted or compiled)."""
+    ``leader_nmpc``; interpreted or compiled) on ``plant`` (default the text's model,
+    ``RodModelPlant``; or ``plants.MujocoRodPlant`` of the same layout)."""
     if strategy not in STRATEGIES:
         raise InvalidArgumentError(f"strategy {strategy!r} unknown; valid: {', '.join(STRATEGIES)}")
     p = cfg.params
     model = _Model(p)
     cap = capacity or len(solver.declaration.parameters["obstacle_mask"][1])
     res = TrialResult(strategy, "timeout", 0)
-    S = S0.copy()
+    plant = RodModelPlant(layout, p) if plant is None else plant
+    S = plant.reset(S0)
     if layout.contains(S_TAR[[0, 2]]):
         res.outcome = "blocked_target"
         return res
@@ -308,7 +344,7 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
     f_err, l_err = [], []
     for k in range(cfg.steps):
         lead_pos = np.array([S[0], S[2]])
-        res.dropped_returns += lead_mem.add(lidar_scan(lead_pos, layout, cfg.rays, cfg.reach))
+        res.dropped_returns += lead_mem.add(plant.scan(lead_pos, cfg.rays, cfg.reach))
         known = ObstacleMemory()
         known._cells = dict(lead_mem._cells)
         if strategy != "no_learning":
@@ -332,13 +368,14 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
             plan = None if plan is None else np.r_[plan[3:], plan[-3:]]
         u = np.clip(u, -np.array([cfg.F_a, cfg.F_p, cfg.tau]), [cfg.F_a, cfg.F_p, cfg.tau])
         # [t, t + δ): the follower keeps its previous input
-        S_d = S + cfg.delta * model.xdot(S, u, v_prev)
+        plant.advance(u, v_prev, cfg.delta)
+        S_d = plant.state()
         # t + δ: the follower infers û, senses, reacts (10.13)
         u_hat = model.infer(S, S_d, cfg.delta, v_prev, "leader")
         f_err.append(float(np.max(np.abs(u_hat - u))))
         fs = follower_state(S_d, p)
         R, Rdot = fs[[0, 2]], fs[[1, 3]]
-        res.dropped_returns += fol_mem.add(lidar_scan(R, layout, cfg.rays, cfg.reach))
+        res.dropped_returns += fol_mem.add(plant.scan(R, cfg.rays, cfg.reach))
         crit = _critical_point(R, Rdot, fol_mem.points, cfg.d_cr)
         v = cfg.K2 * u_hat
         fol_switch = False
@@ -351,7 +388,8 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
         v = np.clip(v, -np.array([cfg.F_a, cfg.F_p, cfg.tau]), [cfg.F_a, cfg.F_p, cfg.tau])
         # [t + δ, t + T_s)
         h = cfg.dt - cfg.delta
-        S_next = S_d + h * model.xdot(S_d, u, v)
+        plant.advance(u, v, h)
+        S_next = plant.state()
         # t + T_s: the leader infers v̂ and, where it departs from K_2 u, the critical point (10.14)-(10.16)
         v_hat = model.infer(S_d, S_next, h, u, "follower")
         l_err.append(float(np.max(np.abs(v_hat - v))))
@@ -369,7 +407,8 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
         if strategy == "algorithm7":
             res.switch_mismatches += int(lead_switch != fol_switch)
             if lead_switch and fol_switch:  # (10.18), simultaneous
-                S = swap_roles(S, p)
+                plant.swap()
+                S = plant.state()
                 lead_mem, fol_mem = fol_mem, lead_mem
                 inferred = ObstacleMemory()  # the new leader's inferred points are its own now
                 initial_leads = not initial_leads
@@ -380,7 +419,7 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
             res.leader_is_initial.append(initial_leads)
             res.leader_points = lead_mem.points.tolist() if initial_leads else fol_mem.points.tolist()
         res.steps = k + 1
-        if rod_hits(S, layout, p):
+        if plant.collides():
             res.outcome = "collision"
             break
         first = np.array([S[0], S[2]]) if initial_leads else follower_state(S, p)[[0, 2]]
@@ -394,30 +433,30 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
 
 @dataclass(frozen=True)
 class LeaderFollowerTrial:
-    """A picklable campaign task: seed = layout index * 10 + strategy index (one interpreted or
-    compiled leader NLP per worker process)."""
+    """A picklable campaign task: seed = (layout index * 10 + strategy index) * 2 + plant index
+    (0: the text's model, 1: MuJoCo); one leader NLP per worker process."""
 
     seed: int
-    codegen_dir: str = ""
     capacity: int = 96
 
+    PLANTS = ("model", "mujoco")
+
     def __call__(self, s: int) -> dict:
-        layout_id, j = divmod(int(s), 10)
-        cache = _WORKER.setdefault((self.codegen_dir, self.capacity), {})
+        rest, plant_id = divmod(int(s), 2)
+        layout_id, j = divmod(rest, 10)
+        cache = _WORKER.setdefault(self.capacity, {})
         if "solver" not in cache:
             from .solvers import NLPSolver
 
-            decl = leader_nmpc(capacity=self.capacity)
-            if self.codegen_dir:
-                from .codegen import compile_solver
-
-                cache["solver"] = compile_solver(decl, self.codegen_dir)
-            else:
-                cache["solver"] = NLPSolver(decl)
+            cache["solver"] = NLPSolver(leader_nmpc(capacity=self.capacity))
         layout = random_layout(np.random.default_rng([self.seed, layout_id]))
-        out = run_trial(STRATEGIES[j], layout, cache["solver"]).to_dict()
-        out["layout"] = [list(b) for b in layout.boxes]
-        out["layout_id"] = layout_id
+        plant = None
+        if self.PLANTS[plant_id] == "mujoco":
+            from .plants.rod_mujoco import MujocoRodPlant
+
+            plant = MujocoRodPlant(layout.boxes)
+        out = run_trial(STRATEGIES[j], layout, cache["solver"], plant=plant).to_dict()
+        out.update(layout=[list(b) for b in layout.boxes], layout_id=layout_id, plant=self.PLANTS[plant_id])
         return out
 
 

@@ -65,8 +65,9 @@ def rates(trials: list, seed) -> dict:
     return out
 
 
-def table_figure(table: dict, path) -> str:
-    fig, ax = plotting.new_axes("Table 10.2: outcomes per strategy (measured vs text)", "", "share of trials")
+def table_figure(table: dict, path, plant: str = "") -> str:
+    fig, ax = plotting.new_axes(f"Table 10.2: outcomes per strategy, {plant} (measured vs text)", "",
+                                "share of trials")
     xs = np.arange(3)
     for i, key in enumerate(("success", "collision", "timeout")):
         vals = [table[s][key] for s in lf.STRATEGIES]

@@ -2,7 +2,8 @@
 
 The leader's MPC (10.19) is declared once (``formulations.leader_nmpc``) and solved by IPOPT, warm
 from the shifted previous solution; the layout is the author's, drawn with the seed; everything
-the text leaves open is in ``casadi_rmpc.leader_follower.CHOICES``.
+the text leaves open is in ``casadi_rmpc.leader_follower.CHOICES``. The same controllers run on
+the text's model and on MuJoCo (``plants.MujocoRodPlant``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from casadi_rmpc.solvers import NLPSolver
 
 from ._leader_follower import LABELS, draw_trial
 
+USES_MUJOCO = True
 SUMMARY = "§10.4.2: leader-follower rod transport, three strategies on one layout (Figs. 10.3-10.5)"
 TEXT = {"no_learning": "collision (the rod hits the left-most obstacle on the follower's side)",
         "no_switching": "collision (the follower still hits the left-most obstacle)",
@@ -24,23 +26,32 @@ TEXT = {"no_learning": "collision (the rod hits the left-most obstacle on the fo
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:
+    from casadi_rmpc.plants.rod_mujoco import MujocoRodPlant
+
     layout = lf.random_layout(np.random.default_rng([seed, 0]))
     solver = NLPSolver(leader_nmpc())
-    trials = {s: lf.run_trial(s, layout, solver, record=True).to_dict() for s in lf.STRATEGIES}
+    runs = {plant: {s: lf.run_trial(s, layout, solver, record=True,
+                                    plant=MujocoRodPlant(layout.boxes) if plant == "mujoco" else None).to_dict()
+                    for s in lf.STRATEGIES} for plant in ("model", "mujoco")}
     import matplotlib.pyplot as plt
 
     from casadi_rmpc import plotting
 
     plotting.new_axes()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5))
-    for ax, s in zip(axes, lf.STRATEGIES):
-        draw_trial(ax, trials[s], layout, LABELS[s])
+    fig, axes = plt.subplots(2, 3, figsize=(15, 10))
+    for row, plant in zip(axes, runs):
+        for ax, s in zip(row, lf.STRATEGIES):
+            draw_trial(ax, runs[plant][s], layout, f"{LABELS[s]} ({plant})")
     figs = [plotting.save(fig, out / "fig10_3_to_10_5_strategies.png")]
-    summary = {s: {k: t[k] for k in ("outcome", "steps", "switches", "solver_failures", "switch_mismatches",
-                                     "follower_inference_error", "leader_inference_error", "buffer_overflow")}
-               | {"inferred_points": len(t["inferred_points"]), "leader_solve_ms_median": float(np.median(t["solve_ms"]))}
-               for s, t in trials.items()}
+    keys = ("outcome", "steps", "switches", "solver_failures", "switch_mismatches", "follower_inference_error",
+            "leader_inference_error", "buffer_overflow")
+    summary = {plant: {s: {k: t[k] for k in keys} | {"inferred_points": len(t["inferred_points"]),
+                                                      "leader_solve_ms_median": float(np.median(t["solve_ms"]))}
+                       for s, t in trials.items()} for plant, trials in runs.items()}
     expected = {"no_learning": "collision", "no_switching": "collision", "algorithm7": "success"}
-    return {"layout": [list(b) for b in layout.boxes], "strategies": summary, "text": TEXT,
-            "claims": {"outcomes_as_in_text": all(trials[s]["outcome"] == expected[s] for s in lf.STRATEGIES)},
+    return {"layout": [list(b) for b in layout.boxes], "strategies": summary["model"], "plants": summary,
+            "text": TEXT,
+            "claims": {"outcomes_as_in_text": all(runs["model"][s]["outcome"] == expected[s] for s in lf.STRATEGIES),
+                       "outcomes_as_in_text_mujoco": all(runs["mujoco"][s]["outcome"] == expected[s]
+                                                         for s in lf.STRATEGIES)},
             "choices": lf.CHOICES, "figures": figs}

@@ -1,9 +1,11 @@
 """E27 — §10.4.3: 100 randomized layouts x the three strategies (Table 10.2, Fig. 10.6).
 
-Each (layout, strategy) pair is one ``run_campaign`` task (local processes, or Dask with a
-scheduler); the layouts vary the left-most and the centre obstacle in the author's regions. The
-leader's NLP (10.19) is declared once per worker and solved by IPOPT (interpreted: faster than
-its generated C here, see ``leader_solve_ms``). Table 10.2 with 95% Wilson intervals.
+Each (layout, strategy, plant) triple is one ``run_campaign`` task (local processes, or Dask with
+a scheduler); the layouts vary the left-most and the centre obstacle in the author's regions. Two
+plants run the same controllers: the text's model (Euler, the reproduction plant) and MuJoCo
+(``plants.MujocoRodPlant``: RK4 at 1 ms, lidar by ray casting, collisions from contacts), where
+the robots' Euler-model inferences are no longer exact. The leader's NLP (10.19) is declared once
+per worker and solved by IPOPT. Table 10.2 with 95% Wilson intervals, per plant.
 """
 
 from __future__ import annotations
@@ -18,36 +20,50 @@ from casadi_rmpc.montecarlo import run_campaign
 
 from ._leader_follower import TEXT_TABLE_10_2, rates, table_figure
 
+USES_MUJOCO = True
 SUMMARY = "§10.4.3: 100 layouts x 3 strategies (Table 10.2), leader-follower rod transport"
 
 
 def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
-    layouts = 6 if fast else 100
+    layouts = 4 if fast else 100
     task = lf.LeaderFollowerTrial(seed)
-    seeds = [i * 10 + j for i in range(layouts) for j in range(len(lf.STRATEGIES))]
+    seeds = [(i * 10 + j) * 2 + k for i in range(layouts) for j in range(len(lf.STRATEGIES)) for k in range(2)]
     t0 = time.perf_counter()
     res = run_campaign(task, seeds, workers=workers, scheduler=scheduler, desc="leader-follower trials")
     wall = time.perf_counter() - t0
-    by = {s: [res.results[i * 10 + j] for i in range(layouts) if i * 10 + j in res.results]
-          for j, s in enumerate(lf.STRATEGIES)}
-    table = {s: rates(by[s], [seed, s]) for s in lf.STRATEGIES}
-    solve_ms = np.concatenate([t["solve_ms"] for ts in by.values() for t in ts]) if res.results else np.zeros(0)
+    plants = {}
+    for k, plant in enumerate(task.PLANTS):
+        by = {s: [res.results[(i * 10 + j) * 2 + k] for i in range(layouts) if (i * 10 + j) * 2 + k in res.results]
+              for j, s in enumerate(lf.STRATEGIES)}
+        trials = [t for ts in by.values() for t in ts]
+        solve_ms = np.concatenate([t["solve_ms"] for t in trials]) if trials else np.zeros(0)
+        f_err = [t["follower_inference_error"] for t in trials]
+        plants[plant] = {"strategies": {s: rates(by[s], [seed, s, plant]) for s in lf.STRATEGIES},
+                         "leader_solve_ms": {"median": float(np.median(solve_ms)) if len(solve_ms) else None,
+                                             "p99": float(np.percentile(solve_ms, 99)) if len(solve_ms) else None,
+                                             "solves": int(len(solve_ms)), "solver": "IPOPT (interpreted)"},
+                         "follower_inference_error": {"max": max(f_err, default=None),
+                                                      "median": float(np.median(f_err)) if f_err else None},
+                         "switch_mismatches": sum(t["switch_mismatches"] for t in trials)}
+    table = plants["model"]["strategies"]
     a7, s2, s1 = table["algorithm7"], table["no_switching"], table["no_learning"]
+    mj = plants["mujoco"]["strategies"]
     claims = {
         "text": "success 0 / 24 / 86 %, collisions 100 / 56 / 14 %, time-outs 0 / 20 / 0 %, 87 and 49 steps per CFT",
         "ordering_reproduced": bool(s1["success"] <= s2["success"] <= a7["success"]),
         "algorithm7_rate_inside_interval": bool(a7["ci95"][0] <= TEXT_TABLE_10_2["algorithm7"]["success"] <= a7["ci95"][1]),
         "algorithm7_fastest": bool(a7["avg_steps_cft"] is not None and all(
             t["avg_steps_cft"] is None or a7["avg_steps_cft"] <= t["avg_steps_cft"] for t in (s1, s2))),
+        "ordering_reproduced_mujoco": bool(mj["no_learning"]["success"] <= mj["no_switching"]["success"]
+                                           <= mj["algorithm7"]["success"]),
         "no_campaign_crash": not res.failures,
     }
     return {"fast": fast, "layouts": layouts, "strategies": table, "text_table_10_2": TEXT_TABLE_10_2,
-            "plant": "the text's model (10.3), Euler at δ and T_s - δ (the reproduction plant)",
-            "leader_solve_ms": {"interpreted_ipopt": {"median": float(np.median(solve_ms)) if len(solve_ms) else None,
-                                                      "p99": float(np.percentile(solve_ms, 99)) if len(solve_ms) else None,
-                                                      "solves": int(len(solve_ms))}},
-            "follower_inference_error": max((t["follower_inference_error"] for ts in by.values() for t in ts), default=None),
-            "leader_inference_error": max((t["leader_inference_error"] for ts in by.values() for t in ts), default=None),
+            "plant": "model: the text's model (10.3), Euler at δ and T_s - δ; mujoco: plants.MujocoRodPlant",
+            "plants": plants, "leader_solve_ms": plants["model"]["leader_solve_ms"],
+            "follower_inference_error": plants["model"]["follower_inference_error"]["max"],
             "campaign_time_s": wall, "backend": res.backend,
             "trial_errors": {str(s): tb.strip().splitlines()[-1] for s, tb in res.failures.items()},
-            "claims": claims, "choices": lf.CHOICES, "figures": [table_figure(table, out / "table10_2.png")]}
+            "claims": claims, "choices": lf.CHOICES,
+            "figures": [table_figure(table, out / "table10_2.png", "the text's model"),
+                        table_figure(mj, out / "table10_2_mujoco.png", "MuJoCo")]}
