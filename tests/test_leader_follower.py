@@ -161,3 +161,54 @@ def test_bad_input_and_faults(solver):
     flaky = _FailingAt(solver, {3, 4})
     r = lf.run_trial("no_learning", lf.Layout(()), flaky)
     assert r.solver_failures == 2 and r.outcome in ("success", "timeout")
+
+
+@pytest.fixture(scope="module")
+def mujoco_rod():
+    pytest.importorskip("mujoco")
+    from casadi_rmpc.plants.rod_mujoco import MujocoRodPlant
+
+    layout = lf.random_layout(np.random.default_rng([0, 0]))
+    return layout, MujocoRodPlant(layout.boxes)
+
+
+def test_mujoco_rod_matches_the_model(mujoco_rod, rng):
+    """The MuJoCo rod integrates the text's continuous model (10.3) (against 0.1 ms Euler steps of
+    it), its lidar equals the geometric one, a swap only relabels, and contacts flag collisions."""
+    layout, mj = mujoco_rod
+    model = lf.RodModelPlant(layout)
+    S = np.array([6.0, 0.2, 7.0, -0.1, 0.3, 0.2])
+    mj.reset(S)
+    model.reset(S)
+    assert np.allclose(mj.state(), S)
+    for _ in range(3):
+        u, v = rng.uniform(-1, 1, 3) * [5, 5, 0.5], rng.uniform(-1, 1, 3) * [5, 5, 0.5]
+        mj.advance(u, v, 0.02)
+        for _ in range(200):
+            model.advance(u, v, 1e-4)
+    assert np.allclose(mj.state(), model.state(), atol=2e-3)
+    for p in ([6.3, 5.0], [4.5, 6.5], [3.0, 3.0]):
+        a, b = mj.scan(p), lf.lidar_scan(p, layout)
+        assert a.shape == b.shape and np.allclose(np.sort(a, axis=0), np.sort(b, axis=0), atol=1e-9)
+    before = mj.state()
+    mj.swap()
+    assert np.allclose(mj.state(), swap_roles(before, P), atol=1e-12)
+    mj.swap()
+    mj.reset(np.array([6.0, 0.0, 6.0, -3.0, 0.0, 0.0]))  # falling onto the big obstacle's top edge
+    hit_step = None
+    for k in range(40):
+        mj.advance(np.zeros(3), np.zeros(3), 0.01)
+        if mj.collides():
+            hit_step = k
+            break
+    assert hit_step is not None and lf.rod_hits(mj.state(), lf.Layout(tuple(np.array(layout.boxes) + [[-0.02, 0.02, -0.02, 0.02]])), P)
+
+
+def test_strategies_on_mujoco(mujoco_rod, solver):
+    """The same controllers on MuJoCo: Algorithm 7 succeeds where learning without switching fails."""
+    from casadi_rmpc.plants.rod_mujoco import MujocoRodPlant
+
+    layout, _ = mujoco_rod
+    a7 = lf.run_trial("algorithm7", layout, solver, plant=MujocoRodPlant(layout.boxes))
+    s1 = lf.run_trial("no_learning", layout, solver, plant=MujocoRodPlant(layout.boxes))
+    assert a7.outcome == "success" and s1.outcome == "collision"
