@@ -212,3 +212,17 @@ def test_strategies_on_mujoco(mujoco_rod, solver):
     a7 = lf.run_trial("algorithm7", layout, solver, plant=MujocoRodPlant(layout.boxes))
     s1 = lf.run_trial("no_learning", layout, solver, plant=MujocoRodPlant(layout.boxes))
     assert a7.outcome == "success" and s1.outcome == "collision"
+
+
+@pytest.mark.slow
+def test_compiled_nlp_equals_interpreted(tmp_path):
+    """(10.19) with the cloud penalty as call nodes, compiled (generated IPOPT) = interpreted."""
+    from casadi_rmpc.codegen import compile_solver
+
+    d = leader_nmpc(capacity=8, call_nodes=True)
+    compiled, interpreted = compile_solver(d, tmp_path), NLPSolver(d, expand=False)
+    wall = np.c_[np.full(8, 6.4), np.linspace(6.6, 7.8, 8)].ravel()
+    for S in (lf.S0, np.array([7.0, -1.0, 7.0, -0.5, 0.2, 0.1])):
+        a = compiled.solve(S, obstacles=wall, obstacle_mask=np.ones(8))
+        b = interpreted.solve(S, obstacles=wall, obstacle_mask=np.ones(8))
+        assert a.success and b.success and np.allclose(a.u, b.u, atol=1e-5)

@@ -40,11 +40,25 @@ def obstacle_cost(d, d_s: float = 0.3, weight: float = 150.0, eps: float = 0.01)
     return weight * np.maximum(gap, 0.0) ** 2 / (np.asarray(d) + eps)
 
 
+def _cloud_penalty(capacity: int, d_s: float, weight: float):
+    """Σ_j mask_j ℓ(‖p - c_j‖) as one CasADi Function of (p, C, mask), mapped over the cloud and
+    kept as a call node (``never_inline``): the NLP's graph and its generated C then hold ℓ once,
+    not once per (stage, α, point) — 3 x 11 x 96 copies made the generated C 38 MB."""
+    p, c = ca.SX.sym("p", 2), ca.SX.sym("c", 2)
+    d = ca.sqrt(ca.sumsqr(p - c) + 1e-9)
+    ell = ca.Function("obstacle_cost", [p, c], [obstacle_cost(d, d_s, weight)])
+    P, C, m = ca.MX.sym("p", 2), ca.MX.sym("C", 2, capacity), ca.MX.sym("mask", capacity)
+    total = ca.mtimes(ell.map(capacity)(ca.repmat(P, 1, capacity), C), m)
+    return ca.Function("cloud_penalty", [P, C, m], [total], {"never_inline": True})
+
+
 def leader_nmpc(*, N: int = 3, dt: float = 0.03, K2: float = 0.5, capacity: int = 96,
                 Q_s=(120.0, 4.0, 120.0, 4.0, 0.0, 0.01), Q_i=(0.05, 0.05, 0.01), u_max=(5.0, 5.0, 0.5),
                 params: RodParameters = RodParameters(), alphas=ALPHAS, d_s: float = 0.3,
-                weight: float = 150.0) -> Declaration:
-    """(10.19) with Table 10.1's N, T_s, K_2 and §10.4.1's weights (see the module docstring)."""
+                weight: float = 150.0, call_nodes: bool = False) -> Declaration:
+    """(10.19) with Table 10.1's N, T_s, K_2 and §10.4.1's weights (see the module docstring).
+    ``call_nodes``: the cloud penalty as one mapped function call per rod point (for code
+    generation) instead of inlined expressions."""
     if not (0.0 <= K2 < 1.0):
         raise InvalidArgumentError(f"K2 = {K2}: §10.3.1 takes K_2 in [0, 1)")
     if capacity < 1 or N < 1:
@@ -60,6 +74,7 @@ def leader_nmpc(*, N: int = 3, dt: float = 0.03, K2: float = 0.5, capacity: int 
     target = b.parameter("target", [3.0, 0.0, 3.95, 0.0, 0.0, 0.0])
     w = b.parameter("track_follower", [0.0])
     C = ca.reshape(obs, 2, capacity)
+    penalty = _cloud_penalty(capacity, d_s, weight) if call_nodes else None
     us = []
     for k in range(N):
         u = b.variable(f"u_{k}", 3, lb=-np.asarray(u_max), ub=np.asarray(u_max))
@@ -73,10 +88,14 @@ def leader_nmpc(*, N: int = 3, dt: float = 0.03, K2: float = 0.5, capacity: int 
         b.cost += quad(tracked - target, Qs) + quad(u, Qi)
         for a in alphas:
             p = a * lead + (1 - a) * R
+            if penalty is not None:
+                b.cost += penalty(p, C, mask)
+                continue
             dist = ca.sqrt(ca.sum1((C - ca.repmat(p, 1, capacity)) ** 2) + 1e-9)
             b.cost += ca.dot(mask, obstacle_cost(dist.T, d_s, weight))
     b.outputs["u0"] = us[0]
     b.outputs["u"] = ca.vertcat(*us)
     return b.build({"formulation": "leader MPC (10.19)", "N": N, "T_s": dt, "K2": K2, "capacity": capacity,
                     "alphas": list(alphas), "obstacle_cost": f"{weight} max(0, {d_s} - d)^2 / (d + 0.01), summed",
-                    "discretization": "Euler at T_s (the author's), v = K_2 u"})
+                    "discretization": "Euler at T_s (the author's), v = K_2 u",
+                    "cloud_penalty": "call nodes" if call_nodes else "inlined"})
