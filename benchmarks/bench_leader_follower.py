@@ -42,6 +42,7 @@ def run(fast: bool = False) -> dict:
         out[name] = {"per_step": stats(times), "iterations_median": float(np.median(iters)),
                      "max_input_difference_to_default": float(np.nanmax(np.abs(us - ref)))}
     out["note"] = ("the author's Python (SLSQP, finite differences) takes 0.41 s per step on this machine kind "
-                   "(issue 14); generated C of this NLP is 38 MB and gcc -O3 did not finish in 19 min, so no "
-                   "compiled variant is measured")
+                   "(issue 14). Compiled: the inlined NLP's generated C is 38 MB (gcc -O3 did not finish in 19 min); "
+                   "with call_nodes=True it compiles in about 220 s and is no faster than IPOPT interpreted, so it "
+                   "is not timed here (tests/test_leader_follower.py checks its answers, marked slow)")
     return out
