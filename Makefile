@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 OUT    ?= out
 
-.PHONY: demo test test-all bench clean
+.PHONY: demo test test-all bench report clean
 
 # `make demo` installs only what the demo needs (the package and MuJoCo); `make test` the test extra.
 $(VENV)/.installed-demo: setup.cfg pyproject.toml
@@ -32,6 +32,10 @@ test-all: $(VENV)/.installed-test
 
 bench: $(VENV)/.installed-test
 	$(VENV)/bin/casadi-rmpc bench --out $(OUT)/bench.json
+
+# every scenario in full mode (hours on 2 cores): out/report/REPORT.md and index.html
+report: $(VENV)/.installed-test
+	$(VENV)/bin/casadi-rmpc report --out $(OUT)/report
 
 clean:
 	rm -rf $(OUT) build *.egg-info

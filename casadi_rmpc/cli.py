@@ -146,6 +146,13 @@ def main(argv=None) -> int:
     p_cg.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`)")
     p_cg.add_argument("--out", default=None, help="output folder (default out/ID/codegen)")
     p_cg.add_argument("--samples", type=int, default=1000, help="random states for the equivalence check")
+    p_rep = sub.add_parser("report", help="run scenarios, write REPORT.md and an index.html gallery")
+    p_rep.add_argument("--fast", action="store_true", help="every scenario in its fast mode")
+    p_rep.add_argument("--only", nargs="+", default=None, metavar="ID", help="these scenarios only")
+    p_rep.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    p_rep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    p_rep.add_argument("--scheduler", default=None, help="a Dask scheduler address")
+    p_rep.add_argument("--out", default="out/report", help="output folder (default out/report)")
     p_bench = sub.add_parser("bench", help="run the benchmarks and write their JSON")
     p_bench.add_argument("--out", default="out/bench.json", help="the JSON file to write (default out/bench.json)")
     p_bench.add_argument("--fast", action="store_true", help="fewer repetitions")
@@ -191,6 +198,15 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "codegen":
         return _codegen(args)
+    if args.command == "report":
+        from .report import run_report
+
+        entries = run_report(args.out, fast=args.fast, only=args.only, seed=args.seed, workers=args.workers,
+                             scheduler=args.scheduler)
+        failed = [e["id"] for e in entries if e["status"] != "complete"]
+        print(f"report: {Path(args.out) / 'REPORT.md'}, {Path(args.out) / 'index.html'}"
+              + (f" ({len(failed)} failed: {', '.join(failed)})" if failed else ""))
+        return 1 if failed else 0
     if args.command == "bench":
         path = Path(args.out)
         if path.is_dir():

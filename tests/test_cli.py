@@ -115,3 +115,22 @@ def test_workers_only_for_campaign_scenarios(tmp_path, capsys):
     assert main(["run", "sets_p2_25", "--workers", "2", "--out", str(tmp_path / "a")]) == 2
     assert "runs no campaign" in capsys.readouterr().err
     assert not (tmp_path / "a" / "results.json").exists()
+
+
+def test_report_writes_markdown_and_gallery_and_survives_a_failure(tmp_path, monkeypatch):
+    import casadi_rmpc.scenarios.sets_p2_25 as broken
+    from casadi_rmpc.report import run_report, verdict
+
+    def boom(fast, seed, out):
+        raise RuntimeError("deliberate")
+
+    monkeypatch.setattr(broken, "run", boom)
+    entries = run_report(tmp_path, fast=True, only=["ex2_2_duality_reformulation", "sets_p2_25"], workers=1)
+    assert [e["status"] for e in entries] == ["complete", "failed"] and "deliberate" in entries[1]["error"]
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "`ex2_2_duality_reformulation`" in md and "**failed**" in md
+    page = (tmp_path / "index.html").read_text()
+    assert "<img" in page and "ex2_2_duality_reformulation" in page
+    assert verdict({"claims": {"text": "x", "a": True, "b": False}}) == ("differs", ["b"])
+    assert verdict({"claims": {"a": True}})[0] == "reproduced" and verdict({})[0] == "no claim recorded"
+    assert main(["report", "--only", "no_such_scenario", "--out", str(tmp_path / "x")]) == 2
