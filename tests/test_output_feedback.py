@@ -12,7 +12,6 @@ from casadi_rmpc.formulations import (initial_estimate, output_feedback_tube_mpc
 from casadi_rmpc.runtime import LuenbergerObserver, OutputFeedbackTubeController, run_loop
 from casadi_rmpc.sets import Box, Polytope
 from casadi_rmpc.solvers import QPSolver
-from casadi_rmpc.systems import LTISystem
 
 from independent import lp_support, vertex_support
 
