@@ -13,11 +13,12 @@ import numpy as np
 from casadi_rmpc import kendama as kd
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.codegen.harness import RecordingSolver
-from casadi_rmpc.montecarlo import run_campaign
 from casadi_rmpc.plants import Camera, CupBallPlant
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats
+
+from .timing import campaign_walls
 
 SIGMA = (0.05 / 3, 0.05 / 3)
 V = Box([-0.05, -0.05], [0.05, 0.05])
@@ -57,16 +58,10 @@ def run(fast: bool = False) -> dict:
         out["speedup_compiled_vs_interpreted"] = (out["interpreted_daqp"]["solve_from_python"]["median_s"]
                                                   / out["compiled"]["solve_from_python"]["median_s"])
         out["controller_step_in_loop"] = stats(steps)
-        bounds = lambda P: (tuple(P.vertices.min(axis=0)), tuple(P.vertices.max(axis=0)))  # noqa: E731
-        case = kd.CatchCase(2000, bounds(V), bounds(kd.author_e_tr("text")), "post_swingup", "text")
-        task = kd.CatchCampaign((case,), (bounds(V), bounds(kd.AUTHOR_E_TR)), tmp, SIGMA, 0)
+        case = kd.CatchCase(2000, kd.box_bounds(V), kd.box_bounds(kd.author_e_tr("text")), "post_swingup", "text")
+        task = kd.CatchCampaign((case,), (kd.box_bounds(V), kd.box_bounds(kd.AUTHOR_E_TR)), tmp, SIGMA, 0)
         trials = 40 if fast else 400
-        walls = {}
-        for workers in (1, 2):
-            t = time.perf_counter()
-            res = run_campaign(task, list(range(trials)), workers=workers, progress=False)
-            walls[f"workers={workers}"] = time.perf_counter() - t
-            assert not res.failures, res.failures
+        walls = campaign_walls(task, range(trials))
         out["campaign"] = {"rollouts": trials, "wall_s": walls,
                            "rollouts_per_s_2_workers": trials / walls["workers=2"],
                            "speedup_2_over_1": walls["workers=1"] / walls["workers=2"],

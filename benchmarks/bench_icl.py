@@ -13,8 +13,9 @@ import numpy as np
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.icl import ICLController, ICLValidationTask, _rng, run_algorithm6, warm_start_data
 from casadi_rmpc.learning.constraints import SVMConstraintEstimate
-from casadi_rmpc.montecarlo import run_campaign
 from casadi_rmpc.timing import stats
+
+from .timing import campaign_walls
 
 
 def _timed(fn, repeat):
@@ -50,12 +51,7 @@ def run(fast: bool = False) -> dict:
             out[label] = {"declare_and_build_s": declare, "iteration_T_solves": it, "violated": res.violated}
     task = ICLValidationTask(tuple(map(tuple, run0.final_set.A)), tuple(run0.final_set.b), seed=0)
     trials = 20 if fast else 100
-    walls = {}
-    for workers in (1, 2):
-        t = time.perf_counter()
-        res = run_campaign(task, list(range(trials)), workers=workers, progress=False)
-        walls[f"workers={workers}"] = time.perf_counter() - t
-        assert not res.failures
+    walls = campaign_walls(task, range(trials))
     out["validation_campaign"] = {"trials": trials, "wall_s": walls,
                                   "speedup_2_over_1": walls["workers=1"] / walls["workers=2"]}
     return out

@@ -47,7 +47,7 @@ from .systems import LTISystem
 __all__ = ["CatchDesign", "design_catch", "catch_declaration", "state_set", "BallPredictor", "RelativeVelocityPlant",
            "CatchTask", "CatchController", "SwingUpPlan", "catch_rollout", "RolloutOutcome", "author_initial_state",
            "CatchCase", "CatchCampaign", "swingup_perturbation", "relative_position", "rest_offset", "author_e_tr",
-           "VARIANTS", "CUP_POINTS",
+           "VARIANTS", "CUP_POINTS", "box_bounds",
            "DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "AUTHOR_E_TR", "DECELERATION", "GRAVITY"]
 
 DT, T = 0.01, 25  # §9.3.1, §9.4.2
@@ -96,6 +96,12 @@ def rest_offset(variant: str = "text") -> np.ndarray:
 def author_e_tr(variant: str = "text") -> Polytope:
     """The author's initial-error box in the variant's coordinates."""
     return AUTHOR_E_TR.translate(_point(variant) - np.asarray(_AUTHOR_POINT))
+
+
+def box_bounds(P: Polytope) -> tuple:
+    """(lower, upper) of P's bounding box as tuples of floats (hashable, picklable: campaign cases)."""
+    V = P.vertices
+    return (tuple(float(v) for v in V.min(axis=0)), tuple(float(v) for v in V.max(axis=0)))
 
 
 def system() -> LTISystem:

@@ -147,6 +147,14 @@ class ObstacleMemory:
     def __len__(self) -> int:
         return len(self._cells)
 
+    def union(self, *others) -> "ObstacleMemory":
+        """A new memory holding this one's points and the others'."""
+        out = ObstacleMemory(self.cell)
+        out._cells = dict(self._cells)
+        for o in others:
+            out._cells.update(o._cells)
+        return out
+
     def buffer(self, S, capacity: int, params: RodParameters, radius: float = 1.0):
         """(obstacles, mask, overflow): the points nearest the rod within ``radius``."""
         obs, mask = np.zeros((capacity, 2)), np.zeros(capacity)
@@ -318,8 +326,8 @@ class _Model:
         return np.linalg.solve(Bx, acc - base)
 
 
-def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, capacity: int | None = None,
-              record: bool = False, plant=None) -> TrialResult:
+def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, record: bool = False,
+              plant=None) -> TrialResult:
     """One trial of ``strategy`` on ``layout`` with the leader's NLP ``solver`` (declared by
     ``leader_nmpc``; interpreted or compiled) on ``plant`` (default the text's model,
     ``RodModelPlant``; or ``plants.MujocoRodPlant`` of the same layout)."""
@@ -327,7 +335,7 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
         raise InvalidArgumentError(f"strategy {strategy!r} unknown; valid: {', '.join(STRATEGIES)}")
     p = cfg.params
     model = _Model(p)
-    cap = capacity or len(solver.declaration.parameters["obstacle_mask"][1])
+    cap = len(solver.declaration.parameters["obstacle_mask"][1])  # the declaration's buffer
     res = TrialResult(strategy, "timeout", 0)
     plant = RodModelPlant(layout, p) if plant is None else plant
     S = plant.reset(S0)
@@ -345,18 +353,14 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
     for k in range(cfg.steps):
         lead_pos = np.array([S[0], S[2]])
         res.dropped_returns += lead_mem.add(plant.scan(lead_pos, cfg.rays, cfg.reach))
-        known = ObstacleMemory()
-        known._cells = dict(lead_mem._cells)
-        if strategy != "no_learning":
-            known._cells.update(inferred._cells)
+        known = lead_mem.union(inferred) if strategy != "no_learning" else lead_mem
         obs, mask, over = known.buffer(S, cap, p)
         res.buffer_overflow = max(res.buffer_overflow, over)
-        target = S_TAR
         z0 = None
         if plan is not None:
             z0 = np.r_[S, plan[3:], plan[-3:]]  # the shifted previous solution: x_0, u_1.., u_{N-1}, u_{N-1}
         t0 = time.perf_counter()
-        sol = solver.solve(S, obstacles=obs, obstacle_mask=mask, target=target,
+        sol = solver.solve(S, obstacles=obs, obstacle_mask=mask, target=S_TAR,
                            track_follower=[0.0 if initial_leads else 1.0], **({"z_init": z0} if z0 is not None else {}))
         res.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if sol.success:
@@ -417,7 +421,6 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
         if record:
             res.states.append(S.tolist())
             res.leader_is_initial.append(initial_leads)
-            res.leader_points = lead_mem.points.tolist() if initial_leads else fol_mem.points.tolist()
         res.steps = k + 1
         if plant.collides():
             res.outcome = "collision"
@@ -426,6 +429,8 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
         if np.linalg.norm(first - S_TAR[[0, 2]]) <= cfg.goal_radius:
             res.outcome = "success"
             break
+    if record:  # what the initial leader saw itself (its memory follows it through switches)
+        res.leader_points = (lead_mem if initial_leads else fol_mem).points.tolist()
     res.follower_inference_error = max(f_err) if f_err else 0.0
     res.leader_inference_error = max(l_err) if l_err else 0.0
     return res

@@ -84,11 +84,6 @@ CHOICES = {
 }
 
 
-def _bounds(P) -> tuple:
-    V = P.vertices
-    return (tuple(float(v) for v in V.min(axis=0)), tuple(float(v) for v in V.max(axis=0)))
-
-
 def _swingup(plant):
     ocp = swingup_ocp(plant.cup_mass, plant.ball_mass)
     opt = TrajectoryOptimizer(ocp, MultipleShooting("rk4"))
@@ -130,13 +125,13 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     e_trs = {(start, v): e_tr_e2e[v] if start == "end_to_end" else kd.author_e_tr(v) for start, v in VARIANTS}
     designs = {(start, v, n): kd.design_catch(supports[n], e_trs[(start, v)], variant=v) for start, v in VARIANTS
                for n in grid}
-    reference = (_bounds(supports[grid[-1]]), _bounds(kd.AUTHOR_E_TR))
+    reference = (kd.box_bounds(supports[grid[-1]]), kd.box_bounds(kd.AUTHOR_E_TR))
     tb = time.perf_counter()
     ref_design = kd.design_catch(Box(*reference[0]), Box(*reference[1]))
     decl = kd.catch_declaration(ref_design)
     solver = compile_solver(decl, out / "codegen")
     build_s = time.perf_counter() - tb
-    cases = tuple(kd.CatchCase(n, _bounds(supports[n]), _bounds(e_trs[(start, v)]), start, v)
+    cases = tuple(kd.CatchCase(n, kd.box_bounds(supports[n]), kd.box_bounds(e_trs[(start, v)]), start, v)
                   for start, v in VARIANTS for n in grid)
     task = kd.CatchCampaign(cases, reference, str(out / "codegen"), tuple(SIGMA), seed, plan, tuple(x_init()),
                             record=3)
@@ -181,7 +176,7 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "end_to_end": True, "epsilon": EPSILON, "n_grid": list(grid), "rollouts_per_case": rollouts,
         "swingup": {"status": str(traj.solution.status), "iterations": traj.solution.iterations,
                     "solve_time_s": traj.solution.solve_time_s},
-        "E_tr": {f"{start}/{v}": [list(b) for b in _bounds(e_trs[(start, v)])] for start, v in VARIANTS},
+        "E_tr": {f"{start}/{v}": [list(b) for b in kd.box_bounds(e_trs[(start, v)])] for start, v in VARIANTS},
         "calibration_swingups": len(e_cal),
         "designs": {f"{start}/{v}/{n}": d.summary() for (start, v, n), d in designs.items()},
         "qp": {"size": decl.size(), "build_s": build_s, "backend": type(solver).__name__, "builds": 1},
@@ -231,7 +226,7 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
             "rollout_errors": sum(bool(o["error"]) for o in outs),
             "impact_velocity_z": {"mean": float(np.mean(impact)) if impact else None,
                                   "std": float(np.std(impact)) if impact else None, "count": len(impact)},
-            "design_feasible": design.feasible, "V_hat": [list(b) for b in _bounds(design.V_hat)]}
+            "design_feasible": design.feasible, "V_hat": [list(b) for b in kd.box_bounds(design.V_hat)]}
 
 
 def _rate_figure(variants, path) -> str:

@@ -257,7 +257,7 @@ def test_catch_campaign_task_is_a_pure_function_of_its_seed(mujoco_catch, tmp_pa
     """A roll-out that raises is reported with its seed; the same seed gives the same roll-out."""
     from casadi_rmpc.montecarlo import run_campaign
 
-    bounds = lambda P: (tuple(P.vertices.min(axis=0)), tuple(P.vertices.max(axis=0)))  # noqa: E731
+    bounds = kd.box_bounds
     case = kd.CatchCase(50, bounds(V), bounds(kd.author_e_tr("text")), "post_swingup", "text")
     bad = kd.CatchCase(50, bounds(V), bounds(kd.author_e_tr("text")), "end_to_end", "text")  # no swing-up plan
     task = kd.CatchCampaign((case, bad), (bounds(V), bounds(kd.AUTHOR_E_TR)), str(tmp_path), (0.05 / 3, 0.05 / 3), 0)
