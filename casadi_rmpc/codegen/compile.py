@@ -23,13 +23,15 @@ from ..solvers.nlp import nlp_options
 from ..solvers.qp import NEEDS_DEFINITE, PLUGINS, PackedSolver, Solution, Status, _affine_outputs, definite_cost
 
 __all__ = ["CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "CompiledNLPSolver",
-           "generate", "build", "load", "compile_casadi_solver", "library_hash", "library_is_intact"]
+           "generate", "build", "load", "compile_casadi_solver", "library_hash", "library_is_intact",
+           "write_generated", "check_library_hash"]
 
 #: qpsol plugins CasADi can generate, and the libraries they link
 CODEGEN_PLUGINS = {"daqp": ["-ldaqp"], "osqp": ["-losqp"], "qrqp": []}
 #: nlpsol plugins CasADi can generate (checked with casadi 3.8.2 and gcc), and their libraries
 NLP_CODEGEN_PLUGINS = {"ipopt": ["-lipopt"], "sqpmethod": [], "fatrop": ["-lfatrop", "-lblasfeo"]}
-_LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"]}  # warm.py's sources too
+#: warm.py's sources and the real-time iteration of trajopt.rti (its QP: DAQP or qrqp) too
+_LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"], "rti-daqp": ["-ldaqp"], "rti-qrqp": []}
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
 # Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
 # 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.
@@ -128,28 +130,43 @@ def generate(declaration, out_dir, plugin: str | None = None, options: dict | No
     name = f"{declaration.name}_{plugin}_{digest}"
     c_file = out_dir / f"{name}.c"
     if not c_file.exists():
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
         if declaration.kind is ProblemKind.NLP:
-            cg.add(_nlp_function(declaration, plugin, options, name))
+            functions = [_nlp_function(declaration, plugin, options, name)]
             if plugin == "ipopt":  # the warm-start solver NLPSolver switches to after its first solve
-                cg.add(_nlp_function(declaration, plugin, options, f"{name}_warm", warm=True))
+                functions.append(_nlp_function(declaration, plugin, options, f"{name}_warm", warm=True))
         else:
-            cg.add(_qp_function(declaration, plugin, options, name))
-            cg.add(_phase1_function(declaration, plugin, options, f"{name}_phase1"))
-        with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
-            cwd = os.getcwd()
-            try:
-                os.chdir(tmp)
-                cg.generate()
-            finally:
-                os.chdir(cwd)
-            tmp_c = Path(tmp) / f"{name}.c"
-            with open(tmp_c, "a") as fh:  # the library's own record of what it solves (F10)
-                fh.write(f'\nCASADI_SYMBOL_EXPORT const char* casadi_rmpc_library_hash(void) '
-                         f'{{ return "{digest}"; }}\n')
-            os.replace(Path(tmp) / f"{name}.h", c_file.with_suffix(".h"))
-            os.replace(tmp_c, c_file)
+            functions = [_qp_function(declaration, plugin, options, name),
+                         _phase1_function(declaration, plugin, options, f"{name}_phase1")]
+        write_generated(functions, out_dir, name, digest)
     return GeneratedSources(name, digest, c_file, plugin)
+
+
+def write_generated(functions, out_dir, name: str, digest: str) -> Path:
+    """CasADi's C of ``functions`` as ``out_dir/<name>.c`` (and its header), with the hash
+    ``digest`` compiled in (``casadi_rmpc_library_hash``); kept when it exists. Written under a
+    private temporary name and renamed, so a reader never sees a half-written file."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    c_file = out_dir / f"{name}.c"
+    if c_file.exists():
+        return c_file
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
+    for fn in functions:
+        cg.add(fn)
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            cg.generate()
+        finally:
+            os.chdir(cwd)
+        tmp_c = Path(tmp) / f"{name}.c"
+        with open(tmp_c, "a") as fh:  # the library's own record of what it solves (F10)
+            fh.write(f'\nCASADI_SYMBOL_EXPORT const char* casadi_rmpc_library_hash(void) '
+                     f'{{ return "{digest}"; }}\n')
+        os.replace(Path(tmp) / f"{name}.h", c_file.with_suffix(".h"))
+        os.replace(tmp_c, c_file)
+    return c_file
 
 
 def _sha256(path: Path) -> str:

@@ -50,7 +50,9 @@ class MPCInterface:
     the slice of z holding x_0; ``state_rows``: the rows of g that pin x_0 to x_t (relaxed by
     Algorithm 2's direction LPs); ``input_output``: the output applied to the plant;
     ``policy_blocks``: the (k, j) order of the blocks M_kj stacked in the output ``"M"`` of a
-    disturbance-feedback policy (empty for other policies).
+    disturbance-feedback policy (empty for other policies); ``shift``: for a receding-horizon
+    NLP, the index map of its warm start one stage later (the guess of the next sample is
+    ``z[shift]``: x_k <- x_{k+1}, u_k <- u_{k+1}, the last stage repeated), or None.
     """
 
     state_variable: slice
@@ -60,6 +62,7 @@ class MPCInterface:
     state_parameter: str = STATE_PARAMETER
     input_output: str = "u0"
     policy_blocks: tuple = ()
+    shift: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,6 +198,11 @@ class Declaration:
                                  f"entries; expected nu = {m.nu}")
         if len(m.state_rows) and (np.min(m.state_rows) < 0 or np.max(m.state_rows) >= self.n_g):
             raise DimensionError(f"{self.name}: state_rows index outside g (n_g = {self.n_g})")
+        if m.shift is not None:
+            shift = np.asarray(m.shift)
+            if shift.shape != (self.n_z,) or not np.issubdtype(shift.dtype, np.integer) or \
+                    shift.min(initial=0) < 0 or shift.max(initial=0) >= self.n_z:
+                raise DimensionError(f"{self.name}: the MPC interface's shift must be {self.n_z} indices into z")
 
     # -- sizes
     @property
@@ -367,6 +375,25 @@ class DeclarationBuilder:
         self._nz += n
         return v
 
+    def bound_variable(self, name: str, lb, ub) -> None:
+        """Set the bounds of an already declared variable (scalars broadcast)."""
+        if name not in self.variable_slices:
+            raise InvalidArgumentError(f"{self.name}: no variable {name!r}")
+        i = list(self.variable_slices).index(name)
+        n = self._lbz[i].size
+        for store, val in ((self._lbz, lb), (self._ubz, ub)):
+            store[i] = np.broadcast_to(np.asarray(val, float).ravel() if np.ndim(val) else val, (n,)).copy()
+
+    @property
+    def n_variables(self) -> int:
+        """Decision variables declared so far."""
+        return self._nz
+
+    @property
+    def n_constraints(self) -> int:
+        """Constraint rows declared so far (the next row's index)."""
+        return self._ng
+
     def parameter(self, name: str, default, set_normals=None) -> ca.SX:
         """A named parameter with its default value (its size is the default's). ``set_normals``:
         the parameter is the offset vector h of the set {w : set_normals w <= h} (checked non-empty
@@ -424,16 +451,18 @@ class DeclarationBuilder:
         self._ubg.append(ubv)
         self._ng += n
 
-    def build(self, info: dict | None = None, policy_blocks=()) -> Declaration:
+    def build(self, info: dict | None = None, policy_blocks=(), shift=None) -> Declaration:
         """Freeze into a Declaration (checked at construction). A builder with an initial state
-        yields an MPC declaration, which must define the output ``"u0"``."""
+        yields an MPC declaration, which must define the output ``"u0"``; ``shift`` is its warm
+        start one stage later (``MPCInterface.shift``)."""
         mpc = None
         if self._x0 is not None:
             if "u0" not in self.outputs:
                 raise DimensionError(f"{self.name}: an MPC declaration must define the output 'u0'")
             mpc = MPCInterface(state_variable=self._x0, state_rows=self._x0_rows,
                                nx=self._x0.stop - self._x0.start, nu=int(self.outputs["u0"].shape[0]),
-                               policy_blocks=tuple(policy_blocks))
+                               policy_blocks=tuple(policy_blocks),
+                               shift=None if shift is None else np.asarray(shift, dtype=np.int64))
         cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
         return Declaration(
             name=self.name, kind=self.kind,

@@ -1,9 +1,11 @@
-"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1), Camera (9.15) and MujocoPlant (needs the ``mujoco`` extra)."""
+"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1), Camera (9.15), MujocoPlant and its
+models (the Ch. 9 cup-and-ball, the NMPC cart-pole; they need the ``mujoco`` extra)."""
 
 from .camera import Camera
 from .linear import SAMPLERS, LinearPlant, OffsetPlant
 
-__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo", "CommandGain"]
+__all__ = ["LinearPlant", "OffsetPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo", "CommandGain",
+           "CartPolePlant"]
 
 
 def __getattr__(name):  # MuJoCo is optional: import it only when asked for
@@ -15,4 +17,8 @@ def __getattr__(name):  # MuJoCo is optional: import it only when asked for
         from . import cup_ball
 
         return getattr(cup_ball, name)
+    if name == "CartPolePlant":
+        from .cartpole import CartPolePlant
+
+        return CartPolePlant
     raise AttributeError(name)

@@ -1,10 +1,12 @@
 """Trajectory optimization: an OCP, its transcription (multiple shooting or collocation) into one
-NLP Declaration, solved with the NLP solvers of ``casadi_rmpc.solvers``; time-varying LQR along it."""
+NLP Declaration, solved with the NLP solvers of ``casadi_rmpc.solvers``; time-varying LQR along it;
+the same OCP as a receding-horizon NMPC (``OCP.to_mpc``) and its real-time iteration (``rti``)."""
 
 from .lqr import tvlqr
 from .ocp import OCP
 from .optimizer import Trajectory, TrajectoryOptimizer
+from .rti import RTIScheme, RTISolver, compile_rti
 from .transcription import DirectCollocation, MultipleShooting, TrajectoryLayout, transcribe
 
 __all__ = ["OCP", "MultipleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
-           "Trajectory", "tvlqr"]
+           "Trajectory", "tvlqr", "RTIScheme", "RTISolver", "compile_rti"]

@@ -5,6 +5,15 @@ constraints, problem parameters and extra decision variables (e.g. a free final 
 ballistic phase). Costs and constraints are callables that receive CasADi symbols, so the same
 OCP becomes a multiple-shooting or a collocation NLP without touching the model. The initial state
 is always the parameter ``x_init``: a new initial state re-solves the same NLP.
+
+The same OCP is a receding-horizon controller: ``OCP.to_mpc()`` declares it with the measured
+state as the parameter ``x_meas`` and a typed ``MPCInterface`` (``casadi_rmpc.trajopt.nmpc``).
+
+Convention at k = 0 (shared with the linear formulations, which constrain x_0 ∈ X): ``x_bounds``
+hold for x_0 .. x_N, so an initial or measured state outside them makes the problem infeasible.
+``bound_initial_state=False`` exempts x_0 (say so in results where it matters). Path constraints
+hold at k = 0 .. N-1; the terminal set ``terminal_set`` (a Polytope, A x_N <= b) and the terminal
+equality ``terminal_state`` (x_N = value) are first-class, besides ``terminal_constraints``.
 """
 
 from __future__ import annotations
@@ -14,7 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_duration, as_positive_int, as_vector
-from ..errors import InvalidArgumentError
+from ..errors import DimensionError, InvalidArgumentError
+from ..sets import Polytope, as_polytope
 from ..systems.nonlinear import NonlinearSystem
 
 __all__ = ["OCP"]
@@ -27,7 +37,9 @@ class OCP:
 
     P maps parameter names (``x_init`` and ``parameters``) to SX symbols; E maps the names of
     ``extra_variables`` (name -> (size, lb, ub, init)) to SX variables. Constraint callables
-    return a list of (expr, lb, ub). ``x_bounds`` and ``u_bounds`` are (lower, upper) pairs.
+    return a list of (expr, lb, ub). ``x_bounds`` and ``u_bounds`` are (lower, upper) pairs;
+    ``terminal_set`` (a Polytope in x), ``terminal_state`` (x_N = value) and ``bound_initial_state``
+    follow the module docstring's convention.
     """
 
     system: NonlinearSystem
@@ -42,6 +54,9 @@ class OCP:
     parameters: dict = field(default_factory=dict)
     extra_variables: dict = field(default_factory=dict)
     name: str = "ocp"
+    terminal_set: Polytope | None = None
+    terminal_state: np.ndarray | None = None
+    bound_initial_state: bool = True
 
     def __post_init__(self):
         if not isinstance(self.system, NonlinearSystem):
@@ -61,8 +76,26 @@ class OCP:
         for name, spec in self.extra_variables.items():
             if len(spec) != 4:
                 raise InvalidArgumentError(f"extra_variables[{name!r}] must be (size, lb, ub, init)")
+        nx = self.system.nx
+        if self.terminal_set is not None:
+            Xf = as_polytope(self.terminal_set, "terminal_set")
+            if Xf.dim != nx:
+                raise DimensionError(f"terminal_set lives in R^{Xf.dim}; the state has nx = {nx}")
+            object.__setattr__(self, "terminal_set", Xf)
+        if self.terminal_state is not None:
+            object.__setattr__(self, "terminal_state", as_vector(self.terminal_state, "terminal_state", nx))
+        object.__setattr__(self, "bound_initial_state", bool(self.bound_initial_state))
 
     @property
     def horizon_s(self) -> float:
         """N dt in seconds."""
         return self.N * self.dt
+
+    def to_mpc(self, transcription=None):
+        """The receding-horizon NLP of this OCP: its ``TrajectoryLayout`` whose declaration has the
+        measured state as parameter ``x_meas``, x_0 pinned to it, the applied input as output
+        ``u0`` and the one-stage shift of its decision vector as the warm start
+        (``MPCInterface.shift``). Multiple shooting with RK4 unless ``transcription`` is given."""
+        from .transcription import transcribe
+
+        return transcribe(self, transcription, mpc=True)

@@ -9,6 +9,11 @@ so a solution is read back, and a guess written in, without knowing the transcri
 * ``DirectCollocation(degree=3, scheme="legendre" | "radau")``: on every interval the state is
   the Lagrange polynomial through x_k and ``degree`` collocation states; the dynamics hold at the
   collocation points and the polynomial's end value is x_{k+1}. Piecewise-constant inputs.
+
+``transcribe(ocp, tr, mpc=True)`` (what ``OCP.to_mpc`` calls) declares the same NLP as a
+receding-horizon controller: the initial state is the measured-state parameter ``x_meas`` (the
+OCP's callables still see it as ``P["x_init"]``), x_0 is pinned to it by the MPC interface's
+state rows, ``u0`` is the applied input and ``MPCInterface.shift`` the one-stage shifted warm start.
 """
 
 from __future__ import annotations
@@ -84,6 +89,8 @@ class TrajectoryLayout:
     transcription: object
     ocp: OCP
     colloc_index: tuple = ()
+    #: rows of g that hold the dynamics x_{k+1} = F(x_k, u_k) (multiple shooting; one block per stage)
+    dynamics_rows: np.ndarray | None = None
 
     def unpack(self, z):
         """(xs, us, extras) from a decision vector."""
@@ -106,22 +113,33 @@ class TrajectoryLayout:
         return z
 
 
-def transcribe(ocp: OCP, transcription=None) -> TrajectoryLayout:
-    """Declare the NLP of ``ocp`` under ``transcription`` (default: multiple shooting with RK4)."""
+def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> TrajectoryLayout:
+    """Declare the NLP of ``ocp`` under ``transcription`` (default: multiple shooting with RK4);
+    ``mpc``: as a receding-horizon controller (see the module docstring)."""
     tr = transcription or MultipleShooting()
     sys_ = ocp.system
     nx, nu, N = sys_.nx, sys_.nu, ocp.N
-    b = DeclarationBuilder(f"{ocp.name}_{type(tr).__name__.lower()}", kind="nlp")
-    P = {"x_init": b.parameter("x_init", np.zeros(nx))}
+    suffix = "_mpc" if mpc else ""
+    b = DeclarationBuilder(f"{ocp.name}_{type(tr).__name__.lower()}{suffix}", kind="nlp")
+    xlo, xhi = ocp.x_bounds
+    ulo, uhi = ocp.u_bounds
+    x0lo, x0hi = (xlo, xhi) if ocp.bound_initial_state else (-np.inf, np.inf)
+    if mpc:
+        x0, x_meas = b.initial_state(nx)
+        P = {"x_init": x_meas}
+    else:
+        P = {"x_init": b.parameter("x_init", np.zeros(nx))}
     for name, default in ocp.parameters.items():
         P[name] = b.parameter(name, default)
     p_model = b.parameter("model_p", sys_.p_default) if sys_.n_p else ca.SX(0, 1)
     E = {name: b.variable(name, size, lb, ub, init) for name, (size, lb, ub, init) in ocp.extra_variables.items()}
-    xlo, xhi = ocp.x_bounds
-    ulo, uhi = ocp.u_bounds
-    xs = [b.variable("x_0", nx)]
-    b.equal(xs[0] - P["x_init"])
-    us, colloc = [], []
+    if mpc:
+        xs = [x0]
+        b.bound_variable("x_0", x0lo, x0hi)
+    else:
+        xs = [b.variable("x_0", nx, x0lo, x0hi)]
+        b.equal(xs[0] - P["x_init"])
+    us, colloc, dyn_rows = [], [], []
     if isinstance(tr, MultipleShooting):
         F = sys_.discretize(ocp.dt, tr.method, tr.substeps)
     elif isinstance(tr, DirectCollocation):
@@ -142,6 +160,7 @@ def transcribe(ocp: OCP, transcription=None) -> TrajectoryLayout:
                 b.equal(xp - ocp.dt * sys_.f(pts[j], u, p_model))
             x_end = sum(D[r] * pts[r] for r in range(tr.degree + 1))
         x_next = b.variable(f"x_{k + 1}", nx, xlo, xhi)
+        dyn_rows.append(np.arange(b.n_constraints, b.n_constraints + nx))
         b.equal(x_next - x_end)
         xs.append(x_next)
         if ocp.stage_cost is not None:
@@ -152,10 +171,33 @@ def transcribe(ocp: OCP, transcription=None) -> TrajectoryLayout:
         b.cost += ocp.terminal_cost(xs[N], P, E)
     for expr, lo, hi in (ocp.terminal_constraints(xs[N], P, E) if ocp.terminal_constraints else []):
         b.between(lo, expr, hi)
+    if ocp.terminal_set is not None:
+        b.leq(ca.mtimes(ca.DM(ocp.terminal_set.A), xs[N]), ocp.terminal_set.b)
+    if ocp.terminal_state is not None:
+        b.equal(xs[N] - ca.DM(ocp.terminal_state))
     b.outputs["x"] = ca.vertcat(*xs)
     b.outputs["u"] = ca.vertcat(*us)
-    decl = b.build({"ocp": ocp.name, "N": N, "dt": ocp.dt, "transcription": tr.describe()})
     at = lambda name: np.arange(b.variable_slices[name].start, b.variable_slices[name].stop)  # noqa: E731
+    x_index = np.array([at(f"x_{k}") for k in range(N + 1)])
+    u_index = np.array([at(f"u_{k}") for k in range(N)])
     colloc_index = tuple(np.array([at(f"xc_{k}_{j}") for j in range(1, tr.degree + 1)]) for k in range(len(colloc)))
-    return TrajectoryLayout(decl, np.array([at(f"x_{k}") for k in range(N + 1)]),
-                            np.array([at(f"u_{k}") for k in range(N)]), {k: at(k) for k in E}, tr, ocp, colloc_index)
+    info = {"ocp": ocp.name, "N": N, "dt": ocp.dt, "transcription": tr.describe(),
+            "x_bounds_at_k0": ocp.bound_initial_state}
+    shift = None
+    if mpc:
+        b.outputs["u0"] = us[0]
+        shift = _shift_map(b.n_variables, x_index, u_index, colloc_index)
+    decl = b.build(info, shift=shift)
+    return TrajectoryLayout(decl, x_index, u_index, {k: at(k) for k in E}, tr, ocp, colloc_index,
+                            np.concatenate(dyn_rows) if isinstance(tr, MultipleShooting) else None)
+
+
+def _shift_map(n_z: int, x_index, u_index, colloc_index) -> np.ndarray:
+    """z[shift] is the guess one stage later: every stage takes the next one's values, the last
+    stage keeps its own (extra variables are unchanged)."""
+    shift = np.arange(n_z)
+    for idx in (x_index, u_index, np.array(colloc_index) if len(colloc_index) else None):
+        if idx is None:
+            continue
+        shift[idx[:-1].ravel()] = idx[1:].ravel()
+    return shift

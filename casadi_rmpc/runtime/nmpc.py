@@ -1,0 +1,140 @@
+"""Receding-horizon NMPC in the loop: ``NMPCController`` and its plan fallback.
+
+``NMPCController(solver, ...)`` runs the declaration of ``OCP.to_mpc()`` with any of its solvers:
+
+* an ``NLPSolver`` or a compiled NLP (IPOPT, FATROP, sqpmethod): every sample is solved from the
+  previous solution shifted one stage (``MPCInterface.shift``) as the primal guess;
+* an ``RTISolver`` (SQP real-time iteration): the call does the feedback phase only (the QP with
+  the new measurement; ``iterations`` > 1 adds full SQP steps when time allows), then the
+  preparation of the next sample runs at once, after the input is known, as it would in the idle
+  time before the next measurement. ``Step.latency_s`` is the feedback time (what delays the
+  input); ``Step.detail`` holds ``preparation_s`` and (``kkt=True``) the NLP's KKT residual
+  after the step, both computed after the input is known.
+
+It has ``MPCController``'s contract (a NaN measurement, a solver exception, a failed or late
+solve: a logged Fault and the fallback). The default fallback is ``InputPlanFallback``: the last
+optimal plan's inputs, shifted by the samples since it was computed, then its last input.
+``steps_per_stage``: control samples per OCP stage (e.g. 5 for a 100 Hz loop on 50 ms stages):
+the guess is shifted one stage every that many samples.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._validate import as_positive_int, as_vector
+from ..errors import InvalidArgumentError, SolverError
+from ..trajopt.rti import RTISolver
+from .controllers import MPCController
+from .protocols import Fault
+
+__all__ = ["NMPCController", "InputPlanFallback"]
+
+
+class InputPlanFallback:
+    """The previous optimal plan u_{0..N-1} (output ``"u"``), shifted by the samples since it
+    was computed (``steps_per_stage`` samples per stage), then its last input; clipped to
+    ``u_bounds``; zero before any plan."""
+
+    def __init__(self, nu: int, u_bounds=None, steps_per_stage: int = 1, output: str = "u"):
+        self.nu = as_positive_int(nu, "nu")
+        lo, hi = (-np.inf, np.inf) if u_bounds is None else u_bounds
+        self.u_lo = as_vector(np.broadcast_to(lo, (self.nu,)), "u_bounds[0]", self.nu, allow_inf=True)
+        self.u_hi = as_vector(np.broadcast_to(hi, (self.nu,)), "u_bounds[1]", self.nu, allow_inf=True)
+        self.steps_per_stage = as_positive_int(steps_per_stage, "steps_per_stage")
+        self.output = output
+        self._plan = None
+
+    def reset(self) -> None:
+        """Forget the stored plan."""
+        self._plan = None
+
+    def observe(self, solution, step: int) -> None:
+        """Remember the input plan of an optimal solution."""
+        u = solution.plan.get(self.output)
+        if u is not None:
+            self._plan = (np.asarray(u, float).reshape(-1, self.nu), step)
+
+    def __call__(self, x, step: int) -> tuple[np.ndarray, str]:
+        if self._plan is None:
+            return np.clip(np.zeros(self.nu), self.u_lo, self.u_hi), "zero input (no plan yet)"
+        u, t0 = self._plan
+        k = min((step - t0) // self.steps_per_stage, len(u) - 1)
+        return np.clip(u[k], self.u_lo, self.u_hi), f"shifted plan (stage {k})"
+
+
+class _RecedingHorizon:
+    """The solver as the controller sees it: every solve warm-started from the previous one,
+    shifted one stage every ``steps_per_stage`` samples."""
+
+    def __init__(self, solver, steps_per_stage: int, iterations: int):
+        self.solver = solver
+        self.declaration = solver.declaration
+        self.rti = isinstance(solver, RTISolver)
+        self.steps_per_stage, self.iterations = steps_per_stage, iterations
+        self.shift = np.asarray(self.declaration.mpc.shift)
+        self.k, self._guess = 0, None
+
+    def reset(self) -> None:
+        self.k, self._guess = 0, None
+
+    def solve(self, x, **params):
+        shift = (self.k + 1) % self.steps_per_stage == 0
+        self.k += 1
+        if self.rti:
+            return self.solver.solve(x, iterations=self.iterations, shift=shift, **params)
+        kwargs = {"z_init": self._guess} if self._guess is not None else {}
+        sol = self.solver.solve(x, **kwargs, **params)
+        if sol.success:
+            self._guess = sol.z[self.shift] if shift else sol.z.copy()
+        return sol
+
+
+class NMPCController(MPCController):
+    """A receding-horizon NMPC of ``OCP.to_mpc()`` (see the module docstring)."""
+
+    def __init__(self, solver, fallback="plan", *, steps_per_stage: int = 1, iterations: int = 1, u_bounds=None,
+                 kkt: bool = True, **params):
+        d = getattr(solver, "declaration", None)
+        if d is None or d.mpc is None or d.mpc.shift is None:
+            raise InvalidArgumentError("NMPCController needs a solver of a receding-horizon declaration "
+                                       "(OCP.to_mpc())")
+        steps_per_stage = as_positive_int(steps_per_stage, "steps_per_stage")
+        iterations = as_positive_int(iterations, "iterations")
+        if fallback == "plan":
+            fallback = InputPlanFallback(d.nu, u_bounds, steps_per_stage)
+        super().__init__(_RecedingHorizon(solver, steps_per_stage, iterations), fallback=fallback, **params)
+        self.nmpc_solver = solver
+        self.rti = isinstance(solver, RTISolver)
+        self.kkt = bool(kkt)
+
+    def reset(self) -> None:
+        """A new run: MPCController's reset and the shifted warm start forgotten (an RTI keeps its
+        linearization point: set it with ``warm_start``)."""
+        super().reset()
+        self.solver.reset()
+
+    def warm_start(self, z) -> None:
+        """The first guess of the next sample (e.g. a converged IPOPT solution at x_0)."""
+        z = as_vector(z, "z", self.nmpc_solver.declaration.n_z)
+        if self.rti:
+            self.nmpc_solver.set_guess(z)
+        else:
+            self.solver._guess = z.copy()
+
+    def __call__(self, x, deadline_s: float | None = None):
+        step = super().__call__(x, deadline_s)
+        if self.rti:
+            t = time.perf_counter()
+            try:
+                self.nmpc_solver.prepare(**self.params)
+            except SolverError as exc:  # the next feedback prepares again and fails visibly
+                step.detail["preparation_fault"] = str(exc)
+                self.faults.append(Fault(self.step - 1, "exception", "preparation retried at the next sample",
+                                         str(exc)))
+            step.detail["preparation_s"] = time.perf_counter() - t
+            if self.kkt and step.solution is not None and step.solution.success:
+                step.detail["kkt"] = self.nmpc_solver.kkt_residual()
+        return step

@@ -1,0 +1,375 @@
+"""Real-time iteration (SQP-RTI) of a receding-horizon OCP: one condensed QP per sample.
+
+``RTIScheme(layout)`` takes the multiple-shooting NMPC declaration of ``OCP.to_mpc()`` and
+builds, once, three CasADi functions whose C a library holds together (``compile_rti``):
+
+* ``prepare(z̄, p) -> data`` (before the measurement): the dynamics, cost and constraints
+  linearized along the guess z̄ (the previous iterate, shifted one stage), and the QP condensed
+  onto q = (Δu_0..Δu_{N-1}, ΔE): with δ_0 = x_meas - x̄_0 and the defects d_k = F(x̄_k, ū_k) - x̄_{k+1},
+  Δx_{k+1} = A_k Δx_k + B_k Δu_k + d_k gives Δz = T q + t + S δ_0, and
+
+      min ½ q'(T'∇²f T + ρI) q + (g_0 + G δ_0)'q
+      s.t. lbA - A_δ δ_0 <= A q <= ubA - A_δ δ_0,  lbq <= q <= ubq,
+
+  with g_0 = T'(∇f + ∇²f t), G = T'∇²f S, the state bounds x_1..x_N and the path and terminal
+  rows as A. ∇²f is the cost's exact Hessian, without the constraints' curvature: the
+  Gauss-Newton Hessian for the (common) quadratic costs, positive definite when R is. ρ (a
+  Levenberg-Marquardt term on the step, default 1e-8) changes no fixed point of the iteration.
+* ``feedback(data, z̄, x_meas) -> u0, z⁺, q, λ_A, λ_q, x0_violation`` (after the measurement):
+  two matrix-vector products, the QP (DAQP by default, CasADi's ``conic``; ``qrqp`` needs no
+  library) and the full step z⁺ = z̄ + Δz.
+* ``kkt(z, p, λ_A, λ_q) -> primal, dual``: the NLP's KKT residual at an iterate (diagnostic,
+  outside the timed step): the largest violation of its constraints (the dynamics gaps included)
+  and the stationarity of its reduced Lagrangian, ‖T'∇f + (A T)'λ_A + λ_q‖∞, with the QP's
+  multipliers as estimates.
+
+x_0's bounds (the OCP convention at k = 0) do not depend on q: ``feedback`` reports
+``x0_violation`` and the solver calls such a sample infeasible.
+
+``RTISolver(scheme, library=None)`` runs the iteration: ``prepare(**params)``, ``feedback(x)``,
+or ``solve(x, **params)`` (both, then the one-stage shift of ``MPCInterface.shift`` as the next
+guess); the interpreted functions and a compiled library have the same buffers and signatures.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .._validate import as_vector
+from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
+from ..errors import DimensionError, InvalidArgumentError, SolverError
+from ..solvers.solution import Solution, Status
+from .transcription import MultipleShooting, TrajectoryLayout
+
+__all__ = ["RTIScheme", "RTISolver", "compile_rti", "RTI_QP_SOLVERS"]
+
+#: QP solvers of the feedback phase (CasADi conic plugins that generate C) and their link flags
+RTI_QP_SOLVERS = {"daqp": ["-ldaqp"], "qrqp": []}
+_QP_OPTIONS = {"daqp": {"error_on_fail": True},
+               "qrqp": {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}}
+X0_TOL = 1e-9
+
+
+class RTIScheme:
+    """The prepare / feedback / kkt functions of one OCP's real-time iteration (module docstring)."""
+
+    def __init__(self, layout: TrajectoryLayout, *, qp_solver: str = "daqp", regularization: float = 1e-8):
+        if not isinstance(layout, TrajectoryLayout):
+            raise InvalidArgumentError(f"RTIScheme needs the TrajectoryLayout of OCP.to_mpc(); got {type(layout).__name__}")
+        d = layout.declaration
+        if d.mpc is None or d.mpc.shift is None:
+            raise InvalidArgumentError(f"{d.name}: RTI needs a receding-horizon declaration (OCP.to_mpc())")
+        if not isinstance(layout.transcription, MultipleShooting) or layout.dynamics_rows is None:
+            raise InvalidArgumentError("RTI condenses multiple shooting; this layout is "
+                                       f"{layout.transcription.describe()}")
+        if qp_solver not in RTI_QP_SOLVERS:
+            raise InvalidArgumentError(f"qp_solver {qp_solver!r} unknown; valid: {sorted(RTI_QP_SOLVERS)}")
+        if not (np.isfinite(regularization) and regularization >= 0):
+            raise InvalidArgumentError(f"regularization must be >= 0; got {regularization!r}")
+        self.layout, self.declaration = layout, d
+        self.qp_solver, self.regularization = qp_solver, float(regularization)
+        self.nx, self.nu, self.N = d.mpc.nx, d.mpc.nu, layout.ocp.N
+        self.shift = np.asarray(d.mpc.shift)
+        self._build()
+
+    # -- the condensed QP, symbolically
+    def _build(self) -> None:
+        lay, d = self.layout, self.declaration
+        nx, nu, N = self.nx, self.nu, self.N
+        z, p = d.z, d.p
+        x_idx, u_idx = lay.x_index, lay.u_index
+        e_idx = np.concatenate([v for v in lay.extra_index.values()]).astype(int) if lay.extra_index else \
+            np.zeros(0, int)
+        q_idx = np.concatenate([u_idx.ravel(), e_idx]).astype(int)
+        nq = len(q_idx)
+        dyn = np.asarray(lay.dynamics_rows)
+        pinned = set(np.asarray(d.mpc.state_rows).tolist()) | set(dyn.tolist())
+        other = np.array([i for i in range(d.n_g) if i not in pinned], int)
+        g_dyn = d.g[dyn.tolist()]
+        J_dyn = ca.jacobian(g_dyn, z)
+        # Δz = T q + t + S δ0, built stage by stage (x_0: T = 0, t = 0, S = I)
+        T, t, S = ca.SX(d.n_z, nq), ca.SX(d.n_z, 1), ca.SX(d.n_z, nx)
+        for j, zi in enumerate(q_idx):
+            T[int(zi), j] = 1
+        Tk, tk, Sk = ca.SX(nx, nq), ca.SX(nx, 1), ca.SX.eye(nx)
+        S[x_idx[0].tolist(), :] = Sk
+        for k in range(N):
+            rows = list(range(k * nx, (k + 1) * nx))
+            A = -J_dyn[rows, x_idx[k].tolist()]
+            B = -J_dyn[rows, u_idx[k].tolist()]
+            Bq = ca.SX(nx, nq)
+            Bq[:, list(range(k * nu, (k + 1) * nu))] = B
+            Tk = ca.mtimes(A, Tk) + Bq
+            tk = ca.mtimes(A, tk) - g_dyn[rows]
+            Sk = ca.mtimes(A, Sk)
+            xi = x_idx[k + 1].tolist()
+            T[xi, :], t[xi], S[xi, :] = Tk, tk, Sk
+        Hf = ca.hessian(d.f, z)[0]
+        grad = ca.gradient(d.f, z)
+        TH = ca.mtimes(T.T, Hf)
+        H = ca.mtimes(TH, T) + self.regularization * ca.SX.eye(nq)
+        g0 = ca.mtimes(T.T, grad) + ca.mtimes(TH, t)
+        G = ca.mtimes(TH, S)
+        # inequality rows: state bounds x_1..x_N with a finite side, then the path/terminal rows of g
+        xs = [(k, i) for k in range(1, N + 1) for i in range(nx)
+              if np.isfinite(d.lbz[x_idx[k][i]]) or np.isfinite(d.ubz[x_idx[k][i]])]
+        sel = [int(x_idx[k][i]) for k, i in xs]
+        zbar_sel = z[sel] if sel else ca.SX(0, 1)
+        A_rows, lo_rows, hi_rows, Ad_rows = [], [], [], []
+        if sel:
+            A_rows.append(T[sel, :])
+            lo_rows.append(d.lbz[sel] - zbar_sel - t[sel])
+            hi_rows.append(d.ubz[sel] - zbar_sel - t[sel])
+            Ad_rows.append(S[sel, :])
+        if len(other):
+            g_o = d.g[other.tolist()]
+            J_o = ca.jacobian(g_o, z)
+            A_rows.append(ca.mtimes(J_o, T))
+            off = g_o + ca.mtimes(J_o, t)
+            lo_rows.append(d.lbg[other] - off)
+            hi_rows.append(d.ubg[other] - off)
+            Ad_rows.append(ca.mtimes(J_o, S))
+        m = sum(r.shape[0] for r in A_rows)
+        A_c = ca.vertcat(*A_rows) if A_rows else ca.SX(0, nq)
+        lbA = ca.vertcat(*lo_rows) if lo_rows else ca.SX(0, 1)
+        ubA = ca.vertcat(*hi_rows) if hi_rows else ca.SX(0, 1)
+        A_d = ca.vertcat(*Ad_rows) if Ad_rows else ca.SX(0, nx)
+        lbq = d.lbz[q_idx] - z[q_idx.tolist()]
+        ubq = d.ubz[q_idx] - z[q_idx.tolist()]
+        pieces = {"H": H, "g0": g0, "G": G, "A": A_c, "lbA": lbA, "ubA": ubA, "A_delta": A_d, "lbq": lbq,
+                  "ubq": ubq, "T": T, "t": t, "S": S}
+        self.sparsity = {k: v.sparsity() for k, v in pieces.items()}
+        self.m, self.nq = m, nq
+        flat = ca.vertcat(*[ca.vertcat(*v.nonzeros()) if v.nnz() else ca.SX(0, 1) for v in pieces.values()])
+        self.n_data = flat.shape[0]
+        self.prepare_fn = ca.Function("rti_prepare", [z, p], [flat], ["z_bar", "p"], ["data"])
+        self._pieces_symbolic = pieces
+        self._q_idx, self._other = q_idx, other
+        self._build_feedback()
+        self._build_kkt()
+
+    def _unflatten(self, data: ca.MX) -> dict:
+        out, start = {}, 0
+        for name, sp in self.sparsity.items():
+            n = sp.nnz()
+            out[name] = ca.MX(sp, data[start:start + n]) if n else ca.MX(sp.size1(), sp.size2())
+            start += n
+        return out
+
+    def _build_feedback(self) -> None:
+        d, nx, nu = self.declaration, self.nx, self.nu
+        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
+        P = self._unflatten(data)
+        x0 = zbar[d.mpc.state_variable]
+        delta = x - x0
+        g = P["g0"] + ca.mtimes(P["G"], delta)
+        qp_args = {"h": ca.densify(P["H"]), "g": g, "lbx": P["lbq"], "ubx": P["ubq"]}
+        sp_A = ca.Sparsity.dense(self.m, self.nq)
+        if self.m:
+            shift = ca.mtimes(P["A_delta"], delta)
+            qp_args.update(a=ca.densify(P["A"]), lba=P["lbA"] - shift, uba=P["ubA"] - shift)
+        qp = ca.conic("rti_qp", self.qp_solver, {"h": ca.Sparsity.dense(self.nq, self.nq), "a": sp_A},
+                      _QP_OPTIONS[self.qp_solver])
+        r = qp(**qp_args)
+        dq = r["x"]
+        dz = ca.mtimes(P["T"], dq) + P["t"] + ca.mtimes(P["S"], delta)
+        z_new = zbar + dz
+        u0 = z_new[self.layout.u_index[0].tolist()]
+        lo, hi = d.lbz[d.mpc.state_variable], d.ubz[d.mpc.state_variable]
+        viol = ca.mmax(ca.vertcat(ca.fmax(ca.DM(lo) - x, 0), ca.fmax(x - ca.DM(hi), 0), ca.DM(0)))
+        self.feedback_fn = ca.Function("rti_feedback", [data, zbar, x],
+                                       [u0, z_new, dq, r["lam_a"], r["lam_x"], viol],
+                                       ["data", "z_bar", "x_meas"],
+                                       ["u0", "z_new", "dq", "lam_a", "lam_q", "x0_violation"])
+        zb, pp, xm = ca.MX.sym("z_bar", d.n_z), ca.MX.sym("p", d.n_p), ca.MX.sym("x_meas", nx)
+        outs = self.feedback_fn(self.prepare_fn(zb, pp), zb, xm)
+        self.step_fn = ca.Function("rti_step", [zb, pp, xm], [outs[0], outs[1][self.shift.tolist()], outs[5]],
+                                   ["z_bar", "p", "x_meas"], ["u0", "z_next", "x0_violation"])
+
+    def _build_kkt(self) -> None:
+        d, P = self.declaration, self._pieces_symbolic
+        lam_a, lam_q = ca.SX.sym("lam_a", self.m), ca.SX.sym("lam_q", self.nq)
+        T = P["T"]
+        stat = ca.mtimes(T.T, ca.gradient(d.f, d.z)) + lam_q
+        if self.m:
+            stat += ca.mtimes(P["A"].T, lam_a)
+        viol = ca.vertcat(ca.fmax(d.lbg - d.g, 0), ca.fmax(d.g - d.ubg, 0), ca.fmax(d.lbz - d.z, 0),
+                          ca.fmax(d.z - d.ubz, 0))
+        primal = ca.mmax(ca.vertcat(viol, ca.DM(0)))
+        dual = ca.mmax(ca.vertcat(ca.fabs(stat), ca.DM(0)))
+        self.kkt_fn = ca.Function("rti_kkt", [d.z, d.p, lam_a, lam_q], [primal, dual],
+                                  ["z", "p", "lam_a", "lam_q"], ["primal", "dual"])
+
+    def functions(self) -> list:
+        """The functions a compiled library holds: prepare, feedback, the fused step, kkt."""
+        return [self.prepare_fn, self.feedback_fn, self.step_fn, self.kkt_fn]
+
+    def size(self) -> dict:
+        """Sizes of the condensed QP."""
+        return {"variables": self.nq, "constraints": self.m, "data": self.n_data, "nlp_variables": self.declaration.n_z,
+                "qp_solver": self.qp_solver}
+
+
+def _library_hash(scheme: RTIScheme) -> str:
+    return library_hash(scheme.declaration, f"rti-{scheme.qp_solver}", {"regularization": scheme.regularization,
+                                                                        "layout": "rti-v1"})
+
+
+def compile_rti(scheme: RTIScheme, out_dir, compiler: str = "gcc") -> Path:
+    """Generate the C of ``scheme.functions()`` into one library (named by a hash of the
+    declaration and the QP solver), build it and return its path; reused when it exists intact."""
+    digest = _library_hash(scheme)
+    name = f"{scheme.declaration.name}_rti_{scheme.qp_solver}_{digest}"
+    c_file = write_generated(scheme.functions(), Path(out_dir), name, digest)
+    return build(GeneratedSources(name, digest, c_file, f"rti-{scheme.qp_solver}"), compiler)
+
+
+class _Evaluator:
+    """One function evaluated through CasADi's buffer API on fixed numpy arrays (no copies)."""
+
+    def __init__(self, fn: ca.Function, args: list, results: list):
+        self.buf, self._eval = fn.buffer()
+        self.args, self.results = args, results
+        for i, a in enumerate(args):
+            self.buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(results):
+            self.buf.set_res(i, memoryview(r))
+
+    def __call__(self) -> bool:
+        self._eval()
+        return self.buf.ret() == 0
+
+
+class RTISolver:
+    """The real-time iteration of an ``RTIScheme`` (see the module docstring).
+
+    ``library``: a library of ``compile_rti`` (checked against the scheme's hash); None runs the
+    CasADi functions interpreted. ``guess``: the first linearization point (default: the
+    declaration's initial guess; ``set_guess`` with e.g. a converged IPOPT solution is better).
+    ``solve(x, iterations=1, **params)`` returns a ``Solution`` whose status is optimal when the
+    QP of every iteration was solved and x_meas satisfies x_0's bounds; ``kkt_residual()`` is the
+    NLP's KKT residual after it.
+    """
+
+    def __init__(self, scheme: RTIScheme, library=None):
+        if not isinstance(scheme, RTIScheme):
+            raise InvalidArgumentError(f"RTISolver needs an RTIScheme; got {type(scheme).__name__}")
+        self.scheme = scheme
+        self.declaration = d = scheme.declaration
+        fns = {f.name(): f for f in scheme.functions()}
+        self.library = None
+        if library is not None:
+            lib = Path(library)
+            check_library_hash(lib, _library_hash(scheme))
+            fns = {name: ca.external(name, str(lib)) for name in fns}
+            self.library = lib
+        self.compiled = library is not None
+        self._p = d.pack()
+        self._p_default = self._p.copy()
+        self._state = d.state_slice
+        self._z = d.z_init.copy()
+        self._x = np.zeros(d.nx)
+        self._data = np.zeros(scheme.n_data)
+        self._u0, self._znew, self._dq = np.zeros(d.nu), np.zeros(d.n_z), np.zeros(scheme.nq)
+        self._lam_a, self._lam_q, self._viol = np.zeros(scheme.m), np.zeros(scheme.nq), np.zeros(1)
+        self._primal, self._dual = np.zeros(1), np.zeros(1)
+        self._prepare = _Evaluator(fns["rti_prepare"], [self._z, self._p], [self._data])
+        self._feedback = _Evaluator(fns["rti_feedback"], [self._data, self._z, self._x],
+                                    [self._u0, self._znew, self._dq, self._lam_a, self._lam_q, self._viol])
+        self._kkt = _Evaluator(fns["rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
+                               [self._primal, self._dual])
+        self._prepared = False
+        self._plan_fn = ca.Function("rti_plan", [d.z, d.p], list(d.outputs.values()))
+        self.last_kkt = (np.nan, np.nan)
+        self.preparation_s = np.nan
+
+    @property
+    def guess(self) -> np.ndarray:
+        """The current linearization point z̄ (a copy)."""
+        return self._z.copy()
+
+    def set_guess(self, z) -> None:
+        """Linearize the next sample at ``z`` (e.g. a converged IPOPT solution)."""
+        self._z[:] = as_vector(z, "z", self.declaration.n_z)
+        self._prepared = False
+
+    def reset(self) -> None:
+        """Back to the declaration's initial guess."""
+        self.set_guess(self.declaration.z_init)
+
+    def prepare(self, **params) -> float:
+        """The preparation phase at the current guess with ``params`` (before the measurement);
+        returns its time in seconds."""
+        x_meas = self._p[self._state].copy()
+        self._p[:] = self.declaration.pack(**params) if params else self._p_default
+        self._p[self._state] = x_meas
+        t = time.perf_counter()
+        ok = self._prepare()
+        self.preparation_s = time.perf_counter() - t
+        if not ok:
+            raise SolverError(f"{self.declaration.name}: the RTI preparation failed at the current guess")
+        self._prepared = True
+        return self.preparation_s
+
+    def feedback(self, x) -> Solution:
+        """The feedback phase for measured state ``x``: one QP; the guess moves to the new
+        iterate z⁺ (not yet shifted)."""
+        d = self.declaration
+        x = np.asarray(x, float)
+        if x.shape != (d.nx,):
+            raise DimensionError(f"x has shape {x.shape}; expected ({d.nx},)")
+        if not self._prepared:
+            self.prepare()
+        self._x[:] = x
+        t = time.perf_counter()
+        ok = self._feedback()
+        elapsed = time.perf_counter() - t
+        self._p[self._state] = x  # for the KKT residual and the plan (x_0 = x_meas)
+        self._prepared = False
+        if ok and self._viol[0] <= X0_TOL:
+            status = Status.OPTIMAL
+            self._z[:] = self._znew
+        else:
+            status = Status.INFEASIBLE if ok else Status.FAILED
+        return self._solution(status, elapsed, "qp ok" if ok else "qp failed")
+
+    def solve(self, x, *, iterations: int = 1, shift: bool = True, **params) -> Solution:
+        """``iterations`` SQP steps from the current guess for measured state ``x`` (prepare +
+        feedback each), then (``shift``) the guess is shifted one stage for the next sample."""
+        prep = 0.0
+        for i in range(int(iterations)):
+            if not self._prepared or i or params:
+                prep += self.prepare(**params)
+            sol = self.feedback(x)
+            if not sol.success:
+                break
+        if sol.success and shift:
+            self._z[:] = self._z[self.scheme.shift]
+        self.preparation_s = prep
+        return sol
+
+    def kkt_residual(self) -> tuple[float, float]:
+        """The NLP's KKT residual (primal, dual) at the last iterate with the last QP's
+        multipliers (see the module docstring); a diagnostic, evaluated outside the timed step."""
+        if self._kkt():
+            self.last_kkt = (float(self._primal[0]), float(self._dual[0]))
+        else:
+            self.last_kkt = (np.nan, np.nan)
+        return self.last_kkt
+
+    def _solution(self, status: Status, elapsed: float, raw: str) -> Solution:
+        d = self.declaration
+        z = self._znew.copy()
+        p = self._p.copy()
+        u = self._u0.copy() if status is Status.OPTIMAL else np.full(d.nu, np.nan)
+        plan_fn = (lambda: {k: np.asarray(v, float).ravel() for k, v in
+                            zip(d.outputs, self._plan_fn(z, p))})
+        # the status rests on the QP's success and x_0's bounds: the primal residual reported is
+        # x_meas's violation of them (the NLP's own residual is ``kkt_residual()``)
+        return Solution(status, u, z, float("nan"), float(self._viol[0]), elapsed, raw,
+                        f"rti-{self.scheme.qp_solver}" + ("-compiled" if self.compiled else ""),
+                        lam_g=self._lam_a.copy(), lam_z=self._lam_q.copy(), iterations=1, plan_fn=plan_fn)
