@@ -1,23 +1,23 @@
-/* Shared by the two stand-alone harnesses (main.c, main_warm.c): clock and the report line. */
+/* Shared by the stand-alone harnesses (main.c, main_warm.c, main_rti.c): clock and the report line. */
 #ifndef CASADI_RMPC_HARNESS_COMMON_H
 #define CASADI_RMPC_HARNESS_COMMON_H
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 
-static double now_us(void) {
+static inline double now_us(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
 }
 
-static int cmp_double(const void* a, const void* b) {
+static inline int cmp_double(const void* a, const void* b) {
   double x = *(const double*)a, y = *(const double*)b;
   return (x > y) - (x < y);
 }
 
 /* argv: vectors.txt [repeats]; reads the header "n_p n_z count"; NULL (after a message) on error */
-static FILE* open_vectors(int argc, char** argv, int* repeats, long* np, long* nz, long* count) {
+static inline FILE* open_vectors(int argc, char** argv, int* repeats, long* np, long* nz, long* count) {
   if (argc < 2) {
     fprintf(stderr, "usage: %s vectors.txt [repeats]\n", argv[0]);
     return NULL;
@@ -36,7 +36,7 @@ static FILE* open_vectors(int argc, char** argv, int* repeats, long* np, long* n
 }
 
 /* Sorts the timings, prints the JSON line and returns the exit code of the self-check. */
-static int report(long count, long mismatches, double maxdiff, double tol, double* times, long ntimes) {
+static inline int report(long count, long mismatches, double maxdiff, double tol, double* times, long ntimes) {
   qsort(times, ntimes, sizeof(double), cmp_double);
   double median = ntimes ? times[ntimes / 2] : 0, p99 = ntimes ? times[(long)(0.99 * (ntimes - 1))] : 0;
   printf("{\"cases\": %ld, \"mismatches\": %ld, \"max_abs_diff\": %.3e, \"median_us\": %.3f, \"p99_us\": %.3f}\n",

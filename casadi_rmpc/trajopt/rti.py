@@ -33,6 +33,9 @@ guess); the interpreted functions and a compiled library have the same buffers a
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import time
 from pathlib import Path
 
@@ -41,11 +44,12 @@ import numpy as np
 
 from .._validate import as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
-from ..errors import DimensionError, InvalidArgumentError, SolverError
+from ..codegen.harness import harness_dir
+from ..errors import BackendError, DimensionError, InvalidArgumentError, SolverError
 from ..solvers.solution import Solution, Status
 from .transcription import MultipleShooting, TrajectoryLayout
 
-__all__ = ["RTIScheme", "RTISolver", "compile_rti", "RTI_QP_SOLVERS"]
+__all__ = ["RTIScheme", "RTISolver", "compile_rti", "rti_harness", "RTI_QP_SOLVERS"]
 
 #: QP solvers of the feedback phase (CasADi conic plugins that generate C) and their link flags
 RTI_QP_SOLVERS = {"daqp": ["-ldaqp"], "qrqp": []}
@@ -228,6 +232,38 @@ def compile_rti(scheme: RTIScheme, out_dir, compiler: str = "gcc") -> Path:
     return build(GeneratedSources(name, digest, c_file, f"rti-{scheme.qp_solver}"), compiler)
 
 
+def rti_harness(scheme: RTIScheme, library, records, out_dir, repeats: int = 50) -> dict:
+    """Time the compiled RTI in the stand-alone C harness (``codegen/main_rti.c``, no Python) on
+    recorded samples (``RTISolver.record``: z̄, p, x, u0) and check its u0 against them (1e-8):
+    the harness's JSON (``prepare_us``, ``feedback_us``, ``step_us``: median and p99)."""
+    d = scheme.declaration
+    records = [r for r in records if len(r) == 4 and np.all(np.isfinite(r[3]))]
+    if not records:
+        raise InvalidArgumentError("rti_harness: no recorded samples with an input")
+    out_dir = Path(out_dir)
+    vec = out_dir / f"{Path(library).stem}.rti_vectors.txt"
+    lines = [f"{d.n_z} {d.n_p} {d.nx} {d.nu} {len(records)}"]
+    lines += [" ".join(repr(float(v)) for v in np.concatenate(r)) for r in records]
+    vec.write_text("\n".join(lines) + "\n")
+    binary = out_dir / f"harness_{Path(library).stem}"
+    if not binary.exists():
+        import casadi
+
+        cmd = ["make", "-s", "-C", str(harness_dir()), "rti", f"SRC={Path(library).with_suffix('.c').resolve()}",
+               f"CASADI_DIR={os.path.dirname(casadi.__file__)}", f"LIBS={' '.join(RTI_QP_SOLVERS[scheme.qp_solver])}",
+               f"OUT={binary.resolve()}"]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise BackendError(f"RTI harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
+    res = subprocess.run([str(binary), str(vec), str(int(repeats))], capture_output=True, text=True)
+    try:
+        out = json.loads(res.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError) as exc:
+        raise BackendError(f"RTI harness printed no result: {res.stdout} {res.stderr}") from exc
+    out["self_check_passed"] = res.returncode == 0
+    return out
+
+
 class _Evaluator:
     """One function evaluated through CasADi's buffer API on fixed numpy arrays (no copies)."""
 
@@ -286,6 +322,8 @@ class RTISolver:
         self._plan_fn = ca.Function("rti_plan", [d.z, d.p], list(d.outputs.values()))
         self.last_kkt = (np.nan, np.nan)
         self.preparation_s = np.nan
+        #: a list to record every feedback's (z̄, p, x, u0) in (for ``rti_harness``), or None
+        self.record = None
 
     @property
     def guess(self) -> np.ndarray:
@@ -325,11 +363,15 @@ class RTISolver:
         if not self._prepared:
             self.prepare()
         self._x[:] = x
+        if self.record is not None:  # what the C harness replays: z̄ and p of the preparation, x
+            self.record.append([self._z.copy(), self._p.copy(), x.copy()])
         t = time.perf_counter()
         ok = self._feedback()
         elapsed = time.perf_counter() - t
         self._p[self._state] = x  # for the KKT residual and the plan (x_0 = x_meas)
         self._prepared = False
+        if self.record is not None:
+            self.record[-1].append(self._u0.copy())
         if ok and self._viol[0] <= X0_TOL:
             status = Status.OPTIMAL
             self._z[:] = self._znew
