@@ -1,7 +1,7 @@
 # Builds the stand-alone harness for one generated solver, without Python:
 #   make SOLVER=<name> SRC=<dir>/<name>.c CASADI_DIR=<casadi package folder> LIBS=-ldaqp
 #   make warm SRC=<dir>/<name>.c OUT=<binary>          (a warm-started DAQP solver)
-#   make rti SRC=<dir>/<name>.c OUT=<binary> LIBS=-ldaqp (a real-time iteration, trajopt.rti)
+#   make rti SRC=<dir>/<name>.c OUT=<binary>           (a built real-time iteration, trajopt.rti: links <name>.so)
 CC        ?= gcc
 CFLAGS    ?= -O3 -Wall -Werror
 SOLVER    ?= $(error set SOLVER to the generated function name)
@@ -21,8 +21,8 @@ warm: main_warm.c harness_common.h $(SRC)
 
 # the real-time iteration (casadi_rmpc.trajopt.rti): its prepare, feedback and step functions
 rti: main_rti.c harness_common.h $(SRC)
-	$(CC) $(CFLAGS) -include $(basename $(SRC)).h main_rti.c $(SRC) -I$(CASADI_DIR)/include -L$(CASADI_DIR) \
-	  $(LIBS) -lm -Wl,-rpath,$(CASADI_DIR) -o $(OUT)
+	$(CC) $(CFLAGS) -include $(basename $(SRC)).h main_rti.c $(basename $(SRC)).so -I$(CASADI_DIR)/include -lm \
+	  -Wl,-rpath,$(dir $(SRC)) -o $(OUT)
 
 .PHONY: clean warm rti
 clean:

@@ -41,6 +41,9 @@ REGISTRY: dict[str, str] = {
     "s9_4_2_mujoco_catches": "casadi_rmpc.scenarios.s9_4_2_mujoco_catches",
     "s10_4_2_strategy_trajectories": "casadi_rmpc.scenarios.s10_4_2_strategy_trajectories",
     "s10_4_3_strategy_100_trials": "casadi_rmpc.scenarios.s10_4_3_strategy_100_trials",
+    # beyond the text: the NMPC path (OCP -> real-time iteration in C -> MuJoCo) and its peer
+    "nmpc_cartpole_swingup": "casadi_rmpc.scenarios.nmpc_cartpole_swingup",
+    "nmpc_segway_vs_ampyc": "casadi_rmpc.scenarios.nmpc_segway_vs_ampyc",
 }
 
 

@@ -1,7 +1,9 @@
-"""Runtime: the one closed loop, its protocols, the MPC controller and its fallbacks, observers."""
+"""Runtime: the one closed loop, its protocols, the MPC and NMPC controllers and their
+fallbacks, observers."""
 
 from .adaptive import AdaptiveController
 from .controllers import MPCController, PlanController, ShiftedPlanFallback
+from .nmpc import InputPlanFallback, NMPCController
 from .loop import LoopResult, run_loop, simulate
 from .observers import LuenbergerObserver
 from .output_feedback import OutputFeedbackTubeController
@@ -13,4 +15,4 @@ from .sls import SLSController
 __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
            "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",
            "ShrinkingHorizonController", "RolloutController", "AdaptiveController",
-           "OutputFeedbackTubeController", "SLSController"]
+           "OutputFeedbackTubeController", "SLSController", "NMPCController", "InputPlanFallback"]
