@@ -277,7 +277,10 @@ class _Evaluator:
             self.buf.set_res(i, memoryview(r))
 
     def __call__(self) -> bool:
-        self._eval()
+        try:
+            self._eval()
+        except RuntimeError:  # an interpreted conic with error_on_fail raises where C returns a flag
+            return False
         return self.buf.ret() == 0
 
 
@@ -308,6 +311,7 @@ class RTISolver:
         self._p = d.pack()
         self._p_default = self._p.copy()
         self._state = d.state_slice
+        self._x0_lo, self._x0_hi = d.lbz[d.mpc.state_variable], d.ubz[d.mpc.state_variable]
         self._z = d.z_init.copy()
         self._x = np.zeros(d.nx)
         self._data = np.zeros(scheme.n_data)
@@ -364,6 +368,10 @@ class RTISolver:
         if not self._prepared:
             self.prepare()
         self._x[:] = x
+        self._viol[0] = max(float(np.max(self._x0_lo - x, initial=0.0)), float(np.max(x - self._x0_hi, initial=0.0)))
+        if self._viol[0] > X0_TOL:  # x_0 ∈ X fails: the NLP is infeasible whatever the QP says
+            self._prepared = False
+            return self._solution(Status.INFEASIBLE, 0.0, f"x_meas outside x_0's bounds by {self._viol[0]:.3g}")
         if self.record is not None:  # what the C harness replays: z̄ and p of the preparation, x
             self.record.append([self._z.copy(), self._p.copy(), x.copy()])
         t = time.perf_counter()
@@ -373,11 +381,9 @@ class RTISolver:
         self._prepared = False
         if self.record is not None:
             self.record[-1].append(self._u0.copy())
-        if ok and self._viol[0] <= X0_TOL:
-            status = Status.OPTIMAL
+        status = Status.OPTIMAL if ok else Status.FAILED
+        if ok:
             self._z[:] = self._znew
-        else:
-            status = Status.INFEASIBLE if ok else Status.FAILED
         return self._solution(status, elapsed, "qp ok" if ok else "qp failed")
 
     def solve(self, x, *, iterations: int = 1, shift: bool = True, **params) -> Solution:

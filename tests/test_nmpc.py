@@ -1,0 +1,205 @@
+"""The NMPC path: OCP.to_mpc, the SQP real-time iteration (interpreted, compiled, C harness),
+NMPCController's fault contract, and the cart-pole swing-up against MuJoCo."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casadi_rmpc.errors import DimensionError, InvalidArgumentError
+from casadi_rmpc.runtime import InputPlanFallback, NMPCController, Source, simulate
+from casadi_rmpc.sets import Box
+from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.systems import NonlinearSystem
+from casadi_rmpc.trajopt import (OCP, SEGWAY_TRANSCRIPTION, DirectCollocation, RTIScheme, RTISolver,
+                                 TrajectoryOptimizer, cartpole_swingup_ocp, compile_rti, segway_ocp, transcribe)
+from casadi_rmpc.trajopt.rti import rti_harness
+
+X0 = np.array([np.deg2rad(20.0), 0.0])
+
+
+@pytest.fixture(scope="module")
+def segway():
+    ocp = segway_ocp()
+    layout = ocp.to_mpc(SEGWAY_TRANSCRIPTION)
+    return ocp, layout, NLPSolver(layout.declaration, warm_start=False)
+
+
+def _pendulum(**kw):
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    sys_ = NonlinearSystem(x, u, ca.vertcat(x[1], -ca.sin(x[0]) + u))
+    return OCP(sys_, 8, 0.1, stage_cost=lambda x, u, P: ca.sumsqr(x) + ca.sumsqr(u),
+               x_bounds=([-2, -2], [2, 2]), u_bounds=([-1], [1]), **kw)
+
+
+def test_to_mpc_interface_and_shift(segway):
+    ocp, layout, _ = segway
+    d = layout.declaration
+    assert d.mpc.state_parameter == "x_meas" and d.mpc.nx == 2 and d.mpc.nu == 1
+    z = np.arange(d.n_z, dtype=float)
+    shifted = z[d.mpc.shift]
+    for k in range(ocp.N):  # every stage takes the next one's values; the last keeps its own
+        assert np.array_equal(shifted[layout.x_index[k]], z[layout.x_index[k + 1]])
+    for k in range(ocp.N - 1):
+        assert np.array_equal(shifted[layout.u_index[k]], z[layout.u_index[k + 1]])
+    assert np.array_equal(shifted[layout.x_index[-1]], z[layout.x_index[-1]])
+    assert np.array_equal(shifted[layout.u_index[-1]], z[layout.u_index[-1]])
+
+
+def test_bounds_apply_at_k0_as_in_the_linear_formulations():
+    outside = np.array([2.03, -1.0])  # outside X = [-2, 2]^2, but x_1 can be inside it
+    assert NLPSolver(_pendulum().to_mpc().declaration).solve(outside).status == "infeasible"
+    assert NLPSolver(_pendulum(bound_initial_state=False).to_mpc().declaration).solve(outside).success
+    # the offline transcription follows the same convention
+    opt = TrajectoryOptimizer(_pendulum())
+    assert opt.solve(outside).solution.status == "infeasible" and opt.declaration.info["x_bounds_at_k0"] is True
+
+
+def test_terminal_equality_and_terminal_set():
+    x = np.array([0.1, 0.0])
+    sol = NLPSolver(_pendulum(terminal_state=[0.0, 0.0]).to_mpc().declaration).solve(x)
+    lay = _pendulum(terminal_state=[0.0, 0.0]).to_mpc()
+    assert sol.success and np.allclose(sol.z[lay.x_index[-1]], 0.0, atol=1e-8)
+    Xf = Box([-0.01, -0.01], [0.01, 0.01])
+    lay = _pendulum(terminal_set=Xf).to_mpc()
+    sol = NLPSolver(lay.declaration).solve(x)
+    assert sol.success and Xf.contains(sol.z[lay.x_index[-1]], tol=1e-7)
+
+
+def test_bad_ocp_and_scheme_input(segway):
+    with pytest.raises(DimensionError):
+        _pendulum(terminal_set=Box([-1], [1]))
+    with pytest.raises(DimensionError):
+        _pendulum(terminal_state=[0.0, 0.0, 0.0])
+    with pytest.raises(InvalidArgumentError, match="condenses multiple shooting"):
+        RTIScheme(_pendulum().to_mpc(DirectCollocation(2)))
+    with pytest.raises(InvalidArgumentError, match="receding-horizon"):
+        RTIScheme(transcribe(_pendulum()))
+    with pytest.raises(InvalidArgumentError, match="qp_solver"):
+        RTIScheme(segway[1], qp_solver="osqp")
+    with pytest.raises(InvalidArgumentError, match="TrajectoryLayout"):
+        RTIScheme(segway[1].declaration)
+    with pytest.raises(InvalidArgumentError, match="receding-horizon"):
+        NMPCController(NLPSolver(transcribe(_pendulum()).declaration))
+    rti = RTISolver(RTIScheme(segway[1]))
+    with pytest.raises(DimensionError):
+        rti.feedback(np.zeros(3))
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "qrqp"])
+def test_rti_converges_to_the_nlp_solution(segway, qp_solver):
+    """Full SQP steps from a perturbed guess at a fixed state reach IPOPT's KKT point: the
+    iteration's fixed point is the NLP's solution (the Levenberg-Marquardt term changes none)."""
+    _, layout, ipopt = segway
+    ref = ipopt.solve(X0)
+    rti = RTISolver(RTIScheme(layout, qp_solver=qp_solver))
+    rti.set_guess(ref.z + 0.05 * np.random.default_rng(0).standard_normal(ref.z.size))
+    for _ in range(15):
+        sol = rti.solve(X0, shift=False)
+        assert sol.success
+    primal, dual = rti.kkt_residual()
+    assert np.allclose(sol.u, ref.u, atol=1e-7) and np.allclose(sol.z, ref.z, atol=1e-6)
+    assert primal < 1e-9 and dual < 1e-6
+
+
+def test_rti_reports_an_initial_state_outside_x_as_infeasible(segway):
+    rti = RTISolver(RTIScheme(segway[1]))
+    sol = rti.solve(np.array([1.0, 0.0]))  # θ = 57° > 45°
+    assert sol.status == "infeasible" and np.isnan(sol.u).all()
+
+
+def test_compiled_rti_matches_interpreted_and_the_c_harness(segway, tmp_path):
+    ocp, layout, ipopt = segway
+    scheme = RTIScheme(layout)
+    lib = compile_rti(scheme, tmp_path)
+    assert compile_rti(scheme, tmp_path) == lib  # built once, by hash
+    interpreted, compiled = RTISolver(scheme), RTISolver(scheme, lib)
+    z0 = ipopt.solve(X0).z
+    interpreted.set_guess(z0)
+    compiled.set_guess(z0)
+    compiled.record = []
+    step = ocp.system.discretize(ocp.dt, "euler")
+    x = X0.copy()
+    for _ in range(20):
+        a, b = interpreted.solve(x), compiled.solve(x)
+        assert a.success and b.success and np.allclose(a.u, b.u, atol=1e-9)
+        x = np.asarray(step(x, b.u, []), float).ravel()
+    h = rti_harness(scheme, lib, compiled.record, tmp_path, repeats=3)
+    assert h["self_check_passed"] and h["cases"] == 20 and h["failures"] == 0
+    assert h["max_abs_diff"] <= 1e-8 and h["step_us"]["median"] > 0
+
+
+class _Model:
+    dt, nx = None, 2
+
+    def __init__(self, ocp):
+        self.F = ocp.system.discretize(ocp.dt, "euler")
+
+    def reset(self, x0):
+        self.x = np.asarray(x0, float)
+        return self.x
+
+    def state(self):
+        return self.x
+
+    def step(self, u):
+        self.x = np.asarray(self.F(self.x, u, []), float).ravel()
+        return self.x
+
+
+def test_nmpc_controller_ipopt_and_rti_close_the_loop(segway):
+    ocp, layout, ipopt = segway
+    res_ip = simulate(NMPCController(ipopt), _Model(ocp), X0, 30)
+    rti = RTISolver(RTIScheme(layout))
+    ctrl = NMPCController(rti)
+    ctrl.warm_start(ipopt.solve(X0).z)
+    res = simulate(ctrl, _Model(ocp), X0, 30)
+    assert not res_ip.stopped_early and not res.stopped_early and not res.faults
+    assert np.max(np.abs(res.u - res_ip.u)) < 1e-2  # one SQP step per sample tracks the NLP's loop
+    assert np.all(np.abs(res.u) <= 5 + 1e-9) and np.linalg.norm(res.x[-1]) < 1e-2
+    assert all("preparation_s" in s.detail and "kkt" in s.detail for s in res.steps)
+
+
+def test_nmpc_controller_faults_fall_back_to_the_shifted_plan(segway):
+    _, layout, ipopt = segway
+    rti = RTISolver(RTIScheme(layout))
+    ctrl = NMPCController(rti, u_bounds=([-5], [5]))
+    ctrl.warm_start(ipopt.solve(X0).z)
+    first = ctrl(X0)
+    assert first.source is Source.SOLVER and first.solution.success
+    plan = np.asarray(first.solution.plan["u"])
+    nan = ctrl(np.array([np.nan, 0.0]))  # a NaN measurement: the plan's next input, logged
+    assert nan.source is Source.FALLBACK and nan.fault.kind == "nan_measurement"
+    assert np.allclose(nan.u, plan[1])
+    out = ctrl(np.array([1.0, 0.0]))  # outside X: the RTI reports infeasible, the plan goes on
+    assert out.source is Source.FALLBACK and out.fault.kind == "infeasible" and np.allclose(out.u, plan[2])
+    assert [f.kind for f in ctrl.faults] == ["nan_measurement", "infeasible"]
+
+
+def test_input_plan_fallback():
+    fb = InputPlanFallback(1, ([-1.0], [1.0]), steps_per_stage=2)
+    assert np.allclose(fb(None, 0)[0], 0.0)
+
+    class Sol:
+        plan = {"u": np.array([0.5, 2.0, -0.25])}
+
+    fb.observe(Sol(), 3)
+    assert [float(fb(None, k)[0][0]) for k in (3, 4, 5, 6, 7, 20)] == [0.5, 0.5, 1.0, 1.0, -0.25, -0.25]
+    with pytest.raises(InvalidArgumentError):
+        InputPlanFallback(1, steps_per_stage=0)
+
+
+def test_cartpole_swing_up_against_mujoco():
+    pytest.importorskip("mujoco")
+    from casadi_rmpc.plants.cartpole import CartPolePlant
+    from casadi_rmpc.runtime import run_loop
+
+    ocp = cartpole_swingup_ocp()
+    layout = ocp.to_mpc()
+    ipopt = NLPSolver(layout.declaration)
+    ctrl = NMPCController(RTISolver(RTIScheme(layout)), steps_per_stage=5, u_bounds=ocp.u_bounds)
+    x0 = np.array([0.1, np.pi - 0.2, 0.0, 0.1])
+    ctrl.warm_start(ipopt.solve(x0).z)
+    res = run_loop(ctrl, CartPolePlant(), 250, 0.01, x0=x0)
+    theta = np.arctan2(np.sin(res.x[-50:, 1]), np.cos(res.x[-50:, 1]))
+    assert not res.stopped_early and not res.faults
+    assert np.all(np.abs(theta) < 0.05) and np.all(np.abs(res.u) <= 80 + 1e-9)
