@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from casadi_rmpc.scenarios.s9_2_swingup_rollouts import hover_guess, swingup_ocp, x_init
+from casadi_rmpc.trajopt.problems import hover_guess, swingup_ocp, x_init
 from casadi_rmpc.timing import stats
 from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from casadi_rmpc.claims import Claim
@@ -33,8 +32,8 @@ from casadi_rmpc.plants import CupBallPlant
 from casadi_rmpc.kendama import swingup_perturbation
 from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET, CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop
-from casadi_rmpc.systems import cart_pendulum
-from casadi_rmpc.trajopt import OCP, DirectCollocation, MultipleShooting, TrajectoryOptimizer
+from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer
+from casadi_rmpc.trajopt.problems import SWINGUP, hover_guess, swingup_ocp, x_init  # noqa: F401 - re-exported (E24)
 
 SUMMARY = "§9.2: cup-and-ball swing-up NLP (9.3) with IPOPT, 100 open-loop MuJoCo roll-outs (Fig. 9.2, E_tr)"
 CLAIMS = (
@@ -42,9 +41,10 @@ CLAIMS = (
 )
 USES_MUJOCO = True
 TEXT_E_TR = ([-0.316, -0.2095], [0.349, 0.2457])  # §9.4.1: [x lo, z lo], [x hi, z hi] in m
-PHI_F, PHIDOT_F = 2.44, 4.18  # §9.2: the terminal swing state
-L, G, DT, N = 0.43, 9.81, 0.01, 150
-TARGET_ABOVE_ANCHOR = 0.04  # the target box at (0, -0.05) in the cup frame; the anchor at (0, -0.09)
+# §9.2's swing-up data, declared with its OCP in the library (trajopt.problems)
+PHI_F, PHIDOT_F = SWINGUP["phi_f"], SWINGUP["phidot_f"]
+L, G, DT, N = SWINGUP["L"], SWINGUP["G"], SWINGUP["DT"], SWINGUP["N"]
+TARGET_ABOVE_ANCHOR = SWINGUP["target_above_anchor"]
 #: CasADi model vs MuJoCo, taut-string phase: max |Δx| over one control step, |Δφ| over the horizon
 MISMATCH_TOL = {"one_step": 5e-3, "horizon_phi_rad": 0.02}
 CHOICES = {
@@ -68,42 +68,6 @@ CHOICES = {
               "string stretched ~2 mm under the swing's tension (φ off by 0.07 rad over the horizon); the "
               "text's model is an inextensible string",
 }
-
-
-def swingup_ocp(m_cup: float, m_ball: float, N: int = N, method: str = "rk4") -> OCP:
-    """NLP (9.3) for the cup-and-ball (see the module docstring and CHOICES)."""
-    model = cart_pendulum(m_cup, m_ball, L, G)
-    f_weight = (m_cup + m_ball) * G
-    Qs, Rs = np.diag([1.0, 1.0, 1e-3, 0.1, 0.1, 1e-3]), np.diag([1e-3, 1e-3])
-
-    def stage(x, u, P):
-        dx, du = x - P["x_init"], u - ca.DM([0.0, f_weight])
-        return ca.mtimes([dx.T, ca.DM(Qs), dx]) + ca.mtimes([du.T, ca.DM(Rs), du])
-
-    def terminal(x, P, E):
-        phi, phid, tc = x[2], x[5], E["t_c"]
-        ball = ca.vertcat(x[0] + L * ca.sin(phi), x[1] - L * ca.cos(phi))
-        v_ball = ca.vertcat(x[3] + L * ca.cos(phi) * phid, x[4] + L * ca.sin(phi) * phid)
-        landing = ball + v_ball * tc + ca.vertcat(0.0, -0.5 * G * tc ** 2) - ca.vertcat(x[0], x[1] + TARGET_ABOVE_ANCHOR)
-        return [(phi - P["phi_f"], 0.0, 0.0), (phid - P["phidot_f"], 0.0, 0.0), (landing, 0.0, 0.0)]
-
-    x0 = x_init()
-    x_bounds = ([x0[0] - 0.35, x0[1] - 0.25, -np.inf, -2.0, -2.0, -np.inf],
-                [x0[0] + 0.35, x0[1] + 0.25, np.inf, 2.0, 2.0, np.inf])
-    u_bounds = ([-20.0, f_weight - 20.0], [20.0, f_weight + 20.0])
-    return OCP(model.system, N=N, dt=DT, stage_cost=stage, terminal_constraints=terminal, x_bounds=x_bounds,
-               u_bounds=u_bounds, parameters={"phi_f": [PHI_F], "phidot_f": [PHIDOT_F]},
-               extra_variables={"t_c": (1, 0.05, 1.0, 0.3)}, name="swingup")
-
-
-def x_init() -> np.ndarray:
-    """Hanging at rest below the anchor at (0, 0.51) m."""
-    return np.array([0.0, 0.51, 0.0, 0.0, 0.0, 0.0])
-
-
-def hover_guess(m_cup: float, m_ball: float, N: int = N) -> np.ndarray:
-    """Inputs that hold the cup still: the first guess of the NLP."""
-    return np.tile([0.0, (m_cup + m_ball) * G], (N, 1))
 
 
 class _BallTrace:
@@ -161,6 +125,22 @@ def model_mismatch(ocp, plant, traj) -> dict:
     return out
 
 
+def _solve_times(ocp, opt, traj, plant, repeat: int) -> dict:
+    """Median IPOPT times of the RK4 NLP, cold (from the hover guess, no warm start) and warm (the
+    previous optimal primal-dual solution, x_init moved by up to 0.03 rad), interleaved so both
+    see the same machine load."""
+    cold_opt = TrajectoryOptimizer(ocp, MultipleShooting("rk4"), warm_start=False)
+    rng = np.random.default_rng(0)
+    cold, warm = [], []
+    for _ in range(repeat):
+        cold.append(cold_opt.solve(x_init(), us=hover_guess(plant.cup_mass, plant.ball_mass)).solution.solve_time_s)
+        opt.solve(x_init(), guess=traj)
+        dx = np.array([0.0, 0.0, rng.uniform(-0.03, 0.03), 0.0, 0.0, 0.0])
+        warm.append(opt.solve(x_init() + dx).solution.solve_time_s)
+    return {"cold_solve_time_s": float(np.median(cold)), "warm_solve_time_s": float(np.median(warm)),
+            "solve_time_repeats": repeat}
+
+
 def run(fast: bool, seed: int, out: Path) -> dict:
     plant = CupBallPlant("force", seed=seed)
     ocp = swingup_ocp(plant.cup_mass, plant.ball_mass)
@@ -174,6 +154,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
            "primal_residual": sol.primal_residual, "dual_residual": sol.dual_residual}
     if not traj.success:
         return {"nlp": nlp, "choices": CHOICES, "claims": {"reproduced": False, "reason": "the NLP was not solved"}}
+    nlp.update(_solve_times(ocp, opt, traj, plant, 3 if fast else 7))
     rng = np.random.default_rng(seed)
     # a neighbouring initial state, warm-started from this solution, then the plan itself again
     warm = opt.solve(x0 + np.array([0.002, 0.0, 0.03, 0.0, 0.0, 0.05]))

@@ -37,7 +37,7 @@ from casadi_rmpc.runtime import PlanController, run_loop
 from casadi_rmpc.sets import Box
 from casadi_rmpc.trajopt import MultipleShooting, TrajectoryOptimizer
 
-from .s9_2_swingup_rollouts import hover_guess, swingup_ocp, x_init
+from casadi_rmpc.trajopt.problems import hover_guess, swingup_ocp, x_init
 from .s9_3_3_camera_noise_histogram import SIGMA
 
 SUMMARY = "§9.4.2: output-feedback tube MPC catches in MuJoCo, catch rate vs noise samples n (Fig. 9.4)"

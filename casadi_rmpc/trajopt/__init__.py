@@ -5,10 +5,11 @@ the same OCP as a receding-horizon NMPC (``OCP.to_mpc``) and its real-time itera
 from .lqr import tvlqr
 from .ocp import OCP
 from .optimizer import Trajectory, TrajectoryOptimizer
-from .problems import CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_swingup_ocp, segway_ocp
+from .problems import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_swingup_ocp, segway_ocp,
+                       swingup_ocp)
 from .rti import RTIScheme, RTISolver, compile_rti
 from .transcription import DirectCollocation, MultipleShooting, TrajectoryLayout, transcribe
 
 __all__ = ["OCP", "MultipleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
            "Trajectory", "tvlqr", "RTIScheme", "RTISolver", "compile_rti",
-           "cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION"]
+           "cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION", "swingup_ocp"]

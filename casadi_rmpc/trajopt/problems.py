@@ -4,6 +4,11 @@
   multiple shooting, N = 20 stages over 1 s, |F| <= 80 N, the cost
   ½ Σ (x'Qx + u'Ru) + ½ x_N'Q x_N with Q = diag(1e3, 1e3, 1e-2, 1e-2), R = 1e-2 (acados writes
   W = 2 diag(...) in its ½-scaled least-squares cost); target the upright state 0.
+* ``swingup_ocp``: the cup-and-ball swing-up NLP (9.3) of §9.2 (Ch. 9): the cart-pendulum (9.1)
+  of the string's anchor and the ball, RK4 at T_s = 0.01 s, N = 150, the terminal swing state
+  φ = 2.44 rad, φ̇ = 4.18 rad/s and the ball's free fall onto the cup's target point after a free
+  time t_c; ``x_init`` (hanging at rest below the anchor at (0, 0.51) m) and ``hover_guess`` with
+  it. The choices the text leaves open are listed in ``scenarios/s9_2_swingup_rollouts.CHOICES``.
 * ``segway_ocp``: ampyc's nominal NMPC (``NonlinearMPCParams``): Euler at dt = 0.1, N = 6,
   Σ_{k<N} x'Qx + u'Ru with Q = 100 I, R = 10, |θ| <= 45°, |θ̇| <= 60°, |u| <= 5, x_N = 0.
 """
@@ -14,10 +19,17 @@ import casadi as ca
 import numpy as np
 
 from ..systems.benchmarks import pendulum_on_cart, segway
+from ..systems.lagrangian import cart_pendulum
 from .ocp import OCP
 from .transcription import MultipleShooting
 
-__all__ = ["cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION"]
+__all__ = ["cartpole_swingup_ocp", "segway_ocp", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
+           "SEGWAY_TRANSCRIPTION", "SWINGUP"]
+
+#: §9.2's swing-up: the terminal swing state, string length, gravity, step, horizon, and the
+#: cup's target point above the string's anchor (the target box at (0, -0.05) in the cup frame,
+#: the anchor at (0, -0.09))
+SWINGUP = {"phi_f": 2.44, "phidot_f": 4.18, "L": 0.43, "G": 9.81, "DT": 0.01, "N": 150, "target_above_anchor": 0.04}
 
 CARTPOLE_TRANSCRIPTION = MultipleShooting("rk4")
 SEGWAY_TRANSCRIPTION = MultipleShooting("euler")  # ampyc's x⁺ = x + dt f(x, u)
@@ -42,3 +54,43 @@ def segway_ocp(N: int = 6, dt: float = 0.1) -> OCP:
     th, om = np.deg2rad(45.0), np.deg2rad(60.0)
     return OCP(segway(), N=N, dt=dt, stage_cost=lambda x, u, P: q(x) + r(u), x_bounds=([-th, -om], [th, om]),
                u_bounds=([-5.0], [5.0]), terminal_state=np.zeros(2), name="segway")
+
+
+def swingup_ocp(m_cup: float, m_ball: float, N: int = SWINGUP["N"], method: str = "rk4") -> OCP:
+    """NLP (9.3) for the cup-and-ball (see the module docstring).
+
+    ``method`` is kept for callers; the transcription chooses the integrator."""
+    L, G, DT = SWINGUP["L"], SWINGUP["G"], SWINGUP["DT"]
+    TARGET_ABOVE_ANCHOR, PHI_F, PHIDOT_F = SWINGUP["target_above_anchor"], SWINGUP["phi_f"], SWINGUP["phidot_f"]
+    model = cart_pendulum(m_cup, m_ball, L, G)
+    f_weight = (m_cup + m_ball) * G
+    Qs, Rs = np.diag([1.0, 1.0, 1e-3, 0.1, 0.1, 1e-3]), np.diag([1e-3, 1e-3])
+
+    def stage(x, u, P):
+        dx, du = x - P["x_init"], u - ca.DM([0.0, f_weight])
+        return ca.mtimes([dx.T, ca.DM(Qs), dx]) + ca.mtimes([du.T, ca.DM(Rs), du])
+
+    def terminal(x, P, E):
+        phi, phid, tc = x[2], x[5], E["t_c"]
+        ball = ca.vertcat(x[0] + L * ca.sin(phi), x[1] - L * ca.cos(phi))
+        v_ball = ca.vertcat(x[3] + L * ca.cos(phi) * phid, x[4] + L * ca.sin(phi) * phid)
+        landing = ball + v_ball * tc + ca.vertcat(0.0, -0.5 * G * tc ** 2) - ca.vertcat(x[0], x[1] + TARGET_ABOVE_ANCHOR)
+        return [(phi - P["phi_f"], 0.0, 0.0), (phid - P["phidot_f"], 0.0, 0.0), (landing, 0.0, 0.0)]
+
+    x0 = x_init()
+    x_bounds = ([x0[0] - 0.35, x0[1] - 0.25, -np.inf, -2.0, -2.0, -np.inf],
+                [x0[0] + 0.35, x0[1] + 0.25, np.inf, 2.0, 2.0, np.inf])
+    u_bounds = ([-20.0, f_weight - 20.0], [20.0, f_weight + 20.0])
+    return OCP(model.system, N=N, dt=DT, stage_cost=stage, terminal_constraints=terminal, x_bounds=x_bounds,
+               u_bounds=u_bounds, parameters={"phi_f": [PHI_F], "phidot_f": [PHIDOT_F]},
+               extra_variables={"t_c": (1, 0.05, 1.0, 0.3)}, name="swingup")
+
+
+def x_init() -> np.ndarray:
+    """Hanging at rest below the anchor at (0, 0.51) m."""
+    return np.array([0.0, 0.51, 0.0, 0.0, 0.0, 0.0])
+
+
+def hover_guess(m_cup: float, m_ball: float, N: int = SWINGUP["N"]) -> np.ndarray:
+    """Inputs that hold the cup still: the first guess of the NLP."""
+    return np.tile([0.0, (m_cup + m_ball) * SWINGUP["G"]], (N, 1))

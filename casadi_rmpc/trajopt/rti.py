@@ -165,7 +165,7 @@ class RTIScheme:
         return out
 
     def _build_feedback(self) -> None:
-        d, nx, nu = self.declaration, self.nx, self.nu
+        d, nx = self.declaration, self.nx
         data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
         P = self._unflatten(data)
         x0 = zbar[d.mpc.state_variable]
