@@ -11,31 +11,12 @@ import time
 
 import numpy as np
 
+from casadi_rmpc.plants import ModelPlant
 from casadi_rmpc.runtime import NMPCController, simulate
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.timing import stats
 from casadi_rmpc.trajopt import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver,
                                  cartpole_swingup_ocp, compile_rti, segway_ocp)
-
-
-class _Model:
-    """The OCP's own discretization as the plant (a closed loop to draw states from)."""
-
-    dt, nx = None, None
-
-    def __init__(self, ocp, method):
-        self.F, self.nx = ocp.system.discretize(ocp.dt, method), ocp.system.nx
-
-    def reset(self, x0):
-        self.x = np.asarray(x0, float)
-        return self.x
-
-    def state(self):
-        return self.x
-
-    def step(self, u):
-        self.x = np.asarray(self.F(self.x, u, []), float).ravel()
-        return self.x
 
 
 def _time_rti(rti, z0, states) -> tuple[dict, dict]:
@@ -60,7 +41,7 @@ def _case(ocp, transcription, x0, steps, build_dir) -> dict:
     layout = ocp.to_mpc(transcription)
     ipopt = NLPSolver(layout.declaration)
     z0 = ipopt.solve(x0).z
-    loop = simulate(NMPCController(ipopt), _Model(ocp, transcription.method), x0, steps)
+    loop = simulate(NMPCController(ipopt), ModelPlant(ocp.system, ocp.dt, transcription.method), x0, steps)
     states = loop.x[:-1]
     ipopt_warm = stats([s.solution.solve_time_s for s in loop.steps if s.solution is not None])
     scheme = RTIScheme(layout)

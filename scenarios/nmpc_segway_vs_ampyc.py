@@ -24,6 +24,7 @@ import numpy as np
 from casadi_rmpc import plotting
 from casadi_rmpc.claims import Claim
 from casadi_rmpc.codegen import compile_casadi_solver
+from casadi_rmpc.plants import ModelPlant  # Euler: ampyc's nominal f
 from casadi_rmpc.runtime import NMPCController, simulate
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver, compile_rti, segway_ocp
@@ -82,8 +83,6 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     ocp = segway_ocp()
     layout = ocp.to_mpc(SEGWAY_TRANSCRIPTION)
     decl = layout.declaration
-    model = ocp.system.discretize(ocp.dt, "euler")
-    step = lambda x, u: np.asarray(model(x, u, []), float).ravel()  # noqa: E731 - ampyc's nominal f
     ipopt = NLPSolver(decl, warm_start=False)
     compiled = compile_casadi_solver(decl, out / "codegen", "ipopt", warm_start=False)
     scheme = RTIScheme(layout)
@@ -96,10 +95,10 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     ours = np.array([ipopt.solve(x).success for x in grid])
 
     # the closed loop of ampyc's example: our IPOPT NMPC, then the RTI from IPOPT's solution at x_0
-    res_ip = simulate(NMPCController(ipopt), _ModelPlant(step), X0, STEPS)
+    res_ip = simulate(NMPCController(ipopt), ModelPlant(ocp.system, ocp.dt, "euler"), X0, STEPS)
     rti_ctrl = NMPCController(rti)
     rti_ctrl.warm_start(ipopt.solve(X0).z)
-    res_rti = simulate(rti_ctrl, _ModelPlant(step), X0, STEPS)
+    res_rti = simulate(rti_ctrl, ModelPlant(ocp.system, ocp.dt, "euler"), X0, STEPS)
     lo, hi = ocp.x_bounds
     constraints_hold = bool(np.all(res_ip.x >= lo - 1e-7) and np.all(res_ip.x <= hi + 1e-7)
                             and np.all(np.abs(res_ip.u) <= 5 + 1e-7) and not res_ip.stopped_early)
@@ -133,27 +132,6 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         })
     results["figures"] = [_figure(grid, ours, res_ip, res_rti, out / "segway_nmpc.png")]
     return results
-
-
-class _ModelPlant:
-    """ampyc's nominal discrete model as a plant of the loop (no disturbance)."""
-
-    dt = None
-    nx = 2
-
-    def __init__(self, step):
-        self._step, self._x = step, None
-
-    def reset(self, x0):
-        self._x = np.asarray(x0, float).copy()
-        return self._x
-
-    def state(self):
-        return self._x
-
-    def step(self, u):
-        self._x = self._step(self._x, u)
-        return self._x
 
 
 def _figure(grid, feasible, res_ip, res_rti, path) -> str:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from casadi_rmpc.errors import DimensionError, InvalidArgumentError
+from casadi_rmpc.plants import ModelPlant
 from casadi_rmpc.runtime import InputPlanFallback, NMPCController, Source, simulate
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import NLPSolver
@@ -128,31 +129,13 @@ def test_compiled_rti_matches_interpreted_and_the_c_harness(segway, tmp_path):
     assert h["max_abs_diff"] <= 1e-8 and h["step_us"]["median"] > 0
 
 
-class _Model:
-    dt, nx = None, 2
-
-    def __init__(self, ocp):
-        self.F = ocp.system.discretize(ocp.dt, "euler")
-
-    def reset(self, x0):
-        self.x = np.asarray(x0, float)
-        return self.x
-
-    def state(self):
-        return self.x
-
-    def step(self, u):
-        self.x = np.asarray(self.F(self.x, u, []), float).ravel()
-        return self.x
-
-
 def test_nmpc_controller_ipopt_and_rti_close_the_loop(segway):
     ocp, layout, ipopt = segway
-    res_ip = simulate(NMPCController(ipopt), _Model(ocp), X0, 30)
+    res_ip = simulate(NMPCController(ipopt), ModelPlant(ocp.system, ocp.dt, "euler"), X0, 30)
     rti = RTISolver(RTIScheme(layout))
     ctrl = NMPCController(rti)
     ctrl.warm_start(ipopt.solve(X0).z)
-    res = simulate(ctrl, _Model(ocp), X0, 30)
+    res = simulate(ctrl, ModelPlant(ocp.system, ocp.dt, "euler"), X0, 30)
     assert not res_ip.stopped_early and not res.stopped_early and not res.faults
     assert np.max(np.abs(res.u - res_ip.u)) < 1e-2  # one SQP step per sample tracks the NLP's loop
     assert np.all(np.abs(res.u) <= 5 + 1e-9) and np.linalg.norm(res.x[-1]) < 1e-2

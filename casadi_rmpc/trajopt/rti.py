@@ -33,7 +33,6 @@ guess); the interpreted functions and a compiled library have the same buffers a
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import time
@@ -44,7 +43,7 @@ import numpy as np
 
 from .._validate import as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
-from ..codegen.harness import harness_dir
+from ..codegen.harness import harness_dir, run_harness
 from ..errors import BackendError, DimensionError, InvalidArgumentError, SolverError
 from ..solvers.solution import Solution, Status
 from .transcription import MultipleShooting, TrajectoryLayout
@@ -256,13 +255,7 @@ def rti_harness(scheme: RTIScheme, library, records, out_dir, repeats: int = 50)
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise BackendError(f"RTI harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
-    res = subprocess.run([str(binary), str(vec), str(int(repeats))], capture_output=True, text=True)
-    try:
-        out = json.loads(res.stdout.strip().splitlines()[-1])
-    except (IndexError, json.JSONDecodeError) as exc:
-        raise BackendError(f"RTI harness printed no result: {res.stdout} {res.stderr}") from exc
-    out["self_check_passed"] = res.returncode == 0
-    return out
+    return run_harness(binary, vec, repeats)
 
 
 class _Evaluator:
