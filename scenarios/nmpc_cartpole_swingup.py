@@ -4,7 +4,8 @@ from one OCP to a compiled real-time iteration in closed loop against MuJoCo.
 1. ``trajopt.cartpole_swingup_ocp()`` (cart 1 kg, pole 0.1 kg, l = 0.8 m, |F| <= 80 N, RK4,
    N = 20 over 1 s) -> ``OCP.to_mpc()``: one NLP declaration with the measured state as parameter.
 2. Its SQP real-time iteration (``trajopt.RTIScheme``: Gauss-Newton, condensed onto the 20
-   inputs, DAQP) compiled into one C library; IPOPT (warm, shifted) on the same declaration.
+   inputs, DAQP) compiled into one C library; IPOPT and FATROP (its stage structure detected)
+   on the same declaration, warm-started from the shifted previous solution, in the same loop.
 3. 100 perturbed initial states around hanging (p, θ - π, v, ω uniform in ±(0.2, 0.3, 0.2, 0.3)),
    each started from a converged IPOPT solution at x_0 (before the loop, as a robot at rest
    would be), then ``NMPCController`` at 100 Hz (5 samples per 50 ms stage) against the MuJoCo
@@ -112,12 +113,10 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         if len(examples) < 8:
             examples.append((res.x, res.u, ok))
     c = rti_harness(scheme, library, records, out / "codegen")
-    # IPOPT on the same declaration in the same loop (warm, shifted): its time per sample
-    ip_ctrl = NMPCController(ipopt, steps_per_stage=STEPS_PER_STAGE, u_bounds=ocp.u_bounds)
-    ipopt.reset()
-    ip_ctrl.warm_start(ipopt.solve(HANGING).z)
-    ip_res = run_loop(ip_ctrl, plant, 100 if fast else SIM_STEPS, CONTROL_DT, x0=HANGING)
-    ip_ms = [s.solution.solve_time_s * 1e3 for s in ip_res.steps if s.solution is not None]
+    # IPOPT and FATROP (stage structure detected) on the same declaration in the same loop, each
+    # sample warm-started from the shifted previous solution: time per sample, and the swing-up
+    nlp_paths = {name: _nlp_loop(NLPSolver(decl, plugin), ocp, plant, 100 if fast else SIM_STEPS)
+                 for name, plugin in (("ipopt_warm_ms", "ipopt"), ("fatrop_warm_ms", "fatrop"))}
     kkt = np.array(kkt) if kkt else np.zeros((0, 2))
     success = rate(successes, trials, seed)
     figure = _figure(examples, ocp, out / "cartpole_swingup.png")
@@ -130,8 +129,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "latency": {"rti_feedback_c_us": c["feedback_us"], "rti_prepare_c_us": c["prepare_us"],
                     "rti_step_c_us": c["step_us"], "rti_feedback_python_us": _stats_us(feedback_s),
                     "rti_step_python_us": _stats_us(step_s),
-                    "ipopt_warm_ms": {"median": float(np.median(ip_ms)), "p99": float(np.percentile(ip_ms, 99)),
-                                      "samples": len(ip_ms), "swing_up": _upright(ip_res.x) if not fast else None},
+                    **nlp_paths,
                     "c_harness_self_check": bool(c["self_check_passed"]), "c_harness_cases": c["cases"],
                     "c_harness_max_abs_diff": c["max_abs_diff"]},
         "kkt": {"primal_median": float(np.median(kkt[:, 0])) if len(kkt) else None,
@@ -141,6 +139,16 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "nlp_size": decl.size(), "choices": CHOICES, "figures": [figure],
         "claims": {"all_swing_up": successes == trials, "no_input_violations": violations == 0},
     }
+
+
+def _nlp_loop(solver, ocp, plant, steps: int) -> dict:
+    """An NLP solver in the NMPC loop from hanging at rest (first guess: x_0 held), its median and
+    p99 solve time per sample in ms, faults, and whether it swung up (full runs only)."""
+    res = run_loop(NMPCController(solver, steps_per_stage=STEPS_PER_STAGE, u_bounds=ocp.u_bounds), plant, steps,
+                   CONTROL_DT, x0=HANGING, budget_s=np.inf)
+    ms = [s.solution.solve_time_s * 1e3 for s in res.steps if s.solution is not None]
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "samples": len(ms),
+            "faults": len(res.faults), "swing_up": _upright(res.x) if steps >= SIM_STEPS else None}
 
 
 def _figure(examples, ocp, path) -> str:

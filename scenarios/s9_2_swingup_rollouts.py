@@ -20,6 +20,7 @@ Choices the text leaves open are in ``CHOICES`` and in results.json.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,8 @@ from casadi_rmpc.plants import CupBallPlant
 from casadi_rmpc.kendama import swingup_perturbation
 from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET, CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop
-from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer
+from casadi_rmpc.codegen import build, generate, load
+from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer, transcribe
 from casadi_rmpc.trajopt.problems import SWINGUP, hover_guess, swingup_ocp, x_init  # noqa: F401 - re-exported (E24)
 
 SUMMARY = "§9.2: cup-and-ball swing-up NLP (9.3) with IPOPT, 100 open-loop MuJoCo roll-outs (Fig. 9.2, E_tr)"
@@ -141,6 +143,32 @@ def _solve_times(ocp, opt, traj, plant, repeat: int) -> dict:
             "solve_time_repeats": repeat}
 
 
+def _compiled_solve_times(ocp, plant, build_dir: Path, repeat: int) -> dict:
+    """The RK4 NLP generated with its step function as a call node and compiled (IPOPT in C):
+    median cold (from the hover guess) and warm (previous solution, x_init moved by up to
+    0.03 rad) times, interleaved, and what the build cost."""
+    layout = transcribe(ocp, MultipleShooting("rk4", call_nodes=True))
+    t0 = time.perf_counter()
+    src = generate(layout.declaration, build_dir)
+    solver = load(build(src, extra_flags=("-O1",)), layout.declaration)
+    build_s = time.perf_counter() - t0
+    guess = layout.pack_guess(us=hover_guess(plant.cup_mass, plant.ball_mass))
+    rng = np.random.default_rng(0)
+    cold, warm, status = [], [], []
+    for _ in range(repeat):
+        solver.reset()
+        c = solver.solve(x_init=x_init(), z_init=guess)
+        cold.append(c.solve_time_s)
+        dx = np.array([0.0, 0.0, rng.uniform(-0.03, 0.03), 0.0, 0.0, 0.0])
+        w = solver.solve(x_init=x_init() + dx)
+        warm.append(w.solve_time_s)
+        status += [str(c.status), str(w.status)]
+        solver.solve(x_init=x_init(), z_init=c.z)
+    return {"cold_solve_time_s": float(np.median(cold)), "warm_solve_time_s": float(np.median(warm)),
+            "all_optimal": all(st == "optimal" for st in status), "build_s": build_s,
+            "c_source_mb": src.c_file.stat().st_size / 1e6, "transcription": layout.transcription.describe()}
+
+
 def run(fast: bool, seed: int, out: Path) -> dict:
     plant = CupBallPlant("force", seed=seed)
     ocp = swingup_ocp(plant.cup_mass, plant.ball_mass)
@@ -155,6 +183,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     if not traj.success:
         return {"nlp": nlp, "choices": CHOICES, "claims": {"reproduced": False, "reason": "the NLP was not solved"}}
     nlp.update(_solve_times(ocp, opt, traj, plant, 3 if fast else 7))
+    # full mode: the same NLP compiled (the RK4 step as a call node; the build takes ~2 min)
+    nlp["compiled"] = None if fast else _compiled_solve_times(ocp, plant, out / "codegen", 7)
     rng = np.random.default_rng(seed)
     # a neighbouring initial state, warm-started from this solution, then the plan itself again
     warm = opt.solve(x0 + np.array([0.002, 0.0, 0.03, 0.0, 0.0, 0.05]))

@@ -11,7 +11,8 @@ from casadi_rmpc.runtime import InputPlanFallback, NMPCController, Source, simul
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.systems import NonlinearSystem
-from casadi_rmpc.trajopt import (OCP, SEGWAY_TRANSCRIPTION, DirectCollocation, RTIScheme, RTISolver,
+from casadi_rmpc.trajopt import (OCP, SEGWAY_TRANSCRIPTION, DirectCollocation, MultipleShooting, RTIScheme,
+                                 RTISolver,
                                  TrajectoryOptimizer, cartpole_swingup_ocp, compile_rti, segway_ocp, transcribe)
 from casadi_rmpc.trajopt.rti import rti_harness
 
@@ -156,6 +157,40 @@ def test_nmpc_controller_faults_fall_back_to_the_shifted_plan(segway):
     out = ctrl(np.array([1.0, 0.0]))  # outside X: the RTI reports infeasible, the plan goes on
     assert out.source is Source.FALLBACK and out.fault.kind == "infeasible" and np.allclose(out.u, plan[2])
     assert [f.kind for f in ctrl.faults] == ["nan_measurement", "infeasible"]
+
+
+def test_fatrop_detects_the_stages_and_agrees_with_ipopt():
+    """FATROP gets structure detection for a to_mpc declaration; from the held first guess it
+    reaches IPOPT's solution of the cart-pole swing-up's first sample."""
+    from casadi_rmpc.runtime.nmpc import hold_guess, state_indices
+    from casadi_rmpc.solvers.nlp import nlp_options
+
+    layout = cartpole_swingup_ocp().to_mpc()
+    d = layout.declaration
+    opts = nlp_options("fatrop", declaration=d)
+    assert opts["structure_detection"] == "auto" and sum(opts["equality"]) == d.n_g
+    assert [list(i) for i in state_indices(d)] == [list(i) for i in layout.x_index]
+    x = np.array([0.0, np.pi, 0.0, 0.0])
+    z0 = hold_guess(d, x)
+    fatrop, ipopt = NLPSolver(d, "fatrop").solve(x, z_init=z0), NLPSolver(d).solve(x, z_init=z0)
+    assert fatrop.success and ipopt.success and np.allclose(fatrop.u, ipopt.u, atol=1e-5)
+
+
+@pytest.mark.parametrize("transcription", [MultipleShooting("rk4", lifted=True), MultipleShooting("rk4", call_nodes=True)],
+                         ids=["lifted", "call_nodes"])
+def test_lifted_and_call_node_shooting_solve_the_same_nlp(transcription):
+    x = np.array([0.4, 0.0])
+    ref = NLPSolver(_pendulum().to_mpc().declaration).solve(x)
+    sol = NLPSolver(_pendulum().to_mpc(transcription).declaration).solve(x)
+    assert ref.success and sol.success and np.allclose(sol.u, ref.u, atol=1e-6)
+    assert abs(sol.objective - ref.objective) < 1e-8
+
+
+def test_lifted_shooting_needs_one_rk4_step():
+    with pytest.raises(InvalidArgumentError, match="lifted"):
+        MultipleShooting("euler", lifted=True)
+    with pytest.raises(InvalidArgumentError, match="condenses multiple shooting"):
+        RTIScheme(_pendulum().to_mpc(MultipleShooting("rk4", lifted=True)))
 
 
 def test_input_plan_fallback():

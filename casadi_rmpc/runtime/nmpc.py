@@ -3,7 +3,8 @@
 ``NMPCController(solver, ...)`` runs the declaration of ``OCP.to_mpc()`` with any of its solvers:
 
 * an ``NLPSolver`` or a compiled NLP (IPOPT, FATROP, sqpmethod): every sample is solved from the
-  previous solution shifted one stage (``MPCInterface.shift``) as the primal guess;
+  previous solution shifted one stage (``MPCInterface.shift``) as the primal guess, the first one
+  (or the first after a failure) from every predicted state held at the measurement (``hold_guess``);
 * an ``RTISolver`` (SQP real-time iteration): the call does the feedback phase only (the QP with
   the new measurement; ``iterations`` > 1 adds full SQP steps when time allows), then the
   preparation of the next sample runs at once, after the input is known, as it would in the idle
@@ -30,7 +31,7 @@ from ..trajopt.rti import RTISolver
 from .controllers import MPCController
 from .protocols import Fault
 
-__all__ = ["NMPCController", "InputPlanFallback"]
+__all__ = ["NMPCController", "InputPlanFallback", "hold_guess", "state_indices"]
 
 
 class InputPlanFallback:
@@ -65,6 +66,29 @@ class InputPlanFallback:
         return np.clip(u[k], self.u_lo, self.u_hi), f"shifted plan (stage {k})"
 
 
+def state_indices(declaration) -> list[np.ndarray]:
+    """Where x_0, x_1, ..., x_N sit in z, read off the MPC interface's shift (x_k <- x_{k+1})."""
+    m = declaration.mpc
+    idx = np.arange(m.state_variable.start, m.state_variable.stop)
+    out = [idx]
+    while True:
+        nxt = np.asarray(m.shift)[idx]
+        if np.array_equal(nxt, idx):
+            return out
+        out.append(nxt)
+        idx = nxt
+
+
+def hold_guess(declaration, x) -> np.ndarray:
+    """The declaration's initial guess with every predicted state set to the measured ``x`` (a
+    first guess without a previous solution: the zero states of the default guess would put the
+    whole initial defect on the first shooting interval)."""
+    z = declaration.z_init.copy()
+    for idx in state_indices(declaration):
+        z[idx] = x
+    return z
+
+
 class _RecedingHorizon:
     """The solver as the controller sees it: every solve warm-started from the previous one,
     shifted one stage every ``steps_per_stage`` samples."""
@@ -85,10 +109,9 @@ class _RecedingHorizon:
         self.k += 1
         if self.rti:
             return self.solver.solve(x, iterations=self.iterations, shift=shift, **params)
-        kwargs = {"z_init": self._guess} if self._guess is not None else {}
-        sol = self.solver.solve(x, **kwargs, **params)
-        if sol.success:
-            self._guess = sol.z[self.shift] if shift else sol.z.copy()
+        guess = self._guess if self._guess is not None else hold_guess(self.declaration, x)
+        sol = self.solver.solve(x, z_init=guess, **params)
+        self._guess = (sol.z[self.shift] if shift else sol.z.copy()) if sol.success else None
         return sol
 
 

@@ -32,7 +32,7 @@ NLP_PLUGINS = {
                   "print_time": False,
                   "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
                                     "error_on_fail": False}},
-    # structure_detection "none": any NLP (an OCP-structured declaration can pass "auto")
+    # structure_detection "none": any NLP; a stage-wise declaration (OCP.to_mpc) gets "auto" (nlp_options)
     "fatrop": {"print_time": False, "structure_detection": "none", "fatrop": {"print_level": 0}},
 }
 
@@ -60,10 +60,16 @@ def hessian_of_lagrangian(declaration, plugin: str):
 
 def nlp_options(plugin: str, options: dict | None = None, warm: bool = False, declaration=None) -> dict:
     """The nlpsol options of ``plugin``: quiet defaults, IPOPT's warm-start set, the declaration's
-    own Hessian (``hessian_of_lagrangian``) when it has one, the user's."""
+    own Hessian (``hessian_of_lagrangian``) when it has one, FATROP's structure detection for a
+    receding-horizon OCP (``OCP.to_mpc``), the user's."""
     if plugin not in NLP_PLUGINS:
         raise InvalidArgumentError(f"NLP plugin {plugin!r} is not supported; valid: {sorted(NLP_PLUGINS)}")
     opts = {"error_on_fail": False, "expand": True, **NLP_PLUGINS[plugin]}
+    if plugin == "fatrop" and declaration is not None and declaration.mpc is not None and \
+            declaration.mpc.shift is not None:
+        # a transcribed OCP is stage-wise (x_0, u_0, x_1, ..., x_N; x_{k+1} - F(x_k, u_k) = 0):
+        # FATROP detects its stages itself, given which rows are equalities
+        opts.update(structure_detection="auto", equality=[bool(e) for e in declaration.lbg == declaration.ubg])
     hess = hessian_of_lagrangian(declaration, plugin) if declaration is not None and plugin != "fatrop" else None
     if hess is not None:
         opts["hess_lag"] = hess

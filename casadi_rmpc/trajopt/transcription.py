@@ -32,14 +32,33 @@ __all__ = ["MultipleShooting", "DirectCollocation", "TrajectoryLayout", "transcr
 
 @dataclass(frozen=True)
 class MultipleShooting:
-    """x_{k+1} = F(x_k, u_k) with an explicit integrator (``method``, ``substeps``)."""
+    """x_{k+1} = F(x_k, u_k) with an explicit integrator (``method``, ``substeps``).
+
+    ``lifted``: the RK4 slopes k_1..k_4 of every step become decision variables with the
+    equalities k_i = f(x_k + c_i h k_{i-1}, u_k) and x_{k+1} = x_k + h/6 (k_1 + 2k_2 + 2k_3 + k_4):
+    the same feasible set and optimum as plain RK4, but every constraint holds one model
+    evaluation, so the Lagrangian's Hessian is a sum of per-slope blocks instead of the nested
+    RK4 composition (much cheaper to evaluate for a model like (9.1)).
+
+    ``call_nodes``: F stays one function call per stage in the graph (``never_inline``) instead
+    of N inlined copies, so generated C holds F and its derivatives once (the swing-up NLP (9.3)
+    with RK4: 6.6 MB of C instead of 111 MB); for code generation, the interpreted default inlines."""
 
     method: str = "rk4"
     substeps: int = 1
+    lifted: bool = False
+    call_nodes: bool = False
+
+    def __post_init__(self):
+        if self.lifted and (self.method != "rk4" or self.substeps != 1):
+            raise InvalidArgumentError("lifted multiple shooting lifts one RK4 step per interval (method 'rk4', "
+                                       "substeps 1)")
 
     def describe(self) -> str:
         """A one-line name of the transcription (for results.json)."""
-        return f"multiple shooting, {self.method}, {self.substeps} substep(s)"
+        lifted = ", lifted slopes" if self.lifted else ""
+        calls = ", step as a call node" if self.call_nodes else ""
+        return f"multiple shooting, {self.method}, {self.substeps} substep(s){lifted}{calls}"
 
 
 @dataclass(frozen=True)
@@ -142,6 +161,9 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
     us, colloc, dyn_rows = [], [], []
     if isinstance(tr, MultipleShooting):
         F = sys_.discretize(ocp.dt, tr.method, tr.substeps)
+        if tr.call_nodes:
+            F = ca.Function(f"{F.name()}_step", [sys_.x, sys_.u, sys_.p], [F(sys_.x, sys_.u, sys_.p)],
+                            ["x", "u", "p"], ["x_next"], {"never_inline": True})
     elif isinstance(tr, DirectCollocation):
         C, D = tr.coefficients()
     else:
@@ -149,7 +171,15 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
     for k in range(N):
         u = b.variable(f"u_{k}", nu, ulo, uhi)
         us.append(u)
-        if isinstance(tr, MultipleShooting):
+        if isinstance(tr, MultipleShooting) and tr.lifted:
+            h, slopes = ocp.dt, []
+            for i, c in enumerate((0.0, 0.5, 0.5, 1.0)):
+                ki = b.variable(f"k{i + 1}_{k}", nx)
+                base = xs[k] if i == 0 else xs[k] + c * h * slopes[-1]
+                b.equal(ki - sys_.f(base, u, p_model))
+                slopes.append(ki)
+            x_end = xs[k] + h / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
+        elif isinstance(tr, MultipleShooting):
             x_end = F(xs[k], u, p_model)
         else:
             Xc = [b.variable(f"xc_{k}_{j}", nx, xlo, xhi) for j in range(1, tr.degree + 1)]
@@ -189,7 +219,7 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
         shift = _shift_map(b.n_variables, x_index, u_index, colloc_index)
     decl = b.build(info, shift=shift)
     return TrajectoryLayout(decl, x_index, u_index, {k: at(k) for k in E}, tr, ocp, colloc_index,
-                            np.concatenate(dyn_rows) if isinstance(tr, MultipleShooting) else None)
+                            np.concatenate(dyn_rows) if isinstance(tr, MultipleShooting) and not tr.lifted else None)
 
 
 def _shift_map(n_z: int, x_index, u_index, colloc_index) -> np.ndarray:
