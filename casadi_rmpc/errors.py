@@ -29,6 +29,7 @@ __all__ = [
     "RunFolderError",
     "InconsistentDataError",
     "ScenarioFailedError",
+    "ComputationTooLargeError",
 ]
 
 
@@ -117,3 +118,8 @@ class InconsistentDataError(RmpcError, ValueError):
 
 class ScenarioFailedError(RmpcError, RuntimeError):
     """A scenario run in a process of its own (``casadi-rmpc report --timeout``) exited with an error."""
+
+
+class ComputationTooLargeError(RmpcError, RuntimeError):
+    """A set computation would exceed its size limits (terms, vertices, memory) before it
+    finishes; the message names the tolerance or limit to change."""

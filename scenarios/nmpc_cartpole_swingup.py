@@ -10,7 +10,10 @@ from one OCP to a compiled real-time iteration in closed loop against MuJoCo.
    each started from a converged IPOPT solution at x_0 (before the loop, as a robot at rest
    would be), then ``NMPCController`` at 100 Hz (5 samples per 50 ms stage) against the MuJoCo
    cart-pole for 3 s through ``runtime.run_loop`` with its deadline of 10 ms.
-4. Success: over the last second the pole stays within 0.1 rad of upright (|ω| <= 1 rad/s);
+4. Side by side (when rockit, PyPI ``rockit-meco``, is installed): rockit's own declaration of
+   the same OCP (``_rockit_peer``) with IPOPT and FATROP, timed against our IPOPT on states of the
+   first trial, all from the same primal guess.
+5. Success: over the last second the pole stays within 0.1 rad of upright (|ω| <= 1 rad/s);
    input violations |F| > 80 N; a missed deadline is a sample whose feedback and preparation
    together exceed 10 ms. Latency: the feedback and the whole step from Python (every sample of
    every trial) and in the C harness (the samples of the first trial replayed without Python).
@@ -28,9 +31,12 @@ from casadi_rmpc.claims import Claim
 from casadi_rmpc.montecarlo import rate
 from casadi_rmpc.plants.cartpole import CartPolePlant
 from casadi_rmpc.runtime import NMPCController, run_loop
+from casadi_rmpc.runtime.nmpc import hold_guess
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.trajopt import CARTPOLE_TRANSCRIPTION, RTIScheme, RTISolver, cartpole_swingup_ocp, compile_rti
 from casadi_rmpc.trajopt.rti import rti_harness
+
+from ._rockit_peer import rockit_cartpole
 
 SUMMARY = "NMPC: cart-pole swing-up (acados' example) by a compiled SQP-RTI at 100 Hz against MuJoCo, 100 starts"
 CLAIMS = (
@@ -117,6 +123,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     # sample warm-started from the shifted previous solution: time per sample, and the swing-up
     nlp_paths = {name: _nlp_loop(NLPSolver(decl, plugin), ocp, plant, 100 if fast else SIM_STEPS)
                  for name, plugin in (("ipopt_warm_ms", "ipopt"), ("fatrop_warm_ms", "fatrop"))}
+    peers = _rockit_side_by_side(layout, examples[0][0][::10][:30])
     kkt = np.array(kkt) if kkt else np.zeros((0, 2))
     success = rate(successes, trials, seed)
     figure = _figure(examples, ocp, out / "cartpole_swingup.png")
@@ -136,9 +143,37 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                 "dual_median": float(np.median(kkt[:, 1])) if len(kkt) else None,
                 "final_primal_median": None},
         "rti": {**scheme.size(), "library": library.name, "compile_time_s": compile_s},
+        "rockit": peers,
         "nlp_size": decl.size(), "choices": CHOICES, "figures": [figure],
         "claims": {"all_swing_up": successes == trials, "no_input_violations": violations == 0},
     }
+
+
+def _rockit_side_by_side(layout, states) -> dict:
+    """rockit's own declaration of the same OCP (``_rockit_peer``), IPOPT and FATROP, against our
+    IPOPT on the same states from the same primal guess (our solution there): time per solve and
+    the largest input difference. ``installed`` False without rockit."""
+    solvers = {name: rockit_cartpole(name) for name in ("ipopt", "fatrop")}
+    if solvers["ipopt"] is None:
+        return {"installed": False}
+    d = layout.declaration
+    ours = NLPSolver(d, warm_start=False)
+    out = {"installed": True, "states": int(len(states))}
+    times, diffs, own = {k: [] for k in solvers}, {k: [] for k in solvers}, []
+    for x in states:
+        ref = ours.solve(x, z_init=hold_guess(d, x))
+        if not ref.success:
+            continue
+        again = ours.solve(x, z_init=ref.z)
+        own.append(again.solve_time_s)
+        for name, solve in solvers.items():
+            u, _, t = solve(x, ref.z[layout.u_index].ravel(), ref.z[layout.x_index])
+            times[name].append(t)
+            diffs[name].append(float(np.max(np.abs(u[0] - again.u))))
+    for name in solvers:
+        out[name] = {"median_ms": float(np.median(times[name]) * 1e3), "max_abs_du0": float(max(diffs[name]))}
+    out["ours_ipopt_same_guess_ms"] = float(np.median(own) * 1e3)
+    return out
 
 
 def _nlp_loop(solver, ocp, plant, steps: int) -> dict:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from casadi_rmpc.errors import (
+    ComputationTooLargeError,
     DimensionError,
     EmptySetError,
     InvalidArgumentError,
@@ -107,4 +108,37 @@ def test_c_level_prints_are_captured_with_the_answer():
 def test_errors_subclass_builtins():
     assert issubclass(DimensionError, ValueError)
     assert issubclass(UnstableSystemError, ValueError)
-    assert len(CASES) >= 20
+    assert issubclass(ComputationTooLargeError, RuntimeError)
+
+
+def _triple_integrator():
+    dt = 0.1
+    sys3 = LTISystem([[1, dt, dt ** 2 / 2], [0, 1, dt], [0, 0, 1]], [[dt ** 3 / 6], [dt ** 2 / 2], [dt]])
+    K3, _ = sys3.lqr(np.eye(3), 1.0)
+    return sys3, K3, Box([-0.01] * 3, [0.01] * 3)
+
+
+def test_a_3_state_rigid_tube_refuses_within_a_second_naming_epsilon():
+    """The new user's 3-state rigid tube (dt = 0.1, default tolerance): 150 Minkowski terms of a
+    box in R^3 could make 2e5 vertices; refused before any sum, not after minutes and 413 GiB."""
+    import time
+
+    from casadi_rmpc.formulations import rigid_tube_mpc
+
+    sys3, K3, W3 = _triple_integrator()
+    t = time.perf_counter()
+    with pytest.raises(ComputationTooLargeError, match="raise epsilon"):
+        rigid_tube_mpc(sys3, K3, W3, Box([-5] * 3, [5] * 3), Box([-10], [10]), N=5, Q=np.eye(3), R=1.0)
+    assert time.perf_counter() - t < 1.0
+
+
+def test_mrpi_epsilon_is_relative_to_w_by_default_and_capped():
+    res = minimal_rpi_outer(SYS, K, W)  # W = |w| <= 0.1: the default ε is 1e-2 of its radius
+    assert res.info["epsilon"] == pytest.approx(1e-3) and res.info["epsilon_relative_to_W"] and res.is_invariant
+    explicit = minimal_rpi_outer(SYS, K, W, epsilon=1e-3)
+    assert explicit.set.equals(res.set) and not explicit.info["epsilon_relative_to_W"]
+    with pytest.raises(ComputationTooLargeError, match="max_iter"):
+        minimal_rpi_outer(SYS, K, W, epsilon=1e-12, max_iter=3)
+    sys3, K3, W3 = _triple_integrator()
+    with pytest.raises(ComputationTooLargeError, match="max_vertices"):
+        minimal_rpi_outer(sys3, K3, W3, epsilon=5e-3, max_vertices=50)

@@ -25,15 +25,17 @@ class RigidTubeSets:
     info: dict
 
 
-def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float = 1e-3, E=None, terminal_set=None) -> RigidTubeSets:
+def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float | None = None, E=None,
+                    terminal_set=None) -> RigidTubeSets:
     """E = mRPI outer ε-approximation of e+ = (A + B K_e) e + w (Example 2.1), the tightened sets
     (2.23a)-(2.23b), and X̄_N = maximal positive invariant set of x̄+ = (A + BK) x̄ in
-    {x̄ ∈ X ⊖ E : K x̄ ∈ U ⊖ K_e E} (Example 2.1)."""
+    {x̄ ∈ X ⊖ E : K x̄ ∈ U ⊖ K_e E} (Example 2.1). ``epsilon``: the mRPI tolerance, by default
+    relative to W (``sets.minimal_rpi_outer``: 1e-2 of W's radius, 1e-3 for P-2.25)."""
     info = {}
     if E is None:
         res = minimal_rpi_outer(system, K_e, W, epsilon=epsilon, max_iter=2000)
         E = res.set
-        info["mrpi"] = {"terms": res.iterations, "alpha": res.info.get("alpha"), "epsilon": epsilon,
+        info["mrpi"] = {"terms": res.iterations, "alpha": res.info.get("alpha"), "epsilon": res.info["epsilon"],
                         "verified_invariant": res.is_invariant}
     Xt = X.pontryagin_difference(E)
     Ut = U.pontryagin_difference(E.affine_map(K_e))
@@ -48,7 +50,7 @@ def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float = 1e-3, E=None, t
 
 
 def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: RigidTubeSets | None = None,
-                   epsilon: float = 1e-3) -> QPDeclaration:
+                   epsilon: float | None = None) -> QPDeclaration:
     """Problem (2.24). Decision variables x̄_{t|t} and v_0..v_{N-1}; x_t − x̄_{t|t} ∈ E (2.24g).
 
     The tightened state and input sets keep the facet normals of X and U; their offsets are the

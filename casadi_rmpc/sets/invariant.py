@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_matrix, as_positive_int
-from ..errors import DimensionError, EmptySetError, InvalidArgumentError, UnstableSystemError
+from ..errors import (ComputationTooLargeError, DimensionError, EmptySetError, InvalidArgumentError,
+                      UnstableSystemError)
 from ..systems import spectral_radius
 from ._lp import support_lp
 from .polytope import TOL, Polytope, as_bounded_polytope, as_polytope, convex_hull
@@ -26,6 +27,7 @@ __all__ = [
     "maximal_positive_invariant",
     "maximal_robust_positive_invariant",
     "minimal_rpi_outer",
+    "MRPI_RELATIVE_EPSILON",
     "minimal_rpi_lpv",
     "robust_controllable_sets",
     "is_robust_invariant",
@@ -214,27 +216,58 @@ def maximal_positive_invariant(system, K, *, X, U=None, max_iter: int = 200) -> 
 
 
 # --------------------------------------------------------------------------- minimal RPI
-def minimal_rpi_outer(system, K, W, *, epsilon: float = 1e-3, max_iter: int = 200) -> InvariantSetResult:
+def _zonotope_vertex_bound(W, terms: int):
+    """For a box W (a zonotope with n generators), the most vertices ⊕_{i<s} A^i W can have: a
+    zonotope with m = s n generators in R^n has at most 2 Σ_{i<n} C(m - 1, i); None otherwise."""
+    from math import comb
+
+    n = W.dim
+    A = W.A
+    if A.shape[0] != 2 * n or not np.allclose(np.sort(np.abs(A), axis=0).sum(axis=0), 2 * np.ones(n)) or \
+            not np.allclose(np.abs(A).max(axis=1), 1.0) or np.count_nonzero(A) != 2 * n:
+        return None
+    m = terms * n
+    return 2 * sum(comb(m - 1, i) for i in range(n))
+
+
+#: the default mRPI tolerance relative to W: ε = MRPI_RELATIVE_EPSILON x max_{w ∈ W} |w|_∞
+MRPI_RELATIVE_EPSILON = 1e-2
+
+
+def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: int = 200,
+                      max_vertices: int = 20000, progress: bool | None = None) -> InvariantSetResult:
     """RPI outer ε-approximation of the minimal RPI set (Raković et al., 2005, Algorithm 1).
 
     For the LTI closed loop A_K = A + B K and W containing the origin in its interior, finds the
     smallest s with A_K^s W ⊆ α W and α <= ε / (ε + M(s)), and returns
     F(α, s) = (1 - α)^{-1} ⊕_{i=0}^{s-1} A_K^i W, which is RPI and satisfies
     F_∞ ⊆ F(α, s) ⊆ F_∞ ⊕ B_∞(ε). The invariance is re-verified independently.
+
+    ``epsilon`` is absolute (a distance in the ∞-norm); by default it is relative to W:
+    ``MRPI_RELATIVE_EPSILON`` times W's ∞-norm radius (1e-3 for P-2.25's |w|_∞ <= 0.1). The number
+    of terms s is found first (cheap) and the work is refused before it starts when s exceeds
+    ``max_iter``; the Minkowski sums stop with ``ComputationTooLargeError`` once a partial sum has
+    more than ``max_vertices`` vertices (both name the tolerance to change). ``progress``: a bar
+    over the sums (default: when there are more than 50 terms).
     """
     mats = _closed_loop_matrices(system, K)
     if len(mats) != 1:
         raise InvalidArgumentError("minimal_rpi_outer is defined here for LTI systems (one closed loop)")
     _check_stable(mats)
-    if not (np.isfinite(epsilon) and epsilon > 0):
-        raise InvalidArgumentError(f"epsilon must be positive; got {epsilon}")
     max_iter = as_positive_int(max_iter, "max_iter")
+    max_vertices = as_positive_int(max_vertices, "max_vertices")
     AK = mats[0]
     W = _disturbance(W, system.nx)
     if np.any(W.b <= TOL):
         raise InvalidArgumentError("W must contain the origin in its interior for the mRPI approximation")
     n = system.nx
     E = np.vstack([np.eye(n), -np.eye(n)])
+    radius = float(np.max(W.support(E)))
+    relative = epsilon is None
+    if relative:
+        epsilon = MRPI_RELATIVE_EPSILON * radius
+    if not (np.isfinite(epsilon) and epsilon > 0):
+        raise InvalidArgumentError(f"epsilon must be positive; got {epsilon}")
     Apow = np.eye(n)
     sum_e = np.zeros(2 * n)  # Σ_{i<s} h_W((A^i)^T (±e_j))
     converged, s, alpha = False, 0, np.inf
@@ -247,20 +280,40 @@ def minimal_rpi_outer(system, K, W, *, epsilon: float = 1e-3, max_iter: int = 20
             converged = True
             break
     if not converged:
-        warnings.warn(f"mRPI approximation did not reach epsilon={epsilon} in {max_iter} terms",
-                      RuntimeWarning, stacklevel=2)
+        raise ComputationTooLargeError(
+            f"minimal_rpi_outer: epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius {radius:.3g}) needs more "
+            f"than max_iter = {max_iter} Minkowski terms (alpha = {alpha:.3g} after {max_iter}; the closed loop's "
+            f"spectral radius is {spectral_radius(AK):.4f}): raise epsilon or max_iter")
+    predicted = _zonotope_vertex_bound(W, s)
+    if predicted is not None and predicted > max_vertices:
+        raise ComputationTooLargeError(
+            f"minimal_rpi_outer: {s} Minkowski terms of a box W in R^{n} make up to {predicted} vertices "
+            f"(max_vertices = {max_vertices}); epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius {radius:.3g}): "
+            "raise epsilon (fewer terms) or max_vertices")
+    if progress is None:
+        progress = s > 50
     F = W
     Ai = np.eye(n)
-    for _ in range(1, s):
+    terms = range(1, s)
+    if progress:
+        from tqdm import tqdm
+
+        terms = tqdm(terms, desc=f"mRPI: {s} Minkowski terms", unit="term", leave=False)
+    for k in terms:
         Ai = AK @ Ai
         F = F.minkowski_sum(W.affine_map(Ai))
+        if len(F.vertices) > max_vertices:
+            raise ComputationTooLargeError(
+                f"minimal_rpi_outer: the partial sum has {len(F.vertices)} vertices after {k + 1} of {s} terms "
+                f"(max_vertices = {max_vertices}); epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius): "
+                "raise epsilon (fewer terms) or max_vertices")
     if alpha >= 1.0:
         return InvariantSetResult(F, False, s, False, {"alpha": alpha, "s": s, "epsilon": epsilon})
     F = F.scale(1.0 / (1.0 - alpha))
     ok = _invariant_by_vertices(F, mats, W)
     return InvariantSetResult(F, converged, s, ok,
-                              {"alpha": alpha, "s": s, "epsilon": epsilon,
-                               "method": "Rakovic et al. 2005, Algorithm 1"})
+                              {"alpha": alpha, "s": s, "epsilon": epsilon, "epsilon_relative_to_W": relative,
+                               "vertices": int(len(F.vertices)), "method": "Rakovic et al. 2005, Algorithm 1"})
 
 
 def minimal_rpi_lpv(system, K, W, *, epsilon: float = 1e-2, max_iter: int = 200) -> InvariantSetResult:
