@@ -9,9 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ._optional import check_extras
+from .outputs import check_writable
 from .errors import InvalidArgumentError, RmpcError, RunFolderError, UnknownScenarioError
 
-__all__ = ["main"]
+__all__ = ["main", "run_scenario", "STRICT_EXIT"]
+
+#: ``run --strict``'s exit status when a claim does not hold (1 is a failed run, 2 bad input)
+STRICT_EXIT = 3
 
 
 def _jsonable(obj):
@@ -61,7 +66,9 @@ def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str |
     campaign = {k: v for k, v in (("workers", workers), ("scheduler", scheduler)) if v is not None}
     if campaign and "workers" not in inspect.signature(module.run).parameters:
         raise InvalidArgumentError(f"{scenario_id} runs no campaign: --workers/--scheduler do not apply")
+    check_extras(scenario_extras(module) + (("dist",) if scheduler else ()), scenario_id)
     out = Path(out or Path("out") / scenario_id)
+    check_writable(out, "--out")
     with RunFolder(out, scenario_id, seed, fast, force=force) as folder:
         np.random.seed(seed)
         t0 = time.perf_counter()
@@ -72,6 +79,21 @@ def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str |
         results["claim_checks"] = evaluate_claims(getattr(module, "CLAIMS", ()), results)
         folder.complete(results)
     return results
+
+
+def scenario_extras(module) -> tuple:
+    """The extras a scenario module needs: its ``EXTRAS``, and ``mujoco`` when it uses MuJoCo."""
+    return tuple(getattr(module, "EXTRAS", ())) + (("mujoco",) if getattr(module, "USES_MUJOCO", False) else ())
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {value}")
+    return value
 
 
 def _seed(text: str) -> int:
@@ -102,9 +124,9 @@ def _codegen(args) -> int:
         print(f"error: scenario {args.id} has no solver to generate", file=sys.stderr)
         return 2
     out = Path(args.out or Path("out") / args.id / "codegen")
-    if out.exists() and not out.is_dir():
-        raise RunFolderError(f"--out {out} is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    if " " in str(out.resolve()):  # the C harness is built by make, which splits paths at spaces
+        raise RunFolderError(f"--out {out}: the C harness is built with make, which cannot take a path with a space")
+    check_writable(out, "--out")
     report = {"scenario": args.id, "solvers": {}}
     decls = module.codegen_declarations()
     for i, (name, decl) in enumerate(decls.items(), start=1):
@@ -145,10 +167,12 @@ def main(argv=None) -> int:
     p_run.add_argument("--scheduler", default=None, help="campaign scenarios: a Dask scheduler address")
     p_run.add_argument("--force", action="store_true",
                        help="write into a folder that holds another scenario's outputs")
+    p_run.add_argument("--strict", action="store_true",
+                       help=f"exit {STRICT_EXIT} when one of the scenario's claims does not hold (for CI)")
     p_cg = sub.add_parser("codegen", help="generate, build and self-check a scenario's C solvers")
     p_cg.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`)")
     p_cg.add_argument("--out", default=None, help="output folder (default out/ID/codegen)")
-    p_cg.add_argument("--samples", type=int, default=1000, help="random states for the equivalence check")
+    p_cg.add_argument("--samples", type=_positive, default=1000, help="random states for the equivalence check")
     p_rep = sub.add_parser("report", help="run scenarios, write REPORT.md and an index.html gallery")
     p_rep.add_argument("--fast", action="store_true", help="every scenario in its fast mode")
     p_rep.add_argument("--only", nargs="+", default=None, metavar="ID", help="these scenarios only")
@@ -201,8 +225,14 @@ def _dispatch(args) -> int:
         out = Path(args.out or Path("out") / args.id)
         print(f"{args.id}: done in {results['wall_time_s']:.1f} s{' (fast mode)' if args.fast else ''}")
         print(_summary(results))
+        checks = results.get("claim_checks", [])
+        failing = [c for c in checks if c.get("holds") is not True]
+        print(f"claims: {len(checks) - len(failing)} of {len(checks)} hold"
+              + ("" if not failing else " (not: " + ", ".join(
+                  f"{c['name']} [{c['kind']}{'' if c.get('holds') is False else ', not measured'}]"
+                  for c in failing) + ")"))
         print(f"results: {out / 'results.json'}")
-        return 0
+        return STRICT_EXIT if args.strict and failing else 0
     if args.command == "codegen":
         return _codegen(args)
     if args.command == "report":

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import __version__
-from .errors import InvalidArgumentError, ScenarioFailedError, UnknownScenarioError
+from .errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
+from .outputs import check_writable
 
 __all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_markdown"]
 
@@ -135,7 +136,13 @@ def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=Non
     if timeout is not None and not timeout > 0:
         raise InvalidArgumentError(f"timeout must be positive seconds; got {timeout}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable(out, "--out")  # before any scenario runs, not after the first one
+    if reuse:
+        reusable = [sid for sid in ids if ScenarioTask(ids, str(out), fast, seed)._reusable(out / sid, sid)]
+        if not reusable:  # an empty or foreign folder would silently become a whole new run
+            mode = "fast" if fast else "full"
+            raise RunFolderError(f"--reuse: {out} holds no complete {mode}-mode results of seed {seed} for "
+                                 f"{'these scenarios' if only else 'any scenario'}; run the report without --reuse")
     task = ScenarioTask(ids, str(out), fast, seed, timeout, reuse)
     res = run_campaign(task, list(range(len(ids))), workers=workers, scheduler=scheduler, desc="report")
     fresh = {}

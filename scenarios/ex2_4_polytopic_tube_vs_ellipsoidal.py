@@ -20,6 +20,7 @@ from . import _lpv
 from .problems import p2_54
 
 SUMMARY = "Example 2.4: ellipsoidal ROA of [71] vs the terminal set of [19] on P-2.54 (Fig. 2.5)"
+EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("ratio_tube19_vs_lmi71", "Fig. 2.5: the terminal set of [19] is about 2x the ROA of [71] at x_t = [5, 4] (within 10%)", "ratio_tube19_vs_lmi71_at_5_4", "within", 2.0, tol=0.1),
 )

@@ -12,6 +12,7 @@ from pathlib import Path
 from . import _lpv
 
 SUMMARY = "§3.4.2: Ch. 3 robust MPC vs the ellipsoidal ROA of [19] on P-2.54 (Fig. 3.2, Table 3.2)"
+EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("roa_larger_than_tube19", "Fig. 3.2: the approximate ROA is larger than the ROA of [19]", "roa_ratio_vs_tube19", "at_least", 1.0),
     Claim("roa_ratio_vs_tube19", "Fig. 3.2: about 28% larger (1.28x, within 10%)", "roa_ratio_vs_tube19", "within", 1.28, tol=0.1),

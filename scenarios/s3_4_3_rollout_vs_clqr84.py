@@ -29,6 +29,7 @@ from casadi_rmpc.solvers.lmi import SLSConstrainedLQR
 from . import _lpv
 
 SUMMARY = "§3.4.3: roll-out policy (3.25) and its N̄_0-step sets on P-2.54 vs the constrained LQR of [84] (Fig. 3.3)"
+EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("rollout_safe", "(3.25): the roll-out policy from the N̄_0-step sets keeps every constraint and reaches X_N by N̄_0", "claims/rollout_safe", kind="guarantee"),
     Claim("larger_than_clqr84_every_N0", "Fig. 3.3: every N̄_0-step set (N̄_0 <= 5) is larger than the ROA of [84]", "claims/larger_than_clqr84_every_N0"),

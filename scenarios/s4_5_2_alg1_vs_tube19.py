@@ -13,6 +13,7 @@ import numpy as np
 from . import _lpv
 
 SUMMARY = "§4.5.2: Algorithm 1 vs the ellipsoidal ROA of [19] on P-2.54 (Fig. 4.2, Table 4.2)"
+EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("roa_larger_than_tube19", "Fig. 4.2: Algorithm 1's ROA is larger than the ROA of [19]", "roa_ratio_vs_tube19", "at_least", 1.0),
     Claim("roa_ratio_vs_tube19", "Fig. 4.2: about 30% larger (1.30x, within 10%)", "roa_ratio_vs_tube19", "within", 1.30, tol=0.1),

@@ -12,6 +12,7 @@ from casadi_rmpc.lipschitz_ampc import CHOICES
 from . import _lipschitz
 
 SUMMARY = "§5.5.1: Lipschitz learning by exploration: query-point ellipses, first non-empty terminal set (Figs. 5.1, 5.2)"
+EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("truth_inside_all", "Prop. 5.2: the true d(x) lies in every intersection at the query points", "claims/truth_inside_all", kind="guarantee"),
     Claim("intersections_shrink", "Prop. 5.2: the intersections shrink as data accrue", "claims/intersections_shrink", kind="guarantee"),

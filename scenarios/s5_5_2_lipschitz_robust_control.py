@@ -14,6 +14,7 @@ from casadi_rmpc.lipschitz_ampc import CHOICES, LipschitzAMPC
 from . import _lipschitz
 
 SUMMARY = "§5.5.2: Lipschitz robust adaptive MPC in closed loop, terminal set enlarged, MC over seeds (Figs. 5.2, 5.3)"
+EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("no_violations", "Theorem 5.1: robust constraint satisfaction from x_S", "claims/no_violations", kind="guarantee"),
     Claim("recursively_feasible", "Theorem 5.1: recursive feasibility", "claims/recursively_feasible", kind="guarantee"),

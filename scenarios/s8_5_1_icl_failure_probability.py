@@ -12,6 +12,7 @@ from pathlib import Path
 from . import _icl
 
 SUMMARY = "§8.5.1: RMPC-ICL (Algorithm 6): j̄ and ε̂ for ε = 0 (hull), 0.3, 0.5 (SVM) (Fig. 8.1, Table 8.1)"
+EXTRAS = ("learning",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("eps_hat_below_epsilon", "Theorem 8.1: the empirical failure rate ε̂ stays below ε", "claims/eps_hat_below_epsilon", kind="guarantee"),
     Claim("hull_never_fails", "Prop. 8.2: the convex-hull set never fails", "claims/hull_never_fails", kind="guarantee"),

@@ -12,6 +12,7 @@ from pathlib import Path
 from . import _icl
 
 SUMMARY = "§8.5.2: RMPC-ICL cost ratios E[V̂]/V* for ε = 0, 0.3, 0.5 (Table 8.1)"
+EXTRAS = ("learning",)  # checked before the run starts (casadi_rmpc._optional.check_extras)
 CLAIMS = (
     Claim("hull_costs_at_least_v_star", "the hull (a subset of the true constraints) never beats V*", "claims/hull_costs_at_least_v_star", kind="guarantee"),
     Claim("cost_ratio_eps_0.0", "Table 8.1: E[V̂]/V* ≈ 1.04 for ε = 0.0 (within 3%)", "cases/0/cost_ratio", "within", 1.04, tol=0.03),

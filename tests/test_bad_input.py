@@ -142,3 +142,79 @@ def test_mrpi_epsilon_is_relative_to_w_by_default_and_capped():
     sys3, K3, W3 = _triple_integrator()
     with pytest.raises(ComputationTooLargeError, match="max_vertices"):
         minimal_rpi_outer(sys3, K3, W3, epsilon=5e-3, max_vertices=50)
+
+
+def test_linear_plant_refuses_bad_inputs_and_replays_a_sequence():
+    from casadi_rmpc.errors import NonFiniteError, PlantError
+    from casadi_rmpc.plants import LinearPlant
+
+    plant = LinearPlant(SYS, W)
+    plant.reset([0.0, 0.0])
+    with pytest.raises(DimensionError, match="u"):
+        plant.step([1.0, 2.0])
+    with pytest.raises(NonFiniteError, match="u"):
+        plant.step([np.nan])
+    assert np.all(np.isfinite(plant.state()))  # nothing was stepped
+    seq = np.array([[0.1, -0.1], [0.0, 0.05]])
+    replay = LinearPlant(SYS, W, disturbances=seq)
+    replay.reset([0.0, 0.0])
+    x1 = replay.step([0.0])
+    assert np.allclose(x1, seq[0]) and np.allclose(replay.step([0.0]), SYS.A @ x1 + seq[1])
+    with pytest.raises(PlantError, match="2 steps"):
+        replay.step([0.0])
+    replay.reset([0.0, 0.0])  # a reset replays from the start
+    assert np.allclose(replay.step([0.0]), seq[0])
+    with pytest.raises(InvalidArgumentError, match="outside W"):
+        LinearPlant(SYS, W, disturbances=[[0.5, 0.0]])
+    with pytest.raises(DimensionError, match="disturbances"):
+        LinearPlant(SYS, W, disturbances=[[0.0, 0.0, 0.0]])
+
+
+def test_compile_solver_refuses_what_is_not_a_declaration(tmp_path):
+    from casadi_rmpc.codegen import compile_solver
+
+    with pytest.raises(InvalidArgumentError, match="Declaration"):
+        compile_solver("decl", tmp_path)
+
+
+def test_cli_refuses_before_any_work(tmp_path, capsys):
+    """--out that is a file, --reuse on an empty folder, --samples 0, a path with a space for the
+    C harness: exit 2 with a message, nothing run."""
+    from casadi_rmpc.cli import main
+
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    assert main(["run", "sets_p2_25", "--fast", "--out", str(afile)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert main(["report", "--reuse", "--out", str(tmp_path / "empty")]) == 2
+    assert "--reuse" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["codegen", "ex2_1_shrinking_vs_rigid", "--samples", "0"])
+    assert main(["codegen", "ex2_1_shrinking_vs_rigid", "--out", str(tmp_path / "with space")]) == 2
+    assert "space" in capsys.readouterr().err
+
+
+def test_missing_extras_are_named_before_the_run(monkeypatch):
+    import importlib.util
+
+    from casadi_rmpc._optional import check_extras
+    from casadi_rmpc.errors import MissingDependencyError
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "cvxpy" else real(name, *a))
+    with pytest.raises(MissingDependencyError, match=r"pip install 'casadi_rmpc\[sdp\]'"):
+        check_extras(("sdp",), "s5_5_1_lipschitz_exploration")
+
+
+def test_run_prints_the_claims_line_and_strict_fails_on_a_claim(tmp_path, capsys, monkeypatch):
+    import casadi_rmpc.scenarios.sets_p2_25 as sc
+    from casadi_rmpc.claims import Claim
+    from casadi_rmpc.cli import STRICT_EXIT, main
+
+    assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "a"), "--strict"]) == 0
+    out = capsys.readouterr().out
+    assert f"claims: {len(sc.CLAIMS)} of {len(sc.CLAIMS)} hold" in out
+    monkeypatch.setattr(sc, "CLAIMS", sc.CLAIMS + (Claim("never", "a claim that fails", "N", "equals", -1),))
+    assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "b")]) == 0
+    assert "(not: never [reproduction])" in capsys.readouterr().out
+    assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "c"), "--strict"]) == STRICT_EXIT

@@ -383,9 +383,12 @@ def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
     """The default compile path: the real-time backend for LP/QP (warm-started DAQP, its matrices
     compiled as constants and updated in place when a learned set changes them) and CasADi's
     generated nlpsol for NLP (``plugin``: ipopt, sqpmethod or fatrop)."""
-    from ..formulations.declaration import ProblemKind
+    from ..formulations.declaration import Declaration, ProblemKind
     from .compile import compile_casadi_solver
 
+    if not isinstance(declaration, Declaration):
+        raise InvalidArgumentError(f"compile_solver needs a Declaration (from casadi_rmpc.formulations or "
+                                   f"trajopt); got {type(declaration).__name__}")
     if declaration.kind is ProblemKind.NLP:
         return compile_casadi_solver(declaration, out_dir, plugin, **kwargs)
     if plugin not in (None, WARM_PLUGIN, "daqp"):

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_vector
-from ..errors import BackendError, DimensionError, InvalidArgumentError
+from .._validate import as_matrix, as_vector
+from ..errors import BackendError, DimensionError, InvalidArgumentError, PlantError
 from ..sets import as_polytope
 
 __all__ = ["LinearPlant", "OffsetPlant", "SAMPLERS"]
 
-SAMPLERS = ("uniform", "vertex", "worst_case", "zero")
+SAMPLERS = ("uniform", "vertex", "worst_case", "zero", "replay")
 
 
 class LinearPlant:
@@ -23,14 +23,18 @@ class LinearPlant:
       * ``"vertex"``    — w a uniformly chosen vertex of W at every step;
       * ``"worst_case"``— per-constraint worst case: w maximizes the row of the state constraint
         set X that is closest to active at the next nominal state (pushes toward the boundary);
-      * ``"zero"``      — no disturbance.
+      * ``"zero"``      — no disturbance;
+      * ``"replay"``    — the given ``disturbances`` (T x nx, each in W), in order, one per step
+        (a recorded sequence, or the same sequence for two controllers); a PlantError after T steps.
 
     ``models``: optional list of (A_j, B_j); one is drawn at every step (``model_switching=True``)
     or the first one is used throughout.
     """
 
     def __init__(self, system, W, sampler: str = "uniform", seed: int = 0, X=None, models=None,
-                 model_switching: bool = False):
+                 model_switching: bool = False, disturbances=None):
+        if disturbances is not None:
+            sampler = "replay"
         if sampler not in SAMPLERS:
             raise InvalidArgumentError(f"sampler {sampler!r} unknown; valid: {SAMPLERS}")
         self.system = system
@@ -47,6 +51,15 @@ class LinearPlant:
         self._Wv = self.W.vertices
         self._lo, self._hi = self._Wv.min(axis=0), self._Wv.max(axis=0)
         self.x = None
+        self._replay, self._k = None, 0
+        if sampler == "replay":
+            if disturbances is None:
+                raise InvalidArgumentError("the replay sampler needs the disturbances to replay")
+            D = as_matrix(disturbances, "disturbances", cols=system.nx)
+            outside = ~self.W.contains(D, tol=1e-9)
+            if outside.any():
+                raise InvalidArgumentError(f"disturbances: row {int(np.argmax(outside))} lies outside W")
+            self._replay = D
 
     @property
     def nx(self) -> int:
@@ -59,14 +72,20 @@ class LinearPlant:
         return self.x.copy()
 
     def reset(self, x0) -> np.ndarray:
-        """Set the state to x0 and return it."""
+        """Set the state to x0 and return it (a replayed sequence starts again)."""
         self.x = as_vector(x0, "x0", self.nx).copy()
+        self._k = 0
         return self.x.copy()
 
     def sample_w(self, x_next_nominal: np.ndarray) -> np.ndarray:
         """One disturbance from the plant's sampler (the worst case needs the next nominal state)."""
         if self.sampler == "zero":
             return np.zeros(self.nx)
+        if self.sampler == "replay":
+            if self._k >= len(self._replay):
+                raise PlantError(f"the replayed disturbance sequence has {len(self._replay)} steps; step {self._k} asked")
+            self._k += 1
+            return self._replay[self._k - 1].copy()
         if self.sampler == "vertex":
             return self._Wv[self.rng.integers(len(self._Wv))].copy()
         if self.sampler == "uniform":
@@ -80,8 +99,11 @@ class LinearPlant:
         return self._Wv[int(np.argmax(self._Wv @ row))].copy()
 
     def step(self, u) -> np.ndarray:
-        """x+ = A_j x + B_j u + w for the drawn model j and disturbance w."""
-        u = np.atleast_1d(np.asarray(u, float))
+        """x+ = A_j x + B_j u + w for the drawn model j and disturbance w; a u of the wrong size
+        raises DimensionError and a non-finite u NonFiniteError (never a NaN state)."""
+        if self.x is None:
+            raise InvalidArgumentError("LinearPlant.step: reset(x0) first")
+        u = as_vector(np.atleast_1d(np.asarray(u, float)), "u", self.system.nu)
         j = self.rng.integers(len(self.models)) if self.model_switching else 0
         A, B = self.models[j]
         nominal = A @ self.x + B @ u
@@ -111,8 +133,8 @@ class OffsetPlant(LinearPlant):
         return super().reset(x0)
 
     def step(self, u) -> np.ndarray:
-        """x+ = A x + B u + E θ_t + w, then θ_{t+1} = θ_t + Δθ_{t+1}."""
-        u = np.atleast_1d(np.asarray(u, float))
+        """x+ = A x + B u + E θ_t + w, then θ_{t+1} = θ_t + Δθ_{t+1} (u checked as in LinearPlant)."""
+        u = as_vector(np.atleast_1d(np.asarray(u, float)), "u", self.system.nu)
         nominal = self.system.A @ self.x + self.system.B @ u + self.E @ self.theta
         self.x = nominal + self.sample_w(nominal)
         self._t += 1

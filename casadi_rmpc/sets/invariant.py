@@ -248,7 +248,7 @@ def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: i
     of terms s is found first (cheap) and the work is refused before it starts when s exceeds
     ``max_iter``; the Minkowski sums stop with ``ComputationTooLargeError`` once a partial sum has
     more than ``max_vertices`` vertices (both name the tolerance to change). ``progress``: a bar
-    over the sums (default: when there are more than 50 terms).
+    over the sums (default: when there are more than 300 terms).
     """
     mats = _closed_loop_matrices(system, K)
     if len(mats) != 1:
@@ -291,7 +291,7 @@ def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: i
             f"(max_vertices = {max_vertices}); epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius {radius:.3g}): "
             "raise epsilon (fewer terms) or max_vertices")
     if progress is None:
-        progress = s > 50
+        progress = s > 300
     F = W
     Ai = np.eye(n)
     terms = range(1, s)
