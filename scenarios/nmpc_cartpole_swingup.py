@@ -157,15 +157,16 @@ def _rockit_side_by_side(layout, states) -> dict:
     if solvers["ipopt"] is None:
         return {"installed": False}
     d = layout.declaration
-    ours = NLPSolver(d, warm_start=False)
+    ours, ours_fatrop = NLPSolver(d, warm_start=False), NLPSolver(d, "fatrop", warm_start=False)
     out = {"installed": True, "states": int(len(states))}
-    times, diffs, own = {k: [] for k in solvers}, {k: [] for k in solvers}, []
+    times, diffs, own, own_fatrop = {k: [] for k in solvers}, {k: [] for k in solvers}, [], []
     for x in states:
         ref = ours.solve(x, z_init=hold_guess(d, x))
         if not ref.success:
             continue
         again = ours.solve(x, z_init=ref.z)
         own.append(again.solve_time_s)
+        own_fatrop.append(ours_fatrop.solve(x, z_init=ref.z).solve_time_s)
         for name, solve in solvers.items():
             u, _, t = solve(x, ref.z[layout.u_index].ravel(), ref.z[layout.x_index])
             times[name].append(t)
@@ -173,6 +174,7 @@ def _rockit_side_by_side(layout, states) -> dict:
     for name in solvers:
         out[name] = {"median_ms": float(np.median(times[name]) * 1e3), "max_abs_du0": float(max(diffs[name]))}
     out["ours_ipopt_same_guess_ms"] = float(np.median(own) * 1e3)
+    out["ours_fatrop_same_guess_ms"] = float(np.median(own_fatrop) * 1e3)
     return out
 
 
