@@ -19,6 +19,18 @@ def test_getting_started_example_runs():
     assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
 
 
+def test_your_own_problem_page_runs(tmp_path, monkeypatch, capsys):
+    """docs/your_own_problem.md: every block, in order, in one namespace."""
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", (DOCS / "your_own_problem.md").read_text(), re.S):
+        exec(compile(block, "your_own_problem.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert ns["decl"].info["mrpi"]["verified_invariant"]
+    assert ns["run"].violations(ns["X"], ns["U"]) == {"state": 0, "input": 0} and not ns["run"].faults
+    assert ns["replayed"].violations(ns["X"], ns["U"]) == {"state": 0, "input": 0}
+    assert "raise epsilon" in capsys.readouterr().out
+
+
 def test_sphinx_build_has_no_warnings(tmp_path):
     pytest.importorskip("sphinx")
     pytest.importorskip("myst_nb")
