@@ -230,7 +230,7 @@ def _zonotope_vertex_bound(W, terms: int):
     return 2 * sum(comb(m - 1, i) for i in range(n))
 
 
-#: the default mRPI tolerance relative to W: ε = MRPI_RELATIVE_EPSILON x max_{w ∈ W} |w|_∞
+#: the default mRPI tolerance relative to W: ε = MRPI_RELATIVE_EPSILON x max over W of ‖w‖∞
 MRPI_RELATIVE_EPSILON = 1e-2
 
 
@@ -244,7 +244,7 @@ def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: i
     F_∞ ⊆ F(α, s) ⊆ F_∞ ⊕ B_∞(ε). The invariance is re-verified independently.
 
     ``epsilon`` is absolute (a distance in the ∞-norm); by default it is relative to W:
-    ``MRPI_RELATIVE_EPSILON`` times W's ∞-norm radius (1e-3 for P-2.25's |w|_∞ <= 0.1). The number
+    ``MRPI_RELATIVE_EPSILON`` times W's ∞-norm radius (1e-3 for P-2.25's ‖w‖∞ <= 0.1). The number
     of terms s is found first (cheap) and the work is refused before it starts when s exceeds
     ``max_iter``; the Minkowski sums stop with ``ComputationTooLargeError`` once a partial sum has
     more than ``max_vertices`` vertices (both name the tolerance to change). ``progress``: a bar
