@@ -40,6 +40,7 @@ CLAIMS = (
 )
 X0 = np.array([np.deg2rad(20.0), 0.0])
 STEPS = 30
+REPEATS = 10  # closed loops timed for the RTI (its per-step times are µs: more samples for a stable median)
 
 
 class _Ampyc:
@@ -105,9 +106,15 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     states = res_ip.x[:-1]
     _, t_ip = _timed(ipopt.solve, states)
     _, t_c = _timed(compiled.solve, states)
-    t_rti = [s.latency_s + s.detail.get("preparation_s", 0.0) for s in res_rti.steps]
+    # the RTI's time per step in the loop (feedback + preparation), over REPEATS runs of the loop
+    t_rti, t_fb = [], []
+    for _ in range(REPEATS):
+        rti_ctrl.warm_start(ipopt.solve(X0).z)
+        rerun = simulate(rti_ctrl, ModelPlant(ocp.system, ocp.dt, "euler"), X0, STEPS)
+        t_rti += [s.latency_s + s.detail.get("preparation_s", 0.0) for s in rerun.steps]
+        t_fb += [s.latency_s for s in rerun.steps]
     latency = {"ipopt_interpreted": _us(t_ip), "ipopt_compiled": _us(t_c), "rti_compiled_step": _us(t_rti),
-               "rti_compiled_feedback": _us([s.latency_s for s in res_rti.steps])}
+               "rti_compiled_feedback": _us(t_fb)}
     results = {
         "grid": {"points": int(len(grid)), "feasible": int(ours.sum()), "size": [n, n]},
         "closed_loop": {"steps": STEPS, "x0": X0.tolist(), "constraints_hold": constraints_hold,
@@ -118,7 +125,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "ampyc": {"installed": peer is not None},
         "choices": {"problem": "ampyc 0.0.3 NonlinearMPCParams, unchanged", "grid": f"{n} x {n} over X",
                     "feasible": "IPOPT reports optimal from the declaration's guess (ampyc: its Opti solve succeeds)",
-                    "timing": "one solve per state of our IPOPT closed loop, every path in this process"},
+                    "timing": "one solve per state of our IPOPT closed loop, every path in this process; the RTI's "
+                              "feedback + preparation per step over 10 runs of its closed loop"},
     }
     if peer is not None:
         theirs = np.array([peer.solve(x) is not None for x in grid])

@@ -211,3 +211,25 @@ def test_bad_input():
         optimized_tightening_mpc(SYS, PROB.W, PROB.X, PROB.U, N=1, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=XN, bounds=b2)
     with pytest.raises(Exception):
         algorithm1(SYS, [[0.0, 0.0, 0.0]], PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R)
+
+
+def test_compiled_warm_start_failures_retry_cold_before_any_fallback(tmp_path):
+    """Issue 26's probe: Algorithm 1 (time-varying bounds) at the feasible boundary state
+    x_0 = [-1, 8] after solving another state first. A warm start that ends uncertified is solved
+    again from a cold working set (no fallback configured here): every solve is optimal and
+    equals the interpreted solver's."""
+    from casadi_rmpc.codegen import compile_solver
+
+    a = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R, uncertainty="time_varying")
+    d = a.declarations[-1]
+    compiled, interpreted = compile_solver(d, tmp_path, fallback=None), QPSolver(d, fallback=None)
+    target = np.array([-1.0, 8.0])
+    ref = interpreted.solve(target)
+    assert ref.success
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        compiled.solve(rng.uniform(-8, 8, 2))
+        sol = compiled.solve(target)
+        assert sol.success, sol.solver_status
+        assert np.allclose(sol.u, ref.u, atol=1e-6)
+    assert compiled.cold_retries > 0 and compiled.fallback_count == 0  # the retry path was taken

@@ -17,8 +17,9 @@ measured state moves only the linear term and the constraint bounds. This backen
 * returns z, g(z; p) and the objective including its p-dependent constant, so the Solution (and
   its residual certificate) is the same object the interpreted solver returns.
 
-After any exit other than optimal the next solve starts cold. DAQP's infeasibility exit is its
-dual certificate, as in the interpreted daqp path; a success whose residual fails is "inaccurate"
+A warm solve that ends other than optimal or certified infeasible is solved again at once from a
+cold working set (``cold_retries``), before any fallback, and the next solve starts cold too.
+DAQP's infeasibility exit is its dual certificate, as in the interpreted daqp path; a success whose residual fails is "inaccurate"
 and, like every solver here, falls back to an interpreted HiGHS re-solve.
 """
 
@@ -350,6 +351,8 @@ class WarmDaqpSolver(PackedSolver):
         self._zg_ub = np.concatenate([d.ubz, d.ubg])
         self._p_default = d.pack()
         self._outputs = _affine_outputs(d)
+        #: warm solves that failed and were solved again from a cold working set
+        self.cold_retries = 0
         self.prepare_fallback()
 
     def reset(self) -> None:
@@ -366,12 +369,21 @@ class WarmDaqpSolver(PackedSolver):
         self._p[:] = p
         t = time.perf_counter()
         flag = self._solve(*self._args, int(self.warm))
-        elapsed = time.perf_counter() - t
+        raw = f"daqp-warm:{flag}"
         status, resid = self._certify(flag in (1, 2))
+        if self.warm and status is not Status.OPTIMAL and flag != -1:
+            # a warm start that did not finish (iteration limit, cycling) or whose answer fails its
+            # certificate: the same data from a cold working set, before any fallback (a working
+            # set carried over from a distant state can stall DAQP where a cold start converges)
+            self.cold_retries += 1
+            self._reset()
+            flag = self._solve(*self._args, 0)
+            raw = f"{raw}, cold retry:{flag}"
+            status, resid = self._certify(flag in (1, 2))
+        elapsed = time.perf_counter() - t
         if status is None:
             status = _EXIT.get(flag, Status.FAILED)
-        return self._solution(status, p, self._obj[0], resid, elapsed, f"daqp-warm:{flag}", WARM_PLUGIN,
-                              iterations=self._iters.value)
+        return self._solution(status, p, self._obj[0], resid, elapsed, raw, WARM_PLUGIN, iterations=self._iters.value)
 
 
 def compile_warm_solver(declaration, out_dir, *, warm: bool = True, **kwargs) -> WarmDaqpSolver:

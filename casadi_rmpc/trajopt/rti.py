@@ -45,6 +45,7 @@ from .._validate import as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
 from ..codegen.harness import harness_dir, run_harness
 from ..errors import BackendError, DimensionError, InvalidArgumentError, SolverError
+from ..solvers.qp import _affine_outputs
 from ..solvers.solution import Solution, Status
 from .transcription import MultipleShooting, TrajectoryLayout
 
@@ -305,6 +306,7 @@ class RTISolver:
         self._p_default = self._p.copy()
         self._state = d.state_slice
         self._x0_lo, self._x0_hi = d.lbz[d.mpc.state_variable], d.ubz[d.mpc.state_variable]
+        self._x0_free = not (np.isfinite(self._x0_lo).any() or np.isfinite(self._x0_hi).any())
         self._z = d.z_init.copy()
         self._x = np.zeros(d.nx)
         self._data = np.zeros(scheme.n_data)
@@ -317,7 +319,7 @@ class RTISolver:
         self._kkt = _Evaluator(fns["rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
                                [self._primal, self._dual])
         self._prepared = False
-        self._plan_fn = ca.Function("rti_plan", [d.z, d.p], list(d.outputs.values()))
+        self._outputs = _affine_outputs(d)  # numpy maps where the outputs are affine (a plan read per step)
         self.last_kkt = (np.nan, np.nan)
         self.preparation_s = np.nan
         #: a list to record every feedback's (z̄, p, x, u0) in (for ``rti_harness``), or None
@@ -361,7 +363,7 @@ class RTISolver:
         if not self._prepared:
             self.prepare()
         self._x[:] = x
-        self._viol[0] = max(float(np.max(self._x0_lo - x, initial=0.0)), float(np.max(x - self._x0_hi, initial=0.0)))
+        self._viol[0] = 0.0 if self._x0_free else max(float((self._x0_lo - x).max()), float((x - self._x0_hi).max()), 0.0)
         if self._viol[0] > X0_TOL:  # x_0 ∈ X fails: the NLP is infeasible whatever the QP says
             self._prepared = False
             return self._solution(Status.INFEASIBLE, 0.0, f"x_meas outside x_0's bounds by {self._viol[0]:.3g}")
@@ -408,8 +410,7 @@ class RTISolver:
         z = self._znew.copy()
         p = self._p.copy()
         u = self._u0.copy() if status is Status.OPTIMAL else np.full(d.nu, np.nan)
-        plan_fn = (lambda: {k: np.asarray(v, float).ravel() for k, v in
-                            zip(d.outputs, self._plan_fn(z, p))})
+        plan_fn = (lambda: {k: f(z, p) for k, f in self._outputs.items()})
         # the status rests on the QP's success and x_0's bounds: the primal residual reported is
         # x_meas's violation of them (the NLP's own residual is ``kkt_residual()``)
         return Solution(status, u, z, float("nan"), float(self._viol[0]), elapsed, raw,
