@@ -28,7 +28,10 @@ def declaration():
     The example has no cost; unit weights are used (they do not affect feasibility).
     """
     sys_ = LTISystem([[1.0]], [[1.0]])
-    return disturbance_feedback_mpc(sys_, None, Box([-1.0], [1.0]), None, Box([-1.0], [1.0]), N=3, Q=1.0, R=1.0, P=1.0, terminal_set=Box([-1.0], [1.0]))
+    # the text's X_N = [-1, 1] is not robust invariant under the LQR K (0.38 + |w| > 1): Example 2.2
+    # demonstrates the dual reformulation's feasible set, not recursive feasibility
+    return disturbance_feedback_mpc(sys_, None, Box([-1.0], [1.0]), None, Box([-1.0], [1.0]), N=3, Q=1.0, R=1.0, P=1.0,
+                                    terminal_set=Box([-1.0], [1.0]), verify_terminal_set=False)
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:

@@ -218,3 +218,20 @@ def test_run_prints_the_claims_line_and_strict_fails_on_a_claim(tmp_path, capsys
     assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "b")]) == 0
     assert "(not: never [reproduction])" in capsys.readouterr().out
     assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "c"), "--strict"]) == STRICT_EXIT
+
+
+def test_a_given_terminal_set_is_checked_unless_the_user_opts_out():
+    """A terminal set that is not robust invariant is refused (it would lose feasibility in closed
+    loop), and info says what was checked."""
+    from casadi_rmpc.errors import UnverifiedSetError
+    from casadi_rmpc.formulations import disturbance_feedback_mpc, shrinking_tube_mpc
+
+    XN = maximal_robust_positive_invariant(SYS, K, X=X, U=U, W=W).set
+    ok = shrinking_tube_mpc(SYS, K, W, X, U, N=3, Q=np.eye(2), R=1.0, terminal_set=XN)
+    assert ok.info["terminal_set"].startswith("given; checked")
+    too_big = Box([-8, -8], [8, 8])  # X itself: not invariant under u = Kx with W
+    for build in (shrinking_tube_mpc, disturbance_feedback_mpc):
+        with pytest.raises(UnverifiedSetError, match="verify_terminal_set=False"):
+            build(SYS, K, W, X, U, N=3, Q=np.eye(2), R=1.0, terminal_set=too_big)
+        d = build(SYS, K, W, X, U, N=3, Q=np.eye(2), R=1.0, terminal_set=too_big, verify_terminal_set=False)
+        assert "not checked" in d.info["terminal_set"]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_matrix, as_pd, as_positive_int, as_psd
-from ..errors import DimensionError, InvalidArgumentError
-from ..sets import as_polytope
+from ..errors import DimensionError, InvalidArgumentError, UnverifiedSetError
+from ..sets import as_polytope, is_robust_invariant, maximal_robust_positive_invariant
 from ..systems import LTISystem, dlqr
 from ..systems.lti import spectral_radius
 
@@ -57,3 +57,20 @@ def stage_cost(x, u, Q, R):
     from .declaration import quad
 
     return quad(x, Q) + quad(u, R)
+
+
+def terminal_set_for(system, K, W, X, U, terminal_set, *, verify: bool = True, where: str = "terminal_set"):
+    """(X_N, what was checked) for a tube or disturbance-feedback MPC: the maximal RPI set under
+    u = K x in {x ∈ X : K x ∈ U} when none is given; a given one is checked the same way, by LP
+    containment (robust invariance under u = K x with W, X_N ⊆ X, K X_N ⊆ U: what the recursive
+    feasibility argument needs), and refused with UnverifiedSetError unless ``verify`` is False."""
+    if terminal_set is None:
+        return maximal_robust_positive_invariant(system, K, X=X, U=U, W=W).set, "maximal RPI under u = Kx"
+    XN = check_set(terminal_set, "terminal_set", system.nx)
+    if not verify:
+        return XN, "given; not checked (verify_terminal_set=False)"
+    if not is_robust_invariant(XN, system, K=K, W=W, X=X, U=U):
+        raise UnverifiedSetError(f"{where}: the given terminal_set is not robust positively invariant under u = Kx with W "
+                                 "(or it leaves X, or K X_N leaves U), which recursive feasibility needs; pass "
+                                 "verify_terminal_set=False to use it anyway")
+    return XN, "given; checked robust positively invariant under u = Kx, inside X, K X_N inside U (LP containment)"

@@ -12,8 +12,7 @@ import numpy as np
 
 from .._validate import as_positive_int
 from ..errors import InvalidArgumentError
-from ..sets import maximal_robust_positive_invariant
-from ._common import check_lti, check_set, check_weights, stage_cost
+from ._common import check_lti, check_set, check_weights, stage_cost, terminal_set_for
 from ._duality import RobustRows
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 
@@ -63,12 +62,13 @@ def policy_prediction(b, A, B, x0, N: int):
 
 
 def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
-                             regularization: float = 1e-4, x_ref=None) -> QPDeclaration:
+                             regularization: float = 1e-4, x_ref=None, verify_terminal_set: bool = True) -> QPDeclaration:
     """Problem (2.29) with the LP-duality reformulation of Example 2.2.
 
     X may be None (no state constraints along the horizon, as in Example 2.2). The terminal set
     defaults to the maximal RPI set under u = K x (K = LQR gain); terminal cost x̄' P x̄ with P the
-    LQR Riccati matrix. The cost (nominal, (2.29)) does not involve M or the multipliers, so its
+    LQR Riccati matrix; a given terminal set is checked robust positively invariant under u = K x
+    (in X, K X_N ⊆ U) unless ``verify_terminal_set`` is False. The cost (nominal, (2.29)) does not involve M or the multipliers, so its
     Hessian is only semidefinite: ``regularization`` adds ε(‖M‖² + ‖λ‖²) (ε = 1e-4 by default),
     which leaves the feasible set — hence the ROA and the robustness — unchanged and makes the QP
     strictly convex for active-set solvers (daqp, qrqp). Parameters: the measured state, ``w_offsets``, ``terminal_offsets``, ``x_ref``.
@@ -78,13 +78,11 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     W = check_set(W, "W", system.nx)
     X = check_set(X, "X", system.nx, allow_none=True)
     U = check_set(U, "U", system.nu)
-    terminal_given = terminal_set is not None
-    if terminal_set is None:
-        if X is None:
-            raise InvalidArgumentError("terminal_set is required when X is None")
-        K = system.lqr(Q, R)[0] if K is None else K
-        terminal_set = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W).set
-    XN = check_set(terminal_set, "terminal_set", system.nx)
+    if terminal_set is None and X is None:
+        raise InvalidArgumentError("terminal_set is required when X is None")
+    K = system.lqr(Q, R)[0] if K is None else K
+    XN, terminal_info = terminal_set_for(system, K, W, X, U, terminal_set, verify=verify_terminal_set,
+                                         where="disturbance_feedback_mpc")
     N = as_positive_int(N, "N")
     nx, nu = system.nx, system.nu
     A, B = system.A, system.B
@@ -111,7 +109,7 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     policy_cost_and_outputs(b, [x - xr for x in xbar], vs, Ms, Q, R, P, robust.duals, regularization)
     return b.build({"formulation": "disturbance feedback MPC (2.29), dual form of Example 2.2",
                     "N": N, "terminal_cost": "LQR Riccati matrix P",
-                    "terminal_set": "given" if terminal_given else "maximal RPI under u = Kx (LQR K if K is None)",
+                    "terminal_set": terminal_info + " (LQR K if K is None)",
                     "regularization": regularization,
                     "w_representation": robust.representation,
                     "dual_blocks": len(robust.duals)}, policy_blocks=sorted(Ms))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..sets import disturbance_reachable_sets, maximal_robust_positive_invariant
-from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
+from ..sets import disturbance_reachable_sets
+from ._common import check_gain, check_lti, check_set, check_weights, stage_cost, terminal_set_for
 from .declaration import DeclarationBuilder, QPDeclaration, quad
 
 __all__ = ["shrinking_tube_mpc", "shrinking_tube_offsets"]
@@ -29,7 +29,8 @@ def shrinking_tube_offsets(system, K, W, X, U, *, terminal_set, N: int) -> dict:
             "terminal_offsets": term if len(term) else zero(0)}
 
 
-def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None) -> QPDeclaration:
+def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
+                       verify_terminal_set: bool = True) -> QPDeclaration:
     """Problem (2.20). Decision variables v_0..v_{N-1}; x̄_0 = x_t (2.20g).
 
     Choices where the text is open (recorded in ``info``):
@@ -38,7 +39,9 @@ def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set
       K x_t + v_0 ∈ U, which the text's index set (2.20f) leaves out but the problem requires);
     * stage cost ℓ(x̄, ū) with ū = K x̄ + v, the input penalized in (2.25); terminal cost x̄' P x̄
       with P the LQR Riccati matrix, a Lyapunov function of x+ = (A+BK)x;
-    * terminal set X_N: the maximal RPI set under u = Kx in {x ∈ X : Kx ∈ U} unless given.
+    * terminal set X_N: the maximal RPI set under u = Kx in {x ∈ X : Kx ∈ U} unless given; a given
+      one is checked to be such a set (``_common.terminal_set_for``) unless ``verify_terminal_set``
+      is False, and ``info["terminal_set"]`` says which.
 
     Parameters: the measured state (``x_meas``), ``state_offsets``, ``input_offsets``, ``terminal_offsets``.
     """
@@ -47,9 +50,8 @@ def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set
     K = check_gain(system, K)
     W = check_set(W, "W", system.nx)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
-    if terminal_set is None:
-        terminal_set = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W).set
-    XN = check_set(terminal_set, "terminal_set", system.nx)
+    XN, terminal_info = terminal_set_for(system, K, W, X, U, terminal_set, verify=verify_terminal_set,
+                                         where="shrinking_tube_mpc")
     offsets = shrinking_tube_offsets(system, K, W, X, U, terminal_set=XN, N=N)
     Acl = system.A + system.B @ K
 
@@ -74,6 +76,6 @@ def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set
     b.outputs["u0"] = K @ x0 + vs[0]
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "shrinking tube MPC (2.20)", "N": N, "K": K.tolist(),
-                    "terminal_cost": "LQR Riccati matrix P", "terminal_set": "maximal RPI under u = Kx",
+                    "terminal_cost": "LQR Riccati matrix P", "terminal_set": terminal_info,
                     "stage_cost": "l(xbar, K xbar + v) as in (2.25)",
                     "constraint_index": "k = 0..N-1 for (2.20c-d)"})

@@ -20,7 +20,7 @@ import scipy.linalg
 
 from .._validate import as_matrix, as_positive_int, as_psd
 from ..errors import InvalidArgumentError, UnstableSystemError, UnverifiedSetError
-from ..sets import Box, Polytope, maximal_robust_positive_invariant
+from ..sets import Box, Polytope, is_robust_invariant, maximal_robust_positive_invariant
 from ..systems import LPVSystem
 from ..systems.lti import spectral_radius
 from ._common import check_set, stage_cost
@@ -122,11 +122,13 @@ class SimpleRobustMPC:
 
 
 def simple_robust_mpc(system: LPVSystem, K, W, X, U, *, N: int, Q, R, P=None, norm: str = "inf",
-                      terminal_set=None, max_iter: int = 200, learned_vertices: int | None = None) -> SimpleRobustMPC:
+                      terminal_set=None, max_iter: int = 200, learned_vertices: int | None = None,
+                      verify_terminal_set: bool = True) -> SimpleRobustMPC:
     """Declare (3.8) for every horizon N_t ∈ {1..N} (Chapter 3).
 
     Q, R: stage weights of ℓ(x, u) = x'Qx + u'Ru; the terminal weight P defaults to the solution of (3.15) with
-    equality; the terminal set defaults to the maximal RPI set (3.5) of the LPV closed loop.
+    equality; the terminal set defaults to the maximal RPI set (3.5) of the LPV closed loop, and a
+    given one is checked against (3.5) unless ``verify_terminal_set`` is False.
     Only the ∞-norm gives a box W̃ (the form the disturbance-feedback QP dualizes in closed form);
     other norms are rejected until their dual cones are implemented.
 
@@ -154,12 +156,22 @@ def simple_robust_mpc(system: LPVSystem, K, W, X, U, *, N: int, Q, R, P=None, no
             raise UnverifiedSetError("the LPV maximal RPI terminal set (3.5) did not converge to a verified set")
         terminal_set = res.set
         info["terminal_set"] = {"iterations": res.iterations, "verified_invariant": res.is_invariant}
+    elif verify_terminal_set:  # a given X_N must satisfy (3.5) as the computed one does
+        if not is_robust_invariant(terminal_set, system, K=K, W=W, X=X, U=U):
+            raise UnverifiedSetError("simple_robust_mpc: the given terminal_set does not satisfy (3.5) (robust "
+                                     "invariance of the LPV closed loop under u = Kx with W, inside X, K X_N inside U); "
+                                     "pass verify_terminal_set=False to use it anyway")
+        info["terminal_set"] = {"given": True, "verified_invariant": True}
+    else:
+        info["terminal_set"] = {"given": True, "verified_invariant": None, "checked": False}
     XN = check_set(terminal_set, "terminal_set", system.nx)
     w_tilde = net_additive_bound(system, W, X, U, norm)
     W_tilde = Box(-w_tilde * np.ones(system.nx), w_tilde * np.ones(system.nx))
     decls = [one_step_vertex_mpc(system, W, X, U, Q=Q, R=R, P=P, terminal_set=XN, learned_vertices=learned_vertices)]
     for Nt in range(2, N + 1):
-        d = disturbance_feedback_mpc(nominal, None, W_tilde, X, U, N=Nt, Q=Q, R=R, P=P, terminal_set=XN)
+        # X_N is (3.5)'s set, checked above for the LPV model (not for the nominal's LQR gain)
+        d = disturbance_feedback_mpc(nominal, None, W_tilde, X, U, N=Nt, Q=Q, R=R, P=P, terminal_set=XN,
+                                     verify_terminal_set=False)
         decls.append(d)
     info.update({"w_tilde_max": w_tilde, "norm": norm, "P": "solves (3.15) with equality"})
     return SimpleRobustMPC(decls, XN, w_tilde, norm, K, P, info)
