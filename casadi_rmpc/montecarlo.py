@@ -57,10 +57,18 @@ def _bar(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, mininterval=1.0, leave=False)
 
 
-def _ignore_sigint() -> None:
+def _worker_signals() -> None:
+    """A pool worker ignores Ctrl-C (the parent gets it and decides) and turns SIGTERM, which the
+    parent sends on an interrupt, into KeyboardInterrupt, so the task unwinds: a run folder is
+    marked interrupted, a child process group is stopped."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt(signum)
+
+    signal.signal(signal.SIGTERM, interrupted)
 
 
 def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progress: bool = True,
@@ -106,18 +114,32 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
             # spawn, not fork: a forked child inherits OpenBLAS's thread pool state and can spin
             # forever in its first BLAS call (seen here: both workers at 100% CPU, no progress).
             ctx = multiprocessing.get_context("spawn")
-            # workers ignore Ctrl-C: the parent gets it, cancels what has not started and says so once
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint) as pool:
+            # workers ignore Ctrl-C: the parent gets it, cancels what has not started, stops what
+            # runs (SIGTERM: the task unwinds as interrupted) and says so once
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_signals) as pool:
                 futures = [pool.submit(safe, s) for s in seeds]
                 try:
                     for fut in as_completed(futures):
                         collect(fut.result())
                 except KeyboardInterrupt:
-                    pool.shutdown(wait=False, cancel_futures=True)
+                    _stop_workers(pool)
                     raise
     if bar is not None:
         bar.close()
     return out
+
+
+def _stop_workers(pool, grace_s: float = 10.0) -> None:
+    """Cancel the pending tasks and stop the running ones (SIGTERM, then SIGKILL after ``grace_s``)."""
+    procs = list(getattr(pool, "_processes", {}).values())  # the executor keeps no public handle
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(grace_s)
+        if proc.is_alive():
+            proc.kill()
 
 
 @dataclass

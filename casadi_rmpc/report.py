@@ -25,7 +25,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
-from .outputs import check_writable
+from .outputs import check_writable, write_json
 
 __all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_markdown"]
 
@@ -106,6 +106,14 @@ class ScenarioTask:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
             raise
+        except KeyboardInterrupt:  # the report was interrupted: the child marks its run interrupted
+            os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.communicate()
+            raise
         if proc.returncode != 0:
             raise ScenarioFailedError(f"exit {proc.returncode}: {(err or '').strip().splitlines()[-1:] or ''}")
         return json.loads((folder / "results.json").read_text())
@@ -144,7 +152,11 @@ def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=Non
             raise RunFolderError(f"--reuse: {out} holds no complete {mode}-mode results of seed {seed} for "
                                  f"{'these scenarios' if only else 'any scenario'}; run the report without --reuse")
     task = ScenarioTask(ids, str(out), fast, seed, timeout, reuse)
-    res = run_campaign(task, list(range(len(ids))), workers=workers, scheduler=scheduler, desc="report")
+    try:
+        res = run_campaign(task, list(range(len(ids))), workers=workers, scheduler=scheduler, desc="report")
+    except KeyboardInterrupt:
+        _mark_interrupted(out, ids)
+        raise
     fresh = {}
     for i, sid in enumerate(ids):
         if i in res.results:
@@ -156,6 +168,24 @@ def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=Non
     entries = [fresh.get(sid) or kept[sid] for sid in scenarios.ids() if sid in fresh or sid in kept]
     write_report(entries, out, fast=fast, seed=seed)
     return entries
+
+
+def _mark_interrupted(out: Path, ids) -> None:
+    """After Ctrl-C: every scenario folder whose run.json still says running (its process was
+    stopped before it could say so) is marked interrupted; REPORT.md and report.json are left as
+    they were (a previous report into the same folder is not lost)."""
+    import datetime
+
+    for sid in ids:
+        path = out / sid / "run.json"
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if record.get("status") == "running":
+            record.update(status="interrupted", finished=datetime.datetime.now().isoformat(timespec="seconds"),
+                          error="the report was interrupted")
+            write_json(path, record)
 
 
 def _previous_entries(out: Path, fast: bool, seed: int) -> dict:

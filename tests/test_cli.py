@@ -158,3 +158,28 @@ def test_report_times_out_in_a_child_process_and_keeps_the_other_entries(tmp_pat
     reused = [e for e in again if e["id"] == "s7_4_1_support_scaling_counterexample"][0]
     assert reused["reused"] and reused["verdict"] == "reproduced" and "(reused)" in (tmp_path / "REPORT.md").read_text()
     assert json.loads((tmp_path / "report.json").read_text())["fast"] is True
+
+
+def test_report_stops_its_workers_on_ctrl_c(tmp_path):
+    """Ctrl-C (SIGINT to the report process) stops the running scenarios in the pool workers,
+    marks their run.json interrupted, leaves no worker behind and exits 130."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "rep"
+    cmd = [sys.executable, "-c", "import sys; from casadi_rmpc.cli import main; sys.exit(main(sys.argv[1:]))",
+           "report", "--fast", "--only", "nmpc_cartpole_swingup", "s9_2_swingup_rollouts", "--workers", "2",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("*/run.json"))) < 2:
+        time.sleep(0.5)
+    time.sleep(2.0)  # both scenarios are running now (the cart-pole compiles for ~6 s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    statuses = [json.loads(p.read_text())["status"] for p in out.glob("*/run.json")]
+    assert statuses == ["interrupted", "interrupted"], statuses
