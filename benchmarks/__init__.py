@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 
 
@@ -10,8 +11,7 @@ def run_all(fast: bool = False) -> dict:
 
     import sys
 
-    out = {"machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
-           "fast": fast}
+    out = {"machine": machine(), "fast": fast}
     parts = (("sets", bench_sets), ("lti_mpc", bench_lti), ("lpv_mpc", bench_lpv), ("campaign", bench_campaign),
              ("codegen_runtime", bench_codegen), ("trajopt_swingup", bench_trajopt),
              ("adaptive_ch6", bench_adaptive), ("icl_ch8", bench_icl), ("lipschitz_ch5", bench_lipschitz),
@@ -19,5 +19,42 @@ def run_all(fast: bool = False) -> dict:
     for i, (name, mod) in enumerate(parts, start=1):
         print(f"[bench {i}/{len(parts)}] {name}: {(mod.__doc__ or '').strip().splitlines()[0]}", file=sys.stderr,
               flush=True)
-        out[name] = mod.run(fast)
+        out[name] = _no_dangling_paths(mod.run(fast))
+    out["machine"]["load_after"] = _load()
     return out
+
+
+def _load():
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:  # pragma: no cover - not on every platform
+        return None
+
+
+def machine() -> dict:
+    """What the numbers were measured on: cores, load averages (1, 5, 15 min), the versions that
+    set the speed (Python, CasADi with its bundled DAQP/IPOPT, numpy, MuJoCo), the processor."""
+    import casadi
+    import numpy
+
+    try:
+        import mujoco
+
+        mj = mujoco.__version__
+    except ImportError:
+        mj = None
+    return {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+            "platform": platform.platform(), "cores": os.cpu_count(), "load_before": _load(),
+            "casadi": casadi.__version__, "numpy": numpy.__version__, "mujoco": mj}
+
+
+def _no_dangling_paths(obj):
+    """Library paths in a benchmark's results point into temporary folders that are gone when the
+    JSON is read: keep the file name only."""
+    if isinstance(obj, dict):
+        return {k: _no_dangling_paths(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_no_dangling_paths(v) for v in obj]
+    if isinstance(obj, str) and os.path.isabs(obj) and not os.path.exists(obj):
+        return os.path.basename(obj)
+    return obj

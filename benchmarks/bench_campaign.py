@@ -30,8 +30,18 @@ def run(fast: bool = False) -> dict:
             dt = time.perf_counter() - t
         out["dask_2_workers"] = {"runs": len(res.ok), "seconds": dt, "runs_per_s": len(res.ok) / dt}
     base = out["in_process"]["runs_per_s"]
+    per_run = 1.0 / base
     for v in out.values():
         if "runs_per_s" in v:
             v["speedup_vs_in_process"] = v["runs_per_s"] / base
-    out["note"] = "pool and cluster times include worker start-up and one QP build per worker"
+            # T(n) = start-up + n t_1 / 2 on two workers against n t_1 in process: the start-up this
+            # run implies, and from how many runs the two workers pay off (n* = 2 start-up / t_1)
+            startup = max(v["seconds"] - v["runs"] * per_run / 2, 0.0)
+            v["startup_s"] = startup
+            v["break_even_runs"] = 2 * startup / per_run
+    out["in_process"].pop("break_even_runs", None)
+    out["in_process"].pop("startup_s", None)
+    out["note"] = ("pool and cluster times include worker start-up (a spawned interpreter importing casadi) and one "
+                   "QP build per worker: with this few runs they are slower than in process; break_even_runs is "
+                   "the campaign size from which two workers pay off, under T(n) = start-up + n t_1 / 2")
     return out
