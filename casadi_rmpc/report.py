@@ -272,19 +272,46 @@ def write_report(entries: list, out, *, fast: bool, seed: int) -> None:
     (out / "REPORT.md").write_text("\n".join(lines) + "\n")
     (out / "report.json").write_text(json.dumps({"title": title, "fast": fast, "seed": seed, "version": __version__,
                                                  "entries": entries}, indent=1, default=str))
-    cards = []
+    (out / "index.html").write_text(report_html(entries, out, title))
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.5em 0 1em}th,td{border:1px solid #ccc;padding:4px 8px;text-align:left;
+vertical-align:top;font-size:.92em}th{background:#f2f2f2}nav li{margin:.15em 0}.ok{color:#1a7f37}.no{color:#b3261e;
+font-weight:bold}.nm{color:#9a6700}section{border-top:2px solid #ddd;margin-top:2em}figure{display:inline-block;
+margin:.5em 1em .5em 0;max-width:480px}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:.85em;
+color:#555}code{background:#f6f6f6;padding:0 3px}"""
+
+
+def report_html(entries: list, out, title: str) -> str:
+    """The report as a page a person reads: a table of contents with each scenario's verdict, then
+    per scenario its claims (with column headers) and its figures with captions."""
+    esc = html.escape
+    holds_cell = {True: "<td class='ok'>yes</td>", False: "<td class='no'>no</td>",
+                  None: "<td class='nm'>not measured</td>"}
+    toc = "".join(f"<li><a href='#{esc(e['id'])}'><code>{esc(e['id'])}</code></a> — {esc(_status(e))}</li>"
+                  for e in entries)
+    sections = []
     for e in entries:
-        imgs = "".join(f'<img src="{html.escape(_figure_path(out, e["id"], f))}" width="420">'
-                       for f in e.get("figures", []))
-        rows = "".join(f"<tr><td>{html.escape(c['name'])}</td><td>{html.escape(c['statement'])}</td>"
-                       f"<td>{html.escape(_value(c.get('measured')))}</td><td>{html.escape(str(c.get('holds')))}</td></tr>"
+        rows = "".join(f"<tr><td><code>{esc(c['name'])}</code></td><td>{esc(c['kind'])}</td>"
+                       f"<td>{esc(c['statement'])}</td><td>{esc(_criterion(c))}</td>"
+                       f"<td>{esc(_value(c.get('measured')))}</td>{holds_cell[c.get('holds')]}</tr>"
                        for c in e.get("claims", []))
-        table = f"<table border='1' cellpadding='3'>{rows}</table>" if rows else ""
-        cards.append(f"<section><h2>{html.escape(e['id'])}</h2><p>{html.escape(e.get('summary', ''))}</p>"
-                     f"<p><b>{html.escape(_status(e))}</b></p>{table}{imgs}</section>")
-    (out / "index.html").write_text(
-        f"<!doctype html><html><head><meta charset='utf-8'><title>casadi_rmpc report</title></head><body>"
-        f"<h1>{html.escape(title)}</h1>" + "".join(cards) + "</body></html>\n")
+        table = ("<table><thead><tr><th>claim</th><th>kind</th><th>the text / the theory</th><th>criterion</th>"
+                 f"<th>measured</th><th>holds</th></tr></thead><tbody>{rows}</tbody></table>") if rows else ""
+        figs = "".join(f"<figure><a href='{esc(src)}'><img src='{esc(src)}' alt='{esc(Path(src).stem)}'></a>"
+                       f"<figcaption>{esc(e['id'])}: {esc(Path(src).stem.replace('_', ' '))}</figcaption></figure>"
+                       for src in (_figure_path(out, e["id"], f) for f in e.get("figures", [])))
+        sections.append(f"<section id='{esc(e['id'])}'><h2><code>{esc(e['id'])}</code></h2>"
+                        f"<p>{esc(e.get('summary', ''))}</p><p><b>Verdict:</b> {esc(_status(e))} · wall time "
+                        f"{esc(_wall(e))}</p>{table}{figs}<p><a href='#top'>back to the contents</a></p></section>")
+    return (f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{esc(title)}</title>"
+            f"<style>{_CSS}</style></head><body><h1 id='top'>{esc(title)}</h1>"
+            "<p>Every claim is declared in its scenario's module (<code>CLAIMS</code>) and checked on that "
+            "scenario's own <code>results.json</code>: a <i>guarantee</i> must hold in every run, a "
+            "<i>reproduction</i> compares a published number. The same report in Markdown: "
+            "<a href='REPORT.md'>REPORT.md</a>.</p>"
+            f"<nav><h2>Contents</h2><ol>{toc}</ol></nav>" + "".join(sections) + "</body></html>\n")
 
 
 def _status(e: dict) -> str:

@@ -133,6 +133,7 @@ def test_report_writes_markdown_and_gallery_and_survives_a_failure(tmp_path, mon
     assert "`ex2_2_duality_reformulation`" in md and "**failed**" in md
     page = (tmp_path / "index.html").read_text()
     assert "<img" in page and "ex2_2_duality_reformulation" in page
+    _check_page(page, tmp_path, ["ex2_2_duality_reformulation", "sets_p2_25"])
     assert "| `feasible_interval` | reproduction |" in md  # the claims table, from the scenario's CLAIMS
     assert verdict({"claim_checks": [{"name": "a", "holds": True}, {"name": "b", "holds": False},
                                      {"name": "c", "holds": None}]}) == ("differs", ["b", "c"])
@@ -140,6 +141,39 @@ def test_report_writes_markdown_and_gallery_and_survives_a_failure(tmp_path, mon
     assert verdict({})[0] == "no claim recorded"
     assert main(["report", "--only", "no_such_scenario", "--out", str(tmp_path / "x")]) == 2
     assert main(["report", "--only", "sets_p2_25", "--timeout", "0", "--out", str(tmp_path / "x")]) == 2
+
+
+def _check_page(page: str, folder, ids) -> None:
+    """index.html parses; it has a contents list with every scenario and its verdict, column
+    headers on every claims table, a caption under every figure, and every link and image
+    resolves (to a file in the folder or an anchor on the page)."""
+    from html.parser import HTMLParser
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.ids, self.links, self.images, self.tags = set(), [], [], []
+
+        def handle_starttag(self, tag, attrs):
+            a = dict(attrs)
+            self.tags.append(tag)
+            if "id" in a:
+                self.ids.add(a["id"])
+            if tag == "a" and "href" in a:
+                self.links.append(a["href"])
+            if tag == "img":
+                self.images.append(a["src"])
+
+    parsed = Page()
+    parsed.feed(page)
+    assert "nav" in parsed.tags and all(f"#{i}" in parsed.links for i in ids) and set(ids) <= parsed.ids
+    assert parsed.tags.count("table") == parsed.tags.count("thead") and parsed.tags.count("table") >= 1
+    assert parsed.tags.count("figure") == parsed.tags.count("figcaption") == len(parsed.images) >= 1
+    for target in parsed.links + parsed.images:
+        if target.startswith("#"):
+            assert target[1:] in parsed.ids, target
+        else:
+            assert (folder / target).exists(), target
 
 
 def test_report_times_out_in_a_child_process_and_keeps_the_other_entries(tmp_path):
