@@ -42,6 +42,17 @@ def draw_trial(ax, trial: dict, layout, title: str) -> None:
     ax.set_xlim(2.5, 8.5)
     ax.set_ylim(3.5, 8.5)
     ax.set_aspect("equal")
+    ax.set_xlabel("X [m]", fontsize=8)
+    ax.set_ylabel("Y [m]", fontsize=8)
+    from matplotlib.lines import Line2D
+
+    ax.legend(handles=[mpatches.Patch(color="0.6", label="obstacle"), Line2D([], [], color="y", label="rod (every 3rd step)"),
+                       Line2D([], [], ls="", marker="o", color="r", ms=3, label="initial leader"),
+                       Line2D([], [], ls="", marker="o", color="b", ms=3, label="initial follower"),
+                       Line2D([], [], ls="", marker="x", color="r", ms=3, label="leader's obstacle points"),
+                       Line2D([], [], ls="", marker="x", color="b", ms=4, label="inferred critical points"),
+                       Line2D([], [], ls="", marker="*", color="r", ms=8, label="target S_tar")],
+              fontsize=6, loc="lower right")
     ax.set_title(f"{title}\n{trial['outcome']} after {trial['steps']} steps, {len(trial['switches'])} switches",
                  fontsize=8)
 

@@ -93,8 +93,11 @@ def fig_queries(log: QueryLog, d, path) -> str:
         ax.set_xlabel("$d_1$")
         ax.set_ylabel("$d_2$")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.locator_params(nbins=4)  # fewer, non-overlapping ticks on the narrow panels
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7, loc="best", framealpha=0.6)
     fig.suptitle("Fig. 5.1 (§5.5.1): uncertainty bounds at the query points")
+    fig.tight_layout()
     return plotting.save(fig, path)
 
 

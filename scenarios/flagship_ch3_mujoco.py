@@ -31,7 +31,7 @@ from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import SolverBank
 from casadi_rmpc.timing import time_calls
 
-from ._lti import stage
+from ._lti import progress_bar, stage
 from .problems import K_CH3 as K
 from .problems import p2_54
 
@@ -117,7 +117,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     # ROA of the adaptive-horizon controller (Def. 3.1: union over N_t), 10x10 grid as §3.4.1
     stage("flagship", 3, 6, "gridding the region of attraction with the compiled bank")
     n = 10 if fast else 25
-    roa = grid_roa(lambda x: compiled.solve(x).success, prob.X, n)
+    roa = grid_roa(lambda x: compiled.solve(x).success, prob.X, n, progress=progress_bar("ROA grid"))
 
     # 3. identification and the disturbance bound
     stage("flagship", 4, 6, "identifying (A, B) of the MuJoCo block and checking it lies in the LPV set")
@@ -137,6 +137,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     fault_kinds = []
     lat, trajs, inputs = [], [], []
     for i, x0 in enumerate(starts):
+        stage("flagship", 5, 6, f"  start {i + 1} of {len(starts)}: {steps} steps at 20 Hz")
         ctrl = MPCController(warm, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
         res = run_loop(ctrl, make_plant(seed * 1000 + i, force_bound), steps, CONTROL_DT, x0=x0)
         viol_x += int(np.sum(~prob.X.contains(res.x, tol=1e-9)))
@@ -153,6 +154,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     xs = roa.points[roa.feasible][: 20 if fast else 200]
     table = {}
     for Nt, d in enumerate(bank.declarations, start=1):
+        stage("flagship", 6, 6, f"  N_t = {Nt} of {N}: {100 if fast else 1000} states against the interpreted "
+                                "solver, both C harnesses")
         entry = codegen_report(f"N_t={Nt}", d, cg_dir, samples=100 if fast else 1000, lim=9.0, seed=seed,
                                harness_cases=30 if fast else 200, repeats=3 if fast else 5)
         table[f"N_t={Nt}"] = {k: entry[k] for k in ("harness_median_us", "harness_p99_us", "python_compiled_median_us",

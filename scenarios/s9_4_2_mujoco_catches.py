@@ -271,13 +271,16 @@ def _rollout_figure(traces, designs, path) -> str:
     plotting.new_axes()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
     for ax, start in zip(axes, ("end_to_end", "post_swingup")):
-        drawn = False
+        drawn, shown = False, 0
         for trace, case in traces:
             if trace is None or case.start != start or case.variant != "text":
                 continue
             e, y = np.array(trace["e"]), np.array(trace["y"])
-            ax.plot(e[:, 0], e[:, 1], "-", lw=1.2, label=f"e (n = {case.n}, {case.variant})")
-            ax.plot(y[:kd.T, 0], y[:kd.T, 1], ".", ms=3, alpha=0.5)
+            color = f"C{shown % 10}"  # the roll-out and its camera samples share one colour
+            ax.plot(e[:, 0], e[:, 1], "-", lw=1.2, color=color, label=f"e, n = {case.n}")
+            ax.plot(y[:kd.T, 0], y[:kd.T, 1], ".", ms=3, alpha=0.5, color=color,
+                    label="camera y (same colour)" if shown == 0 else None)
+            shown += 1
             d = designs[(start, case.variant, case.n)]
             if not drawn:
                 d.E.plot(ax=ax, fill=False, ls="--", label="E (9.5)")
