@@ -25,6 +25,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
+from ._optional import check_extras
 from .outputs import check_writable, write_json
 
 __all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_markdown"]
@@ -145,6 +146,8 @@ def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=Non
         raise InvalidArgumentError(f"timeout must be positive seconds; got {timeout}")
     out = Path(out)
     check_writable(out, "--out")  # before any scenario runs, not after the first one
+    if scheduler is not None and isinstance(scheduler, str):
+        check_extras(("dist",), "report --scheduler")
     if reuse:
         reusable = [sid for sid in ids if ScenarioTask(ids, str(out), fast, seed)._reusable(out / sid, sid)]
         if not reusable:  # an empty or foreign folder would silently become a whole new run

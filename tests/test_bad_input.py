@@ -235,3 +235,11 @@ def test_a_given_terminal_set_is_checked_unless_the_user_opts_out():
             build(SYS, K, W, X, U, N=3, Q=np.eye(2), R=1.0, terminal_set=too_big)
         d = build(SYS, K, W, X, U, N=3, Q=np.eye(2), R=1.0, terminal_set=too_big, verify_terminal_set=False)
         assert "not checked" in d.info["terminal_set"]
+
+
+def test_minkowski_sum_refuses_a_blow_up_before_allocating(monkeypatch):
+    import casadi_rmpc.sets.polytope as poly
+
+    monkeypatch.setattr(poly, "MAX_MINKOWSKI_POINTS", 10)
+    with pytest.raises(ComputationTooLargeError, match="MAX_MINKOWSKI_POINTS"):
+        W.minkowski_sum(Box([-1, -1], [1, 1]).affine_map(np.array([[1.0, 0.3], [0.2, 1.0]])).minkowski_sum(W))

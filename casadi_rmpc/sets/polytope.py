@@ -12,14 +12,18 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_bounds, as_matrix, as_vector
-from ..errors import DimensionError, EmptySetError, InvalidArgumentError, MissingDependencyError, UnboundedSetError
+from ..errors import (ComputationTooLargeError, DimensionError, EmptySetError, InvalidArgumentError,
+                      MissingDependencyError, UnboundedSetError)
 from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin, support_lp
 
-__all__ = ["Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "irredundant_indices"]
+__all__ = ["Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "irredundant_indices",
+           "MAX_MINKOWSKI_POINTS"]
 
 #: Absolute tolerance of set comparisons (containment, redundancy, emptiness).
 TOL = 1e-9
+#: the most vertex sums ``minkowski_sum`` forms before taking their hull (2e6 in R^3: 48 MB)
+MAX_MINKOWSKI_POINTS = 2_000_000
 
 
 class Polytope:
@@ -294,6 +298,11 @@ class Polytope:
             return Polytope.empty(self.dim)
         V = self._bounded_vertices("minkowski_sum")
         W = other._bounded_vertices("minkowski_sum")
+        if len(V) * len(W) > MAX_MINKOWSKI_POINTS:  # refused before the |V| |W| x n array is allocated
+            raise ComputationTooLargeError(
+                f"minkowski_sum: {len(V)} x {len(W)} vertex sums in R^{self.dim} exceed MAX_MINKOWSKI_POINTS = "
+                f"{MAX_MINKOWSKI_POINTS} ({len(V) * len(W) * self.dim * 8 / 2 ** 30:.1f} GiB of candidates); "
+                "simplify the operands (fewer terms, a coarser tolerance)")
         sums = (V[:, None, :] + W[None, :, :]).reshape(-1, self.dim)
         return Polytope.from_vertices(sums)
 
