@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.errors import DimensionError, InvalidArgumentError
 from casadi_rmpc.formulations import algorithm1, optimized_tightening_mpc, tightening_bounds
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.learning import consistent_disturbance
@@ -209,7 +209,7 @@ def test_bad_input():
         optimized_tightening_mpc(SYS, PROB.W, PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=XN, bounds=b2)
     with pytest.raises(InvalidArgumentError):
         optimized_tightening_mpc(SYS, PROB.W, PROB.X, PROB.U, N=1, Q=PROB.Q, R=PROB.R, P=np.eye(2), terminal_set=XN, bounds=b2)
-    with pytest.raises(Exception):
+    with pytest.raises(DimensionError, match="K has 3 columns"):
         algorithm1(SYS, [[0.0, 0.0, 0.0]], PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R)
 
 

@@ -83,7 +83,8 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
     if scenario_id in LPV_MC:
         check_lpv_mc(results["mc"])
     if "roa_volume" in results:
-        assert all(v is None or v >= 0 for v in results["roa_volume"].values() if not isinstance(v, (list, dict)))
+        volumes = [v for v in results["roa_volume"].values() if not isinstance(v, (list, dict))]
+        assert volumes and all(isinstance(v, (int, float)) and v >= 0 for v in volumes), results["roa_volume"]
     if scenario_id in CH6:  # Ch. 5-6: Props. 5.2/6.1, Theorems 5.1/6.1 in closed loop; every claim checked
         assert all(results["claims"].values()), results["claims"]
         if "mc" in results:

@@ -69,7 +69,7 @@ def test_given_initial_guess_is_used():
     assert again.success and again.iterations <= 1
     # the primal optimum with zero multipliers is not a KKT point: SQP stalls, and says so
     primal_only = s.solve(a=0.1, z_init=opt.z)
-    assert primal_only.success or primal_only.status is Status.FAILED
+    assert primal_only.status is Status.FAILED and np.isnan(primal_only.u).all()
 
 
 def test_infeasible_nlp_is_never_marked_solved():

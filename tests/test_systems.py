@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from casadi_rmpc.errors import DimensionError
 from casadi_rmpc.sets import Box
 from casadi_rmpc.systems import LPVSystem, LTISystem, dlqr
 from casadi_rmpc.scenarios.problems import p2_54
@@ -40,5 +41,5 @@ def test_lti_step():
     s = LTISystem([[1, 1], [0, 1]], [0, 1])
     assert s.nu == 1
     np.testing.assert_allclose(s.step([1, 2], [3], [0.5, 0.5]), [3.5, 5.5])
-    with pytest.raises(ValueError):
+    with pytest.raises(DimensionError, match="K has 3 columns"):
         s.closed_loop([[1, 2, 3]])
