@@ -122,8 +122,11 @@ class ICLController:
                 self._cache[key] = (X_hat, None)
             else:
                 p = self.problem
+                # (8.3) is the (T - N)-step robust controllable set of a finite task, not an invariant set:
+                # Theorem 8.1's argument needs exactly that, so the invariance check does not apply
                 d = disturbance_feedback_mpc(self.system, self.K, self.W, X_hat, self.U, N=p.N, Q=self.Qm, R=self.Rm,
-                                             P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref))
+                                             P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref),
+                                             verify_terminal_set=False)
                 solver = self.solver_factory(d)
                 if callable(getattr(solver, "prepare_fallback", None)):
                     solver.prepare_fallback()

@@ -91,9 +91,11 @@ class LRBFSolver:
         nx = self.system.nx
         self.rows = rows
         XN = Polytope(self.template.A[rows], self.template.offsets(self.W_true)[rows])
+        # the template terminal set (7.5) is re-parameterized by every learned support (its offsets are
+        # parameters); Algorithm 5 certifies it itself, so the declaration-time check is skipped
         self.declaration = disturbance_feedback_mpc(
             self.system, self.K, self.W_true, self.X, self.U, N=p.N, Q=p.Q * np.eye(nx), R=p.R * np.eye(self.system.nu),
-            P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref))
+            P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref), verify_terminal_set=False)
         self.solver = self.solver_factory(self.declaration)
         if callable(getattr(self.solver, "prepare_fallback", None)):
             self.solver.prepare_fallback()  # built with the declaration, not inside an iteration

@@ -21,7 +21,8 @@ def example_2_2():
     from casadi_rmpc.sets import Box
 
     return disturbance_feedback_mpc(LTISystem([[1.0]], [[1.0]]), None, Box([-1.0], [1.0]), None, Box([-1.0], [1.0]),
-                                    N=3, Q=1.0, R=1.0, P=1.0, terminal_set=Box([-1.0], [1.0]))
+                                    N=3, Q=1.0, R=1.0, P=1.0, terminal_set=Box([-1.0], [1.0]),
+                                    verify_terminal_set=False)  # Example 2.2's X_N is not invariant (see ex2_2)
 
 
 def test_optimal_solution_carries_its_certificate_and_multipliers():
