@@ -90,12 +90,16 @@ def figure(cases, key_a, key_b, ylabel, title, path, labels=("LRBF", "convex hul
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=False)
     for ax, fam in zip(axes, FAMILIES):
-        for c in (c for c in cases if c["family"] == fam):
-            j = np.arange(1, len(c[key_a]) + 1)
-            ax.plot(j, [np.nan if v is None else v for v in c[key_a]], "o-", ms=3, label=f"{labels[0]}, α={c['alpha']}")
+        for k, c in enumerate(c for c in cases if c["family"] == fam):
+            # one colour per α, shifted by a few hundredths of an iteration so that equal series (both at
+            # 0, or the α-independent hull) stay visible side by side; LRBF drawn on top
+            j = np.arange(1, len(c[key_a]) + 1) + 0.06 * (k - 0.5)
+            color = f"C{k}"
             if key_b:
-                ax.plot(j, [np.nan if v is None else v for v in c[key_b]], "s--", ms=3,
-                        label=f"{labels[1]}, α={c['alpha']}")
+                ax.plot(j, [np.nan if v is None else v for v in c[key_b]], "s--", ms=4, color=color, alpha=0.6,
+                        mfc="none", label=f"{labels[1]}, α={c['alpha']}")
+            ax.plot(j, [np.nan if v is None else v for v in c[key_a]], "o-", ms=3, color=color, zorder=3,
+                    label=f"{labels[0]}, α={c['alpha']}")
         ax.set_title(fam.replace("_", " "))
         if symlog:  # LRBF's failure rates are orders of magnitude below the hull's
             ax.set_yscale("symlog", linthresh=1e-3)
