@@ -23,8 +23,9 @@ builds, once, three CasADi functions whose C a library holds together (``compile
   and the stationarity of its reduced Lagrangian, ‖T'∇f + (A T)'λ_A + λ_q‖∞, with the QP's
   multipliers as estimates.
 
-x_0's bounds (the OCP convention at k = 0) do not depend on q: ``feedback`` reports
-``x0_violation`` and the solver calls such a sample infeasible.
+x_0's bounds (the OCP convention at k = 0) do not depend on q: ``RTISolver`` checks x_meas against
+them before the QP and calls such a sample infeasible (the C ``feedback`` reports the same
+``x0_violation``).
 
 ``RTISolver(scheme, library=None)`` runs the iteration: ``prepare(**params)``, ``feedback(x)``,
 or ``solve(x, **params)`` (both, then the one-stage shift of ``MPCInterface.shift`` as the next
@@ -152,7 +153,6 @@ class RTIScheme:
         self.n_data = flat.shape[0]
         self.prepare_fn = ca.Function("rti_prepare", [z, p], [flat], ["z_bar", "p"], ["data"])
         self._pieces_symbolic = pieces
-        self._q_idx, self._other = q_idx, other
         self._build_feedback()
         self._build_kkt()
 
