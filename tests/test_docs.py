@@ -28,6 +28,7 @@ def test_your_own_problem_page_runs(tmp_path, monkeypatch, capsys):
     assert ns["decl"].info["mrpi"]["verified_invariant"]
     assert ns["run"].violations(ns["X"], ns["U"]) == {"state": 0, "input": 0} and not ns["run"].faults
     assert ns["replayed"].violations(ns["X"], ns["U"]) == {"state": 0, "input": 0}
+    assert ns["lpv_run"].violations(ns["X2"], ns["U2"]) == {"state": 0, "input": 0} and not ns["lpv_run"].faults
     assert "raise epsilon" in capsys.readouterr().out
 
 
