@@ -1,4 +1,5 @@
-"""Command line: ``casadi-rmpc list | run ID [--fast] [--seed S] [--out DIR] | codegen ID [--out DIR] | bench``."""
+"""Command line: ``casadi-rmpc list | run ID [--fast] [--seed S] [--out DIR] | codegen ID [--out DIR] |
+export ID [--out DIR] | report | bench``."""
 
 from __future__ import annotations
 
@@ -146,6 +147,45 @@ def _codegen(args) -> int:
     return 0 if ok else 1
 
 
+def _export(args) -> int:
+    """``casadi-rmpc export ID --out DIR``: every solver of the scenario as a self-contained C99
+    folder DIR/<controller>/, verified by a clean-room build and the example, with its Cortex-M4
+    object sizes where ziglang is installed; DIR/export.json (exit 1 when a folder does not match)."""
+    from . import scenarios
+    from .codegen.export import cortex_m4_sizes, export, verify_export
+    from .errors import CodegenUnsupportedError
+    from .outputs import write_json
+
+    module = scenarios.load(args.id)
+    if not hasattr(module, "codegen_declarations"):
+        print(f"error: scenario {args.id} has no solver to export", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path("out") / args.id / "export")
+    check_writable(out, "--out")
+    decls = module.codegen_declarations()
+    report, ok = {"scenario": args.id, "controllers": {}}, True
+    for i, (name, decl) in enumerate(decls.items(), start=1):
+        print(f"[{i}/{len(decls)}] {name}: export, clean-room build, {args.samples} states against Python ...",
+              flush=True)
+        states = np.random.default_rng(args.seed).uniform(-9.0, 9.0, (args.samples, decl.nx))
+        try:
+            folder = export(decl, out, name, states=states, force=args.force)
+        except CodegenUnsupportedError as exc:
+            report["controllers"][name] = {"refused": str(exc)}
+            continue
+        host = verify_export(folder)
+        entry = {"folder": folder.name, "host": host, "cortex_m4": cortex_m4_sizes(folder)}
+        report["controllers"][name] = entry
+        good = host["exit_code"] == 0 and host["allocations_after_init"] == 0
+        ok = ok and good
+        print(f"    {'matches' if good else 'DOES NOT MATCH'}: {host['status_mismatches']} status mismatches, "
+              f"max |du| {host['max_abs_diff']:.1e}, {host['allocations_after_init']} allocations, "
+              f"step {host['step_us']['median']:.1f} us median", flush=True)
+    write_json(out / "export.json", _jsonable(report))
+    print(f"export report: {out / 'export.json'}")
+    return 0 if ok else 1
+
+
 def main(argv=None) -> int:
     """Entry point of ``casadi-rmpc``; returns the exit status."""
     import signal
@@ -173,6 +213,12 @@ def main(argv=None) -> int:
     p_cg.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`)")
     p_cg.add_argument("--out", default=None, help="output folder (default out/ID/codegen)")
     p_cg.add_argument("--samples", type=_positive, default=1000, help="random states for the equivalence check")
+    p_ex = sub.add_parser("export", help="a scenario's controllers as self-contained C99 folders, verified")
+    p_ex.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`)")
+    p_ex.add_argument("--out", default=None, help="output folder (default out/ID/export)")
+    p_ex.add_argument("--samples", type=_positive, default=1000, help="recorded states checked in the example")
+    p_ex.add_argument("--seed", type=_seed, default=0, help="seed of the recorded states (default 0)")
+    p_ex.add_argument("--force", action="store_true", help="replace folders exported for another declaration")
     p_rep = sub.add_parser("report", help="run scenarios, write REPORT.md and an index.html gallery")
     p_rep.add_argument("--fast", action="store_true", help="every scenario in its fast mode")
     p_rep.add_argument("--only", nargs="+", default=None, metavar="ID", help="these scenarios only")
@@ -235,6 +281,8 @@ def _dispatch(args) -> int:
         return STRICT_EXIT if args.strict and failing else 0
     if args.command == "codegen":
         return _codegen(args)
+    if args.command == "export":
+        return _export(args)
     if args.command == "report":
         from .report import run_report
 

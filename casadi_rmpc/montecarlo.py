@@ -34,6 +34,10 @@ class CampaignResult:
         return [self.results[s] for s in self.seeds if s in self.results]
 
 
+#: True in a pool worker while it runs a task (its SIGTERM handler unwinds the task, or exits when idle)
+_IN_TASK = False
+
+
 class _Safe:
     """Picklable wrapper: returns ("ok", value) or ("error", traceback) so no backend loses a failure."""
 
@@ -41,10 +45,14 @@ class _Safe:
         self.task = task
 
     def __call__(self, seed):
+        global _IN_TASK
+        _IN_TASK = True
         try:
             return seed, "ok", self.task(seed)
         except Exception:  # noqa: BLE001 - reported to the caller with the seed
             return seed, "error", traceback.format_exc()
+        finally:
+            _IN_TASK = False
 
 
 def _bar(total: int, desc: str, enabled: bool):
@@ -66,6 +74,8 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def interrupted(signum, frame):
+        if not _IN_TASK:  # idle between tasks: nothing to unwind, leave without a traceback
+            os._exit(128 + signum)
         raise KeyboardInterrupt(signum)
 
     signal.signal(signal.SIGTERM, interrupted)

@@ -69,7 +69,7 @@ def _cli_page() -> None:
     from casadi_rmpc.cli import main
 
     lines = ["# Command-line reference", "", "`casadi-rmpc COMMAND ...`, generated from the parser itself.", ""]
-    for argv in (["--help"], ["list", "--help"], ["run", "--help"], ["codegen", "--help"], ["report", "--help"],
+    for argv in (["--help"], ["list", "--help"], ["run", "--help"], ["codegen", "--help"], ["export", "--help"], ["report", "--help"],
                  ["bench", "--help"]):
         buf = io.StringIO()
         with redirect_stdout(buf):

@@ -217,3 +217,10 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
     assert proc.returncode == 130, err[-2000:]
     statuses = [json.loads(p.read_text())["status"] for p in out.glob("*/run.json")]
     assert statuses == ["interrupted", "interrupted"], statuses
+
+
+def test_export_refuses_a_scenario_without_solvers(tmp_path, capsys):
+    assert main(["export", "sets_p2_25", "--out", str(tmp_path)]) == 2
+    assert "no solver to export" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["export", "ex2_1_shrinking_vs_rigid", "--samples", "0"])
