@@ -296,13 +296,7 @@ def _dispatch(args) -> int:
         path = Path(args.out)
         if path.is_dir():
             raise RunFolderError(f"--out {path} is a folder; give a file name")
-        try:  # fail before an hour of benchmarks, not after
-            path.parent.mkdir(parents=True, exist_ok=True)
-            probe = path.with_name(f".{path.name}.probe")
-            probe.write_text("")
-            probe.unlink()
-        except OSError as exc:
-            raise RunFolderError(f"--out {path} cannot be written ({exc.strerror})") from None
+        check_writable(path.parent, "--out")  # fail before an hour of benchmarks, not after
         from casadi_rmpc.benchmarks import run_all
 
         from .outputs import write_json

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from .errors import RunFolderError
 
-__all__ = ["RunFolder", "write_json", "check_writable"]
+__all__ = ["RunFolder", "write_json", "check_writable", "now_iso"]
 
 
 def check_writable(path: Path, what: str) -> None:
@@ -48,7 +48,8 @@ def write_json(path, obj) -> Path:
     return path
 
 
-def _now() -> str:
+def now_iso() -> str:
+    """The time as run.json records it (UTC, seconds)."""
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
@@ -85,7 +86,7 @@ class RunFolder:
         if results.exists():
             os.replace(results, self.path / "results.previous.json")
         self.record = {"scenario": self.scenario, "seed": self.seed, "fast": self.fast, "version": __version__,
-                       "status": "running", "started": _now(), "pid": os.getpid()}
+                       "status": "running", "started": now_iso(), "pid": os.getpid()}
         write_json(self.path / "run.json", self.record)
         return self
 
@@ -106,7 +107,7 @@ class RunFolder:
         return False
 
     def _finish(self, status: str, error: str = "") -> None:
-        self.record.update({"status": status, "finished": _now()})
+        self.record.update({"status": status, "finished": now_iso()})
         if error:
             self.record["error"] = error[:2000]
         write_json(self.path / "run.json", self.record)

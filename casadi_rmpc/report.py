@@ -26,7 +26,7 @@ from pathlib import Path
 from . import __version__
 from .errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
 from ._optional import check_extras
-from .outputs import check_writable, write_json
+from .outputs import check_writable, now_iso, write_json
 
 __all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_markdown"]
 
@@ -177,8 +177,6 @@ def _mark_interrupted(out: Path, ids) -> None:
     """After Ctrl-C: every scenario folder whose run.json still says running (its process was
     stopped before it could say so) is marked interrupted; REPORT.md and report.json are left as
     they were (a previous report into the same folder is not lost)."""
-    import datetime
-
     for sid in ids:
         path = out / sid / "run.json"
         try:
@@ -186,7 +184,7 @@ def _mark_interrupted(out: Path, ids) -> None:
         except (OSError, ValueError):
             continue
         if record.get("status") == "running":
-            record.update(status="interrupted", finished=datetime.datetime.now().isoformat(timespec="seconds"),
+            record.update(status="interrupted", finished=now_iso(),
                           error="the report was interrupted")
             write_json(path, record)
 

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-__all__ = ["time_calls", "stats"]
+__all__ = ["time_calls", "stats", "stats_us"]
 
 
 def stats(samples_s) -> dict:
@@ -31,3 +31,10 @@ def time_calls(fn, inputs=None, *, repeat: int | None = None, warmup: int = 0) -
         fn(*args)
         samples.append(time.perf_counter() - t)
     return stats(samples)
+
+
+def stats_us(samples_s) -> dict:
+    """Median and p99 in microseconds of timing samples in seconds, and their count (the
+    ``{median, p99}`` latency entries of results.json)."""
+    s = np.asarray(samples_s, float) * 1e6
+    return {"median": float(np.median(s)), "p99": float(np.percentile(s, 99)), "samples": int(s.size)}

@@ -28,6 +28,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.claims import Claim
+from casadi_rmpc.timing import stats_us
 from casadi_rmpc.montecarlo import rate
 from casadi_rmpc.plants.cartpole import CartPolePlant
 from casadi_rmpc.runtime import NMPCController, run_loop
@@ -66,10 +67,6 @@ CHOICES = {
     "perturbation": "uniform in ±(0.2 m, 0.3 rad, 0.2 m/s, 0.3 rad/s) around hanging at rest",
 }
 
-
-def _stats_us(samples_s) -> dict:
-    s = np.asarray(samples_s, float) * 1e6
-    return {"median": float(np.median(s)), "p99": float(np.percentile(s, 99)), "samples": int(s.size)}
 
 
 def _upright(x) -> bool:
@@ -134,8 +131,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                         "ipopt_initialization": {"all_optimal": all(i["status"] == "optimal" for i in init),
                                                  "median_time_s": float(np.median([i["time_s"] for i in init]))}},
         "latency": {"rti_feedback_c_us": c["feedback_us"], "rti_prepare_c_us": c["prepare_us"],
-                    "rti_step_c_us": c["step_us"], "rti_feedback_python_us": _stats_us(feedback_s),
-                    "rti_step_python_us": _stats_us(step_s),
+                    "rti_step_c_us": c["step_us"], "rti_feedback_python_us": stats_us(feedback_s),
+                    "rti_step_python_us": stats_us(step_s),
                     **nlp_paths,
                     "c_harness_self_check": bool(c["self_check_passed"]), "c_harness_cases": c["cases"],
                     "c_harness_max_abs_diff": c["max_abs_diff"]},

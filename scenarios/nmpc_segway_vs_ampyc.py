@@ -23,6 +23,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.claims import Claim
+from casadi_rmpc.timing import stats_us
 from casadi_rmpc.codegen import compile_casadi_solver
 from casadi_rmpc.plants import ModelPlant  # Euler: ampyc's nominal f
 from casadi_rmpc.runtime import NMPCController, simulate
@@ -65,10 +66,6 @@ def _load_ampyc():
     except ImportError:
         return None
 
-
-def _us(samples) -> dict:
-    s = np.asarray(samples, float) * 1e6
-    return {"median": float(np.median(s)), "p99": float(np.percentile(s, 99)), "samples": int(s.size)}
 
 
 def _timed(solve, states):
@@ -113,8 +110,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         rerun = simulate(rti_ctrl, ModelPlant(ocp.system, ocp.dt, "euler"), X0, STEPS)
         t_rti += [s.latency_s + s.detail.get("preparation_s", 0.0) for s in rerun.steps]
         t_fb += [s.latency_s for s in rerun.steps]
-    latency = {"ipopt_interpreted": _us(t_ip), "ipopt_compiled": _us(t_c), "rti_compiled_step": _us(t_rti),
-               "rti_compiled_feedback": _us(t_fb)}
+    latency = {"ipopt_interpreted": stats_us(t_ip), "ipopt_compiled": stats_us(t_c),
+               "rti_compiled_step": stats_us(t_rti), "rti_compiled_feedback": stats_us(t_fb)}
     results = {
         "grid": {"points": int(len(grid)), "feasible": int(ours.sum()), "size": [n, n]},
         "closed_loop": {"steps": STEPS, "x0": X0.tolist(), "constraints_hold": constraints_hold,
@@ -135,7 +132,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         results["ampyc"].update({
             "grid_feasible": int(theirs.sum()), "grid_disagreements": int(np.sum(theirs != ours)),
             "disagreeing_states": grid[theirs != ours].tolist(), "closed_loop_max_abs_du": float(max(du)),
-            "latency_us": _us(t_peer),
+            "latency_us": stats_us(t_peer),
             "ratio": {k: float(np.median(t_peer) / (v["median"] * 1e-6)) for k, v in latency.items()},
         })
     results["figures"] = [_figure(grid, ours, res_ip, res_rti, out / "segway_nmpc.png")]
