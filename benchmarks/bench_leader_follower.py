@@ -12,7 +12,7 @@ import numpy as np
 
 from casadi_rmpc import leader_follower as lf
 from casadi_rmpc.codegen.harness import RecordingSolver
-from casadi_rmpc.formulations.leader_nmpc import leader_nmpc
+from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.timing import stats
 

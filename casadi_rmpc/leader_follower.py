@@ -3,7 +3,7 @@
 Two point robots carry a rod through obstacles they only see with short-range lidars, without
 communicating. Per sampling period T_s (Algorithm 7, with Table 10.1's δ):
 
-1. the leader senses, then solves its MPC (10.19) (``formulations.leader_nmpc``, declared once;
+1. the leader senses, then solves its MPC (10.19) (``trajopt.leader``, declared once;
    its point cloud is a parameter buffer) and applies u_t (10.11) over the whole period;
 2. on [t, t + δ) the follower keeps its previous input; at t + δ it infers û_t from its own
    measurements (Appendix: the Euler step over δ is linear in u), senses, finds its critical
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InvalidArgumentError, PlantError
-from .formulations.leader_nmpc import leader_nmpc
+from .trajopt.leader import leader_nmpc
 from .runtime.protocols import Source, Step
 from .systems.rod import RodParameters, follower_state, rod_transport, swap_roles
 

@@ -1,6 +1,6 @@
 """E26 — §10.4.2: one obstacle layout, the three strategies of §10.4 (Figs. 10.3-10.5).
 
-The leader's MPC (10.19) is declared once (``formulations.leader_nmpc``) and solved by IPOPT, warm
+The leader's MPC (10.19) is declared once (``trajopt.leader``) and solved by IPOPT, warm
 from the shifted previous solution; the layout is the author's, drawn with the seed; everything
 the text leaves open is in ``casadi_rmpc.leader_follower.CHOICES``. The same controllers run on
 the text's model and on MuJoCo (``plants.MujocoRodPlant``). In full mode the leader's NLP is also
@@ -16,7 +16,7 @@ import numpy as np
 
 from casadi_rmpc.claims import Claim
 from casadi_rmpc import leader_follower as lf
-from casadi_rmpc.formulations.leader_nmpc import leader_nmpc
+from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver
 
 from ._leader_follower import LABELS, draw_trial, solve_ms_summary

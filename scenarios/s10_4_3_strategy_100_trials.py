@@ -39,7 +39,7 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     library = None
     if not fast:
         from casadi_rmpc.codegen import compile_solver
-        from casadi_rmpc.formulations.leader_nmpc import leader_nmpc
+        from casadi_rmpc.trajopt.leader import leader_nmpc
 
         library = str(compile_solver(leader_nmpc(call_nodes=True), out / "codegen").library)
     task = lf.LeaderFollowerTrial(seed, library=library)

@@ -7,7 +7,7 @@ import pytest
 
 from casadi_rmpc import leader_follower as lf
 from casadi_rmpc.errors import InvalidArgumentError
-from casadi_rmpc.formulations.leader_nmpc import leader_nmpc, obstacle_cost
+from casadi_rmpc.trajopt.leader import leader_nmpc, obstacle_cost
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.systems.rod import RodParameters, follower_state, rod_transport, swap_roles
 
@@ -128,6 +128,40 @@ def test_structured_hessian_equals_the_ad_hessian(call_nodes, rng):
         z = np.r_[S, rng.uniform(-2, 2, d.n_z - 6)]
         H_ad, H = np.asarray(ad(z, p)), np.asarray(mine(z, p))
         assert np.abs(H_ad).max() > 1.0 and np.allclose(H, H_ad, atol=1e-9 * np.abs(H_ad).max())
+
+
+def test_leader_nmpc_is_the_ocp_of_10_19(rng):
+    """The leader NLP, declared through OCP.to_mpc (single shooting, a PointCost), has the cost of
+    (10.19) evaluated here with numpy: Euler on (10.3) with v = K_2 u, the tracking and input terms
+    on S_1..S_N, ℓ summed over the masked cloud at the rod's d points of S_1..S_N."""
+    import casadi as ca
+
+    cap, K2 = 10, 0.5
+    d = leader_nmpc(capacity=cap)
+    assert d.n_z == 6 + 3 * 3 and d.mpc.state_variable == slice(0, 6)
+    f = ca.Function("f", [d.z, d.p], [d.f])
+    model = rod_transport(P)
+    Qs, Qi = np.diag([120.0, 4.0, 120.0, 4.0, 0.0, 0.01]), np.diag([0.05, 0.05, 0.01])
+    target = np.array([3.0, 0.0, 3.95, 0.0, 0.0, 0.0])
+    for w in (0.0, 1.0):
+        S0 = np.array([7.0, -1.0, 7.0, -0.5, 0.2, 0.1]) + rng.normal(0, 0.1, 6)
+        cloud = np.c_[rng.uniform(5.0, 8.0, cap), rng.uniform(6.0, 8.0, cap)]
+        mask = (rng.uniform(size=cap) < 0.7).astype(float)
+        us = rng.uniform(-2, 2, (3, 3))
+        S, cost = S0, 0.0
+        for u in us:
+            S = S + 0.03 * model.derivative(S, np.r_[u, K2 * u])
+            lead, th = S[[0, 2]], S[4]
+            R = lead - P.length * np.array([np.cos(th), np.sin(th)])
+            fol = np.array([R[0], S[1] + P.length * np.sin(th) * S[5], R[1], S[3] - P.length * np.cos(th) * S[5],
+                            th + np.pi, S[5]])
+            e = (1 - w) * S + w * fol - target
+            cost += e @ Qs @ e + u @ Qi @ u
+            for a in np.linspace(0, 1, 11):
+                dist = np.sqrt(((a * lead + (1 - a) * R - cloud) ** 2).sum(axis=1) + 1e-9)
+                cost += mask @ obstacle_cost(dist)
+        p = d.pack(S0, obstacles=cloud.ravel(), obstacle_mask=mask, track_follower=[w])
+        assert float(f(np.r_[S0, us.ravel()], p)) == pytest.approx(cost, rel=1e-12)
 
 
 def test_nmpc_avoids_a_known_wall(solver):

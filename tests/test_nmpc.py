@@ -11,8 +11,8 @@ from casadi_rmpc.runtime import InputPlanFallback, NMPCController, Source, simul
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.systems import NonlinearSystem
-from casadi_rmpc.trajopt import (OCP, SEGWAY_TRANSCRIPTION, DirectCollocation, MultipleShooting, RTIScheme,
-                                 RTISolver,
+from casadi_rmpc.trajopt import (OCP, SEGWAY_TRANSCRIPTION, DirectCollocation, MultipleShooting, PointCost,
+                                 RTIScheme, RTISolver, SingleShooting,
                                  TrajectoryOptimizer, cartpole_swingup_ocp, compile_rti, segway_ocp, transcribe)
 from casadi_rmpc.trajopt.rti import rti_harness
 
@@ -176,14 +176,65 @@ def test_fatrop_detects_the_stages_and_agrees_with_ipopt():
     assert fatrop.success and ipopt.success and np.allclose(fatrop.u, ipopt.u, atol=1e-5)
 
 
-@pytest.mark.parametrize("transcription", [MultipleShooting("rk4", lifted=True), MultipleShooting("rk4", call_nodes=True)],
-                         ids=["lifted", "call_nodes"])
+@pytest.mark.parametrize("transcription", [MultipleShooting("rk4", lifted=True), MultipleShooting("rk4", call_nodes=True),
+                                           SingleShooting("rk4")], ids=["lifted", "call_nodes", "single_shooting"])
 def test_lifted_and_call_node_shooting_solve_the_same_nlp(transcription):
     x = np.array([0.4, 0.0])
     ref = NLPSolver(_pendulum().to_mpc().declaration).solve(x)
     sol = NLPSolver(_pendulum().to_mpc(transcription).declaration).solve(x)
     assert ref.success and sol.success and np.allclose(sol.u, ref.u, atol=1e-6)
     assert abs(sol.objective - ref.objective) < 1e-8
+
+
+def test_single_shooting_states_and_offline_solve():
+    """Single shooting keeps x_0 and the inputs as variables: the layout computes the states, whose
+    bounds are rows of g, and the offline optimizer gives multiple shooting's trajectory."""
+    ms = TrajectoryOptimizer(_pendulum(), MultipleShooting("rk4")).solve([0.4, 0.0])
+    ss = TrajectoryOptimizer(_pendulum(), SingleShooting("rk4")).solve([0.4, 0.0])
+    assert ms.success and ss.success
+    assert np.allclose(ss.x, ms.x, atol=1e-6) and np.allclose(ss.u, ms.u, atol=1e-6)
+    lay = _pendulum().to_mpc(SingleShooting("rk4"))
+    assert lay.declaration.n_z == 2 + 8 and lay.declaration.n_g == 2 + 8 * 2  # x_0 rows, x_1..x_8 bounds
+    with pytest.raises(InvalidArgumentError, match="parameter vector"):
+        lay.unpack(np.zeros(lay.declaration.n_z))
+
+
+def _point_ocp(**kw):
+    """The pendulum with a penalty on a point of its state (the tip of a unit rod)."""
+    c = ca.SX.sym("c", 2)
+    q = ca.SX.sym("q", 2)
+    penalty = ca.Function("well", [q, c], [ca.exp(-ca.sumsqr(q - c)) + 0.1 * ca.sumsqr(q) ** 2])
+    tip = PointCost(lambda x, P: [ca.vertcat(ca.sin(x[0]), -ca.cos(x[0])), 0.5 * x], penalty, ("centre",), **kw)
+    return _pendulum(point_costs=(tip,), parameters={"centre": [0.3, -0.9]}, stage_cost_state="next")
+
+
+def test_point_cost_declares_the_exact_hessian(rng):
+    """A PointCost's structured Hessian (derivatives by AD, or given) is CasADi's AD Hessian of the
+    cost, and stage_cost_state='next' penalizes x_1..x_N (the cost does not depend on x_0)."""
+    d = _point_ocp().to_mpc(SingleShooting("rk4")).declaration
+    ad = ca.Function("ad", [d.z, d.p], [ca.hessian(d.f, d.z)[0]])
+    mine = ca.Function("mine", [d.z, d.p], [d.cost_hessian])
+    for _ in range(3):
+        z, p = rng.normal(size=d.n_z), d.pack(rng.normal(size=2))
+        H_ad = np.asarray(ad(z, p))
+        assert np.abs(H_ad).max() > 0.1 and np.allclose(np.asarray(mine(z, p)), H_ad, atol=1e-10)
+    # the cost depends on x_0 only through the dynamics: with the inputs fixed, x_0's gradient
+    # through x_1 is the only one (zero input and x_0 = 0 is an equilibrium of the pendulum's model)
+    sol = NLPSolver(_point_ocp().to_mpc().declaration).solve(np.array([0.3, 0.0]))
+    ref = NLPSolver(d).solve(np.array([0.3, 0.0]))
+    assert sol.success and ref.success and np.allclose(sol.u, ref.u, atol=1e-6)
+
+
+def test_bad_point_cost_and_stage_cost_state():
+    c, q = ca.SX.sym("c", 2), ca.SX.sym("q", 2)
+    with pytest.raises(InvalidArgumentError, match="inputs"):
+        PointCost(lambda x, P: [x], ca.Function("f", [c], [ca.sumsqr(c)]), ("centre",))
+    with pytest.raises(InvalidArgumentError, match="does not declare"):
+        _pendulum(point_costs=(PointCost(lambda x, P: [x], ca.Function("f", [c, q], [ca.sumsqr(c)]), ("nope",)),))
+    with pytest.raises(InvalidArgumentError, match="stage_cost_state"):
+        _pendulum(stage_cost_state="previous")
+    with pytest.raises(InvalidArgumentError, match="PointCost"):
+        _pendulum(point_costs=("not a point cost",))
 
 
 def test_lifted_shooting_needs_one_rk4_step():

@@ -2,7 +2,6 @@
 
 from .adaptive_offset import offset_adaptive_mpc, offset_terminal_set
 from .bank import DeclarationBank
-from .leader_nmpc import leader_nmpc
 from .lipschitz import UncertaintySDP, lipschitz_adaptive_mpc
 from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind, QPDeclaration
 from .disturbance_feedback import disturbance_feedback_mpc
@@ -25,4 +24,4 @@ __all__ = ["Declaration", "QPDeclaration", "ProblemKind", "MPCInterface", "Decla
            "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc", "offset_adaptive_mpc",
            "offset_terminal_set", "UncertaintySDP", "lipschitz_adaptive_mpc",
            "OutputFeedbackTubeSets", "output_feedback_tube_sets", "output_feedback_tube_mpc", "initial_estimate",
-           "stage_offsets", "leader_nmpc"]
+           "stage_offsets"]

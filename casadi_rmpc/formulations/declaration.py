@@ -385,6 +385,11 @@ class DeclarationBuilder:
             store[i] = np.broadcast_to(np.asarray(val, float).ravel() if np.ndim(val) else val, (n,)).copy()
 
     @property
+    def decision_vector(self) -> ca.SX:
+        """z so far: the variables in the order they were declared."""
+        return ca.vertcat(*self._z) if self._z else ca.SX(0, 1)
+
+    @property
     def n_variables(self) -> int:
         """Decision variables declared so far."""
         return self._nz

@@ -2,14 +2,16 @@
 NLP Declaration, solved with the NLP solvers of ``casadi_rmpc.solvers``; time-varying LQR along it;
 the same OCP as a receding-horizon NMPC (``OCP.to_mpc``) and its real-time iteration (``rti``)."""
 
+from .leader import leader_nmpc, leader_ocp
 from .lqr import tvlqr
-from .ocp import OCP
+from .ocp import OCP, PointCost
 from .optimizer import Trajectory, TrajectoryOptimizer
 from .problems import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_swingup_ocp, segway_ocp,
                        swingup_ocp)
 from .rti import RTIScheme, RTISolver, compile_rti
-from .transcription import DirectCollocation, MultipleShooting, TrajectoryLayout, transcribe
+from .transcription import DirectCollocation, MultipleShooting, SingleShooting, TrajectoryLayout, transcribe
 
-__all__ = ["OCP", "MultipleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
+__all__ = ["OCP", "PointCost", "MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
            "Trajectory", "tvlqr", "RTIScheme", "RTISolver", "compile_rti",
-           "cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION", "swingup_ocp"]
+           "cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION", "swingup_ocp",
+           "leader_ocp", "leader_nmpc"]

@@ -14,12 +14,19 @@ hold for x_0 .. x_N, so an initial or measured state outside them makes the prob
 ``bound_initial_state=False`` exempts x_0 (say so in results where it matters). Path constraints
 hold at k = 0 .. N-1; the terminal set ``terminal_set`` (a Polytope, A x_N <= b) and the terminal
 equality ``terminal_state`` (x_N = value) are first-class, besides ``terminal_constraints``.
+
+Stage costs are ``stage_cost(x_k, u_k, P)`` (k = 0 .. N-1) by default; ``stage_cost_state="next"``
+gives ``stage_cost(x_{k+1}, u_k, P)``, the convention of MPCs that penalize the predicted states
+x_1 .. x_N only (the leader MPC (10.19)). A ``PointCost`` is a sum of one smooth penalty over points
+attached to the state (a rod's sample points near an obstacle cloud, say), at x_1 .. x_N; its
+Hessian is declared by its structure (``Declaration.cost_hessian``, see ``PointCost``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from .._validate import as_duration, as_positive_int, as_vector
@@ -27,7 +34,59 @@ from ..errors import DimensionError, InvalidArgumentError
 from ..sets import Polytope, as_polytope
 from ..systems.nonlinear import NonlinearSystem
 
-__all__ = ["OCP"]
+__all__ = ["OCP", "PointCost"]
+
+STAGE_COST_STATES = ("current", "next")
+
+
+@dataclass(frozen=True, eq=False)
+class PointCost:
+    """Σ_{k=1..N} Σ_i φ(p_i(x_k), P[parameters]...): a penalty φ on the points p_i(x) of a state.
+
+    ``points(x, P)`` returns the points (SX vectors of one size n) of state x; ``penalty`` is a
+    CasADi Function (p, *P[name] for name in ``parameters``) -> scalar, e.g. a sum over an obstacle
+    cloud held in a parameter; ``derivatives`` is a Function of the same inputs returning its
+    gradient g (n) and Hessian G (n x n) in p, derived from ``penalty`` by AD when None. The
+    transcription then declares ∇²f = ∇²(the other costs) + Σ_{k,i} (J' G J + Σ_r g_r ∇²p_r),
+    J = ∂p_i/∂z, which is exact and holds φ's derivatives once instead of one reverse-over-forward
+    sweep through the dynamics for every point. A penalty kept as a call node (``never_inline``)
+    appears once in generated C."""
+
+    points: object
+    penalty: ca.Function
+    parameters: tuple = ()
+    derivatives: ca.Function | None = None
+
+    def __post_init__(self):
+        if not callable(self.points):
+            raise InvalidArgumentError("PointCost.points must be a callable (x, P) -> list of points")
+        if not isinstance(self.penalty, ca.Function) or self.penalty.n_out() != 1 \
+                or self.penalty.n_in() != 1 + len(self.parameters):
+            raise InvalidArgumentError("PointCost.penalty must be a CasADi Function (p, *parameters) -> scalar "
+                                       f"with {1 + len(self.parameters)} inputs")
+        object.__setattr__(self, "parameters", tuple(self.parameters))
+        if self.derivatives is None:
+            object.__setattr__(self, "derivatives", _derivatives_by_ad(self.penalty))
+        elif not isinstance(self.derivatives, ca.Function) or self.derivatives.n_out() != 2:
+            raise InvalidArgumentError("PointCost.derivatives must be a CasADi Function returning (g, G)")
+
+    def hessian_terms(self, point, z, args) -> ca.SX:
+        """J' G J + Σ_r g_r ∇²p_r for one point (an SX expression of z)."""
+        g, G = self.derivatives(point, *args)
+        n = point.shape[0]
+        G = ca.reshape(G, n, n)
+        J = ca.jacobian(point, z)
+        gsym = ca.SX.sym("g", n)
+        return ca.mtimes([J.T, G, J]) + ca.substitute(ca.hessian(ca.dot(gsym, point), z)[0], gsym, g)
+
+
+def _derivatives_by_ad(penalty: ca.Function) -> ca.Function:
+    """(g, G) of a penalty Function in its first input, by CasADi's AD (SX functions expanded)."""
+    ins = [ca.MX.sym(penalty.name_in(i), penalty.sparsity_in(i)) for i in range(penalty.n_in())]
+    e = penalty(*ins)
+    g, G = ca.gradient(e, ins[0]), ca.hessian(e, ins[0])[0]
+    f = ca.Function(f"{penalty.name()}_derivatives", ins, [g, G])
+    return f.expand() if penalty.is_a("SXFunction") else f
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +116,10 @@ class OCP:
     terminal_set: Polytope | None = None
     terminal_state: np.ndarray | None = None
     bound_initial_state: bool = True
+    stage_cost_state: str = "current"
+    point_costs: tuple = ()
+    #: entries added to the declaration's ``info`` (what results.json reports about the problem)
+    info: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if not isinstance(self.system, NonlinearSystem):
@@ -85,6 +148,15 @@ class OCP:
         if self.terminal_state is not None:
             object.__setattr__(self, "terminal_state", as_vector(self.terminal_state, "terminal_state", nx))
         object.__setattr__(self, "bound_initial_state", bool(self.bound_initial_state))
+        if self.stage_cost_state not in STAGE_COST_STATES:
+            raise InvalidArgumentError(f"stage_cost_state {self.stage_cost_state!r} unknown; valid: {STAGE_COST_STATES}")
+        object.__setattr__(self, "point_costs", tuple(self.point_costs))
+        for pc in self.point_costs:
+            if not isinstance(pc, PointCost):
+                raise InvalidArgumentError(f"point_costs must hold PointCost; got {type(pc).__name__}")
+            missing = [n for n in pc.parameters if n not in self.parameters]
+            if missing:
+                raise InvalidArgumentError(f"a PointCost uses parameters {missing} that the OCP does not declare")
 
     @property
     def horizon_s(self) -> float:

@@ -6,6 +6,9 @@ so a solution is read back, and a guess written in, without knowing the transcri
 
 * ``MultipleShooting(method="rk4" | "euler", substeps=1)``: x_{k+1} = F(x_k, u_k), F the explicit
   integrator of the model (Euler is the text's (9.3)).
+* ``SingleShooting(method="euler" | "rk4", substeps=1)``: only x_0 and the inputs are variables;
+  x_{k+1} = F(x_k, u_k) are expressions, and finite state bounds become constraint rows (the
+  leader MPC (10.19), whose N = 3 makes the states cheap to eliminate).
 * ``DirectCollocation(degree=3, scheme="legendre" | "radau")``: on every interval the state is
   the Lagrange polynomial through x_k and ``degree`` collocation states; the dynamics hold at the
   collocation points and the polynomial's end value is x_{k+1}. Piecewise-constant inputs.
@@ -27,7 +30,7 @@ from ..errors import InvalidArgumentError
 from ..formulations.declaration import Declaration, DeclarationBuilder
 from .ocp import OCP
 
-__all__ = ["MultipleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe"]
+__all__ = ["MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,18 @@ class MultipleShooting:
         lifted = ", lifted slopes" if self.lifted else ""
         calls = ", step as a call node" if self.call_nodes else ""
         return f"multiple shooting, {self.method}, {self.substeps} substep(s){lifted}{calls}"
+
+
+@dataclass(frozen=True)
+class SingleShooting:
+    """x_{k+1} = F(x_k, u_k) substituted: the inputs (and x_0) are the only variables."""
+
+    method: str = "rk4"
+    substeps: int = 1
+
+    def describe(self) -> str:
+        """A one-line name of the transcription (for results.json)."""
+        return f"single shooting, {self.method}, {self.substeps} substep(s)"
 
 
 @dataclass(frozen=True)
@@ -98,8 +113,9 @@ class DirectCollocation:
 
 @dataclass(frozen=True, eq=False)
 class TrajectoryLayout:
-    """The NLP Declaration and where x_k (N+1 x nx), u_k (N x nu), the extra variables and (for
-    collocation) the collocation states of each interval (degree x nx) sit in z."""
+    """The NLP Declaration and where x_k (N+1 x nx; x_0 alone for single shooting), u_k (N x nu),
+    the extra variables and (for collocation) the collocation states of each interval
+    (degree x nx) sit in z."""
 
     declaration: Declaration
     x_index: np.ndarray
@@ -111,10 +127,19 @@ class TrajectoryLayout:
     #: rows of g that hold the dynamics x_{k+1} = F(x_k, u_k) (multiple shooting; one block per stage)
     dynamics_rows: np.ndarray | None = None
 
-    def unpack(self, z):
-        """(xs, us, extras) from a decision vector."""
+    def unpack(self, z, p=None):
+        """(xs, us, extras) from a decision vector; single shooting computes the states from the
+        declaration's output ``x`` and needs the parameter vector ``p``."""
         z = np.asarray(z, float)
-        return z[self.x_index], z[self.u_index], {k: z[v] for k, v in self.extra_index.items()}
+        if isinstance(self.transcription, SingleShooting):
+            if p is None:
+                raise InvalidArgumentError("a single-shooting layout computes its states: pass the parameter vector p")
+            d = self.declaration
+            x = ca.Function("states", [d.z, d.p], [d.outputs["x"]])(z, np.asarray(p, float))
+            xs = np.asarray(x).reshape(-1, self.ocp.system.nx)
+        else:
+            xs = z[self.x_index]
+        return xs, z[self.u_index], {k: z[v] for k, v in self.extra_index.items()}
 
     def pack_guess(self, xs=None, us=None, extras=None) -> np.ndarray:
         """A decision vector from a state/input trajectory (collocation states take the interval's
@@ -122,7 +147,7 @@ class TrajectoryLayout:
         z = self.declaration.z_init.copy()
         if xs is not None:
             xs = np.asarray(xs, float)
-            z[self.x_index] = xs
+            z[self.x_index] = xs[: len(self.x_index)]  # single shooting: x_0 only
             for k, idx in enumerate(self.colloc_index):
                 z[idx] = xs[k]
         if us is not None:
@@ -159,15 +184,16 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
         xs = [b.variable("x_0", nx, x0lo, x0hi)]
         b.equal(xs[0] - P["x_init"])
     us, colloc, dyn_rows = [], [], []
-    if isinstance(tr, MultipleShooting):
+    if isinstance(tr, (MultipleShooting, SingleShooting)):
         F = sys_.discretize(ocp.dt, tr.method, tr.substeps)
-        if tr.call_nodes:
+        if getattr(tr, "call_nodes", False):
             F = ca.Function(f"{F.name()}_step", [sys_.x, sys_.u, sys_.p], [F(sys_.x, sys_.u, sys_.p)],
                             ["x", "u", "p"], ["x_next"], {"never_inline": True})
     elif isinstance(tr, DirectCollocation):
         C, D = tr.coefficients()
     else:
-        raise InvalidArgumentError(f"transcription must be MultipleShooting or DirectCollocation; got {tr!r}")
+        raise InvalidArgumentError(f"transcription must be MultipleShooting, SingleShooting or DirectCollocation; "
+                                   f"got {tr!r}")
     for k in range(N):
         u = b.variable(f"u_{k}", nu, ulo, uhi)
         us.append(u)
@@ -179,7 +205,7 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
                 b.equal(ki - sys_.f(base, u, p_model))
                 slopes.append(ki)
             x_end = xs[k] + h / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
-        elif isinstance(tr, MultipleShooting):
+        elif isinstance(tr, (MultipleShooting, SingleShooting)):
             x_end = F(xs[k], u, p_model)
         else:
             Xc = [b.variable(f"xc_{k}_{j}", nx, xlo, xhi) for j in range(1, tr.degree + 1)]
@@ -189,16 +215,24 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
                 xp = sum(C[r, j] * pts[r] for r in range(tr.degree + 1))
                 b.equal(xp - ocp.dt * sys_.f(pts[j], u, p_model))
             x_end = sum(D[r] * pts[r] for r in range(tr.degree + 1))
-        x_next = b.variable(f"x_{k + 1}", nx, xlo, xhi)
-        dyn_rows.append(np.arange(b.n_constraints, b.n_constraints + nx))
-        b.equal(x_next - x_end)
+        if isinstance(tr, SingleShooting):
+            x_next = x_end
+            bounded = np.flatnonzero(np.isfinite(xlo) | np.isfinite(xhi))
+            if bounded.size:
+                b.between(xlo[bounded], x_next[bounded.tolist()], xhi[bounded])
+        else:
+            x_next = b.variable(f"x_{k + 1}", nx, xlo, xhi)
+            dyn_rows.append(np.arange(b.n_constraints, b.n_constraints + nx))
+            b.equal(x_next - x_end)
         xs.append(x_next)
         if ocp.stage_cost is not None:
-            b.cost += ocp.stage_cost(xs[k], u, P)
+            b.cost += ocp.stage_cost(xs[k + 1] if ocp.stage_cost_state == "next" else xs[k], u, P)
         for expr, lo, hi in (ocp.path_constraints(xs[k], u, P) if ocp.path_constraints else []):
             b.between(lo, expr, hi)
     if ocp.terminal_cost is not None:
         b.cost += ocp.terminal_cost(xs[N], P, E)
+    if ocp.point_costs:
+        _add_point_costs(b, ocp, xs, P)
     for expr, lo, hi in (ocp.terminal_constraints(xs[N], P, E) if ocp.terminal_constraints else []):
         b.between(lo, expr, hi)
     if ocp.terminal_set is not None:
@@ -208,11 +242,11 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
     b.outputs["x"] = ca.vertcat(*xs)
     b.outputs["u"] = ca.vertcat(*us)
     at = lambda name: np.arange(b.variable_slices[name].start, b.variable_slices[name].stop)  # noqa: E731
-    x_index = np.array([at(f"x_{k}") for k in range(N + 1)])
+    x_index = np.array([at(f"x_{k}") for k in range(N + 1 if "x_1" in b.variable_slices else 1)])
     u_index = np.array([at(f"u_{k}") for k in range(N)])
     colloc_index = tuple(np.array([at(f"xc_{k}_{j}") for j in range(1, tr.degree + 1)]) for k in range(len(colloc)))
     info = {"ocp": ocp.name, "N": N, "dt": ocp.dt, "transcription": tr.describe(),
-            "x_bounds_at_k0": ocp.bound_initial_state}
+            "x_bounds_at_k0": ocp.bound_initial_state, **ocp.info}
     shift = None
     if mpc:
         b.outputs["u0"] = us[0]
@@ -220,6 +254,20 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
     decl = b.build(info, shift=shift)
     return TrajectoryLayout(decl, x_index, u_index, {k: at(k) for k in E}, tr, ocp, colloc_index,
                             np.concatenate(dyn_rows) if isinstance(tr, MultipleShooting) and not tr.lifted else None)
+
+
+def _add_point_costs(b: DeclarationBuilder, ocp: OCP, xs: list, P: dict) -> None:
+    """Add the OCP's point costs at x_1..x_N and declare the cost's Hessian by structure (see
+    ``PointCost``): AD for the other cost terms, the per-point blocks for the penalties."""
+    z = b.decision_vector
+    H = ca.hessian(b.cost, z)[0]
+    for pc in ocp.point_costs:
+        args = [P[name] for name in pc.parameters]
+        for x in xs[1:]:
+            for point in pc.points(x, P):
+                b.cost += pc.penalty(point, *args)
+                H += pc.hessian_terms(point, z, args)
+    b.cost_hessian = H
 
 
 def _shift_map(n_z: int, x_index, u_index, colloc_index) -> np.ndarray:
