@@ -7,7 +7,6 @@ import os
 import tempfile
 import time
 
-import numpy as np
 
 from casadi_rmpc.codegen import compile_casadi_solver, compile_solver
 from casadi_rmpc.codegen.harness import codegen_report

@@ -103,7 +103,7 @@ def test_qp_policy_is_robust_by_sampling(explored):
     sol = c.solver.solve(x0, d_offsets=c._offsets(boxes))
     assert sol.success
     d = c.solver.declaration
-    N, n = c.problem.N, 2
+    N = c.problem.N
     v = np.asarray(sol.plan["v"]).reshape(N, 1)
     Mv = np.asarray(sol.plan["M"]).ravel()
     M = {blk: Mv[2 * i:2 * i + 2].reshape(1, 2) for i, blk in enumerate(d.mpc.policy_blocks)}

@@ -84,7 +84,7 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     XN, terminal_info = terminal_set_for(system, K, W, X, U, terminal_set, verify=verify_terminal_set,
                                          where="disturbance_feedback_mpc")
     N = as_positive_int(N, "N")
-    nx, nu = system.nx, system.nu
+    nx = system.nx
     A, B = system.A, system.B
 
     b = DeclarationBuilder("disturbance_feedback_mpc")

@@ -85,7 +85,7 @@ def cart_pendulum(m_cup: float, m_ball: float, length: float, g: float = 9.81) -
             raise InvalidArgumentError(f"{name} must be a positive number; got {v!r}")
     q = ca.SX.sym("q", 3)
     qd = ca.SX.sym("qd", 3)
-    xc, zc, phi = q[0], q[1], q[2]
+    zc, phi = q[1], q[2]  # the potential does not depend on the cup's x
     vxb = qd[0] + length * ca.cos(phi) * qd[2]
     vzb = qd[1] + length * ca.sin(phi) * qd[2]
     T = 0.5 * m_cup * (qd[0] ** 2 + qd[1] ** 2) + 0.5 * m_ball * (vxb ** 2 + vzb ** 2)
