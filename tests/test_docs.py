@@ -32,6 +32,18 @@ def test_your_own_problem_page_runs(tmp_path, monkeypatch, capsys):
     assert "raise epsilon" in capsys.readouterr().out
 
 
+def test_nmpc_page_runs(tmp_path, monkeypatch):
+    """docs/nmpc.md: declare, the leader OCP, compile the RTI and run it against MuJoCo, as written."""
+    pytest.importorskip("mujoco")
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", (DOCS / "nmpc.md").read_text(), re.S):
+        exec(compile(block, "nmpc.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert ns["leader"].size()["variables"] == 15
+    result = ns["result"]
+    assert not result.faults and abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2
+
+
 def test_sphinx_build_has_no_warnings(tmp_path):
     pytest.importorskip("sphinx")
     pytest.importorskip("myst_nb")
