@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import time
 
-from casadi_rmpc.lrbf import LRBFTask
-from casadi_rmpc.montecarlo import run_campaign
+from casadi_rmpc.algorithms.lrbf import LRBFTask
+from casadi_rmpc.experiments.montecarlo import run_campaign
 
 
 def run(fast: bool = False) -> dict:

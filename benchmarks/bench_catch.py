@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from casadi_rmpc import kendama as kd
+from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.codegen.harness import RecordingSolver
 from casadi_rmpc.plants import Camera, CupBallPlant

@@ -9,7 +9,7 @@ import time
 
 
 from casadi_rmpc.codegen import compile_casadi_solver, compile_solver
-from casadi_rmpc.codegen.harness import codegen_report
+from casadi_rmpc.experiments.codegen_check import codegen_report
 from casadi_rmpc.formulations import disturbance_feedback_mpc, shrinking_tube_mpc
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop

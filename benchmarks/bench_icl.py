@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.icl import ICLController, ICLValidationTask, _rng, run_algorithm6, warm_start_data
+from casadi_rmpc.algorithms.icl import ICLController, ICLValidationTask, _rng, run_algorithm6, warm_start_data
 from casadi_rmpc.learning.constraints import SVMConstraintEstimate
 from casadi_rmpc.timing import stats
 

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from casadi_rmpc import leader_follower as lf
+from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc.codegen.harness import RecordingSolver
 from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver

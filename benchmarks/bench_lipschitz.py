@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from casadi_rmpc.lipschitz_ampc import LipschitzAMPC
+from casadi_rmpc.algorithms.lipschitz_ampc import LipschitzAMPC
 from casadi_rmpc.timing import stats
 
 

@@ -12,7 +12,7 @@ def campaign_walls(task, seeds, workers=(1, 2)) -> dict:
     a run that raises fails the benchmark."""
     import time
 
-    from casadi_rmpc.montecarlo import run_campaign
+    from casadi_rmpc.experiments.montecarlo import run_campaign
 
     walls = {}
     for w in workers:

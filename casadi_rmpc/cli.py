@@ -5,36 +5,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
-from ._optional import check_extras
-from .outputs import check_writable
-from .errors import InvalidArgumentError, RmpcError, RunFolderError, UnknownScenarioError
+from .errors import RmpcError, RunFolderError, UnknownScenarioError
+from .experiments import runner
+from .experiments.outputs import check_writable
 
 __all__ = ["main", "run_scenario", "STRICT_EXIT"]
 
 #: ``run --strict``'s exit status when a claim does not hold (1 is a failed run, 2 bad input)
 STRICT_EXIT = 3
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if np.isfinite(f) else str(f)
-    return obj
 
 
 def _summary(results: dict, limit: int = 12) -> str:
@@ -54,37 +36,12 @@ def _summary(results: dict, limit: int = 12) -> str:
 
 def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
                  force: bool = False, workers: int | None = None, scheduler: str | None = None) -> dict:
-    """Run one registered scenario and write ``results.json`` and its figures to ``out`` (a
-    RunFolder: locked while it runs, ``run.json`` says whether it completed). ``workers`` and
-    ``scheduler`` (a Dask address) go to scenarios that run campaigns; others refuse them."""
-    import inspect
-
+    """Run the registered scenario ``scenario_id`` (``experiments.runner.run_scenario`` on its
+    module): ``results.json`` and its figures in ``out``."""
     from . import scenarios
-    from .claims import evaluate_claims
-    from .outputs import RunFolder
 
-    module = scenarios.load(scenario_id)
-    campaign = {k: v for k, v in (("workers", workers), ("scheduler", scheduler)) if v is not None}
-    if campaign and "workers" not in inspect.signature(module.run).parameters:
-        raise InvalidArgumentError(f"{scenario_id} runs no campaign: --workers/--scheduler do not apply")
-    check_extras(scenario_extras(module) + (("dist",) if scheduler else ()), scenario_id)
-    out = Path(out or Path("out") / scenario_id)
-    check_writable(out, "--out")
-    with RunFolder(out, scenario_id, seed, fast, force=force) as folder:
-        np.random.seed(seed)
-        t0 = time.perf_counter()
-        results = module.run(fast=fast, seed=seed, out=out, **campaign)
-        results = _jsonable({"scenario": scenario_id, "fast": bool(fast), "seed": int(seed), **results,
-                             "wall_time_s": time.perf_counter() - t0})
-        # the scenario's own CLAIMS, checked on its results (casadi_rmpc.claims)
-        results["claim_checks"] = evaluate_claims(getattr(module, "CLAIMS", ()), results)
-        folder.complete(results)
-    return results
-
-
-def scenario_extras(module) -> tuple:
-    """The extras a scenario module needs: its ``EXTRAS``, and ``mujoco`` when it uses MuJoCo."""
-    return tuple(getattr(module, "EXTRAS", ())) + (("mujoco",) if getattr(module, "USES_MUJOCO", False) else ())
+    return runner.run_scenario(scenarios.load(scenario_id), scenario_id, fast, seed, out, force=force,
+                               workers=workers, scheduler=scheduler)
 
 
 def _positive(text: str) -> int:
@@ -113,8 +70,8 @@ def _interrupted(signum, frame):  # SIGTERM ends a run like Ctrl-C: marked inter
 
 def _codegen(args) -> int:
     from . import scenarios
-    from .codegen.harness import codegen_report
-    from .outputs import write_json
+    from .experiments.codegen_check import codegen_report
+    from .experiments.outputs import write_json
 
     try:
         module = scenarios.load(args.id)
@@ -141,7 +98,7 @@ def _codegen(args) -> int:
               f"{entry['python_interpreted_median_us']:.0f} us, warm-started {entry['warm_python_median_us']:.0f} us, "
               f"status mismatches {entry['status_mismatches']}, "
               f"self-check {'passed' if entry['harness_self_check_passed'] else 'FAILED'}", flush=True)
-    write_json(out / "codegen.json", _jsonable(report))
+    write_json(out / "codegen.json", runner.jsonable(report))
     print(f"codegen report: {out / 'codegen.json'}")
     ok = all(e["harness_self_check_passed"] and e["status_mismatches"] == 0 for e in report["solvers"].values())
     return 0 if ok else 1
@@ -154,7 +111,7 @@ def _export(args) -> int:
     from . import scenarios
     from .codegen.export import cortex_m4_sizes, export, verify_export
     from .errors import CodegenUnsupportedError
-    from .outputs import write_json
+    from .experiments.outputs import write_json
 
     module = scenarios.load(args.id)
     if not hasattr(module, "codegen_declarations"):
@@ -181,7 +138,7 @@ def _export(args) -> int:
         print(f"    {'matches' if good else 'DOES NOT MATCH'}: {host['status_mismatches']} status mismatches, "
               f"max |du| {host['max_abs_diff']:.1e}, {host['allocations_after_init']} allocations, "
               f"step {host['step_us']['median']:.1f} us median", flush=True)
-    write_json(out / "export.json", _jsonable(report))
+    write_json(out / "export.json", runner.jsonable(report))
     print(f"export report: {out / 'export.json'}")
     return 0 if ok else 1
 
@@ -284,9 +241,13 @@ def _dispatch(args) -> int:
     if args.command == "export":
         return _export(args)
     if args.command == "report":
-        from .report import run_report
+        from . import scenarios
+        from .experiments.report import run_report
 
-        entries = run_report(args.out, fast=args.fast, only=args.only, seed=args.seed, workers=args.workers,
+        unknown = [i for i in args.only or () if i not in scenarios.REGISTRY]
+        if unknown:
+            raise UnknownScenarioError(scenarios.unknown_message(unknown[0]))
+        entries = run_report(args.out, scenarios.REGISTRY, fast=args.fast, only=args.only, seed=args.seed, workers=args.workers,
                              scheduler=args.scheduler, timeout=args.timeout, reuse=args.reuse)
         failed = [e["id"] for e in entries if e["status"] != "complete"]
         print(f"report: {Path(args.out) / 'REPORT.md'}, {Path(args.out) / 'index.html'}"
@@ -299,10 +260,10 @@ def _dispatch(args) -> int:
         check_writable(path.parent, "--out")  # fail before an hour of benchmarks, not after
         from casadi_rmpc.benchmarks import run_all
 
-        from .outputs import write_json
+        from .experiments.outputs import write_json
 
         report = run_all(fast=args.fast)
-        write_json(path, _jsonable(report))
+        write_json(path, runner.jsonable(report))
         print(f"benchmarks written to {path}")
         return 0
     return 1

@@ -54,13 +54,10 @@ def ids() -> list[str]:
 
 def describe(scenario_id: str) -> tuple[str, str]:
     """(title, what it supports) of a registered scenario, for ``casadi-rmpc list``."""
-    import inspect
+    from casadi_rmpc.experiments.runner import supports
 
     module = load(scenario_id)
-    supports = [name for name, ok in (("codegen", hasattr(module, "codegen_declarations")),
-                                      ("mujoco", getattr(module, "USES_MUJOCO", False)),
-                                      ("campaign", "workers" in inspect.signature(module.run).parameters)) if ok]
-    return module.SUMMARY, "supports: " + (", ".join(supports) or "run")
+    return module.SUMMARY, "supports: " + (", ".join(supports(module)) or "run")
 
 
 def unknown_message(scenario_id: str) -> str:

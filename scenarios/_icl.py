@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.icl import BETA, ICLController, run_algorithm6, validate
+from casadi_rmpc.algorithms.icl import BETA, ICLController, run_algorithm6, validate
 from casadi_rmpc.learning.constraints import iterations_required
-from casadi_rmpc.montecarlo import rate
+from casadi_rmpc.experiments.montecarlo import rate
 
 from ._lti import progress_bar
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from casadi_rmpc import leader_follower as lf
+from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc import plotting
 from casadi_rmpc.systems.rod import RodParameters, follower_state
 
@@ -67,7 +67,7 @@ def solve_ms_summary(trials) -> dict:
 
 def rates(trials: list, seed) -> dict:
     """Table 10.2's rows for one strategy, with Wilson intervals."""
-    from casadi_rmpc.montecarlo import rate
+    from casadi_rmpc.experiments.montecarlo import rate
 
     n = len(trials)
     out = {"trials": n}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.lipschitz_ampc import CHOICES, LipschitzAMPC
+from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES, LipschitzAMPC
 
 from ._lti import progress_bar
 

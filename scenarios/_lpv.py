@@ -20,7 +20,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.formulations import algorithm1, polytopic_tube_mpc, simple_robust_mpc
-from casadi_rmpc.montecarlo import ClosedLoopTally
+from casadi_rmpc.experiments.montecarlo import ClosedLoopTally
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShrinkingHorizonController, simulate
 from casadi_rmpc.sets import Polytope, convex_hull, grid_points, minimal_rpi_lpv, share_inside, union_area  # noqa: F401

@@ -7,8 +7,8 @@ import time
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.lrbf import LRBFTask, cached_solver
-from casadi_rmpc.montecarlo import run_campaign
+from casadi_rmpc.algorithms.lrbf import LRBFTask, cached_solver
+from casadi_rmpc.experiments.montecarlo import run_campaign
 
 FAMILIES = ("uniform", "truncated_normal")
 ALPHAS = (0.05, 0.70)

@@ -8,7 +8,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
-from casadi_rmpc.montecarlo import ClosedLoopTally
+from casadi_rmpc.experiments.montecarlo import ClosedLoopTally
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.timing import time_calls
 from casadi_rmpc.runtime import MPCController, simulate

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
 from casadi_rmpc.formulations import disturbance_feedback_mpc
 from casadi_rmpc.sets import Box

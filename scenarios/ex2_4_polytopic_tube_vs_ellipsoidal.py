@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
 from casadi_rmpc.solvers.lmi import KothareLMI
 from casadi_rmpc.sets import grid_points, union_area

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linprog
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_bank, compile_casadi_solver
-from casadi_rmpc.codegen.harness import codegen_report
+from casadi_rmpc.experiments.codegen_check import codegen_report
 from casadi_rmpc.formulations import simple_robust_mpc
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
 from casadi_rmpc.sets import grid_roa
@@ -43,7 +43,7 @@ CLAIMS = (
     Claim("w_within_W", "the identified model's residuals lie in W (the plant fits P-2.54)", "identification/w_within_W", kind="guarantee"),
 )
 USES_MUJOCO = True
-ASSET = Path(__file__).parent / "assets" / "block_rail.xml"
+ASSET = "block_rail.xml"  # an MJCF asset of casadi_rmpc.plants
 N = 5
 CONTROL_DT = 0.05  # the sampling time implied by A = [[1, 0.05], [0, 1]]
 B_GAIN = 1.1  # B = [0, 1.1]^T: u changes the velocity by 1.1 u per control period
@@ -60,10 +60,10 @@ def in_vertex_hull(M, vertices) -> bool:
 
 
 def make_plant(seed: int, force_bound: float):
-    from casadi_rmpc.plants import MujocoPlant
+    from casadi_rmpc.plants.mujoco_plant import MujocoPlant, asset_path
 
     hold = int(round(CONTROL_DT / 0.01))
-    return MujocoPlant(ASSET, ["slide"], [[MASS * B_GAIN / CONTROL_DT]],
+    return MujocoPlant(asset_path(ASSET), ["slide"], [[MASS * B_GAIN / CONTROL_DT]],
                        disturbance=("block", [force_bound, 0.0, 0.0]), hold=hold, seed=seed)
 
 

@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.timing import stats_us
-from casadi_rmpc.montecarlo import rate
+from casadi_rmpc.experiments.montecarlo import rate
 from casadi_rmpc.plants.cartpole import CartPolePlant
 from casadi_rmpc.runtime import NMPCController, run_loop
 from casadi_rmpc.runtime.nmpc import hold_guess

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.timing import stats_us
 from casadi_rmpc.codegen import compile_casadi_solver
 from casadi_rmpc.plants import ModelPlant  # Euler: ampyc's nominal f

@@ -2,7 +2,7 @@
 
 The leader's MPC (10.19) is declared once (``trajopt.leader``) and solved by IPOPT, warm
 from the shifted previous solution; the layout is the author's, drawn with the seed; everything
-the text leaves open is in ``casadi_rmpc.leader_follower.CHOICES``. The same controllers run on
+the text leaves open is in ``casadi_rmpc.algorithms.leader_follower.CHOICES``. The same controllers run on
 the text's model and on MuJoCo (``plants.MujocoRodPlant``). In full mode the leader's NLP is also
 compiled (generated IPOPT with the structured Hessian, ``leader_nmpc(call_nodes=True)``) and the
 three trials on the text's model run again with it: same outcomes, and both solvers' times.
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
-from casadi_rmpc import leader_follower as lf
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver
 

@@ -6,7 +6,7 @@ ROA, containing 98% of it, and the tube MPC slower at every N than all our N_t t
 
 from __future__ import annotations
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
 
 import numpy as np

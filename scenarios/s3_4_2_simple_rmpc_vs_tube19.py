@@ -6,7 +6,7 @@ Text: ours ≈ 28% larger; [19]'s online time is one LMI (0.03 s), its offline t
 
 from __future__ import annotations
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
 
 from . import _lpv

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.formulations.sls import small_gain_bound
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import RolloutController, SLSController, simulate

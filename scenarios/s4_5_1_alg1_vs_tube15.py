@@ -6,7 +6,7 @@ Text: Algorithm 1's ROA ≈ 1.04x the tube MPC's; 3x-20x faster online.
 
 from __future__ import annotations
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
 
 import numpy as np

@@ -5,7 +5,7 @@ Text: Algorithm 1's ROA ≈ 30% larger; lower online and offline times than [19]
 
 from __future__ import annotations
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
 
 import numpy as np

@@ -8,7 +8,7 @@ which isolates the tightening, is reported next to it.
 
 from __future__ import annotations
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
 
 from . import _lpv

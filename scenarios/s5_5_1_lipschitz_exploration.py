@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from casadi_rmpc.claims import Claim
-from casadi_rmpc.lipschitz_ampc import CHOICES
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES
 
 from . import _lipschitz
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
-from casadi_rmpc.lipschitz_ampc import CHOICES, LipschitzAMPC
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES, LipschitzAMPC
 
 from . import _lipschitz
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.codegen import compile_solver
 
 from . import _ch6

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.solvers import QPSolver
 
 from . import _ch6

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.codegen import compile_bank
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats

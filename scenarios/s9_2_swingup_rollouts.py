@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
-from casadi_rmpc.montecarlo import rate
+from casadi_rmpc.experiments.montecarlo import rate
 from casadi_rmpc.errors import PlantError
 from casadi_rmpc.plants import CupBallPlant
-from casadi_rmpc.kendama import swingup_perturbation
+from casadi_rmpc.algorithms.kendama import swingup_perturbation
 from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET, CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop
 from casadi_rmpc.codegen import build, generate, load

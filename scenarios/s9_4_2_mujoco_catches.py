@@ -8,14 +8,14 @@
    confidence support of Ch. 7 (7.23); the sets (9.9)-(9.11) and ê_0 (9.14) for it.
 4. (9.12) declared once and compiled once (the real-time backend); every V̂(n) and every step of
    the shrinking horizon is a parameter update of that one solver.
-5. Roll-outs through ``run_campaign`` (``casadi_rmpc.kendama``): per n and per variant, the same
+5. Roll-outs through ``run_campaign`` (``casadi_rmpc.algorithms.kendama``): per n and per variant, the same
    seeds (initial states, perturbations and camera noise shared across n: a paired comparison).
 
 Variants: the start (``end_to_end``: swing-up and catch in one MuJoCo episode; ``post_swingup``:
 the author's simulation's random post-swing-up state) x the catch (``text``: e measured from the
 cup's target site, the cup stops after T, as the author's simulation; ``soft``: ours, e measured
 from the ball's resting position on the lips, the cup follows the falling ball after T, then
-decelerates; see ``casadi_rmpc.kendama``). The text's configuration is end_to_end / text.
+decelerates; see ``casadi_rmpc.algorithms.kendama``). The text's configuration is end_to_end / text.
 """
 
 from __future__ import annotations
@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.claims import Claim
-from casadi_rmpc import kendama as kd
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.learning import confidence_support
-from casadi_rmpc.montecarlo import rate, run_campaign
+from casadi_rmpc.experiments.montecarlo import rate, run_campaign
 from casadi_rmpc.plants import Camera, CupBallPlant
 from casadi_rmpc.plants.cup_ball import CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from casadi_rmpc.claims import Claim
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
 from casadi_rmpc.sets import (
     disturbance_reachable_sets,

@@ -208,7 +208,7 @@ def test_missing_extras_are_named_before_the_run(monkeypatch):
 
 def test_run_prints_the_claims_line_and_strict_fails_on_a_claim(tmp_path, capsys, monkeypatch):
     import casadi_rmpc.scenarios.sets_p2_25 as sc
-    from casadi_rmpc.claims import Claim
+    from casadi_rmpc.experiments.claims import Claim
     from casadi_rmpc.cli import STRICT_EXIT, main
 
     assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "a"), "--strict"]) == 0

@@ -10,6 +10,7 @@ import time
 import pytest
 
 from casadi_rmpc.cli import main
+from casadi_rmpc.scenarios import REGISTRY
 
 RUN = [sys.executable, "-m", "casadi_rmpc.cli"]
 
@@ -119,13 +120,13 @@ def test_workers_only_for_campaign_scenarios(tmp_path, capsys):
 
 def test_report_writes_markdown_and_gallery_and_survives_a_failure(tmp_path, monkeypatch):
     import casadi_rmpc.scenarios.sets_p2_25 as broken
-    from casadi_rmpc.report import run_report, verdict
+    from casadi_rmpc.experiments.report import run_report, verdict
 
     def boom(fast, seed, out):
         raise RuntimeError("deliberate")
 
     monkeypatch.setattr(broken, "run", boom)
-    entries = run_report(tmp_path, fast=True, only=["ex2_2_duality_reformulation", "sets_p2_25"], workers=1)
+    entries = run_report(tmp_path, REGISTRY, fast=True, only=["ex2_2_duality_reformulation", "sets_p2_25"], workers=1)
     by_id = {e["id"]: e for e in entries}  # in the registry's order
     assert by_id["ex2_2_duality_reformulation"]["status"] == "complete"
     assert by_id["sets_p2_25"]["status"] == "failed" and "deliberate" in by_id["sets_p2_25"]["error"]
@@ -181,14 +182,14 @@ def test_report_times_out_in_a_child_process_and_keeps_the_other_entries(tmp_pat
     into an existing report replaces that scenario's entry and keeps the others."""
     import json
 
-    from casadi_rmpc.report import run_report
+    from casadi_rmpc.experiments.report import run_report
 
-    run_report(tmp_path, fast=True, only=["s7_4_1_support_scaling_counterexample"], workers=1, timeout=300)
-    entries = run_report(tmp_path, fast=True, only=["sets_p2_25"], workers=1, timeout=0.05)
+    run_report(tmp_path, REGISTRY, fast=True, only=["s7_4_1_support_scaling_counterexample"], workers=1, timeout=300)
+    entries = run_report(tmp_path, REGISTRY, fast=True, only=["sets_p2_25"], workers=1, timeout=0.05)
     assert [(e["id"], e["status"]) for e in entries] == [("sets_p2_25", "timeout"),
                                                         ("s7_4_1_support_scaling_counterexample", "complete")]
     assert "**timeout**" in (tmp_path / "REPORT.md").read_text()
-    again = run_report(tmp_path, fast=True, only=["s7_4_1_support_scaling_counterexample"], workers=1, reuse=True)
+    again = run_report(tmp_path, REGISTRY, fast=True, only=["s7_4_1_support_scaling_counterexample"], workers=1, reuse=True)
     reused = [e for e in again if e["id"] == "s7_4_1_support_scaling_counterexample"][0]
     assert reused["reused"] and reused["verdict"] == "reproduced" and "(reused)" in (tmp_path / "REPORT.md").read_text()
     assert json.loads((tmp_path / "report.json").read_text())["fast"] is True

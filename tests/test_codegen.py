@@ -16,7 +16,7 @@ from casadi_rmpc.formulations import (
     shrinking_tube_mpc,
     simple_robust_mpc,
 )
-from casadi_rmpc.lrbf import LRBFSolver
+from casadi_rmpc.algorithms.lrbf import LRBFController
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.scenarios.problems import K_CH4
 from casadi_rmpc.scenarios.problems import p2_25, p2_54
@@ -38,7 +38,7 @@ def declarations():
         "shrinking_tube": lambda: shrinking_tube_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
         "rigid_tube": lambda: rigid_tube_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
         "disturbance_feedback": lambda: disturbance_feedback_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
-        "lrbf": lambda: LRBFSolver().declaration,
+        "lrbf": lambda: LRBFController().declaration,
     }
     for Nt in (1, 3):
         out[f"ch3_N{Nt}"] = lambda Nt=Nt: simple_robust_mpc(L.system, K_LPV, L.W, L.X, L.U, N=Nt, Q=L.Q, R=L.R).declarations[-1]
@@ -99,7 +99,7 @@ def test_loading_a_library_of_another_declaration_raises(workdir):
 
 def test_c_harness_builds_and_self_checks(workdir):
     """The stand-alone harness (codegen/main.c, -Wall -Werror) reproduces the Python answers."""
-    from casadi_rmpc.codegen.harness import codegen_report
+    from casadi_rmpc.experiments.codegen_check import codegen_report
 
     entry = codegen_report("shrinking_tube", DECLS["shrinking_tube"](), workdir, samples=100, lim=9.0)
     assert entry["harness_self_check_passed"] and entry["harness_cases"] == 100
@@ -188,7 +188,7 @@ def test_warm_solver_guards_its_library_and_updates_learned_sets_in_place(workdi
 def test_lrbf_on_the_real_time_backend_applies_the_interpreted_inputs(workdir):
     """Algorithm 5 with every learned support a parameter update of one compiled library: the
     inputs applied are those of the interpreted solver, and nothing is rebuilt."""
-    from casadi_rmpc.lrbf import run_iterations
+    from casadi_rmpc.algorithms.lrbf import run_iterations
 
     class Recorder:
         def __init__(self, solver):
@@ -202,7 +202,7 @@ def test_lrbf_on_the_real_time_backend_applies_the_interpreted_inputs(workdir):
     runs = {}
     for name, factory in (("interpreted", lambda d: Recorder(QPSolver(d, fallback=None))),
                           ("warm", lambda d: Recorder(compile_solver(d, workdir, fallback=None)))):
-        solver = LRBFSolver(solver_factory=factory)
+        solver = LRBFController(solver_factory=factory)
         runs[name] = (run_iterations(solver, "lrbf", "uniform", 0.05, J=4, seed=2), solver)
     (ri, si), (rw, sw) = runs["interpreted"], runs["warm"]
     ui, uw = np.array(si.solver.u), np.array(sw.solver.u)
@@ -215,7 +215,7 @@ def test_lrbf_on_the_real_time_backend_applies_the_interpreted_inputs(workdir):
 
 
 def test_warm_harness_builds_and_self_checks(workdir):
-    from casadi_rmpc.codegen.harness import codegen_report
+    from casadi_rmpc.experiments.codegen_check import codegen_report
 
     entry = codegen_report("disturbance_feedback", DECLS["disturbance_feedback"](), workdir, samples=100, lim=9.0,
                            harness_cases=50, repeats=3)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from casadi_rmpc.errors import InvalidArgumentError
-from casadi_rmpc.icl import ICLController, run_algorithm6, validate
+from casadi_rmpc.algorithms.icl import ICLController, run_algorithm6, validate
 from casadi_rmpc.learning.constraints import (IterationCertificate, SVMConstraintEstimate, convex_hull_estimate,
                                               iterations_required)
 from casadi_rmpc.sets import Box, Polytope

@@ -5,7 +5,7 @@ outcomes on one layout, and bad input and faults."""
 import numpy as np
 import pytest
 
-from casadi_rmpc import leader_follower as lf
+from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.trajopt.leader import leader_nmpc, obstacle_cost
 from casadi_rmpc.solvers import NLPSolver

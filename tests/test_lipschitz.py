@@ -6,7 +6,7 @@ import pytest
 
 from casadi_rmpc.errors import InconsistentDataError, InvalidArgumentError
 from casadi_rmpc.learning.lipschitz import LipschitzData, box_ellipse, point_qc_matrix, qc_matrix
-from casadi_rmpc.lipschitz_ampc import LipschitzAMPC, LipschitzProblem
+from casadi_rmpc.algorithms.lipschitz_ampc import LipschitzAMPC, LipschitzProblem
 
 from independent import lp_support
 

@@ -5,14 +5,14 @@ import pytest
 from scipy.stats import binom
 
 from casadi_rmpc.errors import InvalidArgumentError
-from casadi_rmpc.lrbf import LRBFSolver, LRBFTask, run_iterations
-from casadi_rmpc.montecarlo import run_campaign
+from casadi_rmpc.algorithms.lrbf import LRBFController, LRBFTask, run_iterations
+from casadi_rmpc.experiments.montecarlo import run_campaign
 from casadi_rmpc.sets import Box, Polytope
 
 
 @pytest.fixture(scope="module")
 def solver():
-    return LRBFSolver()
+    return LRBFController()
 
 
 def test_terminal_template_is_exact_and_robust(solver, rng):

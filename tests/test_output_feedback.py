@@ -5,7 +5,7 @@ the guarantee (9.17) in closed loop, bad input, and the catch in MuJoCo."""
 import numpy as np
 import pytest
 
-from casadi_rmpc import kendama as kd
+from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc.errors import EmptySetError, InvalidArgumentError, UnstableSystemError
 from casadi_rmpc.formulations import (initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets,
                                       stage_offsets)
@@ -255,7 +255,7 @@ def test_catch_in_mujoco(mujoco_catch):
 
 def test_catch_campaign_task_is_a_pure_function_of_its_seed(mujoco_catch, tmp_path):
     """A roll-out that raises is reported with its seed; the same seed gives the same roll-out."""
-    from casadi_rmpc.montecarlo import run_campaign
+    from casadi_rmpc.experiments.montecarlo import run_campaign
 
     bounds = kd.box_bounds
     case = kd.CatchCase(50, bounds(V), bounds(kd.author_e_tr("text")), "post_swingup", "text")

@@ -1,7 +1,6 @@
 """The runtime without physics (STYLE: dm_control's loop tests): timing contract, fallbacks, F8."""
 
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,6 +11,7 @@ from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, Source, Step, run_loop
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import QPSolver
+from casadi_rmpc.solvers.solution import Solution, Status
 from casadi_rmpc.scenarios.problems import p2_25
 
 
@@ -61,8 +61,10 @@ class FakeSolver:
         if what == "slow":
             time.sleep(0.02)
         ok = what in ("ok", "slow")
-        return SimpleNamespace(success=ok, status="optimal" if ok else what, u=np.array([1.0]) if ok else np.array([np.nan]),
-                               plan={"v": np.array([1.0, 2.0, 3.0])} if ok else {})
+        plan = {"v": np.array([1.0, 2.0, 3.0])} if ok else {}
+        return Solution(Status.OPTIMAL if ok else Status(what), np.array([1.0]) if ok else np.array([np.nan]),
+                        np.zeros(3), 0.0 if ok else np.nan, 0.0 if ok else np.inf, 1e-5, what, "fake",
+                        plan_fn=lambda: plan)
 
 
 U = Box([-5.0], [5.0])

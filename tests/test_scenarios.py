@@ -70,7 +70,7 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
     assert results["scenario"] == scenario_id and results["fast"] is True and results["seed"] == 1
     for key in REQUIRED_KEYS.get(scenario_id, []):
         assert key in results, key
-    # its declared claims: the guarantees are measured and hold in every mode (casadi_rmpc.claims);
+    # its declared claims: the guarantees are measured and hold in every mode (casadi_rmpc.experiments.claims);
     # a published number may be out of a fast run's reach (fewer horizons, coarser grids)
     checks = results["claim_checks"]
     assert [c["name"] for c in checks] == [c.name for c in scenarios.load(scenario_id).CLAIMS] and checks

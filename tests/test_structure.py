@@ -16,9 +16,9 @@ from casadi_rmpc import errors
 ROOT = Path(casadi_rmpc.__file__).parent
 
 #: the layers of docs/architecture.md, left to right; a module may import only from its own layer
-#: or layers to its left. The top layer (scenarios, CLI, campaigns, applications) may import anything.
+#: or layers to its left. Only the top (the CLI, the scenarios, the benchmarks) may import anything.
 LAYERS = [
-    {"errors", "_validate", "_optional", "plotting", "timing"},  # utilities that know no domain type
+    {"errors", "_validate", "_optional", "plotting", "timing", "__version__"},  # utilities that know no domain type
     {"systems"},
     {"sets"},
     {"learning"},
@@ -27,6 +27,8 @@ LAYERS = [
     {"codegen", "trajopt"},  # trajopt declares with formulations and solves with solvers
     {"runtime"},
     {"plants"},
+    {"experiments"},  # campaigns, run folders, claims, the runner and the report
+    {"algorithms"},  # the text's learning and application algorithms; their campaign tasks use experiments
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 TOP = len(LAYERS)
@@ -68,6 +70,44 @@ def _imports(module: str, path: Path):
                         yield f"{target}.{a.name}", node.lineno
                 else:
                     yield target, node.lineno
+
+
+#: package modules above every layer
+TOP_MODULES = {"cli", "scenarios", "benchmarks", "_harness", "__init__", "__main__"}
+
+
+def test_every_package_module_has_a_layer():
+    """A new module or subpackage must be placed in LAYERS (or be one of the top modules)."""
+    loose = sorted({_layer_of(m) for m, _ in _package_modules()} - set(RANK) - TOP_MODULES)
+    assert not loose, f"modules outside the layers of docs/architecture.md: {loose}"
+
+
+def test_only_the_cli_imports_the_scenarios():
+    """The library never depends on its application: the scenario modules are handed in."""
+    bad = [f"{path.relative_to(ROOT.parent)}:{line}" for module, path in _package_modules()
+           if _layer_of(module) not in ("cli", "scenarios")
+           for target, line in _imports(module, path) if target.startswith("casadi_rmpc.scenarios")]
+    assert not bad, "imports of casadi_rmpc.scenarios outside the CLI:\n" + "\n".join(bad)
+
+
+def test_no_module_keeps_a_mutable_cache():
+    """Module-level dicts, lists and sets that are filled at run time hide state between calls and
+    tests; the one per-process cache of campaign tasks is ``experiments.montecarlo.worker_cache``."""
+    allowed = {("experiments/montecarlo.py", "_PROCESS_CACHE")}
+    bad = []
+    for path in ROOT.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in tree.body:
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) \
+                else []
+            value = getattr(node, "value", None)
+            empty = isinstance(value, (ast.Dict, ast.List, ast.Set)) and not (
+                getattr(value, "keys", None) or getattr(value, "elts", None)) or (
+                isinstance(value, ast.Call) and getattr(value.func, "id", "") in ("dict", "list", "set") and not value.args)
+            for t in targets:
+                if empty and isinstance(t, ast.Name) and (str(path.relative_to(ROOT)), t.id) not in allowed:
+                    bad.append(f"{path.relative_to(ROOT)}: {t.id}")
+    assert not bad, "module-level mutable caches: " + ", ".join(bad)
 
 
 def test_imports_follow_the_data_flow():

@@ -3,7 +3,7 @@
 from .adaptive_offset import offset_adaptive_mpc, offset_terminal_set
 from .bank import DeclarationBank
 from .lipschitz import UncertaintySDP, lipschitz_adaptive_mpc
-from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind, QPDeclaration
+from .declaration import Declaration, DeclarationBuilder, MPCInterface, ProblemKind
 from .disturbance_feedback import disturbance_feedback_mpc
 from .nominal import nominal_mpc
 from .output_feedback import (OutputFeedbackTubeSets, initial_estimate, output_feedback_tube_mpc,
@@ -16,7 +16,7 @@ from .rigid_tube import RigidTubeSets, rigid_tube_mpc, rigid_tube_sets
 from .shrinking_tube import shrinking_tube_mpc, shrinking_tube_offsets
 from .simple_lpv import SimpleRobustMPC, net_additive_bound, simple_robust_mpc, terminal_cost_matrix
 
-__all__ = ["Declaration", "QPDeclaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank",
+__all__ = ["Declaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank",
            "Problem", "nominal_mpc", "shrinking_tube_mpc",
            "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets",
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["RobustRows", "ParametricSupport", "abs_bound", "box_template", "opposite_pairs"]
+__all__ = ["RobustRows", "ParametricSupport", "abs_bound", "box_row_indices", "opposite_pairs"]
 
 
 def abs_bound(builder, a, name: str, duals: list):
@@ -40,7 +40,7 @@ class RobustRows:
         self.hw = hw
         self.nx = W.dim
         self.duals: list = []  # every auxiliary created (λ blocks or |a| bounds)
-        self.box = box_template(W)
+        self.box = box_row_indices(W)
         if self.box is not None:  # W = {c - r <= w <= c + r}: h_W(a) = c^T a + r^T |a|
             h_up, h_lo = hw[self.box[0].tolist()], hw[self.box[1].tolist()]
             self.center, self.radius = (h_up - h_lo) / 2, (h_up + h_lo) / 2
@@ -98,7 +98,7 @@ class ParametricSupport:
     def __init__(self, builder, T, c, tag: str = "s"):
         self.b, self.T, self.c, self.tag = builder, np.asarray(T, float), c, tag
         self.duals: list = []
-        self.box = box_template(_Normals(self.T))
+        self.box = box_row_indices(_Normals(self.T))
         if self.box is not None:
             h_up, h_lo = c[self.box[0].tolist()], c[self.box[1].tolist()]
             self.center, self.radius = (h_up - h_lo) / 2, (h_up + h_lo) / 2
@@ -120,13 +120,13 @@ class ParametricSupport:
 
 
 class _Normals:
-    """Adapter: ``box_template`` reads ``.A``, ``.dim`` and ``.n_constraints``."""
+    """Adapter: ``box_row_indices`` reads ``.A``, ``.dim`` and ``.n_constraints``."""
 
     def __init__(self, T):
         self.A, self.dim, self.n_constraints = T, T.shape[1], T.shape[0]
 
 
-def box_template(W):
+def box_row_indices(W):
     """Indices (upper rows, lower rows) if W's normals are exactly +e_i and -e_i, else None."""
     n = W.dim
     if W.n_constraints != 2 * n:

@@ -22,7 +22,7 @@ from ..errors import EmptySetError, InvalidArgumentError
 from ..sets import as_polytope, maximal_robust_positive_invariant
 from ._common import check_gain, check_lti, check_set, check_weights
 from ._duality import ParametricSupport, RobustRows, abs_bound, opposite_pairs
-from .declaration import DeclarationBuilder, QPDeclaration
+from .declaration import Declaration, DeclarationBuilder
 from .disturbance_feedback import policy_cost_and_outputs, policy_prediction
 from .simple_lpv import terminal_cost_matrix
 
@@ -41,7 +41,7 @@ def offset_terminal_set(system, K, W, E, Omega, X, U, max_iter: int = 200):
 
 
 def offset_adaptive_mpc(system, K, W, X, U, *, E, Omega, N: int, Q, R, P=None, theta_normals=None,
-                        terminal_set=None, regularization: float = 1e-3) -> QPDeclaration:
+                        terminal_set=None, regularization: float = 1e-3) -> Declaration:
     """Problem (6.15) with the dual reformulation (6.27), declared once.
 
     ``theta_normals``: the normals T of the predicted parameter sets Θ_{k|t} = {T θ <= c_k}

@@ -25,7 +25,7 @@ from .._validate import as_vector
 from ..errors import DimensionError, InvalidArgumentError, NonFiniteError, NotAQPError
 from ..sets import Polytope
 
-__all__ = ["ProblemKind", "MPCInterface", "Declaration", "QPDeclaration", "DeclarationBuilder",
+__all__ = ["ProblemKind", "MPCInterface", "Declaration", "DeclarationBuilder",
            "STATE_PARAMETER", "RESERVED_NAMES"]
 
 #: the parameter that receives the measured state (not ``x0``: that is nlpsol's initial guess)
@@ -339,8 +339,6 @@ def _box_pairs(A: np.ndarray):
     return np.array(pairs)
 
 
-#: the QP case keeps its historical name
-QPDeclaration = Declaration
 
 
 class DeclarationBuilder:

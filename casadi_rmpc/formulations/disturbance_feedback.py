@@ -14,7 +14,7 @@ from .._validate import as_positive_int
 from ..errors import InvalidArgumentError
 from ._common import check_lti, check_set, check_weights, stage_cost, terminal_set_for
 from ._duality import RobustRows
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["disturbance_feedback_mpc", "policy_prediction", "policy_cost_and_outputs"]
 
@@ -62,7 +62,7 @@ def policy_prediction(b, A, B, x0, N: int):
 
 
 def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
-                             regularization: float = 1e-4, x_ref=None, verify_terminal_set: bool = True) -> QPDeclaration:
+                             regularization: float = 1e-4, x_ref=None, verify_terminal_set: bool = True) -> Declaration:
     """Problem (2.29) with the LP-duality reformulation of Example 2.2.
 
     X may be None (no state constraints along the horizon, as in Example 2.2). The terminal set

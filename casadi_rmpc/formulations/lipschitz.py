@@ -27,7 +27,7 @@ from .._validate import as_positive_int
 from ..errors import InvalidArgumentError
 from ._common import check_gain, check_lti, check_set, check_weights
 from ._duality import ParametricSupport, opposite_pairs
-from .declaration import DeclarationBuilder, QPDeclaration
+from .declaration import Declaration, DeclarationBuilder
 from .disturbance_feedback import policy_cost_and_outputs, policy_prediction
 
 __all__ = ["UncertaintySDP", "lipschitz_adaptive_mpc"]
@@ -120,7 +120,7 @@ class UncertaintySDP:
 
 
 def lipschitz_adaptive_mpc(system, K, X, U, *, N: int, Q, R, P=None, terminal_set,
-                           regularization: float = 1e-3) -> QPDeclaration:
+                           regularization: float = 1e-3) -> Declaration:
     """(5.14) with the boxes 𝒫^d_k as parameters ``d_offsets`` (N x 2n, stage-major, each [hi; -lo]
     on the box normals [I; -I]) and X_N of (5.13) fixed for this declaration. Terminal cost P
     (default: the LQR Riccati matrix of Q, R)."""

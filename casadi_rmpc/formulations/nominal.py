@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from ..sets import maximal_positive_invariant
 from ._common import check_lti, check_set, check_weights, stage_cost
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["nominal_mpc"]
 
 
-def nominal_mpc(system, X, U, *, N: int, Q, R, P=None, terminal_set=None, K=None) -> QPDeclaration:
+def nominal_mpc(system, X, U, *, N: int, Q, R, P=None, terminal_set=None, K=None) -> Declaration:
     """min Σ ℓ(x_k, u_k) + x_N' P x_N s.t. x+ = A x + B u, x_k ∈ X, u_k ∈ U, x_N ∈ X_N.
 
     The terminal set defaults to the maximal positive invariant set under the LQR gain.

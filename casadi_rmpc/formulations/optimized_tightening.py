@@ -50,7 +50,7 @@ from ..systems import LPVSystem
 from ._common import check_set, stage_cost
 from ._duality import RobustRows
 from .bank import DeclarationBank
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 from .simple_lpv import one_step_vertex_mpc, terminal_cost_matrix
 
 __all__ = ["TighteningBounds", "tightening_bounds", "optimized_tightening_mpc", "Algorithm1MPC",
@@ -178,7 +178,7 @@ def _vertex_groups(system: LPVSystem):
 
 def optimized_tightening_mpc(system: LPVSystem, W, X, U, *, N: int, Q, R, P, terminal_set,
                              bounds: TighteningBounds, remark_4_1: bool = True,
-                             regularization: float = 1e-4) -> QPDeclaration:
+                             regularization: float = 1e-4) -> Declaration:
     """Problem (4.14) for a horizon N_t >= 2: (4.9a) with f_tight (4.10), (4.13), x̄_{t|t} = x_t.
 
     Variables: ū_0..ū_{N_t-1}, M_{k,j} (strictly block lower triangular, (2.28)), epigraph

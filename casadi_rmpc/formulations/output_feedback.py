@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import EmptySetError, InvalidArgumentError
-from ..sets import Box, Polytope, minimal_rpi_outer
+from ..sets import Polytope, minimal_rpi_outer
 from ..systems import LTISystem
 from ..systems.lti import spectral_radius
 from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
@@ -63,8 +63,7 @@ def _canonical(P: Polytope) -> Polytope:
     """Without redundant rows; a box in ``Box`` row order, so that the sets of every V̂(n) share
     their normals row by row (their offsets are solver parameters)."""
     P = P.remove_redundancy()
-    V = P.vertices
-    B = Box(V.min(axis=0), V.max(axis=0))
+    B = P.bounding_box()
     return B if B.issubset(P, tol=1e-9) else P
 
 

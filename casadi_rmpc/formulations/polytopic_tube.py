@@ -31,13 +31,13 @@ from .._validate import as_positive_int, as_psd
 from ..errors import InvalidArgumentError
 from ..systems import LPVSystem
 from ._common import check_set
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["polytopic_tube_mpc"]
 
 
 def polytopic_tube_mpc(system: LPVSystem, W, X, U, *, Z, N: int, Q, R, P, terminal_set,
-                       regularization: float = 1e-4) -> QPDeclaration:
+                       regularization: float = 1e-4) -> Declaration:
     """Declare the tube MPC of [15, §5] (see the module docstring) for horizon N."""
     if not isinstance(system, LPVSystem):
         raise InvalidArgumentError(f"system must be an LPVSystem; got {type(system).__name__}")

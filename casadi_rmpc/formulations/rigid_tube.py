@@ -9,7 +9,7 @@ import casadi as ca
 from ..errors import EmptySetError
 from ..sets import Polytope, maximal_positive_invariant, minimal_rpi_outer
 from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["RigidTubeSets", "rigid_tube_sets", "rigid_tube_mpc"]
 
@@ -50,7 +50,7 @@ def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float | None = None, E=
 
 
 def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: RigidTubeSets | None = None,
-                   epsilon: float | None = None) -> QPDeclaration:
+                   epsilon: float | None = None) -> Declaration:
     """Problem (2.24). Decision variables x̄_{t|t} and v_0..v_{N-1}; x_t − x̄_{t|t} ∈ E (2.24g).
 
     The tightened state and input sets keep the facet normals of X and U; their offsets are the

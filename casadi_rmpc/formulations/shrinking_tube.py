@@ -7,7 +7,7 @@ import numpy as np
 
 from ..sets import disturbance_reachable_sets
 from ._common import check_gain, check_lti, check_set, check_weights, stage_cost, terminal_set_for
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["shrinking_tube_mpc", "shrinking_tube_offsets"]
 
@@ -30,7 +30,7 @@ def shrinking_tube_offsets(system, K, W, X, U, *, terminal_set, N: int) -> dict:
 
 
 def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
-                       verify_terminal_set: bool = True) -> QPDeclaration:
+                       verify_terminal_set: bool = True) -> Declaration:
     """Problem (2.20). Decision variables v_0..v_{N-1}; x̄_0 = x_t (2.20g).
 
     Choices where the text is open (recorded in ``info``):

@@ -25,7 +25,7 @@ from ..systems import LPVSystem
 from ..systems.lti import spectral_radius
 from ._common import check_set, stage_cost
 from .bank import DeclarationBank
-from .declaration import DeclarationBuilder, QPDeclaration, quad
+from .declaration import Declaration, DeclarationBuilder, quad
 from .disturbance_feedback import disturbance_feedback_mpc
 
 __all__ = ["net_additive_bound", "net_additive_bound_of", "terminal_cost_matrix", "one_step_vertex_mpc", "vertex_vector", "SimpleRobustMPC",
@@ -62,7 +62,7 @@ def terminal_cost_matrix(A_cl: np.ndarray, Q: np.ndarray, R: np.ndarray, K: np.n
     return scipy.linalg.solve_discrete_lyapunov(A_cl.T, Q + K.T @ R @ K)
 
 
-def one_step_vertex_mpc(system: LPVSystem, W, X, U, *, Q, R, P, terminal_set, learned_vertices: int | None = None) -> QPDeclaration:
+def one_step_vertex_mpc(system: LPVSystem, W, X, U, *, Q, R, P, terminal_set, learned_vertices: int | None = None) -> Declaration:
     """(3.8) with N_t = 1: (3.6a) for every vertex pair (A_j, B_j) and all w ∈ W, (3.7), x_t ∈ X.
 
     ``learned_vertices``: declare that many vertex pairs as the parameter ``vertex_models``

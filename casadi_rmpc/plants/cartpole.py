@@ -3,16 +3,14 @@ the plant of the NMPC swing-up, whose model is ``systems.pendulum_on_cart``."""
 
 from __future__ import annotations
 
-from importlib.resources import files
-
-from .mujoco_plant import MujocoPlant
+from .mujoco_plant import MujocoPlant, asset_path
 
 __all__ = ["CartPolePlant", "cartpole_xml"]
 
 
 def cartpole_xml() -> str:
     """Path of the shipped cart-pole MJCF."""
-    return str(files("casadi_rmpc.plants").joinpath("assets", "cartpole.xml"))
+    return str(asset_path("cartpole.xml"))
 
 
 class CartPolePlant(MujocoPlant):

@@ -1,6 +1,6 @@
 """The planar cup-and-ball of Ch. 9 in MuJoCo, in the coordinates of the cart-pendulum model (9.1).
 
-The MJCF models (``casadi_rmpc.scenarios`` assets ``cup_ball_force.xml`` and
+The MJCF models (``casadi_rmpc.plants`` assets ``cup_ball_force.xml`` and
 ``cup_ball_velocity.xml``) have the cup and the ball each on two slide joints, joined by a string
 (a spatial tendon limited to [0, 0.43] m). ``CupBallPlant`` reads and sets them as the model's
 state x = [x_a, z_a, φ, ẋ_a, ż_a, φ̇]: the string anchor's world position (the cup's pivot) and
@@ -10,13 +10,11 @@ of ``systems.cart_pendulum``; when it is slack φ is the direction of the ball f
 
 from __future__ import annotations
 
-from importlib.resources import files
-
 import numpy as np
 
 from .._validate import as_vector
 from ..errors import InvalidArgumentError
-from .mujoco_plant import MujocoPlant
+from .mujoco_plant import MujocoPlant, asset_path
 
 __all__ = ["CupBallPlant", "CupVelocityServo", "CommandGain", "cup_ball_asset", "STRING_LENGTH", "ANCHOR_OFFSET", "REST_OFFSET"]
 
@@ -33,7 +31,7 @@ def cup_ball_asset(actuation: str = "force"):
     author's velocity servos and weight motor)."""
     if actuation not in ("force", "velocity"):
         raise InvalidArgumentError(f"actuation {actuation!r} unknown; valid: force, velocity")
-    return files("casadi_rmpc.scenarios").joinpath("assets", f"cup_ball_{actuation}.xml")
+    return asset_path(f"cup_ball_{actuation}.xml")
 
 
 class CupBallPlant(MujocoPlant):

@@ -10,7 +10,18 @@ import numpy as np
 from .._validate import as_matrix, as_vector
 from ..errors import InvalidArgumentError, MissingDependencyError, PlantError
 
-__all__ = ["MujocoPlant"]
+__all__ = ["MujocoPlant", "asset_path"]
+
+
+def asset_path(name: str):
+    """The path of an MJCF model shipped with the package (``casadi_rmpc.plants`` assets:
+    block_rail.xml, cartpole.xml, cup_ball_force.xml, cup_ball_velocity.xml)."""
+    from importlib.resources import files
+
+    path = files("casadi_rmpc.plants").joinpath("assets", name)
+    if not path.is_file():
+        raise InvalidArgumentError(f"no MJCF asset {name!r} in casadi_rmpc.plants")
+    return path
 
 
 class MujocoPlant:

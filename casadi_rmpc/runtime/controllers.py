@@ -42,8 +42,7 @@ class ShiftedPlanFallback:
             raise InvalidArgumentError(f"shift {shift!r} unknown; valid: None, 'tube', 'open_loop'")
         U = as_polytope(U, "U")
         self.K = as_matrix(K, "K", rows=U.dim)
-        V = U.vertices
-        self.u_lo, self.u_hi = V.min(axis=0), V.max(axis=0)
+        self.u_lo, self.u_hi = U.bounds()
         self.shift = shift
         self._plan = None  # (v sequence, step it was computed at)
 

@@ -34,8 +34,7 @@ class OutputFeedbackTubeController:
     def __init__(self, solver, sets, *, T: int, K, U):
         self.solver, self.T = solver, int(T)
         self.K = np.asarray(K, float)
-        V = as_polytope(U, "U").vertices
-        self.u_lo, self.u_hi = V.min(axis=0), V.max(axis=0)
+        self.u_lo, self.u_hi = as_polytope(U, "U").bounds()
         if callable(getattr(solver, "prepare_fallback", None)):
             solver.prepare_fallback()
         self.set_sets(sets)

@@ -206,6 +206,31 @@ class Polytope:
             out = np.array([support_lp(self._A, self._b, di) for di in D])
         return float(out[0]) if single else out
 
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the smallest box lo <= x <= hi holding the set: the vertices' extremes when
+        bounded, else the support in ±e_i (±inf where unbounded). Raises EmptySetError for an
+        empty set, which has no box."""
+        if self.is_empty:
+            raise EmptySetError("an empty polytope has no bounding box")
+        if self.is_bounded:
+            V = self.vertices
+            return V.min(axis=0), V.max(axis=0)
+        I = np.eye(self.dim)
+        h = self.support(np.vstack([I, -I]))
+        return -h[self.dim:], h[: self.dim]
+
+    def bounding_box(self) -> "Polytope":
+        """The smallest box holding the set (see ``bounds``) as a Polytope."""
+        return Box(*self.bounds())
+
+    def is_box(self, tol: float = 1e-12) -> bool:
+        """Whether the H-representation is exactly one row +e_i and one row -e_i per coordinate."""
+        n = self.dim
+        if self.n_constraints != 2 * n:
+            return False
+        I = np.eye(n)
+        return all(np.sum(np.all(np.abs(self._A - sgn * I[i]) < tol, axis=1)) == 1 for i in range(n) for sgn in (1, -1))
+
     def volume(self) -> float:
         """Lebesgue measure in R^n (0 for lower-dimensional sets)."""
         V = self._bounded_vertices("volume")

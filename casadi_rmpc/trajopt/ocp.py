@@ -44,7 +44,7 @@ class PointCost:
     """Σ_{k=1..N} Σ_i φ(p_i(x_k), P[parameters]...): a penalty φ on the points p_i(x) of a state.
 
     ``points(x, P)`` returns the points (SX vectors of one size n) of state x; ``penalty`` is a
-    CasADi Function (p, *P[name] for name in ``parameters``) -> scalar, e.g. a sum over an obstacle
+    CasADi Function of the point and the OCP parameters named in ``parameters``, returning a scalar, e.g. a sum over an obstacle
     cloud held in a parameter; ``derivatives`` is a Function of the same inputs returning its
     gradient g (n) and Hessian G (n x n) in p, derived from ``penalty`` by AD when None. The
     transcription then declares ∇²f = ∇²(the other costs) + Σ_{k,i} (J' G J + Σ_r g_r ∇²p_r),

@@ -15,10 +15,10 @@ import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
-from ._validate import as_positive_int
-from .errors import InvalidArgumentError
+from .._validate import as_positive_int
+from ..errors import InvalidArgumentError
 
-__all__ = ["CampaignResult", "run_campaign", "ClosedLoopTally", "wilson_interval", "rate"]
+__all__ = ["CampaignResult", "run_campaign", "worker_cache", "ClosedLoopTally", "wilson_interval", "rate"]
 
 
 @dataclass
@@ -36,6 +36,17 @@ class CampaignResult:
 
 #: True in a pool worker while it runs a task (its SIGTERM handler unwinds the task, or exits when idle)
 _IN_TASK = False
+
+#: what campaign tasks build once per process (see ``worker_cache``); the package's only
+#: module-level cache (tests/test_structure.py checks that)
+_PROCESS_CACHE: dict = {}
+
+
+def worker_cache(*key) -> dict:
+    """A dict that lives as long as this process, one per ``key``: a picklable campaign task
+    keeps in it what it builds once per worker (a solver, a plant, a design) instead of per task.
+    The key must hold everything the cached objects depend on (the task's own fields)."""
+    return _PROCESS_CACHE.setdefault(key, {})
 
 
 class _Safe:

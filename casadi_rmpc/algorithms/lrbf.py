@@ -22,15 +22,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import as_positive_int, as_probability
-from .errors import InvalidArgumentError
-from .formulations import disturbance_feedback_mpc
-from .learning import confidence_support, convex_hull_support
-from .sets import Box, Polytope, TerminalTemplate
-from .solvers import QPSolver
-from .systems import LTISystem
+from .._validate import as_positive_int, as_probability
+from ..errors import InvalidArgumentError
+from ..experiments.montecarlo import worker_cache
+from ..formulations import disturbance_feedback_mpc
+from ..learning import confidence_support, convex_hull_support
+from ..sets import Box, Polytope, TerminalTemplate
+from ..solvers import QPSolver
+from ..systems import LTISystem
 
-__all__ = ["LRBFProblem", "LRBFSolver", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
+__all__ = ["LRBFProblem", "LRBFController", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
 
 METHODS = ("lrbf", "hull", "true")
 
@@ -62,7 +63,7 @@ class LRBFProblem:
         return LTISystem(np.array(self.A), np.array(self.B))
 
 
-class LRBFSolver:
+class LRBFController:
     """The MPC (7.4) of a problem, declared once; Ŵ^j and (7.5) are passed as parameters."""
 
     SCALES = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
@@ -106,8 +107,7 @@ class LRBFSolver:
         if not self.template.exactly_described(self.rows, W_hat):
             extra = self.template.irredundant(W_hat)
             self._build(np.union1d(self.rows, extra))
-        lo, hi = W_hat.vertices.min(axis=0), W_hat.vertices.max(axis=0)
-        template_box = Box(lo, hi)  # same normals as W_true (Box rows: +e_i then -e_i)
+        template_box = W_hat.bounding_box()  # same normals as W_true (Box rows: +e_i then -e_i)
         return {"w_offsets": template_box.b, "terminal_offsets": self.template.offsets(W_hat)[self.rows],
                 "x_ref": np.array(self.problem.x_ref)}
 
@@ -156,7 +156,7 @@ def draw_disturbances(family: str, shape, rng, w_lim: float = 3.0) -> np.ndarray
     raise InvalidArgumentError(f"family {family!r} unknown; valid: uniform, truncated_normal")
 
 
-def run_iterations(solver: LRBFSolver, method: str, family: str, alpha: float, J: int, seed: int) -> LRBFRun:
+def run_iterations(solver: LRBFController, method: str, family: str, alpha: float, J: int, seed: int) -> LRBFRun:
     """Algorithm 5 for ``method`` = "lrbf", or the baselines "hull" (Ŵ^j = C^hull(w^{1:j-1})) and
     "true" (Ŵ^j = W, giving V*). The disturbances of iteration j are drawn from
     ``default_rng([seed, j])``, so every method sees the same realizations.
@@ -185,7 +185,7 @@ def run_iterations(solver: LRBFSolver, method: str, family: str, alpha: float, J
             W_exact = confidence_support(samples, alpha, family, rng=np.random.default_rng([seed, j, 7]))
         else:
             W_exact = convex_hull_support(samples)
-        W_ctrl = W_exact if method != "hull" else Box(W_exact.vertices.min(axis=0), W_exact.vertices.max(axis=0))
+        W_ctrl = W_exact if method != "hull" else W_exact.bounding_box()
         rec = _one_iteration(solver, W_ctrl, W_exact, ws, j)
         run.iterations.append(rec)
         samples = np.vstack([samples, ws[:rec.steps]])
@@ -193,7 +193,7 @@ def run_iterations(solver: LRBFSolver, method: str, family: str, alpha: float, J
     return run
 
 
-def _one_iteration(solver: LRBFSolver, W_ctrl: Polytope, W_exact: Polytope, ws: np.ndarray, j: int):
+def _one_iteration(solver: LRBFController, W_ctrl: Polytope, W_exact: Polytope, ws: np.ndarray, j: int):
     p = solver.problem
     A, B = solver.system.A, solver.system.B
     x_ref = np.array(p.x_ref)
@@ -203,11 +203,11 @@ def _one_iteration(solver: LRBFSolver, W_ctrl: Polytope, W_exact: Polytope, ws: 
     sol = solver.solver.solve(x, **params)
     while not sol.success and scaled < 20:  # Remark 7.6: shrink Ŵ^j until t = 0 is feasible
         scaled += 1
-        c = 0.5 * (W_ctrl.vertices.min(axis=0) + W_ctrl.vertices.max(axis=0))
+        c = 0.5 * sum(W_ctrl.bounds())
         W_ctrl = W_ctrl.translate(-c).scale(0.8).translate(c)
         params = solver.parameters(W_ctrl)
         sol = solver.solver.solve(x, **params)
-    lo, hi = W_ctrl.vertices.min(axis=0), W_ctrl.vertices.max(axis=0)
+    lo, hi = W_ctrl.bounds()
     cost, dsf, steps, scf, infeasible = 0.0, 0, 0, False, False
     for t in range(p.T):
         if t > 0:
@@ -229,15 +229,12 @@ def _one_iteration(solver: LRBFSolver, W_ctrl: Polytope, W_exact: Polytope, ws: 
                            infeasible and not scf, cost if success else None, scaled)
 
 
-_SOLVERS: dict = {}
-
-
-def cached_solver(problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp") -> LRBFSolver:
-    """One LRBFSolver per process and problem: campaign workers build the QP once, not per run."""
-    key = (problem, plugin)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = LRBFSolver(problem, plugin)
-    return _SOLVERS[key]
+def cached_solver(problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp") -> LRBFController:
+    """One LRBFController per process and problem: campaign workers build the QP once, not per run."""
+    cache = worker_cache("lrbf", problem, plugin)
+    if "solver" not in cache:
+        cache["solver"] = LRBFController(problem, plugin)
+    return cache["solver"]
 
 
 @dataclass(frozen=True)

@@ -27,13 +27,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import as_positive_int
-from .errors import EmptySetError, InvalidArgumentError
-from .formulations import disturbance_feedback_mpc
-from .learning.constraints import IterationCertificate, SVMConstraintEstimate, convex_hull_estimate
-from .sets import Box, Polytope, TerminalTemplate
-from .solvers import QPSolver
-from .systems import LTISystem
+from .._validate import as_positive_int
+from ..errors import EmptySetError, InvalidArgumentError
+from ..experiments.montecarlo import worker_cache
+from ..formulations import disturbance_feedback_mpc
+from ..learning.constraints import IterationCertificate, SVMConstraintEstimate, convex_hull_estimate
+from ..sets import Box, Polytope, TerminalTemplate
+from ..solvers import QPSolver
+from ..systems import LTISystem
 
 __all__ = ["ICLProblem", "ICLController", "ICLRun", "IterationResult", "ICLValidationTask", "run_algorithm6", "validate",
            "warm_start_data", "BETA", "WARM_STARTS"]
@@ -215,7 +216,7 @@ WARM_STARTS = ("uniform_states", "random_input_trajectories")
 def warm_start_data(ctrl: ICLController, rng, kind: str = "uniform_states", count: int = 40):
     """Labelled data before iteration 1 (§8.5.1: "exciting the system with random inputs ... two
     trajectories"). ``"random_input_trajectories"``: ``count`` trajectories of T steps from x_S
-    under u uniform in U (with |u| <= 30 they leave the known box within a few steps);
+    under u uniform in U (with ``|u| <= 30`` they leave the known box within a few steps);
     ``"uniform_states"`` (default, the author's code): ``count`` states uniform in the known box,
     plus x_S and x_ref."""
     p = ctrl.problem
@@ -304,9 +305,6 @@ def validate(ctrl: ICLController, X_hat: Polytope, trials: int, seed) -> dict:
             "stopped_early": stopped, "scaled": scale}
 
 
-_CONTROLLERS: dict = {}
-
-
 @dataclass(frozen=True)
 class ICLValidationTask:
     """A picklable campaign task: ``task(m)`` runs validation iteration m with the estimate
@@ -318,7 +316,10 @@ class ICLValidationTask:
     problem: ICLProblem = ICLProblem()
 
     def __call__(self, m: int) -> dict:
-        ctrl = _CONTROLLERS.setdefault(self.problem, ICLController(self.problem))
+        cache = worker_cache("icl", self.problem)
+        if "controller" not in cache:
+            cache["controller"] = ICLController(self.problem)
+        ctrl = cache["controller"]
         ctrl.use_scaled(Polytope(np.array(self.A), np.array(self.b)))
         res = ctrl.iteration(_disturbances(self.problem, [self.seed, 999], m))
         return {"violated": res.violated, "cost": res.cost, "stopped": res.stopped}

@@ -2,7 +2,7 @@
 an ``index.html`` gallery: per scenario its title, its claims with the text's and the measured
 value, the verdict, the figures, wall time, seed and the package version.
 
-Verdicts come from each scenario's own ``CLAIMS`` (``casadi_rmpc.claims``), evaluated by
+Verdicts come from each scenario's own ``CLAIMS`` (``casadi_rmpc.experiments.claims``), evaluated by
 ``casadi-rmpc run`` on its results, never from here: "reproduced" means every claim holds,
 "differs" lists those that do not (or could not be measured), a scenario without claims says so,
 and one that raises or runs past ``--timeout`` is reported as such (the report still completes).
@@ -23,9 +23,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
-from .errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
-from ._optional import check_extras
+from .. import __version__
+from ..errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
+from .._optional import check_extras
+from . import runner
+from .claims import evaluate_claims
 from .outputs import check_writable, now_iso, write_json
 
 __all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_markdown"]
@@ -33,7 +35,7 @@ __all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_mark
 
 def verdict(results: dict) -> tuple[str, list]:
     """("reproduced" | "differs" | "no claim recorded", the names of the claims that do not hold)
-    from the ``claim_checks`` that ``casadi-rmpc run`` evaluated (casadi_rmpc.claims); a claim
+    from the ``claim_checks`` that ``casadi-rmpc run`` evaluated (casadi_rmpc.experiments.claims); a claim
     with nothing to compare (holds None) does not hold."""
     checks = results.get("claim_checks") or []
     if not checks:
@@ -51,6 +53,7 @@ class ScenarioTask:
     claims are evaluated anew on it (the entry says "reused")."""
 
     ids: tuple
+    modules: tuple
     out: str
     fast: bool
     seed: int
@@ -58,24 +61,18 @@ class ScenarioTask:
     reuse: bool = False
 
     def __call__(self, i: int) -> dict:
-        import inspect
-
-        from . import scenarios
-
         sid = self.ids[int(i)]
-        module = scenarios.load(sid)
-        campaign = "workers" in inspect.signature(module.run).parameters
+        module = runner.load_module(self.modules[int(i)])
+        campaign = runner.runs_campaign(module)
         t0 = time.perf_counter()
         folder = Path(self.out) / sid
         base = {"id": sid, "summary": module.SUMMARY}
         previous = self._reusable(folder, sid) if self.reuse else None
         if previous is not None:
-            from .claims import evaluate_claims
-
             previous["claim_checks"] = evaluate_claims(getattr(module, "CLAIMS", ()), previous)
             return {**_complete(base, previous), "reused": True}
         try:
-            results = self._run(sid, folder, campaign)
+            results = self._run(module, sid, folder, campaign)
         except subprocess.TimeoutExpired:
             return {**base, "status": "timeout", "error": f"no result within {self.timeout:g} s",
                     "wall_time_s": time.perf_counter() - t0}
@@ -91,11 +88,10 @@ class ScenarioTask:
         r = json.loads(path.read_text())
         return r if (r.get("scenario"), r.get("fast"), r.get("seed")) == (sid, self.fast, self.seed) else None
 
-    def _run(self, sid: str, folder: Path, campaign: bool) -> dict:
+    def _run(self, module, sid: str, folder: Path, campaign: bool) -> dict:
         if self.timeout is None:
-            from .cli import run_scenario
-
-            return run_scenario(sid, self.fast, self.seed, folder, force=True, **({"workers": 1} if campaign else {}))
+            return runner.run_scenario(module, sid, self.fast, self.seed, folder, force=True,
+                                       **({"workers": 1} if campaign else {}))
         argv = ["run", sid, "--seed", str(self.seed), "--out", str(folder), "--force",
                 *(["--fast"] if self.fast else []), *(["--workers", "1"] if campaign else [])]
         cmd = [sys.executable, "-c", f"import sys; from casadi_rmpc.cli import main; sys.exit(main({argv!r}))"]
@@ -128,20 +124,20 @@ def _complete(base: dict, results: dict) -> dict:
             "figures": [str(f) for f in results.get("figures", [])]}
 
 
-def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=None, scheduler=None,
+def run_report(out, registry, *, fast: bool = False, only=None, seed: int = 0, workers=None, scheduler=None,
                timeout: float | None = None, reuse: bool = False) -> list[dict]:
-    """Run the scenarios (all, or ``only``) and write the report into ``out``; returns the
-    entries. With ``only``, the entries of the other scenarios already in ``out/report.json``
+    """Run the scenarios of ``registry`` (id -> module path, in report order; the CLI passes
+    ``casadi_rmpc.scenarios.REGISTRY``), all or ``only``, and write the report into ``out``;
+    returns the entries. With ``only``, the entries of the other scenarios already in ``out/report.json``
     (from a run in the same mode and seed) are kept, so one scenario can be re-run into a full
     report. ``timeout``: seconds per scenario; ``reuse``: evaluate the claims of results already in
     ``out`` instead of running again (see ``ScenarioTask``)."""
-    from . import scenarios
     from .montecarlo import run_campaign
 
-    ids = tuple(only) if only else tuple(scenarios.ids())
-    unknown = [i for i in ids if i not in scenarios.REGISTRY]
+    ids = tuple(only) if only else tuple(registry)
+    unknown = [i for i in ids if i not in registry]
     if unknown:
-        raise UnknownScenarioError(scenarios.unknown_message(unknown[0]))
+        raise UnknownScenarioError(f"unknown scenario {unknown[0]!r}; known: {', '.join(registry)}")
     if timeout is not None and not timeout > 0:
         raise InvalidArgumentError(f"timeout must be positive seconds; got {timeout}")
     out = Path(out)
@@ -149,12 +145,12 @@ def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=Non
     if scheduler is not None and isinstance(scheduler, str):
         check_extras(("dist",), "report --scheduler")
     if reuse:
-        reusable = [sid for sid in ids if ScenarioTask(ids, str(out), fast, seed)._reusable(out / sid, sid)]
+        reusable = [sid for sid in ids if ScenarioTask(ids, (), str(out), fast, seed)._reusable(out / sid, sid)]
         if not reusable:  # an empty or foreign folder would silently become a whole new run
             mode = "fast" if fast else "full"
             raise RunFolderError(f"--reuse: {out} holds no complete {mode}-mode results of seed {seed} for "
                                  f"{'these scenarios' if only else 'any scenario'}; run the report without --reuse")
-    task = ScenarioTask(ids, str(out), fast, seed, timeout, reuse)
+    task = ScenarioTask(ids, tuple(registry[sid] for sid in ids), str(out), fast, seed, timeout, reuse)
     try:
         res = run_campaign(task, list(range(len(ids))), workers=workers, scheduler=scheduler, desc="report")
     except KeyboardInterrupt:
@@ -166,9 +162,9 @@ def run_report(out, *, fast: bool = False, only=None, seed: int = 0, workers=Non
             fresh[sid] = res.results[i]
         else:  # the worker itself died: still one line of the report
             fresh[sid] = {"id": sid, "status": "failed", "error": res.failures[i].strip().splitlines()[-1],
-                          "summary": scenarios.load(sid).SUMMARY}
+                          "summary": runner.load_module(registry[sid]).SUMMARY}
     kept = _previous_entries(out, fast, seed) if only else {}
-    entries = [fresh.get(sid) or kept[sid] for sid in scenarios.ids() if sid in fresh or sid in kept]
+    entries = [fresh.get(sid) or kept[sid] for sid in registry if sid in fresh or sid in kept]
     write_report(entries, out, fast=fast, seed=seed)
     return entries
 
@@ -254,7 +250,7 @@ def write_report(entries: list, out, *, fast: bool, seed: int) -> None:
     title = f"casadi_rmpc reproduction report ({mode} mode, seed {seed}, version {__version__})"
     lines = [f"# {title}", "",
              "Generated by `casadi-rmpc report`: every claim below is declared in its scenario's module "
-             "(`CLAIMS`, see `casadi_rmpc.claims`) and checked on that scenario's own `results.json`. "
+             "(`CLAIMS`, see `casadi_rmpc.experiments.claims`) and checked on that scenario's own `results.json`. "
              "A *guarantee* is a property the theory proves (it must hold in every run); a *reproduction* "
              "compares a published number within the stated tolerance.", ""]
     reused = sum(bool(e.get("reused")) for e in entries)

@@ -30,10 +30,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InvalidArgumentError, PlantError
-from .trajopt.leader import leader_nmpc
-from .runtime.protocols import Source, Step
-from .systems.rod import RodParameters, follower_state, rod_transport, swap_roles
+from ..errors import InvalidArgumentError, PlantError
+from ..experiments.montecarlo import worker_cache
+from ..trajopt.leader import leader_nmpc
+from ..runtime.protocols import Source, Step
+from ..systems.rod import RodParameters, follower_state, rod_transport, swap_roles
 
 __all__ = ["Layout", "random_layout", "lidar_scan", "rod_hits", "ObstacleMemory", "Config", "TrialResult",
            "run_trial", "LeaderController", "RodPeriodPlant", "TransportTask", "RodModelPlant", "follower_reaction", "infer_critical_point", "STRATEGIES", "LeaderFollowerTrial", "CHOICES", "S0", "S_TAR"]
@@ -492,7 +493,7 @@ def run_trial(strategy: str, layout: Layout, solver, cfg: Config = Config(), *, 
     ``runtime.run_loop``: the leader is the Controller, the rod with the period's later events
     (the follower at t + δ, the leader's inference and the switch at t + T_s) the Plant, the
     transport the Task."""
-    from .runtime import run_loop
+    from ..runtime import run_loop
 
     if strategy not in STRATEGIES:
         raise InvalidArgumentError(f"strategy {strategy!r} unknown; valid: {', '.join(STRATEGIES)}")
@@ -536,13 +537,13 @@ class LeaderFollowerTrial:
     def __call__(self, s: int) -> dict:
         rest, plant_id = divmod(int(s), 2)
         layout_id, j = divmod(rest, 10)
-        cache = _WORKER.setdefault((self.capacity, self.library), {})
+        cache = worker_cache("leader_follower", self.capacity, self.library)
         if "solver" not in cache:
             cache["solver"], cache["kind"] = self._solver()
         layout = random_layout(np.random.default_rng([self.seed, layout_id]))
         plant = None
         if self.PLANTS[plant_id] == "mujoco":
-            from .plants.rod_mujoco import MujocoRodPlant
+            from ..plants.rod_mujoco import MujocoRodPlant
 
             plant = MujocoRodPlant(layout.boxes)
         out = run_trial(STRATEGIES[j], layout, cache["solver"], plant=plant).to_dict()
@@ -553,13 +554,10 @@ class LeaderFollowerTrial:
     def _solver(self):
         from pathlib import Path
 
-        from .solvers import NLPSolver
+        from ..solvers import NLPSolver
 
         if self.library is not None and Path(self.library).exists():
-            from .codegen.compile import load
+            from ..codegen.compile import load
 
             return load(self.library, leader_nmpc(capacity=self.capacity, call_nodes=True), "ipopt"), "compiled"
         return NLPSolver(leader_nmpc(capacity=self.capacity)), "interpreted"
-
-
-_WORKER: dict = {}

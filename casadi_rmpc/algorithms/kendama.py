@@ -38,11 +38,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import EmptySetError, InvalidArgumentError
-from .formulations.output_feedback import initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets
-from .runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
-from .sets import Box, Polytope
-from .systems import LTISystem
+from ..errors import EmptySetError, InvalidArgumentError
+from ..experiments.montecarlo import worker_cache
+from ..formulations.output_feedback import initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets
+from ..runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
+from ..sets import Box, Polytope
+from ..systems import LTISystem
 
 __all__ = ["CatchDesign", "design_catch", "catch_declaration", "state_set", "BallPredictor", "RelativeVelocityPlant",
            "CatchTask", "CatchController", "SwingUpPlan", "catch_rollout", "RolloutOutcome", "author_initial_state",
@@ -88,7 +89,7 @@ def relative_position(cup_ball, variant: str = "text") -> np.ndarray:
 
 def rest_offset(variant: str = "text") -> np.ndarray:
     """e with the ball at rest on the lips."""
-    from .plants.cup_ball import REST_OFFSET
+    from ..plants.cup_ball import REST_OFFSET
 
     return REST_OFFSET + _point(variant)
 
@@ -100,8 +101,7 @@ def author_e_tr(variant: str = "text") -> Polytope:
 
 def box_bounds(P: Polytope) -> tuple:
     """(lower, upper) of P's bounding box as tuples of floats (hashable, picklable: campaign cases)."""
-    V = P.vertices
-    return (tuple(float(v) for v in V.min(axis=0)), tuple(float(v) for v in V.max(axis=0)))
+    return tuple(tuple(float(v) for v in side) for side in P.bounds())
 
 
 def system() -> LTISystem:
@@ -135,8 +135,8 @@ class CatchDesign:
 
     def summary(self) -> dict:
         """Plain-JSON half-widths of the sets."""
-        half = lambda P: ((P.vertices.max(axis=0) - P.vertices.min(axis=0)) / 2).tolist() if not P.is_empty else None  # noqa: E731
-        return {"V_hat": [self.V_hat.vertices.min(axis=0).tolist(), self.V_hat.vertices.max(axis=0).tolist()],
+        half = lambda P: ((P.bounds()[1] - P.bounds()[0]) / 2).tolist() if not P.is_empty else None  # noqa: E731
+        return {"V_hat": [side.tolist() for side in self.V_hat.bounds()],
                 "R_est_half_width": half(self.sets.R_est), "R_con_half_width": half(self.sets.R_con),
                 "E_bar_half_width": half(self.sets.E_bar), "U_bar_half_width": half(self.sets.U_bar),
                 "e0_hat": None if self.e0_hat is None else self.e0_hat.tolist(), "feasible": self.feasible}
@@ -321,7 +321,7 @@ def author_initial_state(rng) -> tuple[np.ndarray, np.ndarray]:
     """The author's post-swing-up start: the ball's offset from the cup's point x ~ U[0.3158, 0.3492],
     z ~ U[0.2095, 0.2457] m and velocity ẋ ~ U[-1.4, -0.5], ż ~ U[0.5, 1.4] m/s, the cup at rest.
     Returns the MuJoCo joints (qpos 4, qvel 4) relative to the MJCF's home positions."""
-    from .plants.cup_ball import _BALL_HOME, _CUP_HOME
+    from ..plants.cup_ball import _BALL_HOME, _CUP_HOME
 
     offset = np.array([rng.uniform(0.3158, 0.3492), rng.uniform(0.2095, 0.2457)])  # from the cup's point
     v = np.array([rng.uniform(-1.4, -0.5), rng.uniform(0.5, 1.4)])
@@ -338,7 +338,7 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     (end to end); else ``initial`` = (qpos, qvel) from ``author_initial_state``, with the string
     slack-free (its limit switched off: the author's offsets exceed its 0.43 m). ``record``: keep
     the roll-out's e, y, ê and u in ``trace``."""
-    from .plants.cup_ball import CommandGain, CupVelocityServo
+    from ..plants.cup_ball import CommandGain, CupVelocityServo
 
     if swingup is not None:
         cup_ball.model.tendon_limited[:] = 1
@@ -434,14 +434,14 @@ class CatchCampaign:
     STRIDE = 100_000
 
     def __call__(self, seed: int) -> dict:
-        from .plants import Camera
-        from .plants.cup_ball import CupBallPlant
+        from ..plants import Camera
+        from ..plants.cup_ball import CupBallPlant
 
         c, r = divmod(int(seed), self.STRIDE)
         case = self.cases[c]
-        cache = _WORKER.setdefault((self.codegen_dir, self.reference, self.seed), {})
+        cache = worker_cache("kendama", self.codegen_dir, self.reference, self.seed)
         if "solver" not in cache:
-            from .codegen import compile_solver
+            from ..codegen import compile_solver
 
             ref = design_catch(Box(*self.reference[0]), Box(*self.reference[1]))
             cache["solver"] = compile_solver(catch_declaration(ref), self.codegen_dir)
@@ -461,9 +461,6 @@ class CatchCampaign:
             kwargs["initial"] = author_initial_state(rng)
         out = catch_rollout(cache["plant"], camera, cache["solver"], design, **kwargs)
         return out.to_dict()
-
-
-_WORKER: dict = {}
 
 
 def swingup_perturbation(rng) -> tuple[np.ndarray, float]:

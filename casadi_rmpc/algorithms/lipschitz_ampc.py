@@ -25,14 +25,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import EmptySetError
-from .formulations import UncertaintySDP, lipschitz_adaptive_mpc
-from .learning.lipschitz import EllipseBound, LipschitzData, box_ellipse, point_qc_matrix, qc_matrix
-from .sets import Box, Polytope, maximal_robust_positive_invariant
-from .solvers import QPSolver
-from .solvers.sdp import solve_sdp
-from .solvers.solution import Status
-from .systems import LTISystem
+from ..errors import EmptySetError
+from ..formulations import UncertaintySDP, lipschitz_adaptive_mpc
+from ..learning.lipschitz import EllipseBound, LipschitzData, box_ellipse, point_qc_matrix, qc_matrix
+from ..sets import Box, Polytope, maximal_robust_positive_invariant
+from ..solvers import QPSolver
+from ..solvers.sdp import solve_sdp
+from ..solvers.solution import Status
+from ..systems import LTISystem
 
 __all__ = ["LipschitzProblem", "LipschitzAMPC", "StepRecord", "CHOICES"]
 
@@ -108,8 +108,7 @@ class LipschitzAMPC:
         self.sdp_failures = 0  # SDP answers refused (not optimal, or the LMI did not re-check)
         self.terminal = None
         self.Pd_X: Polytope | None = None
-        V = self.X.vertices
-        self._X_bounds = (V.min(axis=0), V.max(axis=0))
+        self._X_bounds = self.X.bounds()
         self._Pd_bounds = None
         self.terminal_history: list[dict] = []  # every (5.13) recomputation: data count, area
         self.solver = None
@@ -180,8 +179,7 @@ class LipschitzAMPC:
         if XN is None:
             return False
         self.Pd_X, self.terminal = B, XN
-        V = B.vertices
-        self._Pd_bounds = (V.min(axis=0), V.max(axis=0))
+        self._Pd_bounds = B.bounds()
         p = self.problem
         d = lipschitz_adaptive_mpc(self.system, self.K, self.X, self.U, N=p.N, Q=self.Qm, R=self.Rm, P=self.P,
                                    terminal_set=XN)

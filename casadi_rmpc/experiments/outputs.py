@@ -20,7 +20,7 @@ import json
 import os
 from pathlib import Path
 
-from .errors import RunFolderError
+from ..errors import RunFolderError
 
 __all__ = ["RunFolder", "write_json", "check_writable", "now_iso"]
 
@@ -63,7 +63,7 @@ class RunFolder:
         self.record = {}
 
     def __enter__(self) -> "RunFolder":
-        from . import __version__
+        from .. import __version__
 
         if self.path.exists() and not self.path.is_dir():
             raise RunFolderError(f"--out {self.path} is a file, not a folder")
