@@ -13,7 +13,7 @@ from casadi_rmpc.experiments.codegen_check import codegen_report
 from casadi_rmpc.formulations import disturbance_feedback_mpc, shrinking_tube_mpc
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
-from casadi_rmpc.scenarios.problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 
 
 def _rss_kib() -> int:

@@ -9,7 +9,7 @@ from casadi_rmpc.sets import (
     maximal_robust_positive_invariant,
     minimal_rpi_outer,
 )
-from casadi_rmpc.scenarios.problems import p2_25, p2_54
+from casadi_rmpc.formulations.problems import p2_25, p2_54
 
 from .timing import measure
 

@@ -33,7 +33,7 @@ from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats
 
 from ._lti import progress_bar
-from .problems import p6_23
+from casadi_rmpc.formulations.problems import p6_23
 
 E14_R_LQR_GRID = (10.0, 5.0, 3.0, 2.0, 1.0)
 E14_T = 25
@@ -246,7 +246,7 @@ def lpv_setup():
     from casadi_rmpc.formulations import simple_robust_mpc
     from casadi_rmpc.systems import LPVSystem
 
-    from .problems import p6_7
+    from casadi_rmpc.formulations.problems import p6_7
 
     prob = p6_7()
     system = LPVSystem.affine(prob["A0"], prob["B0"], prob["A_list"], prob["B_list"], prob["Theta0"])

@@ -29,7 +29,7 @@ from casadi_rmpc.solvers import QPSolver, SolverBank, circle_directions, directi
 from casadi_rmpc.solvers.roa import certified_roa
 
 from ._lti import progress_bar
-from .problems import K_CH3, K_CH4, KZ_E06, KZ_E09, p2_25, p2_54  # noqa: F401 - re-exported for the scenarios
+from casadi_rmpc.formulations.problems import K_CH3, K_CH4, KZ_E06, KZ_E09, p2_25, p2_54  # noqa: F401 - re-exported for the scenarios
 
 CHOICES = {
     "directions": "n_v unit vectors evenly spaced on the circle (𝒱 unspecified)",

@@ -16,7 +16,7 @@ from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.solvers.roa import certified_roa
 
-from .problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 
 LABELS = {"shrinking_tube": "Shrinking tube (2.20)", "rigid_tube": "Rigid tube (2.24)",
           "disturbance_feedback": "Disturbance feedback (2.29)"}

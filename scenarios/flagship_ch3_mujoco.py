@@ -32,8 +32,8 @@ from casadi_rmpc.solvers import SolverBank
 from casadi_rmpc.timing import time_calls
 
 from ._lti import progress_bar, stage
-from .problems import K_CH3 as K
-from .problems import p2_54
+from casadi_rmpc.formulations.problems import K_CH3 as K
+from casadi_rmpc.formulations.problems import p2_54
 
 SUMMARY = "Flagship: Ch. 3 robust MPC (P-2.54) compiled to C, run against a MuJoCo block on a rail"
 CLAIMS = (

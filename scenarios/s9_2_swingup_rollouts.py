@@ -28,11 +28,9 @@ import numpy as np
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
 from casadi_rmpc.experiments.montecarlo import rate
-from casadi_rmpc.errors import PlantError
 from casadi_rmpc.plants import CupBallPlant
-from casadi_rmpc.algorithms.kendama import swingup_perturbation
-from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET, CommandGain
-from casadi_rmpc.runtime import PlanController, run_loop
+from casadi_rmpc.algorithms.kendama import swingup_perturbation, swingup_rollout
+from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET
 from casadi_rmpc.codegen import build, generate, load
 from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer, transcribe
 from casadi_rmpc.trajopt.problems import SWINGUP, hover_guess, swingup_ocp, x_init  # noqa: F401 - re-exported (E24)
@@ -72,35 +70,6 @@ CHOICES = {
 }
 
 
-class _BallTrace:
-    """The roll-out's Task: measures the true state and records the ball's position at each step."""
-
-    def __init__(self, cup_ball):
-        self.cup_ball, self.balls = cup_ball, []
-
-    def measure(self, plant, k):
-        self.balls.append(self.cup_ball.ball_position())
-        return plant.state()
-
-    def done(self, k, x):
-        return False
-
-    def success(self, result):
-        return not result.stopped_early
-
-
-def rollout(plant, x0, F, gain: float = 1.0, feedback=None, plan=None, u_bounds=None):
-    """Apply F (N x 2) from x0 through the runtime loop, each input held over one control period
-    (DT / plant.dt physics steps); with ``feedback`` (gains K_i) u_i = F_i + K_i (x_i - plan_i).
-    Returns the states (N+1, 6), the relative position at N and the ball positions along the way."""
-    task = _BallTrace(plant)
-    res = run_loop(PlanController(F, plan, feedback, u_bounds), CommandGain(plant, gain), len(F), DT, x0=x0,
-                   task=task)
-    if not res.success:
-        raise PlantError(f"the roll-out stopped early: {res.stop_reason}")
-    return res.x, plant.relative_position(), np.array(task.balls + [plant.ball_position()])
-
-
 def model_mismatch(ocp, plant, traj) -> dict:
     """CasADi model vs MuJoCo along the plan: one step from each planned state, and the whole
     horizon open loop from x_init (RK4 and the text's Euler)."""
@@ -116,7 +85,7 @@ def model_mismatch(ocp, plant, traj) -> dict:
             pred = np.asarray(step(traj.x[k], traj.u[k], []), float).ravel()
             one = max(one, float(np.max(np.abs(xm - pred))))
         model_x = ocp.system.simulate(traj.x[0], traj.u, DT, method=method)
-        mj, _, _ = rollout(plant, traj.x[0], traj.u)
+        mj, _, _ = swingup_rollout(plant, traj.x[0], traj.u)
         dev = np.abs(mj - model_x).max(axis=0)
         out[method] = {"one_step_max_abs": one, "horizon_max_abs_per_state": dev.tolist(),
                        "horizon_max_abs_phi_rad": float(dev[2]), "horizon_max_abs_phidot_rad_s": float(dev[5]),
@@ -196,17 +165,17 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     e_open, e_fb, balls_end, first_balls = [], [], [], None
     for r in range(n_roll):
         dx0, gain = swingup_perturbation(rng)
-        xs, e, balls = rollout(plant, x0 + dx0, traj.u, gain)
+        xs, e, balls = swingup_rollout(plant, x0 + dx0, traj.u, gain)
         e_open.append(e)
         balls_end.append(balls[-1])
         first_balls = balls if first_balls is None else first_balls
-        _, e2, _ = rollout(plant, x0 + dx0, traj.u, gain, feedback=gains, plan=traj.x, u_bounds=ocp.u_bounds)
+        _, e2, _ = swingup_rollout(plant, x0 + dx0, traj.u, gain, feedback=gains, plan=traj.x, u_bounds=ocp.u_bounds)
         e_fb.append(e2)
     e_open, e_fb = np.array(e_open), np.array(e_fb)
     lo, hi = np.array(TEXT_E_TR[0]), np.array(TEXT_E_TR[1])
     inside = lambda E: int(np.sum(np.all((E >= lo) & (E <= hi), axis=1)))  # noqa: E731
     mismatch = model_mismatch(ocp, plant, traj)
-    _, e_nominal, balls_nominal = rollout(plant, x0, traj.u)
+    _, e_nominal, balls_nominal = swingup_rollout(plant, x0, traj.u)
     figs = [_figure(traj, balls_nominal, np.array(balls_end), e_open, e_fb, out / "fig9_2_swingup.png")]
     box = [e_open.min(axis=0).tolist(), e_open.max(axis=0).tolist()]
     # where x_f itself puts the ball relative to the cup (taut string): e = (-l sin φ, 0.09 + l cos φ)

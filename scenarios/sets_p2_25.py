@@ -15,7 +15,7 @@ from casadi_rmpc.sets import (
     minimal_rpi_outer,
 )
 
-from .problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 
 SUMMARY = "P-2.25 sets: mRPI outer approximation, maximal RPI X_N, shrinking-tube tightenings"
 CLAIMS = (

@@ -12,8 +12,8 @@ from casadi_rmpc.runtime import ShrinkingHorizonController, simulate
 from casadi_rmpc.sets import convex_hull
 from casadi_rmpc.solvers import QPSolver, circle_directions, direction_roa
 from casadi_rmpc.solvers.qp import Solution
-from casadi_rmpc.scenarios.problems import K_CH4 as K
-from casadi_rmpc.scenarios.problems import p2_54
+from casadi_rmpc.formulations.problems import K_CH4 as K
+from casadi_rmpc.formulations.problems import p2_54
 
 PROB = p2_54()
 SYS = PROB.system

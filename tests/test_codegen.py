@@ -18,8 +18,8 @@ from casadi_rmpc.formulations import (
 )
 from casadi_rmpc.algorithms.lrbf import LRBFController
 from casadi_rmpc.solvers import QPSolver
-from casadi_rmpc.scenarios.problems import K_CH4
-from casadi_rmpc.scenarios.problems import p2_25, p2_54
+from casadi_rmpc.formulations.problems import K_CH4
+from casadi_rmpc.formulations.problems import p2_25, p2_54
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -251,7 +251,7 @@ def test_a_truncated_or_corrupt_cached_library_is_detected_and_rebuilt(cut, tmp_
     warm_lib = build(generate_warm(d, tmp_path))
     warm_lib.write_bytes(warm_lib.read_bytes()[:1000])
     code = ("from casadi_rmpc.codegen import compile_solver; from casadi_rmpc.formulations import shrinking_tube_mpc;"
-            "from casadi_rmpc.scenarios.problems import p2_25; p = p2_25(); K, _ = p.system.lqr(p.Q, p.R);"
+            "from casadi_rmpc.formulations.problems import p2_25; p = p2_25(); K, _ = p.system.lqr(p.Q, p.R);"
             "d = shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=5, Q=p.Q, R=p.R);"
             f"assert compile_solver(d, {str(tmp_path)!r}).solve([1.0, 0.0]).success")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -7,7 +7,7 @@ import pytest
 from casadi_rmpc.codegen import cortex_m4_sizes, export, verify_export
 from casadi_rmpc.errors import ArtifactMismatchError, CodegenUnsupportedError
 from casadi_rmpc.formulations import shrinking_tube_mpc
-from casadi_rmpc.scenarios.problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 
 P = p2_25()
 K, _ = P.system.lqr(P.Q, P.R)

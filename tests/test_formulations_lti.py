@@ -18,7 +18,7 @@ from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver, direction_roa
 from casadi_rmpc.solvers.roa import circle_directions
 from casadi_rmpc.scenarios import ex2_2_duality_reformulation
-from casadi_rmpc.scenarios.problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 
 PROB = p2_25()
 K, P = PROB.system.lqr(PROB.Q, PROB.R)

@@ -16,7 +16,7 @@ from casadi_rmpc.sets import (
     succ,
 )
 from casadi_rmpc.systems import LTISystem
-from casadi_rmpc.scenarios.problems import p2_25, p2_54
+from casadi_rmpc.formulations.problems import p2_25, p2_54
 
 from independent import lp_support
 

@@ -8,7 +8,9 @@ pytest.importorskip("mujoco")
 from casadi_rmpc.errors import InvalidArgumentError  # noqa: E402
 from casadi_rmpc.plants import MujocoPlant  # noqa: E402
 from casadi_rmpc.errors import PlantError  # noqa: E402
-from casadi_rmpc.scenarios.flagship_ch3_mujoco import ASSET  # noqa: E402
+from casadi_rmpc.plants.mujoco_plant import asset_path  # noqa: E402
+
+ASSET = asset_path("block_rail.xml")
 
 
 def test_block_is_a_double_integrator():

@@ -16,7 +16,7 @@ from casadi_rmpc.runtime import AdaptiveController, MPCController
 from casadi_rmpc.sets import Box, Polytope
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.scenarios import _ch6
-from casadi_rmpc.scenarios.problems import p6_23, p6_7
+from casadi_rmpc.formulations.problems import p6_23, p6_7
 
 from independent import lp_support
 

@@ -16,7 +16,7 @@ from casadi_rmpc.runtime import SLSController, simulate  # noqa: E402
 from casadi_rmpc.sets import grid_points  # noqa: E402
 from casadi_rmpc.solvers.lmi import SLSConstrainedLQR  # noqa: E402
 from casadi_rmpc.solvers.sdp import solve_sdp  # noqa: E402
-from casadi_rmpc.scenarios.problems import p2_54  # noqa: E402
+from casadi_rmpc.formulations.problems import p2_54  # noqa: E402
 
 
 def hinf_by_frequency(G) -> float:

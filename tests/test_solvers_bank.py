@@ -5,7 +5,7 @@ import pytest
 
 from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.formulations import DeclarationBank, simple_robust_mpc
-from casadi_rmpc.scenarios.problems import K_CH3, p2_54
+from casadi_rmpc.formulations.problems import K_CH3, p2_54
 from casadi_rmpc.solvers import QPSolver, SolverBank, Status
 
 P = p2_54()

@@ -8,7 +8,7 @@ import pytest
 
 from casadi_rmpc.errors import InvalidArgumentError, NotAQPError, SolverError
 from casadi_rmpc.formulations import DeclarationBuilder, disturbance_feedback_mpc, shrinking_tube_mpc
-from casadi_rmpc.scenarios.problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.solvers import QPSolver, Solution, Status
 
 P = p2_25()

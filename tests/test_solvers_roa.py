@@ -3,7 +3,7 @@
 import numpy as np
 
 from casadi_rmpc.formulations import shrinking_tube_mpc
-from casadi_rmpc.scenarios.problems import p2_25
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.solvers import QPSolver, circle_directions, direction_roa
 
 P = p2_25()

@@ -4,7 +4,7 @@ import pytest
 from casadi_rmpc.errors import DimensionError
 from casadi_rmpc.sets import Box
 from casadi_rmpc.systems import LPVSystem, LTISystem, dlqr
-from casadi_rmpc.scenarios.problems import p2_54
+from casadi_rmpc.formulations.problems import p2_54
 
 
 def test_lqr_of_p2_25_is_stabilizing_and_solves_the_riccati_equation():

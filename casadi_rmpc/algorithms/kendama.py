@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import EmptySetError, InvalidArgumentError
+from ..errors import EmptySetError, InvalidArgumentError, PlantError
 from ..experiments.montecarlo import worker_cache
 from ..formulations.output_feedback import initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets
 from ..runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
@@ -47,7 +47,7 @@ from ..systems import LTISystem
 
 __all__ = ["CatchDesign", "design_catch", "catch_declaration", "state_set", "BallPredictor", "RelativeVelocityPlant",
            "CatchTask", "CatchController", "SwingUpPlan", "catch_rollout", "RolloutOutcome", "author_initial_state",
-           "CatchCase", "CatchCampaign", "swingup_perturbation", "relative_position", "rest_offset", "author_e_tr",
+           "CatchCase", "CatchCampaign", "swingup_perturbation", "swingup_rollout", "BallTrace", "relative_position", "rest_offset", "author_e_tr",
            "VARIANTS", "CUP_POINTS", "box_bounds",
            "DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "AUTHOR_E_TR", "DECELERATION", "GRAVITY"]
 
@@ -315,6 +315,40 @@ class RolloutOutcome:
     def to_dict(self) -> dict:
         """Plain fields (picklable, JSON-able)."""
         return dict(self.__dict__)
+
+
+class BallTrace:
+    """The roll-out's Task: measures the true state and records the ball's position at each step."""
+
+    def __init__(self, cup_ball):
+        self.cup_ball, self.balls = cup_ball, []
+
+    def measure(self, plant, k):
+        """The true state; the ball's position is recorded."""
+        self.balls.append(self.cup_ball.ball_position())
+        return plant.state()
+
+    def done(self, k, x):
+        """A swing-up runs its whole plan."""
+        return False
+
+    def success(self, result):
+        """The plan ran to its end."""
+        return not result.stopped_early
+
+
+def swingup_rollout(plant, x0, F, gain: float = 1.0, feedback=None, plan=None, u_bounds=None):
+    """A swing-up on the MuJoCo cup-and-ball: apply F (N x 2) from x0 through the runtime loop, each input held over one control period
+    (DT / plant.dt physics steps); with ``feedback`` (gains K_i) u_i = F_i + K_i (x_i - plan_i).
+    Returns the states (N+1, 6), the relative position at N and the ball positions along the way."""
+    from ..plants.cup_ball import CommandGain
+
+    task = BallTrace(plant)
+    res = run_loop(PlanController(F, plan, feedback, u_bounds), CommandGain(plant, gain), len(F), DT, x0=x0,
+                   task=task)
+    if not res.success:
+        raise PlantError(f"the roll-out stopped early: {res.stop_reason}")
+    return res.x, plant.relative_position(), np.array(task.balls + [plant.ball_position()])
 
 
 def author_initial_state(rng) -> tuple[np.ndarray, np.ndarray]:

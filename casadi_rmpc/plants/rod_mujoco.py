@@ -44,8 +44,8 @@ def rod_mjcf(boxes, params: RodParameters = RodParameters(), timestep: float = 0
 
 
 class MujocoRodPlant:
-    """The rod among ``boxes`` in MuJoCo (see the module docstring); the interface of
-    ``leader_follower``'s plants: reset, state, advance(u, v, h), scan, collides, swap."""
+    """The rod among ``boxes`` in MuJoCo (see the module docstring); a ``plants.rod_world.RodPlant``:
+    reset, state, advance(u, v, h), scan, collides, swap."""
 
     def __init__(self, boxes, params: RodParameters = RodParameters(), timestep: float = 0.001):
         try:

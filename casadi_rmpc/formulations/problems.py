@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from casadi_rmpc.formulations import Problem
-from casadi_rmpc.sets import Box
-from casadi_rmpc.systems import LPVSystem, LTISystem
+from ..sets import Box
+from ..systems import LPVSystem, LTISystem
+from .problem import Problem
 
 __all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15"]
 
