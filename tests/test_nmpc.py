@@ -29,8 +29,8 @@ def segway():
 def _pendulum(**kw):
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     sys_ = NonlinearSystem(x, u, ca.vertcat(x[1], -ca.sin(x[0]) + u))
-    return OCP(sys_, 8, 0.1, stage_cost=lambda x, u, P: ca.sumsqr(x) + ca.sumsqr(u),
-               x_bounds=([-2, -2], [2, 2]), u_bounds=([-1], [1]), **kw)
+    kw.setdefault("stage_cost", lambda x, u, P: ca.sumsqr(x) + ca.sumsqr(u))
+    return OCP(sys_, 8, 0.1, x_bounds=([-2, -2], [2, 2]), u_bounds=([-1], [1]), **kw)
 
 
 def test_to_mpc_interface_and_shift(segway):
@@ -141,6 +141,27 @@ def test_nmpc_controller_ipopt_and_rti_close_the_loop(segway):
     assert np.max(np.abs(res.u - res_ip.u)) < 1e-2  # one SQP step per sample tracks the NLP's loop
     assert np.all(np.abs(res.u) <= 5 + 1e-9) and np.linalg.norm(res.x[-1]) < 1e-2
     assert all("preparation_s" in s.detail and "kkt" in s.detail for s in res.steps)
+
+
+def test_rti_prepares_once_per_sample_with_parameters(monkeypatch):
+    """With named parameters, the controller's preparation after each input is reused by the next
+    feedback (one preparation per sample, none inside the timed feedback); a changed parameter
+    or a second SQP iteration prepares again."""
+    ocp = _pendulum(parameters={"ref": [0.0]}, stage_cost=lambda x, u, P: ca.sumsqr(x - ca.vertcat(P["ref"], 0))
+                    + ca.sumsqr(u))
+    rti = RTISolver(RTIScheme(ocp.to_mpc()))
+    calls = []
+    real = rti._prepare_packed
+    monkeypatch.setattr(rti, "_prepare_packed", lambda p: calls.append(p.copy()) or real(p))
+    ctrl = NMPCController(rti, ref=[0.1])
+    res = simulate(ctrl, ModelPlant(ocp.system, ocp.dt, "rk4"), np.array([0.3, 0.0]), 5)
+    assert not res.faults and len(calls) == 5 + 1  # the first sample's own, then one after each input
+    assert all(c[rti.declaration.parameters["ref"][0]] == 0.1 for c in calls)
+    rti.solve(np.array([0.3, 0.0]), ref=[0.1])
+    assert len(calls) == 6  # prepared by the controller after its last input
+    rti.solve(np.array([0.3, 0.0]), ref=[0.2])
+    rti.solve(np.array([0.3, 0.0]), iterations=2, ref=[0.2])
+    assert len(calls) == 9
 
 
 def test_nmpc_controller_faults_fall_back_to_the_shifted_plan(segway):

@@ -305,6 +305,7 @@ class RTISolver:
         self._p = d.pack()
         self._p_default = self._p.copy()
         self._state = d.state_slice
+        self._not_state = np.setdiff1d(np.arange(d.n_p), np.arange(d.n_p)[self._state])
         self._x0_lo, self._x0_hi = d.lbz[d.mpc.state_variable], d.ubz[d.mpc.state_variable]
         self._x0_free = not (np.isfinite(self._x0_lo).any() or np.isfinite(self._x0_hi).any())
         self._z = d.z_init.copy()
@@ -342,8 +343,18 @@ class RTISolver:
     def prepare(self, **params) -> float:
         """The preparation phase at the current guess with ``params`` (before the measurement);
         returns its time in seconds."""
+        return self._prepare_packed(self._pack(params))
+
+    def _pack(self, params: dict) -> np.ndarray:
+        return self.declaration.pack(**params) if params else self._p_default
+
+    def _prepared_for(self, p: np.ndarray) -> bool:
+        """Whether the last preparation holds for parameter vector ``p`` (x_meas aside)."""
+        return self._prepared and np.array_equal(p[self._not_state], self._p[self._not_state])
+
+    def _prepare_packed(self, p: np.ndarray) -> float:
         x_meas = self._p[self._state].copy()
-        self._p[:] = self.declaration.pack(**params) if params else self._p_default
+        self._p[:] = p
         self._p[self._state] = x_meas
         t = time.perf_counter()
         ok = self._prepare()
@@ -384,10 +395,10 @@ class RTISolver:
     def solve(self, x, *, iterations: int = 1, shift: bool = True, **params) -> Solution:
         """``iterations`` SQP steps from the current guess for measured state ``x`` (prepare +
         feedback each), then (``shift``) the guess is shifted one stage for the next sample."""
-        prep = 0.0
+        prep, p = 0.0, self._pack(params)
         for i in range(int(iterations)):
-            if not self._prepared or i or params:
-                prep += self.prepare(**params)
+            if i or not self._prepared_for(p):  # e.g. NMPCController prepared it after the last input
+                prep += self._prepare_packed(p)
             sol = self.feedback(x)
             if not sol.success:
                 break
