@@ -64,7 +64,8 @@ class TrajectoryOptimizer:
         if xs is not None or us is not None or extras:
             kwargs["z_init"] = self.layout.pack_guess(xs, us, extras)
         sol = self.solver.solve(x_init=x_init, **params, **kwargs)
-        X, U, E = self.layout.unpack(sol.z, self.declaration.pack(x_init=x_init, **params))
+        p = self.declaration.pack(x_init=x_init, **params) if self.layout.states_need_parameters else None
+        X, U, E = self.layout.unpack(sol.z, p)
         return Trajectory(X, U, E, sol, self.ocp.dt)
 
     def tvlqr_gains(self, traj: Trajectory, Q, R, QN=None, method: str = "rk4") -> list[np.ndarray]:

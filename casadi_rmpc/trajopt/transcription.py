@@ -22,6 +22,7 @@ state rows, ``u0`` is the applied input and ``MPCInterface.shift`` the one-stage
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -127,16 +128,24 @@ class TrajectoryLayout:
     #: rows of g that hold the dynamics x_{k+1} = F(x_k, u_k) (multiple shooting; one block per stage)
     dynamics_rows: np.ndarray | None = None
 
+    @property
+    def states_need_parameters(self) -> bool:
+        """Single shooting: the states are expressions of (z, p), not entries of z."""
+        return isinstance(self.transcription, SingleShooting)
+
+    @cached_property
+    def _states_fn(self) -> ca.Function:
+        d = self.declaration
+        return ca.Function("states", [d.z, d.p], [d.outputs["x"]])
+
     def unpack(self, z, p=None):
         """(xs, us, extras) from a decision vector; single shooting computes the states from the
         declaration's output ``x`` and needs the parameter vector ``p``."""
         z = np.asarray(z, float)
-        if isinstance(self.transcription, SingleShooting):
+        if self.states_need_parameters:
             if p is None:
                 raise InvalidArgumentError("a single-shooting layout computes its states: pass the parameter vector p")
-            d = self.declaration
-            x = ca.Function("states", [d.z, d.p], [d.outputs["x"]])(z, np.asarray(p, float))
-            xs = np.asarray(x).reshape(-1, self.ocp.system.nx)
+            xs = np.asarray(self._states_fn(z, np.asarray(p, float))).reshape(-1, self.ocp.system.nx)
         else:
             xs = z[self.x_index]
         return xs, z[self.u_index], {k: z[v] for k, v in self.extra_index.items()}
