@@ -135,7 +135,7 @@ class CatchDesign:
 
     def summary(self) -> dict:
         """Plain-JSON half-widths of the sets."""
-        half = lambda P: ((P.bounds()[1] - P.bounds()[0]) / 2).tolist() if not P.is_empty else None  # noqa: E731
+        half = lambda P: (np.subtract(*P.bounds()[::-1]) / 2).tolist() if not P.is_empty else None  # noqa: E731
         return {"V_hat": [side.tolist() for side in self.V_hat.bounds()],
                 "R_est_half_width": half(self.sets.R_est), "R_con_half_width": half(self.sets.R_con),
                 "E_bar_half_width": half(self.sets.E_bar), "U_bar_half_width": half(self.sets.U_bar),

@@ -203,7 +203,8 @@ def _one_iteration(solver: LRBFController, W_ctrl: Polytope, W_exact: Polytope, 
     sol = solver.solver.solve(x, **params)
     while not sol.success and scaled < 20:  # Remark 7.6: shrink Ŵ^j until t = 0 is feasible
         scaled += 1
-        c = 0.5 * sum(W_ctrl.bounds())
+        lo, hi = W_ctrl.bounds()
+        c = 0.5 * (lo + hi)
         W_ctrl = W_ctrl.translate(-c).scale(0.8).translate(c)
         params = solver.parameters(W_ctrl)
         sol = solver.solver.solve(x, **params)

@@ -14,6 +14,7 @@ report into the repository's REPRODUCTIONS.md.
 from __future__ import annotations
 
 import html
+import importlib
 import json
 import os
 import signal
@@ -62,12 +63,12 @@ class ScenarioTask:
 
     def __call__(self, i: int) -> dict:
         sid = self.ids[int(i)]
-        module = runner.load_module(self.modules[int(i)])
+        module = importlib.import_module(self.modules[int(i)])
         campaign = runner.runs_campaign(module)
         t0 = time.perf_counter()
         folder = Path(self.out) / sid
         base = {"id": sid, "summary": module.SUMMARY}
-        previous = self._reusable(folder, sid) if self.reuse else None
+        previous = _reusable(folder, sid, self.fast, self.seed) if self.reuse else None
         if previous is not None:
             previous["claim_checks"] = evaluate_claims(getattr(module, "CLAIMS", ()), previous)
             return {**_complete(base, previous), "reused": True}
@@ -81,12 +82,6 @@ class ScenarioTask:
                     "wall_time_s": time.perf_counter() - t0}
         return _complete(base, results)
 
-    def _reusable(self, folder: Path, sid: str) -> dict | None:
-        path = folder / "results.json"
-        if not path.exists():
-            return None
-        r = json.loads(path.read_text())
-        return r if (r.get("scenario"), r.get("fast"), r.get("seed")) == (sid, self.fast, self.seed) else None
 
     def _run(self, module, sid: str, folder: Path, campaign: bool) -> dict:
         if self.timeout is None:
@@ -114,6 +109,15 @@ class ScenarioTask:
         if proc.returncode != 0:
             raise ScenarioFailedError(f"exit {proc.returncode}: {(err or '').strip().splitlines()[-1:] or ''}")
         return json.loads((folder / "results.json").read_text())
+
+
+def _reusable(folder: Path, sid: str, fast: bool, seed: int) -> dict | None:
+    """The complete results.json of ``sid`` in ``folder`` from the same mode and seed, else None."""
+    path = folder / "results.json"
+    if not path.exists():
+        return None
+    r = json.loads(path.read_text())
+    return r if (r.get("scenario"), r.get("fast"), r.get("seed")) == (sid, fast, seed) else None
 
 
 def _complete(base: dict, results: dict) -> dict:
@@ -145,7 +149,7 @@ def run_report(out, registry, *, fast: bool = False, only=None, seed: int = 0, w
     if scheduler is not None and isinstance(scheduler, str):
         check_extras(("dist",), "report --scheduler")
     if reuse:
-        reusable = [sid for sid in ids if ScenarioTask(ids, (), str(out), fast, seed)._reusable(out / sid, sid)]
+        reusable = [sid for sid in ids if _reusable(out / sid, sid, fast, seed)]
         if not reusable:  # an empty or foreign folder would silently become a whole new run
             mode = "fast" if fast else "full"
             raise RunFolderError(f"--reuse: {out} holds no complete {mode}-mode results of seed {seed} for "
@@ -162,7 +166,7 @@ def run_report(out, registry, *, fast: bool = False, only=None, seed: int = 0, w
             fresh[sid] = res.results[i]
         else:  # the worker itself died: still one line of the report
             fresh[sid] = {"id": sid, "status": "failed", "error": res.failures[i].strip().splitlines()[-1],
-                          "summary": runner.load_module(registry[sid]).SUMMARY}
+                          "summary": importlib.import_module(registry[sid]).SUMMARY}
     kept = _previous_entries(out, fast, seed) if only else {}
     entries = [fresh.get(sid) or kept[sid] for sid in registry if sid in fresh or sid in kept]
     write_report(entries, out, fast=fast, seed=seed)

@@ -8,7 +8,6 @@ scenarios, so the library does not depend on its own application.
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import time
 from pathlib import Path
@@ -20,7 +19,7 @@ from ..errors import InvalidArgumentError
 from .claims import evaluate_claims
 from .outputs import RunFolder, check_writable
 
-__all__ = ["run_scenario", "scenario_extras", "supports", "jsonable", "load_module"]
+__all__ = ["run_scenario", "scenario_extras", "supports", "jsonable"]
 
 
 def jsonable(obj):
@@ -39,11 +38,6 @@ def jsonable(obj):
         f = float(obj)
         return f if np.isfinite(f) else str(f)
     return obj
-
-
-def load_module(path: str):
-    """The scenario module at dotted ``path`` (a registry's value)."""
-    return importlib.import_module(path)
 
 
 def scenario_extras(module) -> tuple:

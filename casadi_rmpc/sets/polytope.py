@@ -223,14 +223,6 @@ class Polytope:
         """The smallest box holding the set (see ``bounds``) as a Polytope."""
         return Box(*self.bounds())
 
-    def is_box(self, tol: float = 1e-12) -> bool:
-        """Whether the H-representation is exactly one row +e_i and one row -e_i per coordinate."""
-        n = self.dim
-        if self.n_constraints != 2 * n:
-            return False
-        I = np.eye(n)
-        return all(np.sum(np.all(np.abs(self._A - sgn * I[i]) < tol, axis=1)) == 1 for i in range(n) for sgn in (1, -1))
-
     def volume(self) -> float:
         """Lebesgue measure in R^n (0 for lower-dimensional sets)."""
         V = self._bounded_vertices("volume")
