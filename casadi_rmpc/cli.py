@@ -7,11 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from .errors import RmpcError, RunFolderError, UnknownScenarioError
 from .experiments import runner
 from .experiments.outputs import check_writable
+from .experiments.seeds import stream
 
 __all__ = ["main", "run_scenario", "STRICT_EXIT"]
 
@@ -74,11 +74,11 @@ def _codegen(args) -> int:
     from .experiments.outputs import write_json
 
     try:
-        module = scenarios.load(args.id)
+        rec = scenarios.record(args.id)
     except UnknownScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if not hasattr(module, "codegen_declarations"):
+    if rec.codegen_declarations is None:
         print(f"error: scenario {args.id} has no solver to generate", file=sys.stderr)
         return 2
     out = Path(args.out or Path("out") / args.id / "codegen")
@@ -86,12 +86,11 @@ def _codegen(args) -> int:
         raise RunFolderError(f"--out {out}: the C harness is built with make, which cannot take a path with a space")
     check_writable(out, "--out")
     report = {"scenario": args.id, "solvers": {}}
-    decls = module.codegen_declarations()
+    decls = rec.codegen_declarations()
     for i, (name, decl) in enumerate(decls.items(), start=1):
         print(f"[{i}/{len(decls)}] {name}: generate, build (gcc), check {args.samples} states against the "
               "interpreted solver, run the C harness ...", flush=True)
-        lim = 35.0 if decl.nx == 2 and "lrbf" in name else 9.0  # beyond X, so infeasible states are sampled
-        entry = codegen_report(name, decl, out, samples=args.samples, lim=lim)
+        entry = codegen_report(name, decl, out, samples=args.samples, lim=rec.codegen_box)
         report["solvers"][name] = entry
         print(f"    harness median {entry['harness_median_us']:.1f} us (p99 {entry['harness_p99_us']:.1f}), "
               f"python compiled {entry['python_compiled_median_us']:.0f} us, interpreted "
@@ -113,18 +112,18 @@ def _export(args) -> int:
     from .errors import CodegenUnsupportedError
     from .experiments.outputs import write_json
 
-    module = scenarios.load(args.id)
-    if not hasattr(module, "codegen_declarations"):
+    rec = scenarios.record(args.id)
+    if rec.codegen_declarations is None:
         print(f"error: scenario {args.id} has no solver to export", file=sys.stderr)
         return 2
     out = Path(args.out or Path("out") / args.id / "export")
     check_writable(out, "--out")
-    decls = module.codegen_declarations()
+    decls = rec.codegen_declarations()
     report, ok = {"scenario": args.id, "controllers": {}}, True
     for i, (name, decl) in enumerate(decls.items(), start=1):
         print(f"[{i}/{len(decls)}] {name}: export, clean-room build, {args.samples} states against Python ...",
               flush=True)
-        states = np.random.default_rng(args.seed).uniform(-9.0, 9.0, (args.samples, decl.nx))
+        states = stream(args.seed, "codegen_states").uniform(-rec.codegen_box, rec.codegen_box, (args.samples, decl.nx))
         try:
             folder = export(decl, out, name, states=states, force=args.force)
         except CodegenUnsupportedError as exc:

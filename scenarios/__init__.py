@@ -10,7 +10,7 @@ import importlib
 
 from casadi_rmpc.errors import UnknownScenarioError
 
-__all__ = ["REGISTRY", "ids", "load", "describe", "unknown_message"]
+__all__ = ["REGISTRY", "ids", "load", "record", "describe", "unknown_message"]
 
 #: scenario id -> module (ids follow SCENARIOS.md)
 REGISTRY: dict[str, str] = {
@@ -54,10 +54,8 @@ def ids() -> list[str]:
 
 def describe(scenario_id: str) -> tuple[str, str]:
     """(title, what it supports) of a registered scenario, for ``casadi-rmpc list``."""
-    from casadi_rmpc.experiments.runner import supports
-
-    module = load(scenario_id)
-    return module.SUMMARY, "supports: " + (", ".join(supports(module)) or "run")
+    rec = record(scenario_id)
+    return rec.summary, "supports: " + (", ".join(rec.supports) or "run")
 
 
 def unknown_message(scenario_id: str) -> str:
@@ -70,3 +68,10 @@ def load(scenario_id: str):
     if scenario_id not in REGISTRY:
         raise UnknownScenarioError(unknown_message(scenario_id))
     return importlib.import_module(REGISTRY[scenario_id])
+
+
+def record(scenario_id: str):
+    """The ``ScenarioRecord`` of a registered scenario (what its module declares, read once)."""
+    from casadi_rmpc.experiments.runner import ScenarioRecord
+
+    return ScenarioRecord.of(scenario_id, load(scenario_id))

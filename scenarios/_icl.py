@@ -3,8 +3,8 @@ validation of each final set (ε̂, average cost) and V* with the true constrain
 
 Choices the text leaves open (recorded in every results.json through ``CHOICES``):
 * β = 1e-7 (the author's code), so N_it = 46 (ε = 0.3) and 24 (ε = 0.5);
-* w uniform on W; iteration j of case c draws from ``default_rng([seed, c, j])``; the 100
-  validation sequences are the same for every set (``default_rng([[seed, 999], m])``);
+* w uniform on W; iteration j of case c draws from ``stream([seed, c], j)``; the 100
+  validation sequences are the same for every set (``stream([seed, 999], m)``);
 * the SVM: scikit-learn's SVC with the RBF kernel and its defaults (C = 1, gamma = 'scale'),
   feasible = 1; 1000 test points uniform in the known box before each update;
 * the warm start: 40 states uniform in the known box plus x_S and x_ref (the author's code); the

@@ -7,6 +7,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES, LipschitzAMPC
+from casadi_rmpc.experiments.seeds import stream
 
 from ._lti import progress_bar
 
@@ -28,7 +29,7 @@ class QueryLog:
 def explore_with_queries(seed: int, budget=None):
     ctrl = LipschitzAMPC(budget=budget)
     log = QueryLog()
-    js = ctrl.explore(np.random.default_rng(seed), callback=log)
+    js = ctrl.explore(stream(seed), callback=log)
     d = ctrl.problem.d
     inside = all(E is None or E.contains(d(x)) for row in log.ellipses for E, x in zip(row, QUERY_POINTS))
     traces = [[None if E is None else E.trace for E in row] for row in log.ellipses]
@@ -55,12 +56,12 @@ def closed_loop(ctrl, T: int):
 
 def monte_carlo(runs: int, T: int, seed: int, budget=10) -> dict:
     bar = progress_bar("E13 Monte Carlo")
-    seeds = [seed * 1000 + i for i in range(runs)]
+    seeds = [(seed, "run", i) for i in range(runs)]
     tot = {"runs": runs, "steps": 0, "state_violations": 0, "input_violations": 0, "infeasible_steps": 0}
     sdp, qp, js, truth = [], [], [], True
     for sd in (bar(seeds) if bar else seeds):
         ctrl = LipschitzAMPC(budget=budget)
-        js.append(ctrl.explore(np.random.default_rng(sd))["j_feasible_at_x_S"])
+        js.append(ctrl.explore(stream(sd))["j_feasible_at_x_S"])
         recs, _, m = closed_loop(ctrl, T)
         for k in ("steps", "state_violations", "input_violations", "infeasible_steps"):
             tot[k] += m[k]

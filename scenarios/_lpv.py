@@ -25,11 +25,12 @@ from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShrinkingHorizonController, simulate
 from casadi_rmpc.sets import Polytope, convex_hull, grid_points, minimal_rpi_lpv, share_inside, union_area  # noqa: F401
 from casadi_rmpc.timing import stats, time_calls
-from casadi_rmpc.solvers import QPSolver, SolverBank, circle_directions, direction_roa
+from casadi_rmpc.solvers import QPSolver, SolverBank, direction_hull  # noqa: F401 - the scenarios call _lpv.direction_hull
 from casadi_rmpc.solvers.roa import certified_roa
 
 from ._lti import progress_bar
 from casadi_rmpc.formulations.problems import K_CH3, K_CH4, KZ_E06, KZ_E09, p2_25, p2_54  # noqa: F401 - re-exported for the scenarios
+from casadi_rmpc.experiments.seeds import seed_sequence
 
 CHOICES = {
     "directions": "n_v unit vectors evenly spaced on the circle (𝒱 unspecified)",
@@ -68,12 +69,6 @@ def alg1(N: int = 3, uncertainty: str = "time_invariant", terminal_set=None):
 
 
 # --------------------------------------------------------------------------- ROAs
-def direction_hull(declaration, n_dirs: int):
-    """Algorithm 2 (4.22) on one declaration: hull of the extreme feasible initial states."""
-    pts, ok = direction_roa(declaration, circle_directions(n_dirs))
-    return convex_hull(pts[ok]) if ok.sum() > 2 else None
-
-
 def lpv_z(K) -> tuple[Polytope, dict]:
     prob = p2_54()
     t = time.perf_counter()
@@ -146,7 +141,7 @@ def monte_carlo(make_controller, starts, steps: int, seed: int, X, U) -> dict:
                                      ("true_model", true_model, False)):
         tally = ClosedLoopTally()
         for i, x0 in enumerate(starts):
-            plant = LinearPlant(prob.system.nominal, prob.W, "vertex", seed=seed * 7919 + i, models=models,
+            plant = LinearPlant(prob.system.nominal, prob.W, "vertex", seed=seed_sequence(seed, "start", i), models=models,
                                 model_switching=switching)
             tally.add(simulate(make_controller(), plant, x0, steps), X, U, steps)
         out[label] = tally.to_dict()

@@ -17,14 +17,14 @@ ALPHAS = (0.05, 0.70)
 def campaign(fast: bool, seed: int, workers=None, scheduler=None) -> dict:
     J = 6 if fast else 30
     draws = 4 if fast else 100
-    seeds = [seed * 100000 + m for m in range(draws)]
+    runs_m = list(range(draws))  # run m draws from the streams of (seed, m)
     solver = cached_solver()  # built once here too: its size and build count go into the results
     t0 = time.perf_counter()
     runs, failures = {}, {}
     jobs = [("true", fam, 0.05) for fam in FAMILIES] + \
            [(meth, fam, a) for fam in FAMILIES for a in ALPHAS for meth in ("lrbf", "hull")]
     for meth, fam, a in jobs:
-        res = run_campaign(LRBFTask(meth, fam, a, J), seeds, workers=workers, scheduler=scheduler,
+        res = run_campaign(LRBFTask(meth, fam, a, J, seed), runs_m, workers=workers, scheduler=scheduler,
                            desc=f"{meth} {fam} α={a}")
         runs[(meth, fam, a)] = res.ok
         failures.update({f"{meth}/{fam}/{a}/{s}": tb.splitlines()[-1] for s, tb in res.failures.items()})
@@ -46,7 +46,7 @@ def campaign(fast: bool, seed: int, workers=None, scheduler=None) -> dict:
                 "scf_events_hull": [sum(r["iterations"][j]["scf"] for r in hu) for j in range(J)],
                 "builds_per_worker": max(r["builds"] for r in lr) if lr else None,
             })
-    return {"J": J, "draws": draws, "seeds": [seeds[0], seeds[-1]], "cases": cases, "failures": failures,
+    return {"J": J, "draws": draws, "seed": seed, "cases": cases, "failures": failures,
             "campaign_time_s": time.perf_counter() - t0, "qp_size": solver.declaration.size(),
             "terminal_template_rows": int(len(solver.rows)),
             "choices": {
@@ -109,6 +109,10 @@ def figure(cases, key_a, key_b, ylabel, title, path, labels=("LRBF", "convex hul
         ax.legend(fontsize=7)
     fig.suptitle(title)
     return plotting.save(fig, path)
+
+
+#: the codegen check's states: uniform in [-35, 35]^2, beyond X = [-30, 30]^2
+CODEGEN_BOX = 35.0
 
 
 def codegen_declarations() -> dict:

@@ -17,6 +17,7 @@ from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.solvers.roa import certified_roa
 
 from casadi_rmpc.formulations.problems import p2_25
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
 
 LABELS = {"shrinking_tube": "Shrinking tube (2.20)", "rigid_tube": "Rigid tube (2.24)",
           "disturbance_feedback": "Disturbance feedback (2.29)"}
@@ -75,13 +76,13 @@ def start_states(hull, n_inside: int, rng) -> np.ndarray:
 
 def monte_carlo(prob, solver, hull, n_inside: int, steps: int, seed: int) -> dict:
     """Closed loop from ROA vertices and interior points under the three disturbance samplers."""
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     starts = start_states(hull, n_inside, rng)
     tally = ClosedLoopTally()
     ctrl = MPCController(solver)
     for sampler in ("uniform", "vertex", "worst_case"):
         for i, x0 in enumerate(starts):
-            plant = LinearPlant(prob.system, prob.W, sampler, seed=seed * 100003 + i, X=prob.X)
+            plant = LinearPlant(prob.system, prob.W, sampler, seed=seed_sequence(seed, "start", i), X=prob.X)
             tally.add(simulate(ctrl, plant, x0, steps), prob.X, prob.U, steps)
     out = {k: v for k, v in tally.to_dict().items() if k != "backup_steps"}
     out.update({"samplers": ["uniform", "vertex", "worst_case"], "seed": seed, "starts": len(starts)})

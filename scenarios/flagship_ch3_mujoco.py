@@ -34,6 +34,7 @@ from casadi_rmpc.timing import time_calls
 from ._lti import progress_bar, stage
 from casadi_rmpc.formulations.problems import K_CH3 as K
 from casadi_rmpc.formulations.problems import p2_54
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
 
 SUMMARY = "Flagship: Ch. 3 robust MPC (P-2.54) compiled to C, run against a MuJoCo block on a rail"
 CLAIMS = (
@@ -41,6 +42,14 @@ CLAIMS = (
     Claim("no_input_violations", "Ch. 3 robust MPC on MuJoCo: no input constraint violated", "mujoco_loop/input_violations", "equals", 0, kind="guarantee"),
     Claim("no_fallbacks", "the compiled solvers never needed the fallback", "mujoco_loop/fallbacks", "equals", 0, kind="guarantee"),
     Claim("w_within_W", "the identified model's residuals lie in W (the plant fits P-2.54)", "identification/w_within_W", kind="guarantee"),
+    Claim("delta_A_in_P_A", "the identified A - Ā lies in P-2.54's P_A", "identification/delta_A_in_P_A", kind="guarantee"),
+    Claim("delta_B_in_P_B", "the identified B - B̄ lies in P-2.54's P_B", "identification/delta_B_in_P_B", kind="guarantee"),
+    Claim("compiled_as_interpreted", "every compiled horizon gives the interpreted solver's status on every checked state",
+          "codegen_checks/status_mismatches", "equals", 0, kind="guarantee"),
+    Claim("warm_as_interpreted", "the warm-started C backend gives the interpreted solver's status on every checked state",
+          "codegen_checks/warm_status_mismatches", "equals", 0, kind="guarantee"),
+    Claim("warm_harness_self_checks", "the stand-alone C harness of every horizon reproduces Python's answers",
+          "codegen_checks/warm_harness_self_checks_passed", kind="guarantee"),
 )
 USES_MUJOCO = True
 ASSET = "block_rail.xml"  # an MJCF asset of casadi_rmpc.plants
@@ -59,7 +68,7 @@ def in_vertex_hull(M, vertices) -> bool:
     return res.status == 0
 
 
-def make_plant(seed: int, force_bound: float):
+def make_plant(seed, force_bound: float):
     from casadi_rmpc.plants.mujoco_plant import MujocoPlant, asset_path
 
     hold = int(round(CONTROL_DT / 0.01))
@@ -99,7 +108,7 @@ def disturbance_residual(plant, A, B, rng, samples: int = 300) -> float:
 
 def run(fast: bool, seed: int, out: Path) -> dict:
     prob = p2_54()
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     stage("flagship", 1, 6, "declaring (3.8) for N_t = 1..5 and the terminal set (3.5)")
     t0 = time.perf_counter()
     bank = simple_robust_mpc(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R)
@@ -139,7 +148,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     for i, x0 in enumerate(starts):
         stage("flagship", 5, 6, f"  start {i + 1} of {len(starts)}: {steps} steps at 20 Hz")
         ctrl = MPCController(warm, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
-        res = run_loop(ctrl, make_plant(seed * 1000 + i, force_bound), steps, CONTROL_DT, x0=x0)
+        res = run_loop(ctrl, make_plant(seed_sequence(seed, "start", i), force_bound), steps, CONTROL_DT, x0=x0)
         viol_x += int(np.sum(~prob.X.contains(res.x, tol=1e-9)))
         viol_u += int(np.sum(~prob.U.contains(res.u, tol=1e-9)))
         faults += len(res.faults)
@@ -189,6 +198,10 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                         "control_dt_s": CONTROL_DT, "plant_dt_s": 0.01,
                         "latency_median_us": float(np.median(lat) * 1e6), "latency_p99_us": float(np.percentile(lat, 99) * 1e6)},
         "latency_us_per_horizon": table, "latency_us_all_horizons": total,
+        "codegen_checks": {"status_mismatches": sum(v["status_mismatches"] for v in table.values()),
+                           "warm_status_mismatches": sum(v["warm_status_mismatches"] for v in table.values()),
+                           "warm_harness_self_checks_passed": all(v["warm_harness_self_check_passed"]
+                                                                  for v in table.values())},
         "per_step_us": {"compiled_bank": per_step[0], "interpreted_bank": per_step[1], "warm_daqp_bank": per_step[2]},
         "loop_backend": {
             "ran": "warm-started DAQP (codegen.compile_solver), the fastest per step: "

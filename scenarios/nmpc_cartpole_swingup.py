@@ -36,6 +36,7 @@ from casadi_rmpc.runtime.nmpc import hold_guess
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.trajopt import CARTPOLE_TRANSCRIPTION, RTIScheme, RTISolver, cartpole_swingup_ocp, compile_rti
 from casadi_rmpc.trajopt.rti import rti_harness
+from casadi_rmpc.experiments.seeds import stream
 
 from ._rockit_peer import rockit_cartpole
 
@@ -87,7 +88,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     ipopt = NLPSolver(decl)
     controller = NMPCController(rti, steps_per_stage=STEPS_PER_STAGE, u_bounds=ocp.u_bounds)
     plant = CartPolePlant(seed=seed)
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     trials = 10 if fast else 100
     feedback_s, step_s, kkt, init = [], [], [], []
     successes = violations = misses = faults = 0

@@ -16,10 +16,11 @@ import numpy as np
 
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms import leader_follower as lf
+from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver
 
-from ._leader_follower import LABELS, draw_trial, solve_ms_summary
+from ._leader_follower import solve_ms_summary
 
 USES_MUJOCO = True
 SUMMARY = "§10.4.2: leader-follower rod transport, three strategies on one layout (Figs. 10.3-10.5)"
@@ -37,7 +38,7 @@ TEXT = {"no_learning": "collision (the rod hits the left-most obstacle on the fo
 def run(fast: bool, seed: int, out: Path) -> dict:
     from casadi_rmpc.plants.rod_mujoco import MujocoRodPlant
 
-    layout = lf.random_layout(np.random.default_rng([seed, 0]))
+    layout = lf.random_layout(stream(seed, 0))  # layout 0 of the 100-trial campaign
     solver = NLPSolver(leader_nmpc())
     runs = {plant: {s: lf.run_trial(s, layout, solver, record=True,
                                     plant=MujocoRodPlant(layout.boxes) if plant == "mujoco" else None).to_dict()
@@ -50,7 +51,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     fig, axes = plt.subplots(2, 3, figsize=(15, 10))
     for row, plant in zip(axes, runs):
         for ax, s in zip(row, lf.STRATEGIES):
-            draw_trial(ax, runs[plant][s], layout, f"{LABELS[s]} ({plant})")
+            lf.draw_trial(ax, runs[plant][s], layout, f"{lf.LABELS[s]} ({plant})")
     figs = [plotting.save(fig, out / "fig10_3_to_10_5_strategies.png")]
     keys = ("outcome", "steps", "switches", "solver_failures", "switch_mismatches", "follower_inference_error",
             "leader_inference_error", "buffer_overflow")

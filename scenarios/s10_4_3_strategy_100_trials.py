@@ -43,13 +43,13 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
 
         library = str(compile_solver(leader_nmpc(call_nodes=True), out / "codegen").library)
     task = lf.LeaderFollowerTrial(seed, library=library)
-    seeds = [(i * 10 + j) * 2 + k for i in range(layouts) for j in range(len(lf.STRATEGIES)) for k in range(2)]
+    runs = [(i, j, k) for i in range(layouts) for j in range(len(lf.STRATEGIES)) for k in range(len(task.PLANTS))]
     t0 = time.perf_counter()
-    res = run_campaign(task, seeds, workers=workers, scheduler=scheduler, desc="leader-follower trials")
+    res = run_campaign(task, runs, workers=workers, scheduler=scheduler, desc="leader-follower trials")
     wall = time.perf_counter() - t0
     plants = {}
     for k, plant in enumerate(task.PLANTS):
-        by = {s: [res.results[(i * 10 + j) * 2 + k] for i in range(layouts) if (i * 10 + j) * 2 + k in res.results]
+        by = {s: [res.results[(i, j, k)] for i in range(layouts) if (i, j, k) in res.results]
               for j, s in enumerate(lf.STRATEGIES)}
         trials = [t for ts in by.values() for t in ts]
         f_err = [t["follower_inference_error"] for t in trials]

@@ -7,6 +7,7 @@ ROA, containing 98% of it, and the tube MPC slower at every N than all our N_t t
 from __future__ import annotations
 
 from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.seeds import stream
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     share = _lpv.share_inside([tube_hull], polys, prob.X)
     cert = _lpv.tube15_certified(tube[best_N], n_dirs)  # the best horizon's ROA, certified both ways
 
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     xs = _lpv.starts_from(polys, 40 if fast else 200, scale=0.98)
     xs = np.vstack([xs, rng.uniform(-1, 1, (10, 2))])
     ours_t = _lpv.online_times(solvers, xs)

@@ -7,6 +7,7 @@ Text: Algorithm 1's ROA ≈ 1.04x the tube MPC's; 3x-20x faster online.
 from __future__ import annotations
 
 from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.seeds import stream
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     ours, theirs, best = hull.volume(), tube["area"], tubes[best_N]["area"]
     cert = _lpv.tube15_certified(tube, _lpv.n_directions(fast))  # the text's horizon, certified both ways
 
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     xs = np.vstack([hull.vertices * 0.98, rng.uniform(-1, 1, (10, 2))])
     if not fast:
         xs = np.vstack([xs, rng.dirichlet(np.ones(len(hull.vertices)), 150) @ hull.vertices])

@@ -6,6 +6,7 @@ Text: Algorithm 1's ROA ≈ 30% larger; lower online and offline times than [19]
 from __future__ import annotations
 
 from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.seeds import stream
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     prob, alg, solvers, offline = _lpv.alg1(N)
     hull = _lpv.direction_hull(alg.declarations[-1], _lpv.n_directions(fast))
     ell, rec = _lpv.tube19_ellipsoid(fast)
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     xs = np.vstack([hull.vertices * 0.98, rng.dirichlet(np.ones(len(hull.vertices)), 20 if fast else 150) @ hull.vertices])
     times = _lpv.online_times(solvers, xs)
     figs = [_lpv.roa_figure([("Algorithm 1, N = 3", [hull])], out / "roa.png",

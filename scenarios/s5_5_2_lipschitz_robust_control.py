@@ -6,10 +6,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES, LipschitzAMPC
+from casadi_rmpc.experiments.seeds import stream
 
 from . import _lipschitz
 
@@ -27,7 +27,7 @@ BUDGET = 10
 
 def run(fast: bool, seed: int, out: Path) -> dict:
     ctrl = LipschitzAMPC(budget=BUDGET)
-    js = ctrl.explore(np.random.default_rng(seed))
+    js = ctrl.explore(stream(seed))
     first = ctrl.terminal
     recs, X, m = _lipschitz.closed_loop(ctrl, T)
     mc = _lipschitz.monte_carlo(2 if fast else 20, 10 if fast else T, seed, BUDGET)

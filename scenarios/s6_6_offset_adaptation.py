@@ -15,6 +15,8 @@ import numpy as np
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.codegen import compile_solver
 
+from casadi_rmpc.algorithms import set_membership_ampc as sm
+
 from . import _ch6
 
 SUMMARY = "§6.6: Algorithm 4 with a learned offset set; Θ_t ∋ θ^a and 100 robust trajectories (Figs. 6.1, 6.2)"
@@ -28,24 +30,24 @@ SKEWED_E = [[1.0, 0.5], [0.0, 1.0]]  # a non-diagonal E, where the box template 
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:
-    prob, K, XN, r_lqr, tried, d = _ch6.e14_setup()
+    prob, K, XN, r_lqr, tried, d = sm.offset_setup()
     T = 10 if fast else _ch6.E14_T
     solver = compile_solver(d, out / "codegen")
-    mc = _ch6.e14_monte_carlo(solver, prob, 4 if fast else 100, T, seed, prob["X"], prob["U"])
+    mc = _ch6.e14_monte_carlo(solver, prob, 4 if fast else 100, T, seed, prob.X, prob.U)
 
-    r0, ctl0, log0, plant0 = _ch6.e14_run(solver, prob, seed, T)
-    grow = _ch6.e14_growing_run(prob, K, XN, 4 if fast else _ch6.E14_GROWING_T, seed)
-    identical = _ch6.set_areas(prob, r0.u, seed)
-    skewed = _ch6.set_areas(prob, r0.u, seed, E=SKEWED_E)
+    r0, ctl0, log0, plant0 = sm.offset_run(solver, prob, seed, T)
+    grow = sm.offset_growing_run(prob, K, XN, 4 if fast else _ch6.E14_GROWING_T, seed)
+    identical = sm.set_areas(prob, r0.u, seed)
+    skewed = sm.set_areas(prob, r0.u, seed, E=SKEWED_E)
     step_s = float(np.median(r0.latency_s))
     figs = [_ch6.fig_parameter_sets(log0.bounds, plant0.theta_history, out / "parameter_sets.png",
                                     "Fig. 6.1 (§6.6): Feasible Parameter Set evolution"),
-            _ch6.fig_trajectories(mc["trajectories"], prob["X"], out / "monte_carlo.png",
+            _ch6.fig_trajectories(mc["trajectories"], prob.X, out / "monte_carlo.png",
                                   f"Fig. 6.2 (§6.6): {mc['mc']['runs']} closed-loop trajectories"),
             _ch6.fig_growing_cost(grow, step_s, out / "growing_form_cost.png",
                                   "Growing (6.7) vs template parameter sets: time per step")]
     return {
-        "problem": prob["source"], "fast": fast, "N": prob["N"], "T": T,
+        "problem": prob.source, "fast": fast, "N": prob.N, "T": T,
         "K": K.tolist(), "R_LQR": r_lqr, "terminal_set_6_16": {"R_LQR_tried": tried, "area": XN.volume(),
                                                               "rows": XN.n_constraints},
         "mc": mc["mc"],
@@ -81,4 +83,4 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 
 
 def codegen_declarations() -> dict:
-    return {"offset_adaptive_N6": _ch6.e14_setup()[5]}
+    return {"offset_adaptive_N6": sm.offset_setup()[5]}

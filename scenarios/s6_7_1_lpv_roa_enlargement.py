@@ -18,6 +18,8 @@ import numpy as np
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.solvers import QPSolver
 
+from casadi_rmpc.algorithms import set_membership_ampc as sm
+
 from . import _ch6
 
 SUMMARY = "§6.7.1: LPV set-membership adaptation + Ch. 3 RMPC: Θ_t shrinks, the approx. ROA grows (Figs. 6.3, 6.4)"
@@ -30,20 +32,20 @@ SAMPLERS = ("vertex", "uniform")
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:
-    prob, system, bank = _ch6.lpv_setup()
+    prob, system, bank = sm.lpv_setup()
     solvers = [QPSolver(d) for d in bank.declarations]
     n_dirs = 16 if fast else 64
     T = 15 if fast else _ch6.E15_T
-    par0 = _ch6.LPVParameters(prob)(_ch6.lpv_learner(prob))
-    area0, per0, polys0 = _ch6.lpv_roa(bank, par0, n_dirs, prob["X"])
+    par0 = sm.LPVParameters(prob)(sm.lpv_learner(prob))
+    area0, per0, polys0 = sm.lpv_roa(bank, par0, n_dirs, prob.X)
     big = max((p for p in polys0 if p is not None), key=lambda p: p.volume())
     x0 = 0.95 * big.vertices[np.argmin(big.vertices @ np.array([1.0, -1.0]))]  # a far corner of the initial ROA
     variants, final_polys = {}, None
     for sampler in SAMPLERS:
-        r, ctl, par, learner = _ch6.lpv_run(solvers, prob, system, sampler, seed, T, x0)
-        area1, per1, polys1 = _ch6.lpv_roa(bank, par(learner), n_dirs, prob["X"])
-        vols = _ch6.lpv_set_volumes(prob, r.x, r.u)
-        v = r.violations(prob["X"], prob["U"])
+        r, ctl, par, learner = sm.lpv_run(solvers, prob, system, sampler, seed, T, x0)
+        area1, per1, polys1 = sm.lpv_roa(bank, par(learner), n_dirs, prob.X)
+        vols = sm.lpv_set_volumes(prob, r.x, r.u)
+        v = r.violations(prob.X, prob.U)
         variants[sampler] = {
             "steps": len(r.steps), "state_violations": v["state"], "input_violations": v["input"],
             "infeasible_steps": len(r.steps) - r.feasible_steps,
@@ -61,12 +63,12 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         if sampler == SAMPLERS[0]:
             final_polys, primary_par = polys1, par
     prim = variants[SAMPLERS[0]]
-    figs = [_ch6.fig_parameter_sets(primary_par.bounds, np.tile(prob["theta_true"], (len(primary_par.bounds), 1)),
+    figs = [_ch6.fig_parameter_sets(primary_par.bounds, np.tile(prob.theta_true, (len(primary_par.bounds), 1)),
                                     out / "parameter_sets.png", "Fig. 6.3 (§6.7.1): Feasible Parameter Sets over time"),
-            _ch6.fig_roa_growth(polys0, final_polys, prob["X"], out / "roa.png",
+            _ch6.fig_roa_growth(polys0, final_polys, prob.X, out / "roa.png",
                                 f"Fig. 6.4 (§6.7.1): approx. ROA at t = 0 and t = {T}")]
     return {
-        "problem": prob["source"], "fast": fast, "T": T, "x0": x0.tolist(),
+        "problem": prob.source, "fast": fast, "T": T, "x0": x0.tolist(),
         "theta_contains_truth": all(v["theta_contains_truth"] for v in variants.values()),
         "roa_area_initial": prim["roa_area_initial"], "roa_area_final": prim["roa_area_final"],
         "variants": variants,
@@ -87,5 +89,5 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 
 
 def codegen_declarations() -> dict:
-    _, _, bank = _ch6.lpv_setup()
+    _, _, bank = sm.lpv_setup()
     return {f"adaptive_ch3_N{i + 1}": d for i, d in enumerate(bank.declarations)}

@@ -16,6 +16,8 @@ from casadi_rmpc.codegen import compile_bank
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats
 
+from casadi_rmpc.algorithms import set_membership_ampc as sm
+
 from . import _ch6, _lpv
 
 SUMMARY = "§6.7.2: online times of the adaptive Ch. 3 RMPC per N_t, interpreted and compiled (Table 6.1)"
@@ -34,15 +36,15 @@ def _times(r):
 
 
 def run(fast: bool, seed: int, out: Path) -> dict:
-    prob, system, bank = _ch6.lpv_setup()
+    prob, system, bank = sm.lpv_setup()
     T = 15 if fast else 200
     x0 = np.array([-0.9, 0.9])
     results, runs = {}, {}
     for label, solvers in (("interpreted", [QPSolver(d) for d in bank.declarations]),
                            ("compiled", list(compile_bank(bank.bank, out / "codegen")))):
-        r, ctl, par, learner = _ch6.lpv_run(solvers, prob, system, "vertex", seed, T, x0)
+        r, ctl, par, learner = sm.lpv_run(solvers, prob, system, "vertex", seed, T, x0)
         per, step, detail = _times(r)
-        v = r.violations(prob["X"], prob["U"])
+        v = r.violations(prob.X, prob.U)
         results[label] = {"per_horizon_solve": per, "step": step, "split": detail,
                           "all_horizons_median_s": sum(p["median_s"] for p in per.values()),
                           "violations": v, "infeasible_steps": len(r.steps) - r.feasible_steps,
@@ -52,7 +54,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     comp = results["compiled"]
     text_total = sum(TEXT_TABLE_6_1_S.values())
     return {
-        "problem": prob["source"], "fast": fast, "T": T, "x0": x0.tolist(),
+        "problem": prob.source, "fast": fast, "T": T, "x0": x0.tolist(),
         "online_time_s": results,
         "text_table_6_1_s": TEXT_TABLE_6_1_S,
         "speedup_vs_table_6_1": {"per_horizon_compiled": {k: TEXT_TABLE_6_1_S[k] / comp["per_horizon_solve"][k]["median_s"]

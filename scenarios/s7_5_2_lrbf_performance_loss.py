@@ -46,3 +46,4 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
 
 
 codegen_declarations = _lrbf.codegen_declarations
+CODEGEN_BOX = _lrbf.CODEGEN_BOX

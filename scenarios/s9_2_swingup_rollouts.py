@@ -34,6 +34,7 @@ from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET
 from casadi_rmpc.codegen import build, generate, load
 from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer, transcribe
 from casadi_rmpc.trajopt.problems import SWINGUP, hover_guess, swingup_ocp, x_init  # noqa: F401 - re-exported (E24)
+from casadi_rmpc.experiments.seeds import stream
 
 SUMMARY = "§9.2: cup-and-ball swing-up NLP (9.3) with IPOPT, 100 open-loop MuJoCo roll-outs (Fig. 9.2, E_tr)"
 CLAIMS = (
@@ -101,7 +102,7 @@ def _solve_times(ocp, opt, traj, plant, repeat: int) -> dict:
     previous optimal primal-dual solution, x_init moved by up to 0.03 rad), interleaved so both
     see the same machine load."""
     cold_opt = TrajectoryOptimizer(ocp, MultipleShooting("rk4"), warm_start=False)
-    rng = np.random.default_rng(0)
+    rng = stream(0, "timing")
     cold, warm = [], []
     for _ in range(repeat):
         cold.append(cold_opt.solve(x_init(), us=hover_guess(plant.cup_mass, plant.ball_mass)).solution.solve_time_s)
@@ -122,7 +123,7 @@ def _compiled_solve_times(ocp, plant, build_dir: Path, repeat: int) -> dict:
     solver = load(build(src, extra_flags=("-O1",)), layout.declaration)
     build_s = time.perf_counter() - t0
     guess = layout.pack_guess(us=hover_guess(plant.cup_mass, plant.ball_mass))
-    rng = np.random.default_rng(0)
+    rng = stream(0, "timing")
     cold, warm, status = [], [], []
     for _ in range(repeat):
         solver.reset()
@@ -154,7 +155,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     nlp.update(_solve_times(ocp, opt, traj, plant, 3 if fast else 7))
     # full mode: the same NLP compiled (the RK4 step as a call node; the build takes ~2 min)
     nlp["compiled"] = None if fast else _compiled_solve_times(ocp, plant, out / "codegen", 7)
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     # a neighbouring initial state, warm-started from this solution, then the plan itself again
     warm = opt.solve(x0 + np.array([0.002, 0.0, 0.03, 0.0, 0.0, 0.05]))
     opt.solve(x0)

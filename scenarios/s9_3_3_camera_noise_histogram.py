@@ -19,6 +19,7 @@ from casadi_rmpc import plotting
 from casadi_rmpc.learning import confidence_support
 from casadi_rmpc.experiments.montecarlo import rate
 from casadi_rmpc.plants import Camera
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
 
 SUMMARY = "§9.3.3: camera-noise histogram (Fig. 9.3) and the failure rate of V̂(n) against ε (9.16)"
 CLAIMS = (
@@ -41,8 +42,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         for n in grid:
             misses, widths = 0, []
             for r in range(reps):
-                Z = Camera(SIGMA, seed=int(np.random.SeedSequence([seed, n, r]).generate_state(1)[0])).static_samples(n)
-                S = confidence_support(Z, eps, "truncated_normal", rng=np.random.default_rng([seed, n, r, 1]))
+                Z = Camera(SIGMA, seed=int(seed_sequence(seed, n, r).generate_state(1)[0])).static_samples(n)
+                S = confidence_support(Z, eps, "truncated_normal", rng=stream(seed, n, r, 1))
                 Vlo, Vhi = S.vertices.min(axis=0), S.vertices.max(axis=0)
                 misses += int(np.any(Vlo > lo + 1e-12) or np.any(Vhi < hi - 1e-12))  # V̂(n) ⊉ V
                 widths.append((Vhi - Vlo).tolist())

@@ -31,6 +31,7 @@ from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.learning import confidence_support
 from casadi_rmpc.experiments.montecarlo import rate, run_campaign
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
 from casadi_rmpc.plants import Camera, CupBallPlant
 from casadi_rmpc.plants.cup_ball import CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop
@@ -103,7 +104,7 @@ def _swingup(plant):
 
 def _calibrate_e_tr(plant, plan, count: int, seed: int):
     """Fig. 9.2's E_tr: the box of e at i = N over ``count`` perturbed swing-ups, per variant."""
-    rng = np.random.default_rng([seed, 92])
+    rng = stream(seed, 92)
     es = []
     for _ in range(count):
         dx0, gain = kd.swingup_perturbation(rng)
@@ -117,8 +118,8 @@ def _calibrate_e_tr(plant, plan, count: int, seed: int):
 
 def support(n: int, seed: int):
     """V̂(n) from n static camera samples (seeded by n)."""
-    Z = Camera(SIGMA, seed=int(np.random.SeedSequence([seed, n, 24]).generate_state(1)[0])).static_samples(n)
-    return confidence_support(Z, EPSILON, "truncated_normal", rng=np.random.default_rng([seed, n, 25]))
+    Z = Camera(SIGMA, seed=int(seed_sequence(seed, n, 24).generate_state(1)[0])).static_samples(n)
+    return confidence_support(Z, EPSILON, "truncated_normal", rng=stream(seed, n, 25))
 
 
 def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
@@ -142,11 +143,11 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
                   for start, v in VARIANTS for n in grid)
     task = kd.CatchCampaign(cases, reference, str(out / "codegen"), tuple(SIGMA), seed, plan, tuple(x_init()),
                             record=3)
-    seeds = [c * task.STRIDE + r for c in range(len(cases)) for r in range(rollouts)]
+    runs = [(c, r) for c in range(len(cases)) for r in range(rollouts)]
     tc = time.perf_counter()
-    res = run_campaign(task, seeds, workers=workers, scheduler=scheduler, desc="catches")
+    res = run_campaign(task, runs, workers=workers, scheduler=scheduler, desc="catches")
     campaign_s = time.perf_counter() - tc
-    by_case = {c: [res.results[c * task.STRIDE + r] for r in range(rollouts) if c * task.STRIDE + r in res.results]
+    by_case = {c: [res.results[(c, r)] for r in range(rollouts) if (c, r) in res.results]
                for c in range(len(cases))}
     variants, latencies = {}, []
     for c, case in enumerate(cases):
@@ -173,8 +174,8 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "no_campaign_crash": not errors,
     }
     drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1])]
-    traces = [(res.results[c * task.STRIDE + r]["trace"], cases[c]) for c in drawn
-              for r in range(min(3, rollouts)) if c * task.STRIDE + r in res.results]
+    traces = [(res.results[(c, r)]["trace"], cases[c]) for c in drawn
+              for r in range(min(3, rollouts)) if (c, r) in res.results]
     figs = [_rate_figure(variants, out / "fig9_4_catch_rate.png"),
             _impact_figure(variants, out / "fig9_6_impact_velocity.png"),
             _rollout_figure(traces, designs, out / "catch_rollouts.png")]
@@ -202,10 +203,10 @@ def _harness_latency(plant, plan, decl, design, codegen_dir, seed, rollouts) -> 
     from casadi_rmpc.codegen.warm import generate_warm
 
     rec = RecordingSolver(compile_solver(decl, codegen_dir))
-    rng = np.random.default_rng([seed, 77])
+    rng = stream(seed, 77)
     for r in range(rollouts):
         dx0, gain = kd.swingup_perturbation(rng)
-        kd.catch_rollout(plant, Camera(SIGMA, seed=seed + r), rec, design, swingup=plan, swingup_x0=x_init() + dx0,
+        kd.catch_rollout(plant, Camera(SIGMA, seed=seed_sequence(seed, 77, r)), rec, design, swingup=plan, swingup_x0=x_init() + dx0,
                          swingup_gain=gain)
     src = generate_warm(decl, codegen_dir)
     fresh = compile_solver(decl, codegen_dir)

@@ -119,3 +119,41 @@ def test_algorithm6_svm_certifies(ctrl):
     run = run_algorithm6(ctrl, 0.5, seed=4, beta=0.05, max_iterations=40)  # N_it = 5
     assert run.certificate["certified"] and run.certificate["required"] == 5
     assert run.iterations[-1]["j"] >= 5 and not any(it["violated"] for it in run.iterations[-5:])
+
+
+def _old_iteration(ctrl, ws):
+    """The hand-written loop of an ICL iteration before ``run_loop`` (the reference)."""
+    p = ctrl.problem
+    A, B = ctrl.system.A, ctrl.system.B
+    x = np.array(p.x_S, float)
+    xs, us, cost, stopped = [x], [], 0.0, ""
+    for t in range(p.T):
+        sol = ctrl.solver.solve(x)
+        if not sol.success:
+            stopped = f"(8.2) {sol.status} at t = {t}"
+            break
+        cost += p.stage_cost(x, sol.u, p.x_ref)
+        x = A @ x + B @ sol.u + ws[t]
+        xs.append(x)
+        us.append(sol.u)
+    return np.array(xs), np.array(us).reshape(len(us), -1), cost, stopped
+
+
+def test_iteration_on_run_loop_equals_the_old_loop(ctrl):
+    """ICLController.iteration on run_loop gives the old loop's states, inputs, cost and stop,
+    with the true constraints and with an estimate that makes (8.2) infeasible on the way."""
+    rng = np.random.default_rng(5)
+    p = ctrl.problem
+    stops = []
+    for X_hat in (ctrl.true, ctrl.true.scale(0.6).intersect(ctrl.known)):
+        if not ctrl.use(X_hat):
+            continue
+        for _ in range(3):
+            ws = rng.uniform(-p.w_lim, p.w_lim, (p.T, len(p.A)))
+            new = ctrl.iteration(ws)
+            X, U, cost, stopped = _old_iteration(ctrl, ws)
+            np.testing.assert_allclose(new.states, X, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(new.inputs, U, rtol=1e-9, atol=1e-9)
+            assert new.cost == pytest.approx(cost, rel=1e-12) and new.stopped == stopped
+            stops.append(stopped)
+    assert stops

@@ -42,7 +42,9 @@ def test_centre_of_mass_obeys_newton(rng):
 
 def test_inferences_are_exact_inverses(rng):
     """Appendix: the follower recovers u, the leader recovers v, from one Euler step each."""
-    m = lf._Model(P)
+    from casadi_rmpc.algorithms.leader_follower.episode import _Model
+
+    m = _Model(P)
     for _ in range(20):
         S = rng.uniform(-1, 1, 6)
         u, v = rng.uniform(-5, 5, 3), rng.uniform(-5, 5, 3)

@@ -129,3 +129,33 @@ def test_closed_loop_theorem_5_1(explored):
     assert all(r.status == "optimal" for r in recs) and all(r.truth_in_first_box for r in recs)
     assert np.all(c.X.contains(X, tol=1e-9))
     assert np.all(c.U.contains(np.array([r.u for r in recs]), tol=1e-9))
+
+
+def _old_run(c, T, refresh):
+    """The hand-written closed loop of Algorithm 3 before ``run_loop`` (the reference)."""
+    A, B = c.system.A, c.system.B
+    x = np.array(c.problem.x_S, float)
+    out = []
+    for t in range(T):
+        if refresh and t > 0 and t % refresh == 0:
+            c.refresh_terminal()
+        u, rec = c.step(x, d_true)
+        out.append(rec)
+        if not np.all(np.isfinite(u)):
+            break
+        x = A @ x + B @ u + d_true(x)
+    return out, x
+
+
+def test_closed_loop_on_run_loop_equals_the_old_loop():
+    """LipschitzAMPC.run on run_loop gives the old loop's states, inputs, statuses and boxes
+    (two learners explored from the same seed, one per loop)."""
+    a, b = LipschitzAMPC(budget=10), LipschitzAMPC(budget=10)
+    a.explore(np.random.default_rng(1))
+    b.explore(np.random.default_rng(1))
+    new = a.run(9, refresh=3)
+    old, x_last = _old_run(b, 9, 3)
+    assert len(new) == len(old)
+    for r, q in zip(new, old):
+        assert (r.x, r.u, r.status, r.truth_in_first_box, r.boxes) == (q.x, q.u, q.status, q.truth_in_first_box, q.boxes)
+    np.testing.assert_array_equal(a.final_state, x_last)

@@ -94,3 +94,49 @@ def test_campaign_backends_agree():
         dask = run_campaign(task, seeds, scheduler=client, progress=False)
     assert not ref.failures and not pool.failures and not dask.failures
     assert ref.ok == pool.ok == dask.ok
+
+
+def _old_iteration(solver, W_ctrl, W_exact, ws):
+    """The hand-written loop Algorithm 5's iteration ran on before ``run_loop`` (kept as the
+    reference): (steps, dsf, scf, infeasible, cost)."""
+    p = solver.problem
+    A, B = solver.system.A, solver.system.B
+    params = solver.parameters(W_ctrl)
+    x = np.array(p.x_S, float)
+    cost, dsf, steps, scf, infeasible = 0.0, 0, 0, False, False
+    for t in range(p.T):
+        sol = solver.solver.solve(x, **params)
+        if not sol.success:
+            infeasible = True
+            break
+        u = sol.u
+        cost += p.stage_cost(x, u, p.x_ref)
+        dsf += int(not W_exact.contains(ws[t], tol=1e-12))
+        x = A @ x + B @ u + ws[t]
+        steps = t + 1
+        if not solver.X.contains(x, tol=1e-9):
+            scf = True
+            break
+    return steps, dsf, scf, infeasible, cost if steps == p.T and not scf else None
+
+
+def test_iteration_on_run_loop_equals_the_old_loop(solver):
+    """The run_loop iteration (LRBFIteration's hooks) gives the old loop's record: successful
+    iterations, DSF steps against a small support, and an SCF under a support far too small."""
+    from casadi_rmpc.algorithms.lrbf import _one_iteration
+
+    rng = np.random.default_rng(3)
+    cases = [(solver.W_true, solver.W_true), (solver.W_true.scale(0.5), solver.W_true.scale(0.5)),
+             (Box([-0.1, -0.1], [0.1, 0.1]), Box([-0.1, -0.1], [0.1, 0.1]))]
+    seen = set()
+    for W_ctrl, W_exact in cases:
+        for _ in range(4):
+            ws = rng.uniform(-3.0, 3.0, (solver.problem.T, 2))
+            rec = _one_iteration(solver, W_ctrl, W_exact, ws, 1)
+            steps, dsf, scf, infeasible, cost = _old_iteration(solver, W_ctrl, W_exact, ws)
+            assert (rec.steps, rec.dsf, rec.scf, rec.infeasible) == (steps, dsf, scf, infeasible)
+            assert (rec.cost is None) == (cost is None)
+            if cost is not None:
+                assert rec.cost == pytest.approx(cost, rel=1e-12)
+            seen.add("scf" if scf else "dsf" if dsf else "clean")
+    assert {"clean", "dsf"} <= seen

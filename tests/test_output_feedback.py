@@ -261,7 +261,7 @@ def test_catch_campaign_task_is_a_pure_function_of_its_seed(mujoco_catch, tmp_pa
     case = kd.CatchCase(50, bounds(V), bounds(kd.author_e_tr("text")), "post_swingup", "text")
     bad = kd.CatchCase(50, bounds(V), bounds(kd.author_e_tr("text")), "end_to_end", "text")  # no swing-up plan
     task = kd.CatchCampaign((case, bad), (bounds(V), bounds(kd.AUTHOR_E_TR)), str(tmp_path), (0.05 / 3, 0.05 / 3), 0)
-    res = run_campaign(task, [0, 1, task.STRIDE], workers=1, progress=False)
-    again = task(1)
-    assert res.results[1]["success"] == again["success"] and res.results[1]["e_final"] == again["e_final"]
-    assert list(res.failures) == [task.STRIDE] and "swing-up plan" in res.failures[task.STRIDE]
+    res = run_campaign(task, [(0, 0), (0, 1), (1, 0)], workers=1, progress=False)
+    again = task((0, 1))
+    assert res.results[(0, 1)]["success"] == again["success"] and res.results[(0, 1)]["e_final"] == again["e_final"]
+    assert list(res.failures) == [(1, 0)] and "swing-up plan" in res.failures[(1, 0)]

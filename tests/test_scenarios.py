@@ -63,11 +63,89 @@ def check_lti_roa_claims(r):
     assert mc["state_violations"] == 0 and mc["input_violations"] == 0 and mc["infeasible_steps"] == 0
 
 
+# ---- results contracts beyond the declared CLAIMS: structure the issues promise, and what keeps a
+# ---- guarantee from holding vacuously (a claim over zero runs)
+
+def _rollout_ran(r):
+    assert r["rollout_closed_loop"]["runs"] > 0
+
+
+def _lpv_mc(r):
+    check_lpv_mc(r["mc"])
+
+
+def _all_claims_hold_even_fast(r):  # Ch. 5-6: the reproductions hold in fast mode too
+    assert all(r["claims"].values()), r["claims"]
+
+
+def _duality_interval(r):
+    assert r["feasible_interval"] == [-1.0, 1.0]
+
+
+def _icl_cases(r):  # one case per ε with the issue's keys; Prop. 8.2 for the hull
+    assert [c["epsilon"] for c in r["cases"]] == [0.0, 0.3, 0.5]
+    for c in r["cases"]:
+        assert {"epsilon", "j_bar", "eps_hat", "eps_hat_ci95", "cost_ratio", "certificate"} <= set(c)
+    assert r["cases"][0]["eps_hat"] == 0.0 and r["cases"][0]["set_inside_true_constraints"]
+
+
+def _catch_cases(r):  # one case per n with the issue's keys; nothing lost
+    assert not r["rollout_errors"]
+    assert r["qp_harness_us"]["self_check_passed"] and r["qp"]["builds"] == 1
+    for cases in r["variants"].values():
+        assert [c["n"] for c in cases] == r["n_grid"]
+        for c in cases:
+            assert {"n", "rollouts", "catches", "catch_rate", "ci95", "author_criterion_rate",
+                    "trial_failures"} <= set(c) and c["rollouts"] == c["requested"]
+            assert c["ci95"][0] <= c["catch_rate"] <= c["ci95"][1]
+            assert c["infeasible_steps"] == 0 and c["design_feasible"]  # V̂(n) ⊇ V: (9.12) never lost
+
+
+def _strategy_outcomes(r):  # Figs. 10.3-10.5: collide, collide, succeed
+    assert r["claims"]["outcomes_as_in_text"], r["strategies"]
+
+
+def _strategy_table(r):  # Table 10.2's keys per strategy, nothing lost
+    assert not r["trial_errors"] and r["follower_inference_error"] < 1e-9
+    for row in r["strategies"].values():
+        assert {"trials", "success", "collision", "timeout", "avg_steps_cft", "ci95"} <= set(row)
+        assert row["trials"] == r["layouts"] and row["other"] == 0
+
+
+def _noise_cases(r):
+    assert r["cases"]
+
+
+def _lrbf_cases(r):  # one entry per (family, α), per-iteration lists, no lost runs
+    assert not r["failures"]
+    assert {(c["family"], c["alpha"]) for c in r["cases"]} == {
+        (f, a) for f in ("uniform", "truncated_normal") for a in (0.05, 0.70)}
+    for c in r["cases"]:
+        for key in ("p_dsf_lrbf", "p_dsf_hull", "cost_ratio", "scf_events"):
+            assert len(c[key]) == r["J"]
+
+
+CONTRACTS = {
+    "s3_4_3_rollout_vs_clqr84": (_rollout_ran,),
+    **{sid: (_lpv_mc,) for sid in LPV_MC},
+    **{sid: (_all_claims_hold_even_fast,) for sid in CH6},
+    "ex2_2_duality_reformulation": (_duality_interval,),
+    **{sid: (_icl_cases,) for sid in ICL},
+    "s9_4_2_mujoco_catches": (_catch_cases,),
+    "s10_4_2_strategy_trajectories": (_strategy_outcomes,),
+    "s10_4_3_strategy_100_trials": (_strategy_table,),
+    "s9_3_3_camera_noise_histogram": (_noise_cases,),
+    "s7_5_1_lrbf_dsf_probability": (_lrbf_cases,),
+    "s7_5_2_lrbf_performance_loss": (_lrbf_cases,),
+}
+
+
 @pytest.mark.parametrize("scenario_id", scenarios.ids())
 def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
     assert main(["run", scenario_id, "--fast", "--seed", "1", "--out", str(tmp_path)]) == 0
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["scenario"] == scenario_id and results["fast"] is True and results["seed"] == 1
+    assert set(CONTRACTS) <= set(scenarios.ids())
     for key in REQUIRED_KEYS.get(scenario_id, []):
         assert key in results, key
     # its declared claims: the guarantees are measured and hold in every mode (casadi_rmpc.experiments.claims);
@@ -78,59 +156,11 @@ def test_scenario_runs_in_fast_mode(scenario_id, tmp_path):
     assert not broken, broken
     if "roa_contains" in results:
         check_lti_roa_claims(results)
-    if scenario_id == "s3_4_3_rollout_vs_clqr84":
-        assert results["claims"]["rollout_safe"] and results["rollout_closed_loop"]["runs"] > 0
-    if scenario_id in LPV_MC:
-        check_lpv_mc(results["mc"])
     if "roa_volume" in results:
         volumes = [v for v in results["roa_volume"].values() if not isinstance(v, (list, dict))]
         assert volumes and all(isinstance(v, (int, float)) and v >= 0 for v in volumes), results["roa_volume"]
-    if scenario_id in CH6:  # Ch. 5-6: Props. 5.2/6.1, Theorems 5.1/6.1 in closed loop; every claim checked
-        assert all(results["claims"].values()), results["claims"]
-        if "mc" in results:
-            assert results["mc"]["state_violations"] == 0 and results["mc"]["input_violations"] == 0
-            assert results["mc"]["infeasible_steps"] == 0 and results.get("theta_contains_truth", True)
-    if scenario_id == "ex2_2_duality_reformulation":
-        assert results["feasible_interval"] == [-1.0, 1.0]
-    if scenario_id == "flagship_ch3_mujoco":
-        loop, ident = results["mujoco_loop"], results["identification"]
-        assert loop["state_violations"] == 0 and loop["input_violations"] == 0 and loop["fallbacks"] == 0
-        assert ident["delta_A_in_P_A"] and ident["delta_B_in_P_B"] and ident["w_within_W"]
-        assert all(v["status_mismatches"] == 0 for v in results["latency_us_per_horizon"].values())
-        assert all(v["warm_status_mismatches"] == 0 and v["warm_harness_self_check_passed"]
-                   for v in results["latency_us_per_horizon"].values())
-    if scenario_id in ICL:  # one case per ε, each with the keys of the issue
-        assert [c["epsilon"] for c in results["cases"]] == [0.0, 0.3, 0.5]
-        for c in results["cases"]:
-            assert {"epsilon", "j_bar", "eps_hat", "eps_hat_ci95", "cost_ratio", "certificate"} <= set(c)
-        hull = results["cases"][0]
-        assert hull["eps_hat"] == 0.0 and hull["set_inside_true_constraints"]  # Prop. 8.2
-    elif scenario_id == "s9_4_2_mujoco_catches":  # one case per n with the issue's keys; nothing lost
-        assert not results["rollout_errors"] and results["claims"]["no_campaign_crash"]
-        assert results["qp_harness_us"]["self_check_passed"] and results["qp"]["builds"] == 1
-        for cases in results["variants"].values():
-            assert [c["n"] for c in cases] == results["n_grid"]
-            for c in cases:
-                assert {"n", "rollouts", "catches", "catch_rate", "ci95", "author_criterion_rate",
-                        "trial_failures"} <= set(c) and c["rollouts"] == c["requested"]
-                assert c["ci95"][0] <= c["catch_rate"] <= c["ci95"][1]
-                assert c["infeasible_steps"] == 0 and c["design_feasible"]  # V̂(n) ⊇ V: (9.12) never lost
-    elif scenario_id == "s10_4_2_strategy_trajectories":  # Figs. 10.3-10.5: collide, collide, succeed
-        assert results["claims"]["outcomes_as_in_text"], results["strategies"]
-    elif scenario_id == "s10_4_3_strategy_100_trials":  # Table 10.2's keys per strategy, nothing lost
-        assert not results["trial_errors"] and results["follower_inference_error"] < 1e-9
-        for row in results["strategies"].values():
-            assert {"trials", "success", "collision", "timeout", "avg_steps_cft", "ci95"} <= set(row)
-            assert row["trials"] == results["layouts"] and row["other"] == 0
-    elif scenario_id == "s9_3_3_camera_noise_histogram":  # (9.16) holds within each interval
-        assert results["claims"]["failure_rate_within_epsilon"] and results["cases"]
-    elif scenario_id.startswith("s7_5_"):  # LRBF: one entry per (family, α), per-iteration lists, no lost runs
-        assert not results["failures"]
-        assert {(c["family"], c["alpha"]) for c in results["cases"]} == {
-            (f, a) for f in ("uniform", "truncated_normal") for a in (0.05, 0.70)}
-        for c in results["cases"]:
-            for key in ("p_dsf_lrbf", "p_dsf_hull", "cost_ratio", "scf_events"):
-                assert len(c[key]) == results["J"]
+    for contract in CONTRACTS.get(scenario_id, ()):
+        contract(results)
     pngs = list(tmp_path.glob("*.png"))
     assert pngs, "a scenario writes at least one figure"
 

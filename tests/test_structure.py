@@ -90,6 +90,24 @@ def test_only_the_cli_imports_the_scenarios():
     assert not bad, "imports of casadi_rmpc.scenarios outside the CLI:\n" + "\n".join(bad)
 
 
+def test_notebooks_and_docs_use_the_library_not_the_scenarios():
+    """A user copies what a notebook or a doc page shows: it must import library API only."""
+    repo = Path(__file__).resolve().parents[1]
+    pages = sorted(repo.glob("notebooks/*.ipynb")) + sorted(repo.glob("docs/*.md")) + [repo / "README.md"]
+    bad = [f"{p.relative_to(repo)}: {line.strip()[:80]}" for p in pages if p.exists()
+           for line in p.read_text().splitlines()
+           if re.search(r"(from|import) (casadi_rmpc\.)?scenarios\b", line)]
+    assert len(pages) > 10 and not bad, "import a scenario module: " + "; ".join(bad)
+
+
+def test_every_subpackage_is_installed():
+    """setup.cfg lists its packages by name: a new subpackage missing there is left out of the wheel."""
+    repo = Path(__file__).resolve().parents[1]
+    listed = set(repo.joinpath("setup.cfg").read_text().split())
+    found = {".".join(p.parent.relative_to(repo).parts) for p in (repo / "casadi_rmpc").rglob("__init__.py")}
+    assert found and not found - listed, f"subpackages missing from setup.cfg: {sorted(found - listed)}"
+
+
 def test_no_module_keeps_a_mutable_cache():
     """Module-level dicts, lists and sets that are filled at run time hide state between calls and
     tests; the one per-process cache of campaign tasks is ``experiments.montecarlo.worker_cache``."""

@@ -30,11 +30,14 @@ import numpy as np
 from .._validate import as_positive_int
 from ..errors import EmptySetError, InvalidArgumentError
 from ..experiments.montecarlo import worker_cache
+from ..experiments.seeds import stream
 from ..formulations import disturbance_feedback_mpc
+from ..formulations.problems import ICLProblem
 from ..learning.constraints import IterationCertificate, SVMConstraintEstimate, convex_hull_estimate
-from ..sets import Box, Polytope, TerminalTemplate
+from ..plants import LinearPlant
+from ..runtime import MPCController, run_loop
+from ..sets import Polytope, TerminalTemplate
 from ..solvers import QPSolver
-from ..systems import LTISystem
 
 __all__ = ["ICLProblem", "ICLController", "ICLRun", "IterationResult", "ICLValidationTask", "run_algorithm6", "validate",
            "warm_start_data", "BETA", "WARM_STARTS"]
@@ -42,36 +45,6 @@ __all__ = ["ICLProblem", "ICLController", "ICLRun", "IterationResult", "ICLValid
 #: β of Prop. 8.1 (open in the text; the author's code uses 1e-7)
 BETA = 1e-7
 _MAX_SCALINGS = 10
-
-
-@dataclass(frozen=True)
-class ICLProblem:
-    """P-8.16 by default (§8.5)."""
-
-    A: tuple = ((1.0, 1.0), (0.0, 1.0))
-    B: tuple = ((0.0,), (1.0,))
-    known_lim: float = 20.0  # H_x^b x <= 20: the box |x_i| <= 20
-    unknown_H: tuple = ((1.0, 1.0), (1.0, -1.0))  # H_x^ub
-    unknown_h: tuple = (5.0, 5.0)
-    u_lim: float = 30.0
-    w_lim: float = 0.5
-    x_S: tuple = (-15.0, 15.0)
-    x_ref: tuple = (5.0, 0.0)
-    T: int = 10
-    N: int = 4
-    Q: float = 10.0
-    R: float = 2.0
-
-    def system(self) -> LTISystem:
-        """The LTISystem (A, B) of the task."""
-        return LTISystem(np.array(self.A), np.array(self.B))
-
-    def sets(self):
-        """(known state set, true state set, U, W)."""
-        n = len(self.A)
-        known = Box(-self.known_lim * np.ones(n), self.known_lim * np.ones(n))
-        true = known.intersect(Polytope(np.array(self.unknown_H), np.array(self.unknown_h)))
-        return known, true, Box([-self.u_lim], [self.u_lim]), Box(-self.w_lim * np.ones(n), self.w_lim * np.ones(n))
 
 
 @dataclass
@@ -97,8 +70,7 @@ class ICLController:
         self.solver_factory = solver_factory or (lambda d: QPSolver(d, plugin))
         self.system = problem.system()
         self.known, self.true, self.U, self.W = problem.sets()
-        nx, nu = self.system.nx, self.system.nu
-        self.Qm, self.Rm = problem.Q * np.eye(nx), problem.R * np.eye(nu)
+        self.Qm, self.Rm = problem.weights()
         self.K, self.P = self.system.lqr(self.Qm, self.Rm)  # §8.5: Q_LQR = 10 I, R_LQR = 2
         self.plugin = plugin
         self.rebuilds = 0
@@ -153,25 +125,18 @@ class ICLController:
         return self.known, -1
 
     def iteration(self, ws: np.ndarray) -> IterationResult:
-        """Run one task iteration of T steps from x_S with disturbances ``ws`` (T, n)."""
+        """Run one task iteration of T steps from x_S with disturbances ``ws`` (T, n) through
+        ``run_loop``: it stops at the first step (8.2) gives no input; the cost is (8.1)'s sum."""
         p = self.problem
-        A, B = self.system.A, self.system.B
-        x_ref = np.array(p.x_ref)
-        x = np.array(p.x_S, float)
-        xs, us, cost, stopped = [x], [], 0.0, ""
-        for t in range(p.T):
-            sol = self.solver.solve(x)
-            if not sol.success:
-                stopped = f"(8.2) {sol.status} at t = {t}"
-                break
-            u = sol.u
-            cost += p.Q * float(np.sum((x - x_ref) ** 2)) + p.R * float(np.sum(u ** 2))
-            x = A @ x + B @ u + ws[t]
-            xs.append(x)
-            us.append(u)
-        X = np.array(xs)
+        plant = LinearPlant(self.system, self.W, disturbances=ws)
+        res = run_loop(MPCController(self.solver), plant, p.T, x0=np.array(p.x_S, float))
+        X = res.x
+        n_applied = len(X) - 1
+        U = res.u[:n_applied]
+        stopped = f"(8.2) {res.steps[-1].status} at t = {n_applied}" if res.stopped_early else ""
+        cost = sum((p.stage_cost(X[t], U[t], p.x_ref) for t in range(n_applied)), 0.0)
         violated = not bool(np.all(self.true.contains(X, tol=1e-9)))
-        return IterationResult(X, np.array(us).reshape(len(us), -1), cost, violated, stopped)
+        return IterationResult(X, U, cost, violated, stopped)
 
 
 @dataclass
@@ -196,17 +161,8 @@ class ICLRun:
                 "final_set": self.final_set.to_dict()}
 
 
-def _rng(*parts) -> np.random.Generator:
-    """A generator seeded by the flattened integers of ``parts`` (seeds may be nested lists)."""
-    flat = []
-    for p in parts:
-        flat.extend(np.ravel(p).astype(int).tolist() if not isinstance(p, (list, tuple)) else
-                    [int(v) for q in p for v in np.ravel(q)])
-    return np.random.default_rng(flat)
-
-
 def _disturbances(problem: ICLProblem, seed, j: int) -> np.ndarray:
-    rng = _rng(seed, j)
+    rng = stream(seed, j)
     return rng.uniform(-problem.w_lim, problem.w_lim, size=(problem.T, len(problem.A)))
 
 
@@ -249,7 +205,7 @@ def run_algorithm6(ctrl: ICLController, epsilon: float, seed: int, beta: float =
     max_iterations = as_positive_int(max_iterations, "max_iterations")
     rebuilds0 = ctrl.rebuilds
     cert = IterationCertificate(epsilon, beta) if epsilon > 0 else None
-    data_X, data_ok = warm_start_data(ctrl, _rng(seed, 0), warm_start, warm_count)
+    data_X, data_ok = warm_start_data(ctrl, stream(seed, 0), warm_start, warm_count)
     svm = SVMConstraintEstimate(ctrl.known, n_test=n_test, **(svm_options or {}))
     Z_svm, j_bar, scale = ctrl.known, 1, 0
     run = ICLRun(epsilon, ctrl.known, 1)
@@ -259,7 +215,7 @@ def run_algorithm6(ctrl: ICLController, epsilon: float, seed: int, beta: float =
         if j >= 2:
             if last_violated:  # lines 2-3: re-learn from all data
                 svm.fit(data_X, data_ok)
-                Z_svm, j_bar = svm.polytope(_rng(seed, j, 1)), j
+                Z_svm, j_bar = svm.polytope(stream(seed, j, 1)), j
                 if cert is not None:
                     cert.record(j - 1, False)
             elif cert is not None:  # lines 5-6

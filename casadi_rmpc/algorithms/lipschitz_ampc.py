@@ -27,7 +27,10 @@ import numpy as np
 
 from ..errors import EmptySetError
 from ..formulations import UncertaintySDP, lipschitz_adaptive_mpc
+from ..formulations.problems import LipschitzProblem
 from ..learning.lipschitz import EllipseBound, LipschitzData, box_ellipse, point_qc_matrix, qc_matrix
+from ..plants import MapPlant
+from ..runtime import Source, Step, run_loop
 from ..sets import Box, Polytope, maximal_robust_positive_invariant
 from ..solvers import QPSolver
 from ..solvers.sdp import solve_sdp
@@ -46,32 +49,6 @@ CHOICES = {
     "L_d": "0.05 (derived: the Jacobian of d is diag(0.05/(1 + x1²), 0.05))",
     "sdp_solver": "Clarabel through cvxpy",
 }
-
-
-@dataclass(frozen=True)
-class LipschitzProblem:
-    """(5.17) by default, with A = [[1.2, 1.3], [0, 1.5]]: the printed [[1.2, 1.5], [0, 1.3]] sends
-    x_S = [-1, 2] to x_1 = 1.8 + d_1 > 1.5 whatever the input (B = [0, 1]'), so (5.17) would be
-    infeasible at its own start; the swapped entries (the matrix of Ch. 7 and of the author's code)
-    make it feasible."""
-
-    A: tuple = ((1.2, 1.3), (0.0, 1.5))
-    B: tuple = ((0.0,), (1.0,))
-    x_lo: tuple = (-1.0, -1.0)
-    x_hi: tuple = (1.5, 3.0)
-    u_lo: float = -4.0
-    u_hi: float = 1.0
-    x_S: tuple = (-1.0, 2.0)
-    L: float = 0.05
-    N: int = 3
-    Q: float = 10.0
-    R: float = 2.0
-
-    @staticmethod
-    def d(x) -> np.ndarray:
-        """The true uncertainty 0.05 [atan(x_1), x_2] (unknown to the controller)."""
-        x = np.asarray(x, float)
-        return 0.05 * np.array([np.arctan(x[0]), x[1]])
 
 
 @dataclass
@@ -96,7 +73,7 @@ class LipschitzAMPC:
         self.system = LTISystem(np.array(p.A), np.array(p.B))
         n = self.system.nx
         self.X, self.U = Box(p.x_lo, p.x_hi), Box([p.u_lo], [p.u_hi])
-        self.Qm, self.Rm = p.Q * np.eye(n), p.R * np.eye(self.system.nu)
+        self.Qm, self.Rm = p.weights()
         self.K, self.P = self.system.lqr(self.Qm, self.Rm)
         self.data = LipschitzData(n, p.L)
         self.budget = budget
@@ -277,19 +254,27 @@ class LipschitzAMPC:
         return np.asarray(sol.u), rec
 
     def run(self, T: int, refresh: int | None = 10, d_true=None) -> list[StepRecord]:
-        """Lines 5-10 for T steps from x_S on the true system; the terminal set is recomputed every
-        ``refresh`` steps (None: never). Stops at the first infeasible step."""
+        """Lines 5-10 for T steps from x_S on the true system x⁺ = A x + B u + d(x), through
+        ``run_loop``; the terminal set is recomputed every ``refresh`` steps (None: never). Stops
+        at the first infeasible step; ``final_state`` is the last state reached."""
         d_true = d_true or self.problem.d
         A, B = self.system.A, self.system.B
-        x = np.array(self.problem.x_S, float)
-        out = []
-        for t in range(T):
-            if refresh and t > 0 and t % refresh == 0:
-                self.refresh_terminal()
-            u, rec = self.step(x, d_true)
-            out.append(rec)
-            if not np.all(np.isfinite(u)):
-                break
-            x = A @ x + B @ u + d_true(x)
-        self.final_state = x
-        return out
+        plant = MapPlant(lambda x, u: A @ x + B @ u + d_true(x), self.system.nx)
+        res = run_loop(_Policy(self, refresh, d_true), plant, T, x0=np.array(self.problem.x_S, float), reset=False)
+        self.final_state = res.x[-1]
+        return [s.detail["record"] for s in res.steps]
+
+
+class _Policy:
+    """The closed loop's Controller: one ``LipschitzAMPC.step`` per call (its StepRecord in the
+    Step's detail), the terminal set refreshed every ``refresh`` calls."""
+
+    def __init__(self, ampc: LipschitzAMPC, refresh: int | None, d_true):
+        self.ampc, self.refresh, self.d_true, self.k = ampc, refresh, d_true, 0
+
+    def __call__(self, x, deadline_s: float | None = None) -> Step:
+        if self.refresh and self.k > 0 and self.k % self.refresh == 0:
+            self.ampc.refresh_terminal()
+        self.k += 1
+        u, rec = self.ampc.step(x, self.d_true)
+        return Step(u, Source.SOLVER, latency_s=rec.sdp_s + rec.qp_s, detail={"record": rec})

@@ -25,42 +25,18 @@ import numpy as np
 from .._validate import as_positive_int, as_probability
 from ..errors import InvalidArgumentError
 from ..experiments.montecarlo import worker_cache
+from ..experiments.seeds import stream
 from ..formulations import disturbance_feedback_mpc
+from ..formulations.problems import LRBFProblem
 from ..learning import confidence_support, convex_hull_support
+from ..plants import LinearPlant
+from ..runtime import MPCController, run_loop
 from ..sets import Box, Polytope, TerminalTemplate
 from ..solvers import QPSolver
-from ..systems import LTISystem
 
-__all__ = ["LRBFProblem", "LRBFController", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
+__all__ = ["LRBFProblem", "LRBFController", "LRBFIteration", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
 
 METHODS = ("lrbf", "hull", "true")
-
-
-@dataclass(frozen=True)
-class LRBFProblem:
-    """P-7.5 by default: the iterative task of §7.5."""
-
-    A: tuple = ((1.2, 1.3), (0.0, 1.5))
-    B: tuple = ((0.0,), (1.0,))
-    x_lim: float = 30.0
-    u_lim: float = 40.0
-    w_lim: float = 3.0  # the true support W = [-3, 3]^2
-    x_S: tuple = (0.0, 0.0)
-    x_ref: tuple = (27.0, 27.0)
-    T: int = 20
-    N: int = 4
-    Q: float = 10.0
-    R: float = 2.0
-
-    def sets(self):
-        """(X, U, W): the state and input boxes and the true disturbance support."""
-        n = len(self.A)
-        return (Box(-self.x_lim * np.ones(n), self.x_lim * np.ones(n)), Box([-self.u_lim], [self.u_lim]),
-                Box(-self.w_lim * np.ones(n), self.w_lim * np.ones(n)))
-
-    def system(self) -> LTISystem:
-        """The LTISystem (A, B) of the task."""
-        return LTISystem(np.array(self.A), np.array(self.B))
 
 
 class LRBFController:
@@ -77,8 +53,8 @@ class LRBFController:
         self.system = problem.system()
         self.X, self.U, self.W_true = problem.sets()
         nx = self.system.nx
-        Qm, Rm = problem.Q * np.eye(nx), problem.R * np.eye(self.system.nu)
-        self.K, self.P = self.system.lqr(Qm, Rm)  # §7.5: LQR gain with Q_LQR = 10 I, R_LQR = 2
+        self.Qm, self.Rm = problem.weights()
+        self.K, self.P = self.system.lqr(self.Qm, self.Rm)  # §7.5: LQR gain with Q_LQR = 10 I, R_LQR = 2
         self.template = TerminalTemplate(self.system, self.K, self.X, self.U, problem.T - problem.N)
         rows = set()
         for s in self.SCALES:
@@ -89,13 +65,12 @@ class LRBFController:
 
     def _build(self, rows: np.ndarray) -> None:
         p = self.problem
-        nx = self.system.nx
         self.rows = rows
         XN = Polytope(self.template.A[rows], self.template.offsets(self.W_true)[rows])
         # the template terminal set (7.5) is re-parameterized by every learned support (its offsets are
         # parameters); Algorithm 5 certifies it itself, so the declaration-time check is skipped
         self.declaration = disturbance_feedback_mpc(
-            self.system, self.K, self.W_true, self.X, self.U, N=p.N, Q=p.Q * np.eye(nx), R=p.R * np.eye(self.system.nu),
+            self.system, self.K, self.W_true, self.X, self.U, N=p.N, Q=self.Qm, R=self.Rm,
             P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref), verify_terminal_set=False)
         self.solver = self.solver_factory(self.declaration)
         if callable(getattr(self.solver, "prepare_fallback", None)):
@@ -136,12 +111,12 @@ class LRBFRun:
     method: str
     family: str
     alpha: float
-    seed: int
+    seed: tuple | int
     iterations: list = field(default_factory=list)
     builds: int = 1
 
     def to_dict(self) -> dict:
-        return {"method": self.method, "family": self.family, "alpha": self.alpha, "seed": self.seed,
+        return {"method": self.method, "family": self.family, "alpha": self.alpha, "seed": list(np.atleast_1d(self.seed).tolist()),
                 "builds": self.builds, "iterations": [it.to_dict() for it in self.iterations]}
 
 
@@ -159,7 +134,7 @@ def draw_disturbances(family: str, shape, rng, w_lim: float = 3.0) -> np.ndarray
 def run_iterations(solver: LRBFController, method: str, family: str, alpha: float, J: int, seed: int) -> LRBFRun:
     """Algorithm 5 for ``method`` = "lrbf", or the baselines "hull" (Ŵ^j = C^hull(w^{1:j-1})) and
     "true" (Ŵ^j = W, giving V*). The disturbances of iteration j are drawn from
-    ``default_rng([seed, j])``, so every method sees the same realizations.
+    ``stream(seed, j)`` (``experiments.seeds``), so every method sees the same realizations.
 
     Ŵ^1 = {0} (the text leaves it open): the first iteration runs the nominal MPC and collects
     data. For "hull" the controller uses the bounding box of the hull (the box template), while
@@ -175,14 +150,14 @@ def run_iterations(solver: LRBFController, method: str, family: str, alpha: floa
     run = LRBFRun(method, family, alpha, seed)
     samples = np.zeros((0, nx))
     for j in range(1, J + 1):
-        rng = np.random.default_rng([seed, j])
+        rng = stream(seed, j)
         ws = draw_disturbances(family, (p.T, nx), rng, p.w_lim)
         if method == "true":
             W_exact = solver.W_true
         elif len(samples) == 0:
             W_exact = _point(nx)
         elif method == "lrbf":
-            W_exact = confidence_support(samples, alpha, family, rng=np.random.default_rng([seed, j, 7]))
+            W_exact = confidence_support(samples, alpha, family, rng=stream(seed, j, 7))
         else:
             W_exact = convex_hull_support(samples)
         W_ctrl = W_exact if method != "hull" else W_exact.bounding_box()
@@ -193,41 +168,62 @@ def run_iterations(solver: LRBFController, method: str, family: str, alpha: floa
     return run
 
 
+class LRBFIteration:
+    """One iteration of Algorithm 5 as a ``run_loop`` Task: T steps from x_S on the iteration's
+    disturbances. Each step records whether w_t lay outside Ŵ^j (a DSF step, Definition 7.2); an
+    exit from X (an SCF, Definition 7.1) ends the iteration (Remark 7.2); the outcome is the
+    iteration's ``IterationRecord``, with the cost (7.8) of a successful iteration."""
+
+    def __init__(self, problem: LRBFProblem, X: Polytope, W_exact: Polytope, ws: np.ndarray, j: int,
+                 support: dict, scaled_down: int):
+        self.problem, self.X, self.W_exact, self.ws = problem, X, W_exact, ws
+        self.j, self.support, self.scaled_down = j, support, scaled_down
+
+    def measure(self, plant, k: int) -> np.ndarray:
+        """The true state (Algorithm 5 is state feedback)."""
+        return plant.state()
+
+    def after_step(self, k: int, x, step) -> bool:
+        """Was w_k outside the support the failures are counted against?"""
+        return not self.W_exact.contains(self.ws[k], tol=1e-12)
+
+    def done(self, k: int, x) -> bool:
+        """An SCF ends the iteration."""
+        return not self.X.contains(x, tol=1e-9)
+
+    def outcome(self, result) -> IterationRecord:
+        """The iteration's record: steps completed, DSF count, SCF, infeasibility, cost (7.8)."""
+        p = self.problem
+        steps = len(result.x) - 1
+        scf = steps > 0 and not self.X.contains(result.x[-1], tol=1e-9)
+        success = steps == p.T and not scf
+        cost = None
+        if success:  # (7.8) with the problem's Q, R over the applied steps
+            cost = sum(p.stage_cost(result.x[t], result.u[t], p.x_ref) for t in range(steps))
+        return IterationRecord(self.j, self.support, steps, int(sum(result.records)), bool(scf),
+                               result.stopped_early and not scf, cost, self.scaled_down)
+
+    def success(self, result) -> bool:
+        """T steps inside X."""
+        return result.outcome.cost is not None
+
+
 def _one_iteration(solver: LRBFController, W_ctrl: Polytope, W_exact: Polytope, ws: np.ndarray, j: int):
     p = solver.problem
-    A, B = solver.system.A, solver.system.B
-    x_ref = np.array(p.x_ref)
+    x_S = np.array(p.x_S, float)
     params = solver.parameters(W_ctrl)
-    x = np.array(p.x_S, float)
     scaled = 0
-    sol = solver.solver.solve(x, **params)
-    while not sol.success and scaled < 20:  # Remark 7.6: shrink Ŵ^j until t = 0 is feasible
+    while not solver.solver.solve(x_S, **params).success and scaled < 20:
+        # Remark 7.6: shrink Ŵ^j about its centre until (7.4) is feasible at t = 0
         scaled += 1
         lo, hi = W_ctrl.bounds()
         c = 0.5 * (lo + hi)
         W_ctrl = W_ctrl.translate(-c).scale(0.8).translate(c)
         params = solver.parameters(W_ctrl)
-        sol = solver.solver.solve(x, **params)
     lo, hi = W_ctrl.bounds()
-    cost, dsf, steps, scf, infeasible = 0.0, 0, 0, False, False
-    for t in range(p.T):
-        if t > 0:
-            sol = solver.solver.solve(x, **params)
-        if not sol.success:
-            infeasible = not scf
-            break
-        u = sol.u
-        cost += p.Q * float(np.sum((x - x_ref) ** 2)) + p.R * float(np.sum(u ** 2))  # (7.8) with the problem's Q, R
-        w = ws[t]
-        dsf += int(not W_exact.contains(w, tol=1e-12))
-        x = A @ x + B @ u + w
-        steps = t + 1
-        if not solver.X.contains(x, tol=1e-9):  # Definition 7.1; Remark 7.2: stop the iteration
-            scf = True
-            break
-    success = steps == p.T and not scf
-    return IterationRecord(j, {"lo": lo.tolist(), "hi": hi.tolist()}, steps, dsf, scf,
-                           infeasible and not scf, cost if success else None, scaled)
+    task = LRBFIteration(p, solver.X, W_exact, ws, j, {"lo": lo.tolist(), "hi": hi.tolist()}, scaled)
+    plant = LinearPlant(solver.system, solver.W_true, disturbances=ws)
+    return run_loop(MPCController(solver.solver, **params), plant, p.T, x0=x_S, task=task).outcome
 
 
 def cached_solver(problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp") -> LRBFController:
@@ -240,14 +236,16 @@ def cached_solver(problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp") ->
 
 @dataclass(frozen=True)
 class LRBFTask:
-    """A picklable campaign task: ``task(seed)`` runs J iterations of one method."""
+    """A picklable campaign task: ``task(m)`` runs J iterations of one method as run m of the
+    campaign seeded by ``seed`` (its streams are children of (seed, m))."""
 
     method: str
     family: str
     alpha: float
     J: int
+    seed: int = 0
     problem: LRBFProblem = LRBFProblem()
 
-    def __call__(self, seed: int) -> dict:
+    def __call__(self, m: int) -> dict:
         solver = cached_solver(self.problem)
-        return run_iterations(solver, self.method, self.family, self.alpha, self.J, seed).to_dict()
+        return run_iterations(solver, self.method, self.family, self.alpha, self.J, (self.seed, m)).to_dict()

@@ -14,6 +14,7 @@ from ..codegen.harness import build_harness, export_vectors, run_harness
 from ..codegen.warm import WarmDaqpSolver, generate_warm
 from ..solvers import QPSolver
 from ..timing import time_calls
+from .seeds import stream
 
 __all__ = ["codegen_report", "warm_report"]
 
@@ -30,7 +31,7 @@ def codegen_report(name: str, declaration, out_dir, samples: int = 1000, lim=Non
     lib = build(src)
     compiled = load(lib, declaration)
     interpreted = QPSolver(declaration, fallback=None)
-    rng = np.random.default_rng(seed)
+    rng = stream(seed)
     lim = 12.0 if lim is None else float(lim)  # states uniform in [-lim, lim]^nx
     xs = rng.uniform(-lim, lim, size=(samples, declaration.nx))
     referee = _Referee(declaration)

@@ -96,6 +96,9 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
                  desc: str = "campaign") -> CampaignResult:
     """Run ``task(seed)`` for each seed; see the module docstring for the backends.
 
+    A seed here is a run's key (an int or a tuple such as (case, roll-out)); the task derives
+    its random streams from its own base seed and this key by ``experiments.seeds.stream``.
+
     ``task`` must be picklable (a module-level function or an instance of a module-level class)
     for the process-pool and Dask backends.
     """

@@ -64,13 +64,14 @@ class ScenarioTask:
     def __call__(self, i: int) -> dict:
         sid = self.ids[int(i)]
         module = importlib.import_module(self.modules[int(i)])
-        campaign = runner.runs_campaign(module)
+        record = runner.ScenarioRecord.of(sid, module)
+        campaign = record.runs_campaign
         t0 = time.perf_counter()
         folder = Path(self.out) / sid
-        base = {"id": sid, "summary": module.SUMMARY}
+        base = {"id": sid, "summary": record.summary}
         previous = _reusable(folder, sid, self.fast, self.seed) if self.reuse else None
         if previous is not None:
-            previous["claim_checks"] = evaluate_claims(getattr(module, "CLAIMS", ()), previous)
+            previous["claim_checks"] = evaluate_claims(record.claims, previous)
             return {**_complete(base, previous), "reused": True}
         try:
             results = self._run(module, sid, folder, campaign)

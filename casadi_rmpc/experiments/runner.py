@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import inspect
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -19,7 +22,7 @@ from ..errors import InvalidArgumentError
 from .claims import evaluate_claims
 from .outputs import RunFolder, check_writable
 
-__all__ = ["run_scenario", "scenario_extras", "supports", "jsonable"]
+__all__ = ["ScenarioRecord", "DEFAULT_CODEGEN_BOX", "run_scenario", "jsonable"]
 
 
 def jsonable(obj):
@@ -40,21 +43,47 @@ def jsonable(obj):
     return obj
 
 
-def scenario_extras(module) -> tuple:
-    """The extras a scenario module needs: its ``EXTRAS``, and ``mujoco`` when it uses MuJoCo."""
-    return tuple(getattr(module, "EXTRAS", ())) + (("mujoco",) if getattr(module, "USES_MUJOCO", False) else ())
+#: states of the codegen self-check and the export are uniform in [-box, box]^nx; the default lies
+#: beyond the text's state sets of ±8, so infeasible states are part of every sample
+DEFAULT_CODEGEN_BOX = 9.0
 
 
-def supports(module) -> list[str]:
-    """What a scenario module offers beyond ``run``: C solvers, MuJoCo, a campaign."""
-    return [name for name, ok in (("codegen", hasattr(module, "codegen_declarations")),
-                                  ("mujoco", getattr(module, "USES_MUJOCO", False)),
-                                  ("campaign", runs_campaign(module))) if ok]
+@dataclass(frozen=True)
+class ScenarioRecord:
+    """What a scenario module declares, read once: its summary, claims, the extras it needs,
+    whether it uses MuJoCo or fans out a campaign (its ``run`` takes ``workers``), its solvers for
+    ``casadi-rmpc codegen``/``export`` (``codegen_declarations``) and the box their check states
+    are drawn from (``CODEGEN_BOX``). ``ScenarioRecord.of`` refuses a module that lacks ``run``
+    or ``SUMMARY``."""
 
+    id: str
+    module: ModuleType
+    summary: str
+    claims: tuple
+    extras: tuple
+    uses_mujoco: bool
+    runs_campaign: bool
+    codegen_declarations: Callable | None
+    codegen_box: float
 
-def runs_campaign(module) -> bool:
-    """Whether the scenario's ``run`` takes ``workers``/``scheduler`` (it fans out a campaign)."""
-    return "workers" in inspect.signature(module.run).parameters
+    @classmethod
+    def of(cls, scenario_id: str, module: ModuleType) -> "ScenarioRecord":
+        """The record of ``module``, registered as ``scenario_id``."""
+        run = getattr(module, "run", None)
+        summary = getattr(module, "SUMMARY", None)
+        if not callable(run) or not isinstance(summary, str):
+            raise InvalidArgumentError(f"scenario {scenario_id}: its module must define run(fast, seed, out) and SUMMARY")
+        mujoco = bool(getattr(module, "USES_MUJOCO", False))
+        extras = tuple(getattr(module, "EXTRAS", ())) + (("mujoco",) if mujoco else ())
+        return cls(scenario_id, module, summary, tuple(getattr(module, "CLAIMS", ())), extras, mujoco,
+                   "workers" in inspect.signature(run).parameters, getattr(module, "codegen_declarations", None),
+                   float(getattr(module, "CODEGEN_BOX", DEFAULT_CODEGEN_BOX)))
+
+    @property
+    def supports(self) -> list[str]:
+        """What the scenario offers beyond ``run``: C solvers, MuJoCo, a campaign."""
+        return [name for name, ok in (("codegen", self.codegen_declarations is not None), ("mujoco", self.uses_mujoco),
+                                      ("campaign", self.runs_campaign)) if ok]
 
 
 def run_scenario(module, scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
@@ -63,10 +92,11 @@ def run_scenario(module, scenario_id: str, fast: bool = False, seed: int = 0, ou
     figures to ``out`` (a RunFolder: locked while it runs, ``run.json`` says whether it
     completed). ``workers`` and ``scheduler`` (a Dask address) go to scenarios that run
     campaigns; others refuse them."""
+    record = ScenarioRecord.of(scenario_id, module)
     campaign = {k: v for k, v in (("workers", workers), ("scheduler", scheduler)) if v is not None}
-    if campaign and not runs_campaign(module):
+    if campaign and not record.runs_campaign:
         raise InvalidArgumentError(f"{scenario_id} runs no campaign: --workers/--scheduler do not apply")
-    check_extras(scenario_extras(module) + (("dist",) if scheduler else ()), scenario_id)
+    check_extras(record.extras + (("dist",) if scheduler else ()), scenario_id)
     out = Path(out or Path("out") / scenario_id)
     check_writable(out, "--out")
     with RunFolder(out, scenario_id, seed, fast, force=force) as folder:
@@ -75,6 +105,6 @@ def run_scenario(module, scenario_id: str, fast: bool = False, seed: int = 0, ou
         results = module.run(fast=fast, seed=seed, out=out, **campaign)
         results = jsonable({"scenario": scenario_id, "fast": bool(fast), "seed": int(seed), **results,
                             "wall_time_s": time.perf_counter() - t0})
-        results["claim_checks"] = evaluate_claims(getattr(module, "CLAIMS", ()), results)
+        results["claim_checks"] = evaluate_claims(record.claims, results)
         folder.complete(results)
     return results

@@ -1,17 +1,23 @@
-"""The text's benchmark problems (P-2.25, P-2.54) and the gains it gives for them, built once per call.
+"""The text's problems and the gains it gives for them: one copy of every number.
 
-Every test, benchmark, notebook and scenario takes these numbers from here (one copy).
+P-2.25 and P-2.54 (Ch. 2-4) as ``Problem``s; the Ch. 6 examples (6.23) and §6.7.1; the iterative
+tasks of Ch. 5 (5.17), Ch. 7 (P-7.5) and Ch. 8 (P-8.16) as frozen dataclasses (hashable: a
+campaign's worker cache is keyed by them) with the weights Q, R as matrices. Every test,
+benchmark, notebook, algorithm and scenario takes these numbers from here.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..sets import Box
+from ..sets import Box, Polytope
 from ..systems import LPVSystem, LTISystem
 from .problem import Problem
 
-__all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15"]
+__all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "OffsetProblem", "LPVAdaptationProblem", "LipschitzProblem", "LRBFProblem", "ICLProblem",
+           "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15"]
 
 K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
 K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
@@ -49,43 +55,181 @@ def p2_54() -> Problem:
     )
 
 
-def p6_23() -> dict:
-    """§6.6 (6.23): the offset-adaptation example of E14 (A, B, E, W, Ω, 𝒫, the true offset)."""
-    return {
-        "system": LTISystem([[1.2, 1.5], [0.0, 1.3]], [[0.0], [1.0]]),
-        "E": np.eye(2),
-        "W": Box([-0.1, -0.1], [0.1, 0.1]),
-        "w_bar": np.array([0.1, 0.1]),
-        "Omega": Box([-0.5, -0.5], [0.5, 0.5]),
-        "rate_set": Box([-0.05, -0.05], [0.05, 0.05]),
-        "theta0": np.array([0.49, 0.49]),
-        "rate": np.array([-0.0395, -0.0395]),
-        "X": Box([-5.0, -2.5], [5.0, 2.5]),
-        "U": Box([-4.0], [4.0]),
-        "Q": np.eye(2),  # the text's P of Assumption 6.3: ||x||^2 + 10 ||u||^2
-        "R": np.array([[10.0]]),
-        "N": 6,
-        "x_S": np.array([-3.21, -0.25]),
-        "source": "SCENARIOS.md E14, (6.23)",
-    }
+@dataclass(frozen=True, eq=False)
+class OffsetProblem:
+    """§6.6 (6.23): the offset-adaptation example of E14: x⁺ = A x + B u + E θ_t + w with the true
+    offset θ_t = theta0 + t·rate, Θ_0 = Ω, Δθ ∈ rate_set, the stage cost x'Qx + u'Ru (the text's
+    P of Assumption 6.3: ||x||² + 10 ||u||²)."""
+
+    system: LTISystem
+    E: np.ndarray
+    W: Polytope
+    w_bar: np.ndarray
+    Omega: Polytope
+    rate_set: Polytope
+    theta0: np.ndarray
+    rate: np.ndarray
+    X: Polytope
+    U: Polytope
+    Q: np.ndarray
+    R: np.ndarray
+    N: int
+    x_S: np.ndarray
+    source: str
 
 
-def p6_7() -> dict:
-    """§6.7.1: the LPV example of E15/E16 (A_0, B_0, A_i, B_i, θ^a, Θ_0, X, U, W, N, Q, R, K)."""
-    return {
-        "A0": np.array([[0.5, 0.2], [-0.1, 0.6]]),
-        "B0": np.array([[0.0], [0.5]]),
-        "A_list": [np.array([[0.042, 0.0], [0.072, 0.03]]), np.zeros((2, 2)),
-                   np.array([[0.015, 0.019], [0.009, 0.035]])],
-        "B_list": [np.array([[0.01], [0.0]]), np.array([[0.02], [0.01]]), np.zeros((2, 1))],
-        "theta_true": np.array([0.2, 0.8, 0.05]),
-        "Theta0": Box(-1.5 * np.ones(3), 1.5 * np.ones(3)),
-        "X": Box([-1.0, -1.0], [1.0, 1.0]),
-        "U": Box([-1.0], [1.0]),
-        "W": Box([-0.2, -0.2], [0.2, 0.2]),
-        "N": 3,
-        "Q": 10.0 * np.eye(2),  # printed "Q = 10": read as 10 I_2
-        "R": np.array([[1.0]]),
-        "K": K_E15,
-        "source": "SCENARIOS.md E15/E16, §6.7.1",
-    }
+def p6_23() -> OffsetProblem:
+    """§6.6 (6.23): E14's problem (see ``OffsetProblem``)."""
+    return OffsetProblem(
+        system=LTISystem([[1.2, 1.5], [0.0, 1.3]], [[0.0], [1.0]]),
+        E=np.eye(2),
+        W=Box([-0.1, -0.1], [0.1, 0.1]),
+        w_bar=np.array([0.1, 0.1]),
+        Omega=Box([-0.5, -0.5], [0.5, 0.5]),
+        rate_set=Box([-0.05, -0.05], [0.05, 0.05]),
+        theta0=np.array([0.49, 0.49]),
+        rate=np.array([-0.0395, -0.0395]),
+        X=Box([-5.0, -2.5], [5.0, 2.5]),
+        U=Box([-4.0], [4.0]),
+        Q=np.eye(2),
+        R=np.array([[10.0]]),
+        N=6,
+        x_S=np.array([-3.21, -0.25]),
+        source="SCENARIOS.md E14, (6.23)",
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class LPVAdaptationProblem:
+    """§6.7.1: the LPV example of E15/E16: A(θ) = A0 + Σ θ_i A_i, B(θ) = B0 + Σ θ_i B_i with the
+    true θ^a = theta_true inside Θ_0, the Ch. 3 robust MPC's X, U, W, N, Q, R and its gain K."""
+
+    A0: np.ndarray
+    B0: np.ndarray
+    A_list: list
+    B_list: list
+    theta_true: np.ndarray
+    Theta0: Polytope
+    X: Polytope
+    U: Polytope
+    W: Polytope
+    N: int
+    Q: np.ndarray
+    R: np.ndarray
+    K: np.ndarray
+    source: str
+
+
+def p6_7() -> LPVAdaptationProblem:
+    """§6.7.1: E15/E16's problem (see ``LPVAdaptationProblem``)."""
+    return LPVAdaptationProblem(
+        A0=np.array([[0.5, 0.2], [-0.1, 0.6]]),
+        B0=np.array([[0.0], [0.5]]),
+        A_list=[np.array([[0.042, 0.0], [0.072, 0.03]]), np.zeros((2, 2)),
+                np.array([[0.015, 0.019], [0.009, 0.035]])],
+        B_list=[np.array([[0.01], [0.0]]), np.array([[0.02], [0.01]]), np.zeros((2, 1))],
+        theta_true=np.array([0.2, 0.8, 0.05]),
+        Theta0=Box(-1.5 * np.ones(3), 1.5 * np.ones(3)),
+        X=Box([-1.0, -1.0], [1.0, 1.0]),
+        U=Box([-1.0], [1.0]),
+        W=Box([-0.2, -0.2], [0.2, 0.2]),
+        N=3,
+        Q=10.0 * np.eye(2),  # printed "Q = 10": read as 10 I_2
+        R=np.array([[1.0]]),
+        K=K_E15,
+        source="SCENARIOS.md E15/E16, §6.7.1",
+    )
+
+
+class _TaskProblem:
+    """What the iterative tasks share: the system (A, B), the weights and the stage cost."""
+
+    def system(self) -> LTISystem:
+        """The LTISystem (A, B) of the task."""
+        return LTISystem(np.array(self.A), np.array(self.B))
+
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Q, R) as arrays."""
+        return np.array(self.Q, float), np.array(self.R, float)
+
+    def stage_cost(self, x, u, x_ref=None) -> float:
+        """(x - x_ref)' Q (x - x_ref) + u' R u (x_ref = 0 when not given)."""
+        Q, R = self.weights()
+        dx = np.asarray(x, float) - (0.0 if x_ref is None else np.asarray(x_ref, float))
+        u = np.atleast_1d(np.asarray(u, float))
+        return float(dx @ Q @ dx + u @ R @ u)
+
+
+@dataclass(frozen=True)
+class LipschitzProblem(_TaskProblem):
+    """(5.17) by default, with A = [[1.2, 1.3], [0, 1.5]]: the printed [[1.2, 1.5], [0, 1.3]] sends
+    x_S = [-1, 2] to x_1 = 1.8 + d_1 > 1.5 whatever the input (B = [0, 1]'), so (5.17) would be
+    infeasible at its own start; the swapped entries (the matrix of Ch. 7 and of the author's code)
+    make it feasible. Q = 10 I, R = 2 (the LQR's: (5.17) gives no stage weights)."""
+
+    A: tuple = ((1.2, 1.3), (0.0, 1.5))
+    B: tuple = ((0.0,), (1.0,))
+    x_lo: tuple = (-1.0, -1.0)
+    x_hi: tuple = (1.5, 3.0)
+    u_lo: float = -4.0
+    u_hi: float = 1.0
+    x_S: tuple = (-1.0, 2.0)
+    L: float = 0.05
+    N: int = 3
+    Q: tuple = ((10.0, 0.0), (0.0, 10.0))
+    R: tuple = ((2.0,),)
+
+    @staticmethod
+    def d(x) -> np.ndarray:
+        """The true uncertainty 0.05 [atan(x_1), x_2] (unknown to the controller)."""
+        x = np.asarray(x, float)
+        return 0.05 * np.array([np.arctan(x[0]), x[1]])
+
+
+@dataclass(frozen=True)
+class LRBFProblem(_TaskProblem):
+    """P-7.5 by default: the iterative task of §7.5 (Q_LQR = 10 I, R_LQR = 2 also weight the MPC)."""
+
+    A: tuple = ((1.2, 1.3), (0.0, 1.5))
+    B: tuple = ((0.0,), (1.0,))
+    x_lim: float = 30.0
+    u_lim: float = 40.0
+    w_lim: float = 3.0  # the true support W = [-3, 3]^2
+    x_S: tuple = (0.0, 0.0)
+    x_ref: tuple = (27.0, 27.0)
+    T: int = 20
+    N: int = 4
+    Q: tuple = ((10.0, 0.0), (0.0, 10.0))
+    R: tuple = ((2.0,),)
+
+    def sets(self):
+        """(X, U, W): the state and input boxes and the true disturbance support."""
+        n = len(self.A)
+        return (Box(-self.x_lim * np.ones(n), self.x_lim * np.ones(n)), Box([-self.u_lim], [self.u_lim]),
+                Box(-self.w_lim * np.ones(n), self.w_lim * np.ones(n)))
+
+
+@dataclass(frozen=True)
+class ICLProblem(_TaskProblem):
+    """P-8.16 by default (§8.5; Q_LQR = 10 I, R_LQR = 2 also weight the MPC)."""
+
+    A: tuple = ((1.0, 1.0), (0.0, 1.0))
+    B: tuple = ((0.0,), (1.0,))
+    known_lim: float = 20.0  # H_x^b x <= 20: the box |x_i| <= 20
+    unknown_H: tuple = ((1.0, 1.0), (1.0, -1.0))  # H_x^ub
+    unknown_h: tuple = (5.0, 5.0)
+    u_lim: float = 30.0
+    w_lim: float = 0.5
+    x_S: tuple = (-15.0, 15.0)
+    x_ref: tuple = (5.0, 0.0)
+    T: int = 10
+    N: int = 4
+    Q: tuple = ((10.0, 0.0), (0.0, 10.0))
+    R: tuple = ((2.0,),)
+
+    def sets(self):
+        """(known state set, true state set, U, W)."""
+        n = len(self.A)
+        known = Box(-self.known_lim * np.ones(n), self.known_lim * np.ones(n))
+        true = known.intersect(Polytope(np.array(self.unknown_H), np.array(self.unknown_h)))
+        return known, true, Box([-self.u_lim], [self.u_lim]), Box(-self.w_lim * np.ones(n), self.w_lim * np.ones(n))

@@ -1,11 +1,11 @@
-"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1), ModelPlant (a nonlinear model's discretization), Camera (9.15), MujocoPlant and its
+"""Plants: LinearPlant (disturbance samplers), OffsetPlant (6.1), ModelPlant (a nonlinear model's discretization), MapPlant (x+ = f(x, u)), Camera (9.15), MujocoPlant and its
 models (the Ch. 9 cup-and-ball, the NMPC cart-pole; they need the ``mujoco`` extra)."""
 
 from .camera import Camera
 from .linear import SAMPLERS, LinearPlant, OffsetPlant
-from .model import ModelPlant
+from .model import MapPlant, ModelPlant
 
-__all__ = ["LinearPlant", "OffsetPlant", "ModelPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo", "CommandGain",
+__all__ = ["LinearPlant", "OffsetPlant", "ModelPlant", "MapPlant", "Camera", "SAMPLERS", "MujocoPlant", "CupBallPlant", "CupVelocityServo", "CommandGain",
            "CartPolePlant"]
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from .._validate import as_vector
 from ..errors import PlantError
 
-__all__ = ["ModelPlant"]
+__all__ = ["ModelPlant", "MapPlant"]
 
 
 class ModelPlant:
@@ -41,3 +41,32 @@ class ModelPlant:
             raise PlantError(f"{self.system.name}: the model's state is not finite after u = {u}")
         self._x = x
         return x
+
+
+class MapPlant:
+    """x⁺ = f(x, u) for a Python map ``f`` (a discrete-time model given as a function, e.g. a
+    linear part plus an unknown nonlinearity the controller learns); a non-finite state is a
+    PlantError."""
+
+    dt = None
+
+    def __init__(self, f, nx: int):
+        self.f, self.nx = f, int(nx)
+        self._x = None
+
+    def reset(self, x0) -> np.ndarray:
+        """Set the state."""
+        self._x = as_vector(x0, "x0", self.nx).copy()
+        return self._x.copy()
+
+    def state(self) -> np.ndarray:
+        """The current state."""
+        return self._x.copy()
+
+    def step(self, u) -> np.ndarray:
+        """One step of the map."""
+        x = np.asarray(self.f(self._x, np.atleast_1d(np.asarray(u, float))), float).ravel()
+        if x.shape != (self.nx,) or not np.all(np.isfinite(x)):
+            raise PlantError(f"the map gave {x!r} after u = {u}")
+        self._x = x
+        return x.copy()

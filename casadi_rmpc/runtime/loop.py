@@ -3,7 +3,10 @@
 Per control step k: the Task measures the plant (default: the true state), the Observer turns the
 measurement into an estimate (default: none), the Controller returns a ``Step``, the input is
 held for control_dt / plant.dt plant steps (an integer, checked), and the Task says whether the
-episode is over. Every step is recorded (input, source, Solution, latency, fault); the latencies
+episode is over. A Task may also keep an episode's record through two optional hooks:
+``after_step(k, x, step)`` (its return value is appended to ``LoopResult.records``) and
+``outcome(result)`` (stored as ``LoopResult.outcome``), so nothing an episode measures lives in
+mutated side state. Every step is recorded (input, source, Solution, latency, fault); the latencies
 give median, p99 and max and the deadline misses against a real-time budget. ``paced=True``
 waits for the wall clock between ticks; the default runs as fast as possible.
 
@@ -29,7 +32,8 @@ __all__ = ["LoopResult", "run_loop", "simulate"]
 @dataclass
 class LoopResult:
     """A closed-loop run: true states x (T+1, nx), inputs u (T, nu), one Step per control step,
-    latencies, deadline misses, faults, why it stopped, and the Task's verdict (None without one)."""
+    latencies, deadline misses, faults, why it stopped, the Task's verdict (None without one),
+    and what the Task recorded: one entry per plant step from ``after_step`` and its ``outcome``."""
 
     x: np.ndarray
     u: np.ndarray
@@ -41,6 +45,8 @@ class LoopResult:
     stop_reason: str = ""
     success: bool | None = None
     estimates: np.ndarray | None = None
+    records: list = field(default_factory=list)
+    outcome: object = None
 
     @property
     def status(self) -> list[str]:
@@ -111,7 +117,8 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
         controller.reset()
     measure = (lambda k: task.measure(plant, k)) if task is not None else \
         (lambda k: plant.measure() if hasattr(plant, "measure") else x)
-    xs, us, records, lats, faults, misses, est = [x], [], [], [], [], 0, []
+    after_step = getattr(task, "after_step", None)
+    xs, us, records, lats, faults, misses, est, task_records = [x], [], [], [], [], 0, [], []
     stopped, reason = False, ""
     next_tick = time.perf_counter()
     u_prev = None
@@ -146,6 +153,8 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
             break
         xs.append(x)
         u_prev = u
+        if after_step is not None:
+            task_records.append(after_step(k, x, step))
         if task is not None and task.done(k, x):
             reason = "task done"
             break
@@ -157,8 +166,10 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
     faults = [s.fault for s in records if s.fault is not None] + faults
     u_arr = np.array(us).reshape(len(us), -1) if us else np.zeros((0, 0))
     result = LoopResult(np.array(xs), u_arr, records, np.array(lats), misses, faults,
-                        stopped, reason, None, np.array(est) if est else None)
+                        stopped, reason, None, np.array(est) if est else None, task_records)
     if task is not None:
+        if callable(getattr(task, "outcome", None)):
+            result.outcome = task.outcome(result)
         result.success = bool(task.success(result))
     return result
 

@@ -56,7 +56,12 @@ class Observer(Protocol):
 
 @runtime_checkable
 class Task(Protocol):
-    """An episode: how the plant is measured, when the episode ends and whether it succeeded."""
+    """An episode: how the plant is measured, when the episode ends and whether it succeeded.
+
+    Two optional hooks (not part of the structural check) let an episode keep its own record:
+    ``after_step(k, x, step)`` after every plant step (x the new true state, step the Step
+    applied; the return value goes to ``LoopResult.records``) and ``outcome(result)`` once at the
+    end (to ``LoopResult.outcome``, computed before ``success``, which may read it)."""
 
     def measure(self, plant: Plant, k: int) -> np.ndarray:
         """The measurement at control step ``k`` (need not be the true state: noise, outputs)."""

@@ -3,11 +3,11 @@
 from .bank import BankSolution, SolverBank
 from .nlp import DEFAULT_NLP_PLUGIN, NLP_PLUGINS, NLPSolver
 from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver
-from .roa import circle_directions, direction_roa, support_roa
+from .roa import circle_directions, direction_hull, direction_roa, support_roa
 from .solution import Solution, Status
 
 __all__ = ["QPSolver", "NLPSolver", "SolverBank", "BankSolution", "PackedSolver", "Solution", "Status", "PLUGINS", "DEFAULT_PLUGIN",
-           "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "direction_roa", "support_roa", "circle_directions", "make_solver"]
+           "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "direction_roa", "direction_hull", "support_roa", "circle_directions", "make_solver"]
 
 
 def make_solver(declaration, plugin: str | None = None, **options):

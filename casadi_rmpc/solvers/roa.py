@@ -19,7 +19,7 @@ import numpy as np
 from .._validate import as_matrix
 from ..errors import InvalidArgumentError
 
-__all__ = ["direction_roa", "support_roa", "certified_roa", "circle_directions"]
+__all__ = ["direction_roa", "direction_hull", "support_roa", "certified_roa", "circle_directions"]
 
 
 def circle_directions(n: int) -> np.ndarray:
@@ -65,6 +65,16 @@ def direction_roa(declaration, directions, plugin: str = "highs", params: dict |
         ok.append(success)
         pts.append(zz[-1] * di if success else np.full(d.nx, np.nan))
     return np.array(pts), np.array(ok)
+
+
+def direction_hull(declaration, n_directions: int, params: dict | None = None, plugin: str = "highs"):
+    """Algorithm 2's inner approximation of a 2-state ROA: the convex hull of the extreme feasible
+    initial states along ``n_directions`` evenly spaced directions (None when fewer than three
+    directions are feasible)."""
+    from ..sets import convex_hull
+
+    pts, ok = direction_roa(declaration, circle_directions(n_directions), plugin, params)
+    return convex_hull(pts[ok]) if ok.sum() > 2 else None
 
 
 def support_roa(declaration, directions, plugin: str = "highs", params: dict | None = None):

@@ -1,35 +1,6 @@
-"""The cup-and-ball catch of Ch. 9 (§9.3-§9.4): output-feedback tube MPC with a learned
-camera-noise support V̂(n), closing a 100 Hz loop against the MuJoCo cup-and-ball.
-
-One roll-out is one MuJoCo episode in up to two phases, each a ``run_loop``:
-
-1. swing-up (optional, ``SwingUpPlan``): the IPOPT plan of (9.3) with its TVLQR feedback, forces
-   on the cup, until i = N, where the string goes slack (§9.2);
-2. catch and after: the relative model (9.4), e = cup - ball, u = the relative velocity, driven
-   through ``RelativeVelocityPlant`` (the cup's velocity command is u plus the ball's predicted
-   velocity, Assumption 9.3, tracked by the cup's velocity servo). The camera (9.15) at 60 FPS
-   gives y = e + v through ``CatchTask``; the ``prediction``-form Luenberger observer of §9.3.2
-   starts from the a-priori estimate (9.14); for t < T the compiled (9.12) gives (9.13)
-   (``OutputFeedbackTubeController``); after T the post-catch policy of the variant runs until
-   the roll-out ends.
-
-Variants (the text's task ends at T and says nothing of what follows; it also does not say which
-point of the cup e refers to):
-
-- ``"text"``: e refers to the cup's target site (where the swing-up of E22 aims the ball and the
-  author's criterion is measured), so ē_T = 0 brings the ball onto the lips within T; after T
-  the cup stops and holds still (as the author's simulation does);
-- ``"soft"`` (ours, a named improvement): e refers to where a caught ball's centre rests on the
-  lips, so the nominal approach ends at zero relative velocity on contact; after T the cup keeps
-  following the ball in free fall, closes what gap is left, then decelerates at
-  ``DECELERATION`` per axis (below what the lips hold laterally).
-
-Success (§9.3.4, "the ball successfully ending up inside the cup at the end of a roll-out"),
-made precise on the MJCF: at the end of the roll-out (1 s after the catch's start) the ball
-rests on the lips, within 1 cm per axis of its resting position, with relative speed <= 0.1 m/s.
-The author's simulation criterion is recorded beside it: the ball never falls more than 0.3 m
-below the cup's target site within that 1 s.
-"""
+"""The catch phase (§9.3-§9.4): the relative model (9.4), the output-feedback tube MPC (9.12)
+designed from V̂(n) and E_tr, the camera-fed observer, the post-catch policy per variant, and one
+roll-out (``catch_rollout``) as up to two ``run_loop`` phases."""
 
 from __future__ import annotations
 
@@ -38,70 +9,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import EmptySetError, InvalidArgumentError, PlantError
-from ..experiments.montecarlo import worker_cache
-from ..formulations.output_feedback import initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets
-from ..runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
-from ..sets import Box, Polytope
-from ..systems import LTISystem
+from ...errors import EmptySetError, InvalidArgumentError
+from ...formulations.output_feedback import initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets
+from ...runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
+from ...sets import Box, Polytope
+from ...systems import LTISystem
+from .geometry import (_AUTHOR_POINT, AUTHOR_DROP, GRAVITY, SUCCESS_SPEED, SUCCESS_TOL, TARGET_BELOW_CUP, _point,
+                       author_e_tr, relative_position, rest_offset)
 
-__all__ = ["CatchDesign", "design_catch", "catch_declaration", "state_set", "BallPredictor", "RelativeVelocityPlant",
-           "CatchTask", "CatchController", "SwingUpPlan", "catch_rollout", "RolloutOutcome", "author_initial_state",
-           "CatchCase", "CatchCampaign", "swingup_perturbation", "swingup_rollout", "BallTrace", "relative_position", "rest_offset", "author_e_tr",
-           "VARIANTS", "CUP_POINTS", "box_bounds",
-           "DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "AUTHOR_E_TR", "DECELERATION", "GRAVITY"]
+__all__ = ["DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "DECELERATION", "APPROACH_TIME",
+           "ROLLOUT_S", "system", "state_set", "CatchDesign", "design_catch", "catch_declaration",
+           "BallPredictor", "RelativeVelocityPlant", "CatchTask", "CatchController",
+           "RolloutOutcome", "author_initial_state", "catch_rollout"]
+
 
 DT, T = 0.01, 25  # §9.3.1, §9.4.2
-GRAVITY = 9.81
 #: gains and weights open in the text: the author's simulation's (LRC.py); (9.18) gives Q, R, U
 K_GAIN = -29.65 * np.eye(2)
 L_GAIN = np.diag([0.25, 0.267])
 Q, R, U_MAX = 500.0 * np.eye(2), 0.4 * np.eye(2), 8.0
-#: the author's initial-error box; the text's E_tr (§9.4.1) prints it as [-0.316, 0.349] x
-#: [-0.2095, 0.2457], which reads as these magnitudes with garbled signs
-AUTHOR_E_TR = Box([-0.3492, -0.2457], [-0.3158, -0.2095])
 DECELERATION = 3.0  # m/s² per axis, "soft" variant after T: the lips hold ≈ 5.6 m/s² laterally
 APPROACH_TIME = 0.03  # s, the "soft" variant's relative approach time constant after T
 ROLLOUT_S = 1.0  # catch start to the end of a roll-out
-SUCCESS_TOL, SUCCESS_SPEED = 0.01, 0.1  # m, m/s
-AUTHOR_DROP = 0.3  # m below the target site (the author's criterion)
-TARGET_BELOW_CUP = 0.05  # the target site in the cup frame
-
-
-#: the cup's reference point of e per variant, in the cup frame (x, z): the target site, or where
-#: a caught ball's centre rests (the MJCF's REST_OFFSET below the cup body)
-CUP_POINTS = {"text": (0.0, -TARGET_BELOW_CUP), "soft": (0.0, -0.0277)}
-VARIANTS = tuple(CUP_POINTS)
-#: e of the author's initial-error box is measured from the target site
-_AUTHOR_POINT = CUP_POINTS["text"]
-
-
-def _point(variant: str) -> np.ndarray:
-    if variant not in CUP_POINTS:
-        raise InvalidArgumentError(f"variant {variant!r} unknown; valid: {', '.join(CUP_POINTS)}")
-    return np.asarray(CUP_POINTS[variant], float)
-
-
-def relative_position(cup_ball, variant: str = "text") -> np.ndarray:
-    """e of (9.4): the variant's cup point minus the ball centre."""
-    return cup_ball.relative_position() + _point(variant)
-
-
-def rest_offset(variant: str = "text") -> np.ndarray:
-    """e with the ball at rest on the lips."""
-    from ..plants.cup_ball import REST_OFFSET
-
-    return REST_OFFSET + _point(variant)
-
-
-def author_e_tr(variant: str = "text") -> Polytope:
-    """The author's initial-error box in the variant's coordinates."""
-    return AUTHOR_E_TR.translate(_point(variant) - np.asarray(_AUTHOR_POINT))
-
-
-def box_bounds(P: Polytope) -> tuple:
-    """(lower, upper) of P's bounding box as tuples of floats (hashable, picklable: campaign cases)."""
-    return tuple(tuple(float(v) for v in side) for side in P.bounds())
 
 
 def system() -> LTISystem:
@@ -215,7 +144,8 @@ class CatchTask:
     The camera sees the ball (the cup's position is known, Assumption 9.1); a stale frame is
     brought to the present with the predicted free-fall displacement since it was recorded (its
     time stamp is known). Records per step the true e, the noise y - e, the ball and target
-    heights, and the relative velocity; ``done`` after ``steps`` steps."""
+    heights and whether the ball touches the cup (``outcome``: these as arrays, in
+    ``LoopResult.outcome``); ``done`` after ``steps`` steps."""
 
     def __init__(self, camera, plant: RelativeVelocityPlant, steps: int):
         self.camera, self.plant, self.steps = camera, plant, int(steps)
@@ -239,6 +169,12 @@ class CatchTask:
     def done(self, k, x):
         """After ``steps`` control steps."""
         return k + 1 >= self.steps
+
+    def outcome(self, result) -> dict:
+        """What the camera task recorded per step: e, the noise y - e, the ball and target heights
+        and the ball-cup contact."""
+        return {"e": np.array(self.e), "noise": np.array(self.noise), "ball_z": np.array(self.ball_z),
+                "target_z": np.array(self.target_z), "contact": np.array(self.contact, bool)}
 
     def success(self, result):
         """The loop ran to its end (the catch's own verdict is ``catch_rollout``'s)."""
@@ -284,16 +220,6 @@ class CatchController:
         return Step(u, Source.TERMINAL, latency_s=time.perf_counter() - t0)
 
 
-@dataclass(frozen=True)
-class SwingUpPlan:
-    """The swing-up of (9.3): planned inputs u (N x 2), states x (N+1 x 6), TVLQR gains, bounds."""
-
-    u: np.ndarray
-    x: np.ndarray
-    gains: list
-    u_bounds: tuple
-
-
 @dataclass
 class RolloutOutcome:
     """One roll-out: success by the text's and the author's criterion, Def. 9.1's trial failure,
@@ -317,45 +243,11 @@ class RolloutOutcome:
         return dict(self.__dict__)
 
 
-class BallTrace:
-    """The roll-out's Task: measures the true state and records the ball's position at each step."""
-
-    def __init__(self, cup_ball):
-        self.cup_ball, self.balls = cup_ball, []
-
-    def measure(self, plant, k):
-        """The true state; the ball's position is recorded."""
-        self.balls.append(self.cup_ball.ball_position())
-        return plant.state()
-
-    def done(self, k, x):
-        """A swing-up runs its whole plan."""
-        return False
-
-    def success(self, result):
-        """The plan ran to its end."""
-        return not result.stopped_early
-
-
-def swingup_rollout(plant, x0, F, gain: float = 1.0, feedback=None, plan=None, u_bounds=None):
-    """A swing-up on the MuJoCo cup-and-ball: apply F (N x 2) from x0 through the runtime loop, each input held over one control period
-    (DT / plant.dt physics steps); with ``feedback`` (gains K_i) u_i = F_i + K_i (x_i - plan_i).
-    Returns the states (N+1, 6), the relative position at N and the ball positions along the way."""
-    from ..plants.cup_ball import CommandGain
-
-    task = BallTrace(plant)
-    res = run_loop(PlanController(F, plan, feedback, u_bounds), CommandGain(plant, gain), len(F), DT, x0=x0,
-                   task=task)
-    if not res.success:
-        raise PlantError(f"the roll-out stopped early: {res.stop_reason}")
-    return res.x, plant.relative_position(), np.array(task.balls + [plant.ball_position()])
-
-
 def author_initial_state(rng) -> tuple[np.ndarray, np.ndarray]:
     """The author's post-swing-up start: the ball's offset from the cup's point x ~ U[0.3158, 0.3492],
     z ~ U[0.2095, 0.2457] m and velocity ẋ ~ U[-1.4, -0.5], ż ~ U[0.5, 1.4] m/s, the cup at rest.
     Returns the MuJoCo joints (qpos 4, qvel 4) relative to the MJCF's home positions."""
-    from ..plants.cup_ball import _BALL_HOME, _CUP_HOME
+    from ...plants.cup_ball import _BALL_HOME, _CUP_HOME
 
     offset = np.array([rng.uniform(0.3158, 0.3492), rng.uniform(0.2095, 0.2457)])  # from the cup's point
     v = np.array([rng.uniform(-1.4, -0.5), rng.uniform(0.5, 1.4)])
@@ -372,7 +264,7 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     (end to end); else ``initial`` = (qpos, qvel) from ``author_initial_state``, with the string
     slack-free (its limit switched off: the author's offsets exceed its 0.43 m). ``record``: keep
     the roll-out's e, y, ê and u in ``trace``."""
-    from ..plants.cup_ball import CommandGain, CupVelocityServo
+    from ...plants.cup_ball import CommandGain, CupVelocityServo
 
     if swingup is not None:
         cup_ball.model.tendon_limited[:] = 1
@@ -396,20 +288,21 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     e0_hat = design.e0_hat if design.e0_hat is not None else np.zeros(2)
     observer = LuenbergerObserver(system(), L_GAIN, x0_hat=e0_hat, form="prediction")
     res = run_loop(controller, plant, steps, DT, task=task, observer=observer)
-    E = np.array(task.e)
+    seen = res.outcome
+    E = seen["e"]
     # Def. 9.1: e_t ∉ E for some t <= T; (P1)/(P2): (9.12) infeasible at some step, or no design
     trial_failure = bool(np.any(~design.E.contains(E[:T + 1], tol=1e-9)) or tube.faults or not design.feasible)
     v_rel = _relative_velocity(cup_ball)
     e_end = relative_position(cup_ball, variant)
     ok = bool(not res.stopped_early and np.all(np.abs(e_end - rest_offset(variant)) <= SUCCESS_TOL)
               and np.linalg.norm(v_rel) <= SUCCESS_SPEED)
-    drop = np.array(task.target_z) - np.array(task.ball_z)
+    drop = seen["target_z"] - seen["ball_z"]
     author_ok = bool(not res.stopped_early and np.all(drop <= AUTHOR_DROP))
     lat = [s.latency_s for s in controller.tube_steps if s.solution is not None]
-    impact = _impact_velocity_z(task.contact, res.u)
+    impact = _impact_velocity_z(seen["contact"], res.u)
     trace = None
     if record:
-        trace = {"e": E.tolist(), "y": (E + np.array(task.noise)).tolist(),
+        trace = {"e": E.tolist(), "y": (E + seen["noise"]).tolist(),
                  "e_hat": [] if res.estimates is None else res.estimates.tolist(), "u": res.u.tolist()}
     return RolloutOutcome(ok, author_ok, trial_failure, len(tube.faults), e0.tolist(), e_end.tolist(), impact, lat,
                           [f"{f.step}:{f.kind}" for f in tube.faults], swingup is not None,
@@ -432,74 +325,3 @@ def _impact_velocity_z(contact, U: np.ndarray) -> float | None:
     if len(hits) == 0 or hits[0] == 0 or hits[0] > T or hits[0] - 1 >= len(U):
         return None
     return float(U[hits[0] - 1][1])
-
-
-@dataclass(frozen=True)
-class CatchCase:
-    """One cell of a campaign: the noise support V̂(n) (lower, upper), the initial-error set
-    E_tr (lower, upper) in the variant's coordinates, the start ("end_to_end" or "post_swingup")
-    and the variant ("text" or "soft")."""
-
-    n: int
-    V_hat: tuple
-    E_tr: tuple
-    start: str
-    variant: str
-
-
-@dataclass(frozen=True)
-class CatchCampaign:
-    """A picklable ``run_campaign`` task over ``cases``: seed = case index * STRIDE + roll-out r.
-
-    Each worker process builds its plant, loads the one compiled (9.12) from ``codegen_dir``
-    (declared from ``reference`` = (V̂, E_tr) bounds, the same in every process) and caches the
-    designs. Roll-out r of every case draws the same initial state, swing-up perturbation and
-    camera noise (common random numbers: cases differ only in what they are meant to compare)."""
-
-    cases: tuple
-    reference: tuple
-    codegen_dir: str
-    sigma: tuple
-    seed: int
-    swingup: SwingUpPlan | None = None
-    x_init: tuple = ()
-    record: int = 0  # roll-outs r < record keep their trace
-
-    STRIDE = 100_000
-
-    def __call__(self, seed: int) -> dict:
-        from ..plants import Camera
-        from ..plants.cup_ball import CupBallPlant
-
-        c, r = divmod(int(seed), self.STRIDE)
-        case = self.cases[c]
-        cache = worker_cache("kendama", self.codegen_dir, self.reference, self.seed)
-        if "solver" not in cache:
-            from ..codegen import compile_solver
-
-            ref = design_catch(Box(*self.reference[0]), Box(*self.reference[1]))
-            cache["solver"] = compile_solver(catch_declaration(ref), self.codegen_dir)
-            cache["plant"] = CupBallPlant("force")
-        design = cache.get(("design", c))
-        if design is None:
-            design = cache[("design", c)] = design_catch(Box(*case.V_hat), Box(*case.E_tr), variant=case.variant)
-        rng = np.random.default_rng([self.seed, r])
-        camera = Camera(np.asarray(self.sigma), seed=int(rng.integers(2 ** 31)))
-        kwargs = {"record": r < self.record}
-        if case.start == "end_to_end":
-            if self.swingup is None:
-                raise InvalidArgumentError("an end-to-end case needs the swing-up plan")
-            dx0, gain = swingup_perturbation(rng)
-            kwargs.update(swingup=self.swingup, swingup_x0=np.asarray(self.x_init) + dx0, swingup_gain=gain)
-        else:
-            kwargs["initial"] = author_initial_state(rng)
-        out = catch_rollout(cache["plant"], camera, cache["solver"], design, **kwargs)
-        return out.to_dict()
-
-
-def swingup_perturbation(rng) -> tuple[np.ndarray, float]:
-    """E22's perturbation of a swing-up: φ_0 ~ U(±0.05 rad), φ̇_0 ~ U(±0.1 rad/s), anchor ~ U(±2 mm),
-    command gain ~ U(1 ± 0.02)."""
-    dx0 = np.array([rng.uniform(-0.002, 0.002), rng.uniform(-0.002, 0.002), rng.uniform(-0.05, 0.05), 0.0, 0.0,
-                    rng.uniform(-0.1, 0.1)])
-    return dx0, float(rng.uniform(0.98, 1.02))
