@@ -20,7 +20,8 @@ from .._validate import as_vector
 from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
 from ..formulations.declaration import Declaration, ProblemKind
 from ..solvers.nlp import nlp_options
-from ..solvers.qp import NEEDS_DEFINITE, PLUGINS, PackedSolver, Solution, Status, _affine_outputs, definite_cost
+from ..solvers.qp import (NEEDS_DEFINITE, PLUGINS, PackedSolver, Solution, Status, _affine_outputs, definite_cost,
+                          plugin_options)
 
 __all__ = ["CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "CompiledNLPSolver",
            "generate", "build", "load", "compile_casadi_solver", "library_hash", "library_is_intact",
@@ -63,7 +64,7 @@ def library_hash(declaration, plugin: str, options: dict | None = None) -> str:
 
 
 def _qp_function(d, plugin, options, name):
-    opts = {"error_on_fail": True, **PLUGINS[plugin], **(options or {})}
+    opts = {"error_on_fail": True, **plugin_options(d, plugin), **(options or {})}
     f = definite_cost(d) if plugin in NEEDS_DEFINITE else d.f
     qp = ca.qpsol(f"{name}_qp", plugin, {"x": d.z, "p": d.p, "f": f, "g": d.g}, opts)
     p = ca.MX.sym("p", d.n_p)

@@ -394,7 +394,8 @@ def compile_warm_solver(declaration, out_dir, *, warm: bool = True, **kwargs) ->
 def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
     """The default compile path: the real-time backend for LP/QP (warm-started DAQP, its matrices
     compiled as constants and updated in place when a learned set changes them) and CasADi's
-    generated nlpsol for NLP (``plugin``: ipopt, sqpmethod or fatrop)."""
+    generated nlpsol for NLP (``plugin``: ipopt, sqpmethod or fatrop); a QP whose cost is only
+    semidefinite (a safety filter) gets CasADi's generated DAQP with its proximal iterations."""
     from ..formulations.declaration import Declaration, ProblemKind
     from .compile import compile_casadi_solver
 
@@ -403,6 +404,10 @@ def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
                                    f"trajopt); got {type(declaration).__name__}")
     if declaration.kind is ProblemKind.NLP:
         return compile_casadi_solver(declaration, out_dir, plugin, **kwargs)
+    if declaration.info.get("semidefinite_cost"):
+        # the warm backend factors H once and updates DAQP's factors in place, which its proximal
+        # iterations (needed for a singular H) do not allow: CasADi's generated daqp, proximal
+        return compile_casadi_solver(declaration, out_dir, "daqp", **kwargs)
     if plugin not in (None, WARM_PLUGIN, "daqp"):
         raise InvalidArgumentError(f"compile_solver builds the warm DAQP backend for QPs; for plugin {plugin!r} "
                                    "use compile_casadi_solver")

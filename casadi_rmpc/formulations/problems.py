@@ -17,7 +17,7 @@ from ..systems import LPVSystem, LTISystem
 from .problem import Problem
 
 __all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "OffsetProblem", "LPVAdaptationProblem", "LipschitzProblem", "LRBFProblem", "ICLProblem",
-           "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15"]
+           "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15", "pendulum_sf"]
 
 K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
 K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
@@ -52,6 +52,24 @@ def p2_54() -> Problem:
         Q=10.0 * np.eye(2),
         R=np.array([[2.0]]),
         source="SCENARIOS.md P-2.54 (Example 2.4, eq. 2.54)",
+    )
+
+
+def pendulum_sf() -> Problem:
+    """Beyond the text: ampyc's safety-filter example (``SFParams``, its notebook sim_SF): the
+    pendulum linearized about the upright, Euler at dt = 0.1, k = 8, g = 9.81, l = 1.3, c = 1;
+    -30° <= θ <= 45°, |θ̇| <= 30°/s, |u| <= 2. ampyc's example has no disturbance; W = [-1e-3,
+    1e-3]² (rad, rad/s) is ours, for the robust filter on the same system. Q = I, R = 1 weight the
+    LQR gain of the filter's terminal controller."""
+    dt, k, g, l, c = 0.1, 8.0, 9.81, 1.3, 1.0
+    return Problem(
+        system=LTISystem([[1.0, dt], [dt * (-k + g / l), 1.0 - dt * c]], [[0.0], [dt]], dt=dt),
+        X=Polytope(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]), np.deg2rad([45.0, 30.0, 30.0, 30.0])),
+        U=Box([-2.0], [2.0]),
+        W=Box([-1e-3, -1e-3], [1e-3, 1e-3]),
+        Q=np.eye(2),
+        R=np.eye(1),
+        source="ampyc SFParams (notebook sim_SF); W ours",
     )
 
 

@@ -1,5 +1,5 @@
 """Runtime: the one closed loop, its protocols, the MPC and NMPC controllers and their
-fallbacks, observers."""
+fallbacks, observers, the safety filter around any policy."""
 
 from .adaptive import AdaptiveController
 from .controllers import MPCController, PlanController, ShiftedPlanFallback
@@ -9,10 +9,12 @@ from .observers import LuenbergerObserver
 from .output_feedback import OutputFeedbackTubeController
 from .protocols import Controller, FallbackPolicy, Fault, Observer, Plant, Source, Step, Task
 from .rollout import RolloutController
+from .safety_filter import SafetyFilterController
 from .shrinking import ShrinkingHorizonController
 from .sls import SLSController
 
 __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
            "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",
            "ShrinkingHorizonController", "RolloutController", "AdaptiveController",
-           "OutputFeedbackTubeController", "SLSController", "NMPCController", "InputPlanFallback"]
+           "OutputFeedbackTubeController", "SLSController", "NMPCController", "InputPlanFallback",
+           "SafetyFilterController"]

@@ -99,7 +99,7 @@ class Fault:
     """A logged fault: step, kind, the action taken, a detail (QUALITY.md F8).
 
     kind: "infeasible" | "failed" | "inaccurate" | "exception" | "nan_measurement" | "deadline" |
-    "plant" | "bad_input"."""
+    "plant" | "bad_input" | "bad_proposal" (a safety filter's policy gave no finite input)."""
 
     step: int
     kind: str

@@ -10,6 +10,7 @@ from .invariant import (
     minimal_rpi_outer,
     pre,
     robust_controllable_sets,
+    controllable_sets,
     state_input_constraint_set,
     succ,
 )
@@ -25,7 +26,7 @@ __all__ = [
     "Ellipsoid",
     "Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "TOL", "irredundant_indices",
     "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
-    "maximal_robust_positive_invariant", "minimal_rpi_outer", "minimal_rpi_lpv", "robust_controllable_sets",
+    "maximal_robust_positive_invariant", "minimal_rpi_outer", "minimal_rpi_lpv", "robust_controllable_sets", "controllable_sets",
     "is_robust_invariant", "state_input_constraint_set", "disturbance_reachable_sets",
     "GridROA", "grid_points", "grid_roa",
 ]

@@ -30,6 +30,7 @@ __all__ = [
     "MRPI_RELATIVE_EPSILON",
     "minimal_rpi_lpv",
     "robust_controllable_sets",
+    "controllable_sets",
     "is_robust_invariant",
     "state_input_constraint_set",
 ]
@@ -376,6 +377,37 @@ def robust_controllable_sets(system, K, *, target, X, N: int, U=None, W=None) ->
         prev = sets[-1]
         nxt = Polytope.empty(system.nx) if prev.is_empty else _pre(prev, mats, W).intersect(C)
         sets.append(Polytope.empty(system.nx) if nxt.is_empty else nxt)
+    return sets
+
+
+def controllable_sets(system, *, target, X, U, N: int, W=None) -> list[Polytope]:
+    """N-step robust controllable sets with the input a decision (Definition 2.8 for the set of all
+    policies): [C_0 = target, C_1, ..., C_N] with
+
+        C_{k+1} = {x ∈ X : ∃ u ∈ U, A x + B u ∈ C_k ⊖ W},
+
+    each the projection onto x of a polytope in (x, u) (exact, by its vertices: meant for the
+    state dimensions where vertex enumeration is cheap). For a robust control invariant target
+    (e.g. the maximal RPI set under some u = Kx) the sets are nested and each is robust control
+    invariant; C_N is then the largest safe set a horizon-N filter can certify. An LTI system only."""
+    N = as_positive_int(N, "N", minimum=0)
+    if not hasattr(system, "A") or getattr(system, "vertex_pairs", None) is not None:
+        raise InvalidArgumentError("controllable_sets: an LTI system (A, B) is needed")
+    nx, nu = system.nx, system.nu
+    X, U, S = as_polytope(X, "X"), as_polytope(U, "U"), as_polytope(target, "target")
+    W = _disturbance(W, nx)
+    project = np.hstack([np.eye(nx), np.zeros((nx, nu))])
+    sets = [S]
+    for _ in range(N):
+        prev = sets[-1] if W is None else sets[-1].pontryagin_difference(W)
+        if prev.is_empty:
+            sets.append(Polytope.empty(nx))
+            continue
+        lifted = Polytope(np.vstack([np.hstack([X.A, np.zeros((X.n_constraints, nu))]),
+                                     np.hstack([np.zeros((U.n_constraints, nx)), U.A]),
+                                     np.hstack([prev.A @ system.A, prev.A @ system.B])]),
+                          np.concatenate([X.b, U.b, prev.b]))
+        sets.append(Polytope.empty(nx) if lifted.is_empty else lifted.affine_map(project).remove_redundancy())
     return sets
 
 

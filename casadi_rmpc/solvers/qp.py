@@ -25,7 +25,7 @@ from ..formulations.declaration import Declaration, ProblemKind
 from .solution import Solution, Status
 
 __all__ = ["Solution", "Status", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN", "NEEDS_DEFINITE",
-           "definite_cost", "check_declaration"]
+           "definite_cost", "plugin_options", "DAQP_PROXIMAL", "check_declaration"]
 
 #: qpsol plugins and their quiet options (casadi_rmpc.codegen lists those that can be generated).
 PLUGINS = {
@@ -54,6 +54,26 @@ _INFEASIBLE = {
     "piqp": {"primal infeasible"},
     "qrqp": set(),  # qrqp has no infeasibility certificate: its failures are reported as "failed"
 }
+
+
+#: DAQP's proximal-point settings for a declaration whose cost is only semidefinite in z
+#: (``info["semidefinite_cost"]``, e.g. a safety filter: only u_0 is weighted). ``eta_prox`` this
+#: small makes the outer iterations run until the step is at round-off, so the answer is the exact
+#: optimum (a proposed input a feasible plan starts with comes back unchanged to ~1e-15).
+DAQP_PROXIMAL = {"eps_prox": 1e-6, "eta_prox": 1e-14}
+
+
+def plugin_options(d, plugin: str) -> dict:
+    """The qpsol options of ``plugin`` for declaration ``d``: the quiet defaults of ``PLUGINS``,
+    with DAQP's proximal iterations for a semidefinite cost (qrqp has none: refused)."""
+    opts = dict(PLUGINS[plugin])
+    if d.info.get("semidefinite_cost"):
+        if plugin == "daqp":
+            opts["daqp"] = {**opts.get("daqp", {}), **DAQP_PROXIMAL}
+        elif plugin == "qrqp":
+            raise InvalidArgumentError(f"{d.name}: its cost is only semidefinite; qrqp needs a definite Hessian "
+                                       "(use daqp, which iterates proximally, or highs)")
+    return opts
 
 
 def definite_cost(d) -> ca.SX:
@@ -119,7 +139,12 @@ class PackedSolver:
     def solve_packed(self, p: np.ndarray) -> Solution:
         """Solve for a packed parameter vector (see ``Declaration.pack``)."""
         sol = self._solve_primary(p)
-        if sol.status in (Status.INACCURATE, Status.FAILED) and self.fallback is not None:
+        retry = (Status.INACCURATE, Status.FAILED)
+        if self.declaration.info.get("semidefinite_cost"):
+            # DAQP's proximal iterations end without a dual certificate: its "infeasible" is
+            # confirmed (or refuted, as seen on a safety filter at the state bound) by the fallback
+            retry += (Status.INFEASIBLE,)
+        if sol.status in retry and self.fallback is not None:
             self.prepare_fallback()  # the interpreted solver builds it on first need
             self.fallback_count += 1
             fb = self._fallback_solver.solve_packed(p)
@@ -179,7 +204,7 @@ class QPSolver(PackedSolver):
         for name, value in (("plugin", plugin), ("fallback", fallback)):
             if value is not None and value not in PLUGINS:
                 raise InvalidArgumentError(f"{name} {value!r} is not supported; valid: {sorted(PLUGINS)}")
-        opts = {"error_on_fail": False, **PLUGINS[plugin], **(options or {})}
+        opts = {"error_on_fail": False, **plugin_options(d, plugin), **(options or {})}
         self.declaration = d
         self.plugin = plugin
         self.residual_tol = as_probability(residual_tol, "residual_tol")
