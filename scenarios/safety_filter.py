@@ -41,7 +41,7 @@ from casadi_rmpc.sets import grid_points
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats_us
 
-SUMMARY = ("Beyond the text: predictive safety filter around unsafe policies, nominal and on the rigid tube "
+SUMMARY = ("Beyond the text: predictive safety filter around unsafe policies, nominal and on the shrinking tube "
            "(ampyc's sim_SF side by side)")
 CLAIMS = (
     Claim("no_violations_unsafe_policies", "filtering random, aggressive and NaN-proposing policies from feasible "
@@ -125,6 +125,7 @@ def _feasible_starts(solver, X, count, rng):
 def _campaign(solver, prob, starts, policies, steps, plant_for):
     """Closed loops of the filtered policies; violations of the untightened X, U per step."""
     trials = viol = infeasible = faults = 0
+    excess = -np.inf  # the largest excess over a facet of X or U (negative: strictly inside)
     trajs = {}
     for name, policy in policies.items():
         for i, x0 in enumerate(starts):
@@ -135,16 +136,19 @@ def _campaign(solver, prob, starts, policies, steps, plant_for):
             viol += v["state"] + v["input"]
             infeasible += len(res.u) - res.feasible_steps + (steps - len(res.u))
             faults += sum(f.kind == "bad_proposal" for f in ctl.faults)
+            us = res.u[np.all(np.isfinite(res.u), axis=1)]
+            excess = max(excess, float(np.max(res.x @ prob.X.A.T - prob.X.b)),
+                         float(np.max(us @ prob.U.A.T - prob.U.b)) if len(us) else -np.inf)
             if i == 0:
                 trajs[name] = res.x
-    return trials, viol, infeasible, faults, trajs
+    return trials, viol, infeasible, faults, trajs, excess
 
 
-def _guarantee(claim, trials, viol, infeasible) -> dict:
+def _guarantee(claim, trials, viol, infeasible, excess) -> dict:
     lo, hi = wilson_interval(viol, trials)
     return {"claim": claim, "holds": bool(viol == 0 and infeasible == 0 and trials > 0), "trials": trials,
             "violations": viol, "infeasible_steps": infeasible, "rate": viol / trials if trials else None,
-            "ci95": [lo, hi]}
+            "ci95": [lo, hi], "max_constraint_excess": excess}
 
 
 def _per_step_us(solve, xs, us) -> dict:
@@ -177,21 +181,23 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     # 1. unsafe policies, nominal plant
     starts = _feasible_starts(compiled, prob.X, n_starts, rng)
     policies = _policies(seed, K)
-    trials, viol, infeasible, faults, trajs = _campaign(
+    trials, viol, infeasible, faults, trajs, excess = _campaign(
         compiled, prob, starts, policies, steps, lambda i: LinearPlant(s, prob.W, "zero"))
-    guarantee = {**_guarantee("no state or input violation while filtering unsafe policies", trials, viol, infeasible),
+    guarantee = {**_guarantee("no state or input violation while filtering unsafe policies", trials, viol, infeasible,
+                              excess),
                  "policies": list(policies), "starts": len(starts), "steps_per_run": steps,
                  "bad_proposals_logged": faults}
 
     # 2. the robust filter against worst-case and uniform disturbances
     r_starts = _feasible_starts(robust_solver, prob.X, max(4, n_starts // 2), stream(seed, "robust_starts"))
     r_trials = r_viol = r_inf = 0
+    r_excess = -np.inf
     for filt in (robust_solver, tube_solver):
         for sampler in ("worst_case", "uniform"):
-            t, v, inf, _, _ = _campaign(filt, prob, r_starts, {"random": policies["random"]}, steps,
-                                        lambda i, smp=sampler: LinearPlant(s, prob.W, smp, seed=i, X=prob.X))
-            r_trials, r_viol, r_inf = r_trials + t, r_viol + v, r_inf + inf
-    robust_rec = {**_guarantee("no violation of the robust filter under w ∈ W", r_trials, r_viol, r_inf),
+            t, v, inf, _, _, ex = _campaign(filt, prob, r_starts, {"random": policies["random"]}, steps,
+                                            lambda i, smp=sampler: LinearPlant(s, prob.W, smp, seed=i, X=prob.X))
+            r_trials, r_viol, r_inf, r_excess = r_trials + t, r_viol + v, r_inf + inf, max(r_excess, ex)
+    robust_rec = {**_guarantee("no violation of the robust filter under w ∈ W", r_trials, r_viol, r_inf, r_excess),
                   "filters": ["explicit", "shrinking tube (2.20)"], "samplers": ["worst_case", "uniform"],
                   "W": prob.W.bounds()[1].tolist()}
 
@@ -238,7 +244,9 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "time_per_step_us": timing, "ampyc": amp,
         "choices": {"terminal_set": "maximal (robust) PI set of u = Kx (LQR, Q = I, R = 1) in X, U",
                     "W": "[-1e-3, 1e-3]^2 for the robust filter (ampyc's example has none)",
-                    "solver": "DAQP with proximal iterations (eps_prox 1e-6, eta_prox 1e-14): the cost is semidefinite",
+                    "solver": "explicit: warm-started DAQP; predictive: DAQP with proximal iterations (eps_prox 1e-6, "
+                              "eta_prox 1e-14, primal_tol 1e-9): its cost is semidefinite",
+                    "margin": "every set computed 1e-6 inside X and U (solver tolerances)",
                     "bad_proposal": "a NaN proposal is logged and replaced by K x before filtering"},
         "figures": figs,
     }
@@ -249,8 +257,10 @@ def _compare_ampyc(prob, s, example, u_ex, fast, ours_us) -> dict:
     if amp is None:
         return {"installed": False, "agrees": None, "ratio": None}
     # ampyc's own closed loop of its example, and ours with its gain K (its ellipsoid inside our terminal set)
+    # the sets themselves are compared: no solver margin here (ampyc has none), the same X, U
     XN = maximal_positive_invariant(s, amp.K, X=prob.X, U=prob.U).set
-    ours_k = QPSolver(safety_filter(s, prob.X, prob.U, N=N, K=amp.K, terminal_set=XN, form="explicit"), "daqp")
+    ours_k = QPSolver(safety_filter(s, prob.X, prob.U, N=N, K=amp.K, terminal_set=XN, form="explicit", margin=0.0),
+                      "daqp")
     ellipsoid = _check_ellipsoid(amp.P, amp.K, s, prob, XN)
     x, du, times, x_amp = np.array(X0), 0.0, [], [X0]
     for k in range(len(u_ex)):

@@ -44,6 +44,17 @@ def test_nmpc_page_runs(tmp_path, monkeypatch):
     assert not result.faults and abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2
 
 
+def test_safety_page_runs(tmp_path, monkeypatch):
+    """docs/safety.md: a reckless policy filtered nominally and robustly, compiled, as written."""
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", (DOCS / "safety.md").read_text(), re.S):
+        exec(compile(block, "safety.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0} and ns["run"].feasible_steps == 200
+    assert ns["worst"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
+    assert ns["worst"].feasible_steps == 200 and max(s.detail["modification"] for s in ns["run"].steps) > 0.1
+
+
 def test_sphinx_build_has_no_warnings(tmp_path):
     pytest.importorskip("sphinx")
     pytest.importorskip("myst_nb")

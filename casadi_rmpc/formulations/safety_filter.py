@@ -33,30 +33,50 @@ import casadi as ca
 import numpy as np
 
 from ..errors import EmptySetError, InvalidArgumentError
-from ..sets import Box, controllable_sets
+from ..sets import Box, Polytope, controllable_sets
 from ._common import check_gain, check_lti, check_set, terminal_set_for
 from .declaration import Declaration, DeclarationBuilder
 from .shrinking_tube import shrinking_tube_offsets
 
-__all__ = ["safety_filter", "FORMS"]
+__all__ = ["safety_filter", "inner_sets", "FORMS", "MARGIN"]
 
 
 FORMS = ("predictive", "explicit")
 
 
-def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None, form: str = "predictive") -> Declaration:
+#: how far inside X and U the filter keeps its plans (distance to each facet): a QP solver's answer
+#: satisfies its rows only to its own tolerance (DAQP: 1e-6), so an input on the boundary of the
+#: filter's sets could leave the true X by that much; the margin absorbs it (seen without it: one
+#: state 1e-9-tolerance violation in 30 000 filtered steps of the pendulum)
+MARGIN = 1e-6
+
+
+def inner_sets(X, U, margin: float = MARGIN):
+    """X and U moved inward by ``margin`` (the distance to each facet): the sets the filter's
+    own sets are computed in."""
+    if not (0.0 <= float(margin) < 1e-2):
+        raise InvalidArgumentError(f"safety filter: margin = {margin} must lie in [0, 1e-2)")
+    return tuple(Polytope(S.A, S.b - float(margin) * np.linalg.norm(S.A, axis=1)) for S in (X, U))
+
+
+def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None, form: str = "predictive",
+                  margin: float = MARGIN) -> Declaration:
     """The predictive safety filter of the module docstring as a QP declaration.
 
     Parameters: the measured state and ``u_learn`` (the proposed input). Outputs: ``u0`` (the
     certified input) and ``v``. ``R``: the weight of the modification (default I).
     ``terminal_set``: X_N given by the caller (checked robust positively invariant under u = Kx
-    with W, inside X, K X_N inside U; the default computes the maximal one)."""
+    with W, inside X, K X_N inside U; the default computes the maximal one). ``margin``: every
+    set is computed for X and U moved inward by this distance (``MARGIN``), so a solver's
+    tolerance cannot take the applied input or the next state outside the true X, U."""
     system = check_lti(system)
     N = int(N)
     if N < 1:
         raise EmptySetError(f"safety filter: horizon N = {N} must be at least 1")
     K = check_gain(system, K)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
+    margin = float(margin)
+    X, U = inner_sets(X, U, margin)
     W_used = Box(np.zeros(system.nx), np.zeros(system.nx)) if W is None else check_set(W, "W", system.nx)
     R = np.eye(system.nu) if R is None else np.atleast_2d(np.asarray(R, float))
     XN, terminal_info = terminal_set_for(system, K, W_used, X, U, terminal_set, where="safety_filter")
@@ -65,7 +85,7 @@ def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None,
     if form not in FORMS:
         raise InvalidArgumentError(f"safety filter: form {form!r} unknown; valid: {FORMS}")
     if form == "explicit":
-        return _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info)
+        return _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info, margin)
     off = shrinking_tube_offsets(system, K, W_used, X, U, terminal_set=XN, N=N)
     sx, su = X.n_constraints, U.n_constraints
     Acl = system.A + system.B @ K
@@ -88,10 +108,10 @@ def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None,
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "predictive safety filter" + ("" if W is None else " on the shrinking tube (2.20)"),
                     "N": N, "K": K.tolist(), "semidefinite_cost": True, "terminal_set": terminal_info,
-                    "terminal_set_facets": XN.n_constraints})
+                    "terminal_set_facets": XN.n_constraints, "margin": margin})
 
 
-def _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info) -> Declaration:
+def _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info, margin) -> Declaration:
     C = controllable_sets(system, target=XN, X=X, U=U, N=N - 1, W=W)
     nxt = C[-1] if W is None else C[-1].pontryagin_difference(W_used)
     if nxt.is_empty:
@@ -108,4 +128,4 @@ def _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info) -> Declaratio
     b.outputs["u0"] = u
     return b.build({"formulation": "explicit safety filter: A x + B u in C_{N-1}" + ("" if W is None else " ⊖ W"),
                     "N": N, "K": K.tolist(), "terminal_set": terminal_info, "next_state_set_facets": nxt.n_constraints,
-                    "safe_set": "C_N, the N-step controllable set to X_N with the input free"})
+                    "safe_set": "C_N, the N-step controllable set to X_N with the input free", "margin": margin})

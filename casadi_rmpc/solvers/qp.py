@@ -58,9 +58,11 @@ _INFEASIBLE = {
 
 #: DAQP's proximal-point settings for a declaration whose cost is only semidefinite in z
 #: (``info["semidefinite_cost"]``, e.g. a safety filter: only u_0 is weighted). ``eta_prox`` this
-#: small makes the outer iterations run until the step is at round-off, so the answer is the exact
-#: optimum (a proposed input a feasible plan starts with comes back unchanged to ~1e-15).
-DAQP_PROXIMAL = {"eps_prox": 1e-6, "eta_prox": 1e-14}
+#: small makes the outer iterations run until the step is at round-off, and ``primal_tol`` below
+#: DAQP's 1e-6 keeps them from stopping early on a degenerate plan, so the answer is the exact
+#: optimum (a proposed input a feasible plan starts with comes back unchanged to ~1e-15; with the
+#: default primal_tol 1 in 1000 states of the pendulum's filter moved it by 1.5e-7).
+DAQP_PROXIMAL = {"eps_prox": 1e-6, "eta_prox": 1e-14, "primal_tol": 1e-9}
 
 
 def plugin_options(d, plugin: str) -> dict:
