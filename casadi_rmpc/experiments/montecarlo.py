@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from .._validate import as_positive_int
 from ..errors import InvalidArgumentError
 
-__all__ = ["CampaignResult", "run_campaign", "worker_cache", "ClosedLoopTally", "wilson_interval", "rate"]
+__all__ = ["CampaignResult", "run_campaign", "worker_cache", "ClosedLoopTally", "wilson_interval", "clustered_interval",
+           "rate"]
 
 
 @dataclass
@@ -206,6 +207,23 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
     c = (p + z * z / (2 * trials)) / d
     h = z * ((p * (1 - p) / trials + z * z / (4 * trials * trials)) ** 0.5) / d
     return (max(0.0, c - h), min(1.0, c + h))
+
+
+def clustered_interval(successes_per_run, trials_per_run, z: float = 1.959964) -> tuple[float, float]:
+    """An interval for a rate pooled over runs whose trials are correlated within a run (the steps
+    of one closed loop: a violation at t makes one at t + 1 likelier) but independent across runs:
+    the ratio estimator's normal interval, its standard error from the spread of the per-run
+    counts. The Wilson interval of the pooled count would assume independent steps and be too
+    narrow."""
+    import numpy as np
+
+    s = np.asarray(successes_per_run, float)
+    n = np.asarray(trials_per_run, float) * np.ones_like(s)
+    if len(s) < 2 or n.sum() <= 0:
+        return (0.0, 1.0)
+    r = s.sum() / n.sum()
+    se = np.sqrt(np.sum((s - r * n) ** 2) / (len(s) * (len(s) - 1))) / n.mean()
+    return (max(0.0, float(r - z * se)), min(1.0, float(r + z * se)))
 
 
 def rate(successes: int, trials: int, seed, text_value: float | None = None) -> dict:

@@ -14,12 +14,13 @@ from .polytopic_tube import polytopic_tube_mpc
 from .problem import Problem
 from .rigid_tube import RigidTubeSets, rigid_tube_mpc, rigid_tube_sets
 from .safety_filter import safety_filter
+from .stochastic import stochastic_mpc
 from .shrinking_tube import shrinking_tube_mpc, shrinking_tube_offsets
 from .simple_lpv import SimpleRobustMPC, net_additive_bound, simple_robust_mpc, terminal_cost_matrix
 
 __all__ = ["Declaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank",
            "Problem", "nominal_mpc", "shrinking_tube_mpc",
-           "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets", "safety_filter",
+           "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets", "safety_filter", "stochastic_mpc",
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",
            "terminal_cost_matrix", "algorithm1", "Algorithm1MPC", "optimized_tightening_mpc",
            "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc", "offset_adaptive_mpc",

@@ -17,7 +17,8 @@ from ..systems import LPVSystem, LTISystem
 from .problem import Problem
 
 __all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "OffsetProblem", "LPVAdaptationProblem", "LipschitzProblem", "LRBFProblem", "ICLProblem",
-           "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15", "pendulum_sf"]
+           "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15", "pendulum_sf",
+           "pendulum_smpc", "PENDULUM_SMPC_NOISE_COV"]
 
 K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
 K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
@@ -70,6 +71,28 @@ def pendulum_sf() -> Problem:
         Q=np.eye(2),
         R=np.eye(1),
         source="ampyc SFParams (notebook sim_SF); W ours",
+    )
+
+
+#: ampyc's SMPC noise: Gaussian, zero mean, covariance 5e-4 I (rad², rad²/s²)
+PENDULUM_SMPC_NOISE_COV = 5e-4 * np.eye(2)
+
+
+def pendulum_smpc() -> Problem:
+    """Beyond the text: ampyc's stochastic-MPC example (``SMPCParams``, its notebook sim_SMPC): the
+    pendulum linearized about the upright with k = 4, c = 1.5 (Euler, dt = 0.1, g = 9.81, l = 1.3),
+    |θ| <= 30°, |θ̇| <= 45°/s, |u| <= 5, Q = I, R = 10; the noise is Gaussian with covariance
+    ``PENDULUM_SMPC_NOISE_COV`` (``W`` holds ampyc's box of it, ±0.2°, ±0.3°/s, unused by the
+    Gaussian PRS)."""
+    dt, k, g, l, c = 0.1, 4.0, 9.81, 1.3, 1.5
+    return Problem(
+        system=LTISystem([[1.0, dt], [dt * (-k + g / l), 1.0 - dt * c]], [[0.0], [dt]], dt=dt),
+        X=Polytope(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]), np.deg2rad([30.0, 30.0, 45.0, 45.0])),
+        U=Box([-5.0], [5.0]),
+        W=Box(-np.deg2rad([0.2, 0.3]), np.deg2rad([0.2, 0.3])),
+        Q=np.eye(2),
+        R=np.array([[10.0]]),
+        source="ampyc SMPCParams (notebook sim_SMPC)",
     )
 
 

@@ -10,6 +10,7 @@ from .output_feedback import OutputFeedbackTubeController
 from .protocols import Controller, FallbackPolicy, Fault, Observer, Plant, Source, Step, Task
 from .rollout import RolloutController
 from .safety_filter import SafetyFilterController
+from .stochastic import SMPC_VARIANTS, StochasticMPCController
 from .shrinking import ShrinkingHorizonController
 from .sls import SLSController
 
@@ -17,4 +18,4 @@ __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observe
            "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",
            "ShrinkingHorizonController", "RolloutController", "AdaptiveController",
            "OutputFeedbackTubeController", "SLSController", "NMPCController", "InputPlanFallback",
-           "SafetyFilterController"]
+           "SafetyFilterController", "StochasticMPCController", "SMPC_VARIANTS"]

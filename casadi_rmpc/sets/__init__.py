@@ -15,6 +15,7 @@ from .invariant import (
     succ,
 )
 from .ellipsoid import Ellipsoid
+from .probabilistic import PRS_KINDS, PRSTightening, error_covariances, noise_covariance, prs_quantile, prs_tightening
 from .template import TerminalTemplate
 from .roa import GridROA, grid_points, grid_roa, share_inside, union_area
 from .polytope import TOL, Box, Polytope, as_bounded_polytope, as_polytope, convex_hull, irredundant_indices
@@ -24,6 +25,7 @@ __all__ = [
     "union_area",
     "share_inside",
     "Ellipsoid",
+    "PRS_KINDS", "PRSTightening", "error_covariances", "noise_covariance", "prs_quantile", "prs_tightening",
     "Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "TOL", "irredundant_indices",
     "InvariantSetResult", "pre", "succ", "maximal_positive_invariant",
     "maximal_robust_positive_invariant", "minimal_rpi_outer", "minimal_rpi_lpv", "robust_controllable_sets", "controllable_sets",
