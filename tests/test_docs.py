@@ -55,6 +55,15 @@ def test_safety_page_runs(tmp_path, monkeypatch):
     assert ns["worst"].feasible_steps == 200 and max(s.detail["modification"] for s in ns["run"].steps) > 0.1
 
 
+def test_stochastic_page_runs(tmp_path, monkeypatch):
+    """docs/stochastic.md: the indirect-feedback SMPC on the tightened boundary, as written."""
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", (DOCS / "stochastic.md").read_text(), re.S):
+        exec(compile(block, "stochastic.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert 0.03 < ns["over"] / ns["steps"] <= 0.12 and ns["res"].feasible_steps == 40
+
+
 def test_sphinx_build_has_no_warnings(tmp_path):
     pytest.importorskip("sphinx")
     pytest.importorskip("myst_nb")
