@@ -47,6 +47,7 @@ REGISTRY: dict[str, str] = {
     # beyond the text: the method families of the best peer (ampyc), each with its guarantee tested
     "safety_filter": "casadi_rmpc.scenarios.safety_filter",
     "smpc_prs": "casadi_rmpc.scenarios.smpc_prs",
+    "ellipsoidal_tube_sdp": "casadi_rmpc.scenarios.ellipsoidal_tube_sdp",
 }
 
 

@@ -64,6 +64,17 @@ def test_stochastic_page_runs(tmp_path, monkeypatch):
     assert 0.03 < ns["over"] / ns["steps"] <= 0.12 and ns["res"].feasible_steps == 40
 
 
+def test_ellipsoidal_tube_page_runs(tmp_path, monkeypatch):
+    """docs/ellipsoidal_tube.md: the SDP tube, certified, and its tube MPC under worst-case w."""
+    pytest.importorskip("cvxpy")
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", (DOCS / "ellipsoidal_tube.md").read_text(), re.S):
+        exec(compile(block, "ellipsoidal_tube.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert ns["tube"].certificate["rpi_by_sampling"] and ns["run"].feasible_steps == 30
+    assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
+
+
 def test_sphinx_build_has_no_warnings(tmp_path):
     pytest.importorskip("sphinx")
     pytest.importorskip("myst_nb")

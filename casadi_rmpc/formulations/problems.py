@@ -18,7 +18,7 @@ from .problem import Problem
 
 __all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "OffsetProblem", "LPVAdaptationProblem", "LipschitzProblem", "LRBFProblem", "ICLProblem",
            "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15", "pendulum_sf",
-           "pendulum_smpc", "PENDULUM_SMPC_NOISE_COV"]
+           "pendulum_smpc", "PENDULUM_SMPC_NOISE_COV", "pendulum_rmpc"]
 
 K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
 K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
@@ -94,6 +94,15 @@ def pendulum_smpc() -> Problem:
         R=np.array([[10.0]]),
         source="ampyc SMPCParams (notebook sim_SMPC)",
     )
+
+
+def pendulum_rmpc() -> Problem:
+    """Beyond the text: ampyc's robust-MPC example (``RMPCParams``, its notebook sim_RMPC): the
+    pendulum of ``pendulum_smpc`` with W the box ±0.4°, ±0.5°/s, Q = 100 I, R = 10."""
+    base = pendulum_smpc()
+    return Problem(system=base.system, X=base.X, U=base.U,
+                   W=Box(-np.deg2rad([0.4, 0.5]), np.deg2rad([0.4, 0.5])), Q=100.0 * np.eye(2), R=np.array([[10.0]]),
+                   source="ampyc RMPCParams (notebook sim_RMPC)")
 
 
 @dataclass(frozen=True, eq=False)
