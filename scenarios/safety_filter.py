@@ -22,6 +22,7 @@ of its own invariance SDP (IBSF) as terminal set.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -54,6 +55,10 @@ CLAIMS = (
           "compiled/max_abs_du", "at_most", 1e-9, kind="guarantee"),
     Claim("explicit_equals_predictive", "the explicit filter (A x + B u ∈ C_{N-1}) gives the predictive filter's inputs",
           "explicit_vs_predictive/max_abs_du", "at_most", 1e-8, kind="guarantee"),
+    Claim("nonlinear_no_violations", "the nonlinear filter (ampyc's segway OCP, IPOPT) around a random policy never "
+          "leaves its bounds", "nonlinear/guarantee/holds", kind="guarantee"),
+    Claim("nonlinear_safe_input_unchanged", "the nonlinear filter returns a safe proposal unchanged (to IPOPT's "
+          "tolerance)", "nonlinear/unchanged_max_abs_du", "at_most", 1e-7, kind="guarantee"),
     Claim("unfiltered_leaves_X", "ampyc's example needs the filter: its proposal alone leaves X",
           "unfiltered/leaves_X", kind="guarantee"),
     Claim("contains_ampyc_feasible_set", "every grid state feasible for ampyc's PSF is feasible for ours",
@@ -227,6 +232,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
               "explicit_interpreted": _per_step_us(lambda x, u: explicit_solver.solve(x, u_learn=u), example.x[:-1], u_ex),
               "compiled": _per_step_us(lambda x, u: compiled.solve(x, u_learn=u), example.x[:-1], u_ex)}
     amp = _compare_ampyc(prob, s, example, u_ex, fast, timing["compiled"]["median"])
+    nonlinear = _nonlinear(fast, seed)
 
     figs = [_figure(prob, x_unf, example, trajs, out / "safety_filter.png")]
     return {
@@ -241,7 +247,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "example": {"steps": T, "violations": example.violations(prob.X, prob.U),
                     "modified_steps": int(np.sum(np.abs(ex_u - u_ex.ravel()) > 1e-9)),
                     "max_theta_deg": float(np.rad2deg(example.x[:, 0].max()))},
-        "time_per_step_us": timing, "ampyc": amp,
+        "time_per_step_us": timing, "ampyc": amp, "nonlinear": nonlinear,
         "choices": {"terminal_set": "maximal (robust) PI set of u = Kx (LQR, Q = I, R = 1) in X, U",
                     "W": "[-1e-3, 1e-3]^2 for the robust filter (ampyc's example has none)",
                     "solver": "explicit: warm-started DAQP; predictive: DAQP with proximal iterations (eps_prox 1e-6, "
@@ -250,6 +256,62 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                     "bad_proposal": "a NaN proposal is logged and replaced by K x before filtering"},
         "figures": figs,
     }
+
+
+def _nonlinear(fast: bool, seed: int) -> dict:
+    """The nonlinear filter of ampyc's segway NMPC OCP (x_N = 0, an equilibrium with u = 0 in U),
+    N = 15, Euler as ampyc; a random policy twice the input bound from random feasible starts."""
+    from casadi_rmpc.plants import ModelPlant
+    from casadi_rmpc.runtime import InputPlanFallback
+    from casadi_rmpc.sets import Box
+    from casadi_rmpc.solvers import NLPSolver
+    from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, safety_filter_nlp, segway_ocp
+
+    ocp = segway_ocp(N=15)
+    layout = safety_filter_nlp(ocp, SEGWAY_TRANSCRIPTION)
+    solver = NLPSolver(layout.declaration)
+    X, U = Box(*ocp.x_bounds), Box(*ocp.u_bounds)
+    rng = stream(seed, "nonlinear")
+    starts = []
+    while len(starts) < (3 if fast else 30):
+        x = rng.uniform(X.bounds()[0] * 0.8, X.bounds()[1] * 0.8)
+        if solver.solve(x, u_learn=[0.0]).success:
+            starts.append(x)
+    trials = viol = stopped = fallbacks = 0
+    lat = []
+    for i, x0 in enumerate(starts):
+        # an IPOPT failure falls back to the shifted previous plan, which recursive feasibility certifies
+        ctl = SafetyFilterController(solver, lambda x, k, i=i: stream(seed, "nonlinear_policy", i, k).uniform(-10, 10, 1),
+                                     fallback=InputPlanFallback(1, ocp.u_bounds), K=np.zeros((1, 2)))
+        res = simulate(ctl, ModelPlant(ocp.system, ocp.dt, "euler"), x0, 40)
+        v = res.violations(X, U)
+        trials, viol = trials + len(res.u), viol + v["state"] + v["input"]
+        stopped += 40 - len(res.u)
+        fallbacks += sum(st.source.value == "fallback" for st in res.steps)
+        lat.extend(res.latency_s.tolist())
+    # safe proposals, certified independently: the same NLP with u_0 pinned to the proposal is
+    # feasible (a plan starts with it); the filter must return them unchanged
+    d, i0 = layout.declaration, np.asarray(layout.u_index)[0]
+    du, certified, boundary_du = 0.0, 0, 0.0
+    for x in starts:
+        u_prop = rng.uniform(-3.0, 3.0, 1)
+        lbz, ubz = d.lbz.copy(), d.ubz.copy()
+        lbz[i0], ubz[i0] = u_prop, u_prop
+        if not NLPSolver(dataclasses.replace(d, lbz=lbz, ubz=ubz)).solve(x, u_learn=u_prop).success:
+            continue
+        certified += 1
+        du = max(du, float(np.max(np.abs(solver.solve(x, u_learn=u_prop).u - u_prop))))
+        first = solver.solve(x, u_learn=rng.uniform(-10, 10, 1))  # on the boundary of the admissible inputs
+        boundary_du = max(boundary_du, float(np.max(np.abs(solver.solve(x, u_learn=first.u).u - first.u))))
+    return {"problem": "ampyc's segway NMPC OCP (trajopt.segway_ocp), N = 15, its cost replaced by |u_0 - u_L|^2",
+            "guarantee": {**_guarantee("no bound violated by the filtered random policy", trials, viol, stopped, None),
+                          "fallback_steps": fallbacks},
+            "unchanged_max_abs_du": du, "unchanged_certified_proposals": certified,
+            "boundary_proposal_max_abs_du": boundary_du,
+            "boundary_note": "a proposal on the boundary of the admissible inputs (the filter's own answer to an unsafe "
+                             "one) comes back within IPOPT's barrier offset, not exactly: the interior point cannot "
+                             "end on a bound whose multiplier is zero",
+            "time_per_step_us": stats_us(lat), "solver": "IPOPT (interpreted)"}
 
 
 def _compare_ampyc(prob, s, example, u_ex, fast, ours_us) -> dict:

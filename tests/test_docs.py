@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -53,6 +54,7 @@ def test_safety_page_runs(tmp_path, monkeypatch):
     assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0} and ns["run"].feasible_steps == 200
     assert ns["worst"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
     assert ns["worst"].feasible_steps == 200 and max(s.detail["modification"] for s in ns["run"].steps) > 0.1
+    assert ns["swing"].feasible_steps == 40 and np.all(np.abs(ns["swing"].u) <= 5.0)
 
 
 def test_stochastic_page_runs(tmp_path, monkeypatch):

@@ -150,3 +150,29 @@ def test_bad_input():
         from casadi_rmpc.formulations.problems import p2_54
 
         controllable_sets(p2_54().system, target=PROB.X, X=PROB.X, U=PROB.U, N=1)
+
+
+def test_nonlinear_filter_keeps_the_segway_inside_its_bounds():
+    """trajopt.safety_filter_nlp on ampyc's segway OCP (x_N = 0): a random policy twice the input
+    bound, filtered by IPOPT, never leaves the bounds; an OCP without a terminal constraint is refused."""
+    import dataclasses
+
+    from casadi_rmpc.plants import ModelPlant
+    from casadi_rmpc.runtime import InputPlanFallback
+    from casadi_rmpc.solvers import NLPSolver
+    from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, safety_filter_nlp, segway_ocp
+
+    ocp = segway_ocp(N=12)
+    solver = NLPSolver(safety_filter_nlp(ocp, SEGWAY_TRANSCRIPTION).declaration)
+    X, U = Box(*ocp.x_bounds), Box(*ocp.u_bounds)
+    rng = np.random.default_rng(0)
+    for x0 in (np.deg2rad([20.0, 0.0]), np.deg2rad([-25.0, 30.0])):
+        ctl = SafetyFilterController(solver, lambda x, k: rng.uniform(-10.0, 10.0, 1), K=np.zeros((1, 2)),
+                                     fallback=InputPlanFallback(1, ocp.u_bounds))  # an IPOPT failure: the shifted plan
+        res = simulate(ctl, ModelPlant(ocp.system, ocp.dt, "euler"), x0, 30)
+        assert len(res.u) == 30 and res.violations(X, U) == {"state": 0, "input": 0}
+        assert sum(st.source.value == "fallback" for st in res.steps) <= 2
+    first = solver.solve(np.deg2rad([5.0, 0.0]), u_learn=[0.5])  # a mild proposal: admissible, returned as is
+    assert abs(float(first.u[0]) - 0.5) < 1e-7
+    with pytest.raises(InvalidArgumentError, match="terminal"):
+        safety_filter_nlp(dataclasses.replace(ocp, terminal_state=None))
