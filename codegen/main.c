@@ -5,7 +5,7 @@
  *
  * vectors.txt (written by `casadi-rmpc codegen`):
  *   n_p n_z count
- *   then per case: ok(0|1) p[0..n_p-1] z[0..n_z-1]
+ *   then per case: ok(0|1|2) p[0..n_p-1] z[0..n_z-1]  (2: the fallback answered in Python; not compared)
  * For every case the solver's pass/fail must match `ok`, and when ok the decision vector must
  * match z within 1e-8. Prints one JSON line: cases, mismatches, max_abs_diff, median_us, p99_us.
  */
@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
       flag = SOLVER(arg, res, iw, w, mem);
       times[ntimes++] = now_us() - t0;
     }
+    if (ok == 2) continue; /* Python's fallback answered: nothing of this solver's to compare */
     if ((flag == 0) != ok) {
       ++mismatches;
     } else if (ok) {

@@ -52,6 +52,7 @@ int main(int argc, char** argv) {
   for (long c = 0; c < count; ++c) { /* the checked pass */
     int flag = casadi_rmpc_warm_solve(&P[c * np], z, g, &obj, &iters, 1);
     int ok = flag == 1 || flag == 2;
+    if (OK[c] == 2) continue; /* Python's fallback answered: solved (the working set moves on), not compared */
     if (ok != OK[c]) {
       ++mismatches;
     } else if (ok) {

@@ -33,13 +33,19 @@ def test_your_own_problem_page_runs(tmp_path, monkeypatch, capsys):
     assert "raise epsilon" in capsys.readouterr().out
 
 
+def run_page(page: str, tmp_path, monkeypatch) -> dict:
+    """Execute the Python blocks of ``docs/<page>`` in order, in a scratch folder; their namespace."""
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", (DOCS / page).read_text(), re.S):
+        exec(compile(block, page, "exec"), ns)  # noqa: S102 - our own documentation
+    return ns
+
+
 def test_nmpc_page_runs(tmp_path, monkeypatch):
     """docs/nmpc.md: declare, the leader OCP, compile the RTI and run it against MuJoCo, as written."""
     pytest.importorskip("mujoco")
-    monkeypatch.chdir(tmp_path)
-    ns: dict = {}
-    for block in re.findall(r"```python\n(.*?)```", (DOCS / "nmpc.md").read_text(), re.S):
-        exec(compile(block, "nmpc.md", "exec"), ns)  # noqa: S102 - our own documentation
+    ns = run_page("nmpc.md", tmp_path, monkeypatch)
     assert ns["leader"].size()["variables"] == 15
     result = ns["result"]
     assert not result.faults and abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2
@@ -47,10 +53,7 @@ def test_nmpc_page_runs(tmp_path, monkeypatch):
 
 def test_safety_page_runs(tmp_path, monkeypatch):
     """docs/safety.md: a reckless policy filtered nominally and robustly, compiled, as written."""
-    monkeypatch.chdir(tmp_path)
-    ns: dict = {}
-    for block in re.findall(r"```python\n(.*?)```", (DOCS / "safety.md").read_text(), re.S):
-        exec(compile(block, "safety.md", "exec"), ns)  # noqa: S102 - our own documentation
+    ns = run_page("safety.md", tmp_path, monkeypatch)
     assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0} and ns["run"].feasible_steps == 200
     assert ns["worst"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
     assert ns["worst"].feasible_steps == 200 and max(s.detail["modification"] for s in ns["run"].steps) > 0.1
@@ -59,20 +62,14 @@ def test_safety_page_runs(tmp_path, monkeypatch):
 
 def test_stochastic_page_runs(tmp_path, monkeypatch):
     """docs/stochastic.md: the indirect-feedback SMPC on the tightened boundary, as written."""
-    monkeypatch.chdir(tmp_path)
-    ns: dict = {}
-    for block in re.findall(r"```python\n(.*?)```", (DOCS / "stochastic.md").read_text(), re.S):
-        exec(compile(block, "stochastic.md", "exec"), ns)  # noqa: S102 - our own documentation
+    ns = run_page("stochastic.md", tmp_path, monkeypatch)
     assert 0.03 < ns["over"] / ns["steps"] <= 0.12 and ns["res"].feasible_steps == 40
 
 
 def test_ellipsoidal_tube_page_runs(tmp_path, monkeypatch):
     """docs/ellipsoidal_tube.md: the SDP tube, certified, and its tube MPC under worst-case w."""
     pytest.importorskip("cvxpy")
-    monkeypatch.chdir(tmp_path)
-    ns: dict = {}
-    for block in re.findall(r"```python\n(.*?)```", (DOCS / "ellipsoidal_tube.md").read_text(), re.S):
-        exec(compile(block, "ellipsoidal_tube.md", "exec"), ns)  # noqa: S102 - our own documentation
+    ns = run_page("ellipsoidal_tube.md", tmp_path, monkeypatch)
     assert ns["tube"].certificate["rpi_by_sampling"] and ns["run"].feasible_steps == 30
     assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
 

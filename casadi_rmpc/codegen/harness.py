@@ -48,8 +48,11 @@ def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> 
     """Write n_p n_z count, then per state: ok p z. ``params``: per state, the named parameters
     of that solve (e.g. a shrinking horizon's offsets), default the declaration's.
 
-    ok = the solver itself reported success (status optimal, or inaccurate: success reported but
-    the residual certificate failed), which is what the C flag reproduces."""
+    ok = 1 when the solver itself reported success (status optimal, or inaccurate: success
+    reported but the residual certificate failed), which is what the C flag reproduces; 0 when
+    it reported failure; 2 when its primary's answer failed the certificate and the interpreted
+    fallback answered: the C solver has no fallback, so such a case is solved but not compared
+    (its z need not match where the QP's optimum is not unique)."""
     rows = []
     params = [{}] * len(states) if params is None else list(params)
     if len(params) != len(states):
@@ -58,8 +61,10 @@ def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> 
         sol = solver.solve(x, **kw)
         p = declaration.pack(np.asarray(x, float), **kw)
         ok = sol.status in ("optimal", "inaccurate")
+        fell_back = getattr(solver, "fallback", None) is not None and sol.solver == solver.fallback
         z = sol.z if ok else np.zeros(declaration.n_z)
-        rows.append(" ".join([str(int(ok))] + [repr(float(v)) for v in p] + [repr(float(v)) for v in z]))
+        flag = 2 if fell_back else int(ok)
+        rows.append(" ".join([str(flag)] + [repr(float(v)) for v in p] + [repr(float(v)) for v in z]))
     # atomically: a concurrent run into the same folder must never read a half-written file
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -68,10 +73,20 @@ def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> 
     return len(rows)
 
 
+def _harness_sources_hash() -> str:
+    """Of the harness's own C sources: a binary built from older ones is never reused."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in ("main.c", "main_warm.c", "harness_common.h"):
+        h.update((harness_dir() / name).read_bytes())
+    return h.hexdigest()[:8]
+
+
 def build_harness(sources, out_dir) -> Path:
     """Build the stand-alone C harness for generated sources (skipped if it exists), into a
     private temporary name renamed into place (a concurrent run never executes a half-written binary)."""
-    out = Path(out_dir) / f"harness_{sources.name}"
+    out = Path(out_dir) / f"harness_{sources.name}_{_harness_sources_hash()}"
     if out.exists():
         return out
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp").resolve()
