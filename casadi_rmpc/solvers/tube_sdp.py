@@ -47,8 +47,11 @@ class EllipsoidalTube:
 
 
 def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samples: int = 2000,
-                 seed: int = 0) -> EllipsoidalTube:
-    """The tube of P, K certified as the module docstring says (whoever designed P and K)."""
+                 seed: int = 0, A_vertices=None) -> EllipsoidalTube:
+    """The tube of P, K certified as the module docstring says (whoever designed P and K).
+    ``A_vertices``: the vertices of a polytopic differential inclusion of a nonlinear model (its
+    Jacobians ∂f/∂x over X lie in their hull, B = ∂f/∂u constant), default [A]: the contraction is
+    then the worst over the vertices, which bounds it for every pair of trajectories in X."""
     P = np.asarray(P, float)
     K = np.atleast_2d(np.asarray(K, float))
     W, X, U = as_polytope(W, "W"), as_polytope(X, "X"), as_polytope(U, "U")
@@ -56,8 +59,8 @@ def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samp
         raise NoEllipsoidError("the tube's P is not symmetric positive definite")
     Pinv = np.linalg.inv(P)
     L = np.linalg.cholesky(Pinv)  # Pinv = L L'
-    AK = system.A + system.B @ K
-    rho = float(np.sqrt(max(np.max(np.linalg.eigvalsh(L.T @ AK.T @ P @ AK @ L)), 0.0)))
+    AKs = [np.asarray(A, float) + system.B @ K for A in (A_vertices if A_vertices is not None else [system.A])]
+    rho = max(float(np.sqrt(max(np.max(np.linalg.eigvalsh(L.T @ AK.T @ P @ AK @ L)), 0.0))) for AK in AKs)
     if rho >= 1.0:
         raise NoEllipsoidError(f"the tube does not contract: ρ = {rho:.6f} >= 1")
     Wv = W.vertices
@@ -69,8 +72,10 @@ def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samp
     rng = np.random.default_rng(seed)
     d = rng.normal(size=(samples, system.nx))
     E = delta * (d / np.sqrt(np.einsum("ij,jk,ik->i", d, P, d))[:, None])
-    nxt = (E @ AK.T)[:, None, :] + Wv[None, :, :]
-    worst = float(np.max(np.sqrt(np.einsum("abj,jk,abk->ab", nxt, P, nxt)))) / delta
+    worst = 0.0
+    for AK in AKs:
+        nxt = (E @ AK.T)[:, None, :] + Wv[None, :, :]
+        worst = max(worst, float(np.max(np.sqrt(np.einsum("abj,jk,abk->ab", nxt, P, nxt)))) / delta)
     cert = {"contraction_rho": rho, "rho_design": rho_design, "w_bar": w_bar, "delta": delta,
             "contracts_at_design_rho": None if rho_design is None else bool(rho <= rho_design + 1e-6),
             "sampled_boundary_points": samples, "max_next_norm_over_delta": worst,
@@ -80,9 +85,11 @@ def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samp
 
 
 def ellipsoidal_tube(system, W, X, U, rho: float = 0.9, *, state_weight: float = 50.0,
-                     solver: str | None = None) -> EllipsoidalTube:
+                     solver: str | None = None, A_vertices=None) -> EllipsoidalTube:
     """Design P, K by the SDP of the module docstring at contraction ``rho`` (ampyc's objective:
-    ``state_weight`` x the state tightenings plus the input ones plus (rows) x w̄²), then certify."""
+    ``state_weight`` x the state tightenings plus the input ones plus (rows) x w̄²), then certify.
+    ``A_vertices``: a polytopic differential inclusion of a nonlinear model (one contraction LMI
+    per vertex: incremental stability, Bayer et al. 2013), default [A]."""
     rho = float(rho)
     if not 0.0 < rho < 1.0:
         raise InvalidArgumentError(f"rho = {rho}: the contraction factor must lie in (0, 1)")
@@ -93,7 +100,8 @@ def ellipsoidal_tube(system, W, X, U, rho: float = 0.9, *, state_weight: float =
     E = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((m, n))
     cx, cu, wb = cp.Variable(X.n_constraints), cp.Variable(U.n_constraints), cp.Variable()
-    cons = [E >> np.eye(n), cp.bmat([[rho ** 2 * E, (A @ E + B @ Y).T], [A @ E + B @ Y, E]]) >> 0]
+    As = [np.asarray(Ai, float) for Ai in (A_vertices if A_vertices is not None else [A])]
+    cons = [E >> np.eye(n)] + [cp.bmat([[rho ** 2 * E, (Ai @ E + B @ Y).T], [Ai @ E + B @ Y, E]]) >> 0 for Ai in As]
     for i, h in enumerate(X.A):
         cons.append(cp.bmat([[cp.reshape(cx[i], (1, 1), order="C"), h.reshape(1, -1) @ E], [E @ h.reshape(-1, 1), E]]) >> 0)
     for j, g in enumerate(U.A):
@@ -107,6 +115,6 @@ def ellipsoidal_tube(system, W, X, U, rho: float = 0.9, *, state_weight: float =
     if E.value is None or Y.value is None:
         raise NoEllipsoidError(f"the tube SDP gave no solution ({res.raw_status})")
     P = np.linalg.inv(E.value)
-    tube = certify_tube(system, 0.5 * (P + P.T), Y.value @ P, W, X, U, rho_design=rho)
+    tube = certify_tube(system, 0.5 * (P + P.T), Y.value @ P, W, X, U, rho_design=rho, A_vertices=A_vertices)
     tube.certificate.update(sdp_status=str(res.status), sdp_solver=res.solver, sdp_time_s=res.time_s)
     return tube

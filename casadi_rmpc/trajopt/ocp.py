@@ -92,7 +92,8 @@ def _derivatives_by_ad(penalty: ca.Function) -> ca.Function:
 @dataclass(frozen=True, eq=False)
 class OCP:
     """min Σ_k stage_cost(x_k, u_k, P) + terminal_cost(x_N, P, E)  s.t. the dynamics, bounds,
-    path_constraints(x_k, u_k, P) and terminal_constraints(x_N, P, E), x_0 = x_init.
+    path_constraints(x_k, u_k, P) (or (x_k, u_k, P, k): the stage index for constraints that
+    change along the horizon) and terminal_constraints(x_N, P, E), x_0 = x_init.
 
     P maps parameter names (``x_init`` and ``parameters``) to SX symbols; E maps the names of
     ``extra_variables`` (name -> (size, lb, ub, init)) to SX variables. Constraint callables

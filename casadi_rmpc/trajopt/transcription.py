@@ -236,7 +236,7 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
         xs.append(x_next)
         if ocp.stage_cost is not None:
             b.cost += ocp.stage_cost(xs[k + 1] if ocp.stage_cost_state == "next" else xs[k], u, P)
-        for expr, lo, hi in (ocp.path_constraints(xs[k], u, P) if ocp.path_constraints else []):
+        for expr, lo, hi in (_path_constraints(ocp, xs[k], u, P, k) if ocp.path_constraints else []):
             b.between(lo, expr, hi)
     if ocp.terminal_cost is not None:
         b.cost += ocp.terminal_cost(xs[N], P, E)
@@ -288,3 +288,13 @@ def _shift_map(n_z: int, x_index, u_index, colloc_index) -> np.ndarray:
             continue
         shift[idx[:-1].ravel()] = idx[1:].ravel()
     return shift
+
+
+def _path_constraints(ocp, x, u, P, k):
+    """``path_constraints(x, u, P)``, or ``(x, u, P, k)`` for constraints that change along the
+    horizon (a tube's tightening growing with the stage k)."""
+    import inspect
+
+    if len(inspect.signature(ocp.path_constraints).parameters) >= 4:
+        return ocp.path_constraints(x, u, P, k)
+    return ocp.path_constraints(x, u, P)
