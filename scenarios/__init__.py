@@ -48,6 +48,7 @@ REGISTRY: dict[str, str] = {
     "safety_filter": "casadi_rmpc.scenarios.safety_filter",
     "smpc_prs": "casadi_rmpc.scenarios.smpc_prs",
     "ellipsoidal_tube_sdp": "casadi_rmpc.scenarios.ellipsoidal_tube_sdp",
+    "nonlinear_tube_mpc": "casadi_rmpc.scenarios.nonlinear_tube_mpc",
 }
 
 

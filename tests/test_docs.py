@@ -72,6 +72,7 @@ def test_ellipsoidal_tube_page_runs(tmp_path, monkeypatch):
     ns = run_page("ellipsoidal_tube.md", tmp_path, monkeypatch)
     assert ns["tube"].certificate["rpi_by_sampling"] and ns["run"].feasible_steps == 30
     assert ns["run"].violations(ns["p"].X, ns["p"].U) == {"state": 0, "input": 0}
+    assert ns["nl_run"].violations(ns["seg"].X, ns["seg"].U) == {"state": 0, "input": 0} and ns["nl_run"].feasible_steps == 40
 
 
 def test_sphinx_build_has_no_warnings(tmp_path):

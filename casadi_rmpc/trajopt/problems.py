@@ -15,6 +15,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
@@ -24,7 +26,7 @@ from ..systems.lagrangian import cart_pendulum
 from .ocp import OCP
 from .transcription import MultipleShooting
 
-__all__ = ["cartpole_swingup_ocp", "segway_ocp", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
+__all__ = ["cartpole_swingup_ocp", "segway_ocp", "segway_robust_nmpc", "RobustSegway", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
            "SEGWAY_TRANSCRIPTION", "SWINGUP"]
 
 #: §9.2's swing-up: the terminal swing state, string length, gravity, step, horizon, and the
@@ -50,6 +52,42 @@ def segway_ocp(N: int = 6, dt: float = 0.1) -> OCP:
     th, om = np.deg2rad(45.0), np.deg2rad(60.0)
     return OCP(segway(), N=N, dt=dt, stage_cost=lambda x, u, P: q(x) + r(u), x_bounds=([-th, -om], [th, om]),
                u_bounds=([-5.0], [5.0]), terminal_state=np.zeros(2), name="segway")
+
+
+@dataclass(frozen=True, eq=False)
+class RobustSegway:
+    """ampyc's robust NMPC example (``NonlinearRMPCParams``, notebook sim_RNMPC): the segway
+    OCP (N = 15, Q = 10 I, R = 100, |θ| <= 30°, |θ̇| <= 45°/s, |u| <= 5, Euler at dt = 0.1), the
+    vertices of the differential inclusion of its Euler model over X (cos θ at 0 and 30°) with B,
+    and its state-dependent disturbance w = ξ G x, ξ ∈ [0, 1], G = diag(0, dt μ̄), μ̄ = 0.7:
+    over X it lies in W = conv(0, G X)."""
+
+    ocp: OCP
+    A_vertices: tuple
+    B: np.ndarray
+    G: np.ndarray
+    X: object
+    U: object
+    W: object
+
+    def step(self, x, u, xi: float) -> np.ndarray:
+        """The true system: the Euler model plus w = ξ G x."""
+        return np.asarray(self.ocp.system.discretize(self.ocp.dt, "euler")(x, u, self.ocp.system.p_default)).ravel() \
+            + xi * self.G @ np.asarray(x, float)
+
+
+def segway_robust_nmpc(k: float = 4.0, g: float = 9.81, length: float = 1.3, c: float = 1.5, mu_bar: float = 0.7,
+                       dt: float = 0.1, N: int = 15) -> RobustSegway:
+    """ampyc's robust NMPC segway (``RobustSegway``)."""
+    from ..sets import Box, convex_hull
+
+    th, om = np.deg2rad(30.0), np.deg2rad(45.0)
+    ocp = OCP(segway(k, g, length, c), N=N, dt=dt, stage_cost=lambda x, u, P: quad(x, 10 * np.eye(2)) + quad(u, 100 * np.eye(1)),
+              x_bounds=([-th, -om], [th, om]), u_bounds=([-5.0], [5.0]), terminal_state=np.zeros(2), name="robust_segway")
+    A = [np.array([[1.0, dt], [dt * (-k + g / length * np.cos(a)), 1.0 - dt * c]]) for a in (0.0, th)]
+    G = np.array([[0.0, 0.0], [0.0, dt * mu_bar]])
+    X, U = Box([-th, -om], [th, om]), Box([-5.0], [5.0])
+    return RobustSegway(ocp, tuple(A), np.array([[0.0], [dt]]), G, X, U, convex_hull(np.vstack([np.zeros((1, 2)), X.vertices @ G.T])))
 
 
 def swingup_ocp(m_cup: float, m_ball: float, N: int = SWINGUP["N"], method: str = "rk4") -> OCP:

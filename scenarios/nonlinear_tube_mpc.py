@@ -1,0 +1,167 @@
+"""Beyond the text: nonlinear tube MPC with incremental-stability tightening on ampyc's robust
+NMPC segway (its sim_RNMPC), the tube designed by an SDP on the model's differential inclusion
+and certified by our own check.
+
+1. The tube: ``solvers.tube_sdp.ellipsoidal_tube(..., A_vertices=...)`` at ρ = 0.6 (ampyc's), one
+   contraction LMI per vertex of the Euler model's Jacobian over X, W = conv(0, G X) covering the
+   state-dependent disturbance w = ξ G x; certified from P and K (contraction over the vertices,
+   w̄, δ, the sampled boundary).
+2. The guarantee: ``trajopt.nonlinear_tube_ocp`` (z_0 = x, stage-dependent tightening, a terminal
+   sublevel set of P) solved by IPOPT in closed loop on the nonlinear system with w = ξ G x, ξ
+   chosen each step as the worst of {0, 1} (the one that takes the next state closest to a bound)
+   and uniform in [0, 1], from random feasible states: no state or input violation.
+3. ampyc's NonlinearRMPC (CasADi Opti, IPOPT) when installed: its tube through our certificate,
+   its closed loop on the same ξ, time per step.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from casadi_rmpc import plotting
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.montecarlo import wilson_interval
+from casadi_rmpc.experiments.seeds import stream
+from casadi_rmpc.plants import MapPlant
+from casadi_rmpc.runtime import MPCController, run_loop
+from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.solvers.tube_sdp import certify_tube, ellipsoidal_tube
+from casadi_rmpc.systems import LTISystem
+from casadi_rmpc.timing import stats_us
+from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, nonlinear_tube_ocp
+from casadi_rmpc.trajopt.problems import segway_robust_nmpc
+
+SUMMARY = "Beyond the text: nonlinear tube MPC (incremental stability, SDP tube on the differential inclusion; ampyc's sim_RNMPC)"
+CLAIMS = (
+    Claim("tube_certified", "the tube's contraction over every vertex of the differential inclusion and its RPI "
+          "property, checked from P and K", "tube/rpi_by_sampling", kind="guarantee"),
+    Claim("no_violations", "nonlinear tube MPC under worst-case and uniform state-dependent disturbances from "
+          "feasible starts: no state or input violation, every step solved", "guarantee/holds", kind="guarantee"),
+    Claim("ampyc_closed_loop_safe_too", "ampyc's NonlinearRMPC on the same disturbances: no violation either",
+          "ampyc/closed_loop_violations", "equals", 0),
+    Claim("faster_than_ampyc", "less time per step than ampyc's NonlinearRMPC (both IPOPT)", "ampyc/ratio",
+          "at_least", 1.0),
+)
+RHO, STEPS = 0.6, 40
+X0 = np.deg2rad([20.0, 10.0])
+
+
+def _worst_xi(prob, x, u):
+    """ξ ∈ {0, 1} whose next state lies closest to (or furthest beyond) a bound of X."""
+    X = prob.X
+    margin = [np.max((X.A @ prob.step(x, u, xi) - X.b) / X.b) for xi in (0.0, 1.0)]
+    return float(np.argmax(margin))
+
+
+def _closed_loop(solver, prob, x0, xis=None):
+    """One run on the true system; ``xis`` the ξ per step (None: the worst case at each step)."""
+    chosen = []
+
+    def f(x, u):
+        xi = _worst_xi(prob, x, u) if xis is None else xis[len(chosen)]
+        chosen.append(xi)
+        return prob.step(x, u, xi)
+
+    res = run_loop(MPCController(solver), MapPlant(f, 2), STEPS, x0=x0)
+    return res, chosen
+
+
+def run(fast: bool, seed: int, out: Path) -> dict:
+    prob = segway_robust_nmpc()
+    lin = LTISystem(prob.A_vertices[0], prob.B)
+    t0 = time.perf_counter()
+    tube = ellipsoidal_tube(lin, prob.W, prob.X, prob.U, RHO, A_vertices=list(prob.A_vertices))
+    design_s = time.perf_counter() - t0
+    tube_ocp = nonlinear_tube_ocp(prob.ocp, tube)
+    solver = NLPSolver(tube_ocp.to_mpc(SEGWAY_TRANSCRIPTION).declaration)
+    rng = stream(seed, "starts")
+    starts = []
+    while len(starts) < (4 if fast else 60):
+        x = rng.uniform(*prob.X.bounds())
+        if solver.solve(x).success:
+            starts.append(x)
+    trials = viol = unsolved = 0
+    lat, trajs = [], []
+    for i, x0 in enumerate(starts):
+        for mode in ("worst_case", "uniform"):
+            xis = None if mode == "worst_case" else stream(seed, "xi", i).uniform(0.0, 1.0, STEPS)
+            res, _ = _closed_loop(solver, prob, x0, xis)
+            v = res.violations(prob.X, prob.U)
+            trials, viol = trials + len(res.u), viol + v["state"] + v["input"]
+            unsolved += STEPS - res.feasible_steps
+            lat.extend(res.latency_s.tolist())
+            if mode == "worst_case" and i < 12:
+                trajs.append(res.x)
+    lo, hi = wilson_interval(viol, trials)
+    guarantee = {"claim": "no state or input violation for every disturbance the tube covers", "holds":
+                 bool(viol == 0 and unsolved == 0 and trials > 0), "trials": trials, "violations": viol,
+                 "unsolved_steps": unsolved, "rate": viol / trials, "ci95": [lo, hi], "starts": len(starts),
+                 "disturbances": ["worst of ξ ∈ {0, 1} per step", "ξ uniform in [0, 1]"]}
+    ours_us = stats_us(lat)
+    amp = _compare_ampyc(prob, lin, solver, fast, seed, ours_us["median"])
+    figs = [_figure(prob, trajs, out / "nonlinear_tube.png")]
+    return {"problem": "ampyc NonlinearRMPCParams (notebook sim_RNMPC): segway, w = ξ G x", "rho_design": RHO,
+            "design_s": design_s, "tube": {**tube.certificate, "P": tube.P.tolist(), "K": tube.K.tolist()},
+            "tube_ocp": tube_ocp.info["tube"], "qp_or_nlp_size": solver.declaration.size(), "guarantee": guarantee,
+            "time_per_step_us": ours_us, "ampyc": amp,
+            "choices": {"form": "z_0 = x with the tube's k-step reach as tightening and a terminal sublevel set of P "
+                                "(ampyc: x - z_0 in the tube, z_N = 0)",
+                        "solver": "IPOPT (interpreted), warm-started", "W": "conv(0, G X): w = ξ G x over X"},
+            "figures": figs}
+
+
+class _Ampyc:
+    def __init__(self):
+        from ampyc.controllers import NonlinearRMPC
+        from ampyc.params import NonlinearRMPCParams
+        from ampyc.systems import NonlinearSystem
+
+        self.params = NonlinearRMPCParams()
+        self.sys = NonlinearSystem(self.params.sys)
+        self.ctrl = NonlinearRMPC(self.sys, self.params.ctrl, rho=RHO)
+        self.tightening = self.ctrl.compute_tightening(RHO)
+
+    def solve(self, x):
+        u, _, err = self.ctrl.solve(np.asarray(x, float), additional_parameters={}, verbose=False)
+        return None if err is not None else np.atleast_1d(np.asarray(u, float).ravel()[0])
+
+
+def _compare_ampyc(prob, lin, solver, fast, seed, ours_us) -> dict:
+    try:
+        amp = _Ampyc()
+    except ImportError:
+        return {"installed": False, "agrees": None, "ratio": None}
+    _, _, P, K, delta, _ = amp.tightening
+    theirs = certify_tube(lin, P, K, prob.W, prob.X, prob.U, rho_design=RHO, A_vertices=list(prob.A_vertices))
+    viol, times, unsolved = 0, [], 0
+    for r in range(1 if fast else 5):
+        xis = stream(seed, "ampyc_xi", r).uniform(0.0, 1.0, STEPS)
+        x = X0.copy()
+        for t in range(STEPS):
+            t1 = time.perf_counter()
+            u = amp.solve(x)
+            times.append(time.perf_counter() - t1)
+            if u is None:
+                unsolved += 1
+                break
+            x = prob.step(x, u, xis[t])
+            viol += int(not prob.X.contains(x, tol=1e-9)) + int(not prob.U.contains(u, tol=1e-9))
+        ours, _ = _closed_loop(solver, prob, X0, xis)
+    t_amp = stats_us(times)
+    return {"installed": True, "agrees": bool(viol == 0 and unsolved == 0 and ours.violations(prob.X, prob.U)
+                                              == {"state": 0, "input": 0}),
+            "ratio": t_amp["median"] / ours_us, "ampyc_time_per_step_us": t_amp, "closed_loop_violations": viol,
+            "closed_loop_unsolved": unsolved, "ampyc_tube_certified_by_us": dict(theirs.certificate),
+            "ampyc_delta": float(delta), "ampyc_delta_suffices": bool(delta >= theirs.delta - 1e-12)}
+
+
+def _figure(prob, trajs, path):
+    fig, ax = plotting.new_axes("Nonlinear tube MPC, worst-case w = ξ G x (deg)", "θ [deg]", "θ̇ [deg/s]")
+    prob.X.affine_map(np.rad2deg(1.0) * np.eye(2)).plot(ax, fill=False, color="grey", ls=":", label="X")
+    for x in trajs:
+        ax.plot(*np.rad2deg(x).T, lw=0.7, alpha=0.7)
+    ax.legend(fontsize=7)
+    return plotting.save(fig, path)

@@ -1,0 +1,56 @@
+"""Nonlinear tube MPC (trajopt.nonlinear_tube_ocp) on a tube designed on the model's differential
+inclusion: the certificate, the closed loop under worst-case state-dependent disturbances, refusals."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from casadi_rmpc.errors import EmptySetError, InvalidArgumentError
+from casadi_rmpc.plants import MapPlant
+from casadi_rmpc.runtime import MPCController, run_loop
+from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.systems import LTISystem
+from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, nonlinear_tube_ocp
+from casadi_rmpc.trajopt.problems import segway_robust_nmpc
+
+pytest.importorskip("cvxpy")
+from casadi_rmpc.solvers.tube_sdp import ellipsoidal_tube  # noqa: E402
+
+PROB = segway_robust_nmpc()
+
+
+@pytest.fixture(scope="module")
+def tube():
+    return ellipsoidal_tube(LTISystem(PROB.A_vertices[0], PROB.B), PROB.W, PROB.X, PROB.U, 0.6,
+                            A_vertices=list(PROB.A_vertices))
+
+
+def test_the_tube_contracts_on_every_vertex_and_on_sampled_jacobians(tube):
+    """The certificate's ρ bounds the contraction of A_K at Jacobians sampled inside the inclusion."""
+    assert tube.certificate["rpi_by_sampling"] and tube.rho <= 0.6 + 1e-6
+    Pinv_sqrt = np.linalg.cholesky(np.linalg.inv(tube.P))
+    for theta in np.linspace(-np.deg2rad(30.0), np.deg2rad(30.0), 13):
+        A = PROB.A_vertices[0].copy()
+        A[1, 0] = 0.1 * (-4.0 + 9.81 / 1.3 * np.cos(theta))
+        AK = A + PROB.B @ tube.K
+        assert np.sqrt(np.max(np.linalg.eigvalsh(Pinv_sqrt.T @ AK.T @ tube.P @ AK @ Pinv_sqrt))) <= tube.rho + 1e-9
+
+
+def test_closed_loop_under_worst_case_state_dependent_disturbances(tube):
+    solver = NLPSolver(nonlinear_tube_ocp(PROB.ocp, tube).to_mpc(SEGWAY_TRANSCRIPTION).declaration)
+    for x0 in (np.deg2rad([20.0, 10.0]), np.deg2rad([-25.0, 30.0])):
+        def f(x, u):  # ξ ∈ {0, 1}: the one that takes the next state closest to a bound
+            nxt = [PROB.step(x, u, xi) for xi in (0.0, 1.0)]
+            return max(nxt, key=lambda z: np.max((PROB.X.A @ z - PROB.X.b) / PROB.X.b))
+
+        res = run_loop(MPCController(solver), MapPlant(f, 2), 30, x0=x0)
+        assert res.feasible_steps == 30 and res.violations(PROB.X, PROB.U) == {"state": 0, "input": 0}
+
+
+def test_bad_input(tube):
+    with pytest.raises(InvalidArgumentError, match="finite"):
+        nonlinear_tube_ocp(dataclasses.replace(PROB.ocp, x_bounds=None), tube)
+    big = dataclasses.replace(tube, delta=tube.delta * 40, w_bar=tube.w_bar * 40)
+    with pytest.raises(EmptySetError, match="terminal"):
+        nonlinear_tube_ocp(PROB.ocp, big)
