@@ -33,11 +33,11 @@ from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.errors import InconsistentDataError
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.montecarlo import clustered_interval, wilson_interval
-from casadi_rmpc.experiments.seeds import stream
-from casadi_rmpc.formulations import stochastic_mpc
-from casadi_rmpc.formulations.problems import PENDULUM_SMPC_NOISE_COV, pendulum_smpc
-from casadi_rmpc.plants import MapPlant
-from casadi_rmpc.runtime import StochasticMPCController, run_loop
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
+from casadi_rmpc.formulations import constraint_tightening_smpc, stochastic_mpc
+from casadi_rmpc.formulations.problems import PENDULUM_SMPC_NOISE_COV, pendulum_rmpc_smpc, pendulum_smpc
+from casadi_rmpc.plants import LinearPlant, MapPlant
+from casadi_rmpc.runtime import MPCController, StochasticMPCController, run_loop, simulate
 from casadi_rmpc.sets import PRS_KINDS, noise_covariance, prs_tightening
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats_us
@@ -49,6 +49,10 @@ CLAIMS = (
           "guarantee/holds", kind="guarantee"),
     Claim("recursively_feasible", "indirect-feedback SMPC: every step feasible under unbounded Gaussian noise",
           "guarantee/infeasible_steps", "equals", 0, kind="guarantee"),
+    Claim("ct_smpc_recursively_feasible", "constraint-tightening SMPC (Kouvaritakis & Cannon): every step feasible "
+          "under uniform and vertex noise in W", "constraint_tightening/infeasible_steps", "equals", 0, kind="guarantee"),
+    Claim("ct_smpc_chance_constraint", "constraint-tightening SMPC: the violation rate is not above p",
+          "constraint_tightening/holds", kind="guarantee"),
     Claim("prs_contain_the_error", "each PRS contains e_k with probability >= 1 - p (sampled, every k, every kind)",
           "prs/all_holds", kind="guarantee"),
     Claim("non_gaussian_refused", "uniform samples are refused for a Gaussian PRS", "non_gaussian/refused",
@@ -199,11 +203,12 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         np.allclose(noise_covariance(uniform, "cantelli_halfspace"), np.cov(uniform, rowvar=False)))}
 
     amp = _compare_ampyc(prob, seed, fast, out)
+    ct = _constraint_tightening(fast, seed)
     figs = [_figure(prob, trajs, out / "smpc.png")]
     return {
         "problem": prob.source, "N": N, "p": P_VIOLATION, "steps_per_run": STEPS, "x_ref_deg": np.rad2deg(X_REF).tolist(),
         "K": K.tolist(), "prs": prs, "cases": cases, "guarantee": guarantee, "campaign_time_s": campaign_s,
-        "non_gaussian": non_gaussian, "ampyc": amp,
+        "non_gaussian": non_gaussian, "ampyc": amp, "constraint_tightening": ct,
         "choices": {"K": "LQR (Q = I, R = 10) for our cases; ampyc's SDP gain for the side by side",
                     "terminal": "maximal PI set of A + BK in the stationary tightening (ampyc: z_N = 0)",
                     "violation": "per row of X for the half-space PRS (what it bounds), any row for an ellipsoid",
@@ -211,6 +216,31 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                                  "(Bonferroni over the rows): no evidence that the rate exceeds p"},
         "figures": figs,
     }
+
+
+def _constraint_tightening(fast: bool, seed: int) -> dict:
+    """The third variant on its own example (ampyc's sim_RMPC_SMPC: w uniform on a box, N = 6)."""
+    prob = pendulum_rmpc_smpc()
+    s = prob.system
+    K, P = s.lqr(prob.Q, prob.R)
+    decl, offsets = constraint_tightening_smpc(s, K, prob.W, prob.X, prob.U, N=6, Q=prob.Q, R=prob.R, p=P_VIOLATION, P=P)
+    solver = QPSolver(decl)
+    x0 = np.deg2rad([20.0, -5.0])
+    runs = 20 if fast else 250
+    counts, infeasible = [], 0
+    for sampler in ("uniform", "vertex"):
+        for r in range(runs):
+            res = simulate(MPCController(solver, **offsets), LinearPlant(s, prob.W, sampler, seed=seed_sequence(seed, sampler, r),
+                                                                         X=prob.X), x0, STEPS)
+            infeasible += STEPS - res.feasible_steps
+            if sampler == "uniform":  # the chance constraint is about the uniform noise
+                counts.append(int(np.sum(~prob.X.contains(res.x[1:], tol=0.0))))
+    lo, hi = clustered_interval(counts, STEPS)
+    rate_ = sum(counts) / (runs * STEPS)
+    return {"problem": prob.source, "N": 6, "p": P_VIOLATION, "runs_per_sampler": runs, "trials": runs * STEPS,
+            "violations": int(sum(counts)), "rate": rate_, "ci95": [lo, hi], "holds": bool(lo <= P_VIOLATION),
+            "infeasible_steps": infeasible, "samplers": ["uniform (rate)", "vertex (feasibility)"],
+            "note": "the stage-1 back-off (1 - p)^(1/n) W: w uniform on the box W lies in it with probability 1 - p"}
 
 
 class _Ampyc:

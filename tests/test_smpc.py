@@ -116,3 +116,28 @@ def test_bad_input():
     plain = QPSolver(shrinking_tube_mpc(SYS, K, PROB.W, PROB.X, PROB.U, N=3, Q=PROB.Q, R=PROB.R))
     with pytest.raises(InvalidArgumentError, match="stochastic_mpc"):
         StochasticMPCController(plain, tight)
+
+
+def test_constraint_tightening_smpc_is_recursively_feasible_and_refuses_bad_input():
+    """Kouvaritakis & Cannon's SMPC on ampyc's sim_RMPC_SMPC: feasible at every step under vertex
+    noise (its robust tightening of stages >= 2), with the stage-1 back-off at probability p."""
+    from casadi_rmpc.formulations import constraint_tightening_smpc
+    from casadi_rmpc.formulations.problems import pendulum_rmpc_smpc
+    from casadi_rmpc.plants import LinearPlant
+    from casadi_rmpc.runtime import MPCController, simulate
+    from casadi_rmpc.sets import Polytope
+
+    prob = pendulum_rmpc_smpc()
+    s = prob.system
+    Kc, Pc = s.lqr(prob.Q, prob.R)
+    decl, offsets = constraint_tightening_smpc(s, Kc, prob.W, prob.X, prob.U, N=6, Q=prob.Q, R=prob.R, p=0.1, P=Pc)
+    solver = QPSolver(decl)
+    for r in range(10):
+        res = simulate(MPCController(solver, **offsets), LinearPlant(s, prob.W, "vertex", seed=r, X=prob.X),
+                       np.deg2rad([20.0, -5.0]), 40)
+        assert res.feasible_steps == 40 and res.violations(prob.X, prob.U)["input"] == 0
+    with pytest.raises(InvalidArgumentError, match="p ="):
+        constraint_tightening_smpc(s, Kc, prob.W, prob.X, prob.U, N=6, Q=prob.Q, R=prob.R, p=1.0)
+    tri = Polytope(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]]), np.full(3, 0.01))
+    with pytest.raises(InvalidArgumentError, match="box"):
+        constraint_tightening_smpc(s, Kc, tri, prob.X, prob.U, N=6, Q=prob.Q, R=prob.R, p=0.1)

@@ -14,14 +14,14 @@ from .polytopic_tube import polytopic_tube_mpc
 from .problem import Problem
 from .rigid_tube import RigidTubeSets, rigid_tube_mpc, rigid_tube_sets
 from .safety_filter import safety_filter
-from .stochastic import stochastic_mpc
+from .stochastic import constraint_tightening_smpc, stochastic_mpc
 from .ellipsoidal_tube import ellipsoidal_tube_mpc, ellipsoidal_tube_terminal_set
 from .shrinking_tube import shrinking_tube_mpc, shrinking_tube_offsets
 from .simple_lpv import SimpleRobustMPC, net_additive_bound, simple_robust_mpc, terminal_cost_matrix
 
 __all__ = ["Declaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank",
            "Problem", "nominal_mpc", "shrinking_tube_mpc",
-           "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets", "safety_filter", "stochastic_mpc", "ellipsoidal_tube_mpc", "ellipsoidal_tube_terminal_set",
+           "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets", "safety_filter", "stochastic_mpc", "constraint_tightening_smpc", "ellipsoidal_tube_mpc", "ellipsoidal_tube_terminal_set",
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",
            "terminal_cost_matrix", "algorithm1", "Algorithm1MPC", "optimized_tightening_mpc",
            "tightening_bounds", "TighteningBounds", "polytopic_tube_mpc", "offset_adaptive_mpc",

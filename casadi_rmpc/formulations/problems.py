@@ -18,7 +18,8 @@ from .problem import Problem
 
 __all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "OffsetProblem", "LPVAdaptationProblem", "LipschitzProblem", "LRBFProblem", "ICLProblem",
            "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15", "pendulum_sf",
-           "pendulum_smpc", "PENDULUM_SMPC_NOISE_COV", "pendulum_rmpc"]
+           "pendulum_smpc", "PENDULUM_SMPC_NOISE_COV", "pendulum_rmpc",
+           "pendulum_rmpc_smpc"]
 
 K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
 K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
@@ -103,6 +104,17 @@ def pendulum_rmpc() -> Problem:
     return Problem(system=base.system, X=base.X, U=base.U,
                    W=Box(-np.deg2rad([0.4, 0.5]), np.deg2rad([0.4, 0.5])), Q=100.0 * np.eye(2), R=np.array([[10.0]]),
                    source="ampyc RMPCParams (notebook sim_RMPC)")
+
+
+def pendulum_rmpc_smpc() -> Problem:
+    """Beyond the text: ampyc's robust / constraint-tightening stochastic MPC example
+    (``RMPCSMPCParams``, notebook sim_RMPC_SMPC): the pendulum with k = 0, c = 0.5, dt = 0.15,
+    |θ|, |θ̇| <= 25°, |u| <= 4, w uniform on the box ±2°, ±2.2°/s, Q = I, R = 1000."""
+    dt, k, g, l, c = 0.15, 0.0, 9.81, 1.3, 0.5
+    return Problem(system=LTISystem([[1.0, dt], [dt * (-k + g / l), 1.0 - dt * c]], [[0.0], [dt]], dt=dt),
+                   X=Box(-np.deg2rad([25.0, 25.0]), np.deg2rad([25.0, 25.0])), U=Box([-4.0], [4.0]),
+                   W=Box(-np.deg2rad([2.0, 2.2]), np.deg2rad([2.0, 2.2])), Q=np.eye(2), R=np.array([[1000.0]]),
+                   source="ampyc RMPCSMPCParams (notebook sim_RMPC_SMPC)")
 
 
 @dataclass(frozen=True, eq=False)

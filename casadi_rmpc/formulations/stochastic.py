@@ -32,7 +32,7 @@ from ..sets import Polytope, maximal_positive_invariant
 from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
 from .declaration import Declaration, DeclarationBuilder, quad
 
-__all__ = ["stochastic_mpc"]
+__all__ = ["stochastic_mpc", "constraint_tightening_smpc"]
 
 
 def stochastic_mpc(system, K, X, U, *, N: int, Q, R, P=None, terminal: str = "origin", tightening=None) -> Declaration:
@@ -85,3 +85,39 @@ def stochastic_mpc(system, K, X, U, *, N: int, Q, R, P=None, terminal: str = "or
     return b.build({"formulation": "stochastic MPC with PRS tightenings (indirect feedback / recovery initialization)",
                     "N": N, "K": K.tolist(), "A": A.tolist(), "B": B.tolist(),
                     "terminal": "z_N = 0" if Zf is None else "maximal PI set of A + BK in the stationary tightening", "cost": "on the expected state x̄ from the measurement"})
+
+
+def constraint_tightening_smpc(system, K, W, X, U, *, N: int, Q, R, p: float, P=None):
+    """The constraint-tightening SMPC of Kouvaritakis & Cannon (2016, ampyc's
+    ``ConstraintTighteningSMPC``) for w uniform on a box W: the shrinking-tube QP (2.20) from the
+    measured state with stage 1 tightened by the one-step back-off s W (s = (1 - p)^{1/n}: w ∈ s W
+    with probability 1 - p) and stages k >= 2 by A_K F_{k-1} ⊕ s W (F the robust disturbance
+    reachable sets), the terminal set the maximal RPI set of u = Kx less F_N. The robust part makes
+    it recursively feasible for w ∈ W; the chance constraint P(x_{t+1} ∈ X | x_t) >= 1 - p holds
+    one step ahead. Returns (declaration, its offsets as parameters); stage 0 constrains the input
+    only (x_t is measured, not decided)."""
+    from ..sets import Box as _Box, disturbance_reachable_sets, maximal_robust_positive_invariant
+    from .shrinking_tube import shrinking_tube_mpc
+
+    system = check_lti(system)
+    K = check_gain(system, K)
+    W, X, U = (check_set(S, name, dim) for S, name, dim in ((W, "W", system.nx), (X, "X", system.nx), (U, "U", system.nu)))
+    if not 0.0 < float(p) < 1.0:
+        raise InvalidArgumentError(f"p = {p}: the violation probability must lie in (0, 1)")
+    lo, hi = W.bounds()
+    if not np.allclose(lo, -hi) or not W.equals(_Box(lo, hi), tol=1e-9):
+        raise InvalidArgumentError("constraint-tightening SMPC: W must be a box symmetric about 0 (uniform noise)")
+    s = (1.0 - float(p)) ** (1.0 / system.nx)
+    back = W.scale(s)
+    F = disturbance_reachable_sets(system, K, W, N=N)  # F[i] = ⊕_{l <= i} A_K^l W
+    AK = system.A + system.B @ K
+    XN = maximal_robust_positive_invariant(system, K, X=X, U=U, W=W).set
+    state, inp = [np.full(X.n_constraints, 1e6)], [U.b]  # stage 0: x_t measured; its input bounded
+    for k in range(1, N):
+        T = back if k == 1 else F[k - 2].affine_map(AK).minkowski_sum(back)
+        state.append(X.b - T.support(X.A))
+        inp.append(U.b - T.support(U.A @ K))
+    term = XN.b - F[N - 1].support(XN.A)
+    decl = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN, verify_terminal_set=False)
+    offsets = {"state_offsets": np.concatenate(state), "input_offsets": np.concatenate(inp), "terminal_offsets": term}
+    return decl, offsets
