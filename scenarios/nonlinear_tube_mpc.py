@@ -42,8 +42,8 @@ CLAIMS = (
           "feasible starts: no state or input violation, every step solved", "guarantee/holds", kind="guarantee"),
     Claim("ampyc_closed_loop_safe_too", "ampyc's NonlinearRMPC on the same disturbances: no violation either",
           "ampyc/closed_loop_violations", "equals", 0),
-    Claim("faster_than_ampyc", "less time per step than ampyc's NonlinearRMPC (both IPOPT)", "ampyc/ratio",
-          "at_least", 1.0),
+    Claim("faster_than_ampyc", "at least 30x less time per step than ampyc's NonlinearRMPC (the issue's goal; both "
+          "solve with IPOPT, ours from the warm-started shifted plan)", "ampyc/ratio", "at_least", 30.0),
 )
 RHO, STEPS = 0.6, 40
 X0 = np.deg2rad([20.0, 10.0])
