@@ -53,6 +53,8 @@ CLAIMS = (
           "under uniform and vertex noise in W", "constraint_tightening/infeasible_steps", "equals", 0, kind="guarantee"),
     Claim("ct_smpc_chance_constraint", "constraint-tightening SMPC: the violation rate is not above p",
           "constraint_tightening/holds", kind="guarantee"),
+    Claim("ct_faster_than_ampyc", "constraint-tightening SMPC: at least 30x less time per step than ampyc's",
+          "constraint_tightening/ampyc/ratio", "at_least", 30.0),
     Claim("prs_contain_the_error", "each PRS contains e_k with probability >= 1 - p (sampled, every k, every kind)",
           "prs/all_holds", kind="guarantee"),
     Claim("non_gaussian_refused", "uniform samples are refused for a Gaussian PRS", "non_gaussian/refused",
@@ -203,7 +205,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         np.allclose(noise_covariance(uniform, "cantelli_halfspace"), np.cov(uniform, rowvar=False)))}
 
     amp = _compare_ampyc(prob, seed, fast, out)
-    ct = _constraint_tightening(fast, seed)
+    ct = _constraint_tightening(fast, seed, out)
     figs = [_figure(prob, trajs, out / "smpc.png")]
     return {
         "problem": prob.source, "N": N, "p": P_VIOLATION, "steps_per_run": STEPS, "x_ref_deg": np.rad2deg(X_REF).tolist(),
@@ -218,13 +220,13 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     }
 
 
-def _constraint_tightening(fast: bool, seed: int) -> dict:
+def _constraint_tightening(fast: bool, seed: int, out: Path) -> dict:
     """The third variant on its own example (ampyc's sim_RMPC_SMPC: w uniform on a box, N = 6)."""
     prob = pendulum_rmpc_smpc()
     s = prob.system
     K, P = s.lqr(prob.Q, prob.R)
     decl, offsets = constraint_tightening_smpc(s, K, prob.W, prob.X, prob.U, N=6, Q=prob.Q, R=prob.R, p=P_VIOLATION, P=P)
-    solver = QPSolver(decl)
+    solver = compile_solver(decl, out / "codegen")  # the real-time backend
     x0 = np.deg2rad([20.0, -5.0])
     runs = 20 if fast else 250
     counts, infeasible = [], 0
@@ -240,7 +242,45 @@ def _constraint_tightening(fast: bool, seed: int) -> dict:
     return {"problem": prob.source, "N": 6, "p": P_VIOLATION, "runs_per_sampler": runs, "trials": runs * STEPS,
             "violations": int(sum(counts)), "rate": rate_, "ci95": [lo, hi], "holds": bool(lo <= P_VIOLATION),
             "infeasible_steps": infeasible, "samplers": ["uniform (rate)", "vertex (feasibility)"],
-            "note": "the stage-1 back-off (1 - p)^(1/n) W: w uniform on the box W lies in it with probability 1 - p"}
+            "note": "the stage-1 back-off (1 - p)^(1/n) W: w uniform on the box W lies in it with probability 1 - p",
+            "ampyc": _ampyc_ct(prob, solver, offsets, x0, seed, fast)}
+
+
+def _ampyc_ct(prob, solver, offsets, x0, seed, fast) -> dict:
+    """ampyc's ConstraintTighteningSMPC on its own sim_RMPC_SMPC, in our loop on the same vertex
+    noise: its feasibility, its violations, time per step against ours."""
+    try:
+        from ampyc.controllers import ConstraintTighteningSMPC
+        from ampyc.params import RMPCSMPCParams
+        from ampyc.systems import LinearSystem
+    except ImportError:
+        return {"installed": False, "agrees": None, "ratio": None}
+    params = RMPCSMPCParams()
+    ctrl = ConstraintTighteningSMPC(LinearSystem(params.sys), params.ctrl, 1.0 - P_VIOLATION)
+    s = prob.system
+    t_amp, t_ours, infeasible, viol = [], [], 0, 0
+    for r in range(2 if fast else 10):
+        ws = prob.W.vertices[stream(seed, "ct_ampyc", r).integers(len(prob.W.vertices), size=STEPS)]
+        x = x0.copy()
+        for t in range(STEPS):
+            t1 = time.perf_counter()
+            u, _, err = ctrl.solve(x, additional_parameters={}, verbose=False)
+            t_amp.append(time.perf_counter() - t1)
+            t1 = time.perf_counter()
+            solver.solve(x, **offsets)
+            t_ours.append(time.perf_counter() - t1)
+            if err is not None:
+                infeasible += 1
+                break
+            u = np.atleast_1d(np.asarray(u, float)[:, 0])
+            viol += int(not prob.U.contains(u, tol=1e-9))
+            x = s.A @ x + s.B @ u + ws[t]
+            viol += int(not prob.X.contains(x, tol=1e-9))
+    ta, to = stats_us(t_amp), stats_us(t_ours)
+    return {"installed": True, "agrees": bool(infeasible == 0), "ratio": ta["median"] / to["median"],
+            "ampyc_time_per_step_us": ta, "ours_time_per_step_us": to, "ampyc_infeasible_steps": infeasible,
+            "ampyc_violations_under_vertex_noise": viol,
+            "note": "ampyc leaves the stage-0 input unconstrained; ours bounds it (the applied input must lie in U)"}
 
 
 class _Ampyc:
