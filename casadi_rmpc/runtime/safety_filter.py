@@ -23,7 +23,9 @@ __all__ = ["SafetyFilterController"]
 
 
 class SafetyFilterController:
-    """The filter's ``solver`` (declared by ``formulations.safety_filter``) around ``policy``."""
+    """The filter's ``solver`` (declared by ``formulations.safety_filter`` or
+    ``trajopt.safety_filter_nlp``) around ``policy``. ``K``: the gain whose K x replaces a bad
+    proposal (default the linear filter's terminal gain; a declaration without one, 0)."""
 
     def __init__(self, solver, policy, fallback=None, K=None):
         d = getattr(solver, "declaration", None)
@@ -35,7 +37,8 @@ class SafetyFilterController:
         self.policy = policy
         self._with_step = len(inspect.signature(policy).parameters) >= 2
         self.nu = d.nu
-        self.K = np.asarray(d.info["K"] if K is None else K, float)
+        K = d.info.get("K", np.zeros((d.nu, d.nx))) if K is None else K
+        self.K = np.atleast_2d(np.asarray(K, float))
         self.inner = MPCController(solver, fallback=fallback, u_learn=np.zeros(self.nu))
         self.faults: list[Fault] = []
         self.k = 0
