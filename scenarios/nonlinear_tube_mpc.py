@@ -7,9 +7,11 @@ and certified by our own check.
    state-dependent disturbance w = ξ G x; certified from P and K (contraction over the vertices,
    w̄, δ, the sampled boundary).
 2. The guarantee: ``trajopt.nonlinear_tube_ocp`` (z_0 = x, stage-dependent tightening, a terminal
-   sublevel set of P) solved by IPOPT in closed loop on the nonlinear system with w = ξ G x, ξ
-   chosen each step as the worst of {0, 1} (the one that takes the next state closest to a bound)
-   and uniform in [0, 1], from random feasible states: no state or input violation.
+   sublevel set of P) in closed loop on the nonlinear system with w = ξ G x, ξ chosen each step as
+   the worst of {0, 1} (the one that takes the next state closest to a bound) and uniform in
+   [0, 1], from random feasible states: no state or input violation. Two exact paths: IPOPT, and
+   compiled SQP iterations until the NLP's constraints hold to 1e-9 (``trajopt.SQPToTolerance``:
+   the tube argument needs a feasible plan, not an optimal one), IPOPT its backup.
 3. ampyc's NonlinearRMPC (CasADi Opti, IPOPT) when installed: its tube through our certificate,
    its closed loop on the same ξ, time per step.
 """
@@ -31,7 +33,8 @@ from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.solvers.tube_sdp import certify_tube, ellipsoidal_tube
 from casadi_rmpc.systems import LTISystem
 from casadi_rmpc.timing import stats_us
-from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, nonlinear_tube_ocp
+from casadi_rmpc.trajopt import (SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver, SQPToTolerance, compile_rti,
+                                 nonlinear_tube_ocp)
 from casadi_rmpc.trajopt.problems import segway_robust_nmpc
 
 SUMMARY = "Beyond the text: nonlinear tube MPC (incremental stability, SDP tube on the differential inclusion; ampyc's sim_RNMPC)"
@@ -42,8 +45,8 @@ CLAIMS = (
           "feasible starts: no state or input violation, every step solved", "guarantee/holds", kind="guarantee"),
     Claim("ampyc_closed_loop_safe_too", "ampyc's NonlinearRMPC on the same disturbances: no violation either",
           "ampyc/closed_loop_violations", "equals", 0),
-    Claim("faster_than_ampyc", "at least 30x less time per step than ampyc's NonlinearRMPC (the issue's goal; both "
-          "solve with IPOPT, ours from the warm-started shifted plan)", "ampyc/ratio", "at_least", 30.0),
+    Claim("faster_than_ampyc", "at least 30x less time per step than ampyc's NonlinearRMPC (ours: compiled SQP to a "
+          "1e-9-feasible plan; ampyc: IPOPT in CasADi Opti)", "ampyc/ratio", "at_least", 30.0),
 )
 RHO, STEPS = 0.6, 40
 X0 = np.deg2rad([20.0, 10.0])
@@ -76,31 +79,44 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     tube = ellipsoidal_tube(lin, prob.W, prob.X, prob.U, RHO, A_vertices=list(prob.A_vertices))
     design_s = time.perf_counter() - t0
     tube_ocp = nonlinear_tube_ocp(prob.ocp, tube)
-    solver = NLPSolver(tube_ocp.to_mpc(SEGWAY_TRANSCRIPTION).declaration)
+    layout = tube_ocp.to_mpc(SEGWAY_TRANSCRIPTION)
+    solver = NLPSolver(layout.declaration)
+    t0 = time.perf_counter()
+    scheme = RTIScheme(layout)
+    sqp = SQPToTolerance(RTISolver(scheme, compile_rti(scheme, out / "codegen")), backup=solver)
+    build_s = time.perf_counter() - t0
     rng = stream(seed, "starts")
     starts = []
     while len(starts) < (4 if fast else 60):
         x = rng.uniform(*prob.X.bounds())
         if solver.solve(x).success:
             starts.append(x)
-    trials = viol = unsolved = 0
-    lat, trajs = [], []
-    for i, x0 in enumerate(starts):
-        for mode in ("worst_case", "uniform"):
-            xis = None if mode == "worst_case" else stream(seed, "xi", i).uniform(0.0, 1.0, STEPS)
-            res, _ = _closed_loop(solver, prob, x0, xis)
-            v = res.violations(prob.X, prob.U)
-            trials, viol = trials + len(res.u), viol + v["state"] + v["input"]
-            unsolved += STEPS - res.feasible_steps
-            lat.extend(res.latency_s.tolist())
-            if mode == "worst_case" and i < 12:
-                trajs.append(res.x)
-    lo, hi = wilson_interval(viol, trials)
-    guarantee = {"claim": "no state or input violation for every disturbance the tube covers", "holds":
-                 bool(viol == 0 and unsolved == 0 and trials > 0), "trials": trials, "violations": viol,
-                 "unsolved_steps": unsolved, "rate": viol / trials, "ci95": [lo, hi], "starts": len(starts),
-                 "disturbances": ["worst of ξ ∈ {0, 1} per step", "ξ uniform in [0, 1]"]}
-    ours_us = stats_us(lat)
+    paths, trajs = {}, []
+    for name, slv in (("sqp_to_tolerance", sqp), ("ipopt", solver)):
+        trials = viol = unsolved = 0
+        lat = []
+        for i, x0 in enumerate(starts):
+            for mode in ("worst_case", "uniform"):
+                xis = None if mode == "worst_case" else stream(seed, "xi", i).uniform(0.0, 1.0, STEPS)
+                res, _ = _closed_loop(slv, prob, x0, xis)
+                v = res.violations(prob.X, prob.U)
+                trials, viol = trials + len(res.u), viol + v["state"] + v["input"]
+                unsolved += STEPS - res.feasible_steps
+                lat.extend(res.latency_s.tolist())
+                if name == "ipopt" and mode == "worst_case" and i < 12:
+                    trajs.append(res.x)
+        lo, hi = wilson_interval(viol, trials)
+        paths[name] = {"trials": trials, "violations": viol, "unsolved_steps": unsolved, "rate": viol / trials,
+                       "ci95": [lo, hi], "time_per_step_us": stats_us(lat)}
+    paths["sqp_to_tolerance"].update(backups=sqp.backups, iterations=np.bincount(sqp.iterations).tolist(),
+                                     build_s=build_s)
+    total = {k: sum(p[k] for p in paths.values()) for k in ("trials", "violations", "unsolved_steps")}
+    guarantee = {"claim": "no state or input violation for every disturbance the tube covers (both exact paths)",
+                 "holds": bool(total["violations"] == 0 and total["unsolved_steps"] == 0 and total["trials"] > 0),
+                 **total, "rate": total["violations"] / total["trials"],
+                 "ci95": list(wilson_interval(total["violations"], total["trials"])), "starts": len(starts),
+                 "disturbances": ["worst of ξ ∈ {0, 1} per step", "ξ uniform in [0, 1]"], "paths": paths}
+    ours_us = paths["sqp_to_tolerance"]["time_per_step_us"]
     amp = _compare_ampyc(prob, lin, solver, fast, seed, ours_us["median"])
     figs = [_figure(prob, trajs, out / "nonlinear_tube.png")]
     return {"problem": "ampyc NonlinearRMPCParams (notebook sim_RNMPC): segway, w = ξ G x", "rho_design": RHO,
@@ -109,7 +125,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             "time_per_step_us": ours_us, "ampyc": amp,
             "choices": {"form": "z_0 = x with the tube's k-step reach as tightening and a terminal sublevel set of P "
                                 "(ampyc: x - z_0 in the tube, z_N = 0)",
-                        "solver": "IPOPT (interpreted), warm-started", "W": "conv(0, G X): w = ξ G x over X"},
+                        "solver": "compiled SQP until the NLP's primal residual <= 1e-9 (IPOPT its backup), and "
+                                  "IPOPT alone; both in the guarantee", "W": "conv(0, G X): w = ξ G x over X"},
             "figures": figs}
 
 

@@ -54,3 +54,27 @@ def test_bad_input(tube):
     big = dataclasses.replace(tube, delta=tube.delta * 40, w_bar=tube.w_bar * 40)
     with pytest.raises(EmptySetError, match="terminal"):
         nonlinear_tube_ocp(PROB.ocp, big)
+
+
+def test_sqp_to_tolerance_gives_a_feasible_plan_or_the_backups(tube, tmp_path):
+    """Compiled SQP iterations until the NLP's primal residual <= 1e-9: the same inputs as IPOPT
+    to 1e-5 once converged, every step feasible in closed loop; one iteration allowed from a cold
+    guess is not enough, so the backup (IPOPT) answers and is counted."""
+    from casadi_rmpc.trajopt import RTIScheme, RTISolver, SQPToTolerance, compile_rti
+
+    layout = nonlinear_tube_ocp(PROB.ocp, tube).to_mpc(SEGWAY_TRANSCRIPTION)
+    ipopt = NLPSolver(layout.declaration)
+    scheme = RTIScheme(layout)
+    lib = compile_rti(scheme, tmp_path)
+    sqp = SQPToTolerance(RTISolver(scheme, lib), backup=ipopt)
+    x0 = np.deg2rad([20.0, 10.0])
+    sol = sqp.solve(x0)
+    assert sol.success and sqp.rti.last_kkt[0] <= 1e-9 and abs(float(sol.u[0]) - float(ipopt.solve(x0).u[0])) < 1e-5
+    sqp.reset()
+    res = run_loop(MPCController(sqp), MapPlant(lambda x, u: PROB.step(x, u, 1.0), 2), 30, x0=x0)
+    assert res.feasible_steps == 30 and res.violations(PROB.X, PROB.U) == {"state": 0, "input": 0}
+    assert sqp.backups == 0 and max(sqp.iterations) <= 15
+    impatient = SQPToTolerance(RTISolver(scheme, lib), backup=ipopt, max_iterations=1)
+    assert impatient.solve(x0).success and impatient.backups == 1
+    with pytest.raises(InvalidArgumentError, match="RTISolver"):
+        SQPToTolerance(ipopt)

@@ -8,12 +8,12 @@ from .ocp import OCP, PointCost
 from .optimizer import Trajectory, TrajectoryOptimizer
 from .problems import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_swingup_ocp, segway_ocp,
                        swingup_ocp)
-from .rti import RTIScheme, RTISolver, compile_rti
+from .rti import RTIScheme, RTISolver, SQPToTolerance, compile_rti
 from .safety_filter import safety_filter_nlp
 from .nonlinear_tube import nonlinear_tube_ocp
 from .transcription import DirectCollocation, MultipleShooting, SingleShooting, TrajectoryLayout, transcribe
 
-__all__ = ["OCP", "PointCost", "safety_filter_nlp", "nonlinear_tube_ocp", "MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
+__all__ = ["OCP", "PointCost", "safety_filter_nlp", "nonlinear_tube_ocp", "SQPToTolerance", "MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
            "Trajectory", "tvlqr", "RTIScheme", "RTISolver", "compile_rti",
            "cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION", "swingup_ocp",
            "leader_ocp", "leader_nmpc"]

@@ -34,6 +34,8 @@ guess); the interpreted functions and a compiled library have the same buffers a
 
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import subprocess
 import time
@@ -50,7 +52,7 @@ from ..solvers.qp import _affine_outputs
 from ..solvers.solution import Solution, Status
 from .transcription import MultipleShooting, TrajectoryLayout
 
-__all__ = ["RTIScheme", "RTISolver", "compile_rti", "rti_harness", "RTI_QP_SOLVERS"]
+__all__ = ["SQPToTolerance", "RTIScheme", "RTISolver", "compile_rti", "rti_harness", "RTI_QP_SOLVERS"]
 
 #: QP solvers of the feedback phase (CasADi conic plugins that generate C) and their link flags
 RTI_QP_SOLVERS = {"daqp": ["-ldaqp"], "qrqp": []}
@@ -407,6 +409,34 @@ class RTISolver:
         self.preparation_s = prep
         return sol
 
+    def solve_to_tolerance(self, x, *, tol: float = 1e-9, max_iterations: int = 20, shift: bool = True,
+                           **params) -> Solution:
+        """SQP iterations (prepare + feedback) for measured state ``x`` until the NLP's primal
+        residual (every constraint, the dynamics included) is at most ``tol``: a feasible plan of
+        the NLP, which is what a tube or safety argument needs (its optimality is not). Status
+        optimal when reached within ``max_iterations`` (its ``iterations`` say how many), failed
+        otherwise; the guess shifts only after success."""
+        p = self._pack(params)
+        prep, total, sol = 0.0, 0.0, None
+        for i in range(int(max_iterations)):
+            if i or not self._prepared_for(p):
+                prep += self._prepare_packed(p)
+            sol = self.feedback(x)
+            total += sol.solve_time_s
+            if not sol.success:
+                break
+            if self.kkt_residual()[0] <= tol:
+                if shift:
+                    self._z[:] = self._z[self.scheme.shift]
+                self.preparation_s = prep
+                return dataclasses.replace(sol, solve_time_s=total + prep, iterations=i + 1)
+        self.preparation_s = prep
+        if sol is not None and sol.success:  # the QPs were solved, the NLP's constraints not met yet
+            sol = dataclasses.replace(sol, status=Status.FAILED, u=np.full(self.declaration.nu, np.nan),
+                                      solver_status=f"primal residual {self.last_kkt[0]:.2g} > {tol:g} after "
+                                                    f"{max_iterations} iterations")
+        return sol
+
     def kkt_residual(self) -> tuple[float, float]:
         """The NLP's KKT residual (primal, dual) at the last iterate with the last QP's
         multipliers (see the module docstring); a diagnostic, evaluated outside the timed step."""
@@ -427,3 +457,37 @@ class RTISolver:
         return Solution(status, u, z, float("nan"), float(self._viol[0]), elapsed, raw,
                         f"rti-{self.scheme.qp_solver}" + ("-compiled" if self.compiled else ""),
                         lam_g=self._lam_a.copy(), lam_z=self._lam_q.copy(), iterations=1, plan_fn=plan_fn)
+
+
+class SQPToTolerance:
+    """A solver (``solve(x, **params) -> Solution``, for ``runtime.MPCController``) that runs an
+    ``RTISolver``'s SQP iterations until the NLP's constraints hold to ``tol``
+    (``RTISolver.solve_to_tolerance``), warm-started from the shifted previous iterate: a
+    certified-feasible plan in a few compiled iterations. When ``max_iterations`` do not reach it,
+    ``backup`` (e.g. IPOPT on the same declaration) solves the step and reseeds the iteration;
+    ``backups`` counts those, ``iterations`` records each step's count."""
+
+    def __init__(self, rti: RTISolver, backup=None, tol: float = 1e-9, max_iterations: int = 15):
+        if not isinstance(rti, RTISolver):
+            raise InvalidArgumentError(f"SQPToTolerance needs an RTISolver; got {type(rti).__name__}")
+        self.rti, self.backup, self.tol, self.max_iterations = rti, backup, float(tol), int(max_iterations)
+        self.declaration = rti.declaration
+        self.backups, self.iterations = 0, []
+
+    def reset(self) -> None:
+        """Back to the declaration's initial guess (a new run)."""
+        self.rti.reset()
+        self.iterations = []
+
+    def solve(self, x, **params) -> Solution:
+        sol = self.rti.solve_to_tolerance(x, tol=self.tol, max_iterations=self.max_iterations, **params)
+        if sol is not None and sol.success:
+            self.iterations.append(sol.iterations)
+            return sol
+        if self.backup is None:
+            return sol
+        self.backups += 1
+        sol = self.backup.solve(x, **params)
+        if sol.success:  # the next step starts from the backup's plan, shifted
+            self.rti.set_guess(np.asarray(sol.z)[self.rti.scheme.shift])
+        return sol
