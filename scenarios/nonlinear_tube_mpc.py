@@ -14,6 +14,10 @@ and certified by our own check.
    the tube argument needs a feasible plan, not an optimal one), IPOPT its backup.
 3. ampyc's NonlinearRMPC (CasADi Opti, IPOPT) when installed: its tube through our certificate,
    its closed loop on the same ξ, time per step.
+4. A second system, the cart-pole of the NMPC path at the upright (``trajopt.problems.
+   cartpole_robust_nmpc``: 64 vertex pairs (A_i, B_i), B varying with θ): the tube at ρ = 0.95, its
+   contraction checked on Jacobians sampled in the box (not only at the vertices), and the closed
+   loop under the worst vertex of W at every step.
 """
 
 from __future__ import annotations
@@ -43,6 +47,9 @@ CLAIMS = (
           "property, checked from P and K", "tube/rpi_by_sampling", kind="guarantee"),
     Claim("no_violations", "nonlinear tube MPC under worst-case and uniform state-dependent disturbances from "
           "feasible starts: no state or input violation, every step solved", "guarantee/holds", kind="guarantee"),
+    Claim("cartpole_no_violations", "the cart-pole's nonlinear tube MPC under the worst vertex disturbance at every "
+          "step: no violation, every step solved, the tube contracting on sampled Jacobians", "cartpole/holds",
+          kind="guarantee"),
     Claim("ampyc_closed_loop_safe_too", "ampyc's NonlinearRMPC on the same disturbances: no violation either",
           "ampyc/closed_loop_violations", "equals", 0),
     Claim("faster_than_ampyc", "at least 30x less time per step than ampyc's NonlinearRMPC (ours: compiled SQP to a "
@@ -118,16 +125,69 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                  "disturbances": ["worst of ξ ∈ {0, 1} per step", "ξ uniform in [0, 1]"], "paths": paths}
     ours_us = paths["sqp_to_tolerance"]["time_per_step_us"]
     amp = _compare_ampyc(prob, lin, solver, fast, seed, ours_us["median"])
+    cartpole = _cartpole(fast, seed, out)
     figs = [_figure(prob, trajs, out / "nonlinear_tube.png")]
     return {"problem": "ampyc NonlinearRMPCParams (notebook sim_RNMPC): segway, w = ξ G x", "rho_design": RHO,
             "design_s": design_s, "tube": {**tube.certificate, "P": tube.P.tolist(), "K": tube.K.tolist()},
             "tube_ocp": tube_ocp.info["tube"], "qp_or_nlp_size": solver.declaration.size(), "guarantee": guarantee,
-            "time_per_step_us": ours_us, "ampyc": amp,
+            "time_per_step_us": ours_us, "ampyc": amp, "cartpole": cartpole,
             "choices": {"form": "z_0 = x with the tube's k-step reach as tightening and a terminal sublevel set of P "
                                 "(ampyc: x - z_0 in the tube, z_N = 0)",
                         "solver": "compiled SQP until the NLP's primal residual <= 1e-9 (IPOPT its backup), and "
                                   "IPOPT alone; both in the guarantee", "W": "conv(0, G X): w = ξ G x over X"},
             "figures": figs}
+
+
+def _cartpole(fast: bool, seed: int, out: Path) -> dict:
+    from casadi_rmpc.trajopt import MultipleShooting
+    from casadi_rmpc.trajopt.problems import cartpole_robust_nmpc
+
+    cp = cartpole_robust_nmpc()
+    tube = ellipsoidal_tube(LTISystem(cp.A_vertices[0], cp.B_vertices[0]), cp.W, cp.X, cp.U, 0.95,
+                            A_vertices=list(cp.A_vertices), B_vertices=list(cp.B_vertices))
+    # the contraction on Jacobians sampled inside the box (the inclusion's hull came from a grid)
+    import casadi as ca
+
+    sysn, dt = cp.ocp.system, cp.ocp.dt
+    xs_, us_ = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
+    nxt = sysn.discretize(dt, "euler")(xs_, us_, sysn.p_default)
+    J = ca.Function("J", [xs_, us_], [ca.jacobian(nxt, xs_), ca.jacobian(nxt, us_)])
+    L = np.linalg.cholesky(np.linalg.inv(tube.P))
+    rng = stream(seed, "cartpole_jacobians")
+    worst = 0.0
+    for _ in range(500 if fast else 5000):
+        a, b = J(rng.uniform(*cp.X.bounds()), rng.uniform(*cp.U.bounds()))
+        AK = np.array(a) + np.array(b) @ tube.K
+        worst = max(worst, float(np.sqrt(np.max(np.linalg.eigvalsh(L.T @ AK.T @ tube.P @ AK @ L)))))
+    layout = nonlinear_tube_ocp(cp.ocp, tube).to_mpc(MultipleShooting("euler"))
+    ipopt = NLPSolver(layout.declaration)
+    scheme = RTIScheme(layout)
+    sqp = SQPToTolerance(RTISolver(scheme, compile_rti(scheme, out / "codegen")), backup=ipopt)
+    Wv = cp.W.vertices
+
+    def worst_w(x, u):  # the vertex of W that takes the next state closest to a bound
+        return max((cp.step(x, u, w) for w in Wv), key=lambda z: np.max((cp.X.A @ z - cp.X.b) / cp.X.b))
+
+    starts, rs = [], stream(seed, "cartpole_starts")
+    while len(starts) < (2 if fast else 20):
+        x = rs.uniform(*cp.X.bounds()) * 0.6
+        if ipopt.solve(x).success:
+            starts.append(x)
+    trials = viol = unsolved = 0
+    lat = []
+    for x0 in starts:
+        sqp.reset()
+        res = run_loop(MPCController(sqp), MapPlant(worst_w, 4), 60, x0=x0)
+        v = res.violations(cp.X, cp.U)
+        trials, viol, unsolved = trials + len(res.u), viol + v["state"] + v["input"], unsolved + 60 - res.feasible_steps
+        lat.extend(res.latency_s.tolist())
+    contracts = bool(worst <= tube.rho + 1e-9)
+    return {"problem": "trajopt.problems.cartpole_robust_nmpc", "vertex_pairs": len(cp.A_vertices),
+            "tube": dict(tube.certificate), "sampled_jacobians": 500 if fast else 5000,
+            "sampled_contraction_max": worst, "sampled_jacobians_contract": contracts,
+            "trials": trials, "violations": viol, "unsolved_steps": unsolved, "starts": len(starts),
+            "sqp_backups": sqp.backups, "time_per_step_us": stats_us(lat),
+            "holds": bool(contracts and viol == 0 and unsolved == 0 and tube.certificate["rpi_by_sampling"])}
 
 
 class _Ampyc:

@@ -78,3 +78,25 @@ def test_sqp_to_tolerance_gives_a_feasible_plan_or_the_backups(tube, tmp_path):
     assert impatient.solve(x0).success and impatient.backups == 1
     with pytest.raises(InvalidArgumentError, match="RTISolver"):
         SQPToTolerance(ipopt)
+
+
+def test_differential_inclusion_contains_the_sampled_jacobians():
+    """The vertex pairs' interval hull holds every Jacobian of the Euler cart-pole sampled in the box."""
+    import casadi as ca
+
+    from casadi_rmpc.systems.benchmarks import pendulum_on_cart
+    from casadi_rmpc.trajopt import differential_inclusion
+
+    sysn, hi = pendulum_on_cart(), np.array([1.0, np.deg2rad(15.0), 1.0, 1.0])
+    A_v, B_v = differential_inclusion(sysn, 0.05, (-hi, hi), ([-10.0], [10.0]))
+    assert len(A_v) == len(B_v) == 64
+    lo_a, hi_a = np.min(A_v, axis=0), np.max(A_v, axis=0)
+    lo_b, hi_b = np.min(B_v, axis=0), np.max(B_v, axis=0)
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
+    nxt = sysn.discretize(0.05, "euler")(x, u, sysn.p_default)
+    J = ca.Function("J", [x, u], [ca.jacobian(nxt, x), ca.jacobian(nxt, u)])
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        a, b = (np.array(m) for m in J(rng.uniform(-hi, hi), rng.uniform(-10.0, 10.0, 1)))
+        assert np.all(lo_a - 1e-12 <= a) and np.all(a <= hi_a + 1e-12)
+        assert np.all(lo_b - 1e-12 <= b) and np.all(b <= hi_b + 1e-12)

@@ -47,11 +47,13 @@ class EllipsoidalTube:
 
 
 def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samples: int = 2000,
-                 seed: int = 0, A_vertices=None) -> EllipsoidalTube:
+                 seed: int = 0, A_vertices=None, B_vertices=None) -> EllipsoidalTube:
     """The tube of P, K certified as the module docstring says (whoever designed P and K).
     ``A_vertices``: the vertices of a polytopic differential inclusion of a nonlinear model (its
     Jacobians ∂f/∂x over X lie in their hull, B = ∂f/∂u constant), default [A]: the contraction is
-    then the worst over the vertices, which bounds it for every pair of trajectories in X."""
+    then the worst over the vertices, which bounds it for every pair of trajectories in X.
+    ``B_vertices``: with an input Jacobian that varies too, one B per A vertex (the pairs
+    (A_i, B_i) span the inclusion)."""
     P = np.asarray(P, float)
     K = np.atleast_2d(np.asarray(K, float))
     W, X, U = as_polytope(W, "W"), as_polytope(X, "X"), as_polytope(U, "U")
@@ -59,7 +61,7 @@ def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samp
         raise NoEllipsoidError("the tube's P is not symmetric positive definite")
     Pinv = np.linalg.inv(P)
     L = np.linalg.cholesky(Pinv)  # Pinv = L L'
-    AKs = [np.asarray(A, float) + system.B @ K for A in (A_vertices if A_vertices is not None else [system.A])]
+    AKs = [np.asarray(A, float) + np.asarray(B, float) @ K for A, B in _pairs(system, A_vertices, B_vertices)]
     rho = max(float(np.sqrt(max(np.max(np.linalg.eigvalsh(L.T @ AK.T @ P @ AK @ L)), 0.0))) for AK in AKs)
     if rho >= 1.0:
         raise NoEllipsoidError(f"the tube does not contract: ρ = {rho:.6f} >= 1")
@@ -84,8 +86,16 @@ def certify_tube(system, P, K, W, X, U, *, rho_design: float | None = None, samp
     return EllipsoidalTube(P, K, rho, w_bar, delta, state, inp, cert)
 
 
+def _pairs(system, A_vertices, B_vertices):
+    As = list(A_vertices) if A_vertices is not None else [system.A]
+    Bs = list(B_vertices) if B_vertices is not None else [system.B] * len(As)
+    if len(Bs) != len(As):
+        raise InvalidArgumentError(f"{len(Bs)} input Jacobians for {len(As)} state Jacobians: one B per A vertex")
+    return list(zip(As, Bs))
+
+
 def ellipsoidal_tube(system, W, X, U, rho: float = 0.9, *, state_weight: float = 50.0,
-                     solver: str | None = None, A_vertices=None) -> EllipsoidalTube:
+                     solver: str | None = None, A_vertices=None, B_vertices=None) -> EllipsoidalTube:
     """Design P, K by the SDP of the module docstring at contraction ``rho`` (ampyc's objective:
     ``state_weight`` x the state tightenings plus the input ones plus (rows) x w̄²), then certify.
     ``A_vertices``: a polytopic differential inclusion of a nonlinear model (one contraction LMI
@@ -96,12 +106,13 @@ def ellipsoidal_tube(system, W, X, U, rho: float = 0.9, *, state_weight: float =
     cp = cvxpy()
     W, X, U = as_polytope(W, "W"), as_polytope(X, "X"), as_polytope(U, "U")
     n, m = system.nx, system.nu
-    A, B = system.A, system.B
     E = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((m, n))
     cx, cu, wb = cp.Variable(X.n_constraints), cp.Variable(U.n_constraints), cp.Variable()
-    As = [np.asarray(Ai, float) for Ai in (A_vertices if A_vertices is not None else [A])]
-    cons = [E >> np.eye(n)] + [cp.bmat([[rho ** 2 * E, (Ai @ E + B @ Y).T], [Ai @ E + B @ Y, E]]) >> 0 for Ai in As]
+    cons = [E >> np.eye(n)]
+    for Ai, Bi in _pairs(system, A_vertices, B_vertices):
+        M = np.asarray(Ai, float) @ E + np.asarray(Bi, float) @ Y
+        cons.append(cp.bmat([[rho ** 2 * E, M.T], [M, E]]) >> 0)
     for i, h in enumerate(X.A):
         cons.append(cp.bmat([[cp.reshape(cx[i], (1, 1), order="C"), h.reshape(1, -1) @ E], [E @ h.reshape(-1, 1), E]]) >> 0)
     for j, g in enumerate(U.A):
@@ -115,6 +126,7 @@ def ellipsoidal_tube(system, W, X, U, rho: float = 0.9, *, state_weight: float =
     if E.value is None or Y.value is None:
         raise NoEllipsoidError(f"the tube SDP gave no solution ({res.raw_status})")
     P = np.linalg.inv(E.value)
-    tube = certify_tube(system, 0.5 * (P + P.T), Y.value @ P, W, X, U, rho_design=rho, A_vertices=A_vertices)
+    tube = certify_tube(system, 0.5 * (P + P.T), Y.value @ P, W, X, U, rho_design=rho, A_vertices=A_vertices,
+                        B_vertices=B_vertices)
     tube.certificate.update(sdp_status=str(res.status), sdp_solver=res.solver, sdp_time_s=res.time_s)
     return tube

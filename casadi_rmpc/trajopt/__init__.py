@@ -10,10 +10,10 @@ from .problems import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_sw
                        swingup_ocp)
 from .rti import RTIScheme, RTISolver, SQPToTolerance, compile_rti
 from .safety_filter import safety_filter_nlp
-from .nonlinear_tube import nonlinear_tube_ocp
+from .nonlinear_tube import differential_inclusion, nonlinear_tube_ocp
 from .transcription import DirectCollocation, MultipleShooting, SingleShooting, TrajectoryLayout, transcribe
 
-__all__ = ["OCP", "PointCost", "safety_filter_nlp", "nonlinear_tube_ocp", "SQPToTolerance", "MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
+__all__ = ["OCP", "PointCost", "safety_filter_nlp", "nonlinear_tube_ocp", "differential_inclusion", "SQPToTolerance", "MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",
            "Trajectory", "tvlqr", "RTIScheme", "RTISolver", "compile_rti",
            "cartpole_swingup_ocp", "segway_ocp", "CARTPOLE_TRANSCRIPTION", "SEGWAY_TRANSCRIPTION", "swingup_ocp",
            "leader_ocp", "leader_nmpc"]

@@ -22,7 +22,44 @@ import numpy as np
 from ..errors import EmptySetError, InvalidArgumentError
 from .ocp import OCP
 
-__all__ = ["nonlinear_tube_ocp"]
+__all__ = ["nonlinear_tube_ocp", "differential_inclusion"]
+
+
+def differential_inclusion(system, dt: float, x_bounds, u_bounds, *, method: str = "euler", points: int = 5,
+                           pad: float = 0.05):
+    """Vertex pairs (A_i, B_i) of a polytopic differential inclusion of the discretized model over
+    the box x_bounds x u_bounds: the interval hull of its Jacobians on a grid of ``points`` per
+    axis, each varying entry's interval widened by ``pad`` of its width (the grid can miss an
+    extreme between its points; ``certify_tube`` and the sampled check of a scenario say whether
+    the tube contracts on the true Jacobians). 2^m pairs for m varying entries."""
+    import itertools
+
+    F = system.discretize(dt, method)
+    x, u = ca.SX.sym("x", system.nx), ca.SX.sym("u", system.nu)
+    nxt = F(x, u, system.p_default)
+    J = ca.Function("J", [x, u], [ca.jacobian(nxt, x), ca.jacobian(nxt, u)])
+    lo, hi = (np.concatenate([np.asarray(a, float), np.asarray(b, float)]) for a, b in zip(x_bounds, u_bounds))
+    grid = [np.linspace(a, b, points) for a, b in zip(lo, hi)]
+    As, Bs = [], []
+    for pt in itertools.product(*grid):
+        a, b = J(np.array(pt[:system.nx]), np.array(pt[system.nx:]))
+        As.append(np.array(a))
+        Bs.append(np.array(b))
+    M = np.concatenate([np.array(As).reshape(len(As), -1), np.array(Bs).reshape(len(Bs), -1)], axis=1)
+    mlo, mhi = M.min(axis=0), M.max(axis=0)
+    width = mhi - mlo
+    vary = np.flatnonzero(width > 1e-12)
+    mlo[vary], mhi[vary] = mlo[vary] - pad * width[vary], mhi[vary] + pad * width[vary]
+    if len(vary) > 12:
+        raise InvalidArgumentError(f"{len(vary)} Jacobian entries vary over the box: 2^{len(vary)} vertices are too many")
+    na = system.nx * system.nx
+    A_v, B_v = [], []
+    for bits in itertools.product((0, 1), repeat=len(vary)):
+        m = mlo.copy()
+        m[vary] = np.where(np.array(bits, bool), mhi[vary], mlo[vary])
+        A_v.append(m[:na].reshape(system.nx, system.nx))
+        B_v.append(m[na:].reshape(system.nx, system.nu))
+    return A_v, B_v
 
 
 def _box(bounds, n, name):

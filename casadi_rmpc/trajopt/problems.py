@@ -26,7 +26,7 @@ from ..systems.lagrangian import cart_pendulum
 from .ocp import OCP
 from .transcription import MultipleShooting
 
-__all__ = ["cartpole_swingup_ocp", "segway_ocp", "segway_robust_nmpc", "RobustSegway", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
+__all__ = ["cartpole_swingup_ocp", "segway_ocp", "segway_robust_nmpc", "RobustSegway", "cartpole_robust_nmpc", "RobustCartPole", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
            "SEGWAY_TRANSCRIPTION", "SWINGUP"]
 
 #: §9.2's swing-up: the terminal swing state, string length, gravity, step, horizon, and the
@@ -88,6 +88,41 @@ def segway_robust_nmpc(k: float = 4.0, g: float = 9.81, length: float = 1.3, c: 
     G = np.array([[0.0, 0.0], [0.0, dt * mu_bar]])
     X, U = Box([-th, -om], [th, om]), Box([-5.0], [5.0])
     return RobustSegway(ocp, tuple(A), np.array([[0.0], [dt]]), G, X, U, convex_hull(np.vstack([np.zeros((1, 2)), X.vertices @ G.T])))
+
+
+@dataclass(frozen=True, eq=False)
+class RobustCartPole:
+    """The cart-pole of the NMPC path (acados' pendulum on a cart) stabilized at the upright under
+    an additive disturbance on the velocities (our problem, beyond ampyc's examples): |p| <= 1 m,
+    |θ| <= 15°, |v| <= 1 m/s, |ω| <= 1 rad/s, |F| <= 10 N, Euler at dt = 0.05, N = 20; W the box
+    ±2e-3 on v and ω; the differential inclusion of the Euler model over X x U (64 vertex pairs:
+    B varies with θ too)."""
+
+    ocp: OCP
+    A_vertices: tuple
+    B_vertices: tuple
+    X: object
+    U: object
+    W: object
+
+    def step(self, x, u, w) -> np.ndarray:
+        """The true system: the Euler model plus w."""
+        return np.asarray(self.ocp.system.discretize(self.ocp.dt, "euler")(x, u, self.ocp.system.p_default)).ravel() \
+            + np.asarray(w, float)
+
+
+def cartpole_robust_nmpc(dt: float = 0.05, N: int = 20) -> RobustCartPole:
+    """The robust cart-pole of ``RobustCartPole``."""
+    from ..sets import Box
+    from .nonlinear_tube import differential_inclusion
+
+    hi = np.array([1.0, np.deg2rad(15.0), 1.0, 1.0])
+    system = pendulum_on_cart()
+    ocp = OCP(system, N=N, dt=dt, stage_cost=lambda x, u, P: quad(x, np.diag([10.0, 10.0, 1.0, 1.0])) + quad(u, 0.1 * np.eye(1)),
+              x_bounds=(-hi, hi), u_bounds=([-10.0], [10.0]), terminal_state=np.zeros(4), name="robust_cartpole")
+    A_v, B_v = differential_inclusion(system, dt, (-hi, hi), ([-10.0], [10.0]))
+    return RobustCartPole(ocp, tuple(A_v), tuple(B_v), Box(-hi, hi), Box([-10.0], [10.0]),
+                          Box([0.0, 0.0, -2e-3, -2e-3], [0.0, 0.0, 2e-3, 2e-3]))
 
 
 def swingup_ocp(m_cup: float, m_ball: float, N: int = SWINGUP["N"], method: str = "rk4") -> OCP:
