@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import EmptySetError, InvalidArgumentError
 from .ocp import OCP
 
-__all__ = ["nonlinear_tube_ocp", "differential_inclusion"]
+__all__ = ["nonlinear_tube_ocp", "differential_inclusion", "MARGIN"]
 
 
 def differential_inclusion(system, dt: float, x_bounds, u_bounds, *, method: str = "euler", points: int = 5,
@@ -71,14 +71,21 @@ def _box(bounds, n, name):
     return np.vstack([np.eye(n), -np.eye(n)]), np.concatenate([hi, -lo])
 
 
-def nonlinear_tube_ocp(ocp: OCP, tube, *, equilibrium=None) -> OCP:
+#: how far inside the bounds the plans stay: an NLP solver meets its constraints to its own
+#: tolerance (IPOPT's answers left |u| <= 10 by 1e-7 in the cart-pole's full run without it)
+MARGIN = 1e-6
+
+
+def nonlinear_tube_ocp(ocp: OCP, tube, *, equilibrium=None, margin: float = MARGIN) -> OCP:
     """The OCP of the tube MPC of the module docstring: ``ocp``'s model, costs and horizon, its
     box bounds replaced by the stage-dependent tightened ones and its terminal constraint by
     ‖z_N − x_e‖_P <= r (the largest r the argument allows). The equilibrium x_e (default 0) must
-    hold with the input 0 (f(x_e, 0) = x_e) and K x_e = 0."""
+    hold with the input 0 (f(x_e, 0) = x_e) and K x_e = 0. ``margin``: every bound moved inward
+    by it (solver tolerances)."""
     nx, nu = ocp.system.nx, ocp.system.nu
     HX, hx = _box(ocp.x_bounds, nx, "state")
     HU, hu = _box(ocp.u_bounds, nu, "input")
+    hx, hu = hx - float(margin), hu - float(margin)
     P, K = np.asarray(tube.P, float), np.atleast_2d(np.asarray(tube.K, float))
     Pinv = np.linalg.inv(P)
     cx = np.sqrt(np.einsum("ij,jk,ik->i", HX, Pinv, HX))
