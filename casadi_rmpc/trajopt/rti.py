@@ -480,6 +480,7 @@ class SQPToTolerance:
         self.iterations = []
 
     def solve(self, x, **params) -> Solution:
+        """A feasible plan for measured state ``x``: the SQP to tolerance, else the backup's."""
         sol = self.rti.solve_to_tolerance(x, tol=self.tol, max_iterations=self.max_iterations, **params)
         if sol is not None and sol.success:
             self.iterations.append(sol.iterations)
