@@ -36,6 +36,8 @@ from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.solvers.tube_sdp import certify_tube, ellipsoidal_tube
 from casadi_rmpc.timing import stats_us
 
+from . import _ampyc
+
 SUMMARY = "Beyond the text: tube MPC on an SDP-designed ellipsoidal tube, certified by our own check (ampyc's sim_RMPC)"
 CLAIMS = (
     Claim("tube_certified_rpi", "the SDP's tube, certified from P and K alone, is robust positively invariant "
@@ -118,28 +120,11 @@ def _times(solver, xs):
     return out
 
 
-class _Ampyc:
-    def __init__(self):
-        from ampyc.controllers import RMPC
-        from ampyc.params import RMPCParams
-        from ampyc.systems import LinearSystem
-
-        self.params = RMPCParams()
-        self.sys = LinearSystem(self.params.sys)
-        self.ctrl = RMPC(self.sys, self.params.ctrl, rho=RHO)
-        self.tightening = self.ctrl.compute_tightening(RHO)
-
-    def solve(self, x):
-        u, _, err = self.ctrl.solve(np.asarray(x, float), additional_parameters={}, verbose=False)
-        return None if err is not None else np.atleast_1d(np.asarray(u, float)[:, 0])
-
-
 def _compare_ampyc(prob, s, tube, interp, compiled, fast, seed, ours_us) -> dict:
-    try:
-        amp = _Ampyc()
-    except ImportError:
+    amp = _ampyc.load("RMPC", "RMPCParams", "LinearSystem", rho=RHO)
+    if amp is None:
         return {"installed": False, "agrees": None, "ratio": None}
-    x_t, u_t, P, K, delta = amp.tightening
+    x_t, u_t, P, K, delta = amp.ctrl.compute_tightening(RHO)
     theirs = certify_tube(s, P, K, prob.W, prob.X, prob.U, rho_design=RHO)
     grid = grid_points(prob.X, 11 if fast else 31)
     ours_ok = np.array([interp.solve(g).success for g in grid])
@@ -147,17 +132,8 @@ def _compare_ampyc(prob, s, tube, interp, compiled, fast, seed, ours_us) -> dict
     viol, steps, times, inf = 0, 0, [], 0
     for r in range(2 if fast else 10):
         ws = np.array([prob.W.vertices[i] for i in stream(seed, "ampyc", r).integers(len(prob.W.vertices), size=STEPS)])
-        x = X0.copy()
-        for t in range(STEPS):
-            t1 = time.perf_counter()
-            u = amp.solve(x)
-            times.append(time.perf_counter() - t1)
-            if u is None:
-                inf += 1
-                break
-            x = s.A @ x + s.B @ u + ws[t]
-            steps += 1
-            viol += int(not prob.X.contains(x, tol=1e-9)) + int(not prob.U.contains(u, tol=1e-9))
+        run = _ampyc.closed_loop(amp, X0, STEPS, lambda x, u, t, ws=ws: s.A @ x + s.B @ u + ws[t], prob.X, prob.U)
+        viol, steps, inf, times = viol + run["violations"], steps + run["steps"], inf + run["unsolved"], times + run["times_s"]
         ours = simulate(MPCController(compiled), LinearPlant(s, prob.W, disturbances=ws), X0, STEPS)
         viol_ours = ours.violations(prob.X, prob.U)
     t_amp = stats_us(times)

@@ -41,6 +41,8 @@ from casadi_rmpc.trajopt import (SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver, SQP
                                  nonlinear_tube_ocp)
 from casadi_rmpc.trajopt.problems import segway_robust_nmpc
 
+from . import _ampyc
+
 SUMMARY = "Beyond the text: nonlinear tube MPC (incremental stability, SDP tube on the differential inclusion; ampyc's sim_RNMPC)"
 CLAIMS = (
     Claim("tube_certified", "the tube's contraction over every vertex of the differential inclusion and its RPI "
@@ -190,42 +192,17 @@ def _cartpole(fast: bool, seed: int, out: Path) -> dict:
             "holds": bool(contracts and viol == 0 and unsolved == 0 and tube.certificate["rpi_by_sampling"])}
 
 
-class _Ampyc:
-    def __init__(self):
-        from ampyc.controllers import NonlinearRMPC
-        from ampyc.params import NonlinearRMPCParams
-        from ampyc.systems import NonlinearSystem
-
-        self.params = NonlinearRMPCParams()
-        self.sys = NonlinearSystem(self.params.sys)
-        self.ctrl = NonlinearRMPC(self.sys, self.params.ctrl, rho=RHO)
-        self.tightening = self.ctrl.compute_tightening(RHO)
-
-    def solve(self, x):
-        u, _, err = self.ctrl.solve(np.asarray(x, float), additional_parameters={}, verbose=False)
-        return None if err is not None else np.atleast_1d(np.asarray(u, float).ravel()[0])
-
-
 def _compare_ampyc(prob, lin, solver, fast, seed, ours_us) -> dict:
-    try:
-        amp = _Ampyc()
-    except ImportError:
+    amp = _ampyc.load("NonlinearRMPC", "NonlinearRMPCParams", "NonlinearSystem", rho=RHO)
+    if amp is None:
         return {"installed": False, "agrees": None, "ratio": None}
-    _, _, P, K, delta, _ = amp.tightening
+    _, _, P, K, delta, _ = amp.ctrl.compute_tightening(RHO)
     theirs = certify_tube(lin, P, K, prob.W, prob.X, prob.U, rho_design=RHO, A_vertices=list(prob.A_vertices))
     viol, times, unsolved = 0, [], 0
     for r in range(1 if fast else 5):
         xis = stream(seed, "ampyc_xi", r).uniform(0.0, 1.0, STEPS)
-        x = X0.copy()
-        for t in range(STEPS):
-            t1 = time.perf_counter()
-            u = amp.solve(x)
-            times.append(time.perf_counter() - t1)
-            if u is None:
-                unsolved += 1
-                break
-            x = prob.step(x, u, xis[t])
-            viol += int(not prob.X.contains(x, tol=1e-9)) + int(not prob.U.contains(u, tol=1e-9))
+        run = _ampyc.closed_loop(amp, X0, STEPS, lambda x, u, t, xis=xis: prob.step(x, u, xis[t]), prob.X, prob.U)
+        viol, unsolved, times = viol + run["violations"], unsolved + run["unsolved"], times + run["times_s"]
         ours, _ = _closed_loop(solver, prob, X0, xis)
     t_amp = stats_us(times)
     return {"installed": True, "agrees": bool(viol == 0 and unsolved == 0 and ours.violations(prob.X, prob.U)
