@@ -80,3 +80,27 @@ def test_e17_scalings():
     """E17: 1.5 x C_hull suffices for p1, 6 x C_hull is needed for p2 (α = 0.1)."""
     assert e17.minimal_scaling(e17.DENSITIES["p1"], 1.0, 0.1) == pytest.approx(1.5, abs=1e-9)
     assert e17.minimal_scaling(e17.DENSITIES["p2"], 1.0, 0.1) == pytest.approx(6.0, abs=1e-9)
+
+
+def test_author_support_contains_the_record_and_shrinks_with_n():
+    """The author's V̂(n) (kendama's v_constructGauss): the record's extremes are inside it, so is
+    every sample of the record; it is about 1.7x the true support at n = 50 and approaches it by
+    n = 2000 (the mechanism of Fig. 9.4 in the author's code)."""
+    from scipy.stats import truncnorm
+
+    from casadi_rmpc.errors import InvalidArgumentError
+    from casadi_rmpc.learning import author_support
+
+    sigma = 0.05 / 3
+    record = truncnorm.rvs(-3, 3, scale=sigma, size=(20000, 2), random_state=np.random.default_rng(0))
+    widths = {}
+    for n in (50, 2000):
+        V = author_support(record[:n], record, rng=1)
+        assert np.all(V.contains(record, tol=1e-15))
+        lo, hi = V.bounds()
+        widths[n] = (hi - lo) / (6 * sigma)
+    assert np.all(widths[50] > 1.4) and np.all(widths[2000] < 1.15) and np.all(widths[2000] >= 1.0)
+    with pytest.raises(InvalidArgumentError, match="3 samples"):
+        author_support(record[:2])
+    with pytest.raises(InvalidArgumentError):
+        author_support(record[:50], conf=1.5)

@@ -6,6 +6,7 @@ from .confidence import (
     SymmetricUniform,
     TruncatedNormal,
     Uniform,
+    author_support,
     confidence_support,
     convex_hull_support,
 )
@@ -13,6 +14,6 @@ from .consistency import consistent_disturbance
 from .set_membership import (FORMS, LPVParameterSet, OffsetParameterSet, UpdateRecord, box_template, lms_estimate,
                              rate_bounds)
 
-__all__ = ["confidence_support", "convex_hull_support", "SymmetricUniform", "Uniform", "TruncatedNormal",
+__all__ = ["confidence_support", "convex_hull_support", "author_support", "SymmetricUniform", "Uniform", "TruncatedNormal",
            "FAMILIES", "consistent_disturbance", "OffsetParameterSet", "LPVParameterSet", "UpdateRecord",
            "rate_bounds", "box_template", "lms_estimate", "FORMS"]

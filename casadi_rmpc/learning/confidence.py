@@ -19,7 +19,7 @@ from ..errors import InvalidArgumentError
 from ..sets import Box, Polytope
 
 __all__ = ["SymmetricUniform", "Uniform", "TruncatedNormal", "confidence_support", "convex_hull_support",
-           "FAMILIES"]
+           "author_support", "FAMILIES"]
 
 
 @dataclass(frozen=True)
@@ -133,3 +133,36 @@ def convex_hull_support(samples) -> Polytope:
     Z = as_matrix(samples, "samples")
     as_positive_int(Z.shape[0], "number of samples")
     return Polytope.from_vertices(Z)
+
+
+def author_support(samples, record=None, conf: float = 0.9975, k: float = 3.08, bootstraps: int = 1000,
+                   rng=None) -> Polytope:
+    """The noise support V̂(n) of the author's public catch code (``v_constructGauss`` in
+    MPC-Berkeley/kendama, controls/LRC.py), a named alternative to the Ch. 7 estimate (7.23):
+
+    * the data are the first n - 2 ``samples`` plus, per coordinate, the largest and the smallest
+      value of the whole noise ``record`` (the author's 20 000 samples; default the samples
+      themselves). **Caveat**: with a record, the estimate uses data beyond the n samples;
+    * ``bootstraps`` resamples of the data give the (1 - conf)/2 and 1 - (1 - conf)/2 quantiles
+      of the per-coordinate mean, [μ_lo, μ_hi], and the upper quantile σ_hi of the std;
+    * V̂ = the data's bounding box ∪ [μ_lo - k σ_hi, μ_hi + k σ_hi] per coordinate (k = 3.08).
+
+    The text's conf = 0.9975 is the author's default (its comment calls it a 95 % support); the
+    author's loop that lowers conf while the catch design is infeasible is left out (the design
+    here reports infeasibility instead)."""
+    conf = as_probability(conf, "conf")
+    Z = as_matrix(samples, "samples")
+    if Z.shape[0] < 3:
+        raise InvalidArgumentError(f"samples: the author's support needs at least 3 samples; got {Z.shape[0]}")
+    R = Z if record is None else as_matrix(record, "record", cols=Z.shape[1])
+    data = np.vstack([Z[:-2], R.max(axis=0), R.min(axis=0)])
+    rng = np.random.default_rng(rng)
+    idx = rng.integers(0, len(data), size=(as_positive_int(bootstraps, "bootstraps"), len(data)))
+    boot = data[idx]  # (bootstraps, n, d)
+    means, stds = boot.mean(axis=1), boot.std(axis=1)
+    q_lo, q_hi = (1.0 - conf) / 2.0, 1.0 - (1.0 - conf) / 2.0
+    mu_lo, mu_hi = np.quantile(means, q_lo, axis=0), np.quantile(means, q_hi, axis=0)
+    sd_hi = np.quantile(stds, q_hi, axis=0)
+    lo = np.minimum(data.min(axis=0), mu_lo - k * sd_hi)
+    hi = np.maximum(data.max(axis=0), mu_hi + k * sd_hi)
+    return Box(lo, hi)
