@@ -25,7 +25,7 @@ import numpy as np
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.montecarlo import wilson_interval
+from casadi_rmpc.experiments.montecarlo import guarantee_record
 from casadi_rmpc.experiments.seeds import seed_sequence, stream
 from casadi_rmpc.formulations import ellipsoidal_tube_mpc
 from casadi_rmpc.formulations.problems import pendulum_rmpc
@@ -89,11 +89,9 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             excess = max(excess, float(np.max(res.x @ prob.X.A.T - prob.X.b)))
             if smp == "worst_case" and i < 15:
                 trajs.append(res.x)
-    lo, hi = wilson_interval(viol, trials)
-    guarantee = {"claim": "no state or input violation under w ∈ W from the certified region", "holds":
-                 bool(viol == 0 and inf == 0 and trials > 0), "trials": trials, "violations": viol,
-                 "infeasible_steps": inf, "rate": viol / trials, "ci95": [lo, hi], "starts": len(starts),
-                 "samplers": list(SAMPLERS), "max_state_excess": excess}
+    guarantee = guarantee_record("no state or input violation under w ∈ W from the certified region", trials, viol,
+                                 viol == 0 and inf == 0, infeasible_steps=inf, starts=len(starts),
+                                 samplers=list(SAMPLERS), max_state_excess=excess)
     xs = _feasible(interp, prob.X, 100 if fast else 1000, stream(seed, "compare"))
     du = max(float(np.max(np.abs(interp.solve(x).u - compiled.solve(x).u))) for x in xs)
     timing = {"interpreted": stats_us(_times(interp, xs)),

@@ -29,7 +29,7 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.montecarlo import wilson_interval
+from casadi_rmpc.experiments.montecarlo import guarantee_record, wilson_interval
 from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.plants import MapPlant
 from casadi_rmpc.runtime import MPCController, run_loop
@@ -120,11 +120,11 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     paths["sqp_to_tolerance"].update(backups=sqp.backups, iterations=np.bincount(sqp.iterations).tolist(),
                                      build_s=build_s)
     total = {k: sum(p[k] for p in paths.values()) for k in ("trials", "violations", "unsolved_steps")}
-    guarantee = {"claim": "no state or input violation for every disturbance the tube covers (both exact paths)",
-                 "holds": bool(total["violations"] == 0 and total["unsolved_steps"] == 0 and total["trials"] > 0),
-                 **total, "rate": total["violations"] / total["trials"],
-                 "ci95": list(wilson_interval(total["violations"], total["trials"])), "starts": len(starts),
-                 "disturbances": ["worst of ξ ∈ {0, 1} per step", "ξ uniform in [0, 1]"], "paths": paths}
+    guarantee = guarantee_record("no state or input violation for every disturbance the tube covers (both exact paths)",
+                                 total["trials"], total["violations"],
+                                 total["violations"] == 0 and total["unsolved_steps"] == 0,
+                                 unsolved_steps=total["unsolved_steps"], starts=len(starts),
+                                 disturbances=["worst of ξ ∈ {0, 1} per step", "ξ uniform in [0, 1]"], paths=paths)
     ours_us = paths["sqp_to_tolerance"]["time_per_step_us"]
     amp = _compare_ampyc(prob, lin, solver, fast, seed, ours_us["median"])
     cartpole = _cartpole(fast, seed, out)

@@ -31,7 +31,7 @@ import numpy as np
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.montecarlo import wilson_interval
+from casadi_rmpc.experiments.montecarlo import guarantee_record
 from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.formulations import safety_filter
 from casadi_rmpc.sets import maximal_positive_invariant
@@ -150,10 +150,8 @@ def _campaign(solver, prob, starts, policies, steps, plant_for):
 
 
 def _guarantee(claim, trials, viol, infeasible, excess) -> dict:
-    lo, hi = wilson_interval(viol, trials)
-    return {"claim": claim, "holds": bool(viol == 0 and infeasible == 0 and trials > 0), "trials": trials,
-            "violations": viol, "infeasible_steps": infeasible, "rate": viol / trials if trials else None,
-            "ci95": [lo, hi], "max_constraint_excess": excess}
+    return guarantee_record(claim, trials, viol, viol == 0 and infeasible == 0, infeasible_steps=infeasible,
+                            max_constraint_excess=excess)
 
 
 def _per_step_us(solve, xs, us) -> dict:

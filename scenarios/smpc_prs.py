@@ -32,7 +32,7 @@ from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
 from casadi_rmpc.errors import InconsistentDataError
 from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.montecarlo import clustered_interval, wilson_interval
+from casadi_rmpc.experiments.montecarlo import clustered_interval, guarantee_record, wilson_interval
 from casadi_rmpc.experiments.seeds import seed_sequence, stream
 from casadi_rmpc.formulations import constraint_tightening_smpc, stochastic_mpc
 from casadi_rmpc.formulations.problems import PENDULUM_SMPC_NOISE_COV, pendulum_rmpc_smpc, pendulum_smpc
@@ -190,9 +190,10 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             trajs[f"{kind}/{variant}"] = tr
     campaign_s = time.perf_counter() - t0
     main = cases["gaussian_halfspace/indirect_feedback"]
-    guarantee = {"claim": f"P(h'x_t > b) <= p = {P_VIOLATION} for every row of X in closed loop (indirect "
-                          "feedback, Gaussian half-space PRS)",
-                 "holds": bool(main["ci95"][0] <= P_VIOLATION and main["trials"] > 0), **main}
+    guarantee = guarantee_record(f"P(h'x_t > b) <= p = {P_VIOLATION} for every row of X in closed loop (indirect "
+                                 "feedback, Gaussian half-space PRS)", main["trials"], main["violations"],
+                                 main["ci95"][0] <= P_VIOLATION, ci95=main["ci95"],
+                                 **{k: v for k, v in main.items() if k not in ("trials", "violations", "rate", "ci95")})
 
     # 4. non-Gaussian samples for a Gaussian PRS
     uniform = stream(seed, "uniform").uniform(-1.0, 1.0, (2000, 2))

@@ -132,6 +132,8 @@ def test_constraint_tightening_smpc_is_recursively_feasible_and_refuses_bad_inpu
     Kc, Pc = s.lqr(prob.Q, prob.R)
     decl, offsets = constraint_tightening_smpc(s, Kc, prob.W, prob.X, prob.U, N=6, Q=prob.Q, R=prob.R, p=0.1, P=Pc)
     solver = QPSolver(decl)
+    x_s = np.deg2rad([20.0, -5.0])  # the offsets are the defaults: solve(x) alone is the SMPC
+    np.testing.assert_array_equal(solver.solve(x_s).u, solver.solve(x_s, **offsets).u)
     for r in range(10):
         res = simulate(MPCController(solver, **offsets), LinearPlant(s, prob.W, "vertex", seed=r, X=prob.X),
                        np.deg2rad([20.0, -5.0]), 40)

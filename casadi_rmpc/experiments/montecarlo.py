@@ -19,7 +19,7 @@ from .._validate import as_positive_int
 from ..errors import InvalidArgumentError
 
 __all__ = ["CampaignResult", "run_campaign", "worker_cache", "ClosedLoopTally", "wilson_interval", "clustered_interval",
-           "rate"]
+           "rate", "guarantee_record"]
 
 
 @dataclass
@@ -236,3 +236,13 @@ def rate(successes: int, trials: int, seed, text_value: float | None = None) -> 
         out.update({"text": text_value, "text_inside_interval": bool(lo <= text_value <= hi)})
     return out
 
+
+
+def guarantee_record(claim: str, trials: int, violations: int, holds: bool, ci95=None, **extra) -> dict:
+    """A guarantee as results.json reports it (the contract of the method families' scenarios):
+    ``claim``, ``holds``, ``trials``, ``violations``, ``rate`` and ``ci95`` (the Wilson interval
+    unless given, e.g. a run-clustered one), then ``extra``."""
+    trials, violations = int(trials), int(violations)
+    ci = list(wilson_interval(violations, trials)) if ci95 is None else [float(v) for v in ci95]
+    return {"claim": claim, "holds": bool(holds and trials > 0), "trials": trials, "violations": violations,
+            "rate": violations / trials if trials else None, "ci95": ci, **extra}

@@ -24,6 +24,8 @@ positively invariant set of z⁺ = (A + BK) z in the largest tightened sets X �
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 
@@ -94,8 +96,9 @@ def constraint_tightening_smpc(system, K, W, X, U, *, N: int, Q, R, p: float, P=
     with probability 1 - p) and stages k >= 2 by A_K F_{k-1} ⊕ s W (F the robust disturbance
     reachable sets), the terminal set the maximal RPI set of u = Kx less F_N. The robust part makes
     it recursively feasible for w ∈ W; the chance constraint P(x_{t+1} ∈ X | x_t) >= 1 - p holds
-    one step ahead. Returns (declaration, its offsets as parameters); stage 0 constrains the input
-    only (x_t is measured, not decided)."""
+    one step ahead. Returns (declaration, its offsets as parameters); the offsets are also the
+    declaration's defaults, so ``solve(x)`` alone is this SMPC, not (2.20)'s robust tube. Stage 0
+    constrains the input only (x_t is measured, not decided)."""
     from ..sets import Box as _Box, disturbance_reachable_sets, maximal_robust_positive_invariant
     from .shrinking_tube import shrinking_tube_mpc
 
@@ -120,4 +123,8 @@ def constraint_tightening_smpc(system, K, W, X, U, *, N: int, Q, R, p: float, P=
     term = XN.b - F[N - 1].support(XN.A)
     decl = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN, verify_terminal_set=False)
     offsets = {"state_offsets": np.concatenate(state), "input_offsets": np.concatenate(inp), "terminal_offsets": term}
+    params = {name: (sl, offsets.get(name, default)) for name, (sl, default) in decl.parameters.items()}
+    decl = dataclasses.replace(decl, name="constraint_tightening_smpc", parameters=params,
+                               info={**decl.info, "formulation": "constraint-tightening SMPC (Kouvaritakis & Cannon)",
+                                     "p": float(p), "stage1_backoff_scale": s})
     return decl, offsets
