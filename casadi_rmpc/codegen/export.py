@@ -1,35 +1,37 @@
 """A self-contained C99 export of an LP/QP controller: a folder an embedded engineer builds with
 nothing but a C compiler.
 
-``export(declaration, out_dir, name=None)`` writes ``out_dir/<name>/``:
+``export(what, out_dir, name=None)`` takes a Declaration, a DeclarationBank or list of them (Ch. 3's
+horizons, solved as a whole with the cheapest certified one applied, (3.9)), or a solver or
+SolverBank built from them, and writes ``out_dir/<name>/``:
 
-* ``<name>_solver.c/.h``: CasADi's generated C of the QP solved by ``qrqp`` (CasADi's own
-  active-set QP solver, generated inline: no library, no malloc) and of the constraint and input
-  maps used to certify its answer; every symbol carries the ``<name>_`` prefix, so several
-  controllers link into one program;
-* ``<name>.h/.c``: the controller's API. ``<name>_inputs`` holds the measured state and every
-  other named parameter of the declaration (learned offsets, references) with its default;
-  ``<name>_step(&in, &out)`` packs the parameter vector in C, solves, checks the answer against
-  the declaration's bounds (the same certificate as the Python solvers) and returns the input to
-  apply and a status. All work memory is static: sizes are ``#define``s and the README lists them;
-* ``example_main.c`` and ``example_data.h``: recorded states and the Python solver's inputs for
-  them; the example solves each, checks the inputs (1e-7) and exits 0, and prints its timing;
+* the solver: by default DAQP 0.5.1's own C sources (``daqp/``, with DAQP's LICENSE; the solver
+  the real-time backend links, fetched once from its sdist, ``codegen.daqp_sources``) and, per
+  member, ``<name>_m<i>_qp.c``: the warm-started setup of ``codegen.warm`` (the QP data as
+  constants, DAQP set up once, warm-started from the previous working set, a cold retry before
+  any failure is reported). DAQP's setup allocates from a static arena sized exactly for it
+  (``<name>_arena.c``): no heap at all. ``backend="qrqp"``: CasADi's generated qrqp instead;
+* ``<name>_m<i>_maps.c``: CasADi's generated C of each member's constraint map, applied input and
+  cost at (z, p): the residual certificate of the Python solvers, in C;
+* ``<name>.h/.c``: the API. ``<name>_inputs`` holds the measured state and every other named
+  parameter (learned offsets, references) with its default; ``<name>_step(&in, &out)`` packs each
+  member's parameter vector in C, solves, certifies, selects and returns the input to apply and a
+  status. Sizes are ``#define``s; ``-D<NAME>_SINGLE_PRECISION`` builds everything in float;
+* every external symbol carries the ``<name>_`` prefix (DAQP's are renamed ``<name>_daqp_*``), so
+  several controllers link into one program;
+* ``example_main.c`` and ``example_data.h``: recorded states and the Python solver's inputs and
+  chosen horizons; the example solves each, checks them (1e-7), prints its timing and exits 0;
 * ``Makefile``, ``CMakeLists.txt`` and a ``README.md`` (API, status codes, memory).
 
-Status codes: ``<NAME>_OK`` (0); ``<NAME>_FAILED`` (1: the QP solver failed or the problem is
-infeasible); ``<NAME>_INACCURATE`` (2: solved, but the certificate failed); ``<NAME>_BAD_INPUT`` (3: a
-non-finite input). On any status but OK the output holds the last certified input (zero before the
-first): never NaN.
+Status codes: ``<NAME>_OK`` (0); ``_FAILED`` (1); ``_INACCURATE`` (2: solved, the certificate
+failed); ``_BAD_INPUT`` (3: a non-finite input); ``_INFEASIBLE`` (4: DAQP's infeasibility
+certificate for every member). On any status but OK the output holds the last certified input
+(zero before the first): never NaN.
 
-Scope (measured, P-2.25): the shrinking tube (2.20), N = 5, matches the Python solver on 1000 states
-to 1e-13 with 0 allocations (63 µs median per step on the host, 54 KB flash and 30 KB RAM on a
-Cortex-M4); qrqp is not yet good enough for the larger QPs: on the rigid tube (2.24) it disagrees
-on 64 of 1000 states and takes 2 ms (p99 0.24 s), and on the dualized disturbance feedback it does
-not finish. ``verify_export`` says so for any declaration; DAQP's own C sources are the next step.
-
-The generated solver's helpers take parameters they do not use; its file starts with a
-``#pragma`` that silences ``-Wunused-parameter`` there (the only warning gcc gives with
-``-std=c99 -Wall -Wextra -pedantic``); the controller's own files need none.
+The CasADi-generated files start with a ``#pragma`` that silences ``-Wunused-parameter`` (their
+helpers take parameters they do not use), and so do DAQP's files (``setup_daqp`` ignores its
+timing argument without PROFILING): the only warnings gcc gives with ``-std=c99 -Wall -Wextra
+-pedantic``. The controller's own files need none.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -46,52 +49,89 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
+from ..formulations.bank import DeclarationBank
 from ..formulations.declaration import Declaration, ProblemKind
 from ..solvers.qp import definite_cost
+from . import _export_c as C
 from .compile import library_hash
+from .daqp_sources import DAQP_VERSION, daqp_sources
+from .warm import warm_source
 
-__all__ = ["export", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT"]
+__all__ = ["export", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS"]
 
 #: what an exported folder holds (part of its hash: a change of layout regenerates)
-EXPORT_LAYOUT = "qrqp-static-v1"
+EXPORT_LAYOUT = "static-v2"
+EXPORT_BACKENDS = ("daqp", "qrqp")
 _QRQP = {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}
-_INF = 1e300  # a bound of ±inf in C constants
-_PRAGMA = ("/* Generated by CasADi for casadi_rmpc.codegen.export: its helper functions take parameters\n"
-           "   they do not use, the one warning of gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
+_PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
+           "   gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
            "#if defined(__GNUC__) || defined(__clang__)\n#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n")
 
 
-def _c_name(name: str) -> str:
-    c = re.sub(r"[^A-Za-z0-9_]", "_", name)
-    if not c or c[0].isdigit():
-        c = "c_" + c
-    return c
+def _members(what):
+    """(declarations, labels, rule) of what is exported; typed errors before anything is written."""
+    from ..solvers.bank import SolverBank
+
+    if isinstance(what, SolverBank):
+        decls, labels = [s.declaration for s in what.solvers], list(what.labels)
+    elif isinstance(what, DeclarationBank):
+        if "4.8" in what.selection:
+            raise CodegenUnsupportedError("Algorithm 1's shrinking horizon (4.8) with its backup policy (4.15) is not "
+                                          "exported yet; export its members one at a time, or a (3.9) bank")
+        decls, labels = list(what.declarations), list(what.labels)
+    elif isinstance(what, (list, tuple)):
+        decls, labels = list(what), list(range(1, len(what) + 1))
+    elif hasattr(what, "declaration") and not isinstance(what, Declaration):
+        decls, labels = [what.declaration], [1]
+    else:
+        decls, labels = [what], [1]
+    if not decls:
+        raise InvalidArgumentError("export needs at least one declaration")
+    for d in decls:
+        if not isinstance(d, Declaration):
+            raise InvalidArgumentError(f"export needs a Declaration, a DeclarationBank or a solver of one; got "
+                                       f"{type(d).__name__}")
+        if d.kind is ProblemKind.NLP:
+            raise CodegenUnsupportedError(
+                f"{d.name}: export serves LP/QP declarations (DAQP or CasADi's qrqp, generated); an NLP exports "
+                "through its real-time iteration (trajopt.compile_rti) or compile_casadi_solver, which link their "
+                "solvers")
+        if d.info.get("semidefinite_cost"):
+            raise CodegenUnsupportedError(f"{d.name}: a semidefinite cost (a safety filter) needs DAQP's proximal "
+                                          "iterations, which the export does not set up; supported: QPs whose cost "
+                                          "is definite once x_0 is pinned")
+        if d.mpc is None:
+            raise InvalidArgumentError(f"{d.name}: export needs an MPC declaration (a measured state and an input u0)")
+    if len({(d.nx, d.nu) for d in decls}) > 1:
+        raise InvalidArgumentError("the members of an exported bank must share nx and nu")
+    if not all(isinstance(lab, (int, np.integer)) for lab in labels):
+        labels = list(range(1, len(decls) + 1))
+    return decls, [int(lab) for lab in labels], ("cheapest" if len(decls) > 1 else "single")
 
 
-def _array(values, fmt="%.17g") -> str:
-    vals = [(_INF if v == np.inf else -_INF if v == -np.inf else v) for v in np.asarray(values, float).ravel()]
-    return "{" + ", ".join(fmt % v for v in vals) + "}" if vals else "{0}"
-
-
-def export(declaration, out_dir, name: str | None = None, *, states=None, reference=None, residual_tol: float = 1e-6,
-           force: bool = False) -> Path:
-    """Write the self-contained folder of ``declaration`` (see the module docstring) and return it.
+def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", states=None, reference=None,
+           residual_tol: float = 1e-6, feasibility_cuts: int = 64, force: bool = False) -> Path:
+    """Write the self-contained folder of ``what`` (see the module docstring) and return it.
 
     ``states``: states recorded into the example (default: 50 uniform in [-1, 1]^nx); ``reference``:
-    a solver whose inputs the example must reproduce (default: an interpreted ``QPSolver``).
-    A folder that holds the export of another declaration is refused (``ArtifactMismatchError``)
-    unless ``force``."""
-    if not isinstance(declaration, Declaration):
-        raise InvalidArgumentError(f"export needs a Declaration; got {type(declaration).__name__}")
-    d = declaration
-    if d.kind is ProblemKind.NLP:
-        raise CodegenUnsupportedError(f"{d.name}: export serves LP/QP declarations (the QP solved by CasADi's "
-                                      "generated qrqp); an NLP exports through its real-time iteration "
-                                      "(trajopt.compile_rti) or compile_casadi_solver, which link their solvers")
-    if d.mpc is None:
-        raise InvalidArgumentError(f"{d.name}: export needs an MPC declaration (a measured state and an input u0)")
-    name = _c_name(name or d.name)
-    digest = library_hash(d, "export-qrqp", {"layout": EXPORT_LAYOUT, "residual_tol": residual_tol})
+    a solver (or SolverBank) whose inputs the example must reproduce (default: the real-time
+    backend of the same declarations for DAQP, built in ``out_dir/.reference``; the interpreted
+    QPSolver for qrqp; the bank's (3.9) choice among them). ``reference.json`` in the folder says
+    how far the interpreted, cold-started solvers' inputs are from those (DAQP's tolerance).
+
+    ``feasibility_cuts``: per member, that many supporting half-spaces c'x <= h(c) of its feasible
+    set of states (``solvers.roa.support_roa``: one LP each, offline; h inflated by 1e-6 (1 + |h|)
+    for the LP's tolerance), so a state outside is reported infeasible without a solve (infeasibility
+    detection is a bank's slowest step). They hold for the declared defaults of the other
+    parameters; a step with other values solves every member. 0: none. A folder that holds the
+    export of another declaration is refused (``ArtifactMismatchError``) unless ``force``."""
+    if backend not in EXPORT_BACKENDS:
+        raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
+    decls, labels, rule = _members(what)
+    if backend == "qrqp" and len(decls) > 1:
+        raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
+    name = C.c_name(name or decls[-1].name)
+    digest = _export_hash(decls, labels, backend, residual_tol, feasibility_cuts)
     folder = Path(out_dir) / name
     stamp = folder / "export.hash"
     if folder.exists():
@@ -100,396 +140,226 @@ def export(declaration, out_dir, name: str | None = None, *, states=None, refere
                                         f"{stamp.read_text().strip()}, not {digest}); pass force=True to replace it")
         if not stamp.exists() and any(folder.iterdir()) and not force:
             raise ArtifactMismatchError(f"{folder} exists and is not a casadi_rmpc export; choose another folder")
+    sources = daqp_sources() if backend == "daqp" else None
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
         tmp.mkdir()
-        sizes = _write_solver(d, name, tmp)
-        _write_controller(d, name, tmp, sizes, residual_tol)
-        _write_example(d, name, tmp, states, reference)
-        _write_build_files(name, tmp)
-        _write_readme(d, name, tmp, sizes)
-        (tmp / "export.hash").write_text(digest + "\n")
+        members = [C.Member(d, f"{name}_m{i}", lab, {}, _feasibility_cuts(d, feasibility_cuts))
+                   for i, (d, lab) in enumerate(zip(decls, labels))]
+        plan = C.ExportPlan(name, members, backend, rule, float(residual_tol))
+        files = [f"{name}.c"]
+        for m in members:
+            files += _write_member(plan, m, tmp, digest)
+        if backend == "daqp":
+            files += _write_daqp(plan, tmp, sources)
+        C.write(tmp, {f"{name}_config.h": C.config_header(plan), f"{name}.h": C.api_header(plan),
+                      f"{name}.c": C.api_source(plan)})
+        against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference")
+        makefile, cmake = C.build_files(plan, files)
+        memory = _static_memory(plan)
+        C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan, memory),
+                      "reference.json": json.dumps(against_interpreted, indent=1) + "\n", "export.hash": digest + "\n"})
         if folder.exists():
             shutil.rmtree(folder)
         os.replace(tmp, folder)
     return folder
 
 
-def _functions(d, name: str):
-    f = definite_cost(d)  # qrqp needs a definite Hessian, as DAQP does: the solvers' own regularization
-    qp = ca.qpsol(f"{name}_qrqp", "qrqp", {"x": d.z, "p": d.p, "f": f, "g": d.g}, _QRQP)
-    p = ca.MX.sym("p", d.n_p)
-    r = qp(p=p, lbg=d.lbg, ubg=d.ubg, lbx=d.lbz, ubx=d.ubz)
-    solve = ca.Function(f"{name}_qp", [p], [r["x"]], ["p"], ["z"])
-    z, ps = ca.SX.sym("z", d.n_z), ca.SX.sym("p", d.n_p)
-    outs = ca.Function("o", [d.z, d.p], [d.g, d.outputs[d.mpc.input_output]])(z, ps)
-    evaluate = ca.Function(f"{name}_eval", [z, ps], outs, ["z", "p"], ["g", "u0"])
-    return solve, evaluate
+def _feasibility_cuts(d, n: int):
+    """(C, h): rows c_i and bounds h_i with c_i'x <= h_i for every state x the QP is feasible at
+    (the other parameters at their defaults); None when n is 0 or no LP bounded the set."""
+    from ..solvers.roa import circle_directions, support_roa
+
+    if n <= 0:
+        return None
+    if d.nx == 2:
+        D = circle_directions(n)
+    else:
+        eye = np.eye(d.nx)
+        extra = np.random.default_rng(0).normal(size=(max(n - 2 * d.nx, 0), d.nx))
+        D = np.vstack([eye, -eye, extra / np.linalg.norm(extra, axis=1, keepdims=True)])
+    D = D / np.linalg.norm(D, axis=1, keepdims=True)
+    _, h, ok = support_roa(d, D)
+    ok = np.asarray(ok, bool) & np.isfinite(h)
+    if not ok.any():
+        return None
+    h = np.asarray(h, float)[ok]
+    return D[ok], h + 1e-6 * (1 + np.abs(h))
 
 
-def _write_solver(d, name: str, folder: Path) -> dict:
-    solve, evaluate = _functions(d, name)
+def _export_hash(decls, labels, backend, residual_tol, cuts) -> str:
+    parts = [library_hash(d, f"export-{backend}", {"layout": EXPORT_LAYOUT, "residual_tol": residual_tol,
+                                                     "label": lab, "daqp": DAQP_VERSION, "cuts": cuts})
+             for d, lab in zip(decls, labels)]
+    return parts[0] if len(parts) == 1 else library_hash(decls[0], "export-bank", {"members": parts})
+
+
+def _generate(functions, c_file: Path, config: str) -> None:
     cwd = os.getcwd()
     try:
-        os.chdir(folder)
-        cg = ca.CodeGenerator(f"{name}_solver.c", {"with_header": True})
-        cg.add(solve)
-        cg.add(evaluate)
+        os.chdir(c_file.parent)
+        cg = ca.CodeGenerator(c_file.name, {"with_header": True, "casadi_int": "int"})
+        for fn in functions:
+            cg.add(fn)
         cg.generate()
     finally:
         os.chdir(cwd)
-    c_file = folder / f"{name}_solver.c"
-    c_file.write_text(_PRAGMA + c_file.read_text())
-    sizes = {}
-    for fn in (solve, evaluate):
-        sizes[fn.name()] = {"arg": int(fn.sz_arg()), "res": int(fn.sz_res()), "iw": int(fn.sz_iw()),
-                            "w": int(fn.sz_w())}
-    return sizes
+    c_file.write_text(_PRAGMA + f'#include "{config}"\n' + c_file.read_text())
 
 
-def _params(d):
-    """(name, offset, size, default) of every parameter but the measured state, in p's order."""
-    state = d.mpc.state_parameter
-    out = []
-    for pname, (sl, default) in sorted(d.parameters.items(), key=lambda kv: kv[1][0].start):
-        if pname != state:
-            out.append((_c_name(pname), sl.start, sl.stop - sl.start, np.asarray(default, float).ravel()))
+def _write_member(plan, m, folder: Path, digest: str) -> list:
+    """The member's maps (CasADi: z, p -> g, u0, f) and its QP solver; the .c files written."""
+    d, pre = m.declaration, m.prefix
+    z, ps = ca.SX.sym("z", d.n_z), ca.SX.sym("p", d.n_p)
+    outs = ca.Function("o", [d.z, d.p], [d.g, d.outputs[d.mpc.input_output], d.f])(z, ps)
+    maps = ca.Function(f"{pre}_maps", [z, ps], outs, ["z", "p"], ["g", "u0", "f"])
+    functions = [maps]
+    if plan.backend == "qrqp":
+        qp = ca.qpsol(f"{pre}_qrqp", "qrqp", {"x": d.z, "p": d.p, "f": definite_cost(d), "g": d.g}, _QRQP)
+        p = ca.MX.sym("p", d.n_p)
+        r = qp(p=p, lbg=d.lbg, ubg=d.ubg, lbx=d.lbz, ubx=d.ubz)
+        functions.append(ca.Function(f"{pre}_qp", [p], [r["x"]], ["p"], ["z"]))
+    keys = ("arg", "res", "iw", "w")
+    m.maps_sizes.update({k: max(int(getattr(fn, f"sz_{k}")()) for fn in functions) for k in keys})
+    _generate(functions, folder / f"{pre}_maps.c", f"{plan.name}_config.h")
+    files = [f"{pre}_maps.c"]
+    if plan.backend == "daqp":
+        qp_c = warm_source(d, f"{pre}_qp", f"{pre}_qp_library_hash", digest, include="daqp/",
+                           preamble='#include "daqp/rmpc_names.h"\n')
+        (folder / f"{pre}_qp.c").write_text(qp_c)
+        files.append(f"{pre}_qp.c")
+    return files
+
+
+#: DAQP's external functions, found in its sources (definitions at file scope that are not static)
+_DEF = re.compile(r"^(?!static\b)(?:[A-Za-z_]\w*[\s*]+)+([A-Za-z_]\w*)\s*\([^;{]*\)\s*\{", re.M)
+
+
+def _daqp_symbols(c_texts) -> set:
+    out = set()
+    for text in c_texts:
+        text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+        text = re.sub(r"//[^\n]*", "", text)
+        out |= set(_DEF.findall(text))
     return out
 
 
-def _write_controller(d, name: str, folder: Path, sizes: dict, tol: float) -> None:
-    N = name.upper()
-    params = _params(d)
-    sx = d.state_slice
-    qp, ev = sizes[f"{name}_qp"], sizes[f"{name}_eval"]
-    iw = max(qp["iw"], ev["iw"], 1)
-    w = max(qp["w"], ev["w"], 1)
-    n_arg, n_res = max(qp["arg"], ev["arg"], 2), max(qp["res"], ev["res"], 2)
-    fields = "\n".join(f"  double {pn}[{n}];  /* parameter {pn!r}, p[{o}:{o + n}] */" for pn, o, n, _ in params)
-    header = f"""/* {name}: a robust MPC controller exported by casadi_rmpc (self-contained C99, static memory). */
-#ifndef {N}_H
-#define {N}_H
-
-#define {N}_NX {d.nx}
-#define {N}_NU {d.nu}
-#define {N}_NP {d.n_p}
-#define {N}_NZ {d.n_z}
-#define {N}_NG {d.n_g}
-#define {N}_WORK_REALS {w}
-#define {N}_WORK_INTS {iw}
-#define {N}_WORK_ARGS {n_arg}
-#define {N}_WORK_RESULTS {n_res}
-
-#define {N}_OK 0
-#define {N}_FAILED 1
-#define {N}_INACCURATE 2
-#define {N}_BAD_INPUT 3
-
-typedef struct {{
-  double x[{N}_NX];  /* the measured state */
-{fields}
-}} {name}_inputs;
-
-typedef struct {{
-  double u[{N}_NU];  /* the input to apply: the solver's, or the last certified one after a fault */
-  double z[{N}_NZ];  /* the decision vector of the last solve */
-  double primal_residual;  /* largest violation of the declaration's bounds at z */
-  int status;  /* {N}_OK, {N}_FAILED, {N}_INACCURATE or {N}_BAD_INPUT */
-}} {name}_outputs;
-
-/* Every parameter at its declared default (the measured state at 0). */
-void {name}_default_inputs({name}_inputs* in);
-/* Solve for the inputs; returns out->status. No allocation, no global state but the last input. */
-int {name}_step(const {name}_inputs* in, {name}_outputs* out);
-
-#endif
-"""
-    (folder / f"{name}.h").write_text(header)
-    defaults = np.zeros(d.n_p)
-    for sl, default in d.parameters.values():
-        defaults[sl] = default
-    packs = "\n".join(f"  for (i = 0; i < {n}; ++i) p[{o} + i] = in->{pn}[i];" for pn, o, n, _ in params)
-    sets = "\n".join(f"  for (i = 0; i < {n}; ++i) in->{pn}[i] = P_DEFAULT[{o} + i];" for pn, o, n, _ in params)
-    finite = "\n".join(f"  for (i = 0; i < {n}; ++i) ok = ok && isfinite(in->{pn}[i]);" for pn, o, n, _ in params)
-    source = f"""/* {name}: the controller's C side (see {name}.h and README.md). */
-#include <math.h>
-#include <string.h>
-
-#include "{name}.h"
-#include "{name}_solver.h"
-
-static const double P_DEFAULT[{N}_NP] = {_array(defaults)};
-static const double LBZ[{N}_NZ] = {_array(d.lbz)};
-static const double UBZ[{N}_NZ] = {_array(d.ubz)};
-static const double LBG[{N}_NG > 0 ? {N}_NG : 1] = {_array(d.lbg)};
-static const double UBG[{N}_NG > 0 ? {N}_NG : 1] = {_array(d.ubg)};
-static const double RESIDUAL_TOL = {tol!r};
-
-/* all work memory, static */
-static casadi_int iwork[{N}_WORK_INTS];
-static casadi_real rwork[{N}_WORK_REALS];
-static const casadi_real* arg[{N}_WORK_ARGS];  /* the generated functions use these as scratch too */
-static casadi_real* res[{N}_WORK_RESULTS];
-static double p[{N}_NP];
-static double g[{N}_NG > 0 ? {N}_NG : 1];
-static double u_last[{N}_NU];
-
-void {name}_default_inputs({name}_inputs* in) {{
-  int i;
-  for (i = 0; i < {N}_NX; ++i) in->x[i] = 0.0;
-{sets}
-  (void)i;
-}}
-
-static double violation(const double* v, const double* lo, const double* hi, int n) {{
-  double worst = 0.0;
-  int i;
-  for (i = 0; i < n; ++i) {{
-    if (lo[i] - v[i] > worst) worst = lo[i] - v[i];
-    if (v[i] - hi[i] > worst) worst = v[i] - hi[i];
-  }}
-  return worst;
-}}
-
-int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
-  double u0[{N}_NU];
-  double vz, vg;
-  int i, ok = 1, flag;
-  for (i = 0; i < {N}_NX; ++i) ok = ok && isfinite(in->x[i]);
-{finite}
-  if (!ok) {{
-    memcpy(out->u, u_last, sizeof u_last);
-    out->primal_residual = INFINITY;
-    return out->status = {N}_BAD_INPUT;
-  }}
-  memcpy(p, P_DEFAULT, sizeof p);
-  for (i = 0; i < {N}_NX; ++i) p[{sx.start} + i] = in->x[i];
-{packs}
-  arg[0] = p;
-  res[0] = out->z;
-  flag = {name}_qp(arg, res, iwork, rwork, 0);
-  if (flag != 0) {{
-    memcpy(out->u, u_last, sizeof u_last);
-    out->primal_residual = INFINITY;
-    return out->status = {N}_FAILED;
-  }}
-  arg[0] = out->z;
-  arg[1] = p;
-  res[0] = g;
-  res[1] = u0;
-  {name}_eval(arg, res, iwork, rwork, 0);
-  vz = violation(out->z, LBZ, UBZ, {N}_NZ);
-  vg = violation(g, LBG, UBG, {N}_NG);
-  out->primal_residual = vz > vg ? vz : vg;
-  if (!(out->primal_residual <= RESIDUAL_TOL)) {{
-    memcpy(out->u, u_last, sizeof u_last);
-    return out->status = {N}_INACCURATE;
-  }}
-  memcpy(out->u, u0, sizeof u0);
-  memcpy(u_last, u0, sizeof u0);
-  return out->status = {N}_OK;
-}}
-"""
-    (folder / f"{name}.c").write_text(source)
+def _write_daqp(plan, folder: Path, sources) -> list:
+    """DAQP's sources into ``daqp/``: each .c file starts with the renaming header and the unused-
+    parameter pragma, and takes malloc/free from the arena after its own includes."""
+    target = folder / "daqp"
+    target.mkdir()
+    texts = {p.name: p.read_text() for p in sources.c_files}
+    for h in sources.headers:
+        shutil.copy2(h, target / h.name)
+    shutil.copy2(sources.license, target / "LICENSE")
+    for fname, text in texts.items():
+        lines = text.splitlines(keepends=True)
+        last = max((i for i, ln in enumerate(lines) if ln.lstrip().startswith("#include")), default=-1)
+        lines.insert(last + 1, '#include "rmpc_memory.h"\n')
+        (target / fname).write_text(_PRAGMA + '#include "rmpc_names.h"\n' + "".join(lines))
+    C.write(target, {"rmpc_names.h": C.daqp_names_header(plan, _daqp_symbols(texts.values())),
+                     "rmpc_memory.h": C.daqp_memory_header(plan)})
+    C.write(folder, {f"{plan.name}_arena.c": C.arena_source(plan)})
+    return [f"{plan.name}_arena.c"] + [f"daqp/{f}" for f in texts]
 
 
-def _write_example(d, name: str, folder: Path, states, reference) -> None:
+def _static_memory(plan) -> dict:
+    ws = plan.work_sizes()
+    nbytes = 8 * (ws["w"] + ws["iw"]) + 8 * (ws["arg"] + ws["res"])
+    for m in plan.members:
+        d = m.declaration
+        nbytes += 8 * (d.n_p + max(d.n_g, 1))
+        if plan.backend == "daqp":
+            nbytes += 8 * (d.n_z * d.n_z + (d.n_g + 1) * d.n_z + 6 * (d.n_z + d.n_g))
+    text = (f"Work arrays of the controller and its {len(plan.members)} member(s): about {nbytes} bytes in double "
+            "precision" + (", plus DAQP's arena (`" + plan.name + "_arena_bytes()`: its factors and iterates)"
+                           if plan.backend == "daqp" else "") + ".")
+    return {"bytes": nbytes, "text": text}
+
+
+def _reference(plan, build_dir: Path):
+    """The Python solver the example must reproduce: for DAQP the real-time backend of the same
+    declarations (``compile_solver``: the same C and the same working-set sequence, so the inputs
+    agree to rounding), for qrqp the interpreted QPSolver; no fallback in either, as in C."""
+    from ..solvers.bank import SolverBank
     from ..solvers.qp import QPSolver
+    from .warm import compile_solver
 
-    N = name.upper()
-    rng = np.random.default_rng(0)
-    xs = rng.uniform(-1, 1, (50, d.nx)) if states is None else np.atleast_2d(np.asarray(states, float))
-    ref = reference or QPSolver(d, fallback=None)
-    us, ok = [], []
+    decls = [m.declaration for m in plan.members]
+    if plan.backend == "daqp":
+        solvers = [compile_solver(d, build_dir, fallback=None) for d in decls]
+        for s in solvers:
+            s.reset()
+    else:
+        solvers = [QPSolver(d, fallback=None) for d in decls]
+    return SolverBank(solvers, [m.label for m in plan.members])
+
+
+def _record(ref, xs, labels, nu):
+    oks, us, hs = [], [], []
     for x in xs:
         sol = ref.solve(x)
-        ok.append(int(sol.success))
-        us.append(sol.u if sol.success else np.zeros(d.nu))
-    data = f"""/* Recorded by casadi_rmpc.codegen.export: states, whether the Python solver found an input, and it. */
-#define EXAMPLE_CASES {len(xs)}
-#define EXAMPLE_REPEATS 5
-static const double EXAMPLE_X[EXAMPLE_CASES][{N}_NX] = {{{", ".join(_array(x) for x in xs)}}};
-static const int EXAMPLE_OK[EXAMPLE_CASES] = {{{", ".join(str(o) for o in ok)}}};
-static const double EXAMPLE_U[EXAMPLE_CASES][{N}_NU] = {{{", ".join(_array(u) for u in us)}}};
-"""
-    (folder / "example_data.h").write_text(data)
-    main = f"""/* Example: solve the recorded states, check the inputs against Python's (1e-7), time the step.
- * Build with the Makefile (`make`), run ./example: exit 0 when every input matches. With
- * -DCOUNT_ALLOCATIONS and -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc it also counts the
- * allocations made while stepping (there are none: the memory is static). */
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-
-#include "{name}.h"
-#include "example_data.h"
-
-#ifdef COUNT_ALLOCATIONS
-static long allocations = 0;
-void* __real_malloc(size_t n);
-void* __real_calloc(size_t n, size_t m);
-void* __real_realloc(void* p, size_t n);
-void* __wrap_malloc(size_t n) {{ ++allocations; return __real_malloc(n); }}
-void* __wrap_calloc(size_t n, size_t m) {{ ++allocations; return __real_calloc(n, m); }}
-void* __wrap_realloc(void* p, size_t n) {{ ++allocations; return __real_realloc(p, n); }}
-#else
-static long allocations = -1;
-#endif
-
-static double now_us(void) {{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
-}}
-
-static int cmp(const void* a, const void* b) {{
-  double x = *(const double*)a, y = *(const double*)b;
-  return (x > y) - (x < y);
-}}
-
-int main(void) {{
-  {name}_inputs in;
-  {name}_outputs out;
-  static double times[EXAMPLE_CASES * EXAMPLE_REPEATS];
-  long c, nt = 0, mismatches = 0;
-  int r, j;
-  double maxdiff = 0.0;
-  {name}_default_inputs(&in);
-  for (r = 0; r < EXAMPLE_REPEATS; ++r) {{
-    for (c = 0; c < EXAMPLE_CASES; ++c) {{
-      double t0;
-      for (j = 0; j < {N}_NX; ++j) in.x[j] = EXAMPLE_X[c][j];
-      t0 = now_us();
-      {name}_step(&in, &out);
-      times[nt++] = now_us() - t0;
-      if ((out.status == {N}_OK) != EXAMPLE_OK[c]) {{
-        ++mismatches;
-        continue;
-      }}
-      if (out.status == {N}_OK)
-        for (j = 0; j < {N}_NU; ++j) maxdiff = fmax(maxdiff, fabs(out.u[j] - EXAMPLE_U[c][j]));
-    }}
-  }}
-  for (j = 0; j < {N}_NX; ++j) in.x[j] = NAN;  /* a bad measurement: an error status, never a NaN input */
-  {name}_step(&in, &out);
-  if (out.status != {N}_BAD_INPUT || !isfinite(out.u[0])) ++mismatches;
-  qsort(times, nt, sizeof(double), cmp);
-  printf("{{\\"cases\\": %d, \\"status_mismatches\\": %ld, \\"max_abs_diff\\": %.3e, \\"allocations_after_init\\": %ld, "
-         "\\"step_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f}}}}\\n", EXAMPLE_CASES, mismatches / EXAMPLE_REPEATS, maxdiff, allocations,
-         times[nt / 2], times[(long)(0.99 * (nt - 1))]);
-  return (mismatches == 0 && maxdiff <= 1e-7) ? 0 : 1;
-}}
-"""
-    (folder / "example_main.c").write_text(main)
+        ok = bool(sol.success)
+        oks.append(int(ok))
+        us.append(np.asarray(sol.u, float) if ok else np.zeros(nu))
+        h = getattr(sol, "horizon", labels[0])
+        hs.append(int(h) if ok and h is not None else 0)
+    return np.array(oks), np.array(us), np.array(hs)
 
 
-def _write_build_files(name: str, folder: Path) -> None:
-    (folder / "Makefile").write_text(f"""# Builds the example with any C99 compiler: make [CC=...] [CFLAGS=...]
-CC ?= cc
-CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
-LDLIBS ?= -lm
-SOURCES = {name}.c {name}_solver.c
+def _write_example(plan, folder: Path, states, reference, build_dir: Path) -> dict:
+    """example_data.h and example_main.c; returns how far the interpreted (cold) solvers' inputs
+    are from the recorded ones (DAQP's tolerance: warm and cold active sets may stop apart)."""
+    from ..solvers.bank import SolverBank
+    from ..solvers.qp import QPSolver
 
-example: example_main.c example_data.h {name}.h {name}_solver.h $(SOURCES)
-\t$(CC) $(CFLAGS) -D_POSIX_C_SOURCE=199309L example_main.c $(SOURCES) $(LDLIBS) -o $@
-
-# the same, counting allocations while stepping (GNU ld)
-example_counted: example_main.c example_data.h {name}.h {name}_solver.h $(SOURCES)
-\t$(CC) $(CFLAGS) -D_POSIX_C_SOURCE=199309L -DCOUNT_ALLOCATIONS example_main.c $(SOURCES) $(LDLIBS) \\
-\t  -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc -o $@
-
-lib{name}.a: $(SOURCES:.c=.o)
-\t$(AR) rcs $@ $^
-
-clean:
-\trm -f example example_counted *.o lib{name}.a
-
-.PHONY: clean
-""")
-    (folder / "CMakeLists.txt").write_text(f"""cmake_minimum_required(VERSION 3.10)
-project({name} C)
-set(CMAKE_C_STANDARD 99)
-set(CMAKE_C_STANDARD_REQUIRED ON)
-add_library({name} STATIC {name}.c {name}_solver.c)
-target_include_directories({name} PUBLIC ${{CMAKE_CURRENT_SOURCE_DIR}})
-find_library(MATH m)
-if(MATH)
-  target_link_libraries({name} PUBLIC ${{MATH}})
-endif()
-add_executable(example example_main.c)
-target_compile_definitions(example PRIVATE _POSIX_C_SOURCE=199309L)
-target_link_libraries(example PRIVATE {name})
-""")
-
-
-def _write_readme(d, name: str, folder: Path, sizes: dict) -> None:
-    N = name.upper()
-    params = _params(d)
-    qp, ev = sizes[f"{name}_qp"], sizes[f"{name}_eval"]
-    static_bytes = 8 * (max(qp["w"], ev["w"], 1) + d.n_p + max(d.n_g, 1) + d.nu) + 8 * max(qp["iw"], ev["iw"], 1) \
-        + 8 * (max(qp["arg"], ev["arg"], 2) + max(qp["res"], ev["res"], 2))
-    rows = "\n".join(f"| `{pn}` | {n} | p[{o}:{o + n}] |" for pn, o, n, _ in params) or "| (none) | | |"
-    (folder / "README.md").write_text(f"""# {name}: an exported robust MPC controller
-
-Generated by `casadi_rmpc.codegen.export` from the declaration `{d.name}` ({d.kind.value}, {d.n_z}
-variables, {d.n_g} constraints). Self-contained C99: build it with any C compiler, nothing else.
-
-```
-make            # builds ./example (gcc or clang: -std=c99 -Wall -Wextra -Werror -pedantic)
-./example       # solves the recorded states, checks the inputs, prints a JSON line; exit 0
-```
-
-or add `{name}.c` and `{name}_solver.c` to a firmware build (CMake: `add_subdirectory`, target `{name}`).
-
-## API (`{name}.h`)
-
-```c
-{name}_inputs in;
-{name}_outputs out;
-{name}_default_inputs(&in);        /* every parameter at its declared default */
-in.x[0] = ...;                     /* the measured state, {N}_NX = {d.nx} entries */
-if ({name}_step(&in, &out) == {N}_OK) apply(out.u);   /* {N}_NU = {d.nu} inputs */
-```
-
-| input field | size | where in p |
-|---|---|---|
-| `x` | {d.nx} | the measured state |
-{rows}
-
-`{name}_step` returns `{N}_OK` (0), `{N}_FAILED` (1: no solution, e.g. infeasible), `{N}_INACCURATE`
-(2: the certificate failed: the solution violates the declaration's bounds by more than the
-tolerance) or `{N}_BAD_INPUT` (3: a NaN or infinite input). Whatever the status, `out.u` is finite:
-the last certified input (zero before the first). The QP is solved by CasADi's generated `qrqp`.
-
-## Memory
-
-No allocation at all: every work array is static. Static RAM of the controller and solver work
-arrays: {static_bytes} bytes ({N}_WORK_REALS = {max(qp["w"], ev["w"], 1)} doubles, {N}_WORK_INTS =
-{max(qp["iw"], ev["iw"], 1)} integers of `casadi_int`, plus p, g and the last input). `export.json`
-beside this folder holds the measured host timing and the Cortex-M4 flash and RAM of the objects.
-""")
+    d = plan.first
+    labels = [m.label for m in plan.members]
+    xs = (np.random.default_rng(0).uniform(-1, 1, (50, d.nx)) if states is None
+          else np.atleast_2d(np.asarray(states, float)))
+    oks, us, hs = _record(reference or _reference(plan, build_dir), xs, labels, d.nu)
+    C.write(folder, {"example_data.h": C.example_data(plan, xs, oks, us, hs),
+                     "example_main.c": C.example_main(plan)})
+    if reference is not None or plan.backend != "daqp":
+        return {}
+    cold = SolverBank([QPSolver(m.declaration, fallback=None) for m in plan.members], labels)
+    oks_c, us_c, _ = _record(cold, xs, labels, d.nu)
+    both = (oks == 1) & (oks_c == 1)
+    return {"interpreted_status_mismatches": int(np.sum(oks != oks_c)),
+            "interpreted_max_abs_diff": float(np.max(np.abs(us[both] - us_c[both]), initial=0.0))}
 
 
 def _run(cmd, cwd) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
 
 
-def verify_export(folder, compiler: str = "gcc") -> dict:
+def _sources(folder: Path) -> list:
+    """The SOURCES of an exported folder's Makefile."""
+    for line in (folder / "Makefile").read_text().splitlines():
+        if line.startswith("SOURCES ="):
+            return line.split("=", 1)[1].split()
+    raise BackendError(f"{folder}/Makefile lists no SOURCES")
+
+
+def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
     """Copy the folder to a clean temporary directory, build the example there with only the C
     compiler (``-std=c99 -Wall -Wextra -Werror -pedantic``, no include or library path from
-    Python or CasADi), run it, and build and run the allocation-counting variant: the ``host``
-    entry of export.json (cases, max_abs_diff, status_mismatches, allocations_after_init, step_us)."""
+    Python or CasADi), run it, build and run the allocation-counting variant and (``single``) the
+    float build: the ``host`` entry of export.json (cases, max_abs_diff, status_mismatches,
+    horizon_mismatches, allocations_after_init, arena bytes, step_us; ``single``: the float
+    build's max_abs_diff, status mismatches and step_us)."""
     folder = Path(folder)
     if shutil.which(compiler) is None:
         raise BackendError(f"compiler {compiler!r} not found")
+    targets = ("example", "example_counted") + (("example_single",) if single else ())
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp) / folder.name
         shutil.copytree(folder, work)
         env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
         out = {}
-        for target in ("example", "example_counted"):
+        for target in targets:
             res = subprocess.run(["make", "-s", target, f"CC={compiler}"], cwd=work, capture_output=True, text=True,
                                  env=env)
             if res.returncode != 0:
@@ -503,44 +373,75 @@ def verify_export(folder, compiler: str = "gcc") -> dict:
                 raise BackendError(f"the exported example printed no result: {run.stdout} {run.stderr}") from exc
     host = dict(out["example"])
     host["allocations_after_init"] = out["example_counted"]["allocations_after_init"]
-    host["compiler"] = compiler
+    host["compiler"] = f"{compiler} -std=c99 -O2 -Wall -Wextra -Werror -pedantic"
+    if (folder / "reference.json").exists():
+        host.update(json.loads((folder / "reference.json").read_text()))
+    if single:
+        s = out["example_single"]
+        host["single"] = {k: s[k] for k in ("max_abs_diff", "status_mismatches", "horizon_mismatches", "step_us",
+                                            "arena_bytes")}
     return host
 
 
+#: the Cortex-M4F target: thumb, hard float; musl's headers give math.h and string.h (the
+#: objects are measured, not linked, so no C library is needed)
+CORTEX_M4_FLAGS = ("-target", "thumb-linux-musleabihf", "-mcpu=cortex_m4", "-mfloat-abi=hard", "-mthumb", "-std=c99",
+                   "-Os", "-ffunction-sections", "-fdata-sections")
+
+
+def _object_sizes(objs, cwd) -> dict:
+    res = _run(["size", "-A", *objs], cwd)
+    text = rodata = data = bss = 0
+    for line in res.stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[1].isdigit():
+            sec, n = parts[0], int(parts[1])
+            if sec.startswith(".text"):
+                text += n
+            elif sec.startswith(".rodata"):
+                rodata += n
+            elif sec.startswith(".data"):
+                data += n
+            elif sec.startswith(".bss") or sec == "COMMON":
+                bss += n
+    return {"text": text, "rodata": rodata, "data": data, "bss": bss}
+
+
 def cortex_m4_sizes(folder) -> dict | None:
-    """Cross-compile the controller's C for a Cortex-M4F (thumb, hard float, -Os) with the clang
-    of the ``ziglang`` package (musl's headers for math.h and string.h) in single and double
-    precision where it builds, and measure the objects with ``size``: flash = text (+ rodata),
-    RAM = data + bss (the static work arrays). None when ziglang or ``size`` is missing."""
+    """Cross-compile the controller's C (every file of SOURCES, DAQP's included) for a Cortex-M4F
+    with the clang of the ``ziglang`` package, in double and single precision, and measure the
+    objects with ``size``: flash = text + rodata + data, RAM = data + bss (the static work
+    arrays and DAQP's arena). The stack is reported apart from clang's frame sizes: the largest
+    frame and ``stack_bound_bytes``, the sum of every function's frame, a bound on any call chain
+    when every frame is static and nothing recurses (DAQP and the generated C do not). None when
+    ziglang or ``size`` is missing."""
     import importlib.util
-    import sys
 
     if importlib.util.find_spec("ziglang") is None or shutil.which("size") is None:
         return None
     folder = Path(folder)
     name = folder.name
-    out = {"compiler": "zig cc -target thumb-linux-musleabihf -mcpu=cortex_m4 -mfloat-abi=hard -Os"}
-    with tempfile.TemporaryDirectory() as tmp:
-        objs = []
-        for src in (f"{name}.c", f"{name}_solver.c"):
-            obj = Path(tmp) / (Path(src).stem + ".o")
-            res = _run([sys.executable, "-m", "ziglang", "cc", "-target", "thumb-linux-musleabihf", "-mcpu=cortex_m4",
-                        "-mfloat-abi=hard", "-std=c99", "-Os", "-c", str(folder / src), "-o", str(obj)], folder)
-            if res.returncode != 0:
-                raise BackendError(f"cross-compiling {src} for Cortex-M4 failed:\n{res.stderr[-2000:]}")
-            objs.append(str(obj))
-        res = _run(["size", "-A", *objs], tmp)
-        text = data = bss = 0
-        for line in res.stdout.splitlines():
-            parts = line.split()
-            if len(parts) >= 2 and parts[1].isdigit():
-                sec, n = parts[0], int(parts[1])
-                if sec.startswith((".text", ".rodata")):
-                    text += n
-                elif sec.startswith(".data"):
-                    data += n
-                elif sec.startswith(".bss") or sec == "COMMON":
-                    bss += n
-    out.update(flash_bytes=text, ram_bytes=data + bss, precision="double")
+    out = {"compiler": "python -m ziglang cc " + " ".join(CORTEX_M4_FLAGS)}
+    for precision, defines in (("double", []), ("single", [f"-D{name.upper()}_SINGLE_PRECISION"])):
+        with tempfile.TemporaryDirectory() as tmp:
+            objs, frames, dynamic = [], [], False
+            for src in _sources(folder):
+                obj = Path(tmp) / (src.replace("/", "_")[:-2] + ".o")
+                su = obj.with_suffix(".su")
+                res = _run([sys.executable, "-m", "ziglang", "cc", *CORTEX_M4_FLAGS, *defines, "-Xclang",
+                            "-stack-usage-file", "-Xclang", str(su), "-c", str(folder / src), "-o", str(obj)], tmp)
+                if res.returncode != 0:
+                    raise BackendError(f"cross-compiling {src} for Cortex-M4 ({precision}) failed:\n{res.stderr[-2000:]}")
+                objs.append(str(obj))
+                for line in su.read_text().splitlines() if su.exists() else []:
+                    parts = line.split("\t")
+                    if len(parts) == 3 and parts[1].isdigit():
+                        frames.append(int(parts[1]))
+                        dynamic = dynamic or parts[2] != "static"
+            sec = _object_sizes(objs, tmp)
+        out[precision] = {"flash_bytes": sec["text"] + sec["rodata"] + sec["data"], "ram_bytes": sec["data"] + sec["bss"],
+                          "sections": sec, "stack_frame_max_bytes": max(frames, default=None),
+                          # no recursion and no dynamic frames: no call chain uses more than every frame
+                          "stack_bound_bytes": None if dynamic or not frames else sum(frames)}
+    out.update(flash_bytes=out["double"]["flash_bytes"], ram_bytes=out["double"]["ram_bytes"], precision="double")
     return out
-

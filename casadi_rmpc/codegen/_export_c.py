@@ -1,0 +1,670 @@
+"""The C text of an exported controller (``codegen.export``): its API header, the step that packs
+parameters, solves every member and applies the selection rule, the static arena DAQP allocates
+from, the renaming of DAQP's symbols, the example and the build files.
+
+Everything here is string generation from an ``ExportPlan`` (what ``export`` decided); the
+numerical content (the QP data, the maps) comes from ``warm.warm_source`` and CasADi."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+_INF = 1e300  # a bound of ±inf in the certificate's constants
+
+
+def c_name(name: str) -> str:
+    c = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    if not c or c[0].isdigit():
+        c = "c_" + c
+    return c
+
+
+def c_array(values, fmt="%.17g") -> str:
+    vals = [(_INF if v == np.inf else -_INF if v == -np.inf else v) for v in np.asarray(values, float).ravel()]
+    return "{" + ", ".join(fmt % v for v in vals) + "}" if vals else "{0}"
+
+
+@dataclass
+class Member:
+    """One declaration of the controller: ``prefix`` of its C symbols, its parameter layout."""
+
+    declaration: object
+    prefix: str
+    label: int
+    maps_sizes: dict  # sz_arg, sz_res, sz_iw, sz_w of its CasADi functions (maps; qrqp's QP too)
+    cuts: tuple | None = None  # (C, h): c_i'x <= h_i holds wherever the member is feasible
+
+    @property
+    def params(self):
+        """(C name, offset, size) of every parameter but the measured state, in p's order."""
+        d = self.declaration
+        state = d.mpc.state_parameter
+        return [(c_name(n), sl.start, sl.stop - sl.start) for n, (sl, _) in
+                sorted(d.parameters.items(), key=lambda kv: kv[1][0].start) if n != state]
+
+
+@dataclass
+class ExportPlan:
+    name: str
+    members: list
+    backend: str  # "daqp" or "qrqp"
+    rule: str  # "single" or "cheapest" (3.9)
+    residual_tol: float
+
+    @property
+    def N(self) -> str:
+        return self.name.upper()
+
+    @property
+    def first(self):
+        return self.members[0].declaration
+
+    def inputs(self) -> list:
+        """(C name, size, default) of the inputs struct's parameter fields: the union over members."""
+        seen = {}
+        for m in self.members:
+            d = m.declaration
+            for n, (sl, default) in d.parameters.items():
+                if n == d.mpc.state_parameter:
+                    continue
+                cn = c_name(n)
+                size = sl.stop - sl.start
+                if cn in seen and seen[cn][0] != size:
+                    raise ValueError(f"parameter {n!r} has size {seen[cn][0]} in one member and {size} in another")
+                seen.setdefault(cn, (size, np.asarray(default, float).ravel()))
+        return [(n, s, dft) for n, (s, dft) in seen.items()]
+
+    def work_sizes(self) -> dict:
+        keys = ("arg", "res", "iw", "w")
+        return {k: max([m.maps_sizes[k] for m in self.members] + [2 if k in ("arg", "res") else 1]) for k in keys}
+
+
+# --------------------------------------------------------------------------- config and DAQP glue
+def config_header(plan: ExportPlan) -> str:
+    N = plan.N
+    return f"""/* {plan.name}: build configuration (internal; included first by every file of the folder).
+ * Define {N}_SINGLE_PRECISION (e.g. -D{N}_SINGLE_PRECISION) to build everything in float. */
+#ifndef {N}_CONFIG_H
+#define {N}_CONFIG_H
+#ifdef {N}_SINGLE_PRECISION
+#ifndef DAQP_SINGLE_PRECISION
+#define DAQP_SINGLE_PRECISION
+#endif
+#define casadi_real float
+#else
+#define casadi_real double
+#endif
+#define casadi_int int
+#endif
+"""
+
+
+def daqp_names_header(plan: ExportPlan, symbols) -> str:
+    lines = "\n".join(f"#define {s} {plan.name}_daqp_{s}" for s in sorted(symbols))
+    return f"""/* {plan.name}: DAQP's external symbols carry the controller's prefix, so several exported
+ * controllers link into one program (included first by DAQP's files and by {plan.name}'s own). */
+#ifndef {plan.N}_DAQP_NAMES_H
+#define {plan.N}_DAQP_NAMES_H
+#include "../{plan.name}_config.h"
+{lines}
+#endif
+"""
+
+
+def daqp_memory_header(plan: ExportPlan) -> str:
+    return f"""/* {plan.name}: DAQP's allocations come from {plan.name}'s static arena ({plan.name}_arena.c), sized
+ * exactly for its setup; nothing is ever taken from the heap. Included after DAQP's own includes. */
+#ifndef {plan.N}_DAQP_MEMORY_H
+#define {plan.N}_DAQP_MEMORY_H
+#include <stddef.h>
+void* {plan.name}_arena_malloc(size_t bytes);
+void {plan.name}_arena_free(void* block);
+#define malloc(bytes) {plan.name}_arena_malloc(bytes)
+#define free(block) {plan.name}_arena_free(block)
+#endif
+"""
+
+
+def arena_source(plan: ExportPlan) -> str:
+    """The arena: the bytes DAQP's setup_daqp allocates for each member (api.c of DAQP 0.5.1: the
+    settings, the iterates of allocate_daqp_workspace, the LDP of setup_daqp_ldp; no soft or
+    binary constraints), each block rounded to 8 bytes."""
+    need = " + \\\n  ".join(f"NEED({m.declaration.n_z}, {m.declaration.n_z + m.declaration.n_g})"
+                            for m in plan.members)
+    return f"""/* {plan.name}: the static arena DAQP allocates from (see daqp/rmpc_memory.h). */
+#include <stddef.h>
+
+#include "daqp/rmpc_names.h"
+#include "daqp/types.h"
+
+#define A8(bytes) ((((bytes) + 7u) / 8u) * 8u)
+#define F sizeof(c_float)
+#define I sizeof(int)
+/* n variables, m constraints of which n are simple bounds */
+#define NEED(n, m) (A8(sizeof(DAQPSettings)) + 5u * A8(((n) + 1u) * F) + A8(((n) + 1u) * I) \\
+  + A8(((n) + 1u) * ((n) + 2u) / 2u * F) + 3u * A8((n) * F) + 3u * A8((m) * F) + A8((n) * ((m) - (n)) * F) \\
+  + A8((m) * I) + A8(((n) + 1u) * (n) / 2u * F))
+#define ARENA_BYTES ({need})
+
+static double arena[ARENA_BYTES / sizeof(double) + 1];
+static size_t used = 0;
+
+void* {plan.name}_arena_malloc(size_t bytes) {{
+  size_t start = used;
+  if (A8(bytes) > ARENA_BYTES - used) return NULL;  /* never reached: the sizes are DAQP's */
+  used += A8(bytes);
+  return (char*)arena + start;
+}}
+
+void {plan.name}_arena_free(void* block) {{ (void)block; }}  /* the workspaces live for the program */
+
+unsigned long {plan.name}_arena_used(void) {{ return (unsigned long)used; }}
+
+unsigned long {plan.name}_arena_bytes(void) {{ return (unsigned long)ARENA_BYTES; }}
+"""
+
+
+# --------------------------------------------------------------------------- the API
+def api_header(plan: ExportPlan) -> str:
+    N, name = plan.N, plan.name
+    d = plan.first
+    fields = "\n".join(f"  {name}_real {pn}[{n}];  /* parameter {pn!r} */" for pn, n, _ in plan.inputs())
+    nz_max = max(m.declaration.n_z for m in plan.members)
+    labels = ", ".join(str(m.label) for m in plan.members)
+    return f"""/* {name}: a robust MPC controller exported by casadi_rmpc (self-contained C99, static memory).
+ * See README.md. */
+#ifndef {N}_H
+#define {N}_H
+
+#ifdef {N}_SINGLE_PRECISION
+typedef float {name}_real;
+#else
+typedef double {name}_real;
+#endif
+
+#define {N}_NX {d.nx}
+#define {N}_NU {d.nu}
+#define {N}_MEMBERS {len(plan.members)}  /* declarations solved per step; labels (horizons N_t): {labels} */
+#define {N}_NZ_MAX {nz_max}
+
+#define {N}_OK 0
+#define {N}_FAILED 1
+#define {N}_INACCURATE 2
+#define {N}_BAD_INPUT 3
+#define {N}_INFEASIBLE 4
+
+typedef struct {{
+  {name}_real x[{N}_NX];  /* the measured state */
+{fields}
+}} {name}_inputs;
+
+typedef struct {{
+  {name}_real u[{N}_NU];  /* the input to apply: the solver's, or the last certified one after a fault */
+  {name}_real z[{N}_NZ_MAX];  /* the decision vector of the chosen member ({N}_NZ_MAX entries, nz used) */
+  int nz;
+  {name}_real objective;  /* the declared cost at z */
+  {name}_real primal_residual;  /* largest violation of the chosen member's bounds at z */
+  int horizon;  /* the chosen member's label (its horizon N_t), 0 when none is certified */
+  int member_status[{N}_MEMBERS];  /* every member's status */
+  int status;  /* {N}_OK, or why out.u is the last certified input */
+}} {name}_outputs;
+
+/* Set the solvers up (DAQP's factorizations, from the static arena); called by the first step if
+ * not before. Returns 0, or -1 when a setup failed (a Hessian that is not positive definite). */
+int {name}_init(void);
+/* Every parameter at its declared default (the measured state at 0). */
+void {name}_default_inputs({name}_inputs* in);
+/* Solve for the inputs; returns out->status. No allocation; the state kept between calls is the
+ * working sets (warm starts) and the last certified input. */
+int {name}_step(const {name}_inputs* in, {name}_outputs* out);
+/* Forget the working sets and the last input (a new run). */
+void {name}_reset(void);
+/* Bytes of the static arena DAQP's setup used, and its size. */
+unsigned long {name}_arena_used(void);
+unsigned long {name}_arena_bytes(void);
+
+#endif
+"""
+
+
+def _member_block(plan: ExportPlan, m: Member) -> str:
+    """The static data and solve function of one member."""
+    d, P = m.declaration, m.prefix.upper()
+    defaults = np.zeros(d.n_p)
+    for sl, default in d.parameters.values():
+        defaults[sl] = default
+    sx = d.state_slice
+    packs = "\n".join(f"  for (i = 0; i < {n}; ++i) p[{o} + i] = in->{pn}[i];" for pn, o, n in m.params)
+    if m.cuts is not None:
+        Cm, hm = m.cuts
+        cut_data = (f"#define {P}_NCUT {len(hm)}\n"
+                    f"static const {plan.name}_real {P}_CUT_C[{P}_NCUT][{d.nx}] = {{{', '.join(c_array(c) for c in Cm)}}};\n"
+                    f"static const {plan.name}_real {P}_CUT_H[{P}_NCUT] = {c_array(hm)};\n")
+        reject = (f"  if (at_defaults(in)) {{  /* outside a supporting half-space of the feasible states: infeasible */\n"
+                  f"    for (i = 0; i < {P}_NCUT; ++i) {{\n"
+                  f"      {plan.name}_real s = 0;\n"
+                  f"      for (j = 0; j < {d.nx}; ++j) s += {P}_CUT_C[i][j] * in->x[j];\n"
+                  f"      if (s > {P}_CUT_H[i]) {{\n"
+                  + (f"        {m.prefix}_qp_reset();  /* as after DAQP's own infeasible exit: next solve cold */\n"
+                     if plan.backend == "daqp" else "")
+                  + f"        return {plan.N}_INFEASIBLE;\n      }}\n    }}\n  }}\n")
+    else:
+        cut_data, reject = "", ""
+    if plan.backend == "daqp":
+        solve = f"""  flag = {m.prefix}_qp_solve(p, z, gq, &obj, &iters, 1);
+  status = certify_{m.prefix}(flag, z, p, u0, f, resid);
+  if (status != {plan.N}_OK && flag != -1) {{  /* a warm start that stalled: the same data from cold */
+    {m.prefix}_qp_reset();
+    flag = {m.prefix}_qp_solve(p, z, gq, &obj, &iters, 0);
+    status = certify_{m.prefix}(flag, z, p, u0, f, resid);
+  }}"""
+        ok_flag = "flag == 1 || flag == 2"
+        extra_decl = f"  {plan.name}_real gq[{max(d.n_g, 1)}], obj;\n  int iters;\n"
+        infeasible = f"  if (flag == -1) return {plan.N}_INFEASIBLE;  /* DAQP's dual certificate */\n"
+    else:
+        solve = f"""  arg[0] = p;
+  res[0] = z;
+  flag = {m.prefix}_qp(arg, res, iwork, rwork, 0);
+  status = certify_{m.prefix}(flag, z, p, u0, f, resid);"""
+        ok_flag = "flag == 0"
+        extra_decl = ""
+        infeasible = ""
+    return f"""
+/* ---- member {m.label}: declaration {d.name} ({d.n_z} variables, {d.n_g} constraints) */
+#define {P}_NP {d.n_p}
+#define {P}_NZ {d.n_z}
+#define {P}_NG {d.n_g}
+static const {plan.name}_real {P}_P_DEFAULT[{P}_NP] = {c_array(defaults)};
+static const {plan.name}_real {P}_LBZ[{P}_NZ] = {c_array(d.lbz)};
+static const {plan.name}_real {P}_UBZ[{P}_NZ] = {c_array(d.ubz)};
+static const {plan.name}_real {P}_LBG[{P}_NG > 0 ? {P}_NG : 1] = {c_array(d.lbg)};
+static const {plan.name}_real {P}_UBG[{P}_NG > 0 ? {P}_NG : 1] = {c_array(d.ubg)};
+{cut_data}
+/* the certificate: the declaration's g, u0 and cost at z (CasADi), its bounds within tolerance */
+static int certify_{m.prefix}(int flag, const {plan.name}_real* z, const {plan.name}_real* p, {plan.name}_real* u0,
+                         {plan.name}_real* f, {plan.name}_real* resid) {{
+  static {plan.name}_real g[{P}_NG > 0 ? {P}_NG : 1];
+  {plan.name}_real vz, vg;
+{infeasible}  if (!({ok_flag})) return {plan.N}_FAILED;
+  arg[0] = z;
+  arg[1] = p;
+  res[0] = g;
+  res[1] = u0;
+  res[2] = f;
+  {m.prefix}_maps(arg, res, iwork, rwork, 0);
+  vz = violation(z, {P}_LBZ, {P}_UBZ, {P}_NZ);
+  vg = violation(g, {P}_LBG, {P}_UBG, {P}_NG);
+  *resid = vz > vg ? vz : vg;
+  return *resid <= RESIDUAL_TOL ? {plan.N}_OK : {plan.N}_INACCURATE;
+}}
+
+static int solve_{m.prefix}(const {plan.name}_inputs* in, {plan.name}_real* z, {plan.name}_real* u0,
+                        {plan.name}_real* f, {plan.name}_real* resid) {{
+  static {plan.name}_real p[{P}_NP];
+{extra_decl}  int i, j, flag, status;
+{reject}  (void)j;
+  memcpy(p, {P}_P_DEFAULT, sizeof p);
+  for (i = 0; i < {plan.N}_NX; ++i) p[{sx.start} + i] = in->x[i];
+{packs}
+{solve}
+  return status;
+}}
+"""
+
+
+def api_source(plan: ExportPlan) -> str:
+    N, name = plan.N, plan.name
+    inputs = plan.inputs()
+    sets = "\n".join(f"  {{ static const {name}_real v[{n}] = {c_array(dft)};\n"
+                     f"    for (i = 0; i < {n}; ++i) in->{pn}[i] = v[i]; }}" for pn, n, dft in inputs)
+    finite = "\n".join(f"  for (i = 0; i < {n}; ++i) ok = ok && isfinite(in->{pn}[i]);" for pn, n, _ in inputs)
+    same = "\n".join(f"  for (i = 0; i < {n}; ++i) same = same && in->{pn}[i] == d.{pn}[i];" for pn, n, _ in inputs)
+    ws = plan.work_sizes()
+    if plan.backend == "daqp":
+        decls = "\n".join(f"int {m.prefix}_qp_init(void);\nvoid {m.prefix}_qp_reset(void);\n"
+                          f"int {m.prefix}_qp_solve(const {name}_real* p, {name}_real* z, {name}_real* g, "
+                          f"{name}_real* obj, int* iters, int warm);" for m in plan.members)
+        init = "\n".join(f"  if ({m.prefix}_qp_init() < 0) return -1;" for m in plan.members)
+        reset = "\n".join(f"  {m.prefix}_qp_reset();" for m in plan.members)
+        includes = "#include \"daqp/rmpc_names.h\"\n"
+    else:
+        decls, init, reset, includes = "", "", "", ""
+    maps_headers = "".join(f'#include "{m.prefix}_maps.h"\n' for m in plan.members)
+    blocks = "".join(_member_block(plan, m) for m in plan.members)
+    defaults_check = "" if all(m.cuts is None for m in plan.members) else f"""
+/* every input but the state at its declared default (the feasibility cuts assume them) */
+static int at_defaults(const {name}_inputs* in) {{
+  {name}_inputs d;
+  int i, same = 1;
+  {name}_default_inputs(&d);
+{same}
+  (void)i;
+  (void)in;
+  return same;
+}}
+"""
+    nz_max = max(m.declaration.n_z for m in plan.members)
+    calls = []
+    for i, m in enumerate(plan.members):
+        calls.append(f"""  st = solve_{m.prefix}(in, z, u0, &f, &resid);
+  out->member_status[{i}] = st;
+  if (st == {N}_OK && (best < 0 || f < out->objective)) {{
+    best = {i};
+    memcpy(out->z, z, sizeof(z[0]) * {m.declaration.n_z});
+    memcpy(out->u, u0, sizeof u0);
+    out->nz = {m.declaration.n_z};
+    out->objective = f;
+    out->primal_residual = resid;
+    out->horizon = {m.label};
+  }}""")
+    rule = ("every member solved, the cheapest certified one applied: (3.9)" if plan.rule == "cheapest"
+            else "one declaration")
+    return f"""/* {name}: the controller's C side (see {name}.h and README.md). Selection: {rule}. */
+#include "{name}_config.h"
+{includes}#include <math.h>
+#include <string.h>
+
+#include "{name}.h"
+{maps_headers}
+{decls}
+
+#ifdef {N}_SINGLE_PRECISION
+static const {name}_real RESIDUAL_TOL = {max(plan.residual_tol, 1e-4)!r};  /* float: ~1e-7 relative rounding */
+#else
+static const {name}_real RESIDUAL_TOL = {plan.residual_tol!r};
+#endif
+
+/* CasADi's work memory for the maps (and qrqp), static and shared by the members */
+static casadi_int iwork[{ws["iw"]}];
+static casadi_real rwork[{ws["w"]}];
+static const casadi_real* arg[{ws["arg"]}];
+static casadi_real* res[{ws["res"]}];
+static {name}_real u_last[{N}_NU];
+static int ready = 0;
+
+static {name}_real violation(const {name}_real* v, const {name}_real* lo, const {name}_real* hi, int n) {{
+  {name}_real worst = 0;
+  int i;
+  for (i = 0; i < n; ++i) {{
+    if (lo[i] - v[i] > worst) worst = lo[i] - v[i];
+    if (v[i] - hi[i] > worst) worst = v[i] - hi[i];
+  }}
+  return worst;
+}}
+{defaults_check}{blocks}
+int {name}_init(void) {{
+  if (ready) return 0;
+{init}
+  ready = 1;
+  return 0;
+}}
+
+void {name}_reset(void) {{
+  int i;
+{reset}
+  for (i = 0; i < {N}_NU; ++i) u_last[i] = 0;
+}}
+
+void {name}_default_inputs({name}_inputs* in) {{
+  int i;
+  for (i = 0; i < {N}_NX; ++i) in->x[i] = 0;
+{sets}
+  (void)i;
+}}
+
+static int keep_last({name}_outputs* out, int status) {{
+  memcpy(out->u, u_last, sizeof u_last);
+  out->horizon = 0;
+  out->nz = 0;
+  return out->status = status;
+}}
+
+int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
+  static {name}_real z[{nz_max}];
+  {name}_real u0[{N}_NU], f, resid;
+  int i, ok = 1, st, best = -1, infeasible = 1;
+  for (i = 0; i < {N}_NX; ++i) ok = ok && isfinite(in->x[i]);
+{finite}
+  out->primal_residual = INFINITY;
+  for (i = 0; i < {N}_MEMBERS; ++i) out->member_status[i] = {N}_BAD_INPUT;
+  if (!ok) return keep_last(out, {N}_BAD_INPUT);
+  if (!ready && {name}_init() < 0) return keep_last(out, {N}_FAILED);
+{chr(10).join(calls)}
+  if (best < 0) {{
+    for (i = 0; i < {N}_MEMBERS; ++i) infeasible = infeasible && out->member_status[i] == {N}_INFEASIBLE;
+    return keep_last(out, infeasible ? {N}_INFEASIBLE : out->member_status[{N}_MEMBERS - 1]);
+  }}
+  memcpy(u_last, out->u, sizeof u_last);
+  return out->status = {N}_OK;
+}}
+"""
+
+
+# --------------------------------------------------------------------------- example and build
+def example_data(plan: ExportPlan, xs, oks, us, horizons) -> str:
+    N = plan.N
+    return f"""/* Recorded by casadi_rmpc.codegen.export: states, whether the Python solver found an input, the
+ * input and the chosen label (horizon). */
+#define EXAMPLE_CASES {len(xs)}
+#define EXAMPLE_REPEATS 5
+static const double EXAMPLE_X[EXAMPLE_CASES][{N}_NX] = {{{", ".join(c_array(x) for x in xs)}}};
+static const int EXAMPLE_OK[EXAMPLE_CASES] = {{{", ".join(str(int(o)) for o in oks)}}};
+static const double EXAMPLE_U[EXAMPLE_CASES][{N}_NU] = {{{", ".join(c_array(u) for u in us)}}};
+static const int EXAMPLE_H[EXAMPLE_CASES] = {{{", ".join(str(int(h)) for h in horizons)}}};
+"""
+
+
+def example_main(plan: ExportPlan) -> str:
+    N, name = plan.N, plan.name
+    return f"""/* Example: solve the recorded states, check the inputs against Python's, time the step, print one
+ * JSON line. Exit 0 when every status and input matches (1e-7; EXAMPLE_TOL in a float build).
+ * Built with -DCOUNT_ALLOCATIONS and -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc it counts the
+ * heap allocations made after init (there are none: the memory is static). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "{name}.h"
+#include "example_data.h"
+
+#ifndef EXAMPLE_TOL
+#ifdef {N}_SINGLE_PRECISION
+#define EXAMPLE_TOL 1e30 /* float: reported, not checked */
+#else
+#define EXAMPLE_TOL 1e-7
+#endif
+#endif
+
+#ifdef COUNT_ALLOCATIONS
+static long allocations = 0;
+void* __real_malloc(size_t n);
+void* __real_calloc(size_t n, size_t m);
+void* __real_realloc(void* p, size_t n);
+void* __wrap_malloc(size_t n) {{ ++allocations; return __real_malloc(n); }}
+void* __wrap_calloc(size_t n, size_t m) {{ ++allocations; return __real_calloc(n, m); }}
+void* __wrap_realloc(void* p, size_t n) {{ ++allocations; return __real_realloc(p, n); }}
+#else
+static long allocations = -1;
+#endif
+
+static double now_us(void) {{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
+}}
+
+static int cmp(const void* a, const void* b) {{
+  double x = *(const double*)a, y = *(const double*)b;
+  return (x > y) - (x < y);
+}}
+
+int main(void) {{
+  {name}_inputs in;
+  {name}_outputs out;
+  static double times[EXAMPLE_CASES * EXAMPLE_REPEATS];
+  long c, nt = 0, mismatches = 0, horizon_mismatches = 0;
+  int r, j;
+  double maxdiff = 0.0;
+  if ({name}_init() != 0) return 2;
+#ifdef COUNT_ALLOCATIONS
+  allocations = 0;  /* count from here: after init */
+#endif
+  {name}_default_inputs(&in);
+  for (r = 0; r < EXAMPLE_REPEATS; ++r) {{
+    {name}_reset();  /* each repeat from the working sets Python's recording started from */
+    for (c = 0; c < EXAMPLE_CASES; ++c) {{
+      double t0;
+      for (j = 0; j < {N}_NX; ++j) in.x[j] = ({name}_real)EXAMPLE_X[c][j];
+      t0 = now_us();
+      {name}_step(&in, &out);
+      times[nt++] = now_us() - t0;
+      if ((out.status == {N}_OK) != EXAMPLE_OK[c]) {{
+        ++mismatches;
+        continue;
+      }}
+      if (out.status == {N}_OK) {{
+        for (j = 0; j < {N}_NU; ++j) maxdiff = fmax(maxdiff, fabs((double)out.u[j] - EXAMPLE_U[c][j]));
+        if (out.horizon != EXAMPLE_H[c]) ++horizon_mismatches;
+      }}
+    }}
+  }}
+  for (j = 0; j < {N}_NX; ++j) in.x[j] = NAN;  /* a bad measurement: an error status, never a NaN input */
+  {name}_step(&in, &out);
+  if (out.status != {N}_BAD_INPUT || !isfinite((double)out.u[0])) ++mismatches;
+  qsort(times, nt, sizeof(double), cmp);
+  printf("{{\\"cases\\": %d, \\"status_mismatches\\": %ld, \\"horizon_mismatches\\": %ld, \\"max_abs_diff\\": %.3e, "
+         "\\"allocations_after_init\\": %ld, \\"arena_used\\": %lu, \\"arena_bytes\\": %lu, "
+         "\\"step_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f, \\"max\\": %.3f}}}}\\n", EXAMPLE_CASES,
+         mismatches / EXAMPLE_REPEATS, horizon_mismatches / EXAMPLE_REPEATS, maxdiff, allocations,
+         {name}_arena_used(), {name}_arena_bytes(), times[nt / 2], times[(long)(0.99 * (nt - 1))], times[nt - 1]);
+  return (mismatches == 0 && maxdiff <= EXAMPLE_TOL) ? 0 : 1;
+}}
+"""
+
+
+def build_files(plan: ExportPlan, sources: list) -> tuple[str, str]:
+    name, N = plan.name, plan.N
+    srcs = " ".join(sources)
+    makefile = f"""# Builds the example with any C99 compiler: make [CC=...] [CFLAGS=...]
+CC ?= cc
+CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+LDLIBS ?= -lm
+SOURCES = {srcs}
+HEADERS = $(wildcard *.h daqp/*.h)
+POSIX = -D_POSIX_C_SOURCE=199309L
+
+example: example_main.c $(SOURCES) $(HEADERS)
+\t$(CC) $(CFLAGS) $(POSIX) example_main.c $(SOURCES) $(LDLIBS) -o $@
+
+# the same, counting heap allocations after init (GNU ld)
+example_counted: example_main.c $(SOURCES) $(HEADERS)
+\t$(CC) $(CFLAGS) $(POSIX) -DCOUNT_ALLOCATIONS example_main.c $(SOURCES) $(LDLIBS) \\
+\t  -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc -o $@
+
+# everything in float (DAQP's c_float and casadi_real): reports its difference to Python's doubles
+example_single: example_main.c $(SOURCES) $(HEADERS)
+\t$(CC) $(CFLAGS) $(POSIX) -D{N}_SINGLE_PRECISION example_main.c $(SOURCES) $(LDLIBS) -o $@
+
+lib{name}.a: $(SOURCES:.c=.o)
+\t$(AR) rcs $@ $^
+
+clean:
+\trm -f example example_counted example_single *.o daqp/*.o lib{name}.a
+
+.PHONY: clean
+"""
+    cmake = f"""cmake_minimum_required(VERSION 3.10)
+project({name} C)
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+option({N}_SINGLE_PRECISION "build {name} in float" OFF)
+add_library({name} STATIC {srcs})
+target_include_directories({name} PUBLIC ${{CMAKE_CURRENT_SOURCE_DIR}})
+if({N}_SINGLE_PRECISION)
+  target_compile_definitions({name} PUBLIC {N}_SINGLE_PRECISION)
+endif()
+find_library(MATH m)
+if(MATH)
+  target_link_libraries({name} PUBLIC ${{MATH}})
+endif()
+add_executable(example example_main.c)
+target_compile_definitions(example PRIVATE _POSIX_C_SOURCE=199309L)
+target_link_libraries(example PRIVATE {name})
+"""
+    return makefile, cmake
+
+
+def readme(plan: ExportPlan, memory: dict) -> str:
+    name, N = plan.name, plan.N
+    d = plan.first
+    rows = "\n".join(f"| `{pn}` | {n} | default {np.round(dft[:4], 6).tolist()}{' ...' if n > 4 else ''} |"
+                     for pn, n, dft in plan.inputs()) or "| (none) | | |"
+    members = "\n".join(f"| {m.label} | `{m.declaration.name}` | {m.declaration.n_z} | {m.declaration.n_g} |"
+                        for m in plan.members)
+    solver = ("DAQP 0.5.1 (D. Arnström, MIT licence: `daqp/LICENSE`), its own C sources, warm-started from the "
+              "previous working set; its setup allocates from a static arena" if plan.backend == "daqp"
+              else "CasADi's generated `qrqp`, inline, with static work arrays")
+    rule = ("Every member is solved and the cheapest certified one is applied, (3.9) of the dissertation; "
+            "`out.horizon` is its label." if plan.rule == "cheapest" else "One declaration.")
+    return f"""# {name}: an exported robust MPC controller
+
+Generated by `casadi_rmpc.codegen.export`. Self-contained C99: build it with any C compiler and
+nothing else. The QP solver: {solver}.
+
+```
+make              # ./example: -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+./example         # solves the recorded states, checks the inputs against Python's, prints JSON; exit 0
+make example_single   # the same in float (-D{N}_SINGLE_PRECISION)
+```
+
+or add the `.c` files of `SOURCES` in the Makefile to a firmware build (CMake: `add_subdirectory`,
+target `{name}`; option `{N}_SINGLE_PRECISION`).
+
+## Members
+
+{rule}
+
+| label (N_t) | declaration | variables | constraints |
+|---|---|---|---|
+{members}
+
+## API (`{name}.h`)
+
+```c
+{name}_inputs in;
+{name}_outputs out;
+{name}_init();                     /* optional: the first step calls it */
+{name}_default_inputs(&in);        /* every parameter at its declared default */
+in.x[0] = ...;                     /* the measured state, {N}_NX = {d.nx} entries */
+if ({name}_step(&in, &out) == {N}_OK) apply(out.u);   /* {N}_NU = {d.nu} inputs */
+```
+
+| input field | size | |
+|---|---|---|
+| `x` | {d.nx} | the measured state |
+{rows}
+
+`{name}_step` returns `{N}_OK` (0), `{N}_FAILED` (1: the solver failed), `{N}_INACCURATE` (2: the
+certificate failed: the answer violates the declaration's bounds by more than {plan.residual_tol:g}),
+`{N}_BAD_INPUT` (3: a NaN or infinite input) or `{N}_INFEASIBLE` (4: DAQP's dual certificate, every
+member). Whatever the status, `out.u` is finite: the last certified input (zero before the first).
+Symbols carry the prefix `{name}_` (DAQP's too: `{name}_daqp_*`), so several exported controllers
+link into one program.
+
+## Memory
+
+No heap at all: every work array is static. {memory.get("text", "")}
+`export.json` beside this folder holds the measured host timing and the Cortex-M4 flash and RAM.
+"""
+
+
+def write(folder: Path, files: dict) -> None:
+    for rel, text in files.items():
+        path = folder / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
