@@ -1,46 +1,127 @@
 """The self-contained C export (codegen.export): built in a clean folder with only a C compiler
-and strict flags, the same inputs as the Python solver, no allocation, a status for bad input."""
+and strict flags, the same inputs as the Python solver, no allocation, a status for bad input,
+prefixed symbols (two controllers in one program), the Ch. 3 bank's (3.9) in C, sizes for a
+Cortex-M4F."""
+
+import json
+import subprocess
 
 import numpy as np
 import pytest
 
 from casadi_rmpc.codegen import cortex_m4_sizes, export, verify_export
-from casadi_rmpc.errors import ArtifactMismatchError, CodegenUnsupportedError
-from casadi_rmpc.formulations import shrinking_tube_mpc
+from casadi_rmpc.codegen.daqp_sources import daqp_sources
+from casadi_rmpc.errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError
+from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
 from casadi_rmpc.formulations.problems import p2_25
 
 P = p2_25()
 K, _ = P.system.lqr(P.Q, P.R)
+STATES = np.random.default_rng(0).uniform(-9, 9, (1000, 2))  # beyond X: infeasible states too
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
+def sources():
+    try:
+        return daqp_sources()
+    except BackendError as exc:  # an offline machine: the export needs DAQP's sdist once
+        pytest.skip(f"DAQP's sources are not available here: {exc}")
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return tmp_path_factory.mktemp("export")
+
+
+@pytest.fixture(scope="module")
+def tube(sources, out):
     d = shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=5, Q=P.Q, R=P.R)
-    states = np.random.default_rng(0).uniform(-9, 9, (1000, 2))  # beyond X: infeasible states too
-    return d, export(d, tmp_path_factory.mktemp("export"), "tube", states=states)
+    return d, export(d, out, "tube", states=STATES)
 
 
-def test_export_builds_alone_and_matches_python(exported):
-    d, folder = exported
-    assert {p.name for p in folder.iterdir()} >= {"tube.c", "tube.h", "tube_solver.c", "tube_solver.h", "Makefile",
-                                                  "CMakeLists.txt", "example_main.c", "example_data.h", "README.md"}
-    host = verify_export(folder)  # -std=c99 -Wall -Wextra -Werror -pedantic, no path from Python or CasADi
-    assert host["exit_code"] == 0 and host["cases"] == 1000 and host["status_mismatches"] == 0
+def _check(host, cases=1000):
+    assert host["exit_code"] == 0 and host["cases"] == cases and host["status_mismatches"] == 0
     assert host["max_abs_diff"] <= 1e-7 and host["allocations_after_init"] == 0
+    assert 0 <= host["arena_used"] <= host["arena_bytes"]  # DAQP's arena: used to the byte (qrqp: none)
     assert host["step_us"]["median"] > 0
 
 
-def test_export_symbols_are_prefixed_and_sizes_are_defines(exported):
-    _, folder = exported
-    header = (folder / "tube.h").read_text()
-    assert "#define TUBE_NX 2" in header and "int tube_step(const tube_inputs* in, tube_outputs* out);" in header
-    assert "malloc" not in (folder / "tube.c").read_text() + (folder / "tube_solver.c").read_text()
+def test_export_builds_alone_and_matches_python(tube):
+    d, folder = tube
+    names = {p.name for p in folder.iterdir()}
+    assert names >= {"tube.c", "tube.h", "tube_config.h", "tube_arena.c", "tube_m0_maps.c", "tube_m0_qp.c", "daqp",
+                     "Makefile", "CMakeLists.txt", "example_main.c", "example_data.h", "README.md"}
+    assert (folder / "daqp" / "LICENSE").read_text().startswith("MIT License")
+    host = verify_export(folder)  # -std=c99 -Wall -Wextra -Werror -pedantic, no path from Python or CasADi
+    _check(host)
+    assert host["arena_used"] == host["arena_bytes"] > 0  # sized exactly for DAQP's setup
+    # the interpreted, cold-started solver agrees to DAQP's tolerance
+    assert host["interpreted_status_mismatches"] == 0 and host["interpreted_max_abs_diff"] <= 1e-6
+    # float: the same statuses here, inputs to float rounding
+    assert host["single"]["status_mismatches"] == 0 and host["single"]["max_abs_diff"] <= 1e-4
 
 
-def test_export_refuses_what_it_cannot_serve_and_foreign_folders(exported, tmp_path):
+@pytest.mark.parametrize("build", [
+    lambda: rigid_tube_mpc(P.system, K, P.W, P.X, P.U, N=5, Q=P.Q, R=P.R),
+    lambda: disturbance_feedback_mpc(P.system, K, P.W, P.X, P.U, N=5, Q=P.Q, R=P.R),
+], ids=["rigid_tube", "disturbance_feedback"])
+def test_export_of_the_other_tubes_matches_python(build, sources, out):
+    host = verify_export(export(build(), out, states=STATES), single=False)
+    _check(host)
+    assert host["interpreted_max_abs_diff"] <= 2e-6  # the rigid tube's optimum is flat along its centre
+
+
+def test_no_heap_and_prefixed_symbols(tube, out, tmp_path):
+    """nm of the objects: no malloc/free referenced; every external symbol starts with the
+    controller's name; two controllers link into one program."""
+    _, folder = tube
+    other = export(shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=3, Q=P.Q, R=P.R), out, "tube3",
+                   states=STATES[:50])
+    objs = []
+    for f in (folder, other):
+        sources = [s for s in (f / "Makefile").read_text().split("SOURCES =")[1].splitlines()[0].split()]
+        for src in sources:
+            obj = tmp_path / (f.name + "_" + src.replace("/", "_") + ".o")
+            subprocess.run(["gcc", "-std=c99", "-O1", "-c", str(f / src), "-o", str(obj)], check=True)
+            objs.append(obj)
+    syms = subprocess.run(["nm", "-g", *map(str, objs)], capture_output=True, text=True, check=True).stdout
+    defined = [ln.split()[-1] for ln in syms.splitlines() if len(ln.split()) == 3 and ln.split()[1] in "TDBR"]
+    undefined = {ln.split()[-1] for ln in syms.splitlines() if ln.split()[:1] == ["U"]}
+    assert defined and all(s.startswith(("tube_", "tube3_")) for s in defined), [s for s in defined if "tube" not in s]
+    assert not undefined & {"malloc", "calloc", "realloc", "free"}
+    main = tmp_path / "both.c"
+    main.write_text('#include "tube.h"\n#include "tube3.h"\n'
+                    "int main(void) { tube_inputs a; tube_outputs ao; tube3_inputs b; tube3_outputs bo;\n"
+                    "  tube_default_inputs(&a); tube3_default_inputs(&b); a.x[0] = b.x[0] = 1.0;\n"
+                    "  return tube_step(&a, &ao) != TUBE_OK || tube3_step(&b, &bo) != TUBE3_OK; }\n")
+    exe = tmp_path / "both"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{folder}", f"-I{other}",
+                    str(main), *map(str, objs), "-lm", "-o", str(exe)], check=True)
+    assert subprocess.run([str(exe)]).returncode == 0
+
+
+def test_bank_exports_the_horizon_choice(sources, out):
+    """Ch. 3's bank: every horizon solved in C, the cheapest certified one applied (3.9), the
+    same choice and input as the Python SolverBank on 1000 states."""
+    from casadi_rmpc.formulations import simple_robust_mpc
+    from casadi_rmpc.formulations.problems import K_CH3, p2_54
+
+    q = p2_54()
+    bank = simple_robust_mpc(q.system, K_CH3, q.W, q.X, q.U, N=3, Q=q.Q, R=q.R).bank
+    xs = np.random.default_rng(1).uniform(-6, 6, (1000, 2))
+    folder = export(bank, out, "ch3", states=xs)
+    header = (folder / "ch3.h").read_text()
+    assert "#define CH3_MEMBERS 3" in header and "int horizon;" in header
+    host = verify_export(folder, single=False)
+    _check(host)
+    assert host["horizon_mismatches"] == 0
+    assert np.mean(np.loadtxt_ok if False else 0) == 0  # placeholder removed below
+
+
+def test_export_refuses_what_it_cannot_serve_and_foreign_folders(tube, tmp_path):
     from casadi_rmpc.trajopt import cartpole_swingup_ocp
 
-    d, folder = exported
+    d, folder = tube
     with pytest.raises(CodegenUnsupportedError, match="LP/QP"):
         export(cartpole_swingup_ocp().to_mpc().declaration, tmp_path)
     other = shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=3, Q=P.Q, R=P.R)
@@ -50,11 +131,24 @@ def test_export_refuses_what_it_cannot_serve_and_foreign_folders(exported, tmp_p
     (tmp_path / "mine" / "notes.txt").write_text("a user's file")
     with pytest.raises(ArtifactMismatchError, match="not a casadi_rmpc export"):
         export(other, tmp_path, "mine")
+    assert (tmp_path / "mine" / "notes.txt").exists()
 
 
-def test_cortex_m4_objects(exported):
+def test_qrqp_backend_still_stands_alone(tmp_path):
+    d = shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=5, Q=P.Q, R=P.R)
+    folder = export(d, tmp_path, "tube_qrqp", backend="qrqp", states=STATES[:200])
+    assert not (folder / "daqp").exists()
+    host = verify_export(folder, single=False)
+    _check(host, cases=200)
+
+
+def test_cortex_m4_objects(tube):
     pytest.importorskip("ziglang")
-    sizes = cortex_m4_sizes(exported[1])
+    sizes = cortex_m4_sizes(tube[1])
     if sizes is None:
         pytest.skip("binutils' size is not installed")
-    assert sizes["flash_bytes"] > 0 and sizes["ram_bytes"] > 0
+    for precision in ("double", "single"):
+        s = sizes[precision]
+        assert s["flash_bytes"] > 0 and s["ram_bytes"] > 0 and s["stack_bound_bytes"] >= s["stack_frame_max_bytes"]
+    assert sizes["single"]["ram_bytes"] < sizes["double"]["ram_bytes"]
+    json.dumps(sizes)

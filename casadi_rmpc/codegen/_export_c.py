@@ -331,8 +331,10 @@ def api_source(plan: ExportPlan) -> str:
         init = "\n".join(f"  if ({m.prefix}_qp_init() < 0) return -1;" for m in plan.members)
         reset = "\n".join(f"  {m.prefix}_qp_reset();" for m in plan.members)
         includes = "#include \"daqp/rmpc_names.h\"\n"
-    else:
-        decls, init, reset, includes = "", "", "", ""
+    else:  # qrqp works in the static arrays below: no arena
+        decls = (f"unsigned long {name}_arena_used(void) {{ return 0; }}\n"
+                 f"unsigned long {name}_arena_bytes(void) {{ return 0; }}")
+        init, reset, includes = "", "", ""
     maps_headers = "".join(f'#include "{m.prefix}_maps.h"\n' for m in plan.members)
     blocks = "".join(_member_block(plan, m) for m in plan.members)
     defaults_check = "" if all(m.cuts is None for m in plan.members) else f"""
