@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 
-from .errors import RmpcError, RunFolderError, UnknownScenarioError
+from .errors import InvalidArgumentError, RmpcError, RunFolderError, UnknownScenarioError
 from .experiments import runner
 from .experiments.outputs import check_writable
 from .experiments.seeds import stream
@@ -103,40 +103,66 @@ def _codegen(args) -> int:
     return 0 if ok else 1
 
 
-def _export(args) -> int:
-    """``casadi-rmpc export ID --out DIR``: every solver of the scenario as a self-contained C99
-    folder DIR/<controller>/, verified by a clean-room build and the example, with its Cortex-M4
-    object sizes where ziglang is installed; DIR/export.json (exit 1 when a folder does not match)."""
+def _export_targets(target: str):
+    """(name -> declaration or bank, sampling box) of a scenario id or of ``module:function``
+    (a user's own function returning a Declaration, a DeclarationBank, a solver, or a dict of them)."""
+    import importlib
+
     from . import scenarios
-    from .codegen.export import cortex_m4_sizes, export, verify_export
+    from .experiments.runner import DEFAULT_CODEGEN_BOX
+
+    if ":" in target:
+        mod_name, fn_name = target.split(":", 1)
+        try:
+            fn = getattr(importlib.import_module(mod_name), fn_name)
+        except (ImportError, AttributeError) as exc:
+            raise InvalidArgumentError(f"{target}: {exc}") from None
+        made = fn()
+        return (made if isinstance(made, dict) else {fn_name: made}), DEFAULT_CODEGEN_BOX
+    rec = scenarios.record(target)
+    if rec.export_controllers is None:
+        raise InvalidArgumentError(f"scenario {target} has no controller to export")
+    return rec.export_controllers(), rec.codegen_box
+
+
+def _export(args) -> int:
+    """``casadi-rmpc export ID|module:function --out DIR``: every controller as a self-contained
+    C99 folder DIR/<controller>/, verified by a clean-room build and the example, with its
+    Cortex-M4 object sizes where ziglang is installed; DIR/export.json (exit 1 when a folder does
+    not match)."""
+    from .codegen.export import cortex_m4_sizes, export, export_members, verify_export
     from .errors import CodegenUnsupportedError
     from .experiments.outputs import write_json
 
-    rec = scenarios.record(args.id)
-    if rec.codegen_declarations is None:
-        print(f"error: scenario {args.id} has no solver to export", file=sys.stderr)
+    try:
+        targets, box = _export_targets(args.id)
+    except InvalidArgumentError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out or Path("out") / args.id / "export")
+    out = Path(args.out or Path("out") / args.id.replace(":", "_") / "export")
     check_writable(out, "--out")
-    decls = rec.codegen_declarations()
-    report, ok = {"scenario": args.id, "controllers": {}}, True
-    for i, (name, decl) in enumerate(decls.items(), start=1):
-        print(f"[{i}/{len(decls)}] {name}: export, clean-room build, {args.samples} states against Python ...",
+    report, ok = {"target": args.id, "controllers": {}}, True
+    for i, (name, what) in enumerate(targets.items(), start=1):
+        print(f"[{i}/{len(targets)}] {name}: export, clean-room build, {args.samples} states against Python ...",
               flush=True)
-        states = stream(args.seed, "codegen_states").uniform(-rec.codegen_box, rec.codegen_box, (args.samples, decl.nx))
         try:
-            folder = export(decl, out, name, states=states, force=args.force)
+            nx = export_members(what)[0][0].nx
+            states = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
+            folder = export(what, out, name, states=states, force=args.force)
         except CodegenUnsupportedError as exc:
             report["controllers"][name] = {"refused": str(exc)}
+            print(f"    refused: {exc}", flush=True)
             continue
         host = verify_export(folder)
         entry = {"folder": folder.name, "host": host, "cortex_m4": cortex_m4_sizes(folder)}
         report["controllers"][name] = entry
         good = host["exit_code"] == 0 and host["allocations_after_init"] == 0
         ok = ok and good
+        m4 = entry["cortex_m4"]
         print(f"    {'matches' if good else 'DOES NOT MATCH'}: {host['status_mismatches']} status mismatches, "
               f"max |du| {host['max_abs_diff']:.1e}, {host['allocations_after_init']} allocations, "
-              f"step {host['step_us']['median']:.1f} us median", flush=True)
+              f"step {host['step_us']['median']:.1f} us median (p99 {host['step_us']['p99']:.1f})"
+              + (f"; Cortex-M4 {m4['flash_bytes']} B flash, {m4['ram_bytes']} B RAM" if m4 else ""), flush=True)
     write_json(out / "export.json", runner.jsonable(report))
     print(f"export report: {out / 'export.json'}")
     return 0 if ok else 1
@@ -170,7 +196,8 @@ def main(argv=None) -> int:
     p_cg.add_argument("--out", default=None, help="output folder (default out/ID/codegen)")
     p_cg.add_argument("--samples", type=_positive, default=1000, help="random states for the equivalence check")
     p_ex = sub.add_parser("export", help="a scenario's controllers as self-contained C99 folders, verified")
-    p_ex.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`)")
+    p_ex.add_argument("id", help="a scenario id with C solvers (see `casadi-rmpc list`), or module:function "
+                                 "returning a declaration, a bank, or a dict of them")
     p_ex.add_argument("--out", default=None, help="output folder (default out/ID/export)")
     p_ex.add_argument("--samples", type=_positive, default=1000, help="recorded states checked in the example")
     p_ex.add_argument("--seed", type=_seed, default=0, help="seed of the recorded states (default 0)")

@@ -109,3 +109,8 @@ def _hull_area(polys) -> float:
 def codegen_declarations() -> dict:
     prob, bank, _, _ = _lpv.ch3(N)
     return {f"ch3_N{i + 1}": d for i, d in enumerate(bank.declarations)}
+
+
+def export_controllers() -> dict:
+    """`casadi-rmpc export`: the whole bank, every horizon solved in C and the cheapest applied (3.9)."""
+    return {"ch3_bank": _lpv.ch3(N)[1].bank}

@@ -91,3 +91,9 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 def codegen_declarations() -> dict:
     _, _, bank = sm.lpv_setup()
     return {f"adaptive_ch3_N{i + 1}": d for i, d in enumerate(bank.declarations)}
+
+
+def export_controllers() -> dict:
+    """`casadi-rmpc export`: the adaptive bank, its learned vertex models and w̃ offsets as inputs."""
+    _, _, bank = sm.lpv_setup()
+    return {"adaptive_ch3_bank": bank.bank}

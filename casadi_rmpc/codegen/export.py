@@ -57,7 +57,7 @@ from .compile import library_hash
 from .daqp_sources import DAQP_VERSION, daqp_sources
 from .warm import warm_source
 
-__all__ = ["export", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS"]
+__all__ = ["export", "export_members", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS"]
 
 #: what an exported folder holds (part of its hash: a change of layout regenerates)
 EXPORT_LAYOUT = "static-v2"
@@ -68,7 +68,7 @@ _PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters th
            "#if defined(__GNUC__) || defined(__clang__)\n#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n")
 
 
-def _members(what):
+def export_members(what):
     """(declarations, labels, rule) of what is exported; typed errors before anything is written."""
     from ..solvers.bank import SolverBank
 
@@ -127,7 +127,7 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     export of another declaration is refused (``ArtifactMismatchError``) unless ``force``."""
     if backend not in EXPORT_BACKENDS:
         raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
-    decls, labels, rule = _members(what)
+    decls, labels, rule = export_members(what)
     if backend == "qrqp" and len(decls) > 1:
         raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
     name = C.c_name(name or decls[-1].name)

@@ -52,8 +52,9 @@ DEFAULT_CODEGEN_BOX = 9.0
 class ScenarioRecord:
     """What a scenario module declares, read once: its summary, claims, the extras it needs,
     whether it uses MuJoCo or fans out a campaign (its ``run`` takes ``workers``), its solvers for
-    ``casadi-rmpc codegen``/``export`` (``codegen_declarations``) and the box their check states
-    are drawn from (``CODEGEN_BOX``). ``ScenarioRecord.of`` refuses a module that lacks ``run``
+    ``casadi-rmpc codegen``/``export`` (``codegen_declarations``), the box their check states
+    are drawn from (``CODEGEN_BOX``), and what ``casadi-rmpc export`` exports
+    (``export_controllers``: name -> declaration or bank; default the codegen declarations). ``ScenarioRecord.of`` refuses a module that lacks ``run``
     or ``SUMMARY``."""
 
     id: str
@@ -65,6 +66,7 @@ class ScenarioRecord:
     runs_campaign: bool
     codegen_declarations: Callable | None
     codegen_box: float
+    export_controllers: Callable | None = None
 
     @classmethod
     def of(cls, scenario_id: str, module: ModuleType) -> "ScenarioRecord":
@@ -77,7 +79,8 @@ class ScenarioRecord:
         extras = tuple(getattr(module, "EXTRAS", ())) + (("mujoco",) if mujoco else ())
         return cls(scenario_id, module, summary, tuple(getattr(module, "CLAIMS", ())), extras, mujoco,
                    "workers" in inspect.signature(run).parameters, getattr(module, "codegen_declarations", None),
-                   float(getattr(module, "CODEGEN_BOX", DEFAULT_CODEGEN_BOX)))
+                   float(getattr(module, "CODEGEN_BOX", DEFAULT_CODEGEN_BOX)),
+                   getattr(module, "export_controllers", None) or getattr(module, "codegen_declarations", None))
 
     @property
     def supports(self) -> list[str]:
