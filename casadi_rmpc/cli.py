@@ -145,10 +145,12 @@ def _export(args) -> int:
     for i, (name, what) in enumerate(targets.items(), start=1):
         print(f"[{i}/{len(targets)}] {name}: export, clean-room build, {args.samples} states against Python ...",
               flush=True)
+        spec = dict(what) if isinstance(what, dict) else {"what": what}  # a dict: export()'s keywords too
+        what = spec.pop("what")
         try:
             nx = export_members(what)[0][0].nx
             states = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
-            folder = export(what, out, name, states=states, force=args.force)
+            folder = export(what, out, name, states=states, force=args.force, **spec)
         except CodegenUnsupportedError as exc:
             report["controllers"][name] = {"refused": str(exc)}
             print(f"    refused: {exc}", flush=True)

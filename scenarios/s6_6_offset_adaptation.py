@@ -14,6 +14,7 @@ import numpy as np
 
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.codegen import compile_solver
+from casadi_rmpc.solvers import QPSolver
 
 from casadi_rmpc.algorithms import set_membership_ampc as sm
 
@@ -84,3 +85,11 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 
 def codegen_declarations() -> dict:
     return {"offset_adaptive_N6": sm.offset_setup()[5]}
+
+
+def export_controllers() -> dict:
+    """`casadi-rmpc export`: (6.15) with its learner (6.6)-(6.7) on the target, replaying E14's
+    closed loop (seed 0): every step learns in C from the last transition and solves in C."""
+    prob, _, _, _, _, d = sm.offset_setup()
+    res, _, _, _ = sm.offset_run(QPSolver(d), prob, 0, _ch6.E14_T)
+    return {"offset_adaptive_N6": {"what": d, "learner": sm.offset_learner(prob), "trace": (res.x, res.u)}}

@@ -152,3 +152,27 @@ def test_cortex_m4_objects(tube):
         assert s["flash_bytes"] > 0 and s["ram_bytes"] > 0 and s["stack_bound_bytes"] >= s["stack_frame_max_bytes"]
     assert sizes["single"]["ram_bytes"] < sizes["double"]["ram_bytes"]
     json.dumps(sizes)
+
+
+def test_the_ch6_learner_runs_on_the_target(sources, out):
+    """(6.6)-(6.7) in C: the exported controller learns from E14's closed loop (with one
+    transition made inconsistent with W, so the kept-prediction branch runs too) and its inputs
+    equal the Python AdaptiveController's on the same data."""
+    from casadi_rmpc.algorithms import set_membership_ampc as sm
+    from casadi_rmpc.solvers import QPSolver
+
+    prob, _, _, _, _, d = sm.offset_setup()
+    res, _, _, _ = sm.offset_run(QPSolver(d), prob, 0, 25)
+    X = res.x.copy()
+    X[12] += 0.5  # |w| <= 0.1: no parameter explains this transition
+    learner = sm.offset_learner(prob)
+    check = sm.offset_learner(prob)
+    for t in range(1, 25):
+        check.update(X[t - 1], res.u[t - 1], X[t])
+    assert check.inconsistent_steps >= 1
+    folder = export(d, out, "offset_adaptive", learner=learner, trace=(X, res.u))
+    assert "int offset_adaptive_learn(" in (folder / "offset_adaptive.h").read_text()
+    host = verify_export(folder, single=False)
+    _check(host, cases=25)
+    with pytest.raises(CodegenUnsupportedError, match="template form"):
+        export(d, out, "growing", learner=sm.offset_learner(prob, "growing"), trace=(X, res.u))

@@ -54,6 +54,7 @@ class ExportPlan:
     backend: str  # "daqp" or "qrqp"
     rule: str  # "single" or "cheapest" (3.9)
     residual_tol: float
+    learner: object = None  # OffsetLearnerPlan: Ch. 6's set update in C
 
     @property
     def N(self) -> str:
@@ -226,7 +227,7 @@ void {name}_reset(void);
 /* Bytes of the static arena DAQP's setup used, and its size. */
 unsigned long {name}_arena_used(void);
 unsigned long {name}_arena_bytes(void);
-
+{learner_header(plan) if plan.learner is not None else ""}
 #endif
 """
 
@@ -447,11 +448,16 @@ int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
 
 
 # --------------------------------------------------------------------------- example and build
-def example_data(plan: ExportPlan, xs, oks, us, horizons) -> str:
+def example_data(plan: ExportPlan, xs, oks, us, horizons, applied=None) -> str:
     N = plan.N
+    trace = "" if applied is None else (
+        "/* a closed loop: the inputs the Python controller applied (its learner learned from these) */\n"
+        "#define EXAMPLE_LEARNS 1\n"
+        f"static const double EXAMPLE_APPLIED[EXAMPLE_CASES][{N}_NU] = {{{', '.join(c_array(u) for u in applied)}}};\n")
     return f"""/* Recorded by casadi_rmpc.codegen.export: states, whether the Python solver found an input, the
  * input and the chosen label (horizon). */
 #define EXAMPLE_CASES {len(xs)}
+{trace}
 #define EXAMPLE_REPEATS 5
 static const double EXAMPLE_X[EXAMPLE_CASES][{N}_NX] = {{{", ".join(c_array(x) for x in xs)}}};
 static const int EXAMPLE_OK[EXAMPLE_CASES] = {{{", ".join(str(int(o)) for o in oks)}}};
@@ -519,8 +525,20 @@ int main(void) {{
   {name}_default_inputs(&in);
   for (r = 0; r < EXAMPLE_REPEATS; ++r) {{
     {name}_reset();  /* each repeat from the working sets Python's recording started from */
+#ifdef EXAMPLE_LEARNS
+    {name}_learner_reset();
+#endif
     for (c = 0; c < EXAMPLE_CASES; ++c) {{
       double t0;
+#ifdef EXAMPLE_LEARNS
+      if (c > 0) {{  /* learn from the last transition of the recorded closed loop, on the target */
+        {name}_real xp[{N}_NX], up[{N}_NU], xn[{N}_NX];
+        for (j = 0; j < {N}_NX; ++j) {{ xp[j] = ({name}_real)EXAMPLE_X[c - 1][j]; xn[j] = ({name}_real)EXAMPLE_X[c][j]; }}
+        for (j = 0; j < {N}_NU; ++j) up[j] = ({name}_real)EXAMPLE_APPLIED[c - 1][j];
+        {name}_learn(xp, up, xn);
+      }}
+      {name}_learned_inputs(&in);
+#endif
       for (j = 0; j < {N}_NX; ++j) in.x[j] = ({name}_real)EXAMPLE_X[c][j];
       t0 = now_us();
       {name}_step(&in, &out);
@@ -670,3 +688,136 @@ def write(folder: Path, files: dict) -> None:
         path = folder / rel
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
+
+
+# --------------------------------------------------------------------------- Ch. 6 on the target
+@dataclass
+class OffsetLearnerPlan:
+    """The template form of (6.6)-(6.7) on a box template with axis-aligned rows, in closed form:
+    per axis an intersection of intervals (``OffsetParameterSet._hull``'s interval plan)."""
+
+    parameter: str  # the declaration's parameter that takes the predicted offsets (6.12)
+    horizon: int  # N: predicted offsets for k = t..t+N-1
+    A: np.ndarray
+    B: np.ndarray
+    w_bar: np.ndarray
+    nu_lo: np.ndarray
+    nu_hi: np.ndarray
+    rows_axis: np.ndarray  # per row of [T; Ω.A; -E; E]: its axis and coefficient
+    rows_coef: np.ndarray
+    t_axis: np.ndarray
+    t_sign: np.ndarray
+    rate_support: np.ndarray
+    omega_b: np.ndarray
+    offsets0: np.ndarray
+    p: int
+    n_prior: int  # rows of [T; Ω.A]: the prediction without data
+
+
+def learner_source(plan: ExportPlan, L: OffsetLearnerPlan) -> str:
+    name, N = plan.name, plan.N
+    nt, nr, nx = len(L.t_axis), len(L.rows_axis), len(L.w_bar)
+    ints = lambda v: "{" + ", ".join(str(int(a)) for a in v) + "}"  # noqa: E731
+    return f"""/* {name}: Chapter 6's set-membership learner on the target: the template form of (6.6)-(6.7) on
+ * a box template, every row axis-aligned, so each update is an intersection of intervals per axis
+ * (no LP). Θ_t = {{θ : T θ <= offsets}}; predicted sets (6.12) by the rate set's support. */
+#include "{name}_config.h"
+#include <math.h>
+#include <string.h>
+
+#include "{name}.h"
+
+#define NT {nt}   /* template rows */
+#define NR {nr}   /* rows of [T; Omega; -E; E] */
+#define NPRIOR {L.n_prior}  /* rows of [T; Omega]: the prediction without the data pair */
+#define NP_THETA {L.p}
+#define HORIZON {L.horizon}
+static const {name}_real AM[{nx}][{nx}] = {{{", ".join(c_array(r) for r in L.A)}}};
+static const {name}_real BM[{nx}][{L.B.shape[1]}] = {{{", ".join(c_array(r) for r in L.B)}}};
+static const {name}_real W_BAR[{nx}] = {c_array(L.w_bar)};
+static const {name}_real NU_LO[{nx}] = {c_array(L.nu_lo)};
+static const {name}_real NU_HI[{nx}] = {c_array(L.nu_hi)};
+static const int ROW_AXIS[NR] = {ints(L.rows_axis)};
+static const {name}_real ROW_COEF[NR] = {c_array(L.rows_coef)};
+static const int T_AXIS[NT] = {ints(L.t_axis)};
+static const int T_SIGN[NT] = {ints(L.t_sign)};
+static const {name}_real RATE_SUPPORT[NT] = {c_array(L.rate_support)};
+static const {name}_real OMEGA_B[NR - NT - 2 * {nx}] = {c_array(L.omega_b)};
+static const {name}_real OFFSETS0[NT] = {c_array(L.offsets0)};
+static {name}_real offsets[NT];
+static long inconsistent = 0;
+
+void {name}_learner_reset(void) {{
+  memcpy(offsets, OFFSETS0, sizeof offsets);
+  inconsistent = 0;
+}}
+
+/* template offsets of {{θ : row_r θ <= b_r, r < rows}}; 0, or 1 when the set is empty */
+static int hull(const {name}_real* b, int rows, {name}_real* out) {{
+  {name}_real hi[NP_THETA], lo[NP_THETA];
+  int i, r;
+  for (i = 0; i < NP_THETA; ++i) {{ hi[i] = INFINITY; lo[i] = -INFINITY; }}
+  for (r = 0; r < rows; ++r) {{
+    {name}_real bound = b[r] / ROW_COEF[r];
+    i = ROW_AXIS[r];
+    if (ROW_COEF[r] > 0) {{ if (bound < hi[i]) hi[i] = bound; }}
+    else if (bound > lo[i]) lo[i] = bound;
+  }}
+  for (i = 0; i < NP_THETA; ++i) if (lo[i] > hi[i] + 1e-9) return 1;
+  for (r = 0; r < NT; ++r) out[r] = T_SIGN[r] > 0 ? hi[T_AXIS[r]] : -lo[T_AXIS[r]];
+  return 0;
+}}
+
+int {name}_learn(const {name}_real* x, const {name}_real* u, const {name}_real* x_next) {{
+  {name}_real b[NR], fresh[NT];
+  int i, j;
+  for (i = 0; i < {nx}; ++i) if (!isfinite(x[i]) || !isfinite(x_next[i])) return 2;  /* Θ_t unchanged */
+  for (j = 0; j < {N}_NU; ++j) if (!isfinite(u[j])) return 2;
+  for (i = 0; i < NT; ++i) b[i] = offsets[i] + RATE_SUPPORT[i];
+  for (i = 0; i < NR - NT - 2 * {nx}; ++i) b[NT + i] = OMEGA_B[i];
+  for (i = 0; i < {nx}; ++i) {{  /* E θ_(t+1) in r + [-w̄ + ν̲, w̄ + ν̄], r = x+ - A x - B u */
+    {name}_real r = x_next[i];
+    for (j = 0; j < {nx}; ++j) r -= AM[i][j] * x[j];
+    for (j = 0; j < {N}_NU; ++j) r -= BM[i][j] * u[j];
+    b[NPRIOR + i] = -r + W_BAR[i] - NU_LO[i];
+    b[NPRIOR + {nx} + i] = r + W_BAR[i] + NU_HI[i];
+  }}
+  if (hull(b, NR, fresh) == 0) {{
+    memcpy(offsets, fresh, sizeof offsets);
+    return 0;
+  }}
+  hull(b, NPRIOR, offsets);  /* inconsistent: keep the prediction without the data rows */
+  ++inconsistent;
+  return 1;
+}}
+
+void {name}_learned_inputs({name}_inputs* in) {{
+  {name}_real b[NPRIOR];
+  int i, k;
+  for (i = 0; i < NT; ++i) in->{L.parameter}[i] = offsets[i];
+  for (k = 1; k < HORIZON; ++k) {{
+    for (i = 0; i < NT; ++i) b[i] = offsets[i] + k * RATE_SUPPORT[i];
+    for (i = NT; i < NPRIOR; ++i) b[i] = OMEGA_B[i - NT];
+    hull(b, NPRIOR, in->{L.parameter} + k * NT);
+  }}
+}}
+
+const {name}_real* {name}_learned_offsets(void) {{ return offsets; }}
+
+long {name}_inconsistent_updates(void) {{ return inconsistent; }}
+"""
+
+
+def learner_header(plan: ExportPlan) -> str:
+    name = plan.name
+    return f"""
+/* Chapter 6's learner (template form of (6.6)-(6.7)) on the target: Θ_0 at reset; learn from
+ * the transition (x, u, x_next) (0: updated, 1: inconsistent with every parameter, the
+ * prediction kept; 2: a non-finite value, Θ_t unchanged); write the predicted offsets (6.12)
+ * into the inputs' parameter. */
+void {name}_learner_reset(void);
+int {name}_learn(const {name}_real* x, const {name}_real* u, const {name}_real* x_next);
+void {name}_learned_inputs({name}_inputs* in);
+const {name}_real* {name}_learned_offsets(void);
+long {name}_inconsistent_updates(void);
+"""

@@ -110,7 +110,8 @@ def export_members(what):
 
 
 def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", states=None, reference=None,
-           residual_tol: float = 1e-6, feasibility_cuts: int = 64, force: bool = False) -> Path:
+           residual_tol: float = 1e-6, feasibility_cuts: int = 64, learner=None, learner_parameter: str = "theta_offsets",
+           trace=None, force: bool = False) -> Path:
     """Write the self-contained folder of ``what`` (see the module docstring) and return it.
 
     ``states``: states recorded into the example (default: 50 uniform in [-1, 1]^nx); ``reference``:
@@ -123,15 +124,32 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     set of states (``solvers.roa.support_roa``: one LP each, offline; h inflated by 1e-6 (1 + |h|)
     for the LP's tolerance), so a state outside is reported infeasible without a solve (infeasibility
     detection is a bank's slowest step). They hold for the declared defaults of the other
-    parameters; a step with other values solves every member. 0: none. A folder that holds the
+    parameters; a step with other values solves every member. 0: none.
+
+    ``learner``: Chapter 6's ``OffsetParameterSet`` in its template form on a box template (every
+    row axis-aligned) runs on the target too (``<name>_learn``, ``<name>_learned_inputs``: (6.6)-
+    (6.7) and (6.12) in closed form), starting from the learner's current set. Its example replays
+    ``trace = (X, U)``, a closed loop's states (T+1, nx) and applied inputs (T, nu): at every step it
+    learns from the last transition, solves at the recorded state and checks the input against the
+    Python controller's on the same data. A folder that holds the
     export of another declaration is refused (``ArtifactMismatchError``) unless ``force``."""
     if backend not in EXPORT_BACKENDS:
         raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
     decls, labels, rule = export_members(what)
+    learner_plan = None if learner is None else _learner_plan(learner, learner_parameter, decls)
+    if learner is not None and trace is None:
+        raise InvalidArgumentError("an export with a learner replays a closed loop: pass trace=(X, U)")
     if backend == "qrqp" and len(decls) > 1:
         raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
     name = C.c_name(name or decls[-1].name)
     digest = _export_hash(decls, labels, backend, residual_tol, feasibility_cuts)
+    if learner_plan is not None:  # the learner's data and the trace are part of what the folder holds
+        import hashlib
+
+        h = hashlib.sha256(digest.encode())
+        for v in (learner_plan.offsets0, learner_plan.A, learner_plan.rate_support, *trace):
+            h.update(np.ascontiguousarray(v, float).tobytes())
+        digest = h.hexdigest()[:16]
     folder = Path(out_dir) / name
     stamp = folder / "export.hash"
     if folder.exists():
@@ -147,15 +165,18 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         tmp.mkdir()
         members = [C.Member(d, f"{name}_m{i}", lab, {}, _feasibility_cuts(d, feasibility_cuts))
                    for i, (d, lab) in enumerate(zip(decls, labels))]
-        plan = C.ExportPlan(name, members, backend, rule, float(residual_tol))
+        plan = C.ExportPlan(name, members, backend, rule, float(residual_tol), learner_plan)
         files = [f"{name}.c"]
+        if learner_plan is not None:
+            C.write(tmp, {f"{name}_learner.c": C.learner_source(plan, learner_plan)})
+            files.append(f"{name}_learner.c")
         for m in members:
             files += _write_member(plan, m, tmp, digest)
         if backend == "daqp":
             files += _write_daqp(plan, tmp, sources)
         C.write(tmp, {f"{name}_config.h": C.config_header(plan), f"{name}.h": C.api_header(plan),
                       f"{name}.c": C.api_source(plan)})
-        against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference")
+        against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference", learner, trace)
         makefile, cmake = C.build_files(plan, files)
         memory = _static_memory(plan)
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan, memory),
@@ -164,6 +185,31 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
             shutil.rmtree(folder)
         os.replace(tmp, folder)
     return folder
+
+
+def _learner_plan(learner, parameter: str, decls):
+    from ..learning.set_membership import OffsetParameterSet
+
+    if not isinstance(learner, OffsetParameterSet) or learner.form != "template":
+        raise CodegenUnsupportedError("the learner on the target is OffsetParameterSet in its template form ((6.6)-(6.7) "
+                                      "with fixed normals); the growing form and the LPV model need LPs")
+    plan = learner._interval_plan(learner._rows)
+    if plan is None:
+        raise CodegenUnsupportedError("the learner's rows are not all axis-aligned on a box template: its update is an "
+                                      "LP, not interval arithmetic; the export runs the closed form only")
+    for d in decls:
+        if parameter not in d.parameters:
+            raise InvalidArgumentError(f"{d.name} has no parameter {parameter!r} for the learned offsets")
+    sizes = {d.parameters[parameter][0].stop - d.parameters[parameter][0].start for d in decls}
+    nt = len(learner.T)
+    if len(sizes) != 1 or next(iter(sizes)) % nt:
+        raise InvalidArgumentError(f"{parameter!r} must hold N x {nt} predicted offsets in every member")
+    rows = learner._rows
+    axis = np.argmax(np.abs(rows), axis=1)
+    return C.OffsetLearnerPlan(parameter, next(iter(sizes)) // nt, learner.A, learner.B, learner.w_bar, learner.nu_lo,
+                               learner.nu_hi, axis, rows[np.arange(len(rows)), axis], learner._t_axis,
+                               learner._t_sign.astype(int), learner._rate_support, learner.Omega.b,
+                               learner.offsets.copy(), learner.p, nt + learner.Omega.n_constraints)
 
 
 def _feasibility_cuts(d, n: int):
@@ -297,10 +343,10 @@ def _reference(plan, build_dir: Path):
     return SolverBank(solvers, [m.label for m in plan.members])
 
 
-def _record(ref, xs, labels, nu):
+def _record(ref, xs, labels, nu, params=None):
     oks, us, hs = [], [], []
-    for x in xs:
-        sol = ref.solve(x)
+    for i, x in enumerate(xs):
+        sol = ref.solve(x, **(params[i] if params is not None else {}))
         ok = bool(sol.success)
         oks.append(int(ok))
         us.append(np.asarray(sol.u, float) if ok else np.zeros(nu))
@@ -309,7 +355,26 @@ def _record(ref, xs, labels, nu):
     return np.array(oks), np.array(us), np.array(hs)
 
 
-def _write_example(plan, folder: Path, states, reference, build_dir: Path) -> dict:
+def _learned_parameters(plan, learner, trace):
+    """The parameters of every step of the trace: the learner (a copy) updated by the recorded
+    transitions, its predicted offsets (6.12) at each state."""
+    import copy
+
+    X, U = (np.atleast_2d(np.asarray(v, float)) for v in trace)
+    if len(X) < len(U) or len(U) == 0:
+        raise InvalidArgumentError(f"trace: {len(X)} states for {len(U)} inputs; give X (T+1, nx) and U (T, nu)")
+    bad = ~np.all(np.isfinite(U), axis=1) | ~np.all(np.isfinite(X[: len(U)]), axis=1)
+    U = U[: int(np.argmax(bad)) if bad.any() else len(U)]  # up to the first step without an input
+    L = copy.deepcopy(learner)
+    out = []
+    for t in range(len(U)):
+        if t > 0:
+            L.update(X[t - 1], U[t - 1], X[t])
+        out.append({plan.learner.parameter: L.predicted_offsets(plan.learner.horizon).ravel()})
+    return X[: len(U)], U, out
+
+
+def _write_example(plan, folder: Path, states, reference, build_dir: Path, learner=None, trace=None) -> dict:
     """example_data.h and example_main.c; returns how far the interpreted (cold) solvers' inputs
     are from the recorded ones (DAQP's tolerance: warm and cold active sets may stop apart)."""
     from ..solvers.bank import SolverBank
@@ -317,15 +382,19 @@ def _write_example(plan, folder: Path, states, reference, build_dir: Path) -> di
 
     d = plan.first
     labels = [m.label for m in plan.members]
-    xs = (np.random.default_rng(0).uniform(-1, 1, (50, d.nx)) if states is None
-          else np.atleast_2d(np.asarray(states, float)))
-    oks, us, hs = _record(reference or _reference(plan, build_dir), xs, labels, d.nu)
-    C.write(folder, {"example_data.h": C.example_data(plan, xs, oks, us, hs),
+    params, applied = None, None
+    if learner is not None:
+        xs, applied, params = _learned_parameters(plan, learner, trace)
+    else:
+        xs = (np.random.default_rng(0).uniform(-1, 1, (50, d.nx)) if states is None
+              else np.atleast_2d(np.asarray(states, float)))
+    oks, us, hs = _record(reference or _reference(plan, build_dir), xs, labels, d.nu, params)
+    C.write(folder, {"example_data.h": C.example_data(plan, xs, oks, us, hs, applied),
                      "example_main.c": C.example_main(plan)})
     if reference is not None or plan.backend != "daqp":
         return {}
     cold = SolverBank([QPSolver(m.declaration, fallback=None) for m in plan.members], labels)
-    oks_c, us_c, _ = _record(cold, xs, labels, d.nu)
+    oks_c, us_c, _ = _record(cold, xs, labels, d.nu, params)
     both = (oks == 1) & (oks_c == 1)
     return {"interpreted_status_mismatches": int(np.sum(oks != oks_c)),
             "interpreted_max_abs_diff": float(np.max(np.abs(us[both] - us_c[both]), initial=0.0))}
