@@ -222,6 +222,32 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
 
 def test_export_refuses_a_scenario_without_solvers(tmp_path, capsys):
     assert main(["export", "sets_p2_25", "--out", str(tmp_path)]) == 2
-    assert "no solver to export" in capsys.readouterr().err
+    assert "no controller to export" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["export", "ex2_1_shrinking_vs_rigid", "--samples", "0"])
+    assert main(["export", "casadi_rmpc.formulations:no_such_builder", "--out", str(tmp_path)]) == 2
+    assert "no_such_builder" in capsys.readouterr().err
+
+
+def test_export_of_a_users_own_function_writes_the_contract(tmp_path, monkeypatch):
+    """`casadi-rmpc export module:function`: a user's builder, exported and verified; export.json
+    per the results contract (host and cortex_m4 per controller)."""
+    import json
+
+    mod = tmp_path / "my_controllers.py"
+    mod.write_text("from casadi_rmpc.formulations import shrinking_tube_mpc\n"
+                   "from casadi_rmpc.formulations.problems import p2_25\n"
+                   "def tube():\n"
+                   "    p = p2_25()\n"
+                   "    K, _ = p.system.lqr(p.Q, p.R)\n"
+                   "    return shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=3, Q=p.Q, R=p.R)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "exp"
+    assert main(["export", "my_controllers:tube", "--out", str(out), "--samples", "100"]) == 0
+    report = json.loads((out / "export.json").read_text())
+    entry = report["controllers"]["tube"]
+    host = entry["host"]
+    assert host["cases"] == 100 and host["max_abs_diff"] <= 1e-7 and host["allocations_after_init"] == 0
+    assert set(host["step_us"]) >= {"median", "p99"}
+    assert entry["cortex_m4"] is None or {"flash_bytes", "ram_bytes", "compiler"} <= set(entry["cortex_m4"])
+    assert (out / "tube" / "Makefile").exists() and (out / "tube" / "example_main.c").exists()

@@ -176,3 +176,21 @@ def test_the_ch6_learner_runs_on_the_target(sources, out):
     _check(host, cases=25)
     with pytest.raises(CodegenUnsupportedError, match="template form"):
         export(d, out, "growing", learner=sm.offset_learner(prob, "growing"), trace=(X, res.u))
+
+
+def test_the_ch9_catch_qp_exports(sources, out):
+    """(9.12) for the whole catch with V̂ = ±0.052 (the scenario's V̂(2000)): states around
+    ê_0 (9.14), feasible and not; the stage, input and tube offsets are inputs of the export."""
+    from casadi_rmpc.algorithms import kendama as kd
+    from casadi_rmpc.sets import Box
+
+    design = kd.design_catch(Box(-0.052 * np.ones(2), 0.052 * np.ones(2)))
+    d = kd.catch_declaration(design)
+    lo, hi = design.E_tr.bounds()
+    xs = design.e0_hat + np.random.default_rng(2).uniform(-1, 1, (1000, 2)) * (hi - lo) / 2
+    folder = export(d, out, "catch", states=xs)
+    header = (folder / "catch.h").read_text()
+    assert all(f"catch_real {p}[" in header for p in ("stage_offsets", "input_offsets", "tube_offsets"))
+    host = verify_export(folder, single=False)
+    _check(host)
+    assert host["solved_step_us"]["steps"] > 0

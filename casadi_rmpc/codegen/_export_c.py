@@ -514,8 +514,8 @@ static int cmp(const void* a, const void* b) {{
 int main(void) {{
   {name}_inputs in;
   {name}_outputs out;
-  static double times[EXAMPLE_CASES * EXAMPLE_REPEATS];
-  long c, nt = 0, mismatches = 0, horizon_mismatches = 0;
+  static double times[EXAMPLE_CASES * EXAMPLE_REPEATS], times_ok[EXAMPLE_CASES * EXAMPLE_REPEATS];
+  long c, nt = 0, nok = 0, mismatches = 0, horizon_mismatches = 0;
   int r, j;
   double maxdiff = 0.0;
   if ({name}_init() != 0) return 2;
@@ -542,7 +542,9 @@ int main(void) {{
       for (j = 0; j < {N}_NX; ++j) in.x[j] = ({name}_real)EXAMPLE_X[c][j];
       t0 = now_us();
       {name}_step(&in, &out);
-      times[nt++] = now_us() - t0;
+      times[nt] = now_us() - t0;
+      if (out.status == {N}_OK) times_ok[nok++] = times[nt];
+      ++nt;
       if ((out.status == {N}_OK) != EXAMPLE_OK[c]) {{
         ++mismatches;
         continue;
@@ -557,11 +559,15 @@ int main(void) {{
   {name}_step(&in, &out);
   if (out.status != {N}_BAD_INPUT || !isfinite((double)out.u[0])) ++mismatches;
   qsort(times, nt, sizeof(double), cmp);
+  qsort(times_ok, nok, sizeof(double), cmp);
+  if (nok == 0) times_ok[0] = 0;
   printf("{{\\"cases\\": %d, \\"status_mismatches\\": %ld, \\"horizon_mismatches\\": %ld, \\"max_abs_diff\\": %.3e, "
          "\\"allocations_after_init\\": %ld, \\"arena_used\\": %lu, \\"arena_bytes\\": %lu, "
-         "\\"step_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f, \\"max\\": %.3f}}}}\\n", EXAMPLE_CASES,
+         "\\"step_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f, \\"max\\": %.3f}}, "
+         "\\"solved_step_us\\": {{\\"steps\\": %ld, \\"median\\": %.3f, \\"p99\\": %.3f}}}}\\n", EXAMPLE_CASES,
          mismatches / EXAMPLE_REPEATS, horizon_mismatches / EXAMPLE_REPEATS, maxdiff, allocations,
-         {name}_arena_used(), {name}_arena_bytes(), times[nt / 2], times[(long)(0.99 * (nt - 1))], times[nt - 1]);
+         {name}_arena_used(), {name}_arena_bytes(), times[nt / 2], times[(long)(0.99 * (nt - 1))], times[nt - 1],
+         nok, times_ok[nok / 2], times_ok[nok > 0 ? (long)(0.99 * (nok - 1)) : 0]);
   return (mismatches == 0 && maxdiff <= EXAMPLE_TOL) ? 0 : 1;
 }}
 """
