@@ -33,11 +33,15 @@ def test_your_own_problem_page_runs(tmp_path, monkeypatch, capsys):
     assert "raise epsilon" in capsys.readouterr().out
 
 
-def run_page(page: str, tmp_path, monkeypatch) -> dict:
-    """Execute the Python blocks of ``docs/<page>`` in order, in a scratch folder; their namespace."""
+def run_page(page: str, tmp_path, monkeypatch, section: str | None = None) -> dict:
+    """Execute the Python blocks of ``docs/<page>`` (of its ``## section`` only, if given) in
+    order, in a scratch folder; their namespace."""
     monkeypatch.chdir(tmp_path)
     ns: dict = {}
-    for block in re.findall(r"```python\n(.*?)```", (DOCS / page).read_text(), re.S):
+    text = (DOCS / page).read_text()
+    if section is not None:
+        text = text.split(f"## {section}\n", 1)[1].split("\n## ", 1)[0]
+    for block in re.findall(r"```python\n(.*?)```", text, re.S):
         exec(compile(block, page, "exec"), ns)  # noqa: S102 - our own documentation
     return ns
 
@@ -82,3 +86,18 @@ def test_sphinx_build_has_no_warnings(tmp_path):
                           str(tmp_path / "html")], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-4000:]
     assert (tmp_path / "html" / "api.html").exists() and (tmp_path / "html" / "_generated" / "chapters" / "ch10.html").exists()
+
+
+def test_embedding_section_runs(tmp_path, monkeypatch):
+    """docs/codegen.md, "Embedding a controller": the export of the shrinking tube, verified."""
+    pytest.importorskip("casadi_rmpc.codegen.daqp_sources")
+    from casadi_rmpc.codegen.daqp_sources import daqp_sources
+    from casadi_rmpc.errors import BackendError
+
+    try:
+        daqp_sources()
+    except BackendError as exc:
+        pytest.skip(f"DAQP's sources are not available here: {exc}")
+    ns = run_page("codegen.md", tmp_path, monkeypatch, section="Embedding a controller")
+    assert ns["host"]["status_mismatches"] == 0 and ns["host"]["max_abs_diff"] <= 1e-7
+    assert ns["host"]["allocations_after_init"] == 0

@@ -419,7 +419,7 @@ def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
     float build: the ``host`` entry of export.json (cases, max_abs_diff, status_mismatches,
     horizon_mismatches, allocations_after_init, arena bytes, step_us; ``single``: the float
     build's max_abs_diff, status mismatches and step_us)."""
-    folder = Path(folder)
+    folder = Path(folder).resolve()
     if shutil.which(compiler) is None:
         raise BackendError(f"compiler {compiler!r} not found")
     targets = ("example", "example_counted") + (("example_single",) if single else ())
@@ -488,7 +488,7 @@ def cortex_m4_sizes(folder) -> dict | None:
 
     if importlib.util.find_spec("ziglang") is None or shutil.which("size") is None:
         return None
-    folder = Path(folder)
+    folder = Path(folder).resolve()
     name = folder.name
     out = {"compiler": "python -m ziglang cc " + " ".join(CORTEX_M4_FLAGS)}
     for precision, defines in (("double", []), ("single", [f"-D{name.upper()}_SINGLE_PRECISION"])):
