@@ -143,7 +143,7 @@ def _export(args) -> int:
     check_writable(out, "--out")
     report, ok = {"target": args.id, "controllers": {}}, True
     for i, (name, what) in enumerate(targets.items(), start=1):
-        print(f"[{i}/{len(targets)}] {name}: export, clean-room build, {args.samples} states against Python ...",
+        print(f"[{i}/{len(targets)}] {name}: export, clean-room build, the example against Python ...",
               flush=True)
         spec = dict(what) if isinstance(what, dict) else {"what": what}  # a dict: export()'s keywords too
         what = spec.pop("what")

@@ -207,3 +207,21 @@ def _figure(examples, ocp, path) -> str:
     axes[2].legend(fontsize=7, loc="upper right", handles=axes[2].get_lines()[-2:-1])
     axes[0].set_title("Cart-pole swing-up: compiled SQP-RTI at 100 Hz against MuJoCo")
     return plotting.save(fig, path)
+
+
+def export_controllers() -> dict:
+    """`casadi-rmpc export`: the swing-up's real-time iteration (qrqp) with 60 recorded samples of
+    an interpreted RTISolver on the nominal model from near the hanging state."""
+    layout = cartpole_swingup_ocp().to_mpc(CARTPOLE_TRANSCRIPTION)
+    d = layout.declaration
+    scheme = RTIScheme(layout, qp_solver="qrqp")
+    rti = RTISolver(scheme)
+    x = HANGING + PERTURBATION / 2
+    rti.set_guess(NLPSolver(d).solve(x).z)
+    rti.record = []
+    rng = stream(0, "export_samples")
+    for _ in range(60):
+        if not rti.solve(x).success:
+            break
+        x = rti.guess[d.mpc.state_variable] + rng.normal(0, 1e-3, d.nx)
+    return {"cartpole_rti": {"what": scheme, "records": rti.record}}

@@ -194,3 +194,30 @@ def test_the_ch9_catch_qp_exports(sources, out):
     host = verify_export(folder, single=False)
     _check(host)
     assert host["solved_step_us"]["steps"] > 0
+
+
+def test_the_cartpole_rti_exports(tmp_path):
+    """The NMPC path: the cart-pole's real-time iteration (qrqp) as a folder; its example replays
+    an interpreted RTISolver's samples (guess, prepare, feedback) and matches u_0."""
+    from casadi_rmpc.solvers import NLPSolver
+    from casadi_rmpc.trajopt import CARTPOLE_TRANSCRIPTION, RTIScheme, RTISolver, cartpole_swingup_ocp
+
+    layout = cartpole_swingup_ocp().to_mpc(CARTPOLE_TRANSCRIPTION)
+    d = layout.declaration
+    with pytest.raises(CodegenUnsupportedError, match="qrqp"):
+        export(RTIScheme(layout), tmp_path, "daqp_rti", records=[[0, 0, 0, 0]])
+    scheme = RTIScheme(layout, qp_solver="qrqp")
+    rti = RTISolver(scheme)
+    x = np.array([0.1, np.pi + 0.1, 0.1, 0.1])
+    rti.set_guess(NLPSolver(d).solve(x).z)
+    rti.record = []
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        assert rti.solve(x).success
+        x = rti.guess[d.mpc.state_variable] + rng.normal(0, 1e-3, 4)
+    folder = export(scheme, tmp_path, "cartpole", records=rti.record)
+    assert "int cartpole_feedback(" in (folder / "cartpole.h").read_text()
+    host = verify_export(folder, single=False)
+    assert host["exit_code"] == 0 and host["status_mismatches"] == 0 and host["cases"] == 30
+    assert host["max_abs_diff"] <= 1e-7 and host["allocations_after_init"] == 0
+    assert host["prepare_us"]["median"] > 0 and host["feedback_us"]["median"] > 0

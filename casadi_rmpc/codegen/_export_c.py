@@ -573,12 +573,12 @@ int main(void) {{
 """
 
 
-def build_files(plan: ExportPlan, sources: list) -> tuple[str, str]:
+def build_files(plan: ExportPlan, sources: list, opt: str = "-O2") -> tuple[str, str]:
     name, N = plan.name, plan.N
     srcs = " ".join(sources)
     makefile = f"""# Builds the example with any C99 compiler: make [CC=...] [CFLAGS=...]
 CC ?= cc
-CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+CFLAGS ?= -std=c99 {opt} -Wall -Wextra -Werror -pedantic
 LDLIBS ?= -lm
 SOURCES = {srcs}
 HEADERS = $(wildcard *.h daqp/*.h)

@@ -71,7 +71,10 @@ _PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters th
 def export_members(what):
     """(declarations, labels, rule) of what is exported; typed errors before anything is written."""
     from ..solvers.bank import SolverBank
+    from ..trajopt.rti import RTIScheme
 
+    if isinstance(what, RTIScheme):
+        return [what.declaration], [1], "rti"
     if isinstance(what, SolverBank):
         decls, labels = [s.declaration for s in what.solvers], list(what.labels)
     elif isinstance(what, DeclarationBank):
@@ -111,7 +114,7 @@ def export_members(what):
 
 def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", states=None, reference=None,
            residual_tol: float = 1e-6, feasibility_cuts: int = 64, learner=None, learner_parameter: str = "theta_offsets",
-           trace=None, force: bool = False) -> Path:
+           trace=None, records=None, force: bool = False) -> Path:
     """Write the self-contained folder of ``what`` (see the module docstring) and return it.
 
     ``states``: states recorded into the example (default: 50 uniform in [-1, 1]^nx); ``reference``:
@@ -131,8 +134,17 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     (6.7) and (6.12) in closed form), starting from the learner's current set. Its example replays
     ``trace = (X, U)``, a closed loop's states (T+1, nx) and applied inputs (T, nu): at every step it
     learns from the last transition, solves at the recorded state and checks the input against the
-    Python controller's on the same data. A folder that holds the
+    Python controller's on the same data.
+
+    An ``RTIScheme`` (a nonlinear MPC) exports its real-time iteration instead
+    (``codegen.export_rti``; ``records``: ``RTISolver.record``'s samples for its example). A folder that holds the
     export of another declaration is refused (``ArtifactMismatchError``) unless ``force``."""
+    from ..trajopt.rti import RTIScheme
+
+    if isinstance(what, RTIScheme):  # a nonlinear MPC: its real-time iteration (codegen.export_rti)
+        from .export_rti import export_rti
+
+        return export_rti(what, out_dir, name, records, force=force)
     if backend not in EXPORT_BACKENDS:
         raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
     decls, labels, rule = export_members(what)
@@ -442,7 +454,8 @@ def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
                 raise BackendError(f"the exported example printed no result: {run.stdout} {run.stderr}") from exc
     host = dict(out["example"])
     host["allocations_after_init"] = out["example_counted"]["allocations_after_init"]
-    host["compiler"] = f"{compiler} -std=c99 -O2 -Wall -Wextra -Werror -pedantic"
+    host["compiler"] = f"{compiler} " + next(ln.split("?=", 1)[1].strip() for ln in (folder / "Makefile").read_text()
+                                             .splitlines() if ln.startswith("CFLAGS ?="))
     if (folder / "reference.json").exists():
         host.update(json.loads((folder / "reference.json").read_text()))
     if single:
