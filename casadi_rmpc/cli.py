@@ -149,8 +149,9 @@ def _export(args) -> int:
         what = spec.pop("what")
         try:
             nx = export_members(what)[0][0].nx
-            states = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
-            folder = export(what, out, name, states=states, force=args.force, **spec)
+            if "states" not in spec:
+                spec["states"] = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
+            folder = export(what, out, name, force=args.force, **spec)
         except CodegenUnsupportedError as exc:
             report["controllers"][name] = {"refused": str(exc)}
             print(f"    refused: {exc}", flush=True)

@@ -107,3 +107,22 @@ def run(fast: bool, seed: int, out: Path) -> dict:
 def codegen_declarations() -> dict:
     _, alg, _, _ = _lpv.alg1(N)
     return {f"alg1_N{i + 1}": d for i, d in enumerate(alg.declarations)}
+
+
+def export_controllers() -> dict:
+    """`casadi-rmpc export`: Algorithm 1 whole, (4.8) and the backup (4.15) in C, its
+    disturbances reconstructed by the least-norm QP (formulations.disturbance_reconstruction).
+    The example replays 100 episodes of 6 measurements: a start near the origin, then states that
+    follow a contraction or jump anywhere in ±9, so that the backup runs (36 of 600 steps)."""
+    from casadi_rmpc.formulations import disturbance_reconstruction
+
+    prob, alg, _, _ = _lpv.alg1(N)
+    rng = stream(0, "export_episodes")
+    episodes = []
+    for _ in range(100):
+        ep = [rng.uniform(-2, 2, 2)]
+        for _ in range(5):
+            ep.append(rng.uniform(-9, 9, 2) if rng.random() < 0.5 else 0.8 * ep[-1] + rng.normal(0, 0.3, 2))
+        episodes.append(np.array(ep))
+    return {"alg1_N3": {"what": alg.bank, "reconstruction": disturbance_reconstruction(prob.system, prob.W),
+                        "states": episodes}}

@@ -9,7 +9,7 @@ from casadi_rmpc.formulations import algorithm1, optimized_tightening_mpc, tight
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.learning import consistent_disturbance
 from casadi_rmpc.runtime import ShrinkingHorizonController, simulate
-from casadi_rmpc.sets import convex_hull
+from casadi_rmpc.sets import Box, convex_hull
 from casadi_rmpc.solvers import QPSolver, circle_directions, direction_roa
 from casadi_rmpc.solvers.qp import Solution
 from casadi_rmpc.formulations.problems import K_CH4 as K
@@ -233,3 +233,34 @@ def test_compiled_warm_start_failures_retry_cold_before_any_fallback(tmp_path):
         assert sol.success, sol.solver_status
         assert np.allclose(sol.u, ref.u, atol=1e-6)
     assert compiled.cold_retries > 0 and compiled.fallback_count == 0  # the retry path was taken
+
+
+def test_least_norm_reconstruction_explains_consistent_transitions():
+    """formulations.disturbance_reconstruction: for transitions of the LPV model (random vertex
+    weights, w ∈ W) the QP's w lies in W, its slack is ~0, and some model in P_A x P_B explains
+    the transition with it (the LP's check); an inconsistent transition shows a slack."""
+    from casadi_rmpc.formulations import disturbance_reconstruction
+    from casadi_rmpc.formulations.problems import p2_54
+    from casadi_rmpc.learning import consistent_disturbance
+    from casadi_rmpc.solvers import QPSolver
+
+    q = p2_54()
+    s = q.system
+    solver = QPSolver(disturbance_reconstruction(s, q.W))
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        x, u = rng.uniform(-5, 5, 2), rng.uniform(-1, 1, 1)
+        lam, mu = rng.dirichlet(np.ones(len(s.delta_A))), rng.dirichlet(np.ones(len(s.delta_B)))
+        A = s.nominal.A + sum(l * M for l, M in zip(lam, s.delta_A))
+        B = s.nominal.B + sum(m * M for m, M in zip(mu, s.delta_B))
+        w_true = q.W.vertices[rng.integers(len(q.W.vertices))] * rng.uniform()
+        xn = A @ x + B @ u + w_true
+        sol = solver.solve(None, x_prev=x, u_prev=u, x_next=xn)
+        assert sol.success
+        w = np.asarray(sol.plan["w"])
+        assert q.W.contains(w, tol=1e-7) and np.abs(sol.plan["slack"]).sum() <= 1e-7
+        # the model part left over, r - w, is reachable by P_A x P_B: w is consistent
+        _, resid = consistent_disturbance(s, Box(w - 1e-9, w + 1e-9), x, u, xn)
+        assert resid <= 1e-6
+    sol = solver.solve(None, x_prev=np.zeros(2), u_prev=np.zeros(1), x_next=np.array([5.0, 5.0]))
+    assert np.abs(sol.plan["slack"]).sum() > 1.0

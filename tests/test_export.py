@@ -11,7 +11,7 @@ import pytest
 
 from casadi_rmpc.codegen import cortex_m4_sizes, export, verify_export
 from casadi_rmpc.codegen.daqp_sources import daqp_sources
-from casadi_rmpc.errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError
+from casadi_rmpc.errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
 from casadi_rmpc.formulations.problems import p2_25
 
@@ -221,3 +221,30 @@ def test_the_cartpole_rti_exports(tmp_path):
     assert host["exit_code"] == 0 and host["status_mismatches"] == 0 and host["cases"] == 30
     assert host["max_abs_diff"] <= 1e-7 and host["allocations_after_init"] == 0
     assert host["prepare_us"]["median"] > 0 and host["feedback_us"]["median"] > 0
+
+
+def test_algorithm1_exports_with_its_backup(sources, out):
+    """Algorithm 1 in C: (4.8), and on infeasibility the backup (4.15) of the stored plan with the
+    least-norm reconstructed disturbances; the same inputs, sources and horizons as the Python
+    ShrinkingHorizonController with that reconstruction, over episodes where the backup runs."""
+    from casadi_rmpc.formulations import algorithm1, disturbance_reconstruction
+    from casadi_rmpc.formulations.problems import K_CH4, p2_54
+
+    q = p2_54()
+    a = algorithm1(q.system, K_CH4, q.W, q.X, q.U, N=3, Q=q.Q, R=q.R)
+    rng = np.random.default_rng(3)
+    episodes = []
+    for _ in range(60):
+        ep = [rng.uniform(-2, 2, 2)]
+        for _ in range(5):
+            ep.append(rng.uniform(-9, 9, 2) if rng.random() < 0.5 else 0.8 * ep[-1] + rng.normal(0, 0.3, 2))
+        episodes.append(np.array(ep))
+    with pytest.raises(InvalidArgumentError, match="reconstruction"):
+        export(a.bank, out, "alg1", states=episodes)
+    folder = export(a.bank, out, "alg1", states=episodes, reconstruction=disturbance_reconstruction(q.system, q.W))
+    data = (folder / "example_data.h").read_text()
+    expected = data.split("EXAMPLE_OK[EXAMPLE_CASES] = {")[1].split("}")[0].split(",")
+    assert sum(int(v) == 5 for v in expected) > 0  # the backup runs
+    host = verify_export(folder, single=False)
+    _check(host, cases=360)
+    assert host["horizon_mismatches"] == 0

@@ -55,6 +55,7 @@ class ExportPlan:
     rule: str  # "single" or "cheapest" (3.9)
     residual_tol: float
     learner: object = None  # OffsetLearnerPlan: Ch. 6's set update in C
+    reconstruction: object = None  # Member of formulations.disturbance_reconstruction (rule "shrinking")
 
     @property
     def N(self) -> str:
@@ -81,7 +82,8 @@ class ExportPlan:
 
     def work_sizes(self) -> dict:
         keys = ("arg", "res", "iw", "w")
-        return {k: max([m.maps_sizes[k] for m in self.members] + [2 if k in ("arg", "res") else 1]) for k in keys}
+        ms = self.members + ([self.reconstruction] if self.reconstruction is not None else [])
+        return {k: max([m.maps_sizes[k] for m in ms] + [2 if k in ("arg", "res") else 1]) for k in keys}
 
 
 # --------------------------------------------------------------------------- config and DAQP glue
@@ -134,8 +136,8 @@ def arena_source(plan: ExportPlan) -> str:
     """The arena: the bytes DAQP's setup_daqp allocates for each member (api.c of DAQP 0.5.1: the
     settings, the iterates of allocate_daqp_workspace, the LDP of setup_daqp_ldp; no soft or
     binary constraints), each block rounded to 8 bytes."""
-    need = " + \\\n  ".join(f"NEED({m.declaration.n_z}, {m.declaration.n_z + m.declaration.n_g})"
-                            for m in plan.members)
+    qps = plan.members + ([plan.reconstruction] if plan.reconstruction is not None else [])
+    need = " + \\\n  ".join(f"NEED({m.declaration.n_z}, {m.declaration.n_z + m.declaration.n_g})" for m in qps)
     return f"""/* {plan.name}: the static arena DAQP allocates from (see daqp/rmpc_memory.h). */
 #include <stddef.h>
 
@@ -197,6 +199,7 @@ typedef double {name}_real;
 #define {N}_INACCURATE 2
 #define {N}_BAD_INPUT 3
 #define {N}_INFEASIBLE 4
+#define {N}_BACKUP 5  /* Algorithm 1: out.u is the stored plan's backup (4.15), certified by Theorem 4.1 */
 
 typedef struct {{
   {name}_real x[{N}_NX];  /* the measured state */
@@ -227,7 +230,7 @@ void {name}_reset(void);
 /* Bytes of the static arena DAQP's setup used, and its size. */
 unsigned long {name}_arena_used(void);
 unsigned long {name}_arena_bytes(void);
-{learner_header(plan) if plan.learner is not None else ""}
+{learner_header(plan) if plan.learner is not None else ""}{f"/* Algorithm 1: transitions the least-norm reconstruction could not explain within W (a model mismatch). */{chr(10)}long {name}_model_mismatches(void);{chr(10)}" if plan.rule == "shrinking" else ""}
 #endif
 """
 
@@ -240,6 +243,10 @@ def _member_block(plan: ExportPlan, m: Member) -> str:
         defaults[sl] = default
     sx = d.state_slice
     packs = "\n".join(f"  for (i = 0; i < {n}; ++i) p[{o} + i] = in->{pn}[i];" for pn, o, n in m.params)
+    policy = ""
+    if plan.rule == "shrinking":  # the plan's ū and M_kj, stored for the backup (4.15)
+        policy = (f"  if (status == {plan.N}_OK) {{\n    arg[0] = z;\n    arg[1] = p;\n    res[0] = cand_v;\n"
+                  f"    res[1] = cand_M;\n    {m.prefix}_policy(arg, res, iwork, rwork, 0);\n  }}\n")
     if m.cuts is not None:
         Cm, hm = m.cuts
         cut_data = (f"#define {P}_NCUT {len(hm)}\n"
@@ -312,7 +319,7 @@ static int solve_{m.prefix}(const {plan.name}_inputs* in, {plan.name}_real* z, {
   for (i = 0; i < {plan.N}_NX; ++i) p[{sx.start} + i] = in->x[i];
 {packs}
 {solve}
-  return status;
+{policy}  return status;
 }}
 """
 
@@ -329,14 +336,16 @@ def api_source(plan: ExportPlan) -> str:
         decls = "\n".join(f"int {m.prefix}_qp_init(void);\nvoid {m.prefix}_qp_reset(void);\n"
                           f"int {m.prefix}_qp_solve(const {name}_real* p, {name}_real* z, {name}_real* g, "
                           f"{name}_real* obj, int* iters, int warm);" for m in plan.members)
-        init = "\n".join(f"  if ({m.prefix}_qp_init() < 0) return -1;" for m in plan.members)
-        reset = "\n".join(f"  {m.prefix}_qp_reset();" for m in plan.members)
+        qps = plan.members + ([plan.reconstruction] if plan.reconstruction is not None else [])
+        init = "\n".join(f"  if ({m.prefix}_qp_init() < 0) return -1;" for m in qps)
+        reset = "\n".join(f"  {m.prefix}_qp_reset();" for m in qps) + ("\n  clear_algorithm1_state();" if plan.rule == "shrinking" else "")
         includes = "#include \"daqp/rmpc_names.h\"\n"
     else:  # qrqp works in the static arrays below: no arena
         decls = (f"unsigned long {name}_arena_used(void) {{ return 0; }}\n"
                  f"unsigned long {name}_arena_bytes(void) {{ return 0; }}")
         init, reset, includes = "", "", ""
-    maps_headers = "".join(f'#include "{m.prefix}_maps.h"\n' for m in plan.members)
+    maps_headers = "".join(f'#include "{m.prefix}_maps.h"\n' for m in plan.members
+                           + ([plan.reconstruction] if plan.reconstruction is not None else []))
     blocks = "".join(_member_block(plan, m) for m in plan.members)
     defaults_check = "" if all(m.cuts is None for m in plan.members) else f"""
 /* every input but the state at its declared default (the feasibility cuts assume them) */
@@ -364,8 +373,13 @@ static int at_defaults(const {name}_inputs* in) {{
     out->primal_residual = resid;
     out->horizon = {m.label};
   }}""")
-    rule = ("every member solved, the cheapest certified one applied: (3.9)" if plan.rule == "cheapest"
-            else "one declaration")
+    rule = {"cheapest": "every member solved, the cheapest certified one applied: (3.9)",
+            "shrinking": "Algorithm 1: the shrinking horizon (4.8), the backup (4.15) when infeasible",
+            "single": "one declaration"}[plan.rule]
+    extra_decls, shrinking = "", ""
+    if plan.rule == "shrinking":
+        extra_decls, shrinking = shrinking_source(plan)
+        calls = [shrinking]
     return f"""/* {name}: the controller's C side (see {name}.h and README.md). Selection: {rule}. */
 #include "{name}_config.h"
 {includes}#include <math.h>
@@ -388,7 +402,7 @@ static const casadi_real* arg[{ws["arg"]}];
 static casadi_real* res[{ws["res"]}];
 static {name}_real u_last[{N}_NU];
 static int ready = 0;
-
+{extra_decls}
 static {name}_real violation(const {name}_real* v, const {name}_real* lo, const {name}_real* hi, int n) {{
   {name}_real worst = 0;
   int i;
@@ -448,8 +462,11 @@ int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
 
 
 # --------------------------------------------------------------------------- example and build
-def example_data(plan: ExportPlan, xs, oks, us, horizons, applied=None) -> str:
+def example_data(plan: ExportPlan, xs, oks, us, horizons, applied=None, starts=None) -> str:
     N = plan.N
+    episodes = "" if starts is None else (
+        "/* episodes: the controller is reset (<name>_reset) where a new one starts */\n#define EXAMPLE_EPISODES 1\n"
+        f"static const int EXAMPLE_RESET[EXAMPLE_CASES] = {{{', '.join('1' if i in starts else '0' for i in range(len(xs)))}}};\n")
     trace = "" if applied is None else (
         "/* a closed loop: the inputs the Python controller applied (its learner learned from these) */\n"
         "#define EXAMPLE_LEARNS 1\n"
@@ -457,7 +474,7 @@ def example_data(plan: ExportPlan, xs, oks, us, horizons, applied=None) -> str:
     return f"""/* Recorded by casadi_rmpc.codegen.export: states, whether the Python solver found an input, the
  * input and the chosen label (horizon). */
 #define EXAMPLE_CASES {len(xs)}
-{trace}
+{trace}{episodes}
 #define EXAMPLE_REPEATS 5
 static const double EXAMPLE_X[EXAMPLE_CASES][{N}_NX] = {{{", ".join(c_array(x) for x in xs)}}};
 static const int EXAMPLE_OK[EXAMPLE_CASES] = {{{", ".join(str(int(o)) for o in oks)}}};
@@ -516,7 +533,7 @@ int main(void) {{
   {name}_outputs out;
   static double times[EXAMPLE_CASES * EXAMPLE_REPEATS], times_ok[EXAMPLE_CASES * EXAMPLE_REPEATS];
   long c, nt = 0, nok = 0, mismatches = 0, horizon_mismatches = 0;
-  int r, j;
+  int r, j, got;
   double maxdiff = 0.0;
   if ({name}_init() != 0) return 2;
 #ifdef COUNT_ALLOCATIONS
@@ -530,6 +547,9 @@ int main(void) {{
 #endif
     for (c = 0; c < EXAMPLE_CASES; ++c) {{
       double t0;
+#ifdef EXAMPLE_EPISODES
+      if (EXAMPLE_RESET[c] && c > 0) {name}_reset();
+#endif
 #ifdef EXAMPLE_LEARNS
       if (c > 0) {{  /* learn from the last transition of the recorded closed loop, on the target */
         {name}_real xp[{N}_NX], up[{N}_NU], xn[{N}_NX];
@@ -543,13 +563,14 @@ int main(void) {{
       t0 = now_us();
       {name}_step(&in, &out);
       times[nt] = now_us() - t0;
-      if (out.status == {N}_OK) times_ok[nok++] = times[nt];
+      if (out.status == {N}_OK || out.status == {N}_BACKUP) times_ok[nok++] = times[nt];
       ++nt;
-      if ((out.status == {N}_OK) != EXAMPLE_OK[c]) {{
+      got = out.status == {N}_OK ? 1 : out.status == {N}_BACKUP ? 5 : 0;  /* 5: Algorithm 1's backup */
+      if (got != EXAMPLE_OK[c]) {{
         ++mismatches;
         continue;
       }}
-      if (out.status == {N}_OK) {{
+      if (got) {{
         for (j = 0; j < {N}_NU; ++j) maxdiff = fmax(maxdiff, fabs((double)out.u[j] - EXAMPLE_U[c][j]));
         if (out.horizon != EXAMPLE_H[c]) ++horizon_mismatches;
       }}
@@ -827,3 +848,156 @@ void {name}_learned_inputs({name}_inputs* in);
 const {name}_real* {name}_learned_offsets(void);
 long {name}_inconsistent_updates(void);
 """
+
+
+# --------------------------------------------------------------------------- Algorithm 1 in C
+def shrinking_source(plan: ExportPlan) -> tuple[str, str]:
+    """(declarations, step body) of Algorithm 1: horizon (4.8), the plan of the latest feasible
+    step, the transitions since, their least-norm disturbances (``formulations.
+    disturbance_reconstruction``, by DAQP) and the backup (4.15), as ``runtime.
+    ShrinkingHorizonController`` with that reconstruction."""
+    name, N = plan.name, plan.N
+    n = len(plan.members)
+    d0 = plan.first
+    nx, nu = d0.nx, d0.nu
+    rec = plan.reconstruction
+    dr = rec.declaration
+    rp = rec.prefix
+    P = rp.upper()
+    packs = "\n".join(f"  for (i = 0; i < {sl.stop - sl.start}; ++i) p[{sl.start} + i] = {src}[i];"
+                       for src, (sl, _) in (("x", dr.parameters["x_prev"]), ("u", dr.parameters["u_prev"]),
+                                            ("xn", dr.parameters["x_next"])))
+    w_sl = _output_slice(dr, "w")
+    s_sl = _output_slice(dr, "slack")
+    blocks = []
+    for m in plan.members:
+        pb = m.declaration.mpc.policy_blocks
+        blocks.append("{" + ", ".join(f"{{{k}, {j}}}" for k, j in pb) + "}" if pb else "{{0, 0}}")
+    nblk = [len(m.declaration.mpc.policy_blocks) for m in plan.members]
+    decls = f"""
+/* ---- Algorithm 1's state: the time, the latest feasible plan, the transitions since */
+#define ALG_N {n}
+static {name}_real cand_v[ALG_N * {N}_NU], cand_M[ALG_N * ALG_N * {N}_NU * {N}_NX + 1];
+static {name}_real plan_v[ALG_N * {N}_NU], plan_M[ALG_N][ALG_N][{N}_NU * {N}_NX];
+static {name}_real hist_x[ALG_N + 1][{N}_NX], hist_u[ALG_N + 1][{N}_NU], hist_xn[ALG_N + 1][{N}_NX];
+static {name}_real w_hat[ALG_N][{N}_NX];
+static int have_plan = 0, plan_t = 0, plan_n = 0, n_hist = 0, n_w = 0, pending = 0;
+static long t_now = 0, model_mismatch = 0;
+static const int BLOCK_COUNT[ALG_N] = {{{", ".join(str(b) for b in nblk)}}};
+{"".join(f"static const int BLOCKS_{i}[][2] = {b};{chr(10)}" for i, b in enumerate(blocks))}static const int (*const BLOCKS[ALG_N])[2] = {{{", ".join(f"BLOCKS_{i}" for i in range(n))}}};
+
+int {rp}_qp_init(void);
+void {rp}_qp_reset(void);
+int {rp}_qp_solve(const {name}_real* p, {name}_real* z, {name}_real* g, {name}_real* obj, int* iters, int warm);
+#define {P}_NP {dr.n_p}
+#define {P}_NZ {dr.n_z}
+#define {P}_NG {dr.n_g}
+static const {name}_real {P}_LBZ[{P}_NZ] = {c_array(dr.lbz)};
+static const {name}_real {P}_UBZ[{P}_NZ] = {c_array(dr.ubz)};
+static const {name}_real {P}_LBG[{P}_NG] = {c_array(dr.lbg)};
+static const {name}_real {P}_UBG[{P}_NG] = {c_array(dr.ubg)};
+
+static {name}_real violation(const {name}_real* v, const {name}_real* lo, const {name}_real* hi, int n);
+
+/* the least-norm disturbance of the transition (x, u) -> xn; 0 with a mismatch when none is found */
+static void reconstruct(const {name}_real* x, const {name}_real* u, const {name}_real* xn, {name}_real* w) {{
+  static {name}_real p[{P}_NP], z[{P}_NZ], g[{P}_NG], gq[{P}_NG];
+  {name}_real obj, slack = 0;
+  int i, iters, flag;
+{packs}
+  flag = {rp}_qp_solve(p, z, gq, &obj, &iters, 1);
+  if (!(flag == 1 || flag == 2) && flag != -1) {{
+    {rp}_qp_reset();
+    flag = {rp}_qp_solve(p, z, gq, &obj, &iters, 0);
+  }}
+  if (flag == 1 || flag == 2) {{
+    arg[0] = z;
+    arg[1] = p;
+    res[0] = g;
+    {rp}_maps(arg, res, iwork, rwork, 0);
+  }}
+  if (!(flag == 1 || flag == 2) || violation(z, {P}_LBZ, {P}_UBZ, {P}_NZ) > RESIDUAL_TOL
+      || violation(g, {P}_LBG, {P}_UBG, {P}_NG) > RESIDUAL_TOL) {{
+    for (i = 0; i < {N}_NX; ++i) w[i] = 0;
+    ++model_mismatch;
+    return;
+  }}
+  for (i = 0; i < {N}_NX; ++i) {{
+    w[i] = z[{w_sl.start} + i];
+    slack += fabs(z[{s_sl.start} + i]);
+  }}
+  if (slack > 1e-7) ++model_mismatch;  /* the transition left the model: reported, w still used */
+}}
+
+long {name}_model_mismatches(void) {{ return model_mismatch; }}
+
+static void clear_algorithm1_state(void) {{
+  have_plan = plan_t = plan_n = n_hist = n_w = pending = 0;
+  t_now = 0;
+}}
+"""
+    cases = "\n".join(f"    case {m.label}: st = solve_{m.prefix}(in, z, u0, &f, &resid); nz = {m.declaration.n_z}; break;"
+                       for m in plan.members)
+    body = f"""  {{  /* Algorithm 1 */
+    int Nt = t_now <= ALG_N - 2 ? ALG_N - (int)t_now : 1, s, j, k, c, nz = 0, mi;
+    if (pending && n_hist > 0) memcpy(hist_xn[n_hist - 1], in->x, sizeof hist_xn[0]);  /* close the transition */
+    pending = 0;
+    st = {N}_FAILED;
+    switch (Nt) {{
+{cases}
+    }}
+    mi = Nt - 1;
+    for (i = 0; i < {N}_MEMBERS; ++i) out->member_status[i] = i == mi ? st : -1;
+    out->horizon = Nt;
+    out->nz = 0;
+    if (st == {N}_OK) {{  /* the new plan: ū, M_kj; the transitions start again */
+      memcpy(plan_v, cand_v, sizeof(cand_v[0]) * Nt * {N}_NU);
+      for (k = 0; k < BLOCK_COUNT[mi]; ++k)
+        memcpy(plan_M[BLOCKS[mi][k][0]][BLOCKS[mi][k][1]], cand_M + k * {N}_NU * {N}_NX, sizeof plan_M[0][0]);
+      have_plan = 1;
+      plan_t = (int)t_now;
+      plan_n = Nt;
+      n_hist = n_w = 0;
+      memcpy(out->u, u0, sizeof u0);
+      memcpy(out->z, z, sizeof(z[0]) * nz);
+      out->nz = nz;
+      out->objective = f;
+      out->primal_residual = resid;
+    }} else if (have_plan && (s = (int)t_now - plan_t) < plan_n) {{  /* the backup (4.15) */
+      while (n_w < s) {{
+        reconstruct(hist_x[n_w], hist_u[n_w], hist_xn[n_w], w_hat[n_w]);
+        ++n_w;
+      }}
+      for (i = 0; i < {N}_NU; ++i) out->u[i] = plan_v[s * {N}_NU + i];
+      for (j = 0; j < s; ++j)
+        for (i = 0; i < {N}_NU; ++i)
+          for (c = 0; c < {N}_NX; ++c) out->u[i] += plan_M[s][j][i + c * {N}_NU] * w_hat[j][c];
+      st = {N}_BACKUP;
+    }} else {{
+      memcpy(out->u, u_last, sizeof u_last);
+      if (st == {N}_OK) st = {N}_FAILED;
+    }}
+    if (n_hist < ALG_N + 1) {{
+      memcpy(hist_x[n_hist], in->x, sizeof hist_x[0]);
+      memcpy(hist_u[n_hist], out->u, sizeof hist_u[0]);
+      ++n_hist;
+      pending = 1;
+    }}
+    ++t_now;
+    if (st == {N}_OK || st == {N}_BACKUP) memcpy(u_last, out->u, sizeof u_last);
+    (void)best;
+    (void)infeasible;
+    return out->status = st;
+  }}"""
+    return decls, body
+
+
+def _output_slice(d, name: str) -> slice:
+    """The slice of z an output of ``d`` reads (the reconstruction's w and slack are variables)."""
+    import casadi as ca
+
+    expr = d.outputs[name]
+    idx = [int(np.flatnonzero(np.asarray(ca.DM(ca.jacobian(expr, d.z)))[i])[0]) for i in range(expr.shape[0])]
+    if idx != list(range(idx[0], idx[0] + len(idx))):
+        raise ValueError(f"output {name!r} is not a contiguous slice of z")
+    return slice(idx[0], idx[-1] + 1)

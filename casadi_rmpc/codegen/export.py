@@ -78,16 +78,19 @@ def export_members(what):
     if isinstance(what, SolverBank):
         decls, labels = [s.declaration for s in what.solvers], list(what.labels)
     elif isinstance(what, DeclarationBank):
-        if "4.8" in what.selection:
-            raise CodegenUnsupportedError("Algorithm 1's shrinking horizon (4.8) with its backup policy (4.15) is not "
-                                          "exported yet; export its members one at a time, or a (3.9) bank")
         decls, labels = list(what.declarations), list(what.labels)
+        if "4.8" in what.selection:
+            return _checked_members(decls, labels, "shrinking")
     elif isinstance(what, (list, tuple)):
         decls, labels = list(what), list(range(1, len(what) + 1))
     elif hasattr(what, "declaration") and not isinstance(what, Declaration):
         decls, labels = [what.declaration], [1]
     else:
         decls, labels = [what], [1]
+    return _checked_members(decls, labels, "cheapest" if len(decls) > 1 else "single")
+
+
+def _checked_members(decls, labels, rule):
     if not decls:
         raise InvalidArgumentError("export needs at least one declaration")
     for d in decls:
@@ -109,12 +112,14 @@ def export_members(what):
         raise InvalidArgumentError("the members of an exported bank must share nx and nu")
     if not all(isinstance(lab, (int, np.integer)) for lab in labels):
         labels = list(range(1, len(decls) + 1))
-    return decls, [int(lab) for lab in labels], ("cheapest" if len(decls) > 1 else "single")
+    if rule == "shrinking" and labels != list(range(1, len(decls) + 1)):
+        raise InvalidArgumentError("Algorithm 1's bank must hold N_t = 1..N in order")
+    return decls, [int(lab) for lab in labels], rule
 
 
 def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", states=None, reference=None,
            residual_tol: float = 1e-6, feasibility_cuts: int = 64, learner=None, learner_parameter: str = "theta_offsets",
-           trace=None, records=None, force: bool = False) -> Path:
+           trace=None, records=None, reconstruction=None, force: bool = False) -> Path:
     """Write the self-contained folder of ``what`` (see the module docstring) and return it.
 
     ``states``: states recorded into the example (default: 50 uniform in [-1, 1]^nx); ``reference``:
@@ -136,6 +141,12 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     learns from the last transition, solves at the recorded state and checks the input against the
     Python controller's on the same data.
 
+    Algorithm 1 (its ``DeclarationBank``, selection (4.8)) needs ``reconstruction``: the
+    ``formulations.disturbance_reconstruction`` of its system and W, whose least-norm disturbance
+    the backup (4.15) applies the stored policy to (``ShrinkingHorizonController(...,
+    reconstruction=...)`` in Python); ``states`` are then a sequence, the controller's
+    measurements in order, and the example replays them.
+
     An ``RTIScheme`` (a nonlinear MPC) exports its real-time iteration instead
     (``codegen.export_rti``; ``records``: ``RTISolver.record``'s samples for its example). A folder that holds the
     export of another declaration is refused (``ArtifactMismatchError``) unless ``force``."""
@@ -153,8 +164,12 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         raise InvalidArgumentError("an export with a learner replays a closed loop: pass trace=(X, U)")
     if backend == "qrqp" and len(decls) > 1:
         raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
+    if rule == "shrinking" and not isinstance(reconstruction, Declaration):
+        raise InvalidArgumentError("Algorithm 1's export needs reconstruction=formulations.disturbance_reconstruction("
+                                   "system, W): the disturbances its backup (4.15) feeds the stored policy")
     name = C.c_name(name or decls[-1].name)
-    digest = _export_hash(decls, labels, backend, residual_tol, feasibility_cuts)
+    digest = _export_hash(decls + ([reconstruction] if rule == "shrinking" else []), labels + [0] * (rule == "shrinking"),
+                          backend, residual_tol, feasibility_cuts)
     if learner_plan is not None:  # the learner's data and the trace are part of what the folder holds
         import hashlib
 
@@ -179,6 +194,9 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
                    for i, (d, lab) in enumerate(zip(decls, labels))]
         plan = C.ExportPlan(name, members, backend, rule, float(residual_tol), learner_plan)
         files = [f"{name}.c"]
+        if rule == "shrinking":
+            plan.reconstruction = C.Member(reconstruction, f"{name}_rec", 0, {})
+            files += _write_reconstruction(plan, tmp, digest)
         if learner_plan is not None:
             C.write(tmp, {f"{name}_learner.c": C.learner_source(plan, learner_plan)})
             files.append(f"{name}_learner.c")
@@ -266,6 +284,19 @@ def _generate(functions, c_file: Path, config: str) -> None:
     c_file.write_text(_PRAGMA + f'#include "{config}"\n' + c_file.read_text())
 
 
+def _write_reconstruction(plan, folder: Path, digest: str) -> list:
+    """Algorithm 1's disturbance reconstruction: its maps (z, p -> g) and its DAQP solver."""
+    m = plan.reconstruction
+    d, pre = m.declaration, m.prefix
+    z, ps = ca.SX.sym("z", d.n_z), ca.SX.sym("p", d.n_p)
+    maps = ca.Function(f"{pre}_maps", [z, ps], [ca.Function("o", [d.z, d.p], [d.g])(z, ps)], ["z", "p"], ["g"])
+    m.maps_sizes.update({k: int(getattr(maps, f"sz_{k}")()) for k in ("arg", "res", "iw", "w")})
+    _generate([maps], folder / f"{pre}_maps.c", f"{plan.name}_config.h")
+    (folder / f"{pre}_qp.c").write_text(warm_source(d, f"{pre}_qp", f"{pre}_qp_library_hash", digest, include="daqp/",
+                                                    preamble='#include "daqp/rmpc_names.h"\n'))
+    return [f"{pre}_maps.c", f"{pre}_qp.c"]
+
+
 def _write_member(plan, m, folder: Path, digest: str) -> list:
     """The member's maps (CasADi: z, p -> g, u0, f) and its QP solver; the .c files written."""
     d, pre = m.declaration, m.prefix
@@ -273,6 +304,9 @@ def _write_member(plan, m, folder: Path, digest: str) -> list:
     outs = ca.Function("o", [d.z, d.p], [d.g, d.outputs[d.mpc.input_output], d.f])(z, ps)
     maps = ca.Function(f"{pre}_maps", [z, ps], outs, ["z", "p"], ["g", "u0", "f"])
     functions = [maps]
+    if plan.rule == "shrinking":  # the plan's ū and M_kj, for the backup (4.15)
+        pol = ca.Function("o", [d.z, d.p], [d.outputs["v"], d.outputs.get("M", ca.SX(0, 1))])(z, ps)
+        functions.append(ca.Function(f"{pre}_policy", [z, ps], pol, ["z", "p"], ["v", "M"]))
     if plan.backend == "qrqp":
         qp = ca.qpsol(f"{pre}_qrqp", "qrqp", {"x": d.z, "p": d.p, "f": definite_cost(d), "g": d.g}, _QRQP)
         p = ca.MX.sym("p", d.n_p)
@@ -337,25 +371,44 @@ def _static_memory(plan) -> dict:
     return {"bytes": nbytes, "text": text}
 
 
-def _reference(plan, build_dir: Path):
+def _reference(plan, build_dir: Path, interpreted: bool = False):
     """The Python solver the example must reproduce: for DAQP the real-time backend of the same
     declarations (``compile_solver``: the same C and the same working-set sequence, so the inputs
-    agree to rounding), for qrqp the interpreted QPSolver; no fallback in either, as in C."""
+    agree to rounding), for qrqp the interpreted QPSolver; no fallback in either, as in C.
+    Algorithm 1: ``ShrinkingHorizonController`` on them with the same reconstruction."""
+    from ..runtime.shrinking import ShrinkingHorizonController
     from ..solvers.bank import SolverBank
     from ..solvers.qp import QPSolver
     from .warm import compile_solver
 
-    decls = [m.declaration for m in plan.members]
-    if plan.backend == "daqp":
-        solvers = [compile_solver(d, build_dir, fallback=None) for d in decls]
-        for s in solvers:
+    def make(d):
+        if plan.backend == "daqp" and not interpreted:
+            s = compile_solver(d, build_dir, fallback=None)
             s.reset()
-    else:
-        solvers = [QPSolver(d, fallback=None) for d in decls]
+            return s
+        return QPSolver(d, fallback=None)
+
+    solvers = [make(m.declaration) for m in plan.members]
+    if plan.rule == "shrinking":
+        return ShrinkingHorizonController(solvers, None, None, reconstruction=make(plan.reconstruction.declaration))
     return SolverBank(solvers, [m.label for m in plan.members])
 
 
-def _record(ref, xs, labels, nu, params=None):
+def _record(ref, xs, labels, nu, params=None, starts=frozenset({0})):
+    from ..runtime.protocols import Source
+    from ..runtime.shrinking import ShrinkingHorizonController
+
+    if isinstance(ref, ShrinkingHorizonController):  # sequences: the controller's own steps
+        steps = []
+        for i, x in enumerate(xs):
+            if i in starts:  # a new episode: as <name>_reset() in C, the working sets too
+                ref.reset()
+                for s in ref.solvers + [ref.reconstruction]:
+                    getattr(s, "reset", lambda: None)()
+            steps.append(ref(x))
+        oks = [(1 if s.source is Source.SOLVER else 5) if np.all(np.isfinite(s.u)) else 0 for s in steps]
+        us = [np.asarray(s.u, float) if o else np.zeros(nu) for s, o in zip(steps, oks)]
+        return np.array(oks), np.array(us), np.array([int(s.horizon) if o else 0 for s, o in zip(steps, oks)])
     oks, us, hs = [], [], []
     for i, x in enumerate(xs):
         sol = ref.solve(x, **(params[i] if params is not None else {}))
@@ -389,25 +442,25 @@ def _learned_parameters(plan, learner, trace):
 def _write_example(plan, folder: Path, states, reference, build_dir: Path, learner=None, trace=None) -> dict:
     """example_data.h and example_main.c; returns how far the interpreted (cold) solvers' inputs
     are from the recorded ones (DAQP's tolerance: warm and cold active sets may stop apart)."""
-    from ..solvers.bank import SolverBank
-    from ..solvers.qp import QPSolver
-
     d = plan.first
     labels = [m.label for m in plan.members]
-    params, applied = None, None
+    params, applied, starts = None, None, frozenset({0})
     if learner is not None:
         xs, applied, params = _learned_parameters(plan, learner, trace)
+    elif plan.rule == "shrinking" and states is not None and (np.ndim(states) == 3 or isinstance(states, list)):
+        episodes = [np.atleast_2d(np.asarray(e, float)) for e in states]  # Algorithm 1: episodes of measurements
+        starts = frozenset(np.cumsum([0] + [len(e) for e in episodes[:-1]]).tolist())
+        xs = np.vstack(episodes)
     else:
         xs = (np.random.default_rng(0).uniform(-1, 1, (50, d.nx)) if states is None
               else np.atleast_2d(np.asarray(states, float)))
-    oks, us, hs = _record(reference or _reference(plan, build_dir), xs, labels, d.nu, params)
-    C.write(folder, {"example_data.h": C.example_data(plan, xs, oks, us, hs, applied),
+    oks, us, hs = _record(reference or _reference(plan, build_dir), xs, labels, d.nu, params, starts)
+    C.write(folder, {"example_data.h": C.example_data(plan, xs, oks, us, hs, applied, starts if len(starts) > 1 else None),
                      "example_main.c": C.example_main(plan)})
     if reference is not None or plan.backend != "daqp":
         return {}
-    cold = SolverBank([QPSolver(m.declaration, fallback=None) for m in plan.members], labels)
-    oks_c, us_c, _ = _record(cold, xs, labels, d.nu, params)
-    both = (oks == 1) & (oks_c == 1)
+    oks_c, us_c, _ = _record(_reference(plan, build_dir, interpreted=True), xs, labels, d.nu, params, starts)
+    both = (oks > 0) & (oks_c > 0)
     return {"interpreted_status_mismatches": int(np.sum(oks != oks_c)),
             "interpreted_max_abs_diff": float(np.max(np.abs(us[both] - us_c[both]), initial=0.0))}
 

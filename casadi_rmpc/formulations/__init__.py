@@ -12,6 +12,7 @@ from .optimized_tightening import (Algorithm1MPC, TighteningBounds, algorithm1, 
                                    tightening_bounds)
 from .polytopic_tube import polytopic_tube_mpc
 from .problem import Problem
+from .reconstruction import disturbance_reconstruction
 from .rigid_tube import RigidTubeSets, rigid_tube_mpc, rigid_tube_sets
 from .safety_filter import safety_filter
 from .stochastic import constraint_tightening_smpc, stochastic_mpc
@@ -19,7 +20,7 @@ from .ellipsoidal_tube import ellipsoidal_tube_mpc, ellipsoidal_tube_terminal_se
 from .shrinking_tube import shrinking_tube_mpc, shrinking_tube_offsets
 from .simple_lpv import SimpleRobustMPC, net_additive_bound, simple_robust_mpc, terminal_cost_matrix
 
-__all__ = ["Declaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank",
+__all__ = ["Declaration", "ProblemKind", "MPCInterface", "DeclarationBuilder", "DeclarationBank", "disturbance_reconstruction",
            "Problem", "nominal_mpc", "shrinking_tube_mpc",
            "shrinking_tube_offsets", "rigid_tube_mpc", "rigid_tube_sets", "RigidTubeSets", "safety_filter", "stochastic_mpc", "constraint_tightening_smpc", "ellipsoidal_tube_mpc", "ellipsoidal_tube_terminal_set",
            "disturbance_feedback_mpc", "simple_robust_mpc", "SimpleRobustMPC", "net_additive_bound",

@@ -47,11 +47,16 @@ class ShrinkingHorizonController:
     ``log`` records, per step, N_t, the status and whether the backup was used.
     """
 
-    def __init__(self, solvers, system, W, N: int | None = None, mismatch_tol: float = 1e-7):
+    def __init__(self, solvers, system, W, N: int | None = None, mismatch_tol: float = 1e-7,
+                 reconstruction=None):
         self.solvers = list(solvers)
         self.N = len(self.solvers) if N is None else int(N)
         self.system, self.W = system, W
         self.mismatch_tol = mismatch_tol
+        #: None: the LP of ``learning.consistent_disturbance`` (some consistent w, the LP solver's
+        #: vertex); a solver of ``formulations.disturbance_reconstruction``: its unique least-norm w
+        #: (what an exported controller computes on the target)
+        self.reconstruction = reconstruction
         self.reset()
 
     def reset(self) -> None:
@@ -96,7 +101,8 @@ class ShrinkingHorizonController:
         return step
 
     def _store_plan(self, sol, Nt) -> None:
-        v, Ms = decode_policy(sol, self.solvers[Nt - 1].declaration, self.system.nu, self.system.nx)
+        d = self.solvers[Nt - 1].declaration
+        v, Ms = decode_policy(sol, d, d.nu, d.nx)
         self._plan = (self.t, v, Ms, Nt)
         self._history, self._w_hat = [], []
 
@@ -110,10 +116,18 @@ class ShrinkingHorizonController:
             return None
         while len(self._w_hat) < s:  # reconstruct the disturbances of the transitions since t_f
             xj, uj, xn = self._history[len(self._w_hat)]
-            w, resid = consistent_disturbance(self.system, self.W, xj, uj, xn)
+            w, resid = self._reconstruct(xj, uj, xn)
             self.model_mismatch += int(resid > self.mismatch_tol)
             self._w_hat.append(w)
         u = v[s].copy()
         for j in range(s):
             u += Ms[(s, j)] @ self._w_hat[j]
         return u
+
+    def _reconstruct(self, x, u, x_next):
+        if self.reconstruction is None:
+            return consistent_disturbance(self.system, self.W, x, u, x_next)
+        sol = self.reconstruction.solve(None, x_prev=x, u_prev=u, x_next=x_next)
+        if not sol.success:
+            return np.zeros(len(x)), float("inf")
+        return np.asarray(sol.plan["w"], float), float(np.abs(sol.plan["slack"]).sum())
