@@ -858,8 +858,6 @@ def shrinking_source(plan: ExportPlan) -> tuple[str, str]:
     ShrinkingHorizonController`` with that reconstruction."""
     name, N = plan.name, plan.N
     n = len(plan.members)
-    d0 = plan.first
-    nx, nu = d0.nx, d0.nu
     rec = plan.reconstruction
     dr = rec.declaration
     rp = rec.prefix

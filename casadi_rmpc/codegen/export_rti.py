@@ -20,7 +20,6 @@ feedback, and checks u_0 (1e-7) and the time of each phase. Status codes as ``co
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
