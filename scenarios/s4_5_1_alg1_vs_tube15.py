@@ -114,9 +114,17 @@ def export_controllers() -> dict:
     disturbances reconstructed by the least-norm QP (formulations.disturbance_reconstruction).
     The example replays 100 episodes of 6 measurements: a start near the origin, then states that
     follow a contraction or jump anywhere in ±9, so that the backup runs (36 of 600 steps)."""
+    import tempfile
+
+    from casadi_rmpc.codegen import compile_solver
     from casadi_rmpc.formulations import disturbance_reconstruction
+    from casadi_rmpc.runtime import ShrinkingHorizonController
 
     prob, alg, _, _ = _lpv.alg1(N)
+    build = tempfile.mkdtemp(prefix="alg1_solvers_")  # the controller's compiled solvers: the example's reference
+    ctl = ShrinkingHorizonController([compile_solver(d, build, fallback=None) for d in alg.declarations], prob.system,
+                                     prob.W, reconstruction=compile_solver(disturbance_reconstruction(prob.system, prob.W),
+                                                                           build, fallback=None))
     rng = stream(0, "export_episodes")
     episodes = []
     for _ in range(100):
@@ -124,5 +132,4 @@ def export_controllers() -> dict:
         for _ in range(5):
             ep.append(rng.uniform(-9, 9, 2) if rng.random() < 0.5 else 0.8 * ep[-1] + rng.normal(0, 0.3, 2))
         episodes.append(np.array(ep))
-    return {"alg1_N3": {"what": alg.bank, "reconstruction": disturbance_reconstruction(prob.system, prob.W),
-                        "states": episodes}}
+    return {"alg1_N3": {"what": ctl, "states": episodes}}

@@ -227,8 +227,10 @@ def test_algorithm1_exports_with_its_backup(sources, out):
     """Algorithm 1 in C: (4.8), and on infeasibility the backup (4.15) of the stored plan with the
     least-norm reconstructed disturbances; the same inputs, sources and horizons as the Python
     ShrinkingHorizonController with that reconstruction, over episodes where the backup runs."""
+    from casadi_rmpc.codegen import compile_solver
     from casadi_rmpc.formulations import algorithm1, disturbance_reconstruction
     from casadi_rmpc.formulations.problems import K_CH4, p2_54
+    from casadi_rmpc.runtime import ShrinkingHorizonController
 
     q = p2_54()
     a = algorithm1(q.system, K_CH4, q.W, q.X, q.U, N=3, Q=q.Q, R=q.R)
@@ -241,7 +243,11 @@ def test_algorithm1_exports_with_its_backup(sources, out):
         episodes.append(np.array(ep))
     with pytest.raises(InvalidArgumentError, match="reconstruction"):
         export(a.bank, out, "alg1", states=episodes)
-    folder = export(a.bank, out, "alg1", states=episodes, reconstruction=disturbance_reconstruction(q.system, q.W))
+    build = out / "alg1_solvers"
+    ctl = ShrinkingHorizonController([compile_solver(d, build, fallback=None) for d in a.declarations], q.system, q.W,
+                                     reconstruction=compile_solver(disturbance_reconstruction(q.system, q.W), build,
+                                                                   fallback=None))
+    folder = export(ctl, out, "alg1", states=episodes)
     data = (folder / "example_data.h").read_text()
     expected = data.split("EXAMPLE_OK[EXAMPLE_CASES] = {")[1].split("}")[0].split(",")
     assert sum(int(v) == 5 for v in expected) > 0  # the backup runs

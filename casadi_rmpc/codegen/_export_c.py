@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import DimensionError
+
 _INF = 1e300  # a bound of ±inf in the certificate's constants
 
 
@@ -76,7 +78,7 @@ class ExportPlan:
                 cn = c_name(n)
                 size = sl.stop - sl.start
                 if cn in seen and seen[cn][0] != size:
-                    raise ValueError(f"parameter {n!r} has size {seen[cn][0]} in one member and {size} in another")
+                    raise DimensionError(f"parameter {n!r} has size {seen[cn][0]} in one member and {size} in another")
                 seen.setdefault(cn, (size, np.asarray(default, float).ravel()))
         return [(n, s, dft) for n, (s, dft) in seen.items()]
 
@@ -997,5 +999,5 @@ def _output_slice(d, name: str) -> slice:
     expr = d.outputs[name]
     idx = [int(np.flatnonzero(np.asarray(ca.DM(ca.jacobian(expr, d.z)))[i])[0]) for i in range(expr.shape[0])]
     if idx != list(range(idx[0], idx[0] + len(idx))):
-        raise ValueError(f"output {name!r} is not a contiguous slice of z")
+        raise DimensionError(f"output {name!r} is not a contiguous slice of z")
     return slice(idx[0], idx[-1] + 1)

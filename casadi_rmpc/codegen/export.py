@@ -75,6 +75,9 @@ def export_members(what):
 
     if isinstance(what, RTIScheme):
         return [what.declaration], [1], "rti"
+    if _is_controller(what):  # Algorithm 1's controller: its solvers' declarations, N_t = 1..N
+        return _checked_members([s.declaration for s in what.solvers], list(range(1, len(what.solvers) + 1)),
+                                "shrinking")
     if isinstance(what, SolverBank):
         decls, labels = [s.declaration for s in what.solvers], list(what.labels)
     elif isinstance(what, DeclarationBank):
@@ -119,7 +122,7 @@ def _checked_members(decls, labels, rule):
 
 def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", states=None, reference=None,
            residual_tol: float = 1e-6, feasibility_cuts: int = 64, learner=None, learner_parameter: str = "theta_offsets",
-           trace=None, records=None, reconstruction=None, force: bool = False) -> Path:
+           trace=None, records=None, force: bool = False) -> Path:
     """Write the self-contained folder of ``what`` (see the module docstring) and return it.
 
     ``states``: states recorded into the example (default: 50 uniform in [-1, 1]^nx); ``reference``:
@@ -129,7 +132,7 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     how far the interpreted, cold-started solvers' inputs are from those (DAQP's tolerance).
 
     ``feasibility_cuts``: per member, that many supporting half-spaces c'x <= h(c) of its feasible
-    set of states (``solvers.roa.support_roa``: one LP each, offline; h inflated by 1e-6 (1 + |h|)
+    set of states (``solvers.roa.support_roa``: one LP each, offline; h inflated by 1e-6 (1 + abs(h))
     for the LP's tolerance), so a state outside is reported infeasible without a solve (infeasibility
     detection is a bank's slowest step). They hold for the declared defaults of the other
     parameters; a step with other values solves every member. 0: none.
@@ -141,11 +144,11 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     learns from the last transition, solves at the recorded state and checks the input against the
     Python controller's on the same data.
 
-    Algorithm 1 (its ``DeclarationBank``, selection (4.8)) needs ``reconstruction``: the
-    ``formulations.disturbance_reconstruction`` of its system and W, whose least-norm disturbance
-    the backup (4.15) applies the stored policy to (``ShrinkingHorizonController(...,
-    reconstruction=...)`` in Python); ``states`` are then a sequence, the controller's
-    measurements in order, and the example replays them.
+    Algorithm 1 exports as its controller, ``ShrinkingHorizonController(solvers, system, W,
+    reconstruction=solver)`` with a solver of ``formulations.disturbance_reconstruction``, whose
+    least-norm disturbance the backup (4.15) feeds the stored policy; the controller is also the
+    example's reference (built on ``compile_solver``'s solvers, the C walks its working sets).
+    ``states`` are then episodes (a list of measurement sequences), replayed in order.
 
     An ``RTIScheme`` (a nonlinear MPC) exports its real-time iteration instead
     (``codegen.export_rti``; ``records``: ``RTISolver.record``'s samples for its example). A folder that holds the
@@ -164,9 +167,15 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         raise InvalidArgumentError("an export with a learner replays a closed loop: pass trace=(X, U)")
     if backend == "qrqp" and len(decls) > 1:
         raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
-    if rule == "shrinking" and not isinstance(reconstruction, Declaration):
-        raise InvalidArgumentError("Algorithm 1's export needs reconstruction=formulations.disturbance_reconstruction("
-                                   "system, W): the disturbances its backup (4.15) feeds the stored policy")
+    if rule == "shrinking":
+        ctl = what if _is_controller(what) else reference
+        rec = getattr(getattr(ctl, "reconstruction", None), "declaration", None)
+        if not _is_controller(ctl) or not isinstance(rec, Declaration):
+            raise InvalidArgumentError(
+                "Algorithm 1 exports as its controller: ShrinkingHorizonController(solvers, system, W, "
+                "reconstruction=a solver of formulations.disturbance_reconstruction(system, W)), whose least-norm "
+                "disturbances its backup (4.15) feeds the stored policy; pass it as what (or as reference)")
+        reference, reconstruction = ctl, rec
     name = C.c_name(name or decls[-1].name)
     digest = _export_hash(decls + ([reconstruction] if rule == "shrinking" else []), labels + [0] * (rule == "shrinking"),
                           backend, residual_tol, feasibility_cuts)
@@ -375,8 +384,8 @@ def _reference(plan, build_dir: Path, interpreted: bool = False):
     """The Python solver the example must reproduce: for DAQP the real-time backend of the same
     declarations (``compile_solver``: the same C and the same working-set sequence, so the inputs
     agree to rounding), for qrqp the interpreted QPSolver; no fallback in either, as in C.
-    Algorithm 1: ``ShrinkingHorizonController`` on them with the same reconstruction."""
-    from ..runtime.shrinking import ShrinkingHorizonController
+    (Algorithm 1's reference is its controller, given to ``export``: a runtime object, above
+    this layer.)"""
     from ..solvers.bank import SolverBank
     from ..solvers.qp import QPSolver
     from .warm import compile_solver
@@ -388,17 +397,17 @@ def _reference(plan, build_dir: Path, interpreted: bool = False):
             return s
         return QPSolver(d, fallback=None)
 
-    solvers = [make(m.declaration) for m in plan.members]
-    if plan.rule == "shrinking":
-        return ShrinkingHorizonController(solvers, None, None, reconstruction=make(plan.reconstruction.declaration))
-    return SolverBank(solvers, [m.label for m in plan.members])
+    return SolverBank([make(m.declaration) for m in plan.members], [m.label for m in plan.members])
+
+
+def _is_controller(ref) -> bool:
+    """A receding-horizon controller (Algorithm 1's ``ShrinkingHorizonController``): called per
+    measurement, returns Steps, keeps its own state."""
+    return callable(ref) and hasattr(ref, "horizon") and hasattr(ref, "reset") and hasattr(ref, "solvers")
 
 
 def _record(ref, xs, labels, nu, params=None, starts=frozenset({0})):
-    from ..runtime.protocols import Source
-    from ..runtime.shrinking import ShrinkingHorizonController
-
-    if isinstance(ref, ShrinkingHorizonController):  # sequences: the controller's own steps
+    if _is_controller(ref):  # sequences: the controller's own steps
         steps = []
         for i, x in enumerate(xs):
             if i in starts:  # a new episode: as <name>_reset() in C, the working sets too
@@ -406,7 +415,7 @@ def _record(ref, xs, labels, nu, params=None, starts=frozenset({0})):
                 for s in ref.solvers + [ref.reconstruction]:
                     getattr(s, "reset", lambda: None)()
             steps.append(ref(x))
-        oks = [(1 if s.source is Source.SOLVER else 5) if np.all(np.isfinite(s.u)) else 0 for s in steps]
+        oks = [(1 if s.source == "solver" else 5) if np.all(np.isfinite(s.u)) else 0 for s in steps]
         us = [np.asarray(s.u, float) if o else np.zeros(nu) for s, o in zip(steps, oks)]
         return np.array(oks), np.array(us), np.array([int(s.horizon) if o else 0 for s, o in zip(steps, oks)])
     oks, us, hs = [], [], []
