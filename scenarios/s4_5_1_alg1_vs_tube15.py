@@ -112,8 +112,7 @@ def codegen_declarations() -> dict:
 def export_controllers() -> dict:
     """`casadi-rmpc export`: Algorithm 1 whole, (4.8) and the backup (4.15) in C, its
     disturbances reconstructed by the least-norm QP (formulations.disturbance_reconstruction).
-    The example replays 100 episodes of 6 measurements: a start near the origin, then states that
-    follow a contraction or jump anywhere in ±9, so that the backup runs (36 of 600 steps)."""
+    The example replays ``export_episodes(100)``, in which the backup runs."""
     import tempfile
 
     from casadi_rmpc.codegen import compile_solver
@@ -125,11 +124,17 @@ def export_controllers() -> dict:
     ctl = ShrinkingHorizonController([compile_solver(d, build, fallback=None) for d in alg.declarations], prob.system,
                                      prob.W, reconstruction=compile_solver(disturbance_reconstruction(prob.system, prob.W),
                                                                            build, fallback=None))
-    rng = stream(0, "export_episodes")
+    return {"alg1_N3": {"what": ctl, "states": export_episodes(100)}}
+
+
+def export_episodes(n: int, seed: int = 0) -> list:
+    """n episodes of 6 measurements: a start in ±2, then states that follow a contraction or jump
+    anywhere in ±9 (each with probability 1/2), so that some leave every horizon's feasible set."""
+    rng = stream(seed, "export_episodes")
     episodes = []
-    for _ in range(100):
+    for _ in range(n):
         ep = [rng.uniform(-2, 2, 2)]
         for _ in range(5):
             ep.append(rng.uniform(-9, 9, 2) if rng.random() < 0.5 else 0.8 * ep[-1] + rng.normal(0, 0.3, 2))
         episodes.append(np.array(ep))
-    return {"alg1_N3": {"what": ctl, "states": episodes}}
+    return episodes

@@ -234,13 +234,9 @@ def test_algorithm1_exports_with_its_backup(sources, out):
 
     q = p2_54()
     a = algorithm1(q.system, K_CH4, q.W, q.X, q.U, N=3, Q=q.Q, R=q.R)
-    rng = np.random.default_rng(3)
-    episodes = []
-    for _ in range(60):
-        ep = [rng.uniform(-2, 2, 2)]
-        for _ in range(5):
-            ep.append(rng.uniform(-9, 9, 2) if rng.random() < 0.5 else 0.8 * ep[-1] + rng.normal(0, 0.3, 2))
-        episodes.append(np.array(ep))
+    from casadi_rmpc.scenarios.s4_5_1_alg1_vs_tube15 import export_episodes
+
+    episodes = export_episodes(60, seed=3)
     with pytest.raises(InvalidArgumentError, match="reconstruction"):
         export(a.bank, out, "alg1", states=episodes)
     build = out / "alg1_solvers"

@@ -485,21 +485,10 @@ static const int EXAMPLE_H[EXAMPLE_CASES] = {{{", ".join(str(int(h)) for h in ho
 """
 
 
-def example_main(plan: ExportPlan) -> str:
-    N, name = plan.N, plan.name
-    return f"""/* Example: solve the recorded states, check the inputs against Python's, time the step, print one
- * JSON line. Exit 0 when every status and input matches (1e-7; EXAMPLE_TOL in a float build).
- * Built with -DCOUNT_ALLOCATIONS and -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc it counts the
- * heap allocations made after init (there are none: the memory is static). */
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-
-#include "{name}.h"
-#include "example_data.h"
-
-#ifndef EXAMPLE_TOL
+def example_prelude(N: str) -> str:
+    """What every exported example shares: its tolerance, the heap-allocation counter (with
+    -DCOUNT_ALLOCATIONS and ld's --wrap), a monotonic clock and the sort of the timings."""
+    return f"""#ifndef EXAMPLE_TOL
 #ifdef {N}_SINGLE_PRECISION
 #define EXAMPLE_TOL 1e30 /* float: reported, not checked */
 #else
@@ -530,7 +519,24 @@ static int cmp(const void* a, const void* b) {{
   return (x > y) - (x < y);
 }}
 
-int main(void) {{
+"""
+
+
+def example_main(plan: ExportPlan) -> str:
+    N, name = plan.N, plan.name
+    return f"""/* Example: solve the recorded states, check the inputs against Python's, time the step, print one
+ * JSON line. Exit 0 when every status and input matches (1e-7; EXAMPLE_TOL in a float build).
+ * Built with -DCOUNT_ALLOCATIONS and -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc it counts the
+ * heap allocations made after init (there are none: the memory is static). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "{name}.h"
+#include "example_data.h"
+
+{example_prelude(N)}int main(void) {{
   {name}_inputs in;
   {name}_outputs out;
   static double times[EXAMPLE_CASES * EXAMPLE_REPEATS], times_ok[EXAMPLE_CASES * EXAMPLE_REPEATS];
