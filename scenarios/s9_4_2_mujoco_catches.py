@@ -11,6 +11,13 @@
 5. Roll-outs through ``run_campaign`` (``casadi_rmpc.algorithms.kendama``): per n and per variant, the same
    seeds (initial states, perturbations and camera noise shared across n: a paired comparison).
 
+Supports: ``ch7``, the Ch. 7 estimate (7.23) from n samples (ours), for every variant; ``author``,
+the construction of the author's public code (``learning.author_support``: the first n - 2
+samples of one 20 000-sample record plus the record's extremes, bootstrap bounds ± 3.08 σ), for
+the end-to-end variants. Per n, each case is paired with the smallest n (McNemar's exact test on
+the roll-outs that differ), and reports V̂(n), the tightened input box Ū (9.9b) and the commanded
+relative z velocity at T: why the rate moves, or does not.
+
 Variants: the start (``end_to_end``: swing-up and catch in one MuJoCo episode; ``post_swingup``:
 the author's simulation's random post-swing-up state) x the catch (``text``: e measured from the
 cup's target site, the cup stops after T, as the author's simulation; ``soft``: ours, e measured
@@ -29,7 +36,7 @@ from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.learning import confidence_support
+from casadi_rmpc.learning import author_support, confidence_support
 from casadi_rmpc.experiments.montecarlo import rate, run_campaign
 from casadi_rmpc.experiments.seeds import seed_sequence, stream
 from casadi_rmpc.plants import Camera, CupBallPlant
@@ -45,6 +52,7 @@ SUMMARY = "§9.4.2: output-feedback tube MPC catches in MuJoCo, catch rate vs no
 CLAIMS = (
     Claim("text_rate_at_n_max", "Fig. 9.4: 68.3% of 1000 roll-outs catch at n = 2000 (the text's configuration reaches it)", "claims/goal_text_rate_at_n_max"),
     Claim("rate_rises_with_n", "Fig. 9.4: the catch rate rises with n (46.9% at n = 50), beyond the intervals", "claims/rate_rises_with_n"),
+    Claim("rate_rises_with_n_author", "with the author's V̂(n) construction the catch rate rises from the smallest to the largest n beyond the intervals, paired test significant", "claims/rate_rises_with_n_author"),
     Claim("beats_author_simulation", "more than the author's own simulation (42.3%) on the author's criterion after the swing-up", "claims/beats_author_simulation"),
     Claim("no_campaign_crash", "every roll-out of the campaign completes and is counted", "claims/no_campaign_crash", kind="guarantee"),
 )
@@ -55,13 +63,21 @@ TEXT_RATES = {50: 0.469, 2000: 0.683}
 AUTHOR_SIM_RATE = 0.423  # the author's simulation, unmodified, on MuJoCo 4.0.1 (issue 13), post-swing-up start
 VARIANTS = (("end_to_end", "text"), ("end_to_end", "soft"), ("post_swingup", "text"), ("post_swingup", "soft"))
 PRIMARY = "end_to_end/text"
-CALIBRATION_SWINGUPS = 100
+#: the author's construction runs on the end-to-end variants (its record: one set of 20 000 samples)
+AUTHOR_VARIANTS = (("end_to_end", "text"), ("end_to_end", "soft"))
+AUTHOR_RECORD = 20_000
+#: Fig. 9.2's E_tr is the bounding box of m calibration swing-ups; a new swing-up's e_0 leaves it
+#: with probability at most 2d / (m + 1) (d = 2 coordinates, each outside its sample range with
+#: probability <= 2 / (m + 1), distribution-free): m = 399 bounds Def. 9.1's e_0 failures by 1 %
+CALIBRATION_SWINGUPS = 399
 CHOICES = {
     "model": "(9.4) with A = I, B = dt I, dt = 0.01 s; u = cup velocity - the ball's predicted mean velocity over "
              "the step (free fall from its velocity at the catch's start, Assumption 9.3); W = {0} ((9.18) ignores it)",
     "gains": "K = -29.65 I, L = diag(0.25, 0.267) (the author's simulation; the text leaves them open)",
     "weights": "(9.18): Q = 500 I, R = 0.4 I, |u| <= 8 m/s, T = 25; terminal ē_T = 0 (its cost is then zero)",
-    "E_tr": "bounding box of e at i = N over 100 calibration swing-ups with TVLQR (Fig. 9.2's procedure); "
+    "E_tr": f"bounding box of e at i = N over {CALIBRATION_SWINGUPS} calibration swing-ups with TVLQR (Fig. 9.2's "
+            "procedure; the text's count is open: with m swing-ups a new e_0 leaves the box with probability "
+            "<= 4 / (m + 1), 1 % here); "
             "post_swingup: the author's initial-error box [-0.3492, -0.3158] x [-0.2457, -0.2095] m, which the "
             "text prints as [-0.316, 0.349] x [-0.2095, 0.2457] (the same magnitudes, signs garbled)",
     "E": "(9.5) from E_tr",
@@ -70,8 +86,12 @@ CHOICES = {
     "observer": "ê⁺ = ê + B u + L (y - ê) (§9.3.2's prediction form), started at ê_0 of (9.14)",
     "noise": "E23's camera: 60 FPS, read at 100 Hz, truncated normal (9.15) with μ = 0, σ = 0.05/3 m, k = 3; a "
              "stale frame is moved to the present by the ball's predicted free-fall displacement (known time stamp)",
-    "V_hat": f"Ch. 7 truncated-normal confidence support (7.23), ε = {EPSILON} (open in the text), one sample set "
-             "per n (the text's procedure)",
+    "V_hat": f"ch7: Ch. 7 truncated-normal confidence support (7.23), ε = {EPSILON} (open in the text), one sample "
+             "set per n (the text's procedure); author: the author's code's construction (learning.author_support, "
+             f"conf = 0.9975, k = 3.08, 1000 bootstraps) from the first n - 2 samples of one {AUTHOR_RECORD}-sample "
+             "record plus that record's extremes (data beyond the n samples, as the author's code does)",
+    "paired": "per case, against the smallest n of the same support and variant: gained / lost = roll-outs that "
+              "catch only at n / only at the smallest n, p = McNemar's exact two-sided test on those",
     "sets": "mRPI outer ε-approximations (ε = 1e-4) of (9.10), (9.11); all sets are boxes, so every V̂(n) is a "
             "parameter update of the one compiled (9.12)",
     "servo": "the cup's velocity command tracked by a 4 ms first-order servo on the force-actuated MJCF",
@@ -88,7 +108,8 @@ CHOICES = {
                "the target site within the 1 s",
     "trial_failure": "Def. 9.1: e_t ∉ E for some t <= T, or (9.12) infeasible at some step",
     "post_swingup_string": "the string's limit is switched off (the author's offsets exceed its 0.43 m)",
-    "paired": "roll-out r draws the same initial state, perturbation and camera noise for every n and variant",
+    "common_random_numbers": "roll-out r draws the same initial state, perturbation and camera noise for every n, "
+                             "support and variant",
 }
 
 
@@ -122,6 +143,13 @@ def support(n: int, seed: int):
     return confidence_support(Z, EPSILON, "truncated_normal", rng=stream(seed, n, 25))
 
 
+def author_support_of(n: int, seed: int):
+    """The author's V̂(n): the first n samples of one record (the same record for every n)."""
+    record = Camera(SIGMA, seed=int(seed_sequence(seed, "author_record").generate_state(1)[0])).static_samples(
+        AUTHOR_RECORD)
+    return author_support(record[:n], record, rng=stream(seed, n, "author_bootstrap"))
+
+
 def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     t0 = time.perf_counter()
     plant = CupBallPlant("force", seed=seed)
@@ -129,43 +157,53 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     e_tr_e2e, e_cal = _calibrate_e_tr(plant, plan, 20 if fast else CALIBRATION_SWINGUPS, seed)
     grid = (50, 2000) if fast else N_GRID
     rollouts = 24 if fast else 1000
-    supports = {n: support(n, seed) for n in grid}
+    supports = {("ch7", n): support(n, seed) for n in grid} | {("author", n): author_support_of(n, seed) for n in grid}
     e_trs = {(start, v): e_tr_e2e[v] if start == "end_to_end" else kd.author_e_tr(v) for start, v in VARIANTS}
-    designs = {(start, v, n): kd.design_catch(supports[n], e_trs[(start, v)], variant=v) for start, v in VARIANTS
-               for n in grid}
-    reference = (kd.box_bounds(supports[grid[-1]]), kd.box_bounds(kd.AUTHOR_E_TR))
+    cells = [("ch7", start, v) for start, v in VARIANTS] + [("author", start, v) for start, v in AUTHOR_VARIANTS]
+    designs = {(sup, start, v, n): kd.design_catch(supports[(sup, n)], e_trs[(start, v)], variant=v)
+               for sup, start, v in cells for n in grid}
+    reference = (kd.box_bounds(supports[("ch7", grid[-1])]), kd.box_bounds(kd.AUTHOR_E_TR))
     tb = time.perf_counter()
     ref_design = kd.design_catch(Box(*reference[0]), Box(*reference[1]))
     decl = kd.catch_declaration(ref_design)
     solver = compile_solver(decl, out / "codegen")
     build_s = time.perf_counter() - tb
-    cases = tuple(kd.CatchCase(n, kd.box_bounds(supports[n]), kd.box_bounds(e_trs[(start, v)]), start, v)
-                  for start, v in VARIANTS for n in grid)
+    cases = tuple(kd.CatchCase(n, kd.box_bounds(supports[(sup, n)]), kd.box_bounds(e_trs[(start, v)]), start, v, sup)
+                  for sup, start, v in cells for n in grid)
     task = kd.CatchCampaign(cases, reference, str(out / "codegen"), tuple(SIGMA), seed, plan, tuple(x_init()),
                             record=3)
     runs = [(c, r) for c in range(len(cases)) for r in range(rollouts)]
     tc = time.perf_counter()
     res = run_campaign(task, runs, workers=workers, scheduler=scheduler, desc="catches")
     campaign_s = time.perf_counter() - tc
-    by_case = {c: [res.results[(c, r)] for r in range(rollouts) if (c, r) in res.results]
+    by_case = {c: {r: res.results[(c, r)] for r in range(rollouts) if (c, r) in res.results}
                for c in range(len(cases))}
-    variants, latencies = {}, []
+    variants, latencies, first = {}, [], {}
     for c, case in enumerate(cases):
-        outs = by_case[c]
-        name = f"{case.start}/{case.variant}"
+        outs = list(by_case[c].values())
+        name = _cell_name(case)
         if name == PRIMARY:
             latencies += [x for o in outs for x in o["qp_latency_s"]]
-        variants.setdefault(name, []).append(_case_summary(case, outs, rollouts, seed,
-                                                           designs[(case.start, case.variant, case.n)]))
+        first.setdefault(name, c)  # the smallest n of the cell: the pairs' reference
+        summary = _case_summary(case, outs, rollouts, seed, designs[(case.support, case.start, case.variant, case.n)])
+        summary["paired"] = _paired(by_case[first[name]], by_case[c])
+        variants.setdefault(name, []).append(summary)
     errors = {str(s): tb_.strip().splitlines()[-1] for s, tb_ in res.failures.items()}
-    harness = _harness_latency(plant, plan, decl, designs[(*VARIANTS[0], grid[-1])], out / "codegen", seed,
+    harness = _harness_latency(plant, plan, decl, designs[("ch7", *VARIANTS[0], grid[-1])], out / "codegen", seed,
                                3 if fast else 20)
     lat = np.array(latencies) * 1e6
     primary = variants[PRIMARY]
+    author = variants[PRIMARY + "/author"]
     claims = {
         "text": "46.9% of 1000 roll-outs catch at n = 50, 68.3% at n = 2000 (Fig. 9.4)",
         "goal_text_rate_at_n_max": bool(primary[-1]["catch_rate"] >= TEXT_RATES[2000]) if not fast else None,
         "rate_rises_with_n": bool(primary[-1]["ci95"][0] > primary[0]["ci95"][1]),
+        "rate_rises_with_n_author": bool(author[-1]["ci95"][0] > author[0]["ci95"][1]
+                                         and author[-1]["paired"]["p_value"] < 0.05),
+        "why_ours_is_flat": {"V_hat_width_ratio_nmin_over_nmax": _width_ratio(primary),
+                             "V_hat_width_ratio_author": _width_ratio(author),
+                             "U_bar_half_width": {"ours": [primary[0]["U_bar"], primary[-1]["U_bar"]],
+                                                  "author": [author[0]["U_bar"], author[-1]["U_bar"]]}},
         "text_values_inside_intervals": {str(c["n"]): c["text_inside_interval"] for c in primary
                                          if c["n"] in TEXT_RATES},
         "beats_author_simulation": bool(max(c["author_criterion_rate"] for c in variants["post_swingup/text"])
@@ -173,20 +211,23 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "best_variant_at_n_max": max(variants, key=lambda v: variants[v][-1]["catch_rate"]),
         "no_campaign_crash": not errors,
     }
-    drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1])]
+    drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1]) and case.support == "ch7"]
     traces = [(res.results[(c, r)]["trace"], cases[c]) for c in drawn
               for r in range(min(3, rollouts)) if (c, r) in res.results]
     figs = [_rate_figure(variants, out / "fig9_4_catch_rate.png"),
             _impact_figure(variants, out / "fig9_6_impact_velocity.png"),
             _rollout_figure(traces, designs, out / "catch_rollouts.png")]
     return {
-        "fast": fast, "seed": seed, "cases": primary, "variants": variants, "primary": PRIMARY,
+        "fast": fast, "seed": seed, "cases": [c for cs in variants.values() for c in cs], "variants": variants,
+        "primary": PRIMARY,
         "end_to_end": True, "epsilon": EPSILON, "n_grid": list(grid), "rollouts_per_case": rollouts,
         "swingup": {"status": str(traj.solution.status), "iterations": traj.solution.iterations,
                     "solve_time_s": traj.solution.solve_time_s},
         "E_tr": {f"{start}/{v}": [list(b) for b in kd.box_bounds(e_trs[(start, v)])] for start, v in VARIANTS},
         "calibration_swingups": len(e_cal),
-        "designs": {f"{start}/{v}/{n}": d.summary() for (start, v, n), d in designs.items()},
+        "calibration_outside_bound": 4 / (len(e_cal) + 1),
+        "designs": {f"{start}/{v}/{n}" + ("" if sup == "ch7" else "/author"): d.summary()
+                    for (sup, start, v, n), d in designs.items()},
         "qp": {"size": decl.size(), "build_s": build_s, "backend": type(solver).__name__, "builds": 1},
         "qp_latency_us": {"median": float(np.median(lat)) if len(lat) else None,
                           "p99": float(np.percentile(lat, 99)) if len(lat) else None, "solves": int(len(lat)),
@@ -225,8 +266,10 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
     a = rate(sum(o["author_success"] for o in outs), n_ok, [seed, case.n])
     trial_failures = sum(o["trial_failure"] for o in outs)
     impact = [o["impact_velocity_z"] for o in outs if o["impact_velocity_z"] is not None]
+    vz = [o["velocity_z_at_T"] for o in outs if o.get("velocity_z_at_T") is not None]
     beta = (1 - EPSILON) ** (kd.T - 1)
-    return {"n": case.n, "rollouts": n_ok, "requested": requested, "catches": catches, "catch_rate": r["value"],
+    summary = design.summary()
+    return {"n": case.n, "support": case.support, "variant": case.variant, "start": case.start, "rollouts": n_ok, "requested": requested, "catches": catches, "catch_rate": r["value"],
             "ci95": r["wilson95"], "text": r.get("text"), "text_inside_interval": r.get("text_inside_interval"),
             "author_criterion_rate": a["value"], "author_criterion_ci95": a["wilson95"],
             "trial_failures": trial_failures, "trial_failure_rate": trial_failures / n_ok if n_ok else None,
@@ -234,7 +277,31 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
             "rollout_errors": sum(bool(o["error"]) for o in outs),
             "impact_velocity_z": {"mean": float(np.mean(impact)) if impact else None,
                                   "std": float(np.std(impact)) if impact else None, "count": len(impact)},
-            "design_feasible": design.feasible, "V_hat": [list(b) for b in kd.box_bounds(design.V_hat)]}
+            "velocity_z_at_T": {"mean": float(np.mean(vz)) if vz else None, "std": float(np.std(vz)) if vz else None,
+                                "count": len(vz)},
+            "design_feasible": design.feasible, "V_hat": [list(b) for b in kd.box_bounds(design.V_hat)],
+            "U_bar": summary["U_bar_half_width"]}
+
+
+def _cell_name(case) -> str:
+    return f"{case.start}/{case.variant}" + ("" if case.support == "ch7" else f"/{case.support}")
+
+
+def _paired(reference: dict, case: dict) -> dict:
+    """McNemar's exact test of a case against the cell's smallest n on the roll-outs both ran."""
+    from scipy.stats import binomtest
+
+    both = sorted(set(reference) & set(case))
+    gained = sum(case[r]["success"] and not reference[r]["success"] for r in both)
+    lost = sum(reference[r]["success"] and not case[r]["success"] for r in both)
+    p = binomtest(gained, gained + lost, 0.5).pvalue if gained + lost else 1.0
+    return {"pairs": len(both), "gained": int(gained), "lost": int(lost), "p_value": float(p)}
+
+
+def _width_ratio(cases) -> list:
+    """Per coordinate, V̂(n)'s width at the smallest n over its width at the largest."""
+    w = [np.subtract(*np.array(c["V_hat"])[::-1]) for c in (cases[0], cases[-1])]
+    return (w[0] / w[1]).tolist()
 
 
 def _rate_figure(variants, path) -> str:
@@ -282,7 +349,7 @@ def _rollout_figure(traces, designs, path) -> str:
             ax.plot(y[:kd.T, 0], y[:kd.T, 1], ".", ms=3, alpha=0.5, color=color,
                     label="camera y (same colour)" if shown == 0 else None)
             shown += 1
-            d = designs[(start, case.variant, case.n)]
+            d = designs[("ch7", start, case.variant, case.n)]
             if not drawn:
                 d.E.plot(ax=ax, fill=False, ls="--", label="E (9.5)")
                 if not d.sets.E_bar.is_empty:

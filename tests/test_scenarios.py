@@ -89,16 +89,24 @@ def _icl_cases(r):  # one case per ε with the issue's keys; Prop. 8.2 for the h
     assert r["cases"][0]["eps_hat"] == 0.0 and r["cases"][0]["set_inside_true_constraints"]
 
 
-def _catch_cases(r):  # one case per n with the keys; nothing lost
+def _catch_cases(r):  # one case per n, support and variant with the keys; nothing lost
     assert not r["rollout_errors"]
     assert r["qp_harness_us"]["self_check_passed"] and r["qp"]["builds"] == 1
+    assert {c["support"] for c in r["cases"]} == {"ch7", "author"}
+    assert len(r["cases"]) == sum(len(cs) for cs in r["variants"].values())
     for cases in r["variants"].values():
         assert [c["n"] for c in cases] == r["n_grid"]
         for c in cases:
-            assert {"n", "rollouts", "catches", "catch_rate", "ci95", "author_criterion_rate",
-                    "trial_failures"} <= set(c) and c["rollouts"] == c["requested"]
+            assert {"n", "support", "variant", "start", "rollouts", "catches", "catch_rate", "ci95",
+                    "author_criterion_rate", "trial_failures", "paired", "V_hat", "U_bar",
+                    "velocity_z_at_T"} <= set(c) and c["rollouts"] == c["requested"]
             assert c["ci95"][0] <= c["catch_rate"] <= c["ci95"][1]
             assert c["infeasible_steps"] == 0 and c["design_feasible"]  # V̂(n) ⊇ V: (9.12) never lost
+            pair = c["paired"]
+            assert pair["pairs"] == c["rollouts"] and 0 <= pair["p_value"] <= 1
+            # the pairs account for the rate difference to the smallest n exactly
+            assert pair["gained"] - pair["lost"] == c["catches"] - cases[0]["catches"]
+        assert cases[0]["paired"] == {"pairs": cases[0]["rollouts"], "gained": 0, "lost": 0, "p_value": 1.0}
 
 
 def _strategy_outcomes(r):  # Figs. 10.3-10.5: collide, collide, succeed

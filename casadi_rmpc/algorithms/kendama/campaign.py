@@ -20,14 +20,16 @@ __all__ = ["CatchCase", "CatchCampaign"]
 @dataclass(frozen=True)
 class CatchCase:
     """One cell of a campaign: the noise support V̂(n) (lower, upper), the initial-error set
-    E_tr (lower, upper) in the variant's coordinates, the start ("end_to_end" or "post_swingup")
-    and the variant ("text" or "soft")."""
+    E_tr (lower, upper) in the variant's coordinates, the start ("end_to_end" or "post_swingup"),
+    the variant ("text" or "soft") and how V̂(n) was estimated (``support``: "ch7" for (7.23),
+    "author" for ``learning.author_support``)."""
 
     n: int
     V_hat: tuple
     E_tr: tuple
     start: str
     variant: str
+    support: str = "ch7"
 
 
 @dataclass(frozen=True)

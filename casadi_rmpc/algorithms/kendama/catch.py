@@ -237,6 +237,7 @@ class RolloutOutcome:
     swing_up: bool
     error: str = ""
     trace: dict | None = None
+    velocity_z_at_T: float | None = None  # the commanded relative z velocity of the last tube step, u_{T-1}
 
     def to_dict(self) -> dict:
         """Plain fields (picklable, JSON-able)."""
@@ -306,7 +307,8 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
                  "e_hat": [] if res.estimates is None else res.estimates.tolist(), "u": res.u.tolist()}
     return RolloutOutcome(ok, author_ok, trial_failure, len(tube.faults), e0.tolist(), e_end.tolist(), impact, lat,
                           [f"{f.step}:{f.kind}" for f in tube.faults], swingup is not None,
-                          res.stop_reason if res.stopped_early else "", trace)
+                          res.stop_reason if res.stopped_early else "", trace,
+                          float(res.u[T - 1][1]) if len(res.u) >= T else None)
 
 
 def _failed(reason: str, swing: bool) -> RolloutOutcome:
