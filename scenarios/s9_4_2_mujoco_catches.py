@@ -143,10 +143,13 @@ def support(n: int, seed: int):
     return confidence_support(Z, EPSILON, "truncated_normal", rng=stream(seed, n, 25))
 
 
-def author_support_of(n: int, seed: int):
-    """The author's V̂(n): the first n samples of one record (the same record for every n)."""
-    record = Camera(SIGMA, seed=int(seed_sequence(seed, "author_record").generate_state(1)[0])).static_samples(
-        AUTHOR_RECORD)
+def author_record(seed: int) -> np.ndarray:
+    """The author's noise record: one set of static camera samples, shared by every n."""
+    return Camera(SIGMA, seed=int(seed_sequence(seed, "author_record").generate_state(1)[0])).static_samples(AUTHOR_RECORD)
+
+
+def author_support_of(n: int, record: np.ndarray, seed: int):
+    """The author's V̂(n): the record's first n samples and its extremes (``learning.author_support``)."""
     return author_support(record[:n], record, rng=stream(seed, n, "author_bootstrap"))
 
 
@@ -157,7 +160,8 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     e_tr_e2e, e_cal = _calibrate_e_tr(plant, plan, 20 if fast else CALIBRATION_SWINGUPS, seed)
     grid = (50, 2000) if fast else N_GRID
     rollouts = 24 if fast else 1000
-    supports = {("ch7", n): support(n, seed) for n in grid} | {("author", n): author_support_of(n, seed) for n in grid}
+    record = author_record(seed)
+    supports = {("ch7", n): support(n, seed) for n in grid} | {("author", n): author_support_of(n, record, seed) for n in grid}
     e_trs = {(start, v): e_tr_e2e[v] if start == "end_to_end" else kd.author_e_tr(v) for start, v in VARIANTS}
     cells = [("ch7", start, v) for start, v in VARIANTS] + [("author", start, v) for start, v in AUTHOR_VARIANTS]
     designs = {(sup, start, v, n): kd.design_catch(supports[(sup, n)], e_trs[(start, v)], variant=v)

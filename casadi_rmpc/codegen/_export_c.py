@@ -43,10 +43,15 @@ class Member:
     @property
     def params(self):
         """(C name, offset, size) of every parameter but the measured state, in p's order."""
-        d = self.declaration
-        state = d.mpc.state_parameter
-        return [(c_name(n), sl.start, sl.stop - sl.start) for n, (sl, _) in
-                sorted(d.parameters.items(), key=lambda kv: kv[1][0].start) if n != state]
+        return [(pn, o, n) for pn, o, n, _ in parameter_fields(self.declaration)]
+
+
+def parameter_fields(d) -> list:
+    """(C name, offset in p, size, default) of every parameter of ``d`` but the measured state, in
+    p's order: the fields of an exported controller's inputs struct."""
+    state = d.mpc.state_parameter
+    return [(c_name(n), sl.start, sl.stop - sl.start, np.asarray(default, float).ravel())
+            for n, (sl, default) in sorted(d.parameters.items(), key=lambda kv: kv[1][0].start) if n != state]
 
 
 @dataclass
@@ -71,15 +76,10 @@ class ExportPlan:
         """(C name, size, default) of the inputs struct's parameter fields: the union over members."""
         seen = {}
         for m in self.members:
-            d = m.declaration
-            for n, (sl, default) in d.parameters.items():
-                if n == d.mpc.state_parameter:
-                    continue
-                cn = c_name(n)
-                size = sl.stop - sl.start
+            for cn, _, size, default in parameter_fields(m.declaration):
                 if cn in seen and seen[cn][0] != size:
-                    raise DimensionError(f"parameter {n!r} has size {seen[cn][0]} in one member and {size} in another")
-                seen.setdefault(cn, (size, np.asarray(default, float).ravel()))
+                    raise DimensionError(f"parameter {cn!r} has size {seen[cn][0]} in one member and {size} in another")
+                seen.setdefault(cn, (size, default))
         return [(n, s, dft) for n, (s, dft) in seen.items()]
 
     def work_sizes(self) -> dict:
@@ -254,7 +254,7 @@ def _member_block(plan: ExportPlan, m: Member) -> str:
         cut_data = (f"#define {P}_NCUT {len(hm)}\n"
                     f"static const {plan.name}_real {P}_CUT_C[{P}_NCUT][{d.nx}] = {{{', '.join(c_array(c) for c in Cm)}}};\n"
                     f"static const {plan.name}_real {P}_CUT_H[{P}_NCUT] = {c_array(hm)};\n")
-        reject = (f"  if (at_defaults(in)) {{  /* outside a supporting half-space of the feasible states: infeasible */\n"
+        reject = (f"  if (step_at_defaults) {{  /* outside a supporting half-space of the feasible states: infeasible */\n"
                   f"    for (i = 0; i < {P}_NCUT; ++i) {{\n"
                   f"      {plan.name}_real s = 0;\n"
                   f"      for (j = 0; j < {d.nx}; ++j) s += {P}_CUT_C[i][j] * in->x[j];\n"
@@ -349,8 +349,11 @@ def api_source(plan: ExportPlan) -> str:
     maps_headers = "".join(f'#include "{m.prefix}_maps.h"\n' for m in plan.members
                            + ([plan.reconstruction] if plan.reconstruction is not None else []))
     blocks = "".join(_member_block(plan, m) for m in plan.members)
+    at_defaults_call = "" if all(m.cuts is None for m in plan.members) else "  step_at_defaults = at_defaults(in);\n"
     defaults_check = "" if all(m.cuts is None for m in plan.members) else f"""
-/* every input but the state at its declared default (the feasibility cuts assume them) */
+/* every input but the state at its declared default (the feasibility cuts assume them); set once
+   per step, read by every member */
+static int step_at_defaults = 0;
 static int at_defaults(const {name}_inputs* in) {{
   {name}_inputs d;
   int i, same = 1;
@@ -452,7 +455,7 @@ int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
   for (i = 0; i < {N}_MEMBERS; ++i) out->member_status[i] = {N}_BAD_INPUT;
   if (!ok) return keep_last(out, {N}_BAD_INPUT);
   if (!ready && {name}_init() < 0) return keep_last(out, {N}_FAILED);
-{chr(10).join(calls)}
+{at_defaults_call}{chr(10).join(calls)}
   if (best < 0) {{
     for (i = 0; i < {N}_MEMBERS; ++i) infeasible = infeasible && out->member_status[i] == {N}_INFEASIBLE;
     return keep_last(out, infeasible ? {N}_INFEASIBLE : out->member_status[{N}_MEMBERS - 1]);
@@ -654,7 +657,7 @@ target_link_libraries(example PRIVATE {name})
     return makefile, cmake
 
 
-def readme(plan: ExportPlan, memory: dict) -> str:
+def readme(plan: ExportPlan) -> str:
     name, N = plan.name, plan.N
     d = plan.first
     rows = "\n".join(f"| `{pn}` | {n} | default {np.round(dft[:4], 6).tolist()}{' ...' if n > 4 else ''} |"
@@ -664,6 +667,8 @@ def readme(plan: ExportPlan, memory: dict) -> str:
     solver = ("DAQP 0.5.1 (D. Arnström, MIT licence: `daqp/LICENSE`), its own C sources, warm-started from the "
               "previous working set; its setup allocates from a static arena" if plan.backend == "daqp"
               else "CasADi's generated `qrqp`, inline, with static work arrays")
+    arena_text = ("; DAQP's factors and iterates live in the arena of `" + name + "_arena.c`, sized exactly for its "
+                  "setup (`" + name + "_arena_bytes()`)" if plan.backend == "daqp" else "")
     rule = {"cheapest": "Every member is solved and the cheapest certified one is applied, (3.9) of the dissertation; "
                         "`out.horizon` is its label.",
             "shrinking": "Algorithm 1: at step t the member N_t of (4.8) is solved; when it is infeasible, the backup "
@@ -718,7 +723,8 @@ link into one program.
 
 ## Memory
 
-No heap at all: every work array is static. {memory.get("text", "")}
+No heap at all: every work array is static, so the objects' data + bss is the RAM (the stack
+apart){arena_text}.
 `export.json` beside this folder holds the measured host timing and the Cortex-M4 flash and RAM.
 """
 

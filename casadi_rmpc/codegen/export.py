@@ -217,8 +217,7 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
                       f"{name}.c": C.api_source(plan)})
         against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference", learner, trace)
         makefile, cmake = C.build_files(plan, files)
-        memory = _static_memory(plan)
-        C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan, memory),
+        C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan),
                       "reference.json": json.dumps(against_interpreted, indent=1) + "\n", "export.hash": digest + "\n"})
         if folder.exists():
             shutil.rmtree(folder)
@@ -364,20 +363,6 @@ def _write_daqp(plan, folder: Path, sources) -> list:
                      "rmpc_memory.h": C.daqp_memory_header(plan)})
     C.write(folder, {f"{plan.name}_arena.c": C.arena_source(plan)})
     return [f"{plan.name}_arena.c"] + [f"daqp/{f}" for f in texts]
-
-
-def _static_memory(plan) -> dict:
-    ws = plan.work_sizes()
-    nbytes = 8 * (ws["w"] + ws["iw"]) + 8 * (ws["arg"] + ws["res"])
-    for m in plan.members:
-        d = m.declaration
-        nbytes += 8 * (d.n_p + max(d.n_g, 1))
-        if plan.backend == "daqp":
-            nbytes += 8 * (d.n_z * d.n_z + (d.n_g + 1) * d.n_z + 6 * (d.n_z + d.n_g))
-    text = (f"Work arrays of the controller and its {len(plan.members)} member(s): about {nbytes} bytes in double "
-            "precision" + (", plus DAQP's arena (`" + plan.name + "_arena_bytes()`: its factors and iterates)"
-                           if plan.backend == "daqp" else "") + ".")
-    return {"bytes": nbytes, "text": text}
 
 
 def _reference(plan, build_dir: Path, interpreted: bool = False):

@@ -102,15 +102,9 @@ def _generate(scheme, name: str, folder: Path) -> dict:
         "data": scheme.n_data}
 
 
-def _params(d):
-    state = d.mpc.state_parameter
-    return [(C.c_name(n), sl.start, sl.stop - sl.start, np.asarray(default, float).ravel())
-            for n, (sl, default) in sorted(d.parameters.items(), key=lambda kv: kv[1][0].start) if n != state]
-
-
 def _header(scheme, name: str, sizes: dict) -> str:
     d, N = scheme.declaration, name.upper()
-    fields = "\n".join(f"  {name}_real {pn}[{n}];  /* parameter {pn!r} */" for pn, _, n, _ in _params(d))
+    fields = "\n".join(f"  {name}_real {pn}[{n}];  /* parameter {pn!r} */" for pn, _, n, _ in C.parameter_fields(d))
     return f"""/* {name}: the real-time iteration of a nonlinear MPC, exported by casadi_rmpc (C99, static memory). */
 #ifndef {N}_H
 #define {N}_H
@@ -157,7 +151,7 @@ unsigned long {name}_arena_bytes(void);
 
 def _source(scheme, name: str, sizes: dict) -> str:
     d, N = scheme.declaration, name.upper()
-    params = _params(d)
+    params = C.parameter_fields(d)
     defaults = d.pack()
     sx = d.state_slice
     sv = d.mpc.state_variable

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -54,8 +55,20 @@ def segway_ocp(N: int = 6, dt: float = 0.1) -> OCP:
                u_bounds=([-5.0], [5.0]), terminal_state=np.zeros(2), name="segway")
 
 
+class _EulerTruth:
+    """The true systems' nominal part x + dt f(x, u), discretized once: ``step`` runs at every plant
+    step of a closed loop, and building the CasADi function there cost more than evaluating it."""
+
+    @functools.cached_property
+    def _euler(self):
+        return self.ocp.system.discretize(self.ocp.dt, "euler")
+
+    def _nominal(self, x, u) -> np.ndarray:
+        return np.asarray(self._euler(x, u, self.ocp.system.p_default)).ravel()
+
+
 @dataclass(frozen=True, eq=False)
-class RobustSegway:
+class RobustSegway(_EulerTruth):
     """ampyc's robust NMPC example (``NonlinearRMPCParams``, notebook sim_RNMPC): the segway
     OCP (N = 15, Q = 10 I, R = 100, |θ| <= 30°, |θ̇| <= 45°/s, |u| <= 5, Euler at dt = 0.1), the
     vertices of the differential inclusion of its Euler model over X (cos θ at 0 and 30°) with B,
@@ -72,8 +85,7 @@ class RobustSegway:
 
     def step(self, x, u, xi: float) -> np.ndarray:
         """The true system: the Euler model plus w = ξ G x."""
-        return np.asarray(self.ocp.system.discretize(self.ocp.dt, "euler")(x, u, self.ocp.system.p_default)).ravel() \
-            + xi * self.G @ np.asarray(x, float)
+        return self._nominal(x, u) + xi * self.G @ np.asarray(x, float)
 
 
 def segway_robust_nmpc(k: float = 4.0, g: float = 9.81, length: float = 1.3, c: float = 1.5, mu_bar: float = 0.7,
@@ -91,7 +103,7 @@ def segway_robust_nmpc(k: float = 4.0, g: float = 9.81, length: float = 1.3, c: 
 
 
 @dataclass(frozen=True, eq=False)
-class RobustCartPole:
+class RobustCartPole(_EulerTruth):
     """The cart-pole of the NMPC path (acados' pendulum on a cart) stabilized at the upright under
     an additive disturbance on the velocities (our problem, beyond ampyc's examples): |p| <= 1 m,
     |θ| <= 15°, |v| <= 1 m/s, |ω| <= 1 rad/s, |F| <= 10 N, Euler at dt = 0.05, N = 20; W the box
@@ -107,8 +119,7 @@ class RobustCartPole:
 
     def step(self, x, u, w) -> np.ndarray:
         """The true system: the Euler model plus w."""
-        return np.asarray(self.ocp.system.discretize(self.ocp.dt, "euler")(x, u, self.ocp.system.p_default)).ravel() \
-            + np.asarray(w, float)
+        return self._nominal(x, u) + np.asarray(w, float)
 
 
 def cartpole_robust_nmpc(dt: float = 0.05, N: int = 20) -> RobustCartPole:
