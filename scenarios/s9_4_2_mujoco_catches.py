@@ -11,6 +11,10 @@
 5. Roll-outs through ``run_campaign`` (``casadi_rmpc.algorithms.kendama``): per n and per variant, the same
    seeds (initial states, perturbations and camera noise shared across n: a paired comparison).
 
+Design choices: ``ours`` (the text's (9.12)-(9.14)) for every cell, and ``author_code`` (the
+author's code's: the propagated nominal shifted by 0.6 of R^con, ê_0 from the first measurement,
+its cost; ``kendama.author_code``) with the author's V̂(n), post-swing-up and end to end.
+
 Supports: ``ch7``, the Ch. 7 estimate (7.23) from n samples (ours), for every variant; ``author``,
 the construction of the author's public code (``learning.author_support``: the first n - 2
 samples of one 20 000-sample record plus the record's extremes, bootstrap bounds ± 3.08 σ), for
@@ -52,7 +56,7 @@ SUMMARY = "§9.4.2: output-feedback tube MPC catches in MuJoCo, catch rate vs no
 CLAIMS = (
     Claim("text_rate_at_n_max", "Fig. 9.4: 68.3% of 1000 roll-outs catch at n = 2000 (the text's configuration reaches it)", "claims/goal_text_rate_at_n_max"),
     Claim("rate_rises_with_n", "Fig. 9.4: the catch rate rises with n (46.9% at n = 50), beyond the intervals", "claims/rate_rises_with_n"),
-    Claim("rate_rises_with_n_author", "with the author's V̂(n) construction the catch rate rises from the smallest to the largest n beyond the intervals, paired test significant", "claims/rate_rises_with_n_author"),
+    Claim("rate_rises_with_n_author", "with the author's V̂(n) construction and the author's code's design choices, in its own setting (post-swing-up, the cup stops after T), the catch rate rises from the smallest to the largest n beyond the intervals, paired test significant", "claims/rate_rises_with_n_author"),
     Claim("beats_author_simulation", "more than the author's own simulation (42.3%) on the author's criterion after the swing-up", "claims/beats_author_simulation"),
     Claim("no_campaign_crash", "every roll-out of the campaign completes and is counted", "claims/no_campaign_crash", kind="guarantee"),
 )
@@ -65,6 +69,11 @@ VARIANTS = (("end_to_end", "text"), ("end_to_end", "soft"), ("post_swingup", "te
 PRIMARY = "end_to_end/text"
 #: the author's construction runs on the end-to-end variants (its record: one set of 20 000 samples)
 AUTHOR_VARIANTS = (("end_to_end", "text"), ("end_to_end", "soft"))
+#: the author's V̂(n) with the author's code's design choices (``kendama.author_code``) and its
+#: geometry (variant "author": e from the cup body's origin, the cup stops after T), in the
+#: author's own setting (post-swing-up start) and end to end
+AUTHOR_CODE_VARIANTS = (("post_swingup", "author"), ("end_to_end", "author"))
+AUTHOR_CODE_CELL = "post_swingup/author/author/author_code"
 AUTHOR_RECORD = 20_000
 #: Fig. 9.2's E_tr is the bounding box of m calibration swing-ups; a new swing-up's e_0 leaves it
 #: with probability at most 2d / (m + 1) (d = 2 coordinates, each outside its sample range with
@@ -90,6 +99,11 @@ CHOICES = {
              "set per n (the text's procedure); author: the author's code's construction (learning.author_support, "
              f"conf = 0.9975, k = 3.08, 1000 bootstraps) from the first n - 2 samples of one {AUTHOR_RECORD}-sample "
              "record plus that record's extremes (data beyond the n samples, as the author's code does)",
+    "author_code": "cells '/author_code': the author's code's choices where the text leaves the design open or "
+                   "ours differs (kendama.author_code): ē propagated from ē_0 = ê_0 - 0.6 v(R^con); ê_0 the point of "
+                   "(Y_0 ⊕ -V̂) ⊖ R^est nearest y_0; nominal box γ̂; cost + k² R on late inputs, 50 I on input rates, "
+                   "diag(50, 500) on ū_0 - the measured relative velocity; its trial failure: e_t - ē_t ∉ "
+                   "R^est ⊕ R^con (the code's own check). Same sets, K, L, post-catch phase and success criterion",
     "paired": "per case, against the smallest n of the same support and variant: gained / lost = roll-outs that "
               "catch only at n / only at the smallest n, p = McNemar's exact two-sided test on those",
     "sets": "mRPI outer ε-approximations (ε = 1e-4) of (9.10), (9.11); all sets are boxes, so every V̂(n) is a "
@@ -99,8 +113,9 @@ CHOICES = {
                   "ū_s + K(ê - ē_s), or K ê, clipped to U",
     "cup_point": "text: e = the cup's target site (0.05 m below the cup body: where E22 aims the ball, where the "
                  "author's criterion is measured) - the ball centre; soft: e = the resting ball centre's position "
-                 "(0.0277 m below the cup body) - the ball centre",
-    "post_catch": "text: the cup stops after T (the author's simulation); soft (ours): the cup keeps the ball's "
+                 "(0.0277 m below the cup body) - the ball centre; author: e = the cup body's origin - the ball "
+                 "centre (the author's code's ball_to_cup; its initial-error box is in these coordinates)",
+    "post_catch": "text and author: the cup stops after T (the author's simulation); soft (ours): the cup keeps the ball's "
                   "free-fall velocity and closes the gap to the resting offset with a 30 ms time constant "
                   "(at most 15 steps), then decelerates at 3 m/s² per axis",
     "success": "the text's: at the end of the 1 s roll-out the ball rests on the cup (|e - (0, 0.0277)| <= 1 cm "
@@ -162,18 +177,25 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     rollouts = 24 if fast else 1000
     record = author_record(seed)
     supports = {("ch7", n): support(n, seed) for n in grid} | {("author", n): author_support_of(n, record, seed) for n in grid}
-    e_trs = {(start, v): e_tr_e2e[v] if start == "end_to_end" else kd.author_e_tr(v) for start, v in VARIANTS}
-    cells = [("ch7", start, v) for start, v in VARIANTS] + [("author", start, v) for start, v in AUTHOR_VARIANTS]
-    designs = {(sup, start, v, n): kd.design_catch(supports[(sup, n)], e_trs[(start, v)], variant=v)
-               for sup, start, v in cells for n in grid}
+    e_trs = {(start, v): e_tr_e2e[v] if start == "end_to_end" else kd.author_e_tr(v)
+             for start, v in VARIANTS + AUTHOR_CODE_VARIANTS}
+    cells = ([("ch7", "ours", start, v) for start, v in VARIANTS]
+             + [("author", "ours", start, v) for start, v in AUTHOR_VARIANTS]
+             + [("author", "author", start, v) for start, v in AUTHOR_CODE_VARIANTS])
+    designs = {(sup, ch, start, v, n): kd.design_catch(supports[(sup, n)], e_trs[(start, v)], variant=v, choices=ch)
+               for sup, ch, start, v in cells for n in grid}
     reference = (kd.box_bounds(supports[("ch7", grid[-1])]), kd.box_bounds(kd.AUTHOR_E_TR))
     tb = time.perf_counter()
     ref_design = kd.design_catch(Box(*reference[0]), Box(*reference[1]))
     decl = kd.catch_declaration(ref_design)
     solver = compile_solver(decl, out / "codegen")
+    # the author's QP, compiled here once so that every worker loads it
+    compile_solver(kd.catch_declaration(kd.design_catch(Box(*reference[0]), Box(*reference[1]), choices="author")),
+                   out / "codegen")
     build_s = time.perf_counter() - tb
-    cases = tuple(kd.CatchCase(n, kd.box_bounds(supports[(sup, n)]), kd.box_bounds(e_trs[(start, v)]), start, v, sup)
-                  for sup, start, v in cells for n in grid)
+    cases = tuple(kd.CatchCase(n, kd.box_bounds(supports[(sup, n)]), kd.box_bounds(e_trs[(start, v)]), start, v, sup,
+                               ch)
+                  for sup, ch, start, v in cells for n in grid)
     task = kd.CatchCampaign(cases, reference, str(out / "codegen"), tuple(SIGMA), seed, plan, tuple(x_init()),
                             record=3)
     runs = [(c, r) for c in range(len(cases)) for r in range(rollouts)]
@@ -189,25 +211,35 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         if name == PRIMARY:
             latencies += [x for o in outs for x in o["qp_latency_s"]]
         first.setdefault(name, c)  # the smallest n of the cell: the pairs' reference
-        summary = _case_summary(case, outs, rollouts, seed, designs[(case.support, case.start, case.variant, case.n)])
+        summary = _case_summary(case, outs, rollouts, seed,
+                                designs[(case.support, case.choices, case.start, case.variant, case.n)])
         summary["paired"] = _paired(by_case[first[name]], by_case[c])
         variants.setdefault(name, []).append(summary)
     errors = {str(s): tb_.strip().splitlines()[-1] for s, tb_ in res.failures.items()}
-    harness = _harness_latency(plant, plan, decl, designs[("ch7", *VARIANTS[0], grid[-1])], out / "codegen", seed,
+    harness = _harness_latency(plant, plan, decl, designs[("ch7", "ours", *VARIANTS[0], grid[-1])], out / "codegen", seed,
                                3 if fast else 20)
     lat = np.array(latencies) * 1e6
     primary = variants[PRIMARY]
     author = variants[PRIMARY + "/author"]
+    author_code = variants[AUTHOR_CODE_CELL]
     claims = {
         "text": "46.9% of 1000 roll-outs catch at n = 50, 68.3% at n = 2000 (Fig. 9.4)",
         "goal_text_rate_at_n_max": bool(primary[-1]["catch_rate"] >= TEXT_RATES[2000]) if not fast else None,
         "rate_rises_with_n": bool(primary[-1]["ci95"][0] > primary[0]["ci95"][1]),
-        "rate_rises_with_n_author": bool(author[-1]["ci95"][0] > author[0]["ci95"][1]
-                                         and author[-1]["paired"]["p_value"] < 0.05),
+        "rate_rises_with_n_author": _rises(author_code),
+        "rate_rises_with_n_author_cells": {name: {"trend": _trend(cs),
+                                                  "rate_n_min": cs[0]["catch_rate"], "rate_n_max": cs[-1]["catch_rate"],
+                                                  "gained": cs[-1]["paired"]["gained"],
+                                                  "lost": cs[-1]["paired"]["lost"],
+                                                  "p_value": cs[-1]["paired"]["p_value"]}
+                                           for name, cs in variants.items() if "/author" in name},
         "why_ours_is_flat": {"V_hat_width_ratio_nmin_over_nmax": _width_ratio(primary),
                              "V_hat_width_ratio_author": _width_ratio(author),
                              "U_bar_half_width": {"ours": [primary[0]["U_bar"], primary[-1]["U_bar"]],
-                                                  "author": [author[0]["U_bar"], author[-1]["U_bar"]]}},
+                                                  "author": [author[0]["U_bar"], author[-1]["U_bar"]]},
+                             "velocity_z_at_T": {name: [cs[0]["velocity_z_at_T"]["mean"],
+                                                        cs[-1]["velocity_z_at_T"]["mean"]]
+                                                 for name, cs in variants.items()}},
         "text_values_inside_intervals": {str(c["n"]): c["text_inside_interval"] for c in primary
                                          if c["n"] in TEXT_RATES},
         "beats_author_simulation": bool(max(c["author_criterion_rate"] for c in variants["post_swingup/text"])
@@ -215,7 +247,8 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "best_variant_at_n_max": max(variants, key=lambda v: variants[v][-1]["catch_rate"]),
         "no_campaign_crash": not errors,
     }
-    drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1]) and case.support == "ch7"]
+    drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1]) and case.support == "ch7"
+             and case.choices == "ours"]
     traces = [(res.results[(c, r)]["trace"], cases[c]) for c in drawn
               for r in range(min(3, rollouts)) if (c, r) in res.results]
     figs = [_rate_figure(variants, out / "fig9_4_catch_rate.png"),
@@ -227,11 +260,11 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "end_to_end": True, "epsilon": EPSILON, "n_grid": list(grid), "rollouts_per_case": rollouts,
         "swingup": {"status": str(traj.solution.status), "iterations": traj.solution.iterations,
                     "solve_time_s": traj.solution.solve_time_s},
-        "E_tr": {f"{start}/{v}": [list(b) for b in kd.box_bounds(e_trs[(start, v)])] for start, v in VARIANTS},
+        "E_tr": {f"{start}/{v}": [list(b) for b in kd.box_bounds(e)] for (start, v), e in e_trs.items()},
         "calibration_swingups": len(e_cal),
         "calibration_outside_bound": 4 / (len(e_cal) + 1),
-        "designs": {f"{start}/{v}/{n}" + ("" if sup == "ch7" else "/author"): d.summary()
-                    for (sup, start, v, n), d in designs.items()},
+        "designs": {f"{_cell_name(kd.CatchCase(n, (), (), start, v, sup, ch))}/{n}": d.summary()
+                    for (sup, ch, start, v, n), d in designs.items()},
         "qp": {"size": decl.size(), "build_s": build_s, "backend": type(solver).__name__, "builds": 1},
         "qp_latency_us": {"median": float(np.median(lat)) if len(lat) else None,
                           "p99": float(np.percentile(lat, 99)) if len(lat) else None, "solves": int(len(lat)),
@@ -273,7 +306,8 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
     vz = [o["velocity_z_at_T"] for o in outs if o.get("velocity_z_at_T") is not None]
     beta = (1 - EPSILON) ** (kd.T - 1)
     summary = design.summary()
-    return {"n": case.n, "support": case.support, "variant": case.variant, "start": case.start, "rollouts": n_ok, "requested": requested, "catches": catches, "catch_rate": r["value"],
+    return {"n": case.n, "support": case.support, "choices": case.choices, "variant": case.variant,
+            "start": case.start, "rollouts": n_ok, "requested": requested, "catches": catches, "catch_rate": r["value"],
             "ci95": r["wilson95"], "text": r.get("text"), "text_inside_interval": r.get("text_inside_interval"),
             "author_criterion_rate": a["value"], "author_criterion_ci95": a["wilson95"],
             "trial_failures": trial_failures, "trial_failure_rate": trial_failures / n_ok if n_ok else None,
@@ -288,7 +322,25 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
 
 
 def _cell_name(case) -> str:
-    return f"{case.start}/{case.variant}" + ("" if case.support == "ch7" else f"/{case.support}")
+    return (f"{case.start}/{case.variant}" + ("" if case.support == "ch7" else f"/{case.support}")
+            + ("" if case.choices == "ours" else "/author_code"))
+
+
+def _trend(cases) -> str:
+    """"rises" / "falls": the rate at the largest n beyond the smallest n's Wilson interval (and
+    it beyond the largest's) upwards / downwards, with McNemar's p < 0.05; else "flat"."""
+    a, b = cases[0], cases[-1]
+    if b["paired"]["p_value"] < 0.05:
+        if b["ci95"][0] > a["ci95"][1]:
+            return "rises"
+        if b["ci95"][1] < a["ci95"][0]:
+            return "falls"
+    return "flat"
+
+
+def _rises(cases) -> bool:
+    """The rate rises from the smallest n to the largest (``_trend``)."""
+    return _trend(cases) == "rises"
 
 
 def _paired(reference: dict, case: dict) -> dict:
@@ -353,7 +405,7 @@ def _rollout_figure(traces, designs, path) -> str:
             ax.plot(y[:kd.T, 0], y[:kd.T, 1], ".", ms=3, alpha=0.5, color=color,
                     label="camera y (same colour)" if shown == 0 else None)
             shown += 1
-            d = designs[("ch7", start, case.variant, case.n)]
+            d = designs[("ch7", "ours", start, case.variant, case.n)]
             if not drawn:
                 d.E.plot(ax=ax, fill=False, ls="--", label="E (9.5)")
                 if not d.sets.E_bar.is_empty:

@@ -93,11 +93,12 @@ def _catch_cases(r):  # one case per n, support and variant with the issue's key
     assert not r["rollout_errors"]
     assert r["qp_harness_us"]["self_check_passed"] and r["qp"]["builds"] == 1
     assert {c["support"] for c in r["cases"]} == {"ch7", "author"}
+    assert {c["choices"] for c in r["cases"]} == {"ours", "author"}
     assert len(r["cases"]) == sum(len(cs) for cs in r["variants"].values())
     for cases in r["variants"].values():
         assert [c["n"] for c in cases] == r["n_grid"]
         for c in cases:
-            assert {"n", "support", "variant", "start", "rollouts", "catches", "catch_rate", "ci95",
+            assert {"n", "support", "choices", "variant", "start", "rollouts", "catches", "catch_rate", "ci95",
                     "author_criterion_rate", "trial_failures", "paired", "V_hat", "U_bar",
                     "velocity_z_at_T"} <= set(c) and c["rollouts"] == c["requested"]
             assert c["ci95"][0] <= c["catch_rate"] <= c["ci95"][1]

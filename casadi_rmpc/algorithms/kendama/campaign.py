@@ -21,8 +21,9 @@ __all__ = ["CatchCase", "CatchCampaign"]
 class CatchCase:
     """One cell of a campaign: the noise support V̂(n) (lower, upper), the initial-error set
     E_tr (lower, upper) in the variant's coordinates, the start ("end_to_end" or "post_swingup"),
-    the variant ("text" or "soft") and how V̂(n) was estimated (``support``: "ch7" for (7.23),
-    "author" for ``learning.author_support``)."""
+    the variant ("text" or "soft"), how V̂(n) was estimated (``support``: "ch7" for (7.23),
+    "author" for ``learning.author_support``) and the catch's design choices (``choices``: "ours"
+    for the text's (9.12)-(9.14), "author" for the author's code's, ``kendama.author_code``)."""
 
     n: int
     V_hat: tuple
@@ -30,15 +31,16 @@ class CatchCase:
     start: str
     variant: str
     support: str = "ch7"
+    choices: str = "ours"
 
 
 @dataclass(frozen=True)
 class CatchCampaign:
     """A picklable ``run_campaign`` task over ``cases``: run key (case index c, roll-out r).
 
-    Each worker process builds its plant, loads the one compiled (9.12) from ``codegen_dir``
-    (declared from ``reference`` = (V̂, E_tr) bounds, the same in every process) and caches the
-    designs. Roll-out r of every case draws the same initial state, swing-up perturbation and
+    Each worker process builds its plant, loads the one compiled QP per design choices from
+    ``codegen_dir`` ((9.12), or the author's; declared from ``reference`` = (V̂, E_tr) bounds, the
+    same in every process) and caches the designs. Roll-out r of every case draws the same initial state, swing-up perturbation and
     camera noise (common random numbers: cases differ only in what they are meant to compare)."""
 
     cases: tuple
@@ -57,15 +59,17 @@ class CatchCampaign:
         c, r = run
         case = self.cases[c]
         cache = worker_cache("kendama", self.codegen_dir, self.reference, self.seed)
-        if "solver" not in cache:
+        if ("solver", case.choices) not in cache:
             from ...codegen import compile_solver
 
-            ref = design_catch(Box(*self.reference[0]), Box(*self.reference[1]))
-            cache["solver"] = compile_solver(catch_declaration(ref), self.codegen_dir)
+            ref = design_catch(Box(*self.reference[0]), Box(*self.reference[1]), choices=case.choices)
+            cache[("solver", case.choices)] = compile_solver(catch_declaration(ref), self.codegen_dir)
+        if "plant" not in cache:
             cache["plant"] = CupBallPlant("force")
         design = cache.get(("design", c))
         if design is None:
-            design = cache[("design", c)] = design_catch(Box(*case.V_hat), Box(*case.E_tr), variant=case.variant)
+            design = cache[("design", c)] = design_catch(Box(*case.V_hat), Box(*case.E_tr), variant=case.variant,
+                                                         choices=case.choices)
         rng = stream(self.seed, r)  # the same for every case: common random numbers
         camera = Camera(np.asarray(self.sigma), seed=int(rng.integers(2 ** 31)))
         kwargs = {"record": r < self.record}
@@ -76,5 +80,5 @@ class CatchCampaign:
             kwargs.update(swingup=self.swingup, swingup_x0=np.asarray(self.x_init) + dx0, swingup_gain=gain)
         else:
             kwargs["initial"] = author_initial_state(rng)
-        out = catch_rollout(cache["plant"], camera, cache["solver"], design, **kwargs)
+        out = catch_rollout(cache["plant"], camera, cache[("solver", case.choices)], design, **kwargs)
         return out.to_dict()

@@ -14,6 +14,8 @@ from ...formulations.output_feedback import initial_estimate, output_feedback_tu
 from ...runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
 from ...sets import Box, Polytope
 from ...systems import LTISystem
+from .author_code import (CHOICES, AuthorStart, NearestEstimateObserver, PropagatedNominalController,
+                          author_catch_mpc, author_start)
 from .geometry import (_AUTHOR_POINT, AUTHOR_DROP, GRAVITY, SUCCESS_SPEED, SUCCESS_TOL, TARGET_BELOW_CUP, _point,
                        author_e_tr, relative_position, rest_offset)
 
@@ -56,10 +58,15 @@ class CatchDesign:
     e0_hat: np.ndarray | None
     variant: str = "text"
     info: dict = field(default_factory=dict)
+    choices: str = "ours"
+    author: AuthorStart | None = None  # the author's start (``choices="author"``)
 
     @property
     def feasible(self) -> bool:
-        """Ē(n), Ū(n) non-empty and (9.14) has a point: else every roll-out starts with (P2)."""
+        """Ours: Ē(n), Ū(n) non-empty and (9.14) has a point; the author's: Ū(n) non-empty and
+        ê_0's set has a point. Else every roll-out starts with (P2)."""
+        if self.choices == "author":
+            return not self.sets.U_bar.is_empty and self.author is not None
         return self.sets.feasible and self.e0_hat is not None
 
     def summary(self) -> dict:
@@ -68,12 +75,21 @@ class CatchDesign:
         return {"V_hat": [side.tolist() for side in self.V_hat.bounds()],
                 "R_est_half_width": half(self.sets.R_est), "R_con_half_width": half(self.sets.R_con),
                 "E_bar_half_width": half(self.sets.E_bar), "U_bar_half_width": half(self.sets.U_bar),
-                "e0_hat": None if self.e0_hat is None else self.e0_hat.tolist(), "feasible": self.feasible}
+                "e0_hat": None if self.e0_hat is None else self.e0_hat.tolist(), "feasible": self.feasible,
+                "choices": self.choices,
+                **({} if self.author is None else {
+                    "nominal_offset": self.author.nominal_offset.tolist(),
+                    "estimate_set": [side.tolist() for side in self.author.estimate_set.bounds()],
+                    "X_bar_half_width": half(self.author.X_bar)})}
 
 
-def design_catch(V_hat: Polytope, E_tr: Polytope | None = None, W=None, variant: str = "text") -> CatchDesign:
+def design_catch(V_hat: Polytope, E_tr: Polytope | None = None, W=None, variant: str = "text",
+                 choices: str = "ours") -> CatchDesign:
     """The catch's sets for noise support V̂(n) and initial-error set E_tr (in the variant's
-    coordinates; default the author's box)."""
+    coordinates; default the author's box). ``choices``: ``"ours"`` (the text's (9.12)-(9.14))
+    or ``"author"`` (the author's code's, ``kendama.author_code``)."""
+    if choices not in CHOICES:
+        raise InvalidArgumentError(f"choices {choices!r} unknown; valid: {', '.join(CHOICES)}")
     E_tr = author_e_tr(variant) if E_tr is None else E_tr
     sys_ = system()
     E, U = state_set(E_tr), Box(-U_MAX * np.ones(2), U_MAX * np.ones(2))
@@ -82,11 +98,22 @@ def design_catch(V_hat: Polytope, E_tr: Polytope | None = None, W=None, variant:
         e0 = initial_estimate(sets.R_est, E_tr)
     except EmptySetError:
         e0 = None
-    return CatchDesign(V_hat, E_tr, E, U, sets, e0, variant)
+    start = None
+    if choices == "author":
+        try:
+            start = author_start(V_hat, E_tr, sets)
+        except EmptySetError:
+            pass
+    return CatchDesign(V_hat, E_tr, E, U, sets, e0, variant, choices=choices, author=start)
 
 
 def catch_declaration(design: CatchDesign):
-    """(9.12) for the whole task, declared once (the offsets of any V̂(n) are its parameters)."""
+    """(9.12) for the whole task, declared once (the offsets of any V̂(n) are its parameters);
+    with the author's choices, the author's QP (``author_code.author_catch_mpc``)."""
+    if design.choices == "author":
+        if design.author is None:
+            raise EmptySetError("the author's ê_0 set is empty for this V̂(n); no QP to declare")
+        return author_catch_mpc(system(), K_GAIN, design.sets, design.author, T=T, Q=Q, R=R)
     return output_feedback_tube_mpc(system(), K_GAIN, design.sets, T=T, Q=Q, R=R)
 
 
@@ -113,12 +140,20 @@ class RelativeVelocityPlant:
     """The cup-and-ball seen as (9.4): state e (the true relative position), input u (the relative
     velocity). Each physics step commands the cup's servo with u + the ball's predicted mean
     velocity over that step, so that in free fall with a perfect servo e⁺ = e + dt u exactly;
-    what the servo and the ball's contacts leave over is the model uncertainty w of (9.4a)."""
+    what the servo and the ball's contacts leave over is the model uncertainty w of (9.4a).
+    ``feedforward="measured"`` adds the ball's current velocity instead (the author's code: the
+    simulator's velocity, which "in experiment, is estimated"), which also follows a ball the
+    string pulls."""
 
     nx = 2
+    FEEDFORWARDS = ("predicted", "measured")
 
-    def __init__(self, servo, predictor: BallPredictor, t0: float = 0.0, variant: str = "text"):
+    def __init__(self, servo, predictor: BallPredictor, t0: float = 0.0, variant: str = "text",
+                 feedforward: str = "predicted"):
+        if feedforward not in self.FEEDFORWARDS:
+            raise InvalidArgumentError(f"feedforward {feedforward!r} unknown; valid: {', '.join(self.FEEDFORWARDS)}")
         self.servo, self.cup_ball, self.predictor, self.variant = servo, servo.plant, predictor, variant
+        self.feedforward = feedforward
         self.dt, self.time = servo.dt, float(t0)
         self.last_command = np.zeros(2)
 
@@ -132,7 +167,9 @@ class RelativeVelocityPlant:
 
     def step(self, u):
         """One physics step under relative velocity u."""
-        self.last_command = np.asarray(u, float) + self.predictor.mean_velocity(self.time, self.dt)
+        ball = (self.cup_ball.joint_state()[6:8] if self.feedforward == "measured"
+                else self.predictor.mean_velocity(self.time, self.dt))
+        self.last_command = np.asarray(u, float) + ball
         self.servo.advance(self.last_command)
         self.time += self.dt
         return self.state()
@@ -204,7 +241,7 @@ class CatchController:
         t0 = time.perf_counter()
         t = self.plant.time
         v_ball = self.plant.predictor.mean_velocity(t, DT)
-        if self.variant == "text":
+        if self.variant in ("text", "author"):
             u = -v_ball  # the cup stops: its velocity command is 0
         else:
             gap = rest_offset(self.variant) - np.asarray(e_hat, float)
@@ -257,14 +294,18 @@ def author_initial_state(rng) -> tuple[np.ndarray, np.ndarray]:
 
 
 def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None,
-                  swingup_x0=None, swingup_gain: float = 1.0, initial=None, record: bool = False) -> RolloutOutcome:
+                  swingup_x0=None, swingup_gain: float = 1.0, initial=None, string: bool = False,
+                  feedforward: str = "predicted", record: bool = False) -> RolloutOutcome:
     """One roll-out (see the module docstring) on ``cup_ball`` (a force-actuated CupBallPlant),
     in the variant of ``design``.
 
     swingup: a ``SwingUpPlan`` run from ``swingup_x0`` with command gain ``swingup_gain`` first
-    (end to end); else ``initial`` = (qpos, qvel) from ``author_initial_state``, with the string
-    slack-free (its limit switched off: the author's offsets exceed its 0.43 m). ``record``: keep
-    the roll-out's e, y, ê and u in ``trace``."""
+    (end to end); else ``initial`` = (qpos, qvel) from ``author_initial_state``, with the string's
+    limit switched off (the author's offsets put the ball 0.45-0.48 m from the string's anchor,
+    beyond its 0.43 m), or, ``string=True``, kept on as in the author's simulation: the string
+    then jerks the ball towards the cup at the start. ``feedforward``: the ball velocity added to
+    the cup's command (``RelativeVelocityPlant``). ``record``: keep the roll-out's e, y, ê and
+    u in ``trace``."""
     from ...plants.cup_ball import CommandGain, CupVelocityServo
 
     if swingup is not None:
@@ -275,24 +316,38 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
             return _failed(run.stop_reason, True)
     else:
         qpos, qvel = initial
-        cup_ball.model.tendon_limited[:] = 0
+        cup_ball.model.tendon_limited[:] = int(string)
         cup_ball.reset_joints(np.r_[qpos, qvel])
     variant = design.variant
     e0 = relative_position(cup_ball, variant)
     predictor = BallPredictor(cup_ball.joint_state()[6:8])
-    plant = RelativeVelocityPlant(CupVelocityServo(cup_ball), predictor, variant=variant)
+    plant = RelativeVelocityPlant(CupVelocityServo(cup_ball), predictor, variant=variant, feedforward=feedforward)
     steps = int(round(ROLLOUT_S / DT))
     camera.reset()
     task = CatchTask(camera, plant, steps)
-    tube = OutputFeedbackTubeController(solver, design.sets, T=T, K=K_GAIN, U=design.U)
+    if design.choices == "author":
+        if design.author is None:
+            return _failed("the author's ê_0 set is empty for this V̂(n)", swingup is not None)
+        tube = PropagatedNominalController(solver, design.sets, design.author, T=T, K=K_GAIN, U=design.U,
+                                           system=system(), relative_velocity=lambda: _relative_velocity(cup_ball))
+        observer = NearestEstimateObserver(system(), L_GAIN, design.author.estimate_set)
+    else:
+        tube = OutputFeedbackTubeController(solver, design.sets, T=T, K=K_GAIN, U=design.U)
+        e0_hat = design.e0_hat if design.e0_hat is not None else np.zeros(2)
+        observer = LuenbergerObserver(system(), L_GAIN, x0_hat=e0_hat, form="prediction")
     controller = CatchController(tube, plant, variant)
-    e0_hat = design.e0_hat if design.e0_hat is not None else np.zeros(2)
-    observer = LuenbergerObserver(system(), L_GAIN, x0_hat=e0_hat, form="prediction")
     res = run_loop(controller, plant, steps, DT, task=task, observer=observer)
     seen = res.outcome
     E = seen["e"]
-    # Def. 9.1: e_t ∉ E for some t <= T; (P1)/(P2): (9.12) infeasible at some step, or no design
-    trial_failure = bool(np.any(~design.E.contains(E[:T + 1], tol=1e-9)) or tube.faults or not design.feasible)
+    # Def. 9.1: e_t ∉ E for some t <= T; (P1)/(P2): (9.12) infeasible at some step, or no design.
+    # The author's code has no E for the true state; it checks (and prints) e_t - ē_t ∉ R^est ⊕ R^con
+    # with a 1e-4 slack: that tube is its trial failure
+    if design.choices == "author":
+        nominal = np.array(tube.nominals)
+        outside = ~design.sets.R_est.minkowski_sum(design.sets.R_con).contains(E[:len(nominal)] - nominal, tol=1e-4)
+    else:
+        outside = ~design.E.contains(E[:T + 1], tol=1e-9)
+    trial_failure = bool(np.any(outside) or tube.faults or not design.feasible)
     v_rel = _relative_velocity(cup_ball)
     e_end = relative_position(cup_ball, variant)
     ok = bool(not res.stopped_early and np.all(np.abs(e_end - rest_offset(variant)) <= SUCCESS_TOL)

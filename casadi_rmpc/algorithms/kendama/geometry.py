@@ -21,12 +21,14 @@ AUTHOR_E_TR = Box([-0.3492, -0.2457], [-0.3158, -0.2095])
 SUCCESS_TOL, SUCCESS_SPEED = 0.01, 0.1  # m, m/s
 AUTHOR_DROP = 0.3  # m below the target site (the author's criterion)
 TARGET_BELOW_CUP = 0.05  # the target site in the cup frame
-#: the cup's reference point of e per variant, in the cup frame (x, z): the target site, or where
-#: a caught ball's centre rests (the MJCF's REST_OFFSET below the cup body)
-CUP_POINTS = {"text": (0.0, -TARGET_BELOW_CUP), "soft": (0.0, -0.0277)}
+#: the cup's reference point of e per variant, in the cup frame (x, z): the target site, where
+#: a caught ball's centre rests (the MJCF's REST_OFFSET below the cup body), or the cup body's
+#: origin (the author's code: ``Physics.ball_to_cup`` is the cup body's position minus the ball's)
+CUP_POINTS = {"text": (0.0, -TARGET_BELOW_CUP), "soft": (0.0, -0.0277), "author": (0.0, 0.0)}
 VARIANTS = tuple(CUP_POINTS)
-#: e of the author's initial-error box is measured from the target site
-_AUTHOR_POINT = CUP_POINTS["text"]
+#: e of the author's initial-error box is measured from the cup body's origin (its ball and cup
+#: bodies share one home position, so the ball's initial joint offsets are -e)
+_AUTHOR_POINT = CUP_POINTS["author"]
 
 
 def _point(variant: str) -> np.ndarray:
