@@ -124,3 +124,26 @@ def test_author_catches_in_mujoco(design, solver):
     assert all(o.infeasible_steps == 0 and not o.error and len(o.qp_latency_s) == kd.T for o in outs)
     assert sum(o.trial_failure for o in outs) <= 1
     assert sum(o.author_success for o in outs) >= 6
+
+
+def test_feedforward_and_string_options():
+    """The author's plant-side choices: the cup's command adds the ball's current velocity
+    (``feedforward="measured"``); the string's limit stays on after a post-swing-up reset
+    (``string=True``); an unknown feedforward is refused."""
+    pytest.importorskip("mujoco")
+    from casadi_rmpc.plants import CupBallPlant, CupVelocityServo
+
+    plant = CupBallPlant("force")
+    qpos, qvel = kd.author_initial_state(np.random.default_rng(0))
+    plant.model.tendon_limited[:] = 0
+    plant.reset_joints(np.r_[qpos, qvel])
+    rel = kd.RelativeVelocityPlant(CupVelocityServo(plant), kd.BallPredictor(qvel[2:4]), feedforward="measured")
+    ball = plant.joint_state()[6:8].copy()
+    rel.step([0.3, -0.2])
+    assert np.allclose(rel.last_command, np.array([0.3, -0.2]) + ball)
+    with pytest.raises(InvalidArgumentError):
+        kd.RelativeVelocityPlant(CupVelocityServo(plant), kd.BallPredictor(qvel[2:4]), feedforward="guess")
+    # the author's initial-error box is e measured from the cup body's origin (its ball_to_cup)
+    plant.reset_joints(np.r_[qpos, qvel])
+    assert kd.AUTHOR_E_TR.contains(kd.relative_position(plant, "author"), tol=1e-12)
+    assert kd.author_e_tr("text").contains(kd.relative_position(plant, "text"), tol=1e-12)

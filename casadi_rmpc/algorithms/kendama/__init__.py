@@ -22,7 +22,14 @@ point of the cup e refers to):
 - ``"soft"`` (ours, a named improvement): e refers to where a caught ball's centre rests on the
   lips, so the nominal approach ends at zero relative velocity on contact; after T the cup keeps
   following the ball in free fall, closes what gap is left, then decelerates at
-  ``DECELERATION`` per axis (below what the lips hold laterally).
+  ``DECELERATION`` per axis (below what the lips hold laterally);
+- ``"author"``: e refers to the cup body's origin, as the author's code's ``ball_to_cup`` (the
+  nominal approach ends with the ball's centre 2.8 cm above where it rests); after T the cup
+  stops, as in ``"text"``.
+
+Design choices (``design_catch(..., choices=)``): ``"ours"``, the text's (9.12)-(9.14), or
+``"author"``, the author's public code's (``author_code``: the nominal propagated from
+ê_0 - 0.6 v(R^con), ê_0 from the first measurement, its cost with k² R on late inputs).
 
 Success (§9.3.4, "the ball successfully ending up inside the cup at the end of a roll-out"),
 made precise on the MJCF: at the end of the roll-out (1 s after the catch's start) the ball
@@ -31,6 +38,7 @@ The author's simulation criterion is recorded beside it: the ball never falls mo
 below the cup's target site within that 1 s.
 """
 
+from .author_code import AuthorStart, NearestEstimateObserver, PropagatedNominalController, author_catch_mpc, author_start
 from .campaign import CatchCampaign, CatchCase
 from .catch import (APPROACH_TIME, DECELERATION, DT, K_GAIN, L_GAIN, ROLLOUT_S, U_MAX, BallPredictor, CatchController,
                     CatchDesign, CatchTask, Q, R, RelativeVelocityPlant, RolloutOutcome, T, author_initial_state,
@@ -39,7 +47,8 @@ from .geometry import (AUTHOR_DROP, AUTHOR_E_TR, CUP_POINTS, GRAVITY, SUCCESS_SP
                        VARIANTS, author_e_tr, box_bounds, relative_position, rest_offset)
 from .swingup import BallTrace, SwingUpPlan, swingup_perturbation, swingup_rollout
 
-__all__ = ["CatchCampaign", "CatchCase", "APPROACH_TIME", "DECELERATION", "DT", "K_GAIN", "L_GAIN",
+__all__ = ["AuthorStart", "NearestEstimateObserver", "PropagatedNominalController", "author_catch_mpc", "author_start",
+           "CatchCampaign", "CatchCase", "APPROACH_TIME", "DECELERATION", "DT", "K_GAIN", "L_GAIN",
            "ROLLOUT_S", "U_MAX", "BallPredictor", "CatchController", "CatchDesign", "CatchTask",
            "Q", "R", "RelativeVelocityPlant", "RolloutOutcome", "T", "author_initial_state",
            "catch_declaration", "catch_rollout", "design_catch", "state_set", "system",
