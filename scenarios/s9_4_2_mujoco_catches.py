@@ -122,7 +122,12 @@ CHOICES = {
                "per axis, relative speed <= 0.1 m/s); the author's: the ball never falls more than 0.3 m below "
                "the target site within the 1 s",
     "trial_failure": "Def. 9.1: e_t ∉ E for some t <= T, or (9.12) infeasible at some step",
-    "post_swingup_string": "the string's limit is switched off (the author's offsets exceed its 0.43 m)",
+    "post_swingup_string": "the string's limit is switched off (the author's offsets put the ball 0.45-0.48 m from "
+                           "its anchor, beyond its 0.43 m). The author's simulation keeps it on, and its rise with n "
+                           "comes from that: run here (benchmarks/peer_author_kendama.py) it catches more at n = 2000 "
+                           "than at n = 50 with the limit on, and equally often with it off",
+    "feedforward": "the cup's command adds the ball's predicted mean velocity over the step (Assumption 9.3); the "
+                   "author's code adds the simulator's current ball velocity (catch_rollout(feedforward='measured'))",
     "common_random_numbers": "roll-out r draws the same initial state, perturbation and camera noise for every n, "
                              "support and variant",
 }
