@@ -65,7 +65,10 @@ class OutputFeedbackTubeController:
             return Step(u, Source.FALLBACK, None, 0.0, fault, remaining)
         t0 = time.perf_counter()
         sol = self.solver.solve(e_hat, stage_offsets=self._stage[remaining], **self._fixed)
-        latency = time.perf_counter() - t0
+        return self._outcome(t, remaining, e_hat, sol, time.perf_counter() - t0)
+
+    def _outcome(self, t, remaining, e_hat, sol, latency) -> Step:
+        """The step for solution ``sol`` at time t: its input and plan, or the fallback and a fault."""
         if sol.success:
             nu = len(sol.u)
             self._plan = (t, np.asarray(sol.plan["ubar"]).reshape(-1, nu), np.asarray(sol.plan["ebar"]).reshape(-1, len(e_hat)))

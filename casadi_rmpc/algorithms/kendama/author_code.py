@@ -44,7 +44,7 @@ import numpy as np
 from ...errors import EmptySetError, InvalidArgumentError
 from ...formulations._common import stage_cost
 from ...formulations.declaration import Declaration, DeclarationBuilder, quad
-from ...runtime import Fault, LuenbergerObserver, Source, Step
+from ...runtime import LuenbergerObserver, OutputFeedbackTubeController, Step
 from ...sets import Box, Polytope
 
 __all__ = ["CHOICES", "NOMINAL_SHIFT", "SHIFT_VERTEX", "RATE_WEIGHT", "MATCH_WEIGHT", "AuthorStart",
@@ -136,30 +136,31 @@ def author_catch_mpc(system, K, sets, start: AuthorStart, *, T: int, Q, R) -> De
                     "nominal": "propagated, ē_0 = ê_0 - 0.6 v(R^con)", "terminal": "ē_T = 0"})
 
 
-class PropagatedNominalController:
+class PropagatedNominalController(OutputFeedbackTubeController):
     """The author's tube policy over a task of T steps: the QP plans from the propagated nominal
-    ē_t, u_t = ū_0 + K(ê_t - ē_t), ē_{t+1} = A ē_t + B ū_0. Same interface as
-    ``OutputFeedbackTubeController`` (``T``, ``faults``, ``log``, ``reset``, call); ``nominals``
-    holds the ē_t each step planned from.
+    ē_t, u_t = ū_0 + K(ê_t - ē_t), then ē_{t+1} = ē_t's plan one step on (A ē_t + B ū_0). The
+    interface, the log and the fallback (the latest plan's step, or K ê, clipped to U) are
+    ``OutputFeedbackTubeController``'s; ``nominals`` holds the ē_t each step planned from.
 
-    ``relative_velocity()`` gives the measured cup - ball velocity of the match term. A failed
-    solve is a logged fault; the input is then the latest plan's ū_s + K(ê - ē_s), or K ê,
-    clipped to U, and the nominal follows that plan."""
+    ``relative_velocity()`` gives the measured cup - ball velocity of the match term."""
 
     def __init__(self, solver, sets, start: AuthorStart, *, T: int, K, U, system, relative_velocity):
         name = getattr(getattr(solver, "declaration", None), "name", "author_catch_mpc")
         if name != "author_catch_mpc":
             raise InvalidArgumentError(f"the author's choices need the solver of author_catch_mpc; got {name!r}")
-        self.solver, self.sets, self.start, self.T = solver, sets, start, int(T)
-        self.K, self.system, self.relative_velocity = np.asarray(K, float), system, relative_velocity
-        self.u_lo, self.u_hi = U.bounds()
+        self.start, self.system, self.relative_velocity = start, system, relative_velocity
+        super().__init__(solver, sets, T=T, K=K, U=U)
+
+    def set_sets(self, sets) -> None:
+        """Use the sets of a new V̂(n): Ū's offsets and the nominal box's, per remaining horizon."""
+        self.sets = sets
         self._fixed = {"input_offsets": sets.U_bar.b}
-        self._stage = {r: stage_offsets(start, self.T, r) for r in range(1, self.T + 1)}
-        self.reset()
+        self._stage = {r: stage_offsets(self.start, self.T, r) for r in range(1, self.T + 1)}
 
     def reset(self) -> None:
         """Back to t = 0: no nominal, no plan, an empty log."""
-        self.t, self.e_bar, self._plan, self.log, self.faults, self.nominals = 0, None, None, [], [], []
+        super().reset()
+        self.e_bar, self.nominals = None, []
 
     def __call__(self, e_hat, deadline_s: float | None = None) -> Step:
         e_hat = np.asarray(e_hat, float)
@@ -171,28 +172,11 @@ class PropagatedNominalController:
         t0 = time.perf_counter()
         sol = self.solver.solve(self.e_bar, e_hat=e_hat, u_match=self.relative_velocity(),
                                 stage_offsets=self._stage[remaining], **self._fixed)
-        latency = time.perf_counter() - t0
-        if sol.success:
-            ubar = np.asarray(sol.plan["ubar"]).reshape(-1, self.system.nu)
-            self._plan = (t, ubar, np.asarray(sol.plan["ebar"]).reshape(-1, self.system.nx))
-            self.e_bar = self.system.A @ self.e_bar + self.system.B @ ubar[0]
-            self.log.append({"t": t, "remaining": remaining, "status": "optimal", "fallback": False})
-            return Step(sol.u, Source.SOLVER, sol, latency, horizon=remaining)
-        u, action = self._fallback(e_hat, t)
-        fault = Fault(t, str(sol.status), action)
-        self.faults.append(fault)
-        self.log.append({"t": t, "remaining": remaining, "status": str(sol.status), "fallback": True})
-        return Step(u, Source.FALLBACK, sol, latency, fault, remaining)
-
-    def _fallback(self, e_hat, t):
-        if self._plan is not None:
-            t_f, ubar, ebar = self._plan
-            s = t - t_f
-            if s < len(ubar):
-                self.e_bar = ebar[min(s + 1, len(ebar) - 1)]
-                u = ubar[s] + self.K @ (e_hat - ebar[s])
-                return np.clip(u, self.u_lo, self.u_hi), f"latest feasible plan (t_f = {t_f}, step {s})"
-        return np.clip(self.K @ e_hat, self.u_lo, self.u_hi), "u = K ê clipped to U"
+        step = self._outcome(t, remaining, e_hat, sol, time.perf_counter() - t0)
+        if self._plan is not None:  # the nominal moves on along the plan that gave this step's input
+            t_f, _, ebar = self._plan
+            self.e_bar = ebar[min(t - t_f + 1, len(ebar) - 1)]
+        return step
 
 
 class NearestEstimateObserver(LuenbergerObserver):
