@@ -28,9 +28,16 @@ constant, so that every step and every V̂(n) is a parameter update of one compi
 the code's Gurobi variable lookup (linear indices into 2-D MVars) pins u_rel's z entry on ū_1
 at t = 0 and on no stage after t = 1; here u_rel weighs ū_0 at every step, as the comment says.
 And the rate term also spans the last free stage and the first pinned one (ū = 0 there), which
-adds 50 |ū_{N_r-1}|² at remaining horizon N_r. What the code leaves equal to ours: the post-catch
-phase (the cup stops after T: our ``"text"`` variant) and the success criterion (the ball never
-more than 0.3 m below the target site within 1 s: ``RolloutOutcome.author_success``).
+adds 50 ū_{N_r-1}'ū_{N_r-1} at remaining horizon N_r. What the code leaves equal to ours: the post-catch
+phase (the cup stops after T: our ``"text"`` and ``"author"`` variants) and the success criterion
+(the ball never more than 0.3 m below the target site within 1 s: ``RolloutOutcome.author_success``).
+
+Outside the QP, the code also measures e from the cup body's origin (the variant ``"author"``),
+keeps the string's limit on at its post-swing-up start (``catch_rollout(string=True)``: its
+initial offsets put the ball beyond the string's length, so the string jerks the ball at t = 0),
+and feeds the simulator's ball velocity forward (``catch_rollout(feedforward="measured")``).
+Run here (``benchmarks/peer_author_kendama.py``), the code's catch rate rises with n only with
+the string's limit on.
 """
 
 from __future__ import annotations
