@@ -48,7 +48,7 @@ def test_qp_against_the_cost_written_out(design, solver):
     for remaining in (T, 7):
         e_bar = rng.uniform(-0.1, 0.1, 2) + np.array([-0.2, -0.15]) * remaining / T
         e_hat, u_rel = e_bar + rng.uniform(-0.02, 0.02, 2), rng.uniform(-1, 1, 2)
-        sol = solver.solve(e_bar, e_hat=e_hat, u_match=u_rel, stage_offsets=ac.stage_offsets(st, T, remaining),
+        sol = solver.solve(e_bar, e_hat=e_hat, u_match=u_rel, stage_offsets=ac.stage_offsets(sets, T, remaining, st.X_bar),
                            input_offsets=sets.U_bar.b)
         assert sol.success
         u = cp.Variable((remaining, 2))

@@ -131,13 +131,14 @@ def initial_estimate(R_est: Polytope, E_init: Polytope, preferred=None) -> np.nd
     return res.x[:n]
 
 
-def stage_offsets(sets: OutputFeedbackTubeSets, T: int, remaining: int) -> np.ndarray:
-    """The ``stage_offsets`` parameter for remaining horizon N_r: Ē's offsets for the stages
-    k < N_r, zero (ē_k = 0) for k >= N_r."""
+def stage_offsets(sets: OutputFeedbackTubeSets, T: int, remaining: int, state_set=None) -> np.ndarray:
+    """The ``stage_offsets`` parameter for remaining horizon N_r: the offsets of the nominal
+    state set (Ē, or ``state_set`` if given) for the stages k < N_r, zero (ē_k = 0) for k >= N_r."""
     if not 1 <= remaining <= T:
         raise InvalidArgumentError(f"remaining horizon {remaining} must be in 1..{T}")
-    h = np.zeros((T, sets.E_bar.n_constraints))
-    h[:remaining] = sets.E_bar.b
+    S = sets.E_bar if state_set is None else state_set
+    h = np.zeros((T, S.n_constraints))
+    h[:remaining] = S.b
     return h.ravel()
 
 

@@ -51,6 +51,7 @@ import numpy as np
 from ...errors import EmptySetError, InvalidArgumentError
 from ...formulations._common import stage_cost
 from ...formulations.declaration import Declaration, DeclarationBuilder, quad
+from ...formulations.output_feedback import stage_offsets
 from ...runtime import LuenbergerObserver, OutputFeedbackTubeController, Step
 from ...sets import Box, Polytope
 
@@ -69,11 +70,13 @@ MATCH_WEIGHT = np.diag([50.0, 500.0])
 @dataclass(frozen=True)
 class AuthorStart:
     """Where the author's code starts a catch: the set ê_0 is chosen from, the nominal offset
-    ē_0 - ê_0, and the box the nominal states are kept in."""
+    ē_0 - ê_0, the box the nominal states are kept in, and the tube R^est ⊕ R^con that e - ē
+    stays in (the code's own check: its trial failure)."""
 
     estimate_set: Polytope
     nominal_offset: np.ndarray
     X_bar: Polytope
+    tube: Polytope
 
 
 def _symmetric(P: Polytope) -> Polytope:
@@ -92,16 +95,7 @@ def author_start(V_hat: Polytope, E_tr: Polytope, sets) -> AuthorStart:
     lo, hi = sets.R_con.bounds()
     vertex = np.where(SHIFT_VERTEX < 0, lo, hi)
     gamma = np.abs(S.minkowski_sum(sets.R_con.affine_map(-np.eye(2))).vertices).max(axis=0)
-    return AuthorStart(S, -NOMINAL_SHIFT * vertex, Box(-gamma, gamma))
-
-
-def stage_offsets(start: AuthorStart, T: int, remaining: int) -> np.ndarray:
-    """X̄'s offsets for the stages k < N_r, zero (ē_k = 0) after (as ``output_feedback.stage_offsets``)."""
-    if not 1 <= remaining <= T:
-        raise InvalidArgumentError(f"remaining horizon {remaining} must be in 1..{T}")
-    h = np.zeros((T, start.X_bar.n_constraints))
-    h[:remaining] = start.X_bar.b
-    return h.ravel()
+    return AuthorStart(S, -NOMINAL_SHIFT * vertex, Box(-gamma, gamma), sets.R_est.minkowski_sum(sets.R_con))
 
 
 def author_catch_mpc(system, K, sets, start: AuthorStart, *, T: int, Q, R) -> Declaration:
@@ -162,7 +156,7 @@ class PropagatedNominalController(OutputFeedbackTubeController):
         """Use the sets of a new V̂(n): Ū's offsets and the nominal box's, per remaining horizon."""
         self.sets = sets
         self._fixed = {"input_offsets": sets.U_bar.b}
-        self._stage = {r: stage_offsets(self.start, self.T, r) for r in range(1, self.T + 1)}
+        self._stage = {r: stage_offsets(sets, self.T, r, self.start.X_bar) for r in range(1, self.T + 1)}
 
     def reset(self) -> None:
         """Back to t = 0: no nominal, no plan, an empty log."""

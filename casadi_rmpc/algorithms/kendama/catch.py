@@ -344,7 +344,7 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     # with a 1e-4 slack: that tube is its trial failure
     if design.choices == "author":
         nominal = np.array(tube.nominals)
-        outside = ~design.sets.R_est.minkowski_sum(design.sets.R_con).contains(E[:len(nominal)] - nominal, tol=1e-4)
+        outside = ~design.author.tube.contains(E[:len(nominal)] - nominal, tol=1e-4)
     else:
         outside = ~design.E.contains(E[:T + 1], tol=1e-9)
     trial_failure = bool(np.any(outside) or tube.faults or not design.feasible)
