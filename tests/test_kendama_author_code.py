@@ -65,7 +65,9 @@ def test_qp_against_the_cost_written_out(design, solver):
         cp.Problem(cp.Minimize(cost), cons + [e == 0]).solve()
         plan = np.asarray(sol.plan["ubar"]).reshape(-1, 2)
         assert np.allclose(plan[:remaining], u.value, atol=1e-5)
-        assert np.allclose(plan[remaining:], 0, atol=1e-9)
+        # pinned: -ē_k <= 0 <= ē_k, which the compiled solver holds 2e-11 apart (DAQP's zero tolerance,
+        # codegen.warm): ū_k = (ē_{k+1} - ē_k) / dt within 2e-11 / 0.01
+        assert np.allclose(plan[remaining:], 0, atol=2.5e-9)
         assert np.allclose(sol.u, plan[0] + kd.K_GAIN @ (e_hat - e_bar), atol=1e-9)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DimensionError
+from .warm import daqp_constraints
 
 _INF = 1e300  # a bound of ±inf in the certificate's constants
 
@@ -137,9 +138,10 @@ void {plan.name}_arena_free(void* block);
 def arena_source(plan: ExportPlan) -> str:
     """The arena: the bytes DAQP's setup_daqp allocates for each member (api.c of DAQP 0.5.1: the
     settings, the iterates of allocate_daqp_workspace, the LDP of setup_daqp_ldp; no soft or
-    binary constraints), each block rounded to 8 bytes."""
+    binary constraints), each block rounded to 8 bytes; m counts the constraints DAQP is given
+    (``warm.daqp_constraints``)."""
     qps = plan.members + ([plan.reconstruction] if plan.reconstruction is not None else [])
-    need = " + \\\n  ".join(f"NEED({m.declaration.n_z}, {m.declaration.n_z + m.declaration.n_g})" for m in qps)
+    need = " + \\\n  ".join(f"NEED({m.declaration.n_z}, {daqp_constraints(m.declaration)})" for m in qps)
     return f"""/* {plan.name}: the static arena DAQP allocates from (see daqp/rmpc_memory.h). */
 #include <stddef.h>
 

@@ -43,6 +43,14 @@ class RecordingSolver:
         self.calls.append((np.array(x, float), params))
         return self.solver.solve(x, **params)
 
+    def solve_packed(self, p):
+        """Record the call (its state and every named parameter), then solve it."""
+        d = self.declaration
+        state = d.mpc.state_parameter if d.mpc is not None else None
+        x = np.array(p[d.state_slice], float) if state is not None else None
+        self.calls.append((x, {n: np.array(p[sl], float) for n, (sl, _) in d.parameters.items() if n != state}))
+        return self.solver.solve_packed(p)
+
 
 def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> int:
     """Write n_p n_z count, then per state: ok p z. ``params``: per state, the named parameters

@@ -26,6 +26,7 @@ and, like every solver here, falls back to an interpreted HiGHS re-solve.
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 import tempfile
 import time
@@ -39,7 +40,7 @@ from ..solvers.qp import PackedSolver, Solution, Status, _affine_outputs, defini
 from .compile import GeneratedSources, build, check_library_hash, library_hash
 
 __all__ = ["extract_qp", "matrix_parameters", "generate_warm", "warm_source", "WarmDaqpSolver", "compile_warm_solver",
-           "compile_solver", "compile_bank", "WARM_PLUGIN"]
+           "compile_solver", "compile_bank", "WARM_PLUGIN", "row_targets", "daqp_constraints"]
 
 WARM_PLUGIN = "daqp-warm"
 _INF = 1e30  # DAQP_INF
@@ -148,23 +149,81 @@ def generate_warm(declaration, out_dir) -> GeneratedSources:
     return GeneratedSources(name, digest, c_file, WARM_PLUGIN)
 
 
+def row_targets(A: np.ndarray, equality, fixed_rows=()) -> tuple[np.ndarray, np.ndarray]:
+    """Where each general row of A (n_g x n_z) goes in DAQP's constraints, and with what scale.
+
+    A row with one nonzero entry a_ij (lbg <= a_ij z_j + b(p) <= ubg: an input box, the tube's
+    constraint on the initial nominal state) is a bound on z_j, (lbg - b(p)) / a_ij: DAQP treats
+    simple bounds without a row of M. A row parallel to an earlier one (a_i = c a_k: the two
+    faces of a box, -ē <= h and ē <= h') is the other side of that row. Both are folded by max /
+    min, so such rows leave the O(n_g n_z) products of every solve. Equalities and rows whose
+    entries move with a matrix parameter (``fixed_rows``) stay rows of their own.
+
+    Returns (target, scale): target j < n_z for a bound on z_j, else n_z + the index of the row
+    kept; row i is scale_i times its target's row (e_j for a bound)."""
+    n_g, n_z = A.shape
+    target, scale = np.empty(n_g, int), np.ones(n_g)
+    kept, seen, fixed = 0, {}, set(fixed_rows)
+    for i in range(n_g):
+        nz = np.flatnonzero(A[i])
+        own = bool(equality[i]) or i in fixed or len(nz) == 0
+        if not own and len(nz) == 1:
+            target[i], scale[i] = nz[0], A[i, nz[0]]
+            continue
+        if not own:  # the normalized row, to 12 digits, finds a parallel candidate; exactness is checked
+            key = (int(nz[0]), tuple(np.round(A[i] / A[i, nz[0]], 12)))
+            k = seen.get(key)
+            if k is not None:
+                c = A[i, nz[0]] / A[k, nz[0]]
+                if np.allclose(A[i], c * A[k], rtol=0, atol=1e-14 * np.abs(A[i]).max()):
+                    target[i], scale[i] = target[k], c
+                    continue
+            seen.setdefault(key, i)
+        target[i], kept = n_z + kept, kept + 1
+    return target, scale
+
+
+def _layout(d, q) -> tuple:
+    """DAQP's constraints for declaration d with QP data q: (target, scale) of ``row_targets``, the
+    kept rows (each by its own index in g) and A(p)'s moving entries as (flat index into the kept
+    rows, parameter j, value) triplets."""
+    nz = d.n_z
+    moving = {int(k) // nz for _, Aj in q["AP"] for k in np.flatnonzero(Aj.ravel())} if nz else set()
+    target, scale = row_targets(q["A"], d.lbg == d.ubg, moving)
+    keep = np.array([np.flatnonzero(target == t)[0] for t in range(nz, int(target.max(initial=nz - 1)) + 1)], int)
+    row_of = {int(i): r for r, i in enumerate(keep)}
+    trip = [(row_of[int(k) // nz] * nz + int(k) % nz, j, float(Aj.ravel()[k]))
+            for j, Aj in q["AP"] for k in np.flatnonzero(Aj.ravel())]
+    return target, scale, keep, trip
+
+
+def daqp_constraints(d) -> int:
+    """How many constraints DAQP is given for declaration d: its n_z simple bounds plus the general
+    rows kept (``row_targets``): what a static arena for DAQP's setup is sized by."""
+    return d.n_z + len(_layout(d, extract_qp(d))[2])
+
+
 def warm_source(d, prefix: str, hash_symbol: str, digest: str, include: str = "daqp/", preamble: str = "") -> str:
     """The C of the warm-started DAQP solver of declaration ``d``: functions ``<prefix>_init``,
-    ``_solve``, ``_reset``, ``_sizes``, ``_matrix_updates`` and ``<hash_symbol>()``; DAQP's headers
+    ``_solve``, ``_residual``, ``_reset``, ``_sizes``, ``_matrix_updates`` and ``<hash_symbol>()``; DAQP's headers
     from ``include`` (the CasADi wheel's ``daqp/``, or an export's own copy). Shared by the
-    compiled backend and the self-contained export (``codegen.export``), so both solve the same C."""
+    compiled backend and the self-contained export (``codegen.export``), so both solve the same C.
+    Single-variable rows are passed to DAQP as simple bounds and parallel rows as one two-sided
+    row (``row_targets``); g is returned for every row of the declaration."""
     q = extract_qp(d)
     nz, ng, npar = d.n_z, d.n_g, d.n_p
-    eq = (d.lbz == d.ubz).tolist() + (d.lbg == d.ubg).tolist()
-    # A(p) = A0 + Σ p_j A_j as (flat index into A, j, value) triplets: only the entries that move
-    trip = [(int(k), j, float(Aj.ravel()[k])) for j, Aj in q["AP"] for k in np.flatnonzero(Aj.ravel())]
+    target, scale, keep, trip = _layout(d, q)
+    ngr = len(keep)
+    eq = (d.lbz == d.ubz).tolist() + (d.lbg == d.ubg)[keep].tolist()
     mp = sorted({j for j, _ in q["AP"]})
-    crows = sorted({t[0] // nz for t in trip}) if nz else []  # general rows whose A entries move
+    crows = sorted({t[0] // nz for t in trip}) if nz else []  # kept rows whose A entries move
     includes = "".join(f'#include "{include}{h}"\n' for h in ("api.h", "utils.h", "auxiliary.h"))
     src = [f"/* {prefix}: warm-started DAQP for declaration {d.name} (casadi_rmpc, generated) */\n", preamble,
-           "#include <math.h>\n#include <string.h>\n", includes,
-           f"#define NZ {nz}\n#define NG {ng}\n#define NP {npar}\n#define NAP {len(trip)}\n#define NMP {len(mp)}\n",
-           _arr("H", q["H"]), _arr("A", q["A"]),  # A row-major (numpy C order) as DAQP expects
+           "#include <float.h>\n#include <math.h>\n#include <string.h>\n", includes,
+           "#ifdef DAQP_SINGLE_PRECISION\n#define REAL_EPS FLT_EPSILON\n#else\n#define REAL_EPS DBL_EPSILON\n#endif\n",
+           f"#define NZ {nz}\n#define NG {ng}\n#define NGR {ngr}\n#define NP {npar}\n#define NAP {len(trip)}\n"
+           f"#define NMP {len(mp)}\n",
+           _arr("H", q["H"]), _arr("A", q["A"][keep]),  # A row-major (numpy C order) as DAQP expects
            _int_arr("AP_IDX", [t[0] for t in trip]), _int_arr("AP_P", [t[1] for t in trip]),
            _arr("AP_VAL", [t[2] for t in trip]), _int_arr("MP", mp),
            f"#define NCR {len(crows)}\n", _int_arr("CROWS", crows), _arr("PDEF", d.pack()),
@@ -172,27 +231,30 @@ def warm_source(d, prefix: str, hash_symbol: str, digest: str, include: str = "d
            _csr("BP", np.reshape(q["Bp"], (ng, npar))), _arr("QV", q["q"]), _csr("PP", np.reshape(q["Pp"], (npar, npar))),
            f"static const c_float C0 = {q['c0']!r};\n",
            _arr("LB", _bound(np.concatenate([d.lbz, d.lbg]))), _arr("UB", _bound(np.concatenate([d.ubz, d.ubg]))),
-           f"static const int EQ[{nz + ng}] = {{{','.join(str(int(e)) for e in eq)}}};\n",
+           _int_arr("TGT", target), _arr("SCL", scale),
+           f"static const int EQ[{nz + ngr}] = {{{','.join(str(int(e)) for e in eq)}}};\n",
            _TEMPLATE.replace("PREFIX", prefix).replace("LIBHASH", hash_symbol).replace("HASH", digest)]
     return "".join(src)
 
 
 #: the generated C's layout: part of every warm library's hash, so a library generated by an
-#: older template is never loaded as this one (2: sparse parameter maps; 3: DAQP's c_float throughout; 4: H and a fixed A used in place)
-_TEMPLATE_VERSION = {"warm_template": 4}
+#: older template is never loaded as this one (2: sparse parameter maps; 3: DAQP's c_float throughout; 4: H and a fixed A used in place;
+#: 5: single-variable rows as parametric simple bounds, parallel rows as one two-sided row)
+_TEMPLATE_VERSION = {"warm_template": 5}
 
 _TEMPLATE = r"""
 /* DAQP reads H and A and never writes them: H is used in place, A copied only when a matrix
-   parameter moves entries of it (NMP > 0) */
+   parameter moves entries of it (NMP > 0). DAQP's constraints are the NZ simple bounds, then the
+   NGR general rows kept; row i of the declaration feeds constraint TGT[i] with scale SCL[i]. */
 #if NMP > 0
-static c_float Aw[NG * NZ + 1];
+static c_float Aw[NGR * NZ + 1];
 #define Am Aw
 #else
 static c_float Aw[1];
 #define Am ((c_float*)A)
 #endif
-static c_float f[NZ], bl[NZ + NG], bu[NZ + NG], b[NG + 1], lam[NZ + NG];
-static int sense[NZ + NG];
+static c_float f[NZ], bl[NZ + NGR], bu[NZ + NGR], b[NG + 1], lam[NZ + NGR], Az[NGR + 1];
+static int sense[NZ + NGR];
 static c_float mp_last[NMP + 1];
 static DAQPProblem qp;
 static DAQPWorkspace work;
@@ -218,6 +280,40 @@ static int set_matrix(const c_float* p) {
   for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] = A[AP_IDX[k]];  /* only the entries that move */
   for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] += p[AP_P[k]] * AP_VAL[k];
   return 1;
+}
+
+/* b(p) of every row, and DAQP's bounds as the tightest its rows give. Sides that cross by more
+   than rounding are an infeasible QP (two rows contradict): returns -1. Sides that meet (a
+   pinned stage of a shrinking horizon: -ē <= 0 and ē <= 0) are held twice DAQP's zero tolerance
+   apart, about their midpoint: DAQP would mark such a constraint an equality, join it to the
+   working set only in a cold start and never unmark it (the stage is free again at the next
+   task); held apart, it is an inequality DAQP activates at either side, as the two rows were. */
+static int set_bounds(const c_float* p) {
+  for (int i = 0; i < NZ; ++i) { bl[i] = LB[i]; bu[i] = UB[i]; }
+  for (int i = NZ; i < NZ + NGR; ++i) { bl[i] = -1e30; bu[i] = 1e30; }
+  for (int i = 0; i < NG; ++i) {
+    double s = B0[i];
+    for (int k = BP_PTR[i]; k < BP_PTR[i + 1]; ++k) s += BP_VAL[k] * p[BP_IDX[k]];
+    b[i] = s;
+    const c_float lo = LB[NZ + i] <= -1e30 ? -1e30 : LB[NZ + i] - s;
+    const c_float hi = UB[NZ + i] >= 1e30 ? 1e30 : UB[NZ + i] - s;
+    const int t = TGT[i];
+    const c_float c = SCL[i];
+    const c_float l = c > 0 ? (lo <= -1e30 ? -1e30 : lo / c) : (hi >= 1e30 ? -1e30 : hi / c);
+    const c_float h = c > 0 ? (hi >= 1e30 ? 1e30 : hi / c) : (lo <= -1e30 ? 1e30 : lo / c);
+    if (l > bl[t]) bl[t] = l;
+    if (h < bu[t]) bu[t] = h;
+  }
+  const c_float apart = 2 * DEFAULT_ZERO_TOL;  /* the solver keeps DAQP's default settings */
+  for (int i = 0; i < NZ + NGR; ++i) {
+    if (EQ[i] || bu[i] - bl[i] >= apart) continue;
+    const c_float mid = 0.5 * (bl[i] + bu[i]);
+    if (bl[i] - bu[i] > fmax(1e-9, 64 * REAL_EPS) * (1 + fabs(mid))) return -1;
+    const c_float w = apart + 4 * REAL_EPS * fabs(mid);
+    bl[i] = mid - 0.5 * w;
+    bu[i] = mid + 0.5 * w;
+  }
+  return 0;
 }
 
 /* DAQP's update_M + normalize_M (DAQP 0.5, utils.c) restricted to the general rows CROWS that
@@ -254,18 +350,54 @@ static int update_rows(void) {
 
 int PREFIX_init(void) {
   if (ready) return 1;
-  if (NMP > 0 && NG) memcpy(Aw, A, sizeof(c_float) * NG * NZ);
+  if (NMP > 0 && NGR) memcpy(Aw, A, sizeof(c_float) * NGR * NZ);
   set_matrix(PDEF);  /* set up with the default learned quantities, not with them zeroed */
   for (int i = 0; i < NZ; ++i) f[i] = F0[i];
-  for (int i = 0; i < NZ + NG; ++i) { bl[i] = LB[i]; bu[i] = UB[i]; sense[i] = EQ[i] ? 5 : 0; }
-  for (int i = 0; i < NG; ++i) { bl[NZ + i] -= B0[i]; bu[NZ + i] -= B0[i]; }
-  qp.n = NZ; qp.m = NZ + NG; qp.ms = NZ;
+  if (set_bounds(PDEF) < 0)  /* infeasible at the defaults: any consistent bounds do for the setup */
+    for (int i = 0; i < NZ + NGR; ++i) if (bl[i] > bu[i]) bu[i] = bl[i] + 1;
+  for (int i = 0; i < NZ + NGR; ++i) sense[i] = EQ[i] ? 5 : 0;
+  qp.n = NZ; qp.m = NZ + NGR; qp.ms = NZ;
   qp.H = (c_float*)H; qp.f = f; qp.A = Am; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
   c_float t;
   int flag = setup_daqp(&qp, &work, &t);
   ready = flag >= 0;
   cold = 0;  /* setup left only the equalities active */
   return flag;
+}
+
+static double last_residual = INFINITY;
+
+/* the largest violation of lbz <= z <= ubz and lbg <= g <= ubg at the last solve (inf if a value
+   is not finite): the primal certificate, computed where z and g are */
+double PREFIX_residual(void) { return last_residual; }
+
+static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
+  double o = C0;
+  for (int i = 0; i < NZ; ++i) {
+    double hz = 0;
+    for (int j = 0; j < NZ; ++j) hz += H[i * NZ + j] * z[j];
+    o += 0.5 * z[i] * hz + f[i] * z[i];
+  }
+  for (int j = 0; j < NP; ++j) {
+    double pp = 0;
+    for (int k = PP_PTR[j]; k < PP_PTR[j + 1]; ++k) pp += PP_VAL[k] * p[PP_IDX[k]];
+    o += QV[j] * p[j] + 0.5 * p[j] * pp;
+  }
+  *obj = o;
+  for (int r = 0; r < NGR; ++r) {
+    double s = 0;
+    for (int j = 0; j < NZ; ++j) s += Am[r * NZ + j] * z[j];
+    Az[r] = s;
+  }
+  for (int i = 0; i < NG; ++i) g[i] = b[i] + (TGT[i] < NZ ? SCL[i] * z[TGT[i]] : Az[TGT[i] - NZ]);
+  double r = 0;
+  for (int i = 0; i < NZ + NG; ++i) {
+    const double v = i < NZ ? z[i] : g[i - NZ];
+    if (!isfinite(v)) { r = INFINITY; break; }
+    if (LB[i] - v > r) r = LB[i] - v;
+    if (v - UB[i] > r) r = v - UB[i];
+  }
+  last_residual = r;
 }
 
 /* z, g: outputs; obj: objective with its p-dependent constant; returns DAQP's exit flag */
@@ -276,16 +408,16 @@ int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* it
     for (int k = FP_PTR[i]; k < FP_PTR[i + 1]; ++k) s += FP_VAL[k] * p[FP_IDX[k]];
     f[i] = s;
   }
-  for (int i = 0; i < NG; ++i) {
-    double s = B0[i];
-    for (int k = BP_PTR[i]; k < BP_PTR[i + 1]; ++k) s += BP_VAL[k] * p[BP_IDX[k]];
-    b[i] = s;
-    bl[NZ + i] = LB[NZ + i] <= -1e30 ? -1e30 : LB[NZ + i] - s;
-    bu[NZ + i] = UB[NZ + i] >= 1e30 ? 1e30 : UB[NZ + i] - s;
+  if (set_bounds(p) < 0) {  /* certified infeasible by two of its rows, before DAQP */
+    for (int i = 0; i < NZ; ++i) z[i] = 0;
+    outputs(p, z, g, obj);  /* with the matrix of the last solve: set_matrix's update stays pending */
+    *iters = 0;
+    cold = 1;
+    return -1;
   }
   int moved = set_matrix(p);
   if (moved) {  /* a learned set changed the constraint matrix: M = A R^-1 on the rows that moved */
-    if (2 * NCR < NG && update_rows() == 0) {
+    if (2 * NCR < NGR && update_rows() == 0) {
       reset_daqp_workspace(&work);  /* the working set's factorization used the old rows */
       update_ldp(UPDATE_v + UPDATE_d, &work);
     } else {
@@ -294,7 +426,7 @@ int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* it
     ++matrix_updates;
     /* warm: re-factor the previous working set with the new rows; cold: the equalities only */
     if (!(warm && !cold && activate_constraints(&work) >= 0)) {
-      for (int i = 0; i < NZ + NG; ++i) if (!(work.sense[i] & 4)) work.sense[i] &= ~1;
+      for (int i = 0; i < NZ + NGR; ++i) if (!(work.sense[i] & IMMUTABLE)) work.sense[i] &= ~ACTIVE;
       reset_daqp_workspace(&work);
       activate_constraints(&work);
     }
@@ -312,23 +444,7 @@ int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* it
   daqp_solve(&res, &work);
   cold = !(res.exitflag == 1 || res.exitflag == 2);
   *iters = res.iter;
-  double o = C0;
-  for (int i = 0; i < NZ; ++i) {
-    double hz = 0;
-    for (int j = 0; j < NZ; ++j) hz += H[i * NZ + j] * z[j];
-    o += 0.5 * z[i] * hz + f[i] * z[i];
-  }
-  for (int j = 0; j < NP; ++j) {
-    double pp = 0;
-    for (int k = PP_PTR[j]; k < PP_PTR[j + 1]; ++k) pp += PP_VAL[k] * p[PP_IDX[k]];
-    o += QV[j] * p[j] + 0.5 * p[j] * pp;
-  }
-  *obj = o;
-  for (int i = 0; i < NG; ++i) {
-    double s = b[i];
-    for (int j = 0; j < NZ; ++j) s += Am[i * NZ + j] * z[j];
-    g[i] = s;
-  }
+  outputs(p, z, g, obj);
   return res.exitflag;
 }
 """
@@ -356,6 +472,8 @@ class WarmDaqpSolver(PackedSolver):
         self._reset = lib.casadi_rmpc_warm_reset
         self._updates = lib.casadi_rmpc_warm_matrix_updates
         self._updates.restype = ctypes.c_long
+        self._residual = lib.casadi_rmpc_warm_residual
+        self._residual.restype = ctypes.c_double
         self._solve = lib.casadi_rmpc_warm_solve
         self._solve.restype = ctypes.c_int
         dp = ctypes.POINTER(ctypes.c_double)
@@ -383,6 +501,14 @@ class WarmDaqpSolver(PackedSolver):
         """How many solves re-factored the constraint matrix because a matrix parameter changed
         (shared by every instance of the same library)."""
         return int(self._updates())
+
+    def _certify(self, ok: bool) -> tuple[Status | None, float]:
+        """PackedSolver's certificate, its residual computed by the C solve itself (the same
+        max violation of lbz <= z <= ubz and lbg <= g <= ubg, over the z and g it returned)."""
+        resid = self._residual()
+        if not ok or not math.isfinite(resid):
+            return None, resid
+        return (Status.OPTIMAL if resid <= self.residual_tol else Status.INACCURATE), resid
 
     def _solve_primary(self, p: np.ndarray) -> Solution:
         self._p[:] = p

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from .._validate import as_vector
 from ..formulations.output_feedback import stage_offsets
 from ..sets import as_polytope
 from .protocols import Fault, Source, Step
@@ -29,10 +30,16 @@ class OutputFeedbackTubeController:
 
     ``sets`` (an ``OutputFeedbackTubeSets``) gives the parameters of V̂(n); ``set_sets`` swaps them
     (a new n is a parameter update). ``log`` records per step: t, remaining horizon, status,
-    whether the fallback was used. ``reset()`` starts a new task at t = 0."""
+    whether the fallback was used. ``reset()`` starts a new task at t = 0.
+
+    ``solver``: any solver here with ``declaration`` and ``solve_packed`` (interpreted, compiled,
+    ``RecordingSolver``). The parameter vector of every remaining horizon is packed once per
+    V̂(n); a step writes only ê_t into a copy of it."""
 
     def __init__(self, solver, sets, *, T: int, K, U):
         self.solver, self.T = solver, int(T)
+        d = solver.declaration
+        self._x, self._nx = d.state_slice, d.nx
         self.K = np.asarray(K, float)
         self.u_lo, self.u_hi = as_polytope(U, "U").bounds()
         if callable(getattr(solver, "prepare_fallback", None)):
@@ -44,17 +51,30 @@ class OutputFeedbackTubeController:
         """Use the sets of a new V̂(n) (Ē, Ū and R^con offsets on the declared normals)."""
         self.sets = sets
         if not sets.feasible:
-            self._fixed, self._stage = {}, {}
+            self._packed = {}
             return
-        self._fixed = {"input_offsets": sets.U_bar.b, "tube_offsets": sets.R_con.b}
-        self._stage = {r: stage_offsets(sets, self.T, r) for r in range(1, self.T + 1)}
+        fixed = {"input_offsets": sets.U_bar.b, "tube_offsets": sets.R_con.b}
+        self._packed = self._pack({r: dict(fixed, stage_offsets=stage_offsets(sets, self.T, r))
+                                   for r in range(1, self.T + 1)})
+
+    def _pack(self, params: dict) -> dict:
+        """Per remaining horizon, the packed parameter vector of those named parameters."""
+        d = self.solver.declaration
+        return {r: d.pack(None, **kw) for r, kw in params.items()}
+
+    def _estimate(self, e_hat) -> np.ndarray:
+        """ê_t as a finite vector of the state's size (the standard typed error otherwise)."""
+        e_hat = np.asarray(e_hat, float)
+        if e_hat.shape != (self._nx,) or not np.isfinite(e_hat).all():
+            e_hat = as_vector(e_hat, "ê_t", self._nx)
+        return e_hat
 
     def reset(self) -> None:
         """Back to t = 0, no plan, an empty log."""
         self.t, self._plan, self.log, self.faults = 0, None, [], []
 
     def __call__(self, e_hat, deadline_s: float | None = None) -> Step:
-        e_hat = np.asarray(e_hat, float)
+        e_hat = self._estimate(e_hat)
         t, remaining = self.t, max(self.T - self.t, 1)
         self.t += 1
         if not self.sets.feasible:  # (P2): Ē(n) or Ū(n) empty, (9.12) has no solution at all
@@ -64,7 +84,9 @@ class OutputFeedbackTubeController:
             self.log.append({"t": t, "remaining": remaining, "status": "empty_sets", "fallback": True})
             return Step(u, Source.FALLBACK, None, 0.0, fault, remaining)
         t0 = time.perf_counter()
-        sol = self.solver.solve(e_hat, stage_offsets=self._stage[remaining], **self._fixed)
+        p = self._packed[remaining].copy()
+        p[self._x] = e_hat
+        sol = self.solver.solve_packed(p)
         return self._outcome(t, remaining, e_hat, sol, time.perf_counter() - t0)
 
     def _outcome(self, t, remaining, e_hat, sol, latency) -> Step:

@@ -15,6 +15,7 @@ import os
 import sys
 import tempfile
 import time
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -177,16 +178,21 @@ class PackedSolver:
                   iterations=-1, dual_residual=float("nan")) -> Solution:
         """A Solution whose input is NaN unless the status is 'optimal'."""
         status = Status(status)
-        z = self._zg[:self.declaration.n_z].copy()
-        common = dict(solver_status=raw, solver=solver, iterations=int(iterations),
-                      lam_g=None if lam_g is None else np.array(lam_g, float),
-                      lam_z=None if lam_z is None else np.array(lam_z, float), dual_residual=dual_residual)
+        z = self._zg[:self._nz].copy()
+        lam_g = None if lam_g is None else np.array(lam_g, float)
+        lam_z = None if lam_z is None else np.array(lam_z, float)
         if status is not Status.OPTIMAL:
-            return Solution(status, np.full(self.nu, np.nan), z, np.nan, resid, elapsed, **common)
+            return Solution._of(status, np.full(self.nu, np.nan), z, np.nan, resid, elapsed, raw, solver,
+                                int(iterations), lam_g, lam_z, dual_residual)
         p = p.copy()
         u = self._outputs["u0"](z, p) if "u0" in self._outputs else np.zeros(0)
         plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
-        return Solution(status, u, z, float(objective), resid, elapsed, plan_fn=plan_fn, **common)
+        return Solution._of(status, u, z, float(objective), resid, elapsed, raw, solver, int(iterations), lam_g, lam_z,
+                            dual_residual, plan_fn)
+
+    @cached_property
+    def _nz(self) -> int:
+        return self.declaration.n_z  # asks CasADi, µs: once per solver
 
 
 class QPSolver(PackedSolver):
@@ -282,7 +288,8 @@ def _captured_stdout():
 
 
 def _affine_outputs(d):
-    """Outputs are affine in (z, p) for every formulation here: evaluate them with numpy."""
+    """Outputs are affine in (z, p) for every formulation here: evaluate them with numpy, on the
+    column ranges the output depends on (the applied input of an MPC reads a few entries)."""
     maps = {}
     for name, expr in d.outputs.items():
         Jz, Jp = ca.jacobian(expr, d.z), ca.jacobian(expr, d.p)
@@ -292,5 +299,13 @@ def _affine_outputs(d):
             continue
         Jz, Jp = np.asarray(ca.evalf(Jz)), np.asarray(ca.evalf(Jp))
         c = np.asarray(ca.Function("c", [d.z, d.p], [expr])(np.zeros(d.n_z), np.zeros(d.n_p))).ravel()
-        maps[name] = lambda z, p, Jz=Jz, Jp=Jp, c=c: Jz @ z + Jp @ p + c
+        (sz, Jz), (sp, Jp) = _used_columns(Jz), _used_columns(Jp)
+        maps[name] = lambda z, p, Jz=Jz, Jp=Jp, c=c, sz=sz, sp=sp: Jz @ z[sz] + Jp @ p[sp] + c
     return maps
+
+
+def _used_columns(J: np.ndarray) -> tuple[slice, np.ndarray]:
+    """The smallest range of columns holding J's nonzeros, and J on it."""
+    cols = np.flatnonzero(np.any(J != 0, axis=0))
+    sl = slice(int(cols[0]), int(cols[-1]) + 1) if len(cols) else slice(0, 0)
+    return sl, np.ascontiguousarray(J[:, sl])

@@ -66,6 +66,19 @@ class Solution:
     def __post_init__(self):
         object.__setattr__(self, "status", Status(self.status))
 
+    @classmethod
+    def _of(cls, status: Status, u, z, objective, primal_residual, solve_time_s, solver_status, solver, iterations,
+            lam_g=None, lam_z=None, dual_residual=float("nan"), plan_fn=None) -> "Solution":
+        """A Solution with its fields stored at once (a solver's hot path: a frozen dataclass's
+        ``__init__`` assigns each field through ``object.__setattr__``, a fifth of a compiled
+        solve's Python time). ``status`` must already be a ``Status``."""
+        sol = object.__new__(cls)
+        d = sol.__dict__
+        d["status"], d["u"], d["z"], d["objective"], d["primal_residual"] = status, u, z, objective, primal_residual
+        d["solve_time_s"], d["solver_status"], d["solver"], d["iterations"] = solve_time_s, solver_status, solver, iterations
+        d["lam_g"], d["lam_z"], d["dual_residual"], d["plan_fn"] = lam_g, lam_z, dual_residual, plan_fn
+        return sol
+
     @cached_property
     def plan(self):
         """Every named output of the declaration at this solution (read-only mapping)."""

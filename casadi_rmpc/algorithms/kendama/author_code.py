@@ -150,13 +150,16 @@ class PropagatedNominalController(OutputFeedbackTubeController):
         if name != "author_catch_mpc":
             raise InvalidArgumentError(f"the author's choices need the solver of author_catch_mpc; got {name!r}")
         self.start, self.system, self.relative_velocity = start, system, relative_velocity
+        params = solver.declaration.parameters
+        self._e_hat, self._u_match = params["e_hat"][0], params["u_match"][0]
         super().__init__(solver, sets, T=T, K=K, U=U)
 
     def set_sets(self, sets) -> None:
         """Use the sets of a new V̂(n): Ū's offsets and the nominal box's, per remaining horizon."""
         self.sets = sets
-        self._fixed = {"input_offsets": sets.U_bar.b}
-        self._stage = {r: stage_offsets(sets, self.T, r, self.start.X_bar) for r in range(1, self.T + 1)}
+        self._packed = self._pack({r: {"input_offsets": sets.U_bar.b,
+                                       "stage_offsets": stage_offsets(sets, self.T, r, self.start.X_bar)}
+                                   for r in range(1, self.T + 1)})
 
     def reset(self) -> None:
         """Back to t = 0: no nominal, no plan, an empty log."""
@@ -164,15 +167,16 @@ class PropagatedNominalController(OutputFeedbackTubeController):
         self.e_bar, self.nominals = None, []
 
     def __call__(self, e_hat, deadline_s: float | None = None) -> Step:
-        e_hat = np.asarray(e_hat, float)
+        e_hat = self._estimate(e_hat)
         t, remaining = self.t, max(self.T - self.t, 1)
         self.t += 1
         if self.e_bar is None:
             self.e_bar = e_hat + self.start.nominal_offset
         self.nominals.append(self.e_bar.copy())
         t0 = time.perf_counter()
-        sol = self.solver.solve(self.e_bar, e_hat=e_hat, u_match=self.relative_velocity(),
-                                stage_offsets=self._stage[remaining], **self._fixed)
+        p = self._packed[remaining].copy()
+        p[self._x], p[self._e_hat], p[self._u_match] = self.e_bar, e_hat, self.relative_velocity()
+        sol = self.solver.solve_packed(p)
         step = self._outcome(t, remaining, e_hat, sol, time.perf_counter() - t0)
         if self._plan is not None:  # the nominal moves on along the plan that gave this step's input
             t_f, _, ebar = self._plan
