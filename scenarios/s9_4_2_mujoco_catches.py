@@ -40,7 +40,7 @@ from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.learning import author_support, confidence_support
+from casadi_rmpc.learning import author_support, box_sample_count, box_violation_tail, confidence_support, sample_box
 from casadi_rmpc.experiments.montecarlo import rate, run_campaign
 from casadi_rmpc.experiments.seeds import seed_sequence, stream
 from casadi_rmpc.plants import Camera, CupBallPlant
@@ -57,6 +57,7 @@ CLAIMS = (
     Claim("text_rate_at_n_max", "Fig. 9.4: 68.3% of 1000 roll-outs catch at n = 2000 (the text's configuration reaches it)", "claims/goal_text_rate_at_n_max"),
     Claim("rate_rises_with_n", "Fig. 9.4: the catch rate rises with n (46.9% at n = 50), beyond the intervals", "claims/rate_rises_with_n"),
     Claim("rate_rises_with_n_author", "with the author's V̂(n) construction and the author's code's design choices, in its own setting (post-swing-up, the cup stops after T), the catch rate rises from the smallest to the largest n beyond the intervals, paired test significant", "claims/rate_rises_with_n_author"),
+    Claim("trial_failures_end_to_end", "Def. 9.1 trial failures end to end at most 1% at every n (the issue's goal; the text's 4.3%), E_tr calibrated to miss at most 1% of the e_0 with 99% confidence", "claims/trial_failures_end_to_end_at_most_1pct"),
     Claim("beats_author_simulation", "more than the author's own simulation (42.3%) on the author's criterion after the swing-up", "claims/beats_author_simulation"),
     Claim("no_campaign_crash", "every roll-out of the campaign completes and is counted", "claims/no_campaign_crash", kind="guarantee"),
 )
@@ -75,18 +76,23 @@ AUTHOR_VARIANTS = (("end_to_end", "text"), ("end_to_end", "soft"))
 AUTHOR_CODE_VARIANTS = (("post_swingup", "author"), ("end_to_end", "author"))
 AUTHOR_CODE_CELL = "post_swingup/author/author/author_code"
 AUTHOR_RECORD = 20_000
-#: Fig. 9.2's E_tr is the bounding box of m calibration swing-ups; a new swing-up's e_0 leaves it
-#: with probability at most 2d / (m + 1) (d = 2 coordinates, each outside its sample range with
-#: probability <= 2 / (m + 1), distribution-free): m = 399 bounds Def. 9.1's e_0 failures by 1 %
-CALIBRATION_SWINGUPS = 399
+#: Fig. 9.2's E_tr is the bounding box of m calibration swing-ups. Distribution-free (the scenario
+#: approach, ``learning.scenario``): the box of m samples misses more than ε of the swing-ups' e_0
+#: with probability <= Σ_{i<4} C(m, i) ε^i (1 - ε)^{m-i}; m is the smallest count that makes this
+#: <= β, so Def. 9.1's e_0 failures are <= ε = 1 % with confidence 1 - β = 99 % (m = 1001; the
+#: expected share outside is <= 4 / (m + 1) = 0.4 %). 399, the count before, gave <= 1 % only in
+#: expectation: its box misses more than 1 % with probability 0.43.
+CALIBRATION_EPSILON, CALIBRATION_BETA = 0.01, 0.01
+CALIBRATION_SWINGUPS = box_sample_count(CALIBRATION_EPSILON, CALIBRATION_BETA, 2)
 CHOICES = {
     "model": "(9.4) with A = I, B = dt I, dt = 0.01 s; u = cup velocity - the ball's predicted mean velocity over "
              "the step (free fall from its velocity at the catch's start, Assumption 9.3); W = {0} ((9.18) ignores it)",
     "gains": "K = -29.65 I, L = diag(0.25, 0.267) (the author's simulation; the text leaves them open)",
     "weights": "(9.18): Q = 500 I, R = 0.4 I, |u| <= 8 m/s, T = 25; terminal ē_T = 0 (its cost is then zero)",
     "E_tr": f"bounding box of e at i = N over {CALIBRATION_SWINGUPS} calibration swing-ups with TVLQR (Fig. 9.2's "
-            "procedure; the text's count is open: with m swing-ups a new e_0 leaves the box with probability "
-            "<= 4 / (m + 1), 1 % here); "
+            "procedure; the text's count is open: the smallest m whose box misses at most "
+            f"{CALIBRATION_EPSILON:.0%} of the swing-ups' e_0 with confidence {1 - CALIBRATION_BETA:.0%}, by the "
+            "scenario approach, learning.box_sample_count; the expected share outside is <= 4 / (m + 1)); "
             "post_swingup: the author's initial-error box [-0.3492, -0.3158] x [-0.2457, -0.2095] m, which the "
             "text prints as [-0.316, 0.349] x [-0.2095, 0.2457] (the same magnitudes, signs garbled)",
     "E": "(9.5) from E_tr",
@@ -154,7 +160,8 @@ def _calibrate_e_tr(plant, plan, count: int, seed: int):
                  kd.DT, x0=x_init() + dx0)
         es.append(plant.relative_position())
     es = np.array(es)
-    return {v: Box(es.min(axis=0) + kd.CUP_POINTS[v], es.max(axis=0) + kd.CUP_POINTS[v]) for v in kd.VARIANTS}, es
+    box = sample_box(es)
+    return {v: box.translate(kd.CUP_POINTS[v]) for v in kd.VARIANTS}, es
 
 
 def support(n: int, seed: int):
@@ -250,6 +257,8 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "beats_author_simulation": bool(max(c["author_criterion_rate"] for c in variants["post_swingup/text"])
                                         > AUTHOR_SIM_RATE),
         "best_variant_at_n_max": max(variants, key=lambda v: variants[v][-1]["catch_rate"]),
+        "trial_failures_end_to_end_at_most_1pct": (None if fast else
+                                                   bool(max(c["trial_failure_rate"] for c in primary) <= 0.01)),
         "no_campaign_crash": not errors,
     }
     drawn = [c for c, case in enumerate(cases) if case.n in (grid[0], grid[-1]) and case.support == "ch7"
@@ -268,6 +277,9 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
         "E_tr": {f"{start}/{v}": [list(b) for b in kd.box_bounds(e)] for (start, v), e in e_trs.items()},
         "calibration_swingups": len(e_cal),
         "calibration_outside_bound": 4 / (len(e_cal) + 1),
+        "calibration_confidence": {"epsilon": CALIBRATION_EPSILON, "beta": CALIBRATION_BETA,
+                                   "tail": box_violation_tail(len(e_cal), CALIBRATION_EPSILON, 2),
+                                   "what": "P(the box misses more than epsilon of the e_0) <= tail (scenario approach)"},
         "designs": {f"{_cell_name(kd.CatchCase(n, (), (), start, v, sup, ch))}/{n}": d.summary()
                     for (sup, ch, start, v, n), d in designs.items()},
         "qp": {"size": decl.size(), "build_s": build_s, "backend": type(solver).__name__, "builds": 1},
@@ -307,6 +319,7 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
     r = rate(catches, n_ok, [seed, case.n], TEXT_RATES.get(case.n))
     a = rate(sum(o["author_success"] for o in outs), n_ok, [seed, case.n])
     trial_failures = sum(o["trial_failure"] for o in outs)
+    steps = [o.get("failure_step") for o in outs if o["trial_failure"]]
     impact = [o["impact_velocity_z"] for o in outs if o["impact_velocity_z"] is not None]
     vz = [o["velocity_z_at_T"] for o in outs if o.get("velocity_z_at_T") is not None]
     beta = (1 - EPSILON) ** (kd.T - 1)
@@ -316,7 +329,10 @@ def _case_summary(case, outs, requested, seed, design) -> dict:
             "ci95": r["wilson95"], "text": r.get("text"), "text_inside_interval": r.get("text_inside_interval"),
             "author_criterion_rate": a["value"], "author_criterion_ci95": a["wilson95"],
             "trial_failures": trial_failures, "trial_failure_rate": trial_failures / n_ok if n_ok else None,
-            "trial_failure_bound": 1 - beta, "infeasible_steps": sum(o["infeasible_steps"] for o in outs),
+            "trial_failure_bound": 1 - beta,
+            "trial_failure_steps": {"at_start": sum(s == 0 for s in steps), "later": sum(s is not None and s > 0 for s in steps),
+                                    "no_state_exit": sum(s is None for s in steps)},
+            "infeasible_steps": sum(o["infeasible_steps"] for o in outs),
             "rollout_errors": sum(bool(o["error"]) for o in outs),
             "impact_velocity_z": {"mean": float(np.mean(impact)) if impact else None,
                                   "std": float(np.std(impact)) if impact else None, "count": len(impact)},

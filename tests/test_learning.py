@@ -104,3 +104,43 @@ def test_author_support_contains_the_record_and_shrinks_with_n():
         author_support(record[:2])
     with pytest.raises(InvalidArgumentError):
         author_support(record[:50], conf=1.5)
+
+
+def test_box_sample_count_is_the_smallest_count_with_the_scenario_bound():
+    """Fig. 9.2's calibration count: the smallest m with Σ_{i<2d} C(m,i) ε^i (1-ε)^{m-i} <= β."""
+    from casadi_rmpc.learning import box_sample_count, box_violation_tail
+
+    m = box_sample_count(0.01, 0.01, 2)
+    assert m == 1001
+    assert box_violation_tail(m, 0.01, 2) <= 0.01 < box_violation_tail(m - 1, 0.01, 2)
+    assert box_violation_tail(m, 0.01, 2) == pytest.approx(binom.cdf(3, m, 0.01))
+    assert box_sample_count(0.1, 0.2, 1) < box_sample_count(0.1, 0.2, 3)  # more coordinates, more samples
+
+
+def test_sample_box_misses_at_most_epsilon_with_confidence_one_minus_beta():
+    """The scenario guarantee, checked independently: boxes of m uniform samples on [0, 1]², whose
+    missed mass is exactly 1 - the box's area; the share of boxes missing more than ε is <= β
+    (binomial margin, p = 1e-3), and the mean missed mass is <= 2d / (m + 1) (within 3 standard
+    errors of the mean: the bound is on the expectation; here it is 1 - (1 - 2/(m+1))², just below)."""
+    from casadi_rmpc.learning import box_sample_count, sample_box
+
+    eps, beta, d = 0.1, 0.2, 2
+    m = box_sample_count(eps, beta, d)
+    rng = np.random.default_rng(92)
+    missed = []
+    for _ in range(REPEATS):
+        lo, hi = sample_box(rng.uniform(0, 1, (m, d))).bounds()
+        missed.append(1 - np.prod(hi - lo))
+    missed = np.array(missed)
+    assert np.sum(missed > eps) <= binomial_upper(beta, REPEATS)
+    assert missed.mean() <= 2 * d / (m + 1) + 3 * missed.std() / np.sqrt(REPEATS)
+
+
+@pytest.mark.parametrize("call", [lambda f: f.box_sample_count(0.0, 0.1, 2), lambda f: f.box_sample_count(0.1, 1.0, 2),
+                                  lambda f: f.box_sample_count(0.1, 0.1, 0), lambda f: f.box_violation_tail(0, 0.1, 2),
+                                  lambda f: f.sample_box(np.zeros((0, 2)))])
+def test_scenario_bad_input(call):
+    import casadi_rmpc.learning as f
+
+    with pytest.raises(InvalidArgumentError):
+        call(f)

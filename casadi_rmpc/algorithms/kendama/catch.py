@@ -275,6 +275,7 @@ class RolloutOutcome:
     error: str = ""
     trace: dict | None = None
     velocity_z_at_T: float | None = None  # the commanded relative z velocity of the last tube step, u_{T-1}
+    failure_step: int | None = None  # the first t <= T of Def. 9.1's e_t ∉ E (the author's tube check), if any
 
     def to_dict(self) -> dict:
         """Plain fields (picklable, JSON-able)."""
@@ -348,6 +349,7 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     else:
         outside = ~design.E.contains(E[:T + 1], tol=1e-9)
     trial_failure = bool(np.any(outside) or tube.faults or not design.feasible)
+    failure_step = int(np.argmax(outside)) if np.any(outside) else None
     v_rel = _relative_velocity(cup_ball)
     e_end = relative_position(cup_ball, variant)
     ok = bool(not res.stopped_early and np.all(np.abs(e_end - rest_offset(variant)) <= SUCCESS_TOL)
@@ -363,7 +365,7 @@ def catch_rollout(cup_ball, camera, solver, design: CatchDesign, *, swingup=None
     return RolloutOutcome(ok, author_ok, trial_failure, len(tube.faults), e0.tolist(), e_end.tolist(), impact, lat,
                           [f"{f.step}:{f.kind}" for f in tube.faults], swingup is not None,
                           res.stop_reason if res.stopped_early else "", trace,
-                          float(res.u[T - 1][1]) if len(res.u) >= T else None)
+                          float(res.u[T - 1][1]) if len(res.u) >= T else None, failure_step)
 
 
 def _failed(reason: str, swing: bool) -> RolloutOutcome:
