@@ -14,7 +14,6 @@ with confidence 1 - β (m = 1001 for ε = β = 1 %, d = 2).
 
 from __future__ import annotations
 
-import numpy as np
 from scipy.stats import binom
 
 from .._validate import as_matrix, as_positive_int, as_probability
