@@ -9,18 +9,24 @@ measured state moves only the linear term and the constraint bounds. This backen
   declaration, which is quadratic in z and affine in p), and A(p) = A0 + Σ p_j A_j for the
   parameters that enter the constraint matrix (a box W's offsets multiply the multipliers of the
   LP-dual rows), as the sparse triplets of the entries that move;
+* gives DAQP a row on one variable as a simple bound and a row parallel to another as that row's
+  other side (``row_targets``; their p-affine offsets folded by max / min at each solve), so that
+  a solve's products run over the rows that remain (the catch QP of Ch. 9: 52 of its 208);
 * calls ``setup_daqp`` once, then per solve only ``update_ldp(UPDATE_v | UPDATE_d)`` (two
   matrix-vector products) and ``daqp_solve`` from the previous working set (a warm start);
 * when a matrix parameter changed since the previous solve (a learned set was updated), rebuilds
   A in place, re-factors with ``update_ldp(UPDATE_M | ...)`` and starts that solve cold; the
   count is ``WarmDaqpSolver.matrix_updates``;
-* returns z, g(z; p) and the objective including its p-dependent constant, so the Solution (and
-  its residual certificate) is the same object the interpreted solver returns.
+* returns z, g(z; p) for every declared row and the objective including its p-dependent constant,
+  and computes the residual certificate over them in the same C, so the Solution is the same
+  object the interpreted solver returns.
 
 A warm solve that ends other than optimal or certified infeasible is solved again at once from a
 cold working set (``cold_retries``), before any fallback, and the next solve starts cold too.
-DAQP's infeasibility exit is its dual certificate, as in the interpreted daqp path; a success whose residual fails is "inaccurate"
-and, like every solver here, falls back to an interpreted HiGHS re-solve.
+DAQP's infeasibility exit is its dual certificate, as in the interpreted daqp path; two rows whose
+folded bounds cross beyond rounding are a certificate of their own, returned before DAQP runs. A
+success whose residual fails is "inaccurate" and, like every solver here, falls back to an
+interpreted HiGHS re-solve.
 """
 
 from __future__ import annotations
