@@ -395,7 +395,7 @@ static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
     for (int j = 0; j < NZ; ++j) s += Am[r * NZ + j] * z[j];
     Az[r] = s;
   }
-  for (int i = 0; i < NG; ++i) g[i] = b[i] + (TGT[i] < NZ ? SCL[i] * z[TGT[i]] : Az[TGT[i] - NZ]);
+  for (int i = 0; i < NG; ++i) g[i] = b[i] + SCL[i] * (TGT[i] < NZ ? z[TGT[i]] : Az[TGT[i] - NZ]);
   double r = 0;
   for (int i = 0; i < NZ + NG; ++i) {
     const double v = i < NZ ? z[i] : g[i - NZ];
