@@ -100,3 +100,18 @@ def test_lp_kind_is_solved_as_an_lp():
     assert feas.kind.value == "lp"
     assert QPSolver(feas, "highs").solve([3.0, 1.0]).success
     assert not QPSolver(feas, "highs").solve([9.5, 0.0]).success
+
+
+def test_solution_built_at_once_has_every_field_of_the_dataclass():
+    """``Solution._of`` (a solver's hot path) stores exactly the dataclass's fields, with their values."""
+    from casadi_rmpc.solvers.solution import Solution, Status
+
+    args = dict(status=Status.OPTIMAL, u=np.ones(1), z=np.zeros(2), objective=1.0, primal_residual=0.0, solve_time_s=1e-5,
+                solver_status="x", solver="s", iterations=3, lam_g=None, lam_z=None, dual_residual=0.5, plan_fn=None)
+    fast, slow = Solution._of(**args), Solution(**args)
+    names = [f.name for f in dataclasses.fields(Solution)]
+    assert set(fast.__dict__) == set(names)
+    assert all(np.array_equal(getattr(fast, n), getattr(slow, n)) if isinstance(getattr(slow, n), np.ndarray)
+               else getattr(fast, n) == getattr(slow, n) for n in names)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.u = np.zeros(1)
