@@ -32,7 +32,6 @@ interpreted HiGHS re-solve.
 from __future__ import annotations
 
 import ctypes
-import math
 import os
 import tempfile
 import time
@@ -508,13 +507,10 @@ class WarmDaqpSolver(PackedSolver):
         (shared by every instance of the same library)."""
         return int(self._updates())
 
-    def _certify(self, ok: bool) -> tuple[Status | None, float]:
-        """PackedSolver's certificate, its residual computed by the C solve itself (the same
-        max violation of lbz <= z <= ubz and lbg <= g <= ubg, over the z and g it returned)."""
-        resid = self._residual()
-        if not ok or not math.isfinite(resid):
-            return None, resid
-        return (Status.OPTIMAL if resid <= self.residual_tol else Status.INACCURATE), resid
+    def _primal_residual(self) -> float:
+        """The certificate's residual as the C solve computed it (the same max violation of
+        lbz <= z <= ubz and lbg <= g <= ubg, over the z and g it returned)."""
+        return self._residual()
 
     def _solve_primary(self, p: np.ndarray) -> Solution:
         self._p[:] = p

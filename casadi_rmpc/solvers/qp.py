@@ -166,13 +166,17 @@ class PackedSolver:
         """'optimal' or 'inaccurate' when the solver reports success, else None (the caller
         decides between 'infeasible' and 'failed'); the residual is max violation of
         lbz <= z <= ubz and lbg <= g <= ubg, with g as CasADi evaluates it from the declaration."""
-        zg = self._zg
-        if not math.isfinite(float(zg.sum())):
-            return None, np.inf
-        resid = max(0.0, float((self._zg_lb - zg).max(initial=0.0)), float((zg - self._zg_ub).max(initial=0.0)))
-        if not ok:
+        resid = self._primal_residual()
+        if not ok or not math.isfinite(resid):
             return None, resid
         return (Status.OPTIMAL if resid <= self.residual_tol else Status.INACCURATE), resid
+
+    def _primal_residual(self) -> float:
+        """max violation of the bounds over ``_zg`` (inf if a value is not finite)."""
+        zg = self._zg
+        if not math.isfinite(float(zg.sum())):
+            return np.inf
+        return max(0.0, float((self._zg_lb - zg).max(initial=0.0)), float((zg - self._zg_ub).max(initial=0.0)))
 
     def _solution(self, status, p, objective, resid, elapsed, raw, solver, lam_g=None, lam_z=None,
                   iterations=-1, dual_residual=float("nan")) -> Solution:
