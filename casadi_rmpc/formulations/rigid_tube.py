@@ -5,13 +5,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
-from ..errors import EmptySetError
-from ..sets import Polytope, maximal_positive_invariant, minimal_rpi_outer
+from ..errors import EmptySetError, InvalidArgumentError
+from ..sets import Polytope, maximal_positive_invariant, minimal_rpi_outer, rpi_in_template
+from ..sets.polytope import VERTEX_METHODS_MAX_DIM
 from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
 from .declaration import Declaration, DeclarationBuilder, quad
 
-__all__ = ["RigidTubeSets", "rigid_tube_sets", "rigid_tube_mpc"]
+__all__ = ["RigidTubeSets", "rigid_tube_sets", "rigid_tube_mpc", "TUBE_SETS"]
+
+#: how E is computed: "explicit" Raković et al.'s F(α, s) (vertices: the plane), "template" the
+#: maximal RPI set in a template hull around it (LPs: any dimension), "auto" the first in the plane, else the second
+TUBE_SETS = ("auto", "explicit", "template")
 
 
 @dataclass
@@ -26,19 +32,38 @@ class RigidTubeSets:
 
 
 def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float | None = None, E=None,
-                    terminal_set=None) -> RigidTubeSets:
-    """E = mRPI outer ε-approximation of e+ = (A + B K_e) e + w (Example 2.1), the tightened sets
+                    terminal_set=None, tube: str = "auto") -> RigidTubeSets:
+    """E = an RPI set of e+ = (A + B K_e) e + w holding the minimal one, the tightened sets
     (2.23a)-(2.23b), and X̄_N = maximal positive invariant set of x̄+ = (A + BK) x̄ in
     {x̄ ∈ X ⊖ E : K x̄ ∈ U ⊖ K_e E} (Example 2.1). ``epsilon``: the mRPI tolerance, by default
-    relative to W (``sets.minimal_rpi_outer``: 1e-2 of W's radius, 1e-3 for P-2.25)."""
+    relative to W (``sets.minimal_rpi_outer``: 1e-2 of W's radius, 1e-3 for P-2.25).
+
+    ``tube`` (``TUBE_SETS``): "explicit" is the text's E, the mRPI outer ε-approximation
+    F(α, s) (Example 2.1), whose vertices grow combinatorially with the state dimension (a box W
+    in R^4 gives up to 5.6e7); "template" is ``sets.rpi_in_template``, the maximal RPI set that
+    reaches at most 10 % beyond F(α, s) along X's normals, K_e' U's normals and ±e_i, found by LPs,
+    with F_∞ ⊆ F(α, s) ⊆ E (so the tightenings are within 10 % of the text's); "auto" takes
+    "explicit" in the plane (the text's examples, unchanged) and "template" above it.
+    ``info["E"]`` records which."""
+    if tube not in TUBE_SETS:
+        raise InvalidArgumentError(f"tube must be one of {TUBE_SETS}; got {tube!r}")
     info = {}
     if E is None:
-        res = minimal_rpi_outer(system, K_e, W, epsilon=epsilon, max_iter=2000)
+        if tube == "auto":
+            tube = "explicit" if system.nx <= VERTEX_METHODS_MAX_DIM else "template"
+        if tube == "explicit":
+            res = minimal_rpi_outer(system, K_e, W, epsilon=epsilon, max_iter=2000)
+        else:
+            res = rpi_in_template(system, K_e, W, directions=np.vstack([X.A, U.A @ K_e]), epsilon=epsilon)
         E = res.set
-        info["mrpi"] = {"terms": res.iterations, "alpha": res.info.get("alpha"), "epsilon": res.info["epsilon"],
-                        "verified_invariant": res.is_invariant}
+        info["mrpi"] = {"terms": res.info.get("s", res.iterations), "alpha": res.info.get("alpha"),
+                        "epsilon": res.info["epsilon"], "verified_invariant": res.is_invariant}
+        info["E"] = {"tube": tube, "method": res.info.get("method"), "rows": E.n_constraints}
+    else:
+        info["E"] = {"tube": "given", "rows": E.n_constraints}
     Xt = X.pontryagin_difference(E)
-    Ut = U.pontryagin_difference(E.affine_map(K_e))
+    # U ⊖ K_e E on U's normals: h_{K_e E}(a) = h_E(K_e' a), an LP on E (no image of E is formed)
+    Ut = U.tighten(E.support(U.A @ K_e))
     if terminal_set is None:
         if Xt.is_empty or Ut.is_empty:
             terminal_set = Polytope.empty(system.nx)
@@ -50,7 +75,7 @@ def rigid_tube_sets(system, K, W, X, U, *, K_e, epsilon: float | None = None, E=
 
 
 def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: RigidTubeSets | None = None,
-                   epsilon: float | None = None) -> Declaration:
+                   epsilon: float | None = None, tube: str = "auto") -> Declaration:
     """Problem (2.24). Decision variables x̄_{t|t} and v_0..v_{N-1}; x_t − x̄_{t|t} ∈ E (2.24g).
 
     The tightened state and input sets keep the facet normals of X and U; their offsets are the
@@ -64,14 +89,14 @@ def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: 
     K_e = K if K_e is None else check_gain(system, K_e, "K_e")
     W = check_set(W, "W", system.nx)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
-    sets = sets or rigid_tube_sets(system, K, W, X, U, K_e=K_e, epsilon=epsilon)
+    sets = sets or rigid_tube_sets(system, K, W, X, U, K_e=K_e, epsilon=epsilon, tube=tube)
     E, XN = sets.E, sets.terminal_set
     if XN.is_empty:
         raise EmptySetError("rigid tube: the terminal set in X ⊖ E is empty (E does not fit in X, U)")
     Acl = system.A + system.B @ K
     # offsets on X's and U's own normals (support of E), so the parameters keep a fixed template
     hx_tight = X.b - E.support(X.A)
-    hu_tight = U.b - E.affine_map(K_e).support(U.A)
+    hu_tight = U.b - E.support(U.A @ K_e)
 
     b = DeclarationBuilder("rigid_tube_mpc")
     x0, _ = b.initial_state(system.nx)
@@ -96,5 +121,5 @@ def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: 
     b.outputs["xbar0"] = xbar0
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "rigid tube MPC (2.24)", "N": N, "K": K.tolist(), "K_e": K_e.tolist(),
-                    "terminal_cost": "LQR Riccati matrix P", "E": "mRPI outer approximation",
+                    "terminal_cost": "LQR Riccati matrix P",
                     "terminal_set": "nominal maximal PI set in the tightened constraints", **sets.info})

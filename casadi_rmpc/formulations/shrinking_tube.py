@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..sets import disturbance_reachable_sets
+from ..sets import disturbance_support
 from ._common import check_gain, check_lti, check_set, check_weights, stage_cost, terminal_set_for
 from .declaration import Declaration, DeclarationBuilder, quad
 
@@ -19,14 +19,14 @@ def shrinking_tube_offsets(system, K, W, X, U, *, terminal_set, N: int) -> dict:
     state rows k = 0..N-1: h_x - h_{F_k}(H_x); input rows: h_u - h_{K F_k}(H_u);
     terminal rows: h_N - h_{F_N}(H_N). A learning layer recomputes these for a new W and passes
     them as parameters; the declaration is not rebuilt.
+    The supports h_{F_k}(d) = Σ_{i<k} h_W((A+BK)^i' d) are sums of supports of W
+    (``sets.disturbance_support``): no F_k is formed, so this is polynomial in the state dimension.
     """
-    F = disturbance_reachable_sets(system, K, W, N=N)
-    zero = np.zeros
-    state = [X.b] + [X.b - F[k - 1].support(X.A) for k in range(1, N)]
-    inp = [U.b] + [U.b - F[k - 1].support(U.A @ K) for k in range(1, N)]
-    term = terminal_set.b - F[N - 1].support(terminal_set.A)
-    return {"state_offsets": np.concatenate(state), "input_offsets": np.concatenate(inp),
-            "terminal_offsets": term if len(term) else zero(0)}
+    hx = disturbance_support(system, K, W, X.A, N=N - 1)
+    hu = disturbance_support(system, K, W, U.A @ K, N=N - 1)
+    hN = disturbance_support(system, K, W, terminal_set.A, N=N)[N] if terminal_set.n_constraints else np.zeros(0)
+    return {"state_offsets": (X.b - hx).ravel(), "input_offsets": (U.b - hu).ravel(),
+            "terminal_offsets": terminal_set.b - hN}
 
 
 def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,

@@ -18,7 +18,7 @@ from ..errors import (ComputationTooLargeError, DimensionError, EmptySetError, I
                       UnstableSystemError)
 from ..systems import spectral_radius
 from ._lp import support_lp
-from .polytope import TOL, Polytope, as_bounded_polytope, as_polytope, convex_hull
+from .polytope import TOL, VERTEX_MAX_DIM, VERTEX_METHODS_MAX_DIM, Polytope, as_bounded_polytope, as_polytope, convex_hull
 
 __all__ = [
     "InvariantSetResult",
@@ -29,10 +29,14 @@ __all__ = [
     "minimal_rpi_outer",
     "MRPI_RELATIVE_EPSILON",
     "minimal_rpi_lpv",
+    "rpi_in_template",
+    "RPI_MARGIN",
     "robust_controllable_sets",
     "controllable_sets",
     "is_robust_invariant",
     "state_input_constraint_set",
+    "disturbance_reachable_sets",
+    "disturbance_support",
 ]
 
 
@@ -146,12 +150,16 @@ def is_robust_invariant(S, system, *, K=None, W=None, X=None, U=None, tol: float
 
 
 def _invariant_by_vertices(S: Polytope, mats, W, tol: float = 1e-7) -> bool:
-    """Containment certificate by vertices: M_j v + w ∈ S for every vertex v of S, every
-    closed-loop vertex matrix M_j and every vertex w of W (exact for convex sets, and independent
-    of the Pre iteration that produced S). Used for the verdict returned with iterative results;
-    ``is_robust_invariant`` is the LP-based check for callers and tests."""
+    """Containment certificate, independent of the iteration that produced S. In the plane by
+    vertices: M_j v + w ∈ S for every vertex v of S, every closed-loop vertex matrix M_j and every
+    vertex w of W (exact for convex sets). Above it by LPs on S's own rows:
+    max_{x ∈ S} H_i M_j x + h_W(H_i) <= h_i for every row i and every M_j (warm-started batches),
+    so no vertex is enumerated. ``is_robust_invariant`` is the same LP check for callers and tests."""
     if S.is_empty:
         return True
+    if S.dim > VERTEX_METHODS_MAX_DIM and S._vertices is None:
+        hW = np.zeros(S.n_constraints) if W is None else W.support(S.A)
+        return all(bool(np.all(S.support(S.A @ M) + hW <= S.b + tol)) for M in mats)
     V = S.vertices
     Wv = np.zeros((1, S.dim)) if W is None else W.vertices
     for M in mats:
@@ -171,6 +179,14 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     computations, including the last one that confirmed the fixed point. With ``W=None`` this is the
     maximal positive invariant set of the nominal closed loop.
 
+    For an LTI closed loop A_K this is Gilbert and Tan's constraint generation (Kolmanovsky and
+    Gilbert's for W): O_k = {x : H A_K^i x <= h - Σ_{j<i} h_W((A_K^j)' H'), i <= k} with
+    {H x <= h} = O_0. Each new block of rows is tested by warm-started LPs against the rows kept so
+    far, only the rows it does not imply are added, and the first block it implies entirely proves
+    O_k = O_∞ (finite determinedness): no vertex is enumerated, and the work is polynomial in the
+    state dimension. For an LPV model (3.5) the Pre blocks branch over the vertex products, so the
+    fixed-point iteration above runs with redundancy removal by LPs.
+
     Raises UnstableSystemError if a closed-loop vertex is not Schur stable, and typed errors for
     empty/unbounded X or W. If no RPI subset of X exists (W too large for X, or X and {Kx ∈ U}
     without a common invariant point such as the origin) it raises EmptySetError, unless
@@ -183,6 +199,76 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     X = as_bounded_polytope(X, "X", system.nx)  # the iteration needs a bounded set
     W = _disturbance(W, system.nx)
     O = state_input_constraint_set(system, K, X, U).remove_redundancy()
+    if len(mats) == 1:
+        O, converged, k = _constraint_generation(O, mats[0], W, max_iter, progress)
+        method = "constraint generation (Gilbert-Tan), LP redundancy tests"
+    else:
+        O, converged, k = _pre_fixed_point(O, mats, W, max_iter, progress)
+        method = "fixed point O_{k+1} = O_k ∩ Pre(O_k)"
+    if not converged:
+        warnings.warn(f"maximal RPI iteration did not converge in {max_iter} iterations", RuntimeWarning,
+                      stacklevel=2)
+    if O.is_empty:
+        if not allow_empty:
+            raise EmptySetError(f"no robust positively invariant subset of X exists under this K (found after {k} "
+                                "iteration(s)): W is too large for X, or X ∩ {x : Kx ∈ U} holds no invariant point "
+                                "(e.g. X does not contain the origin); pass allow_empty=True to get the empty set")
+        return InvariantSetResult(O, converged, k, False, {"method": method, "empty": True})
+    ok = converged and O.issubset(X) and _invariant_by_vertices(O, mats, W)
+    return InvariantSetResult(O, converged, k, ok, {"method": method, "rows": O.n_constraints})
+
+
+#: blocks between refreshes of the bounding box that spares LPs in ``_constraint_generation``
+_BOX_REFRESH = 10
+
+
+def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_iter: int, progress):
+    """(O_∞ or the last O_k, converged, k) by Gilbert-Tan's blocks H A_K^k x <= h - σ_k."""
+    from ._lp import PolyhedronLP
+
+    if O.is_empty:
+        return O, True, 1
+    H, h = O.A, O.b
+    lp = PolyhedronLP(H, h)
+    rows_A, rows_b = [H], [h]
+    block, sigma = H.copy(), np.zeros(len(h))
+    converged, empty, k = False, False, 0
+    for k in range(1, max_iter + 1):
+        if W is not None:
+            sigma += W.support(block)  # Σ_{j<k} h_W((A_K^j)' H_i)
+        block = block @ AK
+        norms = np.linalg.norm(block, axis=1)
+        offsets = h - sigma
+        if np.any((norms < 1e-13) & (offsets < -TOL)):  # 0 <= negative: nothing is left
+            empty = True
+            break
+        live = norms >= 1e-13
+        Ak, bk = block[live] / norms[live, None], offsets[live] / norms[live]
+        if k % _BOX_REFRESH == 1:  # O_k only shrinks: an older bounding box stays an outer bound
+            lo, hi = -lp.support(-np.eye(O.dim)), lp.support(np.eye(O.dim))
+        # a row the bounding box already implies needs no LP
+        undecided = np.maximum(Ak * hi, Ak * lo).sum(axis=1) > bk + TOL
+        new = np.zeros(len(bk), bool)
+        new[undecided] = [lp.maximize(a) > c + TOL for a, c in zip(Ak[undecided], bk[undecided])]
+        if not new.any():
+            converged = True
+            break
+        lp.add_rows(Ak[new], bk[new])
+        rows_A.append(Ak[new])
+        rows_b.append(bk[new])
+        if not lp.maximize_feasible():
+            empty = True
+            break
+        if progress is not None:
+            progress(k, Polytope(np.vstack(rows_A), np.concatenate(rows_b), _normalized=True))
+    if empty:
+        return Polytope.empty(O.dim), True, k
+    out = Polytope(np.vstack(rows_A), np.concatenate(rows_b), _normalized=True)
+    return out.remove_redundancy(), converged, k
+
+
+def _pre_fixed_point(O: Polytope, mats, W: Polytope | None, max_iter: int, progress):
+    """(O_∞ or the last O_k, converged, k) by O_{k+1} = O_k ∩ Pre(O_k)."""
     converged = False
     k = 0
     for k in range(1, max_iter + 1):
@@ -197,18 +283,7 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
         O = O.intersect(P)
         if progress is not None:
             progress(k, O)
-    if not converged:
-        warnings.warn(f"maximal RPI iteration did not converge in {max_iter} iterations", RuntimeWarning,
-                      stacklevel=2)
-    if O.is_empty:
-        if not allow_empty:
-            raise EmptySetError(f"no robust positively invariant subset of X exists under this K (found after {k} "
-                                "iteration(s)): W is too large for X, or X ∩ {x : Kx ∈ U} holds no invariant point "
-                                "(e.g. X does not contain the origin); pass allow_empty=True to get the empty set")
-        return InvariantSetResult(O, converged, k, False, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)",
-                                                           "empty": True})
-    ok = converged and O.issubset(X) and _invariant_by_vertices(O, mats, W)
-    return InvariantSetResult(O, converged, k, ok, {"method": "fixed point O_{k+1} = O_k ∩ Pre(O_k)"})
+    return O, converged, k
 
 
 def maximal_positive_invariant(system, K, *, X, U=None, max_iter: int = 200) -> InvariantSetResult:
@@ -217,46 +292,16 @@ def maximal_positive_invariant(system, K, *, X, U=None, max_iter: int = 200) -> 
 
 
 # --------------------------------------------------------------------------- minimal RPI
-def _zonotope_vertex_bound(W, terms: int):
-    """For a box W (a zonotope with n generators), the most vertices ⊕_{i<s} A^i W can have: a
-    zonotope with m = s n generators in R^n has at most 2 Σ_{i<n} C(m - 1, i); None otherwise."""
-    from math import comb
-
-    n = W.dim
-    A = W.A
-    if A.shape[0] != 2 * n or not np.allclose(np.sort(np.abs(A), axis=0).sum(axis=0), 2 * np.ones(n)) or \
-            not np.allclose(np.abs(A).max(axis=1), 1.0) or np.count_nonzero(A) != 2 * n:
-        return None
-    m = terms * n
-    return 2 * sum(comb(m - 1, i) for i in range(n))
-
-
-#: the default mRPI tolerance relative to W: ε = MRPI_RELATIVE_EPSILON x max over W of ‖w‖∞
-MRPI_RELATIVE_EPSILON = 1e-2
-
-
-def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: int = 200,
-                      max_vertices: int = 20000, progress: bool | None = None) -> InvariantSetResult:
-    """RPI outer ε-approximation of the minimal RPI set (Raković et al., 2005, Algorithm 1).
-
-    For the LTI closed loop A_K = A + B K and W containing the origin in its interior, finds the
-    smallest s with A_K^s W ⊆ α W and α <= ε / (ε + M(s)), and returns
-    F(α, s) = (1 - α)^{-1} ⊕_{i=0}^{s-1} A_K^i W, which is RPI and satisfies
-    F_∞ ⊆ F(α, s) ⊆ F_∞ ⊕ B_∞(ε). The invariance is re-verified independently.
-
-    ``epsilon`` is absolute (a distance in the ∞-norm); by default it is relative to W:
-    ``MRPI_RELATIVE_EPSILON`` times W's ∞-norm radius (1e-3 for P-2.25's ‖w‖∞ <= 0.1). The number
-    of terms s is found first (cheap) and the work is refused before it starts when s exceeds
-    ``max_iter``; the Minkowski sums stop with ``ComputationTooLargeError`` once a partial sum has
-    more than ``max_vertices`` vertices (both name the tolerance to change). ``progress``: a bar
-    over the sums (default: when there are more than 300 terms).
-    """
+def _mrpi_terms(system, K, W, epsilon, max_iter, who: str) -> dict:
+    """Raković et al.'s number of terms: the smallest s with A_K^s W ⊆ α W and
+    α <= ε / (ε + M(s)), M(s) = max_j Σ_{i<s} h_W(±(A_K^i)' e_j); supports of W only (cheap).
+    Returns AK, W, s, alpha, epsilon, radius (W's ∞-norm radius), relative, and the bounding box
+    of Σ_{i<s} A_K^i W as ``box_hi`` / ``box_lo`` (its support in ±e_j)."""
     mats = _closed_loop_matrices(system, K)
     if len(mats) != 1:
-        raise InvalidArgumentError("minimal_rpi_outer is defined here for LTI systems (one closed loop)")
+        raise InvalidArgumentError(f"{who} is defined here for LTI systems (one closed loop)")
     _check_stable(mats)
     max_iter = as_positive_int(max_iter, "max_iter")
-    max_vertices = as_positive_int(max_vertices, "max_vertices")
     AK = mats[0]
     W = _disturbance(W, system.nx)
     if np.any(W.b <= TOL):
@@ -282,15 +327,98 @@ def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: i
             break
     if not converged:
         raise ComputationTooLargeError(
-            f"minimal_rpi_outer: epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius {radius:.3g}) needs more "
+            f"{who}: epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius {radius:.3g}) needs more "
             f"than max_iter = {max_iter} Minkowski terms (alpha = {alpha:.3g} after {max_iter}; the closed loop's "
             f"spectral radius is {spectral_radius(AK):.4f}): raise epsilon or max_iter")
+    return {"AK": AK, "W": W, "s": s, "alpha": alpha, "epsilon": epsilon, "radius": radius, "relative": relative,
+            "box_hi": sum_e[:n].copy(), "box_lo": -sum_e[n:].copy()}
+
+
+def _zonotope_vertex_bound(W, terms: int):
+    """For a box W (a zonotope with n generators), the most vertices ⊕_{i<s} A^i W can have: a
+    zonotope with m = s n generators in R^n has at most 2 Σ_{i<n} C(m - 1, i); None otherwise."""
+    from math import comb
+
+    n = W.dim
+    A = W.A
+    if A.shape[0] != 2 * n or not np.allclose(np.sort(np.abs(A), axis=0).sum(axis=0), 2 * np.ones(n)) or \
+            not np.allclose(np.abs(A).max(axis=1), 1.0) or np.count_nonzero(A) != 2 * n:
+        return None
+    m = terms * n
+    return 2 * sum(comb(m - 1, i) for i in range(n))
+
+
+#: the default mRPI tolerance relative to W: ε = MRPI_RELATIVE_EPSILON x max over W of ‖w‖∞
+MRPI_RELATIVE_EPSILON = 1e-2
+#: how far the tube set may reach beyond the mRPI approximation along its directions (``rpi_in_template``)
+RPI_MARGIN = 0.1
+
+
+def rpi_in_template(system, K, W, *, directions=None, epsilon: float | None = None, margin: float = RPI_MARGIN,
+                    max_iter: int = 2000) -> InvariantSetResult:
+    """A robust positively invariant set E of e+ = (A + B K) e + w that holds the minimal RPI set
+    F_∞ and reaches at most (1 + ``margin``) x as far along each of ``directions`` as Raković et
+    al.'s F(α, s) = (1 - α)^{-1} ⊕_{i<s} A_K^i W, built by LPs only (no Minkowski sum is formed).
+
+    E is the maximal RPI set inside T = {e : t_j' e <= (1 + margin) h_{F(α,s)}(t_j)} over the rows t_j
+    of ``directions`` (always with ±e_i, so that T is bounded). Why it holds: F(α, s) is RPI and lies
+    in T, and the maximal RPI set in T contains every RPI subset of T, so F_∞ ⊆ F(α, s) ⊆ E ⊆ T.
+    T's offsets are supports of W only (sums over the s terms, ``disturbance_support``), and E comes
+    from Gilbert-Tan's constraint generation, which terminates because F_∞ lies in T's interior
+    (``margin`` > 0). Give the directions a tightening will use (X's normals, K_e' times U's): the
+    tightening by E is then within (1 + margin) of the one by F(α, s). The rigid tube's E beyond the
+    plane (``formulations.rigid_tube_sets``)."""
+    if not (np.isfinite(margin) and margin > 0):
+        raise InvalidArgumentError(f"margin must be positive (T must hold F_∞ in its interior); got {margin}")
+    terms = _mrpi_terms(system, K, W, epsilon, max_iter, "rpi_in_template")
+    alpha, n = terms["alpha"], system.nx
+    if alpha >= 1.0:
+        raise ComputationTooLargeError(f"rpi_in_template: alpha = {alpha:.3g} >= 1 after {terms['s']} terms: "
+                                       "lower epsilon")
+    D = np.vstack([np.eye(n), -np.eye(n)] + ([] if directions is None else
+                                             [as_matrix(np.atleast_2d(directions), "directions", cols=n)]))
+    D = D[np.linalg.norm(D, axis=1) > 1e-13]
+    h = disturbance_support(system, K, terms["W"], D, N=terms["s"])[-1] * (1.0 + margin) / (1.0 - alpha)
+    T = Polytope(D, h).remove_redundancy()
+    res = maximal_robust_positive_invariant(system, K, X=T, W=terms["W"], max_iter=max_iter)
+    info = {**res.info, "method": "maximal RPI set in (1 + margin) x the template hull of Rakovic et al.'s "
+            "F(alpha, s) (LPs only)", "alpha": alpha, "s": terms["s"], "epsilon": terms["epsilon"],
+            "margin": margin, "template_rows": T.n_constraints, "generation_blocks": res.iterations}
+    return InvariantSetResult(res.set, res.converged, res.iterations, res.is_invariant, info)
+
+
+def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: int = 200,
+                      max_vertices: int = 20000, progress: bool | None = None) -> InvariantSetResult:
+    """RPI outer ε-approximation of the minimal RPI set (Raković et al., 2005, Algorithm 1).
+
+    For the LTI closed loop A_K = A + B K and W containing the origin in its interior, finds the
+    smallest s with A_K^s W ⊆ α W and α <= ε / (ε + M(s)), and returns
+    F(α, s) = (1 - α)^{-1} ⊕_{i=0}^{s-1} A_K^i W, which is RPI and satisfies
+    F_∞ ⊆ F(α, s) ⊆ F_∞ ⊕ B_∞(ε). The invariance is re-verified independently.
+
+    ``epsilon`` is absolute (a distance in the ∞-norm); by default it is relative to W:
+    ``MRPI_RELATIVE_EPSILON`` times W's ∞-norm radius (1e-3 for P-2.25's ‖w‖∞ <= 0.1). The number
+    of terms s is found first (cheap) and the work is refused before it starts when s exceeds
+    ``max_iter``; the Minkowski sums stop with ``ComputationTooLargeError`` once a partial sum has
+    more than ``max_vertices`` vertices (both name the tolerance to change). ``progress``: a bar
+    over the sums (default: when there are more than 300 terms).
+    """
+    max_vertices = as_positive_int(max_vertices, "max_vertices")
+    terms = _mrpi_terms(system, K, W, epsilon, max_iter, "minimal_rpi_outer")
+    AK, W, s, alpha, epsilon, radius, relative = (terms[k] for k in ("AK", "W", "s", "alpha", "epsilon", "radius",
+                                                                      "relative"))
+    mats, n, converged = [AK], system.nx, True
+    if n > VERTEX_MAX_DIM:
+        raise ComputationTooLargeError(
+            f"minimal_rpi_outer: the explicit sum of {s} terms in R^{n} needs vertices, refused above VERTEX_MAX_DIM = "
+            f"{VERTEX_MAX_DIM}; use sets.rpi_in_template (an RPI set containing the minimal one, by LPs) or "
+            "sets.disturbance_support (the support of the sum without the set)")
     predicted = _zonotope_vertex_bound(W, s)
     if predicted is not None and predicted > max_vertices:
         raise ComputationTooLargeError(
             f"minimal_rpi_outer: {s} Minkowski terms of a box W in R^{n} make up to {predicted} vertices "
             f"(max_vertices = {max_vertices}); epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius {radius:.3g}): "
-            "raise epsilon (fewer terms) or max_vertices")
+            "raise epsilon (fewer terms) or max_vertices, or use sets.rpi_in_template (by LPs)")
     if progress is None:
         progress = s > 300
     F = W
@@ -307,7 +435,7 @@ def minimal_rpi_outer(system, K, W, *, epsilon: float | None = None, max_iter: i
             raise ComputationTooLargeError(
                 f"minimal_rpi_outer: the partial sum has {len(F.vertices)} vertices after {k + 1} of {s} terms "
                 f"(max_vertices = {max_vertices}); epsilon = {epsilon:.3g} ({epsilon / radius:.3g} of W's radius): "
-                "raise epsilon (fewer terms) or max_vertices")
+                "raise epsilon (fewer terms) or max_vertices, or use sets.rpi_in_template (by LPs)")
     if alpha >= 1.0:
         return InvariantSetResult(F, False, s, False, {"alpha": alpha, "s": s, "epsilon": epsilon})
     F = F.scale(1.0 / (1.0 - alpha))
@@ -424,4 +552,24 @@ def disturbance_reachable_sets(system, K, W, *, N: int) -> list[Polytope]:
             Apow = mats[0] @ Apow
             F = F.minkowski_sum(W.affine_map(Apow))
         out.append(F)
+    return out
+
+
+def disturbance_support(system, K, W, D, *, N: int) -> np.ndarray:
+    """h_{F_k}(d) for k = 0..N and every row d of ``D``, with F_k = ⊕_{i<k} A_K^i W (F_0 = {0}).
+
+    The support of a Minkowski sum is the sum of the supports, h_{A F}(d) = h_F(A' d), so the
+    tube tightenings of (2.20c-e) and (2.24) need only supports of W: LPs on W (a closed form for a
+    box), never the sets F_k themselves. Returns an (N + 1, len(D)) array."""
+    mats = _closed_loop_matrices(system, K)
+    if len(mats) != 1:
+        raise InvalidArgumentError("disturbance_support is defined for LTI systems")
+    N = as_positive_int(N, "N", minimum=0)
+    W = _disturbance(W, system.nx)
+    D = as_matrix(np.atleast_2d(np.asarray(D, float)), "D", cols=system.nx)
+    out = np.zeros((N + 1, D.shape[0]))
+    Dk = D.copy()  # rows d' A_K^k
+    for k in range(1, N + 1):
+        out[k] = out[k - 1] + W.support(Dk)
+        Dk = Dk @ mats[0]
     return out

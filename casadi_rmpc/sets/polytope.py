@@ -5,6 +5,15 @@ preimage, Minkowski sum (Def. 2.15), Pontryagin difference (Def. 2.16), intersec
 support function, containment, equality, emptiness, boundedness, volume, Chebyshev center and
 redundancy removal. Degenerate inputs (empty, a point, lower-dimensional, unbounded) give a
 correct answer or a typed error, never a silent wrong one.
+
+LP first, vertices last. Above ``VERTEX_METHODS_MAX_DIM`` (2, where plots live) every operation
+that decides something (redundancy, emptiness, containment, equality, supports, bounding boxes,
+invariance) runs on the H-representation by LPs (HiGHS, warm-started over a batch), so its cost is
+polynomial in the dimension and the number of rows. Vertices are computed only when asked for
+(``vertices``, ``volume``, ``minkowski_sum``, ``convex_hull``, a singular ``affine_map``), and above
+``VERTEX_MAX_DIM`` that is refused with ``ComputationTooLargeError`` naming the LP-based way: a
+polytope in R^12 can have astronomically many vertices. A box keeps its closed forms in any
+dimension (support c'd + r'|d|, bounds, volume; its 2^n vertices while 2^n <= ``MAX_BOX_VERTICES``).
 """
 
 from __future__ import annotations
@@ -18,12 +27,18 @@ from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin, support_lp
 
 __all__ = ["Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "irredundant_indices",
-           "MAX_MINKOWSKI_POINTS"]
+           "MAX_MINKOWSKI_POINTS", "VERTEX_METHODS_MAX_DIM", "VERTEX_MAX_DIM", "MAX_BOX_VERTICES"]
 
 #: Absolute tolerance of set comparisons (containment, redundancy, emptiness).
 TOL = 1e-9
 #: the most vertex sums ``minkowski_sum`` forms before taking their hull (2e6 in R^3: 48 MB)
 MAX_MINKOWSKI_POINTS = 2_000_000
+#: up to this dimension internal operations may use vertices (exact and cheap in the plane)
+VERTEX_METHODS_MAX_DIM = 2
+#: above this dimension ``vertices`` (and what needs them) is refused for a general polytope
+VERTEX_MAX_DIM = 6
+#: the most vertices a box lists (2^n of them)
+MAX_BOX_VERTICES = 2 ** 16
 
 
 class Polytope:
@@ -48,6 +63,20 @@ class Polytope:
         self._vertices = _vertices
         self._empty: bool | None = None if _vertices is None else len(_vertices) == 0
         self._bounded: bool | None = None if _vertices is None else True
+        self._box: tuple[np.ndarray, np.ndarray] | None = None  # (lo, hi) when built as a box
+        self._lp = None  # a PolyhedronLP of the rows, built on first use (not pickled)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_lp"] = None  # a HiGHS model does not pickle; it is rebuilt on first use
+        return state
+
+    def _lp_model(self):
+        from ._lp import PolyhedronLP
+
+        if self._lp is None:
+            self._lp = PolyhedronLP(self._A, self._b)
+        return self._lp
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -94,11 +123,15 @@ class Polytope:
 
     @property
     def vertices(self) -> np.ndarray:
-        """Vertices (one per row). Raises UnboundedSetError for unbounded polyhedra."""
+        """Vertices (one per row). Raises UnboundedSetError for unbounded polyhedra, and
+        ComputationTooLargeError above ``VERTEX_MAX_DIM`` (boxes: above 2^n = ``MAX_BOX_VERTICES``)."""
         if self._vertices is None:
             if self.is_empty:
                 self._vertices = np.zeros((0, self.dim))
+            elif self._box is not None:
+                self._vertices = _box_vertices(*self._box)
             else:
+                _refuse_vertices(self.dim, "vertices")
                 V, R = _backend.h_to_v(self._A, self._b, self._full_dim_bounded())
                 if len(R) or len(V) == 0:
                     self._bounded = False
@@ -197,13 +230,17 @@ class Polytope:
         D = as_matrix(D.reshape(1, -1) if single else D, "d", cols=self.dim)
         if self.is_empty:
             out = np.full(D.shape[0], -np.inf)
-        elif self._vertices is None and D.shape[0] > 2 * self.dim and self.is_bounded:
-            # many directions: one vertex enumeration is cheaper than one LP per direction
-            out = (D @ self.vertices.T).max(axis=1)
+        elif self._box is not None:
+            lo, hi = self._box
+            out = D @ ((hi + lo) / 2) + np.abs(D) @ ((hi - lo) / 2)
         elif self._vertices is not None and self._bounded:
             out = (D @ self._vertices.T).max(axis=1)
+        elif (self.dim <= VERTEX_METHODS_MAX_DIM and self._vertices is None and D.shape[0] > 2 * self.dim
+              and self.is_bounded):
+            # many directions in the plane: one vertex enumeration is cheaper than one LP per direction
+            out = (D @ self.vertices.T).max(axis=1)
         else:
-            out = np.array([support_lp(self._A, self._b, di) for di in D])
+            out = self._lp_model().support(D)
         return float(out[0]) if single else out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -212,7 +249,9 @@ class Polytope:
         empty set, which has no box."""
         if self.is_empty:
             raise EmptySetError("an empty polytope has no bounding box")
-        if self.is_bounded:
+        if self._box is not None:
+            return self._box[0].copy(), self._box[1].copy()
+        if self.is_bounded and (self._vertices is not None or self.dim <= VERTEX_METHODS_MAX_DIM):
             V = self.vertices
             return V.min(axis=0), V.max(axis=0)
         I = np.eye(self.dim)
@@ -225,6 +264,10 @@ class Polytope:
 
     def volume(self) -> float:
         """Lebesgue measure in R^n (0 for lower-dimensional sets)."""
+        if self._box is not None:
+            return float(np.prod(self._box[1] - self._box[0])) if not self.is_empty else 0.0
+        if self.dim > VERTEX_MAX_DIM:
+            _refuse_vertices(self.dim, "volume")
         V = self._bounded_vertices("volume")
         if len(V) == 0:
             return 0.0
@@ -247,9 +290,15 @@ class Polytope:
 
     # ----------------------------------------------------------------- operations
     def remove_redundancy(self) -> "Polytope":
-        """An equal polytope without redundant rows (cdd canonicalization, LP fallback)."""
+        """An equal polytope without redundant rows: in the plane by the vertices (cdd
+        canonicalization, LP fallback), above it by LPs only (``sets._redundancy``)."""
         if self.is_empty:
             return Polytope.empty(self.dim)
+        if self.dim > VERTEX_METHODS_MAX_DIM:
+            keep = irredundant_indices(self._A, self._b)
+            P = Polytope(self._A[keep], self._b[keep], _normalized=True)
+            P._vertices, P._empty, P._bounded, P._box = self._vertices, False, self._bounded, self._box
+            return P
         if self.dim >= 2 and self._full_dim_bounded():
             keep = irredundant_indices(self._A, self._b)
             out = self._A[keep], self._b[keep]
@@ -296,6 +345,8 @@ class Polytope:
         P = Polytope(self._A, self._b + self._A @ t, _normalized=True)
         if self._vertices is not None and self._bounded:
             P._vertices, P._empty, P._bounded = self._vertices + t, self._empty, True
+        if self._box is not None:
+            P._box, P._empty, P._bounded = (self._box[0] + t, self._box[1] + t), self._empty, True
         return P
 
     def scale(self, s: float) -> "Polytope":
@@ -305,6 +356,8 @@ class Polytope:
         P = Polytope(self._A, self._b * s, _normalized=True)
         if self._vertices is not None and self._bounded:
             P._vertices, P._empty, P._bounded = self._vertices * s, self._empty, True
+        if self._box is not None:
+            P._box, P._empty, P._bounded = (self._box[0] * s, self._box[1] * s), self._empty, True
         return P
 
     def minkowski_sum(self, other: "Polytope") -> "Polytope":
@@ -335,6 +388,13 @@ class Polytope:
         h = other.support(self._A)
         if not np.all(np.isfinite(h)):
             raise UnboundedSetError("pontryagin_difference: the subtrahend Q is unbounded")
+        return self.tighten(h)
+
+    def tighten(self, h) -> "Polytope":
+        """{x : A x <= b - h}: P ⊖ Q given only Q's support h = h_Q(A) on P's own normals, e.g. a
+        sum of linear images of W (``sets.disturbance_support``) or K E (h_E(K' A)), which need not
+        be formed as sets. Redundant rows removed; the result may be empty."""
+        h = as_vector(h, "h", self.n_constraints)
         P = Polytope(self._A, self._b - h, _normalized=True)
         return Polytope.empty(self.dim) if P.is_empty else P.remove_redundancy()
 
@@ -378,6 +438,8 @@ class Polytope:
     def _bounded_vertices(self, what: str) -> np.ndarray:
         if not self.is_bounded:
             raise UnboundedSetError(f"{what} needs a bounded set; this polyhedron is unbounded")
+        if self._vertices is None and self._box is None:
+            _refuse_vertices(self.dim, what)
         return self.vertices
 
 
@@ -387,9 +449,30 @@ def Box(lower, upper) -> Polytope:
     n = lo.shape[0]
     A = np.vstack([np.eye(n), -np.eye(n)])
     P = Polytope(A, np.concatenate([hi, -lo]), _normalized=True)
-    grid = np.array(np.meshgrid(*[[l, h] for l, h in zip(lo, hi)], indexing="ij")).reshape(n, -1).T
-    P._vertices, P._empty, P._bounded = np.unique(grid, axis=0), False, True
+    P._empty, P._bounded, P._box = False, True, (lo.copy(), hi.copy())
     return P
+
+
+def _box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    n = len(lo)
+    if 2 ** n > MAX_BOX_VERTICES:
+        raise ComputationTooLargeError(
+            f"a box in R^{n} has 2^{n} vertices (more than MAX_BOX_VERTICES = {MAX_BOX_VERTICES}); its support "
+            "function, bounds and point test are closed forms: use those (or sample corners with random signs)")
+    grid = np.array(np.meshgrid(*[[l, h] for l, h in zip(lo, hi)], indexing="ij")).reshape(n, -1).T
+    return np.unique(grid, axis=0)
+
+
+def _refuse_vertices(dim: int, what: str) -> None:
+    """Vertex enumeration above ``VERTEX_MAX_DIM`` is refused before it starts."""
+    if dim > VERTEX_MAX_DIM:
+        raise ComputationTooLargeError(
+            f"{what} of a polytope in R^{dim} needs its vertices, which are refused above VERTEX_MAX_DIM = "
+            f"{VERTEX_MAX_DIM} (their number can grow exponentially with the dimension). Work on the "
+            "H-representation instead: support(d) and bounds() are LPs, contains / issubset / equals / "
+            "is_empty are LP tests, pontryagin_difference and intersect stay exact, and a sum of linear images "
+            "of W is available through its support function (sets.disturbance_support); or raise "
+            "casadi_rmpc.sets.polytope.VERTEX_MAX_DIM if you know the set is small")
 
 
 def convex_hull(*items) -> Polytope:
@@ -479,13 +562,18 @@ def _lp_irredundant(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def irredundant_indices(A, b) -> np.ndarray:
     """Indices of the rows of {A x <= b} that are not implied by the others (same row order).
 
-    Full-dimensional bounded sets: rows tight at >= n affinely independent vertices; otherwise one
-    LP per row. Rows must not be duplicated (the first of equal rows is kept).
+    In the plane, full-dimensional bounded sets: rows tight at >= n affinely independent vertices
+    (the first of equal rows is kept); otherwise, and in every higher dimension, by LPs
+    (``sets._redundancy``: of rows that imply each other one is kept).
     """
     P = Polytope(A, b)
     if P.is_empty:
         return np.zeros(0, int)
     A, b = P.A, P.b
+    if P.dim > VERTEX_METHODS_MAX_DIM:
+        from ._redundancy import irredundant_rows
+
+        return irredundant_rows(A, b, TOL)
     if P.dim >= 2 and P._full_dim_bounded():
         V = P.vertices
         n = P.dim
