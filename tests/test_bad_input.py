@@ -118,18 +118,23 @@ def _triple_integrator():
     return sys3, K3, Box([-0.01] * 3, [0.01] * 3)
 
 
-def test_a_3_state_rigid_tube_refuses_within_a_second_naming_epsilon():
+def test_a_3_state_rigid_tube_refuses_the_explicit_set_within_a_second_and_builds_by_lps():
     """The new user's 3-state rigid tube (dt = 0.1, default tolerance): 150 Minkowski terms of a
-    box in R^3 could make 2e5 vertices; refused before any sum, not after minutes and 413 GiB."""
+    box in R^3 could make 2e5 vertices; the explicit E is refused before any sum, not after minutes
+    and 413 GiB, and the default (beyond the plane: the template RPI set by LPs) builds."""
     import time
 
     from casadi_rmpc.formulations import rigid_tube_mpc
+    from casadi_rmpc.sets import is_robust_invariant
 
     sys3, K3, W3 = _triple_integrator()
+    X3, U3 = Box([-5] * 3, [5] * 3), Box([-10], [10])
     t = time.perf_counter()
     with pytest.raises(ComputationTooLargeError, match="raise epsilon"):
-        rigid_tube_mpc(sys3, K3, W3, Box([-5] * 3, [5] * 3), Box([-10], [10]), N=5, Q=np.eye(3), R=1.0)
+        rigid_tube_mpc(sys3, K3, W3, X3, U3, N=5, Q=np.eye(3), R=1.0, tube="explicit")
     assert time.perf_counter() - t < 1.0
+    d = rigid_tube_mpc(sys3, K3, W3, X3, U3, N=5, Q=np.eye(3), R=1.0)
+    assert d.info["E"]["tube"] == "template" and d.info["mrpi"]["verified_invariant"]
 
 
 def test_mrpi_epsilon_is_relative_to_w_by_default_and_capped():

@@ -40,8 +40,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import BackendError, InvalidArgumentError, NotAQPError
-from ..solvers.qp import PackedSolver, Solution, Status, _affine_outputs, definite_cost
+from ..errors import BackendError, CodegenUnsupportedError, InvalidArgumentError, NotAQPError
+from ..solvers.qp import DENSE_MAX_ENTRIES, PackedSolver, Solution, Status, _affine_outputs, definite_cost, is_large_qp
 from .compile import GeneratedSources, build, check_library_hash, library_hash
 
 __all__ = ["extract_qp", "matrix_parameters", "generate_warm", "warm_source", "WarmDaqpSolver", "compile_warm_solver",
@@ -542,7 +542,9 @@ def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
     """The default compile path: the real-time backend for LP/QP (warm-started DAQP, its matrices
     compiled as constants and updated in place when a learned set changes them) and CasADi's
     generated nlpsol for NLP (``plugin``: ipopt, sqpmethod or fatrop); a QP whose cost is only
-    semidefinite (a safety filter) gets CasADi's generated DAQP with its proximal iterations."""
+    semidefinite (a safety filter) gets CasADi's generated DAQP with its proximal iterations. A QP
+    above ``solvers.qp.DENSE_MAX_ENTRIES`` (a disturbance-feedback QP beyond the plane) is refused
+    with CodegenUnsupportedError (``plugin="daqp"`` forces the dense backend)."""
     from ..formulations.declaration import Declaration, ProblemKind
     from .compile import compile_casadi_solver
 
@@ -558,6 +560,16 @@ def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
     if plugin not in (None, WARM_PLUGIN, "daqp"):
         raise InvalidArgumentError(f"compile_solver builds the warm DAQP backend for QPs; for plugin {plugin!r} "
                                    "use compile_casadi_solver")
+    if plugin is None and is_large_qp(declaration):
+        # The warm backend writes H and A R^-1 as dense C constants (n_g x n_z doubles). CasADi's
+        # generated OSQP keeps A sparse but only calls the same library as the interpreted solver:
+        # on the 4-state chain's disturbance-feedback QP (1778 x 3318) it took 296 s to build and
+        # solved in the same 12 ms, so it is not offered as the real-time form.
+        raise CodegenUnsupportedError(
+            f"compile_solver: {declaration.name} has n_z = {declaration.n_z} and n_g = {declaration.n_g} "
+            f"({declaration.n_z * declaration.n_g:.2g} entries, above solvers.qp.DENSE_MAX_ENTRIES = "
+            f"{DENSE_MAX_ENTRIES:.0e}); the real-time backend is dense DAQP. Solve it with QPSolver(d) (sparse "
+            "OSQP by default), or pass plugin='daqp' to force the dense backend")
     return compile_warm_solver(declaration, out_dir, **kwargs)
 
 

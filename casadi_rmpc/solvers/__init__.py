@@ -2,12 +2,13 @@
 
 from .bank import BankSolution, SolverBank
 from .nlp import DEFAULT_NLP_PLUGIN, NLP_PLUGINS, NLPSolver
-from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver
+from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver, choose_plugin
 from .roa import circle_directions, direction_hull, direction_roa, support_roa
 from .solution import Solution, Status
 
 __all__ = ["QPSolver", "NLPSolver", "SolverBank", "BankSolution", "PackedSolver", "Solution", "Status", "PLUGINS", "DEFAULT_PLUGIN",
-           "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "direction_roa", "direction_hull", "support_roa", "circle_directions", "make_solver"]
+           "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "direction_roa", "direction_hull", "support_roa", "circle_directions", "make_solver",
+           "choose_plugin"]
 
 
 def make_solver(declaration, plugin: str | None = None, **options):
@@ -16,4 +17,4 @@ def make_solver(declaration, plugin: str | None = None, **options):
 
     if getattr(declaration, "kind", None) is ProblemKind.NLP:
         return NLPSolver(declaration, plugin or DEFAULT_NLP_PLUGIN, **options)
-    return QPSolver(declaration, plugin or DEFAULT_PLUGIN, **options)
+    return QPSolver(declaration, plugin or "auto", **options)

@@ -26,6 +26,7 @@ from ..formulations.declaration import Declaration, ProblemKind
 from .solution import Solution, Status
 
 __all__ = ["Solution", "Status", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN", "NEEDS_DEFINITE",
+           "DENSE_MAX_ENTRIES", "SPARSE_PLUGIN", "SPARSE_FALLBACK", "choose_plugin", "is_large_qp",
            "definite_cost", "plugin_options", "DAQP_PROXIMAL", "check_declaration"]
 
 #: qpsol plugins and their quiet options (casadi_rmpc.codegen lists those that can be generated).
@@ -43,6 +44,14 @@ PLUGINS = {
     "piqp": {},
 }
 DEFAULT_PLUGIN = "daqp"
+#: dense DAQP keeps the n_g x n_z matrix A R^-1 and factors n_z x n_z: above this many entries
+#: (n_z n_g) a QP goes to a sparse solver by default. The text's 2-state problems stay below it (the
+#: largest, a disturbance-feedback QP at N = 10, has 3.7e5); the 4-state chain's has 5.9e6.
+DENSE_MAX_ENTRIES = 1_000_000
+#: the sparse default (first-order, factors the sparse KKT matrix once per solve) and its fallback
+#: (a sparse interior point: slower, robust, and it certifies infeasibility)
+SPARSE_PLUGIN, SPARSE_FALLBACK = "osqp", "piqp"
+DENSE_FALLBACK = "highs"
 #: active-set solvers that reject a semidefinite Hessian (see ``definite_cost``)
 NEEDS_DEFINITE = frozenset({"daqp", "qrqp"})
 
@@ -90,6 +99,27 @@ def definite_cost(d) -> ca.SX:
         return d.f
     sv, sp = d.mpc.state_variable, d.state_slice
     return d.f + ca.sumsqr(d.z[sv.start:sv.stop] - d.p[sp.start:sp.stop])
+
+
+def is_large_qp(d) -> bool:
+    """Whether the QP is above the dense solvers' size (``DENSE_MAX_ENTRIES``)."""
+    return d.n_z * d.n_g > DENSE_MAX_ENTRIES
+
+
+def choose_plugin(d, plugin: str = "auto", fallback: str | None = "auto") -> dict:
+    """The plugin and fallback for declaration ``d``, and why: "auto" takes dense DAQP (HiGHS
+    re-solves) for small QPs and the sparse OSQP (PIQP re-solves) above ``DENSE_MAX_ENTRIES``;
+    a named plugin is kept, its "auto" fallback follows the same size rule."""
+    large = is_large_qp(d)
+    size = f"n_z = {d.n_z}, n_g = {d.n_g} ({d.n_z * d.n_g:.2g} entries, dense limit {DENSE_MAX_ENTRIES:.0e})"
+    if plugin == "auto":
+        plugin = SPARSE_PLUGIN if large else DEFAULT_PLUGIN
+        reason = f"auto by size: {size}"
+    else:
+        reason = f"given; {size}"
+    if fallback == "auto":
+        fallback = SPARSE_FALLBACK if large else DENSE_FALLBACK
+    return {"plugin": plugin, "fallback": fallback, "reason": reason, "sparse": large}
 
 
 def check_declaration(declaration, kinds, who: str):
@@ -204,15 +234,22 @@ class QPSolver(PackedSolver):
 
     ``solve(x, **params)`` packs the measured state and any named parameter overrides.
 
+    ``plugin``: "auto" (the default) is dense DAQP for small QPs and the sparse OSQP above
+    ``DENSE_MAX_ENTRIES`` (``choose_plugin``; the choice and its reason are in ``choice``).
+
     ``fallback``: a plugin that re-solves the same QP when the primary's answer fails its
-    certificate ("inaccurate" or "failed"). Seen on daqp: it reports success on slightly
-    infeasible QPs (Example 2.2 at x0 = 1.01: constraints violated by 3e-3). HiGHS certifies
-    infeasibility. ``fallback=None`` reports the primary's status as it is.
+    certificate ("inaccurate" or "failed"); "auto" is HiGHS for dense and PIQP for sparse QPs.
+    Seen on daqp: it reports success on slightly infeasible QPs (Example 2.2 at x0 = 1.01:
+    constraints violated by 3e-3). HiGHS certifies infeasibility. Seen on a 4-state
+    disturbance-feedback QP (1778 variables): DAQP and HiGHS both failed a feasible QP that OSQP
+    and PIQP solve. ``fallback=None`` reports the primary's status as it is.
     """
 
-    def __init__(self, declaration, plugin: str = DEFAULT_PLUGIN, *, options: dict | None = None,
-                 residual_tol: float = 1e-6, fallback: str | None = "highs"):
+    def __init__(self, declaration, plugin: str = "auto", *, options: dict | None = None,
+                 residual_tol: float = 1e-6, fallback: str | None = "auto"):
         d = check_declaration(declaration, (ProblemKind.LP, ProblemKind.QP), "QPSolver")
+        self.choice = choose_plugin(d, plugin, fallback)
+        plugin, fallback = self.choice["plugin"], self.choice["fallback"]
         for name, value in (("plugin", plugin), ("fallback", fallback)):
             if value is not None and value not in PLUGINS:
                 raise InvalidArgumentError(f"{name} {value!r} is not supported; valid: {sorted(PLUGINS)}")
