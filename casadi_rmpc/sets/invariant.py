@@ -218,10 +218,6 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     return InvariantSetResult(O, converged, k, ok, {"method": method, "rows": O.n_constraints})
 
 
-#: blocks between refreshes of the bounding box that spares LPs in ``_constraint_generation``
-_BOX_REFRESH = 10
-
-
 def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_iter: int, progress):
     """(O_∞ or the last O_k, converged, k) by Gilbert-Tan's blocks H A_K^k x <= h - σ_k."""
     from ._lp import PolyhedronLP
@@ -232,6 +228,9 @@ def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_
     lp = PolyhedronLP(H, h)
     rows_A, rows_b = [H], [h]
     block, sigma = H.copy(), np.zeros(len(h))
+    # A row of O_0 whose block-k image is implied is implied at every later block (below), so
+    # only the rows still alive are generated and tested.
+    alive = np.ones(len(h), bool)
     converged, empty, k = False, False, 0
     for k in range(1, max_iter + 1):
         if W is not None:
@@ -239,17 +238,21 @@ def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_
         block = block @ AK
         norms = np.linalg.norm(block, axis=1)
         offsets = h - sigma
-        if np.any((norms < 1e-13) & (offsets < -TOL)):  # 0 <= negative: nothing is left
+        if np.any(alive & (norms < 1e-13) & (offsets < -TOL)):  # 0 <= negative: nothing is left
             empty = True
             break
-        live = norms >= 1e-13
-        Ak, bk = block[live] / norms[live, None], offsets[live] / norms[live]
-        if k % _BOX_REFRESH == 1:  # O_k only shrinks: an older bounding box stays an outer bound
+        alive &= norms >= 1e-13
+        idx = np.flatnonzero(alive)
+        Ak, bk = block[idx] / norms[idx, None], offsets[idx] / norms[idx]
+        if k == 1:  # O_k only shrinks: O_0's bounding box stays an outer bound
             lo, hi = -lp.support(-np.eye(O.dim)), lp.support(np.eye(O.dim))
         # a row the bounding box already implies needs no LP
         undecided = np.maximum(Ak * hi, Ak * lo).sum(axis=1) > bk + TOL
         new = np.zeros(len(bk), bool)
         new[undecided] = [lp.maximize(a) > c + TOL for a, c in zip(Ak[undecided], bk[undecided])]
+        # Row i implied at block k stays implied: x ∈ O_{k+1} gives A_K x ⊕ W ⊆ O_k, so
+        # max_{O_{k+1}} H_i A_K^{k+1} x <= max_{O_k} H_i A_K^k y - h_W((A_K^k)' H_i') <= offset_{i,k+1}.
+        alive[idx[~new]] = False
         if not new.any():
             converged = True
             break
