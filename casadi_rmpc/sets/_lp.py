@@ -52,13 +52,23 @@ def chebyshev_ball(A: np.ndarray, b: np.ndarray, radius_cap: float = 1e9):
     return res.x[:n], float(res.x[-1])
 
 
-class PolyhedronLP:
-    """One HiGHS model of {x : A x <= b}, kept between solves: the directions of a batch change only
-    the objective, so each LP starts from the previous basis (about 3x faster than a fresh
-    ``linprog`` at 12 states and hundreds of rows). Rows can be relaxed for one solve or dropped for
-    good, which is what redundancy removal does row after row.
+#: the largest gap between the dual bound b'λ and the primal d'x (and primal infeasibility of x)
+#: that ``PolyhedronLP`` accepts before re-solving from scratch
+_DUAL_GAP = 1e-9
 
-    ``maximize(d)`` returns max d^T x (+inf when unbounded, -inf when empty).
+
+class PolyhedronLP:
+    """One HiGHS model of {x : A x <= b}, kept between solves, for batches of support functions.
+
+    It holds the LP dual: h(d) = max{d'x : A x <= b} = min{b'λ : A'λ = d, λ >= 0}. A new
+    direction changes only the dual's right-hand side, so the previous basis stays dual feasible
+    and the dual simplex continues from it; its basis has n rows, not m. Measured on a 12-state
+    invariant set (1566 rows): 0.95 ms per direction against 2.8 ms for the warm primal and more
+    for a fresh ``linprog``. Rows can be relaxed for one solve (their cost b_i changes) or dropped
+    for good (λ_i fixed at 0), which is what redundancy removal does row after row, and appended
+    (new columns), which is what constraint generation does block after block.
+
+    ``maximize(d)`` returns max d'x: +inf when unbounded along d, -inf when the set is empty.
     """
 
     def __init__(self, A: np.ndarray, b: np.ndarray):
@@ -68,81 +78,88 @@ class PolyhedronLP:
         self._hs = highspy
         m, n = A.shape
         self.n = n
+        self._A = np.array(A, float)
         self._b = np.array(b, float)
+        self._dropped = np.zeros(m, bool)
         h = highspy.Highs()
         h.setOptionValue("output_flag", False)
-        # Between solves only the objective changes (or rows are relaxed): the previous basis stays
-        # primal feasible, so the primal simplex continues from it (1.5x faster than the dual here)
-        h.setOptionValue("simplex_strategy", 4)
+        h.setOptionValue("simplex_strategy", 1)  # dual simplex: a new right-hand side keeps dual feasibility
+        h.setOptionValue("primal_feasibility_tolerance", 1e-10)
+        h.setOptionValue("dual_feasibility_tolerance", 1e-10)
         inf = highspy.kHighsInf
         lp = highspy.HighsLp()
-        lp.num_col_, lp.num_row_ = n, m
-        lp.col_cost_ = np.zeros(n)
-        lp.col_lower_, lp.col_upper_ = np.full(n, -inf), np.full(n, inf)
-        lp.row_lower_, lp.row_upper_ = np.full(m, -inf), self._b.copy()
-        M = csc_matrix(A)
+        lp.num_col_, lp.num_row_ = m, n
+        lp.col_cost_ = self._b.copy()
+        lp.col_lower_, lp.col_upper_ = np.zeros(m), np.full(m, inf)
+        lp.row_lower_, lp.row_upper_ = np.zeros(n), np.zeros(n)
+        M = csc_matrix(self._A.T)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
         lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = M.indptr, M.indices, M.data
-        lp.sense_ = highspy.ObjSense.kMaximize
         h.passModel(lp)
         self._h = h
-        self._cols = np.arange(n, dtype=np.int32)
+        self._rows = np.arange(n, dtype=np.int32)
         self._inf = inf
 
     def maximize(self, d: np.ndarray) -> float:
         h, hs = self._h, self._hs
-        h.changeColsCost(self.n, self._cols, np.asarray(d, float))
+        d = np.asarray(d, float)
+        h.changeRowsBounds(self.n, self._rows, d, d)
         h.run()
-        status = h.getModelStatus()
-        if status == hs.HighsModelStatus.kOptimal:
-            return float(h.getInfo().objective_function_value)
-        if status == hs.HighsModelStatus.kUnbounded:
-            return np.inf
-        if status == hs.HighsModelStatus.kInfeasible:
-            return -np.inf
-        # kUnboundedOrInfeasible and numerical trouble: a cold solve decides
-        h.clearSolver()
-        h.run()
-        status = h.getModelStatus()
-        if status == hs.HighsModelStatus.kOptimal:
-            return float(h.getInfo().objective_function_value)
-        if status in (hs.HighsModelStatus.kUnbounded, hs.HighsModelStatus.kUnboundedOrInfeasible):
-            return np.inf if self.maximize_feasible() else -np.inf
-        if status == hs.HighsModelStatus.kInfeasible:
-            return -np.inf
-        raise BackendError(f"support LP failed: HiGHS status {h.modelStatusToString(status)}")
+        keep = ~self._dropped
+        if h.getModelStatus() == hs.HighsModelStatus.kOptimal:
+            # b'λ bounds the maximum from above only for an exactly feasible λ; with near-parallel
+            # rows λ is large and a 1e-10 residual moved it by 3e-7 (a 20-state invariant set).
+            # The row duals are the primal maximizer x: accept when x is feasible and d'x meets b'λ.
+            value = float(h.getInfo().objective_function_value)
+            x = np.asarray(h.getSolution().row_dual)
+            gap = value - float(d @ x)
+            slack = float((self._A[keep] @ x - self._b[keep]).max(initial=-np.inf))
+            if abs(gap) <= _DUAL_GAP * max(1.0, abs(value)) and slack <= _DUAL_GAP:
+                return value
+        # not optimal (no λ: unbounded along d; an unbounded dual: the set is empty), or not
+        # accurate: the primal LP on the current rows decides, from scratch
+        return support_lp(self._A[keep], self._b[keep], d)
 
     def maximize_feasible(self) -> bool:
-        """Whether the current rows admit a point (a zero objective decides)."""
-        h = self._h
-        saved = np.array(h.getLp().col_cost_)
-        h.changeColsCost(self.n, self._cols, np.zeros(self.n))
-        h.run()
-        ok = h.getModelStatus() == self._hs.HighsModelStatus.kOptimal
-        h.changeColsCost(self.n, self._cols, saved)
-        return ok
+        """Whether the current rows admit a point."""
+        keep = ~self._dropped
+        return infeasibility_margin(self._A[keep], self._b[keep]) <= 1e-9
+
+    def support(self, D: np.ndarray) -> np.ndarray:
+        """max d'x for every row d of D, warm-started one after another."""
+        return np.array([self.maximize(d) for d in np.atleast_2d(D)])
 
     def add_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         """Append rows A x <= b (their indices follow the existing rows)."""
-        from scipy.sparse import csr_matrix
+        from scipy.sparse import csc_matrix
 
-        M = csr_matrix(np.atleast_2d(A))
-        self._h.addRows(M.shape[0], np.full(M.shape[0], -self._inf), np.asarray(b, float), M.nnz,
-                        M.indptr[:-1].astype(np.int32), M.indices.astype(np.int32), M.data)
-        self._b = np.concatenate([self._b, np.asarray(b, float)])
-
-    def support(self, D: np.ndarray) -> np.ndarray:
-        """max d^T x for every row d of D, warm-started one after another."""
-        return np.array([self.maximize(d) for d in np.atleast_2d(D)])
+        A, b = np.atleast_2d(np.asarray(A, float)), np.asarray(b, float)
+        M = csc_matrix(A.T)
+        k = A.shape[0]
+        self._h.addCols(k, b, np.zeros(k), np.full(k, self._inf), M.nnz, M.indptr[:-1].astype(np.int32),
+                        M.indices.astype(np.int32), M.data)
+        self._A = np.vstack([self._A, A])
+        self._b = np.concatenate([self._b, b])
+        self._dropped = np.concatenate([self._dropped, np.zeros(k, bool)])
 
     def set_row_bound(self, i: int, upper: float) -> None:
-        """Row i becomes a_i^T x <= upper (+inf drops it)."""
-        self._h.changeRowBounds(int(i), -self._inf, self._inf if not np.isfinite(upper) else float(upper))
+        """Row i becomes a_i'x <= upper (+inf drops it)."""
+        i = int(i)
+        if not np.isfinite(upper):
+            self._dropped[i] = True
+            self._h.changeColBounds(i, 0.0, 0.0)
+            return
+        self._dropped[i] = False
+        self._h.changeColBounds(i, 0.0, self._inf)
+        self._h.changeColCost(i, float(upper))
 
     def row_is_redundant(self, i: int, a_i: np.ndarray, tol: float) -> bool:
-        """Row i is implied by the other current rows: max a_i^T x over them stays <= b_i + tol.
+        """Row i is implied by the other current rows: max a_i'x over them stays <= b_i + tol.
         The row is relaxed by 1 (not removed) so that the LP stays bounded along a_i."""
-        self.set_row_bound(i, self._b[i] + 1.0)
-        redundant = self.maximize(a_i) <= self._b[i] + tol
-        self.set_row_bound(i, np.inf if redundant else self._b[i])
+        b_i = float(self._b[i])
+        self.set_row_bound(i, b_i + 1.0)
+        self._b[i] = b_i + 1.0  # what the primal fallback sees during this solve
+        redundant = self.maximize(a_i) <= b_i + tol
+        self._b[i] = b_i
+        self.set_row_bound(i, np.inf if redundant else b_i)
         return redundant
