@@ -49,6 +49,8 @@ REGISTRY: dict[str, str] = {
     "smpc_prs": "casadi_rmpc.scenarios.smpc_prs",
     "ellipsoidal_tube_sdp": "casadi_rmpc.scenarios.ellipsoidal_tube_sdp",
     "nonlinear_tube_mpc": "casadi_rmpc.scenarios.nonlinear_tube_mpc",
+    # beyond the text: a user's plant (4-20 states), the size ladder and a 12-state quadrotor
+    "scale_chain_of_masses": "casadi_rmpc.scenarios.scale_chain_of_masses",
 }
 
 

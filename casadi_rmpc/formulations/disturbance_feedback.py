@@ -11,12 +11,33 @@ import casadi as ca
 import numpy as np
 
 from .._validate import as_positive_int
-from ..errors import InvalidArgumentError
+from ..errors import ComputationTooLargeError, InvalidArgumentError
 from ._common import check_lti, check_set, check_weights, stage_cost, terminal_set_for
-from ._duality import RobustRows
+from ._duality import RobustRows, box_row_indices, opposite_pairs
 from .declaration import Declaration, DeclarationBuilder, quad
 
-__all__ = ["disturbance_feedback_mpc", "policy_prediction", "policy_cost_and_outputs"]
+__all__ = ["disturbance_feedback_mpc", "policy_prediction", "policy_cost_and_outputs", "predicted_variables",
+           "DF_MAX_VARIABLES"]
+
+#: a disturbance-feedback QP predicted to have more variables is refused before it is declared:
+#: its gains M and dual auxiliaries grow like N^2 n_x (n_x + n_u) (about 1.5e4 at n_x = 12, N = 10,
+#: where a sparse interior point needs seconds per solve)
+DF_MAX_VARIABLES = 60_000
+
+
+def predicted_variables(nx: int, nu: int, N: int, W, X, U, XN) -> int:
+    """The variables ``disturbance_feedback_mpc`` will declare: v and M, plus per robust row and
+    disturbance stage either an |a| auxiliary of n_x entries shared by a row and its opposite (box
+    W; none where the coefficient is the constant identity) or an LP dual of W's row count.
+    ``XN=None`` leaves the terminal rows out (a lower bound, known before the terminal set is)."""
+    box = box_row_indices(W) is not None
+    count = (lambda S: len(opposite_pairs(S.A))) if box else (lambda S: S.n_constraints)
+    aux = nx if box else W.n_constraints
+    const = 1 if box else 0  # stage j = k - 1 enters a state row through the identity
+    cx = count(X) if X is not None else 0
+    n = N * nu + nu * nx * N * (N - 1) // 2
+    n += aux * sum(cx * (k - const) + count(U) * k for k in range(1, N))
+    return n + (aux * count(XN) * (N - const) if XN is not None else 0)
 
 
 def policy_cost_and_outputs(b, xbar, vs, Ms, Q, R, P, duals, regularization: float) -> None:
@@ -61,8 +82,17 @@ def policy_prediction(b, A, B, x0, N: int):
     return vs, Ms, xbar, D
 
 
+def _refuse_above(size: int, max_variables: int, nx: int, N: int, what: str) -> None:
+    if size > max_variables:
+        raise ComputationTooLargeError(
+            f"disturbance_feedback_mpc: about {size} variables predicted at n_x = {nx}, N = {N} ({what}; the gains "
+            f"and duals grow like N^2 n_x (n_x + n_u)), above max_variables = {max_variables}: lower N, use the rigid "
+            "or shrinking tube, or raise max_variables")
+
+
 def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
-                             regularization: float = 1e-4, x_ref=None, verify_terminal_set: bool = True) -> Declaration:
+                             regularization: float = 1e-4, x_ref=None, verify_terminal_set: bool = True,
+                             max_variables: int = DF_MAX_VARIABLES) -> Declaration:
     """Problem (2.29) with the LP-duality reformulation of Example 2.2.
 
     X may be None (no state constraints along the horizon, as in Example 2.2). The terminal set
@@ -72,6 +102,9 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     Hessian is only semidefinite: ``regularization`` adds ε(‖M‖² + ‖λ‖²) (ε = 1e-4 by default),
     which leaves the feasible set — hence the ROA and the robustness — unchanged and makes the QP
     strictly convex for active-set solvers (daqp, qrqp). Parameters: the measured state, ``w_offsets``, ``terminal_offsets``, ``x_ref``.
+
+    The QP grows like N^2 n_x (n_x + n_u): a problem predicted (``predicted_variables``) above
+    ``max_variables`` is refused with ComputationTooLargeError before anything is declared.
     """
     system = check_lti(system)
     N, Q, R, P = check_weights(system, N, Q, R, P)
@@ -81,9 +114,13 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
     if terminal_set is None and X is None:
         raise InvalidArgumentError("terminal_set is required when X is None")
     K = system.lqr(Q, R)[0] if K is None else K
+    max_variables = as_positive_int(max_variables, "max_variables")
+    _refuse_above(predicted_variables(system.nx, system.nu, N, W, X, U, None), max_variables, system.nx, N,
+                  "before the terminal rows")
     XN, terminal_info = terminal_set_for(system, K, W, X, U, terminal_set, verify=verify_terminal_set,
                                          where="disturbance_feedback_mpc")
-    N = as_positive_int(N, "N")
+    _refuse_above(predicted_variables(system.nx, system.nu, N, W, X, U, XN), max_variables, system.nx, N,
+                  f"with the terminal set's {XN.n_constraints} rows")
     nx = system.nx
     A, B = system.A, system.B
 

@@ -13,13 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sets import Box, Polytope
-from ..systems import LPVSystem, LTISystem
+from ..systems import LPVSystem, LTISystem, chain_of_masses, quadrotor_hover
 from .problem import Problem
 
 __all__ = ["Problem", "p2_25", "p2_54", "p6_23", "p6_7", "OffsetProblem", "LPVAdaptationProblem", "LipschitzProblem", "LRBFProblem", "ICLProblem",
            "K_CH3", "K_CH4", "KZ_E06", "KZ_E09", "K_E15", "pendulum_sf",
            "pendulum_smpc", "PENDULUM_SMPC_NOISE_COV", "pendulum_rmpc",
-           "pendulum_rmpc_smpc"]
+           "pendulum_rmpc_smpc", "chain_of_masses_problem", "quadrotor_hover_problem", "CHAIN_DAMPING",
+           "QUADROTOR_X_MAX", "QUADROTOR_U_MAX"]
 
 K_CH3 = np.array([[-0.4866, -0.4374]])  # §3.4: Ch. 3's K for P-2.54
 K_CH4 = np.array([[-0.452, -0.418]])  # §4.5: Algorithm 1's K for P-2.54
@@ -295,3 +296,55 @@ class ICLProblem(_TaskProblem):
         known = Box(-self.known_lim * np.ones(n), self.known_lim * np.ones(n))
         true = known.intersect(Polytope(np.array(self.unknown_H), np.array(self.unknown_h)))
         return known, true, Box([-self.u_lim], [self.u_lim]), Box(-self.w_lim * np.ones(n), self.w_lim * np.ones(n))
+
+
+# ------------------------------------------------------------------ beyond the text: a user's plant
+#: the chain's dampers (N s/m): without them its LQR closed loop nears the unit circle as it grows
+#: (spectral radius 0.996 at 20 states), and every invariant set's complexity grows like 1/(1 - ρ)
+CHAIN_DAMPING = 0.1
+
+
+def _scaled_box_disturbance(system, K, U, shape: np.ndarray, share: float) -> Polytope:
+    """W = w x Box(-shape, shape) with w chosen so that the minimal RPI set of e+ = (A + BK) e + w
+    uses ``share`` of U along K: max_rows h_{F_∞}(±K' u_row) = share x h_U (its support summed over
+    400 terms, exact to the closed loop's decay)."""
+    from ..sets import disturbance_support
+
+    unit = Box(-shape, shape)
+    D = U.A @ K
+    h = disturbance_support(system, K, unit, D, N=400)[-1]
+    w = share * float(np.min(U.b / h))
+    return Box(-w * shape, w * shape)
+
+
+def chain_of_masses_problem(n_masses: int, *, damping: float = CHAIN_DAMPING, share: float = 0.3) -> Problem:
+    """The size ladder's plant (beyond the text): ``systems.chain_of_masses`` with unit masses and
+    springs, dt = 0.2 s, |positions|, |velocities| <= 4, |force| <= 1, Q = I, R = 1, and a box W on
+    every state scaled so that the mRPI set under the LQR gain uses ``share`` (30 %) of U."""
+    system = chain_of_masses(n_masses, damping=damping)
+    nx = system.nx
+    Q, R = np.eye(nx), np.eye(1)
+    X, U = Box(-4.0 * np.ones(nx), 4.0 * np.ones(nx)), Box([-1.0], [1.0])
+    K, _ = system.lqr(Q, R)
+    W = _scaled_box_disturbance(system, K, U, np.ones(nx), share)
+    return Problem(system=system, X=X, U=U, W=W, Q=Q, R=R,
+                   source=f"beyond the text: a chain of {n_masses} masses, damping {damping} N s/m, W scaled to "
+                          f"{share:.0%} of U along the LQR gain")
+
+
+#: the quadrotor's state box: position (m), velocity (m/s), roll / pitch / yaw (rad), body rates (rad/s)
+QUADROTOR_X_MAX = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 0.3, 0.3, 1.5, 1.5, 1.5])
+#: thrust deviation from hover (N) and body torques (N m)
+QUADROTOR_U_MAX = np.array([2.0, 0.05, 0.05, 0.02])
+
+
+def quadrotor_hover_problem(disturbance_share: float = 0.01) -> Problem:
+    """A 12-state quadrotor at hover (``systems.quadrotor_hover``: 1 kg, J = diag(0.01, 0.01, 0.02),
+    dt = 0.1 s) with the boxes ``QUADROTOR_X_MAX`` / ``QUADROTOR_U_MAX``, Bryson's weights
+    Q = diag(1 / x_max^2), R = diag(1 / u_max^2), and W = 1 % of the state box on every state."""
+    system = quadrotor_hover()
+    xm, um = QUADROTOR_X_MAX, QUADROTOR_U_MAX
+    return Problem(system=system, X=Box(-xm, xm), U=Box(-um, um),
+                   W=Box(-disturbance_share * xm, disturbance_share * xm),
+                   Q=np.diag(1.0 / xm ** 2), R=np.diag(1.0 / um ** 2),
+                   source=f"beyond the text: a quadrotor's hover model, W = {disturbance_share:.0%} of the state box")

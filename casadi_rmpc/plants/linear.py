@@ -8,6 +8,7 @@ import numpy as np
 from .._validate import as_matrix, as_vector
 from ..errors import BackendError, DimensionError, InvalidArgumentError, PlantError
 from ..sets import as_polytope
+from ..sets.polytope import VERTEX_MAX_DIM
 
 __all__ = ["LinearPlant", "OffsetPlant", "SAMPLERS"]
 
@@ -48,8 +49,11 @@ class LinearPlant:
             raise InvalidArgumentError("the worst_case sampler needs the state constraint set X")
         self.models = list(models) if models is not None else [(system.A, system.B)]
         self.model_switching = model_switching
-        self._Wv = self.W.vertices
-        self._lo, self._hi = self._Wv.min(axis=0), self._Wv.max(axis=0)
+        # W's vertices where they are few (the same random stream as ever); above VERTEX_MAX_DIM a
+        # box W is sampled in closed form (its 2^n vertices are never listed), another polytope is refused
+        self._box = self.W.box_bounds() if self.W.dim > VERTEX_MAX_DIM else None
+        self._Wv = self.W.vertices if self._box is None and sampler in ("vertex", "worst_case") else None
+        self._lo, self._hi = self._box if self._box is not None else self.W.bounds()
         self.x = None
         self._replay, self._k = None, 0
         if sampler == "replay":
@@ -87,8 +91,12 @@ class LinearPlant:
             self._k += 1
             return self._replay[self._k - 1].copy()
         if self.sampler == "vertex":
+            if self._box is not None:
+                return np.where(self.rng.integers(2, size=self.nx) == 1, self._hi, self._lo)
             return self._Wv[self.rng.integers(len(self._Wv))].copy()
         if self.sampler == "uniform":
+            if self._box is not None:
+                return self.rng.uniform(self._lo, self._hi)
             for _ in range(1000):
                 w = self.rng.uniform(self._lo, self._hi)
                 if self.W.contains(w):
@@ -96,6 +104,8 @@ class LinearPlant:
             raise BackendError("rejection sampling of W failed: W fills less than 0.1% of its bounding box")
         slack = self.X.b - self.X.A @ x_next_nominal
         row = self.X.A[int(np.argmin(slack))]
+        if self._box is not None:
+            return np.where(row > 0, self._hi, self._lo)
         return self._Wv[int(np.argmax(self._Wv @ row))].copy()
 
     def step(self, u) -> np.ndarray:

@@ -142,6 +142,20 @@ class Polytope:
             raise UnboundedSetError("the polyhedron is unbounded; it has no vertex representation")
         return self._vertices
 
+    def box_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, hi) when the set is an axis-aligned box (built by ``Box`` or with rows exactly
+        ±e_i, one each), else None: what samplers and closed forms use in any dimension."""
+        if self._box is None and self._A.shape[0] == 2 * self.dim:
+            n, A = self.dim, self._A
+            pos = [np.flatnonzero(np.all(np.abs(A - e) < 1e-12, axis=1)) for e in np.eye(n)]
+            neg = [np.flatnonzero(np.all(np.abs(A + e) < 1e-12, axis=1)) for e in np.eye(n)]
+            if all(len(i) == 1 for i in pos + neg):
+                hi = np.array([self._b[i[0]] for i in pos])
+                lo = -np.array([self._b[i[0]] for i in neg])
+                if np.all(lo <= hi):
+                    self._box = (lo, hi)
+        return None if self._box is None else (self._box[0].copy(), self._box[1].copy())
+
     def to_dict(self) -> dict:
         """JSON export {"A": [[...]], "b": [...]} (H-representation, A x <= b)."""
         return {"A": self._A.tolist(), "b": self._b.tolist()}
