@@ -51,6 +51,7 @@ REGISTRY: dict[str, str] = {
     "nonlinear_tube_mpc": "casadi_rmpc.scenarios.nonlinear_tube_mpc",
     # beyond the text: a user's plant (4-20 states), the size ladder and a 12-state quadrotor
     "scale_chain_of_masses": "casadi_rmpc.scenarios.scale_chain_of_masses",
+    "quadrotor_hover_robust": "casadi_rmpc.scenarios.quadrotor_hover_robust",
 }
 
 

@@ -52,7 +52,7 @@ def plant_sets(prob, formulations) -> PlantSets:
         res = maximal_positive_invariant(s, K, X=prob.X, U=prob.U)
         out.sets["mpi"], out.seconds["mpi"], out.certified["mpi"] = res.set, time.perf_counter() - t, res.is_invariant
         out.info["mpi_rows"] = res.set.n_constraints
-    if needs & {"shrinking_tube", "disturbance_feedback", "safety_filter"}:
+    if needs & {"shrinking_tube", "disturbance_feedback"}:
         t = time.perf_counter()
         res = maximal_robust_positive_invariant(s, K, X=prob.X, U=prob.U, W=prob.W)
         out.sets["mrpi"], out.seconds["mrpi"], out.certified["mrpi"] = res.set, time.perf_counter() - t, res.is_invariant
@@ -69,7 +69,7 @@ def plant_sets(prob, formulations) -> PlantSets:
 
 #: the sets each formulation's offline time includes
 SET_KEYS = {"nominal": ("mpi",), "shrinking_tube": ("mrpi",), "rigid_tube": ("rigid",),
-            "disturbance_feedback": ("mrpi",), "safety_filter": ("mrpi",)}
+            "disturbance_feedback": ("mrpi",), "safety_filter": ()}
 
 
 def declare(formulation: str, prob, ps: PlantSets, N: int):
@@ -86,7 +86,8 @@ def declare(formulation: str, prob, ps: PlantSets, N: int):
         return disturbance_feedback_mpc(s, K, W, X, U, N=N, Q=Q, R=R, terminal_set=ps.sets["mrpi"],
                                         verify_terminal_set=False)
     if formulation == "safety_filter":
-        return safety_filter(s, X, U, N=N, K=K, W=W, terminal_set=ps.sets["mrpi"])
+        # its sets live in X and U moved inward by its margin: it computes its own terminal set
+        return safety_filter(s, X, U, N=N, K=K, W=W)
     raise ValueError(formulation)
 
 

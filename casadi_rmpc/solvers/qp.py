@@ -26,7 +26,8 @@ from ..formulations.declaration import Declaration, ProblemKind
 from .solution import Solution, Status
 
 __all__ = ["Solution", "Status", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN", "NEEDS_DEFINITE",
-           "DENSE_MAX_ENTRIES", "SPARSE_PLUGIN", "SPARSE_FALLBACK", "choose_plugin", "is_large_qp",
+           "DENSE_MAX_ENTRIES", "SPARSE_PLUGIN", "SPARSE_FALLBACK", "INTERIOR_POINT_ENTRIES", "choose_plugin",
+           "is_large_qp",
            "definite_cost", "plugin_options", "DAQP_PROXIMAL", "check_declaration"]
 
 #: qpsol plugins and their quiet options (casadi_rmpc.codegen lists those that can be generated).
@@ -49,8 +50,12 @@ DEFAULT_PLUGIN = "daqp"
 #: largest, a disturbance-feedback QP at N = 10, has 3.7e5); the 4-state chain's has 5.9e6.
 DENSE_MAX_ENTRIES = 1_000_000
 #: the sparse default (first-order, factors the sparse KKT matrix once per solve) and its fallback
-#: (a sparse interior point: slower, robust, and it certifies infeasibility)
+#: (a sparse interior point: robust, and it certifies infeasibility)
 SPARSE_PLUGIN, SPARSE_FALLBACK = "osqp", "piqp"
+#: above this many entries the interior point goes first: measured on disturbance-feedback QPs,
+#: OSQP / PIQP per solve 2.4 / 3.7 ms at 4.0e5 entries, 12 / 27 ms at 5.9e6, 750 / 370 ms at 3.3e7,
+#: 10 / 3.2 s at 3.9e8 (its iterations grow with the conditioning, PIQP's factorization with the size)
+INTERIOR_POINT_ENTRIES = 20_000_000
 DENSE_FALLBACK = "highs"
 #: active-set solvers that reject a semidefinite Hessian (see ``definite_cost``)
 NEEDS_DEFINITE = frozenset({"daqp", "qrqp"})
@@ -108,17 +113,19 @@ def is_large_qp(d) -> bool:
 
 def choose_plugin(d, plugin: str = "auto", fallback: str | None = "auto") -> dict:
     """The plugin and fallback for declaration ``d``, and why: "auto" takes dense DAQP (HiGHS
-    re-solves) for small QPs and the sparse OSQP (PIQP re-solves) above ``DENSE_MAX_ENTRIES``;
-    a named plugin is kept, its "auto" fallback follows the same size rule."""
+    re-solves) for small QPs, the sparse OSQP (PIQP re-solves) above ``DENSE_MAX_ENTRIES`` and
+    PIQP (OSQP re-solves) above ``INTERIOR_POINT_ENTRIES``; a named plugin is kept, its "auto"
+    fallback follows the same size rule."""
     large = is_large_qp(d)
     size = f"n_z = {d.n_z}, n_g = {d.n_g} ({d.n_z * d.n_g:.2g} entries, dense limit {DENSE_MAX_ENTRIES:.0e})"
+    huge = d.n_z * d.n_g > INTERIOR_POINT_ENTRIES
     if plugin == "auto":
-        plugin = SPARSE_PLUGIN if large else DEFAULT_PLUGIN
+        plugin = (SPARSE_FALLBACK if huge else SPARSE_PLUGIN) if large else DEFAULT_PLUGIN
         reason = f"auto by size: {size}"
     else:
         reason = f"given; {size}"
     if fallback == "auto":
-        fallback = SPARSE_FALLBACK if large else DENSE_FALLBACK
+        fallback = (SPARSE_PLUGIN if huge else SPARSE_FALLBACK) if large else DENSE_FALLBACK
     return {"plugin": plugin, "fallback": fallback, "reason": reason, "sparse": large}
 
 
