@@ -7,7 +7,7 @@ import platform
 
 
 def run_all(fast: bool = False) -> dict:
-    from . import bench_adaptive, bench_campaign, bench_catch, bench_export, bench_families, bench_icl, bench_leader_follower, bench_lipschitz, bench_codegen, bench_lpv, bench_lti, bench_nmpc, bench_sets, bench_trajopt
+    from . import bench_adaptive, bench_campaign, bench_catch, bench_export, bench_families, bench_icl, bench_leader_follower, bench_lipschitz, bench_codegen, bench_lpv, bench_lti, bench_nmpc, bench_scale, bench_sets, bench_trajopt
 
     import sys
 
@@ -16,7 +16,7 @@ def run_all(fast: bool = False) -> dict:
              ("codegen_runtime", bench_codegen), ("trajopt_swingup", bench_trajopt),
              ("adaptive_ch6", bench_adaptive), ("icl_ch8", bench_icl), ("lipschitz_ch5", bench_lipschitz),
              ("catch_ch9", bench_catch), ("leader_follower_ch10", bench_leader_follower), ("nmpc", bench_nmpc),
-             ("ampyc_families", bench_families), ("embedded_export", bench_export))
+             ("ampyc_families", bench_families), ("embedded_export", bench_export), ("sets_at_scale", bench_scale))
     for i, (name, mod) in enumerate(parts, start=1):
         print(f"[bench {i}/{len(parts)}] {name}: {(mod.__doc__ or '').strip().splitlines()[0]}", file=sys.stderr,
               flush=True)
