@@ -134,7 +134,29 @@ def _lrbf_cases(r):  # one entry per (family, α), per-iteration lists, no lost 
             assert len(c[key]) == r["J"]
 
 
+def _ladder_cases(r):  # issue 37's results contract: one case per (formulation, n_x, N), nothing lost
+    keys = {"formulation", "nx", "N", "outcome", "offline_s", "n_var", "n_g", "solve_us", "backend"}
+    assert r["cases"] and all(keys <= set(c) for c in r["cases"])
+    assert {(c["formulation"], c["nx"], c["N"]) for c in r["cases"]} == {
+        (f, nx, 10) for f in ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback") for nx in (2, 4, 8)}
+    for c in r["cases"]:
+        assert c["outcome"] in ("ok", "refused")
+        if c["outcome"] == "ok":
+            assert c["solve_us"]["median"] <= c["solve_us"]["p99"] and c["n_var"] > 0 and c["backend"]
+    assert set(r["exponents"]) == {"nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback"}
+    assert all({"offline", "online"} <= set(e) for e in r["exponents"].values())
+
+
+def _quadrotor_closed_loops(r):
+    for f in ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback", "safety_filter"):
+        c = r["closed_loop"][f]
+        assert c["outcome"] == "ok" and c["steps"] > 0
+        assert {"steps", "state_violations", "input_violations", "infeasible"} <= set(c)
+
+
 CONTRACTS = {
+    "scale_chain_of_masses": (_ladder_cases,),
+    "quadrotor_hover_robust": (_quadrotor_closed_loops,),
     "s3_4_3_rollout_vs_clqr84": (_rollout_ran,),
     **{sid: (_lpv_mc,) for sid in LPV_MC},
     **{sid: (_all_claims_hold_even_fast,) for sid in CH6},

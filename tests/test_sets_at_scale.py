@@ -202,6 +202,10 @@ def test_qp_solver_is_chosen_by_size_and_recorded():
 
     with pytest.raises(CodegenUnsupportedError, match="QPSolver"):
         compile_solver(d, "/nonexistent-never-written")
+    from casadi_rmpc.codegen import export
+
+    with pytest.raises(CodegenUnsupportedError, match="sparse form"):
+        export(d, "/nonexistent-never-written")
 
 
 def test_disturbance_feedback_too_large_is_refused_within_a_second_naming_the_knob():

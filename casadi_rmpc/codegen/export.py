@@ -51,7 +51,7 @@ import numpy as np
 from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
 from ..formulations.bank import DeclarationBank
 from ..formulations.declaration import Declaration, ProblemKind
-from ..solvers.qp import definite_cost
+from ..solvers.qp import definite_cost, is_large_qp
 from . import _export_c as C
 from .compile import library_hash
 from .daqp_sources import DAQP_VERSION, daqp_sources
@@ -111,6 +111,11 @@ def _checked_members(decls, labels, rule):
                                           "is definite once x_0 is pinned")
         if d.mpc is None:
             raise InvalidArgumentError(f"{d.name}: export needs an MPC declaration (a measured state and an input u0)")
+        if is_large_qp(d):
+            raise CodegenUnsupportedError(
+                f"{d.name}: n_z = {d.n_z}, n_g = {d.n_g} is above the dense size (solvers.qp.DENSE_MAX_ENTRIES): the "
+                "export holds DAQP's dense matrices and does not serve the sparse form yet (a disturbance-feedback "
+                "QP beyond the plane); export a tube formulation (shrinking or rigid) of the same plant, or a shorter N")
     if len({(d.nx, d.nu) for d in decls}) > 1:
         raise InvalidArgumentError("the members of an exported bank must share nx and nu")
     if not all(isinstance(lab, (int, np.integer)) for lab in labels):
