@@ -68,7 +68,7 @@ def _x0(nx: int) -> np.ndarray:
     return np.concatenate([0.5 * np.ones(nx // 2), np.zeros(nx // 2)])
 
 
-def _case(formulation, prob, ps, N, grid, seed, out) -> dict:
+def _case(formulation, prob, ps, N, grid, seed, out, start_scale: float = 1.0) -> dict:
     nx = prob.system.nx
     rec = {"formulation": formulation, "nx": nx, "N": N}
     decl, outcome, build_s, msg = _scale.safe_call(lambda: _scale.declare(formulation, prob, ps, N))
@@ -81,7 +81,8 @@ def _case(formulation, prob, ps, N, grid, seed, out) -> dict:
     (solver, backend), outcome, compile_s, msg = _scale.safe_call(lambda: _scale.solver_for(decl, out / "codegen"))
     if outcome != "ok":
         return {**rec, "outcome": outcome, "refused_s": compile_s, "message": msg, "solve_us": None, "backend": None}
-    x0, scale, first_s = _scale.feasible_start(solver.solve, _x0(nx))
+    x0, scale, first_s = _scale.feasible_start(solver.solve, start_scale * _x0(nx))
+    scale *= start_scale
     T = grid["steps"]
     if formulation == "disturbance_feedback" and np.isfinite(first_s):
         T = int(max(3, min(T, grid["df_budget_s"] / max(first_s, 1e-9))))
@@ -160,8 +161,13 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         _log(f"n_x = {nx}: sets in {time.perf_counter() - t:.1f} s ({ps.info})")
         design[str(nx)] = {"sets_s": ps.seconds, "certified": ps.certified, **ps.info, "w": float(prob.W.b[0])}
         for N in grid["N"]:
+            scale = 1.0
             for f in _scale.FORMULATIONS:
-                c = _case(f, prob, ps, N, grid, seed, out)
+                # disturbance feedback starts where the shrinking tube (same terminal set, a smaller
+                # ROA) was feasible: a sparse solver's infeasible probe costs as much as many solves
+                c = _case(f, prob, ps, N, grid, seed, out, scale if f == "disturbance_feedback" else 1.0)
+                if f == "shrinking_tube" and c.get("x0_scale"):
+                    scale = c["x0_scale"]
                 cases.append(c)
                 _log(f"n_x = {nx}, N = {N}, {f}: {c['outcome']}, offline {c['offline_s']:.2f} s, "
                      f"solve {c['solve_us']['median'] if c.get('solve_us') else None} µs")
@@ -183,7 +189,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                              "the LQR closed loop's spectral radius reaches 0.996 at 20 states and the invariant sets' "
                              "complexity grows like 1/(1 - rho))",
                     "W": "a box on every state, scaled so that the mRPI set uses 30 % of U along the LQR gain",
-                    "x0": "every mass displaced 0.5 m, halved until the case's QP is feasible",
+                    "x0": "every mass displaced 0.5 m, halved until the case's QP is feasible (disturbance "
+                          "feedback from the shrinking tube's feasible start)",
                     "timing": "the solver's own solve time per closed-loop step (uniform disturbances in W)"},
     }
 

@@ -52,9 +52,10 @@ def chebyshev_ball(A: np.ndarray, b: np.ndarray, radius_cap: float = 1e9):
     return res.x[:n], float(res.x[-1])
 
 
-#: the largest gap between the dual bound b'λ and the primal d'x (and primal infeasibility of x)
-#: that ``PolyhedronLP`` accepts before re-solving from scratch
-_DUAL_GAP = 1e-9
+#: the largest gap between the certified upper bound and a feasible point's value (and the largest
+#: infeasibility of that point) that ``PolyhedronLP`` accepts before re-solving from scratch; the
+#: value returned is the upper bound, so a decision on it errs only towards keeping a row
+_DUAL_GAP = 1e-8
 
 
 class PolyhedronLP:
@@ -68,14 +69,19 @@ class PolyhedronLP:
     for good (λ_i fixed at 0), which is what redundancy removal does row after row, and appended
     (new columns), which is what constraint generation does block after block.
 
-    ``maximize(d)`` returns max d'x: +inf when unbounded along d, -inf when the set is empty.
+    ``maximize(d)`` returns max d'x (an upper bound certified to ``_DUAL_GAP``): +inf when
+    unbounded along d, -inf when the set is empty. ``box``: a box known to hold the set.
     """
 
-    def __init__(self, A: np.ndarray, b: np.ndarray):
+    def __init__(self, A: np.ndarray, b: np.ndarray, box: tuple | None = None):
         import highspy
         from scipy.sparse import csc_matrix
 
         self._hs = highspy
+        #: a box around the set, for the certified bounds (``_certified_value``); found when needed.
+        #: It stays valid when rows are added or relaxed by at most what the caller knows.
+        self.box = box
+        self.fallbacks = 0
         m, n = A.shape
         self.n = n
         self._A = np.array(A, float)
@@ -107,18 +113,42 @@ class PolyhedronLP:
         h.run()
         keep = ~self._dropped
         if h.getModelStatus() == hs.HighsModelStatus.kOptimal:
-            # b'λ bounds the maximum from above only for an exactly feasible λ; with near-parallel
-            # rows λ is large and a 1e-10 residual moved it by 3e-7 (a 20-state invariant set).
-            # The row duals are the primal maximizer x: accept when x is feasible and d'x meets b'λ.
-            value = float(h.getInfo().objective_function_value)
-            x = np.asarray(h.getSolution().row_dual)
-            gap = value - float(d @ x)
-            slack = float((self._A[keep] @ x - self._b[keep]).max(initial=-np.inf))
-            if abs(gap) <= _DUAL_GAP * max(1.0, abs(value)) and slack <= _DUAL_GAP:
+            value = self._certified_value(d, keep)
+            if value is not None:
                 return value
-        # not optimal (no λ: unbounded along d; an unbounded dual: the set is empty), or not
-        # accurate: the primal LP on the current rows decides, from scratch
+        # not optimal (no λ: unbounded along d; an unbounded dual: the set is empty), or the
+        # bounds did not meet: the primal LP on the current rows decides, from scratch
+        self.fallbacks += 1
         return support_lp(self._A[keep], self._b[keep], d)
+
+    def _certified_value(self, d: np.ndarray, keep: np.ndarray) -> float | None:
+        """An upper bound of max d'x that holds whatever the solver's rounding, when it is within
+        ``_DUAL_GAP`` of a feasible point's value; else None. With λ >= 0 and residual r = d - A'λ,
+        max d'x = max (A'λ + r)'x <= b'λ + h_B(r) over a box B around the set (no exact λ needed:
+        near-parallel rows make λ large, and a 1e-10 residual moved b'λ by 3e-7 on a 20-state set).
+        The row duals are the primal maximizer x, feasible to rounding: d'x is a lower bound."""
+        sol = self._h.getSolution()
+        lam = np.maximum(np.asarray(sol.col_value)[keep], 0.0)
+        A, b = self._A[keep], self._b[keep]
+        r = d - A.T @ lam
+        lo, hi = self._box()
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            return None  # no box holds an unbounded set: the primal LP decides
+        upper = float(b @ lam + np.maximum(r * lo, r * hi).sum())
+        x = np.asarray(sol.row_dual)
+        if float((A @ x - b).max(initial=-np.inf)) > _DUAL_GAP or not np.isfinite(upper):
+            return None
+        return upper if upper - float(d @ x) <= _DUAL_GAP * max(1.0, abs(upper)) else None
+
+    def _box(self) -> tuple[np.ndarray, np.ndarray]:
+        """A box around the set (given, or 2n LPs once; +-inf where it is unbounded)."""
+        if self.box is None:
+            keep = ~self._dropped
+            I = np.eye(self.n)
+            hi = np.array([support_lp(self._A[keep], self._b[keep], e) for e in I])
+            lo = -np.array([support_lp(self._A[keep], self._b[keep], -e) for e in I])
+            self.box = (lo, hi)
+        return self.box
 
     def maximize_feasible(self) -> bool:
         """Whether the current rows admit a point."""

@@ -39,6 +39,7 @@ def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
     if ball is not None and ball[1] > 1e-9:
         lo, hi = -lp.support(-np.eye(n)), lp.support(np.eye(n))
         if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)):
+            lp.box = (lo, hi)  # for the certified LP bounds: dropping implied rows keeps the set
             box_max = np.maximum(A * hi, A * lo).sum(axis=1)
             inactive = alive & (box_max < b - tol)
             for i in np.flatnonzero(inactive):

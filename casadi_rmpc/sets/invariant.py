@@ -120,7 +120,13 @@ def succ(S, system, K, W=None) -> Polytope:
 
 
 # --------------------------------------------------------------------------- certificates
-def is_robust_invariant(S, system, *, K=None, W=None, X=None, U=None, tol: float = 1e-7) -> bool:
+#: the tolerance of the invariance and containment verdicts returned with a set: the LP decisions
+#: that build a set work at ``TOL`` (1e-9) per row, and a 12-state set's rows can leave it outside X
+#: by that much (seen: 1.02e-9 on the chain's maximal PI set)
+VERIFY_TOL = 1e-7
+
+
+def is_robust_invariant(S, system, *, K=None, W=None, X=None, U=None, tol: float = VERIFY_TOL) -> bool:
     """Independent check of Definitions 2.1/2.4 (and (3.5) for LPV) by LP containment.
 
     For each facet H_i x <= h_i of S and each closed-loop vertex M_j, solves
@@ -149,7 +155,7 @@ def is_robust_invariant(S, system, *, K=None, W=None, X=None, U=None, tol: float
     return True
 
 
-def _invariant_by_vertices(S: Polytope, mats, W, tol: float = 1e-7) -> bool:
+def _invariant_by_vertices(S: Polytope, mats, W, tol: float = VERIFY_TOL) -> bool:
     """Containment certificate, independent of the iteration that produced S. In the plane by
     vertices: M_j v + w ∈ S for every vertex v of S, every closed-loop vertex matrix M_j and every
     vertex w of W (exact for convex sets). Above it by LPs on S's own rows:
@@ -214,7 +220,7 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
                                 "iteration(s)): W is too large for X, or X ∩ {x : Kx ∈ U} holds no invariant point "
                                 "(e.g. X does not contain the origin); pass allow_empty=True to get the empty set")
         return InvariantSetResult(O, converged, k, False, {"method": method, "empty": True})
-    ok = converged and O.issubset(X) and _invariant_by_vertices(O, mats, W)
+    ok = converged and O.issubset(X, VERIFY_TOL) and _invariant_by_vertices(O, mats, W)
     return InvariantSetResult(O, converged, k, ok, {"method": method, "rows": O.n_constraints})
 
 
@@ -225,7 +231,7 @@ def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_
     if O.is_empty:
         return O, True, 1
     H, h = O.A, O.b
-    lp = PolyhedronLP(H, h)
+    lp = PolyhedronLP(H, h, box=O.bounds())  # O_k ⊆ O_0: O_0's box holds every later set
     rows_A, rows_b = [H], [h]
     block, sigma = H.copy(), np.zeros(len(h))
     # A row of O_0 whose block-k image is implied is implied at every later block (below), so
@@ -244,9 +250,8 @@ def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_
         alive &= norms >= 1e-13
         idx = np.flatnonzero(alive)
         Ak, bk = block[idx] / norms[idx, None], offsets[idx] / norms[idx]
-        if k == 1:  # O_k only shrinks: O_0's bounding box stays an outer bound
-            lo, hi = -lp.support(-np.eye(O.dim)), lp.support(np.eye(O.dim))
-        # a row the bounding box already implies needs no LP
+        lo, hi = lp.box
+        # a row O_0's bounding box already implies needs no LP
         undecided = np.maximum(Ak * hi, Ak * lo).sum(axis=1) > bk + TOL
         new = np.zeros(len(bk), bool)
         new[undecided] = [lp.maximize(a) > c + TOL for a, c in zip(Ak[undecided], bk[undecided])]
