@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import BackendError, CodegenUnsupportedError, InvalidArgumentError, NotAQPError
-from ..solvers.qp import DENSE_MAX_ENTRIES, PackedSolver, Solution, Status, _affine_outputs, definite_cost, is_large_qp
+from ..solvers.qp import DAQP_PRIMAL_TOL, DENSE_MAX_ENTRIES, PackedSolver, Solution, Status, _affine_outputs, definite_cost, is_large_qp
 from .compile import GeneratedSources, build, check_library_hash, library_hash
 
 __all__ = ["extract_qp", "matrix_parameters", "generate_warm", "warm_source", "WarmDaqpSolver", "compile_warm_solver",
@@ -227,7 +227,7 @@ def warm_source(d, prefix: str, hash_symbol: str, digest: str, include: str = "d
            "#include <float.h>\n#include <math.h>\n#include <string.h>\n", includes,
            "#ifdef DAQP_SINGLE_PRECISION\n#define REAL_EPS FLT_EPSILON\n#else\n#define REAL_EPS DBL_EPSILON\n#endif\n",
            f"#define NZ {nz}\n#define NG {ng}\n#define NGR {ngr}\n#define NP {npar}\n#define NAP {len(trip)}\n"
-           f"#define NMP {len(mp)}\n",
+           f"#define NMP {len(mp)}\n#define PRIMAL_TOL {DAQP_PRIMAL_TOL!r}\n",
            _arr("H", q["H"]), _arr("A", q["A"][keep]),  # A row-major (numpy C order) as DAQP expects
            _int_arr("AP_IDX", [t[0] for t in trip]), _int_arr("AP_P", [t[1] for t in trip]),
            _arr("AP_VAL", [t[2] for t in trip]), _int_arr("MP", mp),
@@ -365,6 +365,8 @@ int PREFIX_init(void) {
   qp.H = (c_float*)H; qp.f = f; qp.A = Am; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
   c_float t;
   int flag = setup_daqp(&qp, &work, &t);
+  /* the interpreted DAQP's setting (solvers.qp.DAQP_PRIMAL_TOL): a row violated by more is worked */
+  if (flag >= 0) work.settings->primal_tol = PRIMAL_TOL;
   ready = flag >= 0;
   cold = 0;  /* setup left only the equalities active */
   return flag;

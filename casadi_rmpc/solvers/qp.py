@@ -28,11 +28,17 @@ from .solution import Solution, Status
 __all__ = ["Solution", "Status", "PackedSolver", "QPSolver", "PLUGINS", "DEFAULT_PLUGIN", "NEEDS_DEFINITE",
            "DENSE_MAX_ENTRIES", "SPARSE_PLUGIN", "SPARSE_FALLBACK", "INTERIOR_POINT_ENTRIES", "choose_plugin",
            "is_large_qp",
-           "definite_cost", "plugin_options", "DAQP_PROXIMAL", "check_declaration"]
+           "definite_cost", "plugin_options", "DAQP_PROXIMAL", "DAQP_PRIMAL_TOL", "check_declaration"]
+
+#: DAQP's primal tolerance here (its default is 1e-6): the robust guarantees are checked against
+#: the untightened constraints at 1e-9, and with the default a 12-state shrinking tube's answer
+#: violated its own input row by 4.7e-7, once in 10^4 closed-loop steps (the quadrotor). The
+#: real-time backend sets the same value in C.
+DAQP_PRIMAL_TOL = 1e-9
 
 #: qpsol plugins and their quiet options (casadi_rmpc.codegen lists those that can be generated).
 PLUGINS = {
-    "daqp": {},
+    "daqp": {"daqp": {"primal_tol": DAQP_PRIMAL_TOL}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000, "polish": True}},
     # HiGHS's QP solver was seen to cycle without end on a near-infeasible DF QP: bound its
