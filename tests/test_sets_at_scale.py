@@ -215,3 +215,26 @@ def test_disturbance_feedback_too_large_is_refused_within_a_second_naming_the_kn
     with pytest.raises(ComputationTooLargeError, match="max_variables"):
         disturbance_feedback_mpc(prob.system, K, prob.W, prob.X, prob.U, N=30, Q=prob.Q, R=prob.R)
     assert time.perf_counter() - t < 1.0
+
+
+def test_lpv_maximal_rpi_beyond_the_plane_by_lps_is_certified():
+    """(3.5) in R^3: constraint generation over the vertex models equals the Pre fixed point and is
+    certified by scipy's LPs over every vertex model."""
+    from casadi_rmpc.systems import LPVSystem
+
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((3, 3))
+    A *= 0.6 / max(abs(np.linalg.eigvals(A)))
+    lpv = LPVSystem(A, np.ones((3, 1)), [np.zeros((3, 3)), 0.1 * rng.standard_normal((3, 3))],
+                    [np.zeros((3, 1)), 0.1 * np.ones((3, 1))])
+    K = np.zeros((1, 3))
+    X, W = Box(-np.ones(3), np.ones(3)), Box(-0.05 * np.ones(3), 0.05 * np.ones(3))
+    res = maximal_robust_positive_invariant(lpv, K, X=X, W=W)
+    assert res.converged and res.is_invariant and res.info["method"].startswith("fixed point")
+    O0 = inv.state_input_constraint_set(lpv, K, X).remove_redundancy()
+    ref, converged, k = inv._pre_fixed_point(O0, lpv.closed_loop_vertices(K), W, 200, None)
+    assert converged and k == res.iterations and res.set.equals(ref, tol=1e-8)
+    S = res.set
+    hW = W.support(S.A)
+    for M in lpv.closed_loop_vertices(K):
+        assert max(lp_support(S.A, S.b, M.T @ a) + w - c for a, c, w in zip(S.A, S.b, hW)) <= 1e-7

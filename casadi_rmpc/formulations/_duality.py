@@ -144,12 +144,19 @@ def box_row_indices(W):
 
 
 def opposite_pairs(H):
-    """Pairs (r, s) of rows with H_s = -H_r; unmatched rows as (r, None)."""
+    """Pairs (r, s) of rows with H_s = -H_r (to 1e-12), the first unused s > r; unmatched rows as
+    (r, None). Rows are looked up by their rounded entries, so this is linear in the rows (a
+    20-state terminal set has 1566)."""
+    H = np.asarray(H, float)
+    buckets: dict = {}
+    for s, key in enumerate(map(bytes, np.round(H, 9) + 0.0)):  # + 0.0: -0.0 and 0.0 share a key
+        buckets.setdefault(key, []).append(s)
     used, pairs = set(), []
     for r in range(H.shape[0]):
         if r in used:
             continue
-        match = [s for s in range(r + 1, H.shape[0]) if s not in used and np.allclose(H[s], -H[r], atol=1e-12)]
+        near = buckets.get(bytes(np.round(-H[r], 9) + 0.0), [])
+        match = [s for s in near if s > r and s not in used and np.allclose(H[s], -H[r], atol=1e-12)]
         s = match[0] if match else None
         used.update({r} | ({s} if s is not None else set()))
         pairs.append((r, s))

@@ -190,8 +190,8 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     {H x <= h} = O_0. Each new block of rows is tested by warm-started LPs against the rows kept so
     far, only the rows it does not imply are added, and the first block it implies entirely proves
     O_k = O_∞ (finite determinedness): no vertex is enumerated, and the work is polynomial in the
-    state dimension. For an LPV model (3.5) the Pre blocks branch over the vertex products, so the
-    fixed-point iteration above runs with redundancy removal by LPs.
+    state dimension. For an LPV model (3.5) the same generation branches over the vertex models,
+    but only from the rows the previous block added (``_constraint_generation``).
 
     Raises UnstableSystemError if a closed-loop vertex is not Schur stable, and typed errors for
     empty/unbounded X or W. If no RPI subset of X exists (W too large for X, or X and {Kx ∈ U}
@@ -205,12 +205,9 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     X = as_bounded_polytope(X, "X", system.nx)  # the iteration needs a bounded set
     W = _disturbance(W, system.nx)
     O = state_input_constraint_set(system, K, X, U).remove_redundancy()
-    if len(mats) == 1:
-        O, converged, k = _constraint_generation(O, mats[0], W, max_iter, progress)
-        method = "constraint generation (Gilbert-Tan), LP redundancy tests"
-    else:
-        O, converged, k = _pre_fixed_point(O, mats, W, max_iter, progress)
-        method = "fixed point O_{k+1} = O_k ∩ Pre(O_k)"
+    O, converged, k = _constraint_generation(O, mats, W, max_iter, progress)
+    method = ("constraint generation (Gilbert-Tan), LP redundancy tests" if len(mats) == 1 else
+              "fixed point O_{k+1} = O_k ∩ Pre(O_k) by constraint generation over the vertex models, LP tests")
     if not converged:
         warnings.warn(f"maximal RPI iteration did not converge in {max_iter} iterations", RuntimeWarning,
                       stacklevel=2)
@@ -224,46 +221,46 @@ def maximal_robust_positive_invariant(system, K, *, X, U=None, W=None, max_iter:
     return InvariantSetResult(O, converged, k, ok, {"method": method, "rows": O.n_constraints})
 
 
-def _constraint_generation(O: Polytope, AK: np.ndarray, W: Polytope | None, max_iter: int, progress):
-    """(O_∞ or the last O_k, converged, k) by Gilbert-Tan's blocks H A_K^k x <= h - σ_k."""
+def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int, progress):
+    """(O_∞ or the last O_k, converged, k) by constraint generation: block k holds the rows
+    a M_j x <= c - h_W(a) for every row (a, c) block k - 1 added and every closed-loop matrix M_j;
+    the rows the current set already implies are dropped, the others added. For one M this is
+    Gilbert and Tan's H A_K^k x <= h - Σ_{j<k} h_W((A_K^j)' H'); with several it is the fixed point
+    O_{k+1} = O_k ∩ Pre(O_k) of (3.5), generated only where it can still cut.
+
+    Why only the added rows branch: a row (a, c) implied by O_k stays implied one step on, for every
+    M_j: x ∈ O_{k+1} gives M_j x ⊕ W ⊆ O_k, so max_{O_{k+1}} a M_j x <= max_{O_k} a y - h_W(a) <= c - h_W(a),
+    and its descendants are implied by induction. A block that adds nothing proves O_k = O_∞."""
     from ._lp import PolyhedronLP
 
     if O.is_empty:
         return O, True, 1
-    H, h = O.A, O.b
-    lp = PolyhedronLP(H, h, box=O.bounds())  # O_k ⊆ O_0: O_0's box holds every later set
-    rows_A, rows_b = [H], [h]
-    block, sigma = H.copy(), np.zeros(len(h))
-    # A row of O_0 whose block-k image is implied is implied at every later block (below), so
-    # only the rows still alive are generated and tested.
-    alive = np.ones(len(h), bool)
+    lp = PolyhedronLP(O.A, O.b, box=O.bounds())  # O_k ⊆ O_0: O_0's box holds every later set
+    lo, hi = lp.box
+    rows_A, rows_b = [O.A], [O.b]
+    front_A, front_b = O.A, O.b
     converged, empty, k = False, False, 0
     for k in range(1, max_iter + 1):
-        if W is not None:
-            sigma += W.support(block)  # Σ_{j<k} h_W((A_K^j)' H_i)
-        block = block @ AK
-        norms = np.linalg.norm(block, axis=1)
-        offsets = h - sigma
-        if np.any(alive & (norms < 1e-13) & (offsets < -TOL)):  # 0 <= negative: nothing is left
+        hW = W.support(front_A) if W is not None else np.zeros(len(front_b))
+        cand_A = np.vstack([front_A @ M for M in mats])
+        cand_b = np.tile(front_b - hW, len(mats))
+        norms = np.linalg.norm(cand_A, axis=1)
+        if np.any((norms < 1e-13) & (cand_b < -TOL)):  # 0 <= negative: nothing is left
             empty = True
             break
-        alive &= norms >= 1e-13
-        idx = np.flatnonzero(alive)
-        Ak, bk = block[idx] / norms[idx, None], offsets[idx] / norms[idx]
-        lo, hi = lp.box
+        live = norms >= 1e-13
+        Ak, bk = cand_A[live] / norms[live, None], cand_b[live] / norms[live]
         # a row O_0's bounding box already implies needs no LP
         undecided = np.maximum(Ak * hi, Ak * lo).sum(axis=1) > bk + TOL
         new = np.zeros(len(bk), bool)
         new[undecided] = [lp.maximize(a) > c + TOL for a, c in zip(Ak[undecided], bk[undecided])]
-        # Row i implied at block k stays implied: x ∈ O_{k+1} gives A_K x ⊕ W ⊆ O_k, so
-        # max_{O_{k+1}} H_i A_K^{k+1} x <= max_{O_k} H_i A_K^k y - h_W((A_K^k)' H_i') <= offset_{i,k+1}.
-        alive[idx[~new]] = False
         if not new.any():
             converged = True
             break
-        lp.add_rows(Ak[new], bk[new])
-        rows_A.append(Ak[new])
-        rows_b.append(bk[new])
+        front_A, front_b = Ak[new], bk[new]
+        lp.add_rows(front_A, front_b)
+        rows_A.append(front_A)
+        rows_b.append(front_b)
         if not lp.maximize_feasible():
             empty = True
             break
