@@ -217,7 +217,9 @@ def test_compiled_warm_start_failures_retry_cold_before_any_fallback(tmp_path):
     """Issue 26's probe: Algorithm 1 (time-varying bounds) at the feasible boundary state
     x_0 = [-1, 8] after solving another state first. A warm start that ends uncertified is solved
     again from a cold working set (no fallback configured here): every solve is optimal and
-    equals the interpreted solver's."""
+    equals the interpreted solver's. Since DAQP works at a primal tolerance of 1e-9 (issue 37) this
+    probe's warm starts end certified; the retry path is then forced by a certificate no answer
+    meets (every warm answer uncertified: each solve retries cold once, never falls back)."""
     from casadi_rmpc.codegen import compile_solver
 
     a = algorithm1(SYS, K, PROB.W, PROB.X, PROB.U, N=N, Q=PROB.Q, R=PROB.R, uncertainty="time_varying")
@@ -232,7 +234,12 @@ def test_compiled_warm_start_failures_retry_cold_before_any_fallback(tmp_path):
         sol = compiled.solve(target)
         assert sol.success, sol.solver_status
         assert np.allclose(sol.u, ref.u, atol=1e-6)
-    assert compiled.cold_retries > 0 and compiled.fallback_count == 0  # the retry path was taken
+    assert compiled.fallback_count == 0
+    retries = compiled.cold_retries
+    compiled.residual_tol = -1.0  # no residual meets it: every warm answer fails its certificate
+    for _ in range(3):
+        assert compiled.solve(target).status.value == "inaccurate"
+    assert compiled.cold_retries == retries + 3 and compiled.fallback_count == 0  # the retry path was taken
 
 
 def test_least_norm_reconstruction_explains_consistent_transitions():
