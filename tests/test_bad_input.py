@@ -125,7 +125,6 @@ def test_a_3_state_rigid_tube_refuses_the_explicit_set_within_a_second_and_build
     import time
 
     from casadi_rmpc.formulations import rigid_tube_mpc
-    from casadi_rmpc.sets import is_robust_invariant
 
     sys3, K3, W3 = _triple_integrator()
     X3, U3 = Box([-5] * 3, [5] * 3), Box([-10], [10])
