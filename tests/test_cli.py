@@ -210,14 +210,26 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
            "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(out.glob("*/run.json"))) < 2:
+    def statuses():
+        found = {}
+        for path in out.glob("*/run.json"):
+            try:
+                found[path.parent.name] = json.loads(path.read_text())["status"]
+            except (OSError, ValueError):  # being written: read it again
+                pass
+        return found
+
+    while time.time() < deadline and len(statuses()) < 2:
         time.sleep(0.5)
-    time.sleep(2.0)  # both scenarios are running now (the cart-pole compiles for ~6 s)
+    time.sleep(2.0)  # both scenarios are past their start-up now (the cart-pole compiles for ~6 s)
+    # a fast-mode scenario that finished within those 2 s is not the subject (seen once on a fresh
+    # clone: s9_2 complete before the signal); every one still running must end interrupted
+    running = [sid for sid, st in statuses().items() if st == "running"]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-2000:]
-    statuses = [json.loads(p.read_text())["status"] for p in out.glob("*/run.json")]
-    assert statuses == ["interrupted", "interrupted"], statuses
+    after = statuses()
+    assert running and all(after[sid] == "interrupted" for sid in running), (running, after)
 
 
 def test_export_refuses_a_scenario_without_solvers(tmp_path, capsys):
