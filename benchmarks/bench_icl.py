@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.algorithms.icl import ICLController, ICLValidationTask, _rng, run_algorithm6, warm_start_data
+from casadi_rmpc.algorithms.icl import ICLController, ICLValidationTask, run_algorithm6, warm_start_data
+from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.learning.constraints import SVMConstraintEstimate
 from casadi_rmpc.timing import stats
 
@@ -31,15 +32,15 @@ def run(fast: bool = False) -> dict:
     repeat = 3 if fast else 10
     ctrl = ICLController()
     run0 = run_algorithm6(ctrl, 0.5, seed=1, beta=0.05, max_iterations=20)
-    X, ok = warm_start_data(ctrl, _rng(1, 0))
-    X = np.vstack([X, np.array(ctrl.problem.x_S) + _rng(2).normal(0, 6, (60, 2))])
+    X, ok = warm_start_data(ctrl, stream(1, 0))
+    X = np.vstack([X, np.array(ctrl.problem.x_S) + stream(2).normal(0, 6, (60, 2))])
     ok = ctrl.true.contains(X, tol=1e-9)
     svm = SVMConstraintEstimate(ctrl.known)
     out = {"repeat": repeat, "data_points": len(X)}
     out["svm_fit"], _ = _timed(lambda: svm.fit(X, ok), repeat)
-    out["polytope_extraction"], P = _timed(lambda: svm.polytope(_rng(3)), repeat)
+    out["polytope_extraction"], P = _timed(lambda: svm.polytope(stream(3)), repeat)
     out["terminal_set_8_3"], _ = _timed(lambda: ctrl.terminal_set(P), repeat)
-    ws = _rng(4).uniform(-0.5, 0.5, (ctrl.problem.T, 2))
+    ws = stream(4).uniform(-0.5, 0.5, (ctrl.problem.T, 2))
     out["estimate_facets"] = P.n_constraints
     with tempfile.TemporaryDirectory() as tmp:
         for label, factory in (("interpreted", None), ("compiled", lambda d: compile_solver(d, Path(tmp)))):

@@ -189,3 +189,15 @@ def test_every_error_class_is_raised_somewhere():
     unused = [name for name in errors.__all__ if name != "RmpcError" and not re.search(rf"\b{name}\(", text.replace(
         f"class {name}(", ""))]
     assert not unused, f"error classes never raised: {unused}"
+
+
+def test_every_benchmark_module_imports():
+    """`casadi-rmpc bench` imports every benchmark: one that no longer imports breaks the command
+    (seen: bench_icl importing a helper the seed rule removed)."""
+    import importlib
+    import pkgutil
+
+    import casadi_rmpc.benchmarks as benchmarks
+
+    for mod in pkgutil.iter_modules(benchmarks.__path__):
+        importlib.import_module(f"casadi_rmpc.benchmarks.{mod.name}")
