@@ -23,6 +23,8 @@ from casadi_rmpc import plotting
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.formulations.problems import quadrotor_hover_problem
+from casadi_rmpc.plants import LinearPlant
+from casadi_rmpc.runtime import simulate
 from casadi_rmpc.timing import stats_us
 
 from . import _scale
@@ -127,9 +129,6 @@ def _figure(prob, ps, examples, policy, seed, path: Path) -> None:
         solve = (lambda x: solver.solve(x, u_learn=policy(x))) if f == "safety_filter" else solver.solve
         x0, _, _ = _scale.feasible_start(solve, x0)
         ctrl = _scale.controller(f, solver, ps.K, prob.U, policy if f == "safety_filter" else None)
-        from casadi_rmpc.plants import LinearPlant
-        from casadi_rmpc.runtime import simulate
-
         res = simulate(ctrl, LinearPlant(prob.system, prob.W, "vertex", seed=seed), x0, 60)
         t = np.arange(len(res.x)) * prob.system.dt
         axes[0].plot(t, res.x[:, 0], label=_scale.LABELS[f])
