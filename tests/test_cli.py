@@ -229,7 +229,9 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-2000:]
     after = statuses()
-    assert running and all(after[sid] == "interrupted" for sid in running), (running, after)
+    # one that finishes while the signal travels ends complete; none is left running or failed
+    assert running and all(after[sid] in ("interrupted", "complete") for sid in running), (running, after)
+    assert "interrupted" in after.values(), after
 
 
 def test_export_refuses_a_scenario_without_solvers(tmp_path, capsys):
