@@ -6,10 +6,12 @@ Each helper takes the argument's *name* so that errors say which argument is wro
 from __future__ import annotations
 
 import numbers
+import os
+from pathlib import Path
 
 import numpy as np
 
-from .errors import DimensionError, InvalidArgumentError, NonFiniteError
+from .errors import DimensionError, InvalidArgumentError, NonFiniteError, RunFolderError
 
 __all__ = [
     "as_matrix",
@@ -22,6 +24,8 @@ __all__ = [
     "as_duration",
     "as_bounds",
     "reject_unknown",
+    "writable_folder",
+    "truth_value",
 ]
 
 
@@ -147,3 +151,32 @@ def reject_unknown(options: dict, allowed, where: str) -> None:
     if unknown:
         raise InvalidArgumentError(
             f"{where}: unknown option(s) {unknown}; valid options are {sorted(allowed)}")
+
+
+def writable_folder(path, what: str) -> Path:
+    """``path`` as a folder that exists and can be written (made if missing), or RunFolderError
+    before any work: a file in its place, a parent that is a file, or no permission."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise RunFolderError(f"{what} {path} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise RunFolderError(f"{what} {path} cannot be written ({exc.strerror or exc})") from None
+    return path
+
+
+def truth_value(value, name: str) -> bool:
+    """A callback's answer that must be a truth value (bool or numpy bool, 0/1 integers too).
+    Anything else, e.g. a bound method ``s.solve(x).is_optimal`` without its call (always truthy),
+    is refused instead of being read as True."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, numbers.Integral) and value in (0, 1):
+        return bool(value)
+    hint = " (a method without its call? add the parentheses)" if callable(value) else ""
+    raise InvalidArgumentError(f"{name} must return True or False; it returned {type(value).__name__} "
+                               f"{value!r:.80}{hint}")

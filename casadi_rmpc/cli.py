@@ -4,6 +4,7 @@ export ID [--out DIR] | report | bench``."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -113,6 +114,8 @@ def _export_targets(target: str):
 
     if ":" in target:
         mod_name, fn_name = target.split(":", 1)
+        if os.getcwd() not in sys.path and "" not in sys.path:  # `python -m` would find the user's module here too
+            sys.path.insert(0, os.getcwd())
         try:
             fn = getattr(importlib.import_module(mod_name), fn_name)
         except (ImportError, AttributeError) as exc:
@@ -128,9 +131,10 @@ def _export_targets(target: str):
 def _export(args) -> int:
     """``casadi-rmpc export ID|module:function --out DIR``: every controller as a self-contained
     C99 folder DIR/<controller>/, verified by a clean-room build and the example, with its
-    Cortex-M4 object sizes where ziglang is installed; DIR/export.json (exit 1 when a folder does
-    not match)."""
+    Cortex-M4 object sizes where ziglang is installed; DIR/export.json (exit 1 when a controller
+    is refused or a folder does not match)."""
     from .codegen.export import cortex_m4_sizes, export, export_members, verify_export
+    from .trajopt.rti import RTIScheme
     from .errors import CodegenUnsupportedError
     from .experiments.outputs import write_json
 
@@ -148,13 +152,14 @@ def _export(args) -> int:
         spec = dict(what) if isinstance(what, dict) else {"what": what}  # a dict: export()'s keywords too
         what = spec.pop("what")
         try:
-            nx = export_members(what)[0][0].nx
+            nx = what.declaration.nx if isinstance(what, RTIScheme) else export_members(what)[0][0].nx
             if "states" not in spec:
                 spec["states"] = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
             folder = export(what, out, name, force=args.force, **spec)
-        except CodegenUnsupportedError as exc:
+        except CodegenUnsupportedError as exc:  # nothing written for it: the command did not do what was asked
             report["controllers"][name] = {"refused": str(exc)}
             print(f"    refused: {exc}", flush=True)
+            ok = False
             continue
         host = verify_export(folder)
         entry = {"folder": folder.name, "host": host, "cortex_m4": cortex_m4_sizes(folder)}
@@ -204,7 +209,9 @@ def main(argv=None) -> int:
     p_ex.add_argument("--out", default=None, help="output folder (default out/ID/export)")
     p_ex.add_argument("--samples", type=_positive, default=1000, help="recorded states checked in the example")
     p_ex.add_argument("--seed", type=_seed, default=0, help="seed of the recorded states (default 0)")
-    p_ex.add_argument("--force", action="store_true", help="replace folders exported for another declaration")
+    p_ex.add_argument("--force", action="store_true",
+                      help="replace a folder this library exported (its export.hash stamp) for another declaration; "
+                           "a folder without the stamp, or holding files the export did not write, is never replaced")
     p_rep = sub.add_parser("report", help="run scenarios, write REPORT.md and an index.html gallery")
     p_rep.add_argument("--fast", action="store_true", help="every scenario in its fast mode")
     p_rep.add_argument("--only", nargs="+", default=None, metavar="ID", help="these scenarios only")

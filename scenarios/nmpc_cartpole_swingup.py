@@ -91,7 +91,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     rng = stream(seed)
     trials = 10 if fast else 100
     feedback_s, step_s, kkt, init = [], [], [], []
-    successes = violations = misses = faults = 0
+    successes = violations = misses = faults = inaccurate = samples = 0
     examples = []
     for trial in range(trials):
         x0 = HANGING + rng.uniform(-PERTURBATION, PERTURBATION)
@@ -111,7 +111,11 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         kkt += [s.detail["kkt"] for s in res.steps if "kkt" in s.detail]
         misses += int(np.sum(whole > CONTROL_DT))
         violations += int(np.sum(np.abs(res.u) > ocp.u_bounds[1] + 1e-9))
-        faults += len(res.faults)
+        # the RTI's inaccurate samples (KKT residual above kkt_tol: an iterate, applied by design) are
+        # counted apart from the faults that took the fallback
+        inaccurate += sum(f.kind == "inaccurate" for f in res.faults)
+        faults += sum(f.kind != "inaccurate" for f in res.faults)
+        samples += len(res.steps)
         ok = not res.stopped_early and _upright(res.x)
         successes += ok
         if len(examples) < 8:
@@ -128,7 +132,10 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     return {
         "closed_loop": {"trials": trials, "successes": successes, "success_rate": success["value"],
                         "ci95": success["wilson95"], "input_violations": violations, "missed_deadlines": misses,
-                        "rate_hz": 1.0 / CONTROL_DT, "faults": faults, "seconds_per_trial": SIM_STEPS * CONTROL_DT,
+                        "rate_hz": 1.0 / CONTROL_DT, "faults": faults,
+                        "inaccurate_samples": {"count": inaccurate, "fraction": inaccurate / max(samples, 1),
+                                               "kkt_tol": rti.kkt_tol},
+                        "seconds_per_trial": SIM_STEPS * CONTROL_DT,
                         "ipopt_initialization": {"all_optimal": all(i["status"] == "optimal" for i in init),
                                                  "median_time_s": float(np.median([i["time_s"] for i in init]))}},
         "latency": {"rti_feedback_c_us": c["feedback_us"], "rti_prepare_c_us": c["prepare_us"],
@@ -221,7 +228,7 @@ def export_controllers() -> dict:
     rti.record = []
     rng = stream(0, "export_samples")
     for _ in range(60):
-        if not rti.solve(x).success:
+        if not rti.solve(x, certify=False).success:  # the QP's success: what the example replays
             break
         x = rti.guess[d.mpc.state_variable] + rng.normal(0, 1e-3, d.nx)
     return {"cartpole_rti": {"what": scheme, "records": rti.record}}

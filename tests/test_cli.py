@@ -220,10 +220,11 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
         return found
 
     while time.time() < deadline and len(statuses()) < 2:
-        time.sleep(0.5)
-    time.sleep(2.0)  # both scenarios are past their start-up now (the cart-pole compiles for ~6 s)
-    # a fast-mode scenario that finished within those 2 s is not the subject (seen once on a fresh
-    # clone: s9_2 complete before the signal); every one still running must end interrupted
+        time.sleep(0.2)
+    # at once: both fast-mode scenarios finish within about 8 s here. A compiler that dies of the
+    # same SIGINT is the user's Ctrl-C too (casadi_rmpc._process), so a scenario interrupted in its
+    # build ends interrupted, not failed
+    time.sleep(0.5)
     running = [sid for sid, st in statuses().items() if st == "running"]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

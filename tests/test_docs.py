@@ -54,7 +54,8 @@ def test_nmpc_page_runs(tmp_path, monkeypatch):
     ns = run_page("nmpc.md", tmp_path, monkeypatch)
     assert ns["leader"].size()["variables"] == 15
     result = ns["result"]
-    assert not result.faults and abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2
+    assert not [f for f in result.faults if f.kind != "inaccurate"]  # the RTI's iterates, applied, aside
+    assert abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2
 
 
 def test_safety_page_runs(tmp_path, monkeypatch):
@@ -69,7 +70,10 @@ def test_safety_page_runs(tmp_path, monkeypatch):
 def test_stochastic_page_runs(tmp_path, monkeypatch):
     """docs/stochastic.md: the indirect-feedback SMPC on the tightened boundary, as written."""
     ns = run_page("stochastic.md", tmp_path, monkeypatch)
-    assert 0.03 < ns["over"] / ns["steps"] <= 0.12 and ns["res"].feasible_steps == 40
+    rate, half = float(np.mean(ns["rates"])), ns["half"]
+    # p = 10 % not below the run-clustered interval (the chance constraint), and the state on the
+    # boundary (a rate far below p would mean a needlessly conservative tightening)
+    assert rate - half <= 0.1 and rate > 0.03 and ns["res"].feasible_steps == 40
 
 
 def test_ellipsoidal_tube_page_runs(tmp_path, monkeypatch):

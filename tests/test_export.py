@@ -213,7 +213,7 @@ def test_the_cartpole_rti_exports(tmp_path):
     rti.record = []
     rng = np.random.default_rng(0)
     for _ in range(30):
-        assert rti.solve(x).success
+        assert rti.solve(x, certify=False).success  # every QP solved: the samples the C replays
         x = rti.guess[d.mpc.state_variable] + rng.normal(0, 1e-3, 4)
     folder = export(scheme, tmp_path, "cartpole", records=rti.record)
     assert "int cartpole_feedback(" in (folder / "cartpole.h").read_text()

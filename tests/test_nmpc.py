@@ -95,9 +95,12 @@ def test_rti_converges_to_the_nlp_solution(segway, qp_solver):
     ref = ipopt.solve(X0)
     rti = RTISolver(RTIScheme(layout, qp_solver=qp_solver))
     rti.set_guess(ref.z + 0.05 * np.random.default_rng(0).standard_normal(ref.z.size))
+    statuses = []
     for _ in range(15):
         sol = rti.solve(X0, shift=False)
-        assert sol.success
+        statuses.append(sol.status)
+        assert sol.status in ("optimal", "inaccurate")  # every QP solved; the early iterates are not solutions
+    assert statuses[0] == "inaccurate" and sol.success  # the status is earned by the KKT residual
     primal, dual = rti.kkt_residual()
     assert np.allclose(sol.u, ref.u, atol=1e-7) and np.allclose(sol.z, ref.z, atol=1e-6)
     assert primal < 1e-9 and dual < 1e-6
@@ -122,12 +125,25 @@ def test_compiled_rti_matches_interpreted_and_the_c_harness(segway, tmp_path):
     step = ocp.system.discretize(ocp.dt, "euler")
     x = X0.copy()
     for _ in range(20):
-        a, b = interpreted.solve(x), compiled.solve(x)
+        a, b = interpreted.solve(x, certify=False), compiled.solve(x, certify=False)  # the QPs, compared
         assert a.success and b.success and np.allclose(a.u, b.u, atol=1e-9)
         x = np.asarray(step(x, b.u, []), float).ravel()
     h = rti_harness(scheme, lib, compiled.record, tmp_path, repeats=3)
     assert h["self_check_passed"] and h["cases"] == 20 and h["failures"] == 0
     assert h["max_abs_diff"] <= 1e-8 and h["step_us"]["median"] > 0
+
+
+def _faults_but_iterates(res) -> list:
+    """The loop's faults other than the RTI's inaccurate samples (iterates applied by design)."""
+    return [f for f in res.faults if f.kind != "inaccurate"]
+
+
+def _only_transient_iterates(res, settled: int = 10) -> None:
+    """No fault but inaccurate RTI samples, each with its residual, all before the loop settles:
+    the last ``settled`` samples are optimal (their KKT residual within the solver's tolerance)."""
+    assert not _faults_but_iterates(res)
+    assert all("KKT residual primal" in f.detail for f in res.faults)
+    assert all(s.status == "optimal" for s in res.steps[-settled:])
 
 
 def test_nmpc_controller_ipopt_and_rti_close_the_loop(segway):
@@ -137,7 +153,8 @@ def test_nmpc_controller_ipopt_and_rti_close_the_loop(segway):
     ctrl = NMPCController(rti)
     ctrl.warm_start(ipopt.solve(X0).z)
     res = simulate(ctrl, ModelPlant(ocp.system, ocp.dt, "euler"), X0, 30)
-    assert not res_ip.stopped_early and not res.stopped_early and not res.faults
+    assert not res_ip.stopped_early and not res.stopped_early and not res_ip.faults
+    _only_transient_iterates(res)
     assert np.max(np.abs(res.u - res_ip.u)) < 1e-2  # one SQP step per sample tracks the NLP's loop
     assert np.all(np.abs(res.u) <= 5 + 1e-9) and np.linalg.norm(res.x[-1]) < 1e-2
     assert all("preparation_s" in s.detail and "kkt" in s.detail for s in res.steps)
@@ -155,7 +172,7 @@ def test_rti_prepares_once_per_sample_with_parameters(monkeypatch):
     monkeypatch.setattr(rti, "_prepare_packed", lambda p: calls.append(p.copy()) or real(p))
     ctrl = NMPCController(rti, ref=[0.1])
     res = simulate(ctrl, ModelPlant(ocp.system, ocp.dt, "rk4"), np.array([0.3, 0.0]), 5)
-    assert not res.faults and len(calls) == 5 + 1  # the first sample's own, then one after each input
+    assert not _faults_but_iterates(res) and len(calls) == 5 + 1  # the first sample's own, then one after each input
     assert all(c[rti.declaration.parameters["ref"][0]] == 0.1 for c in calls)
     rti.solve(np.array([0.3, 0.0]), ref=[0.1])
     assert len(calls) == 6  # prepared by the controller after its last input
@@ -291,5 +308,6 @@ def test_cartpole_swing_up_against_mujoco():
     ctrl.warm_start(ipopt.solve(x0).z)
     res = run_loop(ctrl, CartPolePlant(), 250, 0.01, x0=x0)
     theta = np.arctan2(np.sin(res.x[-50:, 1]), np.cos(res.x[-50:, 1]))
-    assert not res.stopped_early and not res.faults
+    assert not res.stopped_early
+    _only_transient_iterates(res)
     assert np.all(np.abs(theta) < 0.05) and np.all(np.abs(res.u) <= 80 + 1e-9)

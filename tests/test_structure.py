@@ -18,7 +18,7 @@ ROOT = Path(casadi_rmpc.__file__).parent
 #: the layers of docs/architecture.md, left to right; a module may import only from its own layer
 #: or layers to its left. Only the top (the CLI, the scenarios, the benchmarks) may import anything.
 LAYERS = [
-    {"errors", "_validate", "_optional", "plotting", "timing", "__version__"},  # utilities that know no domain type
+    {"errors", "_validate", "_optional", "_capture", "_process", "plotting", "timing", "__version__"},  # utilities that know no domain type
     {"systems"},
     {"sets"},
     {"learning"},

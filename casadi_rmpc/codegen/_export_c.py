@@ -652,9 +652,10 @@ find_library(MATH m)
 if(MATH)
   target_link_libraries({name} PUBLIC ${{MATH}})
 endif()
-add_executable(example example_main.c)
-target_compile_definitions(example PRIVATE _POSIX_C_SOURCE=199309L)
-target_link_libraries(example PRIVATE {name})
+# the example's target carries the controller's name, so several exports add to one project
+add_executable({name}_example example_main.c)
+target_compile_definitions({name}_example PRIVATE _POSIX_C_SOURCE=199309L)
+target_link_libraries({name}_example PRIVATE {name})
 """
     return makefile, cmake
 

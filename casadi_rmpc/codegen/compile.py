@@ -7,7 +7,6 @@ import hashlib
 import json
 import os
 import shutil
-import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
@@ -16,7 +15,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector
+from .._process import run as run_process
+from .._validate import as_vector, writable_folder
 from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
 from ..formulations.declaration import Declaration, ProblemKind
 from ..solvers.nlp import nlp_options
@@ -125,10 +125,9 @@ def generate(declaration, out_dir, plugin: str | None = None, options: dict | No
     temporary name and renamed, so a reader never sees a half-written file."""
     plugin = plugin or default_plugin(declaration)
     check_codegen_plugin(declaration, plugin)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     digest = library_hash(declaration, plugin, options)
     name = f"{declaration.name}_{plugin}_{digest}"
+    out_dir = output_folder(out_dir, f"{name}.c")
     c_file = out_dir / f"{name}.c"
     if not c_file.exists():
         if declaration.kind is ProblemKind.NLP:
@@ -142,12 +141,21 @@ def generate(declaration, out_dir, plugin: str | None = None, options: dict | No
     return GeneratedSources(name, digest, c_file, plugin)
 
 
+def output_folder(out_dir, c_name: str) -> Path:
+    """``out_dir`` for generated sources: RunFolderError (not a raw FileExistsError or
+    PermissionError) when it is a file or cannot be written; a folder that already holds
+    ``c_name`` is used as it is (a read-only cache of built libraries loads)."""
+    out_dir = Path(out_dir)
+    if out_dir.is_dir() and (out_dir / c_name).is_file():
+        return out_dir
+    return writable_folder(out_dir, "out_dir")
+
+
 def write_generated(functions, out_dir, name: str, digest: str) -> Path:
     """CasADi's C of ``functions`` as ``out_dir/<name>.c`` (and its header), with the hash
     ``digest`` compiled in (``casadi_rmpc_library_hash``); kept when it exists. Written under a
     private temporary name and renamed, so a reader never sees a half-written file."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = output_folder(out_dir, f"{name}.c")
     c_file = out_dir / f"{name}.c"
     if c_file.exists():
         return c_file
@@ -207,7 +215,7 @@ def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> P
     os.close(fd)
     cmd = [compiler, "-O3", "-Wall", "-Werror", "-fPIC", "-shared", str(sources.c_file), "-I", f"{cdir}/include",
            "-L", cdir, *_LINK[sources.plugin], "-lm", f"-Wl,-rpath,{cdir}", "-o", tmp, *extra_flags]
-    res = subprocess.run(cmd, capture_output=True, text=True)
+    res = run_process(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         os.unlink(tmp)
         raise BackendError(f"gcc failed ({' '.join(cmd)}):\n{res.stderr[-4000:]}")

@@ -87,6 +87,15 @@ def _download() -> bytes:
                            "and point CASADI_RMPC_DAQP_SDIST at it") from exc
 
 
+def _local_sdist(path: str) -> bytes:
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise BackendError(f"CASADI_RMPC_DAQP_SDIST={path}: cannot be read ({exc.strerror or exc}); point it at "
+                           f"{DAQP_SDIST} or unset it to use the cache or PyPI") from None
+    return _checked(data, f"CASADI_RMPC_DAQP_SDIST={path}")
+
+
 def _extract(data: bytes, into: Path) -> None:
     top = f"daqp-{DAQP_VERSION}/"
     with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
@@ -106,12 +115,11 @@ def daqp_sources(cache: Path | None = None) -> DaqpSources:
     """DAQP's verified sources (see the module docstring); fetched and extracted at most once."""
     root = Path(cache) if cache is not None else _cache_dir()
     folder = root / f"daqp-{DAQP_VERSION}"
-    if (folder / ".verified").exists():
-        return DaqpSources(folder)
     local = os.environ.get("CASADI_RMPC_DAQP_SDIST")
-    if local:
-        data = _checked(Path(local).read_bytes(), local)
-    else:
+    data = _local_sdist(local) if local else None  # the variable wins: checked even when the cache exists
+    if (folder / ".verified").exists():
+        return DaqpSources(folder)  # the same verified bytes as the variable's tarball, if one is set
+    if data is None:
         data = _download()
     root.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=root) as tmp:

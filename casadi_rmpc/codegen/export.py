@@ -48,11 +48,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
+from .._process import run as run_process
+from ..errors import BackendError, CodegenUnsupportedError, InvalidArgumentError
 from ..formulations.bank import DeclarationBank
 from ..formulations.declaration import Declaration, ProblemKind
 from ..solvers.qp import definite_cost, is_large_qp
 from . import _export_c as C
+from ._folder import claim_folder, replace_folder
 from .compile import library_hash
 from .daqp_sources import DAQP_VERSION, daqp_sources
 from .warm import warm_source
@@ -156,14 +158,16 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     ``states`` are then episodes (a list of measurement sequences), replayed in order.
 
     An ``RTIScheme`` (a nonlinear MPC) exports its real-time iteration instead
-    (``codegen.export_rti``; ``records``: ``RTISolver.record``'s samples for its example). A folder that holds the
-    export of another declaration is refused (``ArtifactMismatchError``) unless ``force``."""
+    (``codegen.export_rti``; ``records``: ``RTISolver.record``'s samples for its example, or
+    recorded from ``states`` when none are given). A folder that holds the
+    export of another declaration is refused (``ArtifactMismatchError``) unless ``force``; a folder
+    the library did not write is never replaced (``codegen._folder``)."""
     from ..trajopt.rti import RTIScheme
 
     if isinstance(what, RTIScheme):  # a nonlinear MPC: its real-time iteration (codegen.export_rti)
         from .export_rti import export_rti
 
-        return export_rti(what, out_dir, name, records, force=force)
+        return export_rti(what, out_dir, name, records, force=force, states=states)
     if backend not in EXPORT_BACKENDS:
         raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
     decls, labels, rule = export_members(what)
@@ -191,16 +195,8 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         for v in (learner_plan.offsets0, learner_plan.A, learner_plan.rate_support, *trace):
             h.update(np.ascontiguousarray(v, float).tobytes())
         digest = h.hexdigest()[:16]
-    folder = Path(out_dir) / name
-    stamp = folder / "export.hash"
-    if folder.exists():
-        if stamp.exists() and stamp.read_text().strip() != digest and not force:
-            raise ArtifactMismatchError(f"{folder} holds the export of another declaration (hash "
-                                        f"{stamp.read_text().strip()}, not {digest}); pass force=True to replace it")
-        if not stamp.exists() and any(folder.iterdir()) and not force:
-            raise ArtifactMismatchError(f"{folder} exists and is not a casadi_rmpc export; choose another folder")
+    folder = claim_folder(out_dir, name, digest, force)
     sources = daqp_sources() if backend == "daqp" else None
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
         tmp.mkdir()
@@ -223,11 +219,8 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference", learner, trace)
         makefile, cmake = C.build_files(plan, files)
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan),
-                      "reference.json": json.dumps(against_interpreted, indent=1) + "\n", "export.hash": digest + "\n"})
-        if folder.exists():
-            shutil.rmtree(folder)
-        os.replace(tmp, folder)
-    return folder
+                      "reference.json": json.dumps(against_interpreted, indent=1) + "\n"})
+        return replace_folder(tmp, folder, digest)
 
 
 def _learner_plan(learner, parameter: str, decls):
@@ -465,7 +458,7 @@ def _write_example(plan, folder: Path, states, reference, build_dir: Path, learn
 
 
 def _run(cmd, cwd) -> subprocess.CompletedProcess:
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    return run_process(cmd, cwd=cwd, capture_output=True, text=True)
 
 
 def _sources(folder: Path) -> list:
@@ -493,7 +486,7 @@ def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
         env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
         out = {}
         for target in targets:
-            res = subprocess.run(["make", "-s", target, f"CC={compiler}"], cwd=work, capture_output=True, text=True,
+            res = run_process(["make", "-s", target, f"CC={compiler}"], cwd=work, capture_output=True, text=True,
                                  env=env)
             if res.returncode != 0:
                 raise BackendError(f"the exported {folder.name} did not build ({target}):\n{res.stderr[-3000:]}")

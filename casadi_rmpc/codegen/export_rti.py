@@ -21,23 +21,26 @@ feedback, and checks u_0 (1e-7) and the time of each phase. Status codes as ``co
 from __future__ import annotations
 
 import os
-import shutil
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ..errors import ArtifactMismatchError, CodegenUnsupportedError, InvalidArgumentError
+from ..errors import CodegenUnsupportedError, InvalidArgumentError
 from . import _export_c as C
+from ._folder import claim_folder, replace_folder
 from .compile import library_hash
 from .export import _PRAGMA
 
 __all__ = ["export_rti"]
 
 
-def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False) -> Path:
-    """Write the folder of ``scheme`` (see the module docstring); ``records``: RTISolver.record."""
+def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False,
+               states=None) -> Path:
+    """Write the folder of ``scheme`` (see the module docstring); ``records``: RTISolver.record.
+    Without records, an interpreted ``RTISolver`` records its own at ``states`` (rows, in order,
+    each sample warm-started from the last, as a loop would)."""
     from ..trajopt.rti import RTIScheme
 
     if not isinstance(scheme, RTIScheme):
@@ -45,20 +48,16 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
     if scheme.qp_solver != "qrqp":
         raise CodegenUnsupportedError("the RTI export solves its QP by CasADi's generated qrqp (static memory); "
                                       f"this scheme uses {scheme.qp_solver!r}: build RTIScheme(layout, qp_solver='qrqp')")
+    if not records and states is not None:
+        records = _recorded(scheme, states)
     recs = [r for r in (records or []) if len(r) == 4 and np.all(np.isfinite(r[3]))]
     if not recs:
-        raise InvalidArgumentError("export_rti needs recorded samples (RTISolver.record: z̄, p, x, u0) for its example")
+        raise InvalidArgumentError("export_rti needs recorded samples for its example: set rti.record = [] on an "
+                                   "RTISolver, run it, and pass records=rti.record (or states= to record at)")
     d = scheme.declaration
     name = C.c_name(name or f"{d.name}_rti")
     digest = library_hash(d, "export-rti-qrqp", {"regularization": scheme.regularization, "layout": "rti-v1"})
-    folder = Path(out_dir) / name
-    stamp = folder / "export.hash"
-    if folder.exists() and not force:
-        if not stamp.exists() and any(folder.iterdir()):
-            raise ArtifactMismatchError(f"{folder} exists and is not a casadi_rmpc export; choose another folder")
-        if stamp.exists() and stamp.read_text().strip() != digest:
-            raise ArtifactMismatchError(f"{folder} holds the export of another declaration; pass force=True")
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    folder = claim_folder(out_dir, name, digest, force)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
         tmp.mkdir()
@@ -70,12 +69,25 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
         # -O1: the condensing's long straight-line C builds several times faster than at -O2 and
         # runs as fast (as trajopt.compile_rti found)
         makefile, cmake = C.build_files(plan, [f"{name}.c", f"{name}_rti.c"], opt="-O1")
-        C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": _readme(scheme, name, sizes),
-                      "export.hash": digest + "\n"})
-        if folder.exists():
-            shutil.rmtree(folder)
-        os.replace(tmp, folder)
-    return folder
+        C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": _readme(scheme, name, sizes)})
+        return replace_folder(tmp, folder, digest)
+
+
+def _recorded(scheme, states) -> list:
+    """An interpreted RTI's samples (z̄, p, x, u0) at ``states``; the samples whose QP failed or
+    whose x is outside x_0's bounds record nothing."""
+    from ..trajopt.rti import RTISolver
+
+    rti = RTISolver(scheme)
+    rti.record = []
+    nx = scheme.declaration.nx
+    for x in np.atleast_2d(np.asarray(states, float)):
+        if x.shape != (nx,):
+            raise InvalidArgumentError(f"states have {x.size} columns; the scheme has nx = {nx}")
+        before = len(rti.record)
+        if not rti.solve(x, certify=False).success:
+            del rti.record[before:]
+    return rti.record
 
 
 def _renamed(fn: ca.Function, name: str) -> ca.Function:

@@ -5,12 +5,12 @@ from __future__ import annotations
 import importlib.resources
 import json
 import os
-import subprocess
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from .._process import run as run_process
 from ..errors import BackendError, InvalidArgumentError
 from ..solvers import QPSolver
 from .compile import CODEGEN_PLUGINS
@@ -105,7 +105,7 @@ def build_harness(sources, out_dir) -> Path:
         cmd = ["make", "-s", "-C", str(harness_dir()), f"SOLVER={sources.name}", f"SRC={sources.c_file.resolve()}",
                f"CASADI_DIR={os.path.dirname(ca.__file__)}", f"LIBS={' '.join(CODEGEN_PLUGINS[sources.plugin])}",
                f"OUT={tmp}"]
-    res = subprocess.run(cmd, capture_output=True, text=True)
+    res = run_process(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         tmp.unlink(missing_ok=True)
         raise BackendError(f"harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
@@ -115,7 +115,7 @@ def build_harness(sources, out_dir) -> Path:
 
 def run_harness(binary, vectors, repeats: int = 20) -> dict:
     """Run the harness on a vector file; its timing JSON plus whether its self-check passed."""
-    res = subprocess.run([str(binary), str(vectors), str(repeats)], capture_output=True, text=True)
+    res = run_process([str(binary), str(vectors), str(repeats)], capture_output=True, text=True)
     try:
         out = json.loads(res.stdout.strip().splitlines()[-1])
     except (IndexError, json.JSONDecodeError) as exc:

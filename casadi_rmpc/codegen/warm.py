@@ -42,7 +42,7 @@ import numpy as np
 
 from ..errors import BackendError, CodegenUnsupportedError, InvalidArgumentError, NotAQPError
 from ..solvers.qp import DAQP_PRIMAL_TOL, DENSE_MAX_ENTRIES, PackedSolver, Solution, Status, _affine_outputs, definite_cost, is_large_qp
-from .compile import GeneratedSources, build, check_library_hash, library_hash
+from .compile import GeneratedSources, build, check_library_hash, library_hash, output_folder
 
 __all__ = ["extract_qp", "matrix_parameters", "generate_warm", "warm_source", "WarmDaqpSolver", "compile_warm_solver",
            "compile_solver", "compile_bank", "WARM_PLUGIN", "row_targets", "daqp_constraints"]
@@ -141,8 +141,7 @@ def generate_warm(declaration, out_dir) -> GeneratedSources:
     d = declaration
     digest = library_hash(d, WARM_PLUGIN, _TEMPLATE_VERSION)
     name = f"{d.name}_daqpwarm_{digest}"
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = output_folder(out_dir, f"{name}.c")
     c_file = out_dir / f"{name}.c"
     if c_file.exists():
         return GeneratedSources(name, digest, c_file, WARM_PLUGIN)

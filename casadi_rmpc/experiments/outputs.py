@@ -20,6 +20,7 @@ import json
 import os
 from pathlib import Path
 
+from .._validate import writable_folder
 from ..errors import RunFolderError
 
 __all__ = ["RunFolder", "write_json", "check_writable", "now_iso"]
@@ -27,16 +28,7 @@ __all__ = ["RunFolder", "write_json", "check_writable", "now_iso"]
 
 def check_writable(path: Path, what: str) -> None:
     """RunFolderError before any work when ``path`` (a folder, made if missing) cannot be written."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise RunFolderError(f"{what} {path} is a file, not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise RunFolderError(f"{what} {path} cannot be written ({exc.strerror or exc})") from None
+    writable_folder(path, what)
 
 
 def write_json(path, obj) -> Path:

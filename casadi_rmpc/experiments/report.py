@@ -109,16 +109,27 @@ class ScenarioTask:
             raise
         if proc.returncode != 0:
             raise ScenarioFailedError(f"exit {proc.returncode}: {(err or '').strip().splitlines()[-1:] or ''}")
-        return json.loads((folder / "results.json").read_text())
+        results = _read_json(folder / "results.json")
+        if results is None:
+            raise ScenarioFailedError(f"{sid} exited 0 but its results.json is missing or not valid JSON")
+        return results
 
 
 def _reusable(folder: Path, sid: str, fast: bool, seed: int) -> dict | None:
     """The complete results.json of ``sid`` in ``folder`` from the same mode and seed, else None."""
-    path = folder / "results.json"
-    if not path.exists():
+    r = _read_json(folder / "results.json")
+    if r is None:  # missing, or truncated by a run that was killed: not reusable, the scenario runs anew
         return None
-    r = json.loads(path.read_text())
     return r if (r.get("scenario"), r.get("fast"), r.get("seed")) == (sid, fast, seed) else None
+
+
+def _read_json(path: Path) -> dict | None:
+    """The JSON object in ``path``, or None when it is missing, unreadable or not a JSON object."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def _complete(base: dict, results: dict) -> dict:
@@ -191,10 +202,9 @@ def _mark_interrupted(out: Path, ids) -> None:
 
 
 def _previous_entries(out: Path, fast: bool, seed: int) -> dict:
-    path = out / "report.json"
-    if not path.exists():
+    data = _read_json(out / "report.json")
+    if data is None:  # a truncated previous report keeps nothing
         return {}
-    data = json.loads(path.read_text())
     if data.get("fast") != fast or data.get("seed") != seed:
         return {}
     return {e["id"]: e for e in data.get("entries", [])}

@@ -38,6 +38,20 @@ def check_gain(system, K, name="K") -> np.ndarray:
     return K
 
 
+def tightened(S, h, name: str):
+    """``S`` with each row's bound lowered by ``h`` ({x : a_i'x <= b_i - h_i}); EmptySetError named
+    after the tightened set (``name``, e.g. "X ⊖ E"), not after S, when nothing of S is left."""
+    from ..errors import EmptySetError
+
+    h = np.asarray(h, float).ravel()
+    if h.shape != (S.n_constraints,):
+        raise DimensionError(f"{name}: {h.size} tightenings for the {S.n_constraints} rows of the set")
+    T = S.tighten(h)
+    if T.is_empty:
+        raise EmptySetError(f"{name} is empty: the tightening (up to {h.max():.3g} per row) removes all of the set")
+    return T
+
+
 def check_set(S, name: str, dim: int, allow_none: bool = False):
     if S is None and allow_none:
         return None

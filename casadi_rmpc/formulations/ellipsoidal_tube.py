@@ -18,9 +18,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..errors import EmptySetError
+from ..errors import DimensionError, EmptySetError, InvalidArgumentError
 from ..sets import Box, Polytope, maximal_robust_positive_invariant
-from ._common import check_lti, check_set, check_weights, stage_cost
+from ._common import check_lti, check_set, check_weights, stage_cost, tightened
 from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["ellipsoidal_tube_mpc", "ellipsoidal_tube_terminal_set"]
@@ -31,8 +31,22 @@ def ellipsoidal_tube_terminal_set(system, tube, X, U, N: int) -> Polytope:
     AK = system.A + system.B @ tube.K
     M = np.linalg.matrix_power(AK, int(N))
     half = tube.w_bar * np.sqrt(np.diag(M @ np.linalg.inv(tube.P) @ M.T))
-    return maximal_robust_positive_invariant(system, tube.K, X=Polytope(X.A, X.b - tube.state),
-                                             U=Polytope(U.A, U.b - tube.input), W=Box(-half, half)).set
+    return maximal_robust_positive_invariant(system, tube.K, X=tightened(X, tube.state, "X ⊖ tube"),
+                                             U=tightened(U, tube.input, "U ⊖ K tube"), W=Box(-half, half)).set
+
+
+def _check_tube(system, tube, X, U) -> None:
+    """The tube was certified for this system, X and U (its sizes), before any arithmetic with it."""
+    if not all(hasattr(tube, f) for f in ("K", "P", "rho", "state", "input")):  # solvers sit above formulations
+        raise InvalidArgumentError(f"tube must be an EllipsoidalTube (solvers.certify_tube); got {type(tube).__name__}")
+    K, P = np.atleast_2d(tube.K), np.atleast_2d(tube.P)
+    if K.shape != (system.nu, system.nx) or P.shape != (system.nx, system.nx):
+        raise DimensionError(f"the tube has K {K.shape} and P {P.shape}; this system needs K ({system.nu}, {system.nx}) "
+                             f"and P ({system.nx}, {system.nx})")
+    for name, values, S in (("state", tube.state, X), ("input", tube.input, U)):
+        if np.size(values) != S.n_constraints:
+            raise DimensionError(f"the tube's {name} tightenings are {np.size(values)}; the set has {S.n_constraints} "
+                                 "rows: certify the tube with the same X and U")
 
 
 def ellipsoidal_tube_mpc(system, tube, X, U, *, N: int, Q, R, P=None, terminal_set=None) -> Declaration:
@@ -40,6 +54,7 @@ def ellipsoidal_tube_mpc(system, tube, X, U, *, N: int, Q, R, P=None, terminal_s
     system = check_lti(system)
     N, Q, R, P = check_weights(system, N, Q, R, P)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
+    _check_tube(system, tube, X, U)
     K = np.atleast_2d(tube.K)
     XN = terminal_set if terminal_set is not None else ellipsoidal_tube_terminal_set(system, tube, X, U, N)
     if XN.is_empty:

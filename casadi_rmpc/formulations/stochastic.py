@@ -30,8 +30,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import EmptySetError, InvalidArgumentError
-from ..sets import Polytope, maximal_positive_invariant
-from ._common import check_gain, check_lti, check_set, check_weights, stage_cost
+from ..sets import maximal_positive_invariant
+from ._common import check_gain, check_lti, check_set, check_weights, stage_cost, tightened
 from .declaration import Declaration, DeclarationBuilder, quad
 
 __all__ = ["stochastic_mpc", "constraint_tightening_smpc"]
@@ -55,8 +55,8 @@ def stochastic_mpc(system, K, X, U, *, N: int, Q, R, P=None, terminal: str = "or
     if terminal == "invariant":
         if tightening is None:
             raise InvalidArgumentError("terminal='invariant' needs the tightening (a sets.PRSTightening)")
-        Zf = maximal_positive_invariant(system, K, X=Polytope(X.A, X.b - tightening.state[-1]),
-                                        U=Polytope(U.A, U.b - tightening.input[-1])).set
+        Zf = maximal_positive_invariant(system, K, X=tightened(X, tightening.state[-1], "X ⊖ PRS (the last tightening)"),
+                                        U=tightened(U, tightening.input[-1], "U ⊖ K PRS (the last tightening)")).set
         if Zf.is_empty or not Zf.contains(np.zeros(system.nx)):
             raise EmptySetError("stochastic MPC: the tightened sets leave no invariant terminal set around 0")
 

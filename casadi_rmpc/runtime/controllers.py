@@ -69,6 +69,14 @@ class ShiftedPlanFallback:
         return np.clip(self.K @ x, self.u_lo, self.u_hi), "u = Kx clipped to U"
 
 
+def _why(sol) -> str:
+    """A failed solve's reason for its Fault: the solver's own status and the residual."""
+    where = f"{sol.solver}: " if getattr(sol, "solver", "") else ""
+    resid = sol.primal_residual
+    tail = f"; primal residual {resid:.2g}" if np.isfinite(resid) and resid > 0 else ""
+    return f"{where}{sol.solver_status or 'no status'}{tail}"
+
+
 class MPCController:
     """``solver`` + optional ``fallback`` policy; ``__call__(x, deadline_s=None) -> Step``.
 
@@ -132,11 +140,11 @@ class MPCController:
                 self.fallback.observe(sol, k)
             return Step(sol.u, Source.SOLVER, sol, latency, horizon=horizon)
         kind = "exception" if sol is None else "deadline" if sol.success else str(sol.status)
+        detail = err or (f"{latency * 1e6:.0f} us" if kind == "deadline" else _why(sol))
         if self.fallback is None:  # deadline without fallback: apply the (late) answer, logged
             u = sol.u
-            return Step(u, Source.SOLVER, sol, latency, self._log(k, kind, "none (no fallback)"), horizon)
+            return Step(u, Source.SOLVER, sol, latency, self._log(k, kind, "none (no fallback)", detail), horizon)
         u, action = self.fallback(x, k)
-        detail = err or (f"{latency * 1e6:.0f} us" if kind == "deadline" else "")
         return Step(u, Source.FALLBACK, sol, latency, self._log(k, kind, action, detail), horizon)
 
     def _nu(self) -> int:

@@ -10,7 +10,10 @@
   preparation of the next sample runs at once, after the input is known, as it would in the idle
   time before the next measurement. ``Step.latency_s`` is the feedback time (what delays the
   input); ``Step.detail`` holds ``preparation_s`` and (``kkt=True``) the NLP's KKT residual
-  after the step, both computed after the input is known.
+  after the step, both computed after the input is known. With ``kkt=True`` the status is
+  earned: a sample whose residual is above the solver's ``kkt_tol`` is ``inaccurate`` and a
+  Fault ("inaccurate", the residual in its detail), while its input, the RTI's iterate, stays
+  applied; a non-smooth cost shows as every sample inaccurate, a swing-up as its transients.
 
 It has ``MPCController``'s contract (a NaN measurement, a solver exception, a failed or late
 solve: a logged Fault and the fallback). The default fallback is ``InputPlanFallback``: the last
@@ -21,17 +24,35 @@ the guess is shifted one stage every that many samples.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
 from .._validate import as_positive_int, as_vector
-from ..errors import InvalidArgumentError, SolverError
+from ..errors import DimensionError, InvalidArgumentError, SolverError
 from ..trajopt.rti import RTISolver
 from .controllers import MPCController
-from .protocols import Fault
+from .protocols import Fault, Source
 
 __all__ = ["NMPCController", "InputPlanFallback", "hold_guess", "state_indices"]
+
+
+def _pair(u_bounds):
+    try:
+        lo, hi = u_bounds
+    except (TypeError, ValueError):
+        raise InvalidArgumentError("u_bounds must be a pair (lower, upper)") from None
+    return lo, hi
+
+
+def _bound(value, name: str, nu: int) -> np.ndarray:
+    """A scalar (for every input) or nu values."""
+    v = np.atleast_1d(np.asarray(value, float))
+    if v.ndim != 1 or v.size not in (1, nu):
+        raise DimensionError(f"{name} has {v.size} values; the declaration has nu = {nu} inputs (or give one "
+                             "value for all)")
+    return as_vector(np.broadcast_to(v, (nu,)), name, nu, allow_inf=True)
 
 
 class InputPlanFallback:
@@ -41,9 +62,10 @@ class InputPlanFallback:
 
     def __init__(self, nu: int, u_bounds=None, steps_per_stage: int = 1, output: str = "u"):
         self.nu = as_positive_int(nu, "nu")
-        lo, hi = (-np.inf, np.inf) if u_bounds is None else u_bounds
-        self.u_lo = as_vector(np.broadcast_to(lo, (self.nu,)), "u_bounds[0]", self.nu, allow_inf=True)
-        self.u_hi = as_vector(np.broadcast_to(hi, (self.nu,)), "u_bounds[1]", self.nu, allow_inf=True)
+        lo, hi = (-np.inf, np.inf) if u_bounds is None else _pair(u_bounds)
+        self.u_lo, self.u_hi = (_bound(v, f"u_bounds[{i}]", self.nu) for i, v in enumerate((lo, hi)))
+        if np.any(self.u_lo > self.u_hi):
+            raise InvalidArgumentError(f"u_bounds: lower {self.u_lo.tolist()} above upper {self.u_hi.tolist()}")
         self.steps_per_stage = as_positive_int(steps_per_stage, "steps_per_stage")
         self.output = output
         self._plan = None
@@ -107,8 +129,8 @@ class _RecedingHorizon:
     def solve(self, x, **params):
         shift = (self.k + 1) % self.steps_per_stage == 0
         self.k += 1
-        if self.rti:
-            return self.solver.solve(x, iterations=self.iterations, shift=shift, **params)
+        if self.rti:  # the KKT check runs after the input is known (NMPCController.__call__)
+            return self.solver.solve(x, iterations=self.iterations, shift=shift, certify=False, **params)
         guess = self._guess if self._guess is not None else hold_guess(self.declaration, x)
         sol = self.solver.solve(x, z_init=guess, **params)
         self._guess = (sol.z[self.shift] if shift else sol.z.copy()) if sol.success else None
@@ -158,6 +180,18 @@ class NMPCController(MPCController):
                 self.faults.append(Fault(self.step - 1, "exception", "preparation retried at the next sample",
                                          str(exc)))
             step.detail["preparation_s"] = time.perf_counter() - t
-            if self.kkt and step.solution is not None and step.solution.success:
-                step.detail["kkt"] = self.nmpc_solver.kkt_residual()
+            if self.kkt and step.solution is not None and step.solution.success and step.source is Source.SOLVER:
+                step = self._certified(step)
         return step
+
+    def _certified(self, step):
+        """The RTI's status earned after the input is known: a sample whose KKT residual is above
+        the solver's ``kkt_tol`` is inaccurate and a Fault; its input, the RTI's iterate, stays
+        applied (the iteration converges over samples, not within one)."""
+        sol = self.nmpc_solver.certified(step.solution)
+        step.detail["kkt"] = self.nmpc_solver.last_kkt
+        if sol.success:
+            return step
+        fault = Fault(self.step - 1, "inaccurate", "applied the RTI iterate", sol.solver_status)
+        self.faults.append(fault)
+        return dataclasses.replace(step, solution=sol, fault=fault)

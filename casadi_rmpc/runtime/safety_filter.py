@@ -15,6 +15,7 @@ import inspect
 
 import numpy as np
 
+from .._validate import as_matrix
 from ..errors import InvalidArgumentError
 from .controllers import MPCController
 from .protocols import Fault, Step
@@ -38,7 +39,9 @@ class SafetyFilterController:
         self._with_step = len(inspect.signature(policy).parameters) >= 2
         self.nu = d.nu
         K = d.info.get("K", np.zeros((d.nu, d.nx))) if K is None else K
-        self.K = np.atleast_2d(np.asarray(K, float))
+        # checked here: a wrong K would crash the loop at the first bad proposal, the one moment the
+        # filter promises a certified input (docs/safety.md)
+        self.K = as_matrix(K, "K", rows=d.nu, cols=d.nx)
         self.inner = MPCController(solver, fallback=fallback, u_learn=np.zeros(self.nu))
         self.faults: list[Fault] = []
         self.k = 0

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidArgumentError
+from ..errors import DimensionError, InvalidArgumentError
+from ..sets.probabilistic import PRSTightening
 from .controllers import MPCController
 from .protocols import Step
 
@@ -32,8 +33,20 @@ class StochasticMPCController:
             raise InvalidArgumentError("StochasticMPCController needs a solver of formulations.stochastic_mpc")
         if variant not in SMPC_VARIANTS:
             raise InvalidArgumentError(f"variant {variant!r} unknown; valid: {SMPC_VARIANTS}")
+        if not isinstance(tightening, PRSTightening):
+            raise InvalidArgumentError(f"tightening must be a sets.PRSTightening (prs_tightening); got "
+                                       f"{type(tightening).__name__}")
         self.declaration, self.tightening, self.variant = d, tightening, variant
         self.N = int(d.info.get("N"))
+        need = {"state_tightening": tightening.state.shape[1], "input_tightening": tightening.input.shape[1]}
+        for name, rows in need.items():
+            size = d.parameters[name][0].stop - d.parameters[name][0].start
+            if size != self.N * rows:
+                raise DimensionError(f"the tightening has {rows} rows per stage for {name!r}; the declaration's "
+                                     f"N = {self.N} stages hold {size} values: build both from the same X and U")
+        if len(tightening.state) < self.N:
+            raise InvalidArgumentError(f"the tightening covers times 0..{len(tightening.state) - 1}; the first solve "
+                                       f"alone needs 0..{self.N - 1}: prs_tightening(..., T=the run's steps + N - 1)")
         self.K = np.asarray(d.info["K"], float)
         self.A, self.B = np.asarray(d.info["A"], float), np.asarray(d.info["B"], float)  # z's model
         self.params = params  # e.g. the cost's x_ref, u_ref: passed at every solve

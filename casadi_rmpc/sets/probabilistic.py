@@ -72,7 +72,9 @@ def error_covariances(system, K, cov_w, T: int) -> list[np.ndarray]:
 class PRSTightening:
     """Per time k = 0..T: the tightening of each row of X (``state``, (T+1, rows of X)) and of U
     (``input``: the rows applied to K e); ``window(t, N)`` is what a stochastic MPC at time t
-    passes for its stages k = 0..N-1 (times t..t+N-1, the last one repeated past T)."""
+    passes for its stages k = 0..N-1 (times t..t+N-1). A window past T is refused: the PRS grows
+    with k, so repeating time T's tightening past it would under-tighten and break the chance
+    constraint (at T = 3 a 10 % constraint was violated at 21 % of the steps)."""
 
     kind: str
     p: float
@@ -83,7 +85,15 @@ class PRSTightening:
 
     def window(self, t: int, N: int) -> dict:
         """The parameters ``state_tightening`` and ``input_tightening`` of stages t..t+N-1."""
-        idx = np.minimum(np.arange(int(t), int(t) + int(N)), len(self.state) - 1)
+        t, N = int(t), int(N)
+        T = len(self.state) - 1
+        if t < 0 or N < 1:
+            raise InvalidArgumentError(f"window(t={t}, N={N}): t must be >= 0 and N >= 1")
+        if t + N - 1 > T:
+            raise InvalidArgumentError(
+                f"the tightening covers times 0..{T}; stages t..t+N-1 = {t}..{t + N - 1} need T >= {t + N - 1}: build "
+                f"it with prs_tightening(..., T=the run's steps + N - 1 or more)")
+        idx = np.arange(t, t + N)
         return {"state_tightening": self.state[idx].ravel(), "input_tightening": self.input[idx].ravel()}
 
 

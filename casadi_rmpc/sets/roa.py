@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_positive_int
-from ..errors import EmptySetError
+from .._validate import as_positive_int, truth_value
+from ..errors import EmptySetError, InvalidArgumentError
 from .polytope import Polytope, as_polytope
 
 __all__ = ["GridROA", "grid_points", "grid_roa", "union_area", "share_inside"]
@@ -42,10 +42,15 @@ class GridROA:
 
 
 def grid_roa(is_feasible, box, n: int, progress=None) -> GridROA:
-    """Evaluate ``is_feasible`` on an n-per-axis grid of ``box``; hull of the feasible points."""
+    """Evaluate ``is_feasible`` on an n-per-axis grid of ``box``; hull of the feasible points.
+    ``is_feasible(x)`` must return a truth value (bool, numpy bool, 0 or 1): anything else, e.g.
+    ``lambda x: s.solve(x).is_optimal`` without its call (a bound method, always truthy), is
+    refused with InvalidArgumentError at the first point instead of counting every point feasible."""
+    if not callable(is_feasible):
+        raise InvalidArgumentError(f"is_feasible must be a function of x; got {type(is_feasible).__name__}")
     pts = grid_points(box, n)
     it = pts if progress is None else progress(pts)
-    feas = np.array([bool(is_feasible(x)) for x in it])
+    feas = np.array([truth_value(is_feasible(x), "is_feasible") for x in it], bool)
     hull = None
     good = pts[feas]
     if len(good) > pts.shape[1]:

@@ -14,6 +14,7 @@ import warnings
 from dataclasses import dataclass
 
 from .._optional import require
+from ..errors import InvalidArgumentError
 from .solution import Status
 
 __all__ = ["cvxpy", "default_sdp_solver", "solve_sdp", "SDPResult"]
@@ -48,6 +49,10 @@ def solve_sdp(problem, solver: str | None = None, retry: bool = True) -> SDPResu
     (``retry=False``: report it inaccurate at once, for callers with a safe fallback of their own)."""
     cp = cvxpy()
     first = solver or default_sdp_solver()
+    if not isinstance(first, str) or first.upper() not in cp.installed_solvers():
+        raise InvalidArgumentError(f"SDP solver {first!r} is not installed; installed: {sorted(cp.installed_solvers())} "
+                                   "(CLARABEL and SCS come with the sdp extra)")
+    first = first.upper()
     others = [s for s in ("CLARABEL", "SCS") if s != first and s in cp.installed_solvers()]
     t0 = time.perf_counter()
     raw, used = "solver_error", first

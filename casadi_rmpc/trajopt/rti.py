@@ -34,20 +34,21 @@ guess); the interpreted functions and a compiled library have the same buffers a
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-
 import os
-import subprocess
 import time
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from .._validate import as_vector
+from .._process import run as run_process
+from .._capture import captured_output, first_line
+from .._validate import as_positive_int, as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
 from ..codegen.harness import harness_dir, run_harness
-from ..errors import BackendError, DimensionError, InvalidArgumentError, SolverError
+from ..errors import BackendError, DimensionError, InvalidArgumentError, NonFiniteError, SolverError
 from ..solvers.qp import _affine_outputs
 from ..solvers.solution import Solution, Status
 from .transcription import MultipleShooting, TrajectoryLayout
@@ -59,6 +60,9 @@ RTI_QP_SOLVERS = {"daqp": ["-ldaqp"], "qrqp": []}
 _QP_OPTIONS = {"daqp": {"error_on_fail": True},
                "qrqp": {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}}
 X0_TOL = 1e-9
+#: the KKT residual (primal and dual, infinity norms) an RTI sample must reach to be called optimal
+#: (acados' default stationarity tolerance)
+KKT_TOL = 1e-6
 
 
 class RTIScheme:
@@ -158,6 +162,11 @@ class RTIScheme:
         self._build_feedback()
         self._build_kkt()
 
+    def hessian(self, data) -> np.ndarray:
+        """The condensed QP's Hessian H (nq x nq) read from a preparation's ``data`` vector."""
+        sp = self.sparsity["H"]
+        return np.array(ca.DM(sp, ca.DM(np.asarray(data, float)[:sp.nnz()])))
+
     def _unflatten(self, data: ca.MX) -> dict:
         out, start = {}, 0
         for name, sp in self.sparsity.items():
@@ -255,29 +264,37 @@ def rti_harness(scheme: RTIScheme, library, records, out_dir, repeats: int = 50)
 
         cmd = ["make", "-s", "-C", str(harness_dir()), "rti", f"SRC={Path(library).with_suffix('.c').resolve()}",
                f"CASADI_DIR={os.path.dirname(casadi.__file__)}", f"OUT={binary.resolve()}"]
-        res = subprocess.run(cmd, capture_output=True, text=True)
+        res = run_process(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise BackendError(f"RTI harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
     return run_harness(binary, vec, repeats)
 
 
 class _Evaluator:
-    """One function evaluated through CasADi's buffer API on fixed numpy arrays (no copies)."""
+    """One function evaluated through CasADi's buffer API on fixed numpy arrays (no copies).
+    ``quiet``: an interpreted function's C-level print is captured (a failed conic inside an MX
+    function prints every input of its QP); ``message`` keeps the last failure's first line."""
 
-    def __init__(self, fn: ca.Function, args: list, results: list):
+    def __init__(self, fn: ca.Function, args: list, results: list, quiet: bool = False):
         self.buf, self._eval = fn.buffer()
         self.args, self.results = args, results
+        self.quiet, self.message = quiet, ""
         for i, a in enumerate(args):
             self.buf.set_arg(i, memoryview(a))
         for i, r in enumerate(results):
             self.buf.set_res(i, memoryview(r))
 
     def __call__(self) -> bool:
-        try:
-            self._eval()
-        except RuntimeError:  # an interpreted conic with error_on_fail raises where C returns a flag
-            return False
-        return self.buf.ret() == 0
+        error = ""
+        with contextlib.ExitStack() as stack:
+            out = stack.enter_context(captured_output()) if self.quiet else None
+            try:
+                self._eval()
+            except RuntimeError as exc:  # an interpreted conic with error_on_fail raises where C returns a flag
+                error = str(exc)
+        ok = not error and self.buf.ret() == 0
+        self.message = "" if ok else first_line(error, out.text if out is not None else "") or "returned a failure flag"
+        return ok
 
 
 class RTISolver:
@@ -286,12 +303,15 @@ class RTISolver:
     ``library``: a library of ``compile_rti`` (checked against the scheme's hash); None runs the
     CasADi functions interpreted. ``guess``: the first linearization point (default: the
     declaration's initial guess; ``set_guess`` with e.g. a converged IPOPT solution is better).
-    ``solve(x, iterations=1, **params)`` returns a ``Solution`` whose status is optimal when the
-    QP of every iteration was solved and x_meas satisfies x_0's bounds; ``kkt_residual()`` is the
-    NLP's KKT residual after it.
+    ``solve(x, iterations=1, **params)`` returns a ``Solution`` whose status is earned: optimal
+    when the QP of every iteration was solved, x_meas satisfies x_0's bounds and the NLP's KKT
+    residual after it (``kkt_residual()``, primal and dual) is at most ``kkt_tol``; inaccurate when
+    only the residual is above it (an iterate of the RTI, not a solution of the NLP: typical during
+    a fast transient, persistent on a non-smooth cost); failed, with the cause in
+    ``solver_status``, when a QP or the preparation failed.
     """
 
-    def __init__(self, scheme: RTIScheme, library=None):
+    def __init__(self, scheme: RTIScheme, library=None, *, kkt_tol: float = KKT_TOL):
         if not isinstance(scheme, RTIScheme):
             raise InvalidArgumentError(f"RTISolver needs an RTIScheme; got {type(scheme).__name__}")
         self.scheme = scheme
@@ -304,6 +324,9 @@ class RTISolver:
             fns = {name: ca.external(name, str(lib)) for name in fns}
             self.library = lib
         self.compiled = library is not None
+        if not (np.isfinite(kkt_tol) and kkt_tol > 0):
+            raise InvalidArgumentError(f"kkt_tol must be a positive number; got {kkt_tol!r}")
+        self.kkt_tol = float(kkt_tol)
         self._p = d.pack()
         self._p_default = self._p.copy()
         self._state = d.state_slice
@@ -316,11 +339,12 @@ class RTISolver:
         self._u0, self._znew, self._dq = np.zeros(d.nu), np.zeros(d.n_z), np.zeros(scheme.nq)
         self._lam_a, self._lam_q, self._viol = np.zeros(scheme.m), np.zeros(scheme.nq), np.zeros(1)
         self._primal, self._dual = np.zeros(1), np.zeros(1)
-        self._prepare = _Evaluator(fns["rti_prepare"], [self._z, self._p], [self._data])
+        quiet = not self.compiled  # interpreted CasADi prints a failed QP's inputs; the library's C prints nothing
+        self._prepare = _Evaluator(fns["rti_prepare"], [self._z, self._p], [self._data], quiet)
         self._feedback = _Evaluator(fns["rti_feedback"], [self._data, self._z, self._x],
-                                    [self._u0, self._znew, self._dq, self._lam_a, self._lam_q, self._viol])
+                                    [self._u0, self._znew, self._dq, self._lam_a, self._lam_q, self._viol], quiet)
         self._kkt = _Evaluator(fns["rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
-                               [self._primal, self._dual])
+                               [self._primal, self._dual], quiet)
         self._prepared = False
         self._outputs = _affine_outputs(d)  # numpy maps where the outputs are affine (a plan read per step)
         self.last_kkt = (np.nan, np.nan)
@@ -362,7 +386,8 @@ class RTISolver:
         ok = self._prepare()
         self.preparation_s = time.perf_counter() - t
         if not ok:
-            raise SolverError(f"{self.declaration.name}: the RTI preparation failed at the current guess")
+            raise SolverError(f"{self.declaration.name}: the RTI preparation failed at the current guess "
+                              f"({self._prepare.message})")
         self._prepared = True
         return self.preparation_s
 
@@ -373,6 +398,8 @@ class RTISolver:
         x = np.asarray(x, float)
         if x.shape != (d.nx,):
             raise DimensionError(f"x has shape {x.shape}; expected ({d.nx},)")
+        if not np.all(np.isfinite(x)):
+            raise NonFiniteError(f"x_meas holds NaN or Inf ({x.tolist()}): the RTI needs a finite measurement")
         if not self._prepared:
             self.prepare()
         self._x[:] = x
@@ -383,7 +410,7 @@ class RTISolver:
         if self.record is not None:  # what the C harness replays: z̄ and p of the preparation, x
             self.record.append([self._z.copy(), self._p.copy(), x.copy()])
         t = time.perf_counter()
-        ok = self._feedback()
+        ok = self._feedback() and bool(np.isfinite(self._u0).all())  # NaN data can pass a QP solver unseen
         elapsed = time.perf_counter() - t
         self._p[self._state] = x  # for the KKT residual and the plan (x_0 = x_meas)
         self._prepared = False
@@ -392,22 +419,52 @@ class RTISolver:
         status = Status.OPTIMAL if ok else Status.FAILED
         if ok:
             self._z[:] = self._znew
-        return self._solution(status, elapsed, "qp ok" if ok else "qp failed")
+        return self._solution(status, elapsed, "qp ok" if ok else self._diagnosis())
 
-    def solve(self, x, *, iterations: int = 1, shift: bool = True, **params) -> Solution:
+    def _diagnosis(self) -> str:
+        """Why the feedback's QP failed, in one line (read off the QP data, outside the timed step)."""
+        solver = f"{self.scheme.qp_solver}: {self._feedback.message}"
+        if not np.all(np.isfinite(self._data)):
+            return (f"qp failed: the QP data of the preparation hold NaN or Inf at the current guess (the dynamics, "
+                    f"the cost or a constraint is not finite there; {solver})")
+        H = self.scheme.hessian(self._data)
+        smallest = float(np.linalg.eigvalsh(0.5 * (H + H.T)).min()) if H.size else 1.0
+        if smallest <= 0:
+            return (f"qp failed: the condensed Hessian is not positive definite (smallest eigenvalue {smallest:.3g}): "
+                    f"the cost is not convex in the inputs along the guess (a concave cost?), and the RTI's QP must be "
+                    f"({solver})")
+        return f"qp failed ({solver})"
+
+    def solve(self, x, *, iterations: int = 1, shift: bool = True, certify: bool = True, **params) -> Solution:
         """``iterations`` SQP steps from the current guess for measured state ``x`` (prepare +
-        feedback each), then (``shift``) the guess is shifted one stage for the next sample."""
+        feedback each), then (``shift``) the guess is shifted one stage for the next sample.
+        ``certify``: the status checks the KKT residual against ``kkt_tol`` (see the class
+        docstring); ``NMPCController`` checks it itself after the input is known."""
+        iterations = as_positive_int(iterations, "iterations")
         prep, p = 0.0, self._pack(params)
-        for i in range(int(iterations)):
+        for i in range(iterations):
             if i or not self._prepared_for(p):  # e.g. NMPCController prepared it after the last input
                 prep += self._prepare_packed(p)
             sol = self.feedback(x)
             if not sol.success:
                 break
-        if sol.success and shift:
+        if sol.success and certify:
+            sol = self.certified(sol)
+        if sol.status in (Status.OPTIMAL, Status.INACCURATE) and shift:
             self._z[:] = self._z[self.scheme.shift]
         self.preparation_s = prep
         return sol
+
+    def certified(self, sol: Solution) -> Solution:
+        """``sol`` (the last feedback's) as optimal only when the NLP's KKT residual at its iterate
+        is at most ``kkt_tol``; inaccurate, with the residual in ``solver_status``, otherwise."""
+        primal, dual = self.kkt_residual()
+        if primal <= self.kkt_tol and dual <= self.kkt_tol:
+            return sol
+        return dataclasses.replace(sol, status=Status.INACCURATE, u=np.full(self.declaration.nu, np.nan),
+                                   dual_residual=dual,
+                                   solver_status=f"KKT residual primal {primal:.3g}, dual {dual:.3g} above kkt_tol "
+                                                 f"{self.kkt_tol:g}: an RTI iterate, not a solution of the NLP")
 
     def solve_to_tolerance(self, x, *, tol: float = 1e-9, max_iterations: int = 20, shift: bool = True,
                            **params) -> Solution:
@@ -417,8 +474,9 @@ class RTISolver:
         optimal when reached within ``max_iterations`` (its ``iterations`` say how many), failed
         otherwise; the guess shifts only after success."""
         p = self._pack(params)
+        max_iterations = as_positive_int(max_iterations, "max_iterations")
         prep, total, sol = 0.0, 0.0, None
-        for i in range(int(max_iterations)):
+        for i in range(max_iterations):
             if i or not self._prepared_for(p):
                 prep += self._prepare_packed(p)
             sol = self.feedback(x)

@@ -34,6 +34,15 @@ from .ocp import OCP
 __all__ = ["MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe"]
 
 
+class OCPParameters(dict):
+    """The ``P`` an OCP's callables see: its declared parameters by name (and ``x_init``). A name
+    the OCP does not declare is an error that lists the declared ones, not a bare KeyError."""
+
+    def __missing__(self, key):
+        raise InvalidArgumentError(f"P[{key!r}]: the OCP declares no parameter {key!r} (declared: {sorted(self)}); "
+                                   f"add it with OCP(..., parameters={{{key!r}: default}})")
+
+
 @dataclass(frozen=True)
 class MultipleShooting:
     """x_{k+1} = F(x_k, u_k) with an explicit integrator (``method``, ``substeps``).
@@ -179,9 +188,9 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
     x0lo, x0hi = (xlo, xhi) if ocp.bound_initial_state else (-np.inf, np.inf)
     if mpc:
         x0, x_meas = b.initial_state(nx)
-        P = {"x_init": x_meas}
+        P = OCPParameters(x_init=x_meas)
     else:
-        P = {"x_init": b.parameter("x_init", np.zeros(nx))}
+        P = OCPParameters(x_init=b.parameter("x_init", np.zeros(nx)))
     for name, default in ocp.parameters.items():
         P[name] = b.parameter(name, default)
     p_model = b.parameter("model_p", sys_.p_default) if sys_.n_p else ca.SX(0, 1)
