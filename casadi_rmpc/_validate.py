@@ -26,6 +26,7 @@ __all__ = [
     "reject_unknown",
     "writable_folder",
     "truth_value",
+    "as_rng",
 ]
 
 
@@ -43,7 +44,8 @@ def _check_finite(arr: np.ndarray, name: str, allow_inf: bool = False) -> None:
     bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
     if bad.any():
         what = "NaN" if np.isnan(arr).any() else "Inf"
-        raise NonFiniteError(f"{name} contains {what} at index {tuple(np.argwhere(bad)[0])}")
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise NonFiniteError(f"{name} contains {what} at index {where[0] if len(where) == 1 else where}")
 
 
 def as_matrix(value, name: str, rows: int | None = None, cols: int | None = None,
@@ -180,3 +182,15 @@ def truth_value(value, name: str) -> bool:
     hint = " (a method without its call? add the parentheses)" if callable(value) else ""
     raise InvalidArgumentError(f"{name} must return True or False; it returned {type(value).__name__} "
                                f"{value!r:.80}{hint}")
+
+
+def as_rng(seed, name: str = "seed") -> np.random.Generator:
+    """A numpy Generator from ``seed``: None (fresh entropy), a non-negative integer, a sequence of
+    them, or a Generator (used as it is)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    try:
+        return np.random.default_rng(seed)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgumentError(f"{name} must be None, a non-negative integer or a numpy Generator; got "
+                                   f"{type(seed).__name__} {seed!r:.40}") from exc

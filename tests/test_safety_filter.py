@@ -132,7 +132,7 @@ def test_bad_proposals_are_logged_and_still_filtered(filters):
 def test_bad_input():
     with pytest.raises(InvalidArgumentError, match="form"):
         safety_filter(SYS, PROB.X, PROB.U, N=5, K=K, form="implicit")
-    with pytest.raises(EmptySetError, match="horizon"):
+    with pytest.raises(InvalidArgumentError, match="N must be >= 1"):  # a bad argument, not an empty set
         safety_filter(SYS, PROB.X, PROB.U, N=0, K=K)
     with pytest.raises(EmptySetError):  # a disturbance that does not fit in X under u = Kx
         safety_filter(SYS, PROB.X, PROB.U, N=5, K=K, W=Box([-1.0, -1.0], [1.0, 1.0]))

@@ -329,3 +329,38 @@ def test_an_unknown_sdp_solver_is_named():
     x = cp.Variable()
     with pytest.raises(InvalidArgumentError, match=r"SDP solver 'NO_SUCH' is not installed; installed: \["):
         solve_sdp(cp.Problem(cp.Minimize(x), [x >= 1]), "NO_SUCH")
+
+
+# ------------------------------------------------------------------ and the rest of the re-probe
+def _more_cases():
+    from casadi_rmpc.formulations import safety_filter
+    from casadi_rmpc.formulations.problems import pendulum_sf
+    from casadi_rmpc.plants import LinearPlant
+    from casadi_rmpc.runtime import MPCController, run_loop
+    from casadi_rmpc.trajopt import compile_rti
+
+    sf = pendulum_sf()
+    return {
+        "an OCP cost that is not a function": (
+            lambda: OCP(pendulum_on_cart(), N=5, dt=0.05, stage_cost=3), InvalidArgumentError,
+            "stage_cost must be a function"),
+        "compile_rti of something else": (lambda: compile_rti("scheme", "/tmp"), InvalidArgumentError,
+                                           "compile_rti needs an RTIScheme; got str"),
+        "a plant seed that is a word": (lambda: LinearPlant(P.system, P.W, seed="a"), InvalidArgumentError,
+                                        "seed must be None, a non-negative integer"),
+        "a negative deadline": (lambda: MPCController(QPSolver(_tube()))(np.zeros(2), deadline_s=-1.0),
+                                InvalidArgumentError, "deadline_s must be a positive number"),
+        "a zero budget": (lambda: run_loop(MPCController(QPSolver(_tube())), LinearPlant(P.system, P.W, seed=0), 3,
+                                           budget_s=0.0, x0=np.zeros(2)), InvalidArgumentError, "budget_s must be"),
+        "a safety filter of horizon 0": (lambda: safety_filter(sf.system, sf.X, sf.U, N=0, K=np.zeros((1, 2))),
+                                         InvalidArgumentError, "N must be >= 1"),
+        "a NaN index that reads as a number": (lambda: QPSolver(_tube()).solve(np.array([0.0, np.nan])),
+                                               NonFiniteError, "x contains NaN at index 1$"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_more_cases()))
+def test_more_bad_input_is_typed(case):
+    fn, error, message = _more_cases()[case]
+    with pytest.raises(error, match=message):
+        fn()

@@ -32,6 +32,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .._validate import as_positive_int
 from ..errors import EmptySetError, InvalidArgumentError
 from ..sets import Box, Polytope, controllable_sets
 from ._common import check_gain, check_lti, check_set, terminal_set_for
@@ -70,9 +71,7 @@ def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None,
     set is computed for X and U moved inward by this distance (``MARGIN``), so a solver's
     tolerance cannot take the applied input or the next state outside the true X, U."""
     system = check_lti(system)
-    N = int(N)
-    if N < 1:
-        raise EmptySetError(f"safety filter: horizon N = {N} must be at least 1")
+    N = as_positive_int(N, "N")
     K = check_gain(system, K)
     X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
     margin = float(margin)

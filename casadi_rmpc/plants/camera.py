@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_vector
+from .._validate import as_rng, as_vector
 from ..errors import InvalidArgumentError
 
 __all__ = ["Camera"]
@@ -28,7 +28,7 @@ class Camera:
         if not (k > 0 and rate_hz > 0):
             raise InvalidArgumentError(f"k = {k}, rate_hz = {rate_hz}: both must be positive")
         self.k, self.rate_hz = float(k), float(rate_hz)
-        self.rng = np.random.default_rng(seed)
+        self.rng = as_rng(seed)
         self._frame, self._noise = None, None  # the current frame's index and its reading
         self._batch = np.zeros((0, len(self.sigma)))  # frames' noise, drawn in batches (one scipy call each)
         #: when the current frame's position was recorded (its first read), s

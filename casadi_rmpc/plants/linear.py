@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_matrix, as_vector
+from .._validate import as_matrix, as_rng, as_vector
 from ..errors import BackendError, DimensionError, InvalidArgumentError, PlantError
 from ..sets import as_polytope
 from ..sets.polytope import VERTEX_MAX_DIM
@@ -43,7 +43,7 @@ class LinearPlant:
         if self.W.dim != system.nx:
             raise DimensionError(f"W has dimension {self.W.dim}; expected nx = {system.nx}")
         self.sampler = sampler
-        self.rng = np.random.default_rng(seed)
+        self.rng = as_rng(seed)
         self.X = None if X is None else as_polytope(X, "X")
         if sampler == "worst_case" and self.X is None:
             raise InvalidArgumentError("the worst_case sampler needs the state constraint set X")

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .._validate import as_matrix, as_vector
+from .._validate import as_matrix, as_rng, as_vector
 from ..errors import InvalidArgumentError, MissingDependencyError, PlantError
 
 __all__ = ["MujocoPlant", "asset_path"]
@@ -57,7 +57,7 @@ class MujocoPlant:
                                                     w.mjWARN_BADCTRL)])
         self.input_map = as_matrix(input_map, "input_map", rows=self.model.nu)
         self.nx = 2 * len(readouts)
-        self.rng = np.random.default_rng(seed)
+        self.rng = as_rng(seed)
         self.hold = int(hold)
         self._k = 0
         self._body, self._fmax = None, None

@@ -109,6 +109,8 @@ class MPCController:
             self.fallback.reset()
 
     def __call__(self, x, deadline_s: float | None = None) -> Step:
+        if deadline_s is not None and not deadline_s > 0:
+            raise InvalidArgumentError(f"deadline_s must be a positive number of seconds or None; got {deadline_s!r}")
         x = np.asarray(x, float)
         d = getattr(self.solver, "declaration", None)
         if d is not None and getattr(d, "mpc", None) is not None and x.shape != (d.nx,):

@@ -96,6 +96,8 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
     controller's ``reset()`` (where it has one) first, so a stateful controller starts a new run.
     """
     steps = as_positive_int(steps, "steps")
+    if budget_s is not None and not budget_s > 0:
+        raise InvalidArgumentError(f"budget_s must be a positive number of seconds (np.inf: no deadline); got {budget_s!r}")
     plant_dt = getattr(plant, "dt", None)
     if control_dt is None:
         substeps, budget = 1, budget_s

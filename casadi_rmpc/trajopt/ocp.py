@@ -137,6 +137,11 @@ class OCP:
             object.__setattr__(self, name, (lo, hi))
         if "x_init" in self.parameters:
             raise InvalidArgumentError("parameters: 'x_init' is the initial-state parameter of every OCP")
+        for name in ("stage_cost", "terminal_cost", "path_constraints", "terminal_constraints"):
+            fn = getattr(self, name)
+            if fn is not None and not callable(fn):
+                raise InvalidArgumentError(f"{name} must be a function (see OCP's docstring for its arguments) or None; "
+                                           f"got {type(fn).__name__}")
         for name, spec in self.extra_variables.items():
             if len(spec) != 4:
                 raise InvalidArgumentError(f"extra_variables[{name!r}] must be (size, lb, ub, init)")

@@ -237,6 +237,8 @@ def _library_hash(scheme: RTIScheme) -> str:
 def compile_rti(scheme: RTIScheme, out_dir, compiler: str = "gcc") -> Path:
     """Generate the C of ``scheme.functions()`` into one library (named by a hash of the
     declaration and the QP solver), build it and return its path; reused when it exists intact."""
+    if not isinstance(scheme, RTIScheme):
+        raise InvalidArgumentError(f"compile_rti needs an RTIScheme; got {type(scheme).__name__}")
     digest = _library_hash(scheme)
     name = f"{scheme.declaration.name}_rti_{scheme.qp_solver}_{digest}"
     c_file = write_generated(scheme.functions(), Path(out_dir), name, digest)
