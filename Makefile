@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 OUT    ?= out
 
-.PHONY: demo test test-all bench report reproductions docs clean
+.PHONY: demo test test-all lint bench report reproductions docs clean
 
 # `make demo` installs only what the demo needs (the package and MuJoCo); `make test` the test extra.
 $(VENV)/.installed-demo: setup.cfg pyproject.toml
@@ -26,6 +26,12 @@ demo: $(VENV)/.installed-demo
 
 test: $(VENV)/.installed-test
 	$(PY) -m pytest -q -m "not slow"
+
+# ruff, configured in pyproject.toml (the `dev` extra pins nothing else it needs); CI runs it first
+lint:
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	test -x $(VENV)/bin/ruff || $(PY) -m pip install -q "ruff>=0.6"
+	$(VENV)/bin/ruff check .
 
 test-all: $(VENV)/.installed-test
 	$(PY) -m pytest -q

@@ -6,10 +6,29 @@ import os
 import platform
 
 
-def run_all(fast: bool = False) -> dict:
-    from . import bench_adaptive, bench_campaign, bench_catch, bench_export, bench_families, bench_icl, bench_leader_follower, bench_lipschitz, bench_codegen, bench_lpv, bench_lti, bench_nmpc, bench_scale, bench_sets, bench_trajopt
-
+def run_all(fast: bool = False, only=None) -> dict:
+    """Every benchmark (``only``: those names) in one process; the machine it ran on beside them."""
     import sys
+
+    from casadi_rmpc.errors import InvalidArgumentError
+
+    from . import (
+        bench_adaptive,
+        bench_campaign,
+        bench_catch,
+        bench_codegen,
+        bench_export,
+        bench_families,
+        bench_icl,
+        bench_leader_follower,
+        bench_lipschitz,
+        bench_lpv,
+        bench_lti,
+        bench_nmpc,
+        bench_scale,
+        bench_sets,
+        bench_trajopt,
+    )
 
     out = {"machine": machine(), "fast": fast}
     parts = (("sets", bench_sets), ("lti_mpc", bench_lti), ("lpv_mpc", bench_lpv), ("campaign", bench_campaign),
@@ -17,6 +36,11 @@ def run_all(fast: bool = False) -> dict:
              ("adaptive_ch6", bench_adaptive), ("icl_ch8", bench_icl), ("lipschitz_ch5", bench_lipschitz),
              ("catch_ch9", bench_catch), ("leader_follower_ch10", bench_leader_follower), ("nmpc", bench_nmpc),
              ("ampyc_families", bench_families), ("embedded_export", bench_export), ("sets_at_scale", bench_scale))
+    if only:
+        unknown = sorted(set(only) - {name for name, _ in parts})
+        if unknown:
+            raise InvalidArgumentError(f"unknown benchmark(s) {unknown}; known: {[name for name, _ in parts]}")
+        parts = tuple((name, mod) for name, mod in parts if name in only)
     for i, (name, mod) in enumerate(parts, start=1):
         print(f"[bench {i}/{len(parts)}] {name}: {(mod.__doc__ or '').strip().splitlines()[0]}", file=sys.stderr,
               flush=True)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import time
 
-from casadi_rmpc.algorithms.lrbf import LRBFTask
+from casadi_rmpc.algorithms.lrbf import LRBFJob
 from casadi_rmpc.experiments.montecarlo import run_campaign
 
 
 def run(fast: bool = False) -> dict:
-    task = LRBFTask("lrbf", "uniform", 0.05, 3 if fast else 10)
+    task = LRBFJob("lrbf", "uniform", 0.05, 3 if fast else 10)
     seeds = list(range(6 if fast else 24))
     out = {}
     for name, kwargs in (("in_process", {"workers": 1}), ("local_2_workers", {"workers": 2})):

@@ -1,7 +1,7 @@
 """The Ch. 9 catch (9.12) per control step: the compiled real-time backend against the interpreted
 QP (DAQP) on the same sequences of (ê_t, remaining horizon) from real MuJoCo roll-outs, the
 solver's own time and the whole controller step from Python; and roll-outs per second in one
-process and on 2 worker processes (the same campaign task). Ratios are within this process."""
+process and on 2 worker processes (the same campaign job). Ratios are within this process."""
 
 from __future__ import annotations
 

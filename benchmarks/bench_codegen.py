@@ -1,5 +1,5 @@
 """Compiled solvers and the runtime: per-step latency (interpreted, compiled from Python, C harness),
-memory growth over many compiled calls (QUALITY.md F6), a paced 100 Hz loop, MuJoCo loop throughput."""
+memory growth over many compiled calls, a paced 100 Hz loop, MuJoCo loop throughput."""
 
 from __future__ import annotations
 
@@ -7,13 +7,12 @@ import os
 import tempfile
 import time
 
-
 from casadi_rmpc.codegen import compile_casadi_solver, compile_solver
 from casadi_rmpc.experiments.codegen_check import codegen_report
 from casadi_rmpc.formulations import disturbance_feedback_mpc, shrinking_tube_mpc
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
-from casadi_rmpc.formulations.problems import p2_25
 
 
 def _rss_kib() -> int:

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_rmpc.algorithms.icl import ICLMPC, ICLValidationJob, run_algorithm6, warm_start_data
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.algorithms.icl import ICLController, ICLValidationTask, run_algorithm6, warm_start_data
 from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.learning.constraints import SVMConstraintEstimate
 from casadi_rmpc.timing import stats
@@ -30,7 +30,7 @@ def _timed(fn, repeat):
 
 def run(fast: bool = False) -> dict:
     repeat = 3 if fast else 10
-    ctrl = ICLController()
+    ctrl = ICLMPC()
     run0 = run_algorithm6(ctrl, 0.5, seed=1, beta=0.05, max_iterations=20)
     X, ok = warm_start_data(ctrl, stream(1, 0))
     X = np.vstack([X, np.array(ctrl.problem.x_S) + stream(2).normal(0, 6, (60, 2))])
@@ -44,13 +44,13 @@ def run(fast: bool = False) -> dict:
     out["estimate_facets"] = P.n_constraints
     with tempfile.TemporaryDirectory() as tmp:
         for label, factory in (("interpreted", None), ("compiled", lambda d: compile_solver(d, Path(tmp)))):
-            c = ICLController(solver_factory=factory)
+            c = ICLMPC(solver_factory=factory)
             t = time.perf_counter()
             c.use_scaled(P)
             declare = time.perf_counter() - t
             it, res = _timed(lambda: c.iteration(ws), repeat)
             out[label] = {"declare_and_build_s": declare, "iteration_T_solves": it, "violated": res.violated}
-    task = ICLValidationTask(tuple(map(tuple, run0.final_set.A)), tuple(run0.final_set.b), seed=0)
+    task = ICLValidationJob(tuple(map(tuple, run0.final_set.A)), tuple(run0.final_set.b), seed=0)
     trials = 20 if fast else 100
     walls = campaign_walls(task, range(trials))
     out["validation_campaign"] = {"trials": trials, "wall_s": walls,

@@ -12,9 +12,9 @@ import numpy as np
 
 from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc.codegen.harness import RecordingSolver
-from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.timing import stats
+from casadi_rmpc.trajopt.leader import leader_nmpc
 
 VARIANTS = {"ipopt_exact_hessian": {}, "ipopt_adaptive_mu": {"ipopt.mu_strategy": "adaptive"},
             "ipopt_limited_memory": {"ipopt.hessian_approximation": "limited-memory"}}

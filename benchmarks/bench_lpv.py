@@ -12,11 +12,11 @@ import time
 import numpy as np
 
 from casadi_rmpc.formulations import algorithm1, polytopic_tube_mpc, simple_robust_mpc, tightening_bounds
+from casadi_rmpc.formulations.problems import p2_54
+from casadi_rmpc.scenarios._lpv import K_CH3, K_CH4, KZ_E09, online_times
 from casadi_rmpc.sets import maximal_robust_positive_invariant, minimal_rpi_lpv
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats, time_calls
-from casadi_rmpc.scenarios._lpv import K_CH3, K_CH4, KZ_E09, online_times
-from casadi_rmpc.formulations.problems import p2_54
 
 TEXT_TABLE_3_1 = [0.0026, 0.0023, 0.0038, 0.0056, 0.0078]
 TEXT_TABLE_4_1 = [0.0019, 0.0058, 0.0111]

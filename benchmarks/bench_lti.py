@@ -8,8 +8,8 @@ import time
 import numpy as np
 
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
-from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.formulations.problems import p2_25
+from casadi_rmpc.solvers import QPSolver
 
 BUILD = {
     "shrinking_tube": lambda p, K, N: shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=N, Q=p.Q, R=p.R),

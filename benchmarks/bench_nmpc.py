@@ -15,8 +15,15 @@ from casadi_rmpc.plants import ModelPlant
 from casadi_rmpc.runtime import NMPCController, simulate
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.timing import stats
-from casadi_rmpc.trajopt import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver,
-                                 cartpole_swingup_ocp, compile_rti, segway_ocp)
+from casadi_rmpc.trajopt import (
+    CARTPOLE_TRANSCRIPTION,
+    SEGWAY_TRANSCRIPTION,
+    RTIScheme,
+    RTISolver,
+    cartpole_swingup_ocp,
+    compile_rti,
+    segway_ocp,
+)
 
 
 def _time_rti(rti, z0, states) -> tuple[dict, dict]:

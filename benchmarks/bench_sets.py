@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from casadi_rmpc.formulations.problems import p2_25, p2_54
 from casadi_rmpc.sets import (
     Box,
     maximal_robust_positive_invariant,
     minimal_rpi_outer,
 )
-from casadi_rmpc.formulations.problems import p2_25, p2_54
 
 from .timing import measure
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from casadi_rmpc.trajopt.problems import hover_guess, swingup_ocp, x_init
 from casadi_rmpc.timing import stats
 from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer
+from casadi_rmpc.trajopt.problems import hover_guess, swingup_ocp, x_init
 
 M_CUP, M_BALL = 1.0099762113305442, 0.005  # the MJCF cup subtree and ball masses
 

@@ -8,7 +8,6 @@ import os
 import sys
 from pathlib import Path
 
-
 from .errors import InvalidArgumentError, RmpcError, RunFolderError, UnknownScenarioError
 from .experiments import runner
 from .experiments.outputs import check_writable
@@ -37,11 +36,11 @@ def _summary(results: dict, limit: int = 12) -> str:
 
 def run_scenario(scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
                  force: bool = False, workers: int | None = None, scheduler: str | None = None) -> dict:
-    """Run the registered scenario ``scenario_id`` (``experiments.runner.run_scenario`` on its
+    """Run the registered scenario ``scenario_id`` (``experiments.runner.run_module`` on its
     module): ``results.json`` and its figures in ``out``."""
     from . import scenarios
 
-    return runner.run_scenario(scenarios.load(scenario_id), scenario_id, fast, seed, out, force=force,
+    return runner.run_module(scenarios.load(scenario_id), scenario_id, fast, seed, out, force=force,
                                workers=workers, scheduler=scheduler)
 
 
@@ -134,9 +133,9 @@ def _export(args) -> int:
     Cortex-M4 object sizes where ziglang is installed; DIR/export.json (exit 1 when a controller
     is refused or a folder does not match)."""
     from .codegen.export import cortex_m4_sizes, export, export_members, verify_export
-    from .trajopt.rti import RTIScheme
     from .errors import CodegenUnsupportedError
     from .experiments.outputs import write_json
+    from .trajopt.rti import RTIScheme
 
     try:
         targets, box = _export_targets(args.id)
@@ -226,6 +225,7 @@ def main(argv=None) -> int:
     p_bench = sub.add_parser("bench", help="run the benchmarks and write their JSON")
     p_bench.add_argument("--out", default="out/bench.json", help="the JSON file to write (default out/bench.json)")
     p_bench.add_argument("--fast", action="store_true", help="fewer repetitions")
+    p_bench.add_argument("--only", nargs="+", metavar="NAME", help="run only these benchmarks (e.g. sets nmpc)")
     args = parser.parse_args(argv)
     try:
         previous = signal.signal(signal.SIGTERM, _interrupted)
@@ -298,7 +298,7 @@ def _dispatch(args) -> int:
 
         from .experiments.outputs import write_json
 
-        report = run_all(fast=args.fast)
+        report = run_all(fast=args.fast, only=args.only)
         write_json(path, runner.jsonable(report))
         print(f"benchmarks written to {path}")
         return 0

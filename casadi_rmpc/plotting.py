@@ -53,10 +53,10 @@ def new_axes(title: str = "", xlabel: str = "$x_1$", ylabel: str = "$x_2$"):
 
 def save(fig, path) -> str:
     """Save a figure as PNG atomically (a temporary file renamed into place), close it, return the path."""
-    import matplotlib.pyplot as plt
-
     import os
     from pathlib import Path
+
+    import matplotlib.pyplot as plt
 
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # written whole, then renamed

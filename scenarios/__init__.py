@@ -1,4 +1,4 @@
-"""The explicit scenario registry: one module per entry of SCENARIOS.md.
+"""The explicit scenario registry: one module per numerical example of the text (and per example beyond it).
 
 Each module defines ``run(fast: bool, seed: int, out: pathlib.Path) -> dict`` and a one-line
 ``SUMMARY``. The CLI writes the returned dict as ``results.json``.
@@ -12,7 +12,7 @@ from casadi_rmpc.errors import UnknownScenarioError
 
 __all__ = ["REGISTRY", "ids", "load", "record", "describe", "unknown_message"]
 
-#: scenario id -> module (ids follow SCENARIOS.md)
+#: scenario id -> module (ids name the text's section or example)
 REGISTRY: dict[str, str] = {
     "flagship_ch3_mujoco": "casadi_rmpc.scenarios.flagship_ch3_mujoco",
     "sets_p2_25": "casadi_rmpc.scenarios.sets_p2_25",

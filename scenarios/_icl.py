@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.algorithms.icl import BETA, ICLController, run_algorithm6, validate
-from casadi_rmpc.learning.constraints import iterations_required
+from casadi_rmpc.algorithms.icl import BETA, ICLMPC, run_algorithm6, validate
 from casadi_rmpc.experiments.montecarlo import rate
+from casadi_rmpc.learning.constraints import iterations_required
 
 from ._lti import progress_bar
 
@@ -49,7 +49,7 @@ def campaign(fast: bool, seed: int, out) -> dict:
     estimate's QP is compiled (real-time backend) into ``out/codegen``."""
     from casadi_rmpc.codegen import compile_solver
 
-    ctrl = ICLController(solver_factory=lambda d: compile_solver(d, out / "codegen"))
+    ctrl = ICLMPC(solver_factory=lambda d: compile_solver(d, out / "codegen"))
     trials = 20 if fast else 100
     repeats = 1 if fast else 10
     max_it = 60 if fast else 200

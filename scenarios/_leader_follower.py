@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from casadi_rmpc import plotting
 from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc.algorithms.leader_follower import LABELS
-from casadi_rmpc import plotting
 
 TEXT_TABLE_10_2 = {"no_learning": {"success": 0.00, "collision": 1.00, "timeout": 0.00, "avg_steps_cft": None},
                    "no_switching": {"success": 0.24, "collision": 0.56, "timeout": 0.20, "avg_steps_cft": 87},

@@ -19,18 +19,18 @@ import time
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.formulations import algorithm1, polytopic_tube_mpc, simple_robust_mpc
 from casadi_rmpc.experiments.montecarlo import ClosedLoopTally
+from casadi_rmpc.experiments.seeds import seed_sequence
+from casadi_rmpc.formulations import algorithm1, polytopic_tube_mpc, simple_robust_mpc
+from casadi_rmpc.formulations.problems import K_CH3, K_CH4, KZ_E06, KZ_E09, p2_25, p2_54  # noqa: F401 - re-exported for the scenarios
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShrinkingHorizonController, simulate
 from casadi_rmpc.sets import Polytope, convex_hull, grid_points, minimal_rpi_lpv, share_inside, union_area  # noqa: F401
-from casadi_rmpc.timing import stats, time_calls
 from casadi_rmpc.solvers import QPSolver, SolverBank, direction_hull  # noqa: F401 - the scenarios call _lpv.direction_hull
 from casadi_rmpc.solvers.roa import certified_roa
+from casadi_rmpc.timing import stats, time_calls
 
 from ._lti import progress_bar
-from casadi_rmpc.formulations.problems import K_CH3, K_CH4, KZ_E06, KZ_E09, p2_25, p2_54  # noqa: F401 - re-exported for the scenarios
-from casadi_rmpc.experiments.seeds import seed_sequence
 
 CHOICES = {
     "directions": "n_v unit vectors evenly spaced on the circle (𝒱 unspecified)",

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.algorithms.lrbf import LRBFTask, cached_solver
+from casadi_rmpc.algorithms.lrbf import LRBFJob, cached_solver
 from casadi_rmpc.experiments.montecarlo import run_campaign
 
 FAMILIES = ("uniform", "truncated_normal")
@@ -24,7 +24,7 @@ def campaign(fast: bool, seed: int, workers=None, scheduler=None) -> dict:
     jobs = [("true", fam, 0.05) for fam in FAMILIES] + \
            [(meth, fam, a) for fam in FAMILIES for a in ALPHAS for meth in ("lrbf", "hull")]
     for meth, fam, a in jobs:
-        res = run_campaign(LRBFTask(meth, fam, a, J, seed), runs_m, workers=workers, scheduler=scheduler,
+        res = run_campaign(LRBFJob(meth, fam, a, J, seed), runs_m, workers=workers, scheduler=scheduler,
                            desc=f"{meth} {fam} α={a}")
         runs[(meth, fam, a)] = res.ok
         failures.update({f"{meth}/{fam}/{a}/{s}": tb.splitlines()[-1] for s, tb in res.failures.items()})

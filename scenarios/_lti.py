@@ -7,17 +7,16 @@ import time
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
 from casadi_rmpc.experiments.montecarlo import ClosedLoopTally
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
+from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.timing import time_calls
 from casadi_rmpc.runtime import MPCController, simulate
 from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.solvers.roa import certified_roa
-
-from casadi_rmpc.formulations.problems import p2_25
-from casadi_rmpc.experiments.seeds import seed_sequence, stream
+from casadi_rmpc.timing import time_calls
 
 LABELS = {"shrinking_tube": "Shrinking tube (2.20)", "rigid_tube": "Rigid tube (2.24)",
           "disturbance_feedback": "Disturbance feedback (2.29)"}

@@ -12,9 +12,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.errors import RmpcError, CodegenUnsupportedError
-from casadi_rmpc.formulations import (disturbance_feedback_mpc, nominal_mpc, rigid_tube_mpc, rigid_tube_sets,
-                                      safety_filter, shrinking_tube_mpc)
+from casadi_rmpc.errors import CodegenUnsupportedError, RmpcError
+from casadi_rmpc.formulations import (
+    disturbance_feedback_mpc,
+    nominal_mpc,
+    rigid_tube_mpc,
+    rigid_tube_sets,
+    safety_filter,
+    shrinking_tube_mpc,
+)
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, SafetyFilterController, ShiftedPlanFallback, simulate
 from casadi_rmpc.sets import maximal_positive_invariant, maximal_robust_positive_invariant

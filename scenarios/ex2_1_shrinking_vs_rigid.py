@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
+
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _lti
 

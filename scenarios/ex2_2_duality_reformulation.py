@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.formulations import disturbance_feedback_mpc
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import QPSolver

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
-from casadi_rmpc.solvers.lmi import KothareLMI
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.formulations.problems import p2_54
 from casadi_rmpc.sets import grid_points, union_area
+from casadi_rmpc.solvers.lmi import KothareLMI
 
 from . import _lpv
-from casadi_rmpc.formulations.problems import p2_54
 
 SUMMARY = "Example 2.4: ellipsoidal ROA of [71] vs the terminal set of [19] on P-2.54 (Fig. 2.5)"
 EXTRAS = ("sdp",)  # checked before the run starts (casadi_rmpc._optional.check_extras)

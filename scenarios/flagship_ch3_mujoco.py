@@ -21,20 +21,20 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linprog
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
 from casadi_rmpc.codegen import compile_bank, compile_casadi_solver
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.codegen_check import codegen_report
+from casadi_rmpc.experiments.seeds import seed_sequence, stream
 from casadi_rmpc.formulations import simple_robust_mpc
+from casadi_rmpc.formulations.problems import K_CH3 as K
+from casadi_rmpc.formulations.problems import p2_54
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, run_loop
 from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import SolverBank
 from casadi_rmpc.timing import time_calls
 
 from ._lti import progress_bar, stage
-from casadi_rmpc.formulations.problems import K_CH3 as K
-from casadi_rmpc.formulations.problems import p2_54
-from casadi_rmpc.experiments.seeds import seed_sequence, stream
 
 SUMMARY = "Flagship: Ch. 3 robust MPC (P-2.54) compiled to C, run against a MuJoCo block on a rail"
 CLAIMS = (

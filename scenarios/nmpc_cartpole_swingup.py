@@ -28,15 +28,15 @@ import numpy as np
 
 from casadi_rmpc import plotting
 from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.timing import stats_us
 from casadi_rmpc.experiments.montecarlo import rate
+from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.plants.cartpole import CartPolePlant
 from casadi_rmpc.runtime import NMPCController, run_loop
 from casadi_rmpc.runtime.nmpc import hold_guess
 from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.timing import stats_us
 from casadi_rmpc.trajopt import CARTPOLE_TRANSCRIPTION, RTIScheme, RTISolver, cartpole_swingup_ocp, compile_rti
 from casadi_rmpc.trajopt.rti import rti_harness
-from casadi_rmpc.experiments.seeds import stream
 
 from ._rockit_peer import rockit_cartpole
 

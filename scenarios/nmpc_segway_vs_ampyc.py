@@ -22,12 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc import plotting
-from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.timing import stats_us
 from casadi_rmpc.codegen import compile_casadi_solver
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.plants import ModelPlant  # Euler: ampyc's nominal f
 from casadi_rmpc.runtime import NMPCController, simulate
 from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.timing import stats_us
 from casadi_rmpc.trajopt import SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver, compile_rti, segway_ocp
 
 SUMMARY = "NMPC: ampyc's segway NMPC side by side (feasible grid, closed loop, time per step: IPOPT and RTI)"

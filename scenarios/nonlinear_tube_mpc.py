@@ -37,8 +37,14 @@ from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.solvers.tube_sdp import certify_tube, ellipsoidal_tube
 from casadi_rmpc.systems import LTISystem
 from casadi_rmpc.timing import stats_us
-from casadi_rmpc.trajopt import (SEGWAY_TRANSCRIPTION, RTIScheme, RTISolver, SQPToTolerance, compile_rti,
-                                 nonlinear_tube_ocp)
+from casadi_rmpc.trajopt import (
+    SEGWAY_TRANSCRIPTION,
+    RTIScheme,
+    RTISolver,
+    SQPToTolerance,
+    compile_rti,
+    nonlinear_tube_ocp,
+)
 from casadi_rmpc.trajopt.problems import segway_robust_nmpc
 
 from . import _ampyc

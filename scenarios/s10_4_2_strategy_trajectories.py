@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms import leader_follower as lf
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.seeds import stream
-from casadi_rmpc.trajopt.leader import leader_nmpc
 from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.trajopt.leader import leader_nmpc
 
 from ._leader_follower import solve_ms_summary
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms import leader_follower as lf
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.montecarlo import run_campaign
 
 from ._leader_follower import TEXT_TABLE_10_2, rates, solve_ms_summary, table_figure

@@ -6,11 +6,12 @@ ROA, containing 98% of it, and the tube MPC slower at every N than all our N_t t
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.seeds import stream
 from pathlib import Path
 
 import numpy as np
+
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.seeds import stream
 
 from . import _lpv
 

@@ -6,8 +6,9 @@ Text: ours ≈ 28% larger; [19]'s online time is one LMI (0.03 s), its offline t
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
+
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _lpv
 

@@ -6,11 +6,12 @@ Text: Algorithm 1's ROA ≈ 1.04x the tube MPC's; 3x-20x faster online.
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.seeds import stream
 from pathlib import Path
 
 import numpy as np
+
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.seeds import stream
 
 from . import _lpv
 

@@ -5,11 +5,12 @@ Text: Algorithm 1's ROA ≈ 30% larger; lower online and offline times than [19]
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.experiments.seeds import stream
 from pathlib import Path
 
 import numpy as np
+
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.seeds import stream
 
 from . import _lpv
 

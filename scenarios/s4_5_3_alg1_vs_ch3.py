@@ -8,8 +8,9 @@ which isolates the tightening, is reported next to it.
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
+
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _lpv
 

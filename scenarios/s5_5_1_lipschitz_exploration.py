@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _lipschitz
 
@@ -25,7 +25,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     figs = [_lipschitz.fig_queries(log, ctrl.problem.d, out / "query_points.png"),
             _lipschitz.fig_terminal([(f"first non-empty (j = {js['j_terminal_nonempty']})", ctrl.terminal)], ctrl.X,
                                     out / "terminal_set.png")]
-    return {"problem": "SCENARIOS.md E12, (5.17)", "fast": fast,
+    return {"problem": "§5.5.1, (5.17)", "fast": fast,
             "j_terminal_nonempty": js["j_terminal_nonempty"], "j_feasible_at_x_S": js["j_feasible_at_x_S"],
             "text_j_max": 30,
             "truth_inside_all": q["truth_inside_all"], "intersections_shrink": q["intersections_shrink"],

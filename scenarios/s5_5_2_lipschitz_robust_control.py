@@ -6,9 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.algorithms.lipschitz_ampc import CHOICES, LipschitzAMPC
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.seeds import stream
 
 from . import _lipschitz
@@ -35,7 +34,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                                     ctrl.X, out / "terminal_set.png"),
             _lipschitz.fig_trajectory(X, ctrl.X, ctrl.terminal, out / "trajectory.png")]
     total = {k: mc["mc"][k] + m.get(k, 0) for k in ("steps", "state_violations", "input_violations", "infeasible_steps")}
-    return {"problem": "SCENARIOS.md E13, (5.17)", "fast": fast, "T": T, "j_terminal_nonempty": js["j_terminal_nonempty"],
+    return {"problem": "§5.5.2, (5.17)", "fast": fast, "T": T, "j_terminal_nonempty": js["j_terminal_nonempty"],
             "j_feasible_at_x_S": js["j_feasible_at_x_S"],
             "closed_loop": {**m, "x": X.tolist()},
             "terminal_set_area": [h["area"] for h in ctrl.terminal_history],

@@ -15,10 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_rmpc.algorithms import set_membership_ampc as sm
 from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.solvers import QPSolver
-
-from casadi_rmpc.algorithms import set_membership_ampc as sm
 
 from . import _ch6
 

@@ -11,12 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.algorithms import set_membership_ampc as sm
 from casadi_rmpc.codegen import compile_bank
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats
-
-from casadi_rmpc.algorithms import set_membership_ampc as sm
 
 from . import _ch6, _lpv
 

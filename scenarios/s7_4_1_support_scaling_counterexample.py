@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
+from casadi_rmpc.experiments.claims import Claim
 
 SUMMARY = "§7.4.1: 1.5x vs 6x convex-hull scalings for the same failure probability (analytic)"
 CLAIMS = (

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
 
 import numpy as np
+
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _lrbf
 

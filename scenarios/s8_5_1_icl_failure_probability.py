@@ -6,8 +6,9 @@ Text: j̄ = 4 / 5 / 3 and ε̂ ≈ 0 / 0.01 / 0.04 for ε = 0 / 0.3 / 0.5, from 
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
+
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _icl
 

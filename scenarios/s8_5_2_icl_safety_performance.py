@@ -6,8 +6,9 @@ Text: 1.04 (hull, ε = 0), 0.97 (ε = 0.3), 0.93 (ε = 0.5): the cost falls as �
 
 from __future__ import annotations
 
-from casadi_rmpc.experiments.claims import Claim
 from pathlib import Path
+
+from casadi_rmpc.experiments.claims import Claim
 
 from . import _icl
 

@@ -25,16 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
-from casadi_rmpc.experiments.montecarlo import rate
-from casadi_rmpc.plants import CupBallPlant
 from casadi_rmpc.algorithms.kendama import swingup_perturbation, swingup_rollout
-from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET
 from casadi_rmpc.codegen import build, generate, load
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.experiments.montecarlo import rate
+from casadi_rmpc.experiments.seeds import stream
+from casadi_rmpc.plants import CupBallPlant
+from casadi_rmpc.plants.cup_ball import ANCHOR_OFFSET
 from casadi_rmpc.trajopt import DirectCollocation, MultipleShooting, TrajectoryOptimizer, transcribe
 from casadi_rmpc.trajopt.problems import SWINGUP, hover_guess, swingup_ocp, x_init  # noqa: F401 - re-exported (E24)
-from casadi_rmpc.experiments.seeds import stream
 
 SUMMARY = "§9.2: cup-and-ball swing-up NLP (9.3) with IPOPT, 100 open-loop MuJoCo roll-outs (Fig. 9.2, E_tr)"
 CLAIMS = (

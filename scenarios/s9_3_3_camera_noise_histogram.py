@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
-from casadi_rmpc.learning import confidence_support
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.montecarlo import rate
-from casadi_rmpc.plants import Camera
 from casadi_rmpc.experiments.seeds import seed_sequence, stream
+from casadi_rmpc.learning import confidence_support
+from casadi_rmpc.plants import Camera
 
 SUMMARY = "§9.3.3: camera-noise histogram (Fig. 9.3) and the failure rate of V̂(n) against ε (9.16)"
 CLAIMS = (

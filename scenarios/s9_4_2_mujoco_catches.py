@@ -36,20 +36,20 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_rmpc.experiments.claims import Claim
-from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc import plotting
+from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc.codegen import compile_solver
-from casadi_rmpc.learning import author_support, box_sample_count, box_violation_tail, confidence_support, sample_box
+from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.montecarlo import rate, run_campaign
 from casadi_rmpc.experiments.seeds import seed_sequence, stream
+from casadi_rmpc.learning import author_support, box_sample_count, box_violation_tail, confidence_support, sample_box
 from casadi_rmpc.plants import Camera, CupBallPlant
 from casadi_rmpc.plants.cup_ball import CommandGain
 from casadi_rmpc.runtime import PlanController, run_loop
 from casadi_rmpc.sets import Box
 from casadi_rmpc.trajopt import MultipleShooting, TrajectoryOptimizer
-
 from casadi_rmpc.trajopt.problems import hover_guess, swingup_ocp, x_init
+
 from .s9_3_3_camera_noise_histogram import SIGMA
 
 SUMMARY = "§9.4.2: output-feedback tube MPC catches in MuJoCo, catch rate vs noise samples n (Fig. 9.4)"

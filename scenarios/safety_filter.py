@@ -34,11 +34,10 @@ from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc.experiments.montecarlo import guarantee_record
 from casadi_rmpc.experiments.seeds import stream
 from casadi_rmpc.formulations import safety_filter
-from casadi_rmpc.sets import maximal_positive_invariant
 from casadi_rmpc.formulations.problems import pendulum_sf
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import SafetyFilterController, simulate
-from casadi_rmpc.sets import grid_points
+from casadi_rmpc.sets import grid_points, maximal_positive_invariant
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.timing import stats_us
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from casadi_rmpc.experiments.claims import Claim
 from casadi_rmpc import plotting
+from casadi_rmpc.experiments.claims import Claim
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.sets import (
     disturbance_reachable_sets,
     is_robust_invariant,
@@ -14,8 +15,6 @@ from casadi_rmpc.sets import (
     maximal_robust_positive_invariant,
     minimal_rpi_outer,
 )
-
-from casadi_rmpc.formulations.problems import p2_25
 
 SUMMARY = "P-2.25 sets: mRPI outer approximation, maximal RPI X_N, shrinking-tube tightenings"
 CLAIMS = (

@@ -6,14 +6,14 @@ import scipy.linalg
 
 from casadi_rmpc.errors import DimensionError, InvalidArgumentError
 from casadi_rmpc.formulations import algorithm1, optimized_tightening_mpc, tightening_bounds
-from casadi_rmpc.plants import LinearPlant
+from casadi_rmpc.formulations.problems import K_CH4 as K
+from casadi_rmpc.formulations.problems import p2_54
 from casadi_rmpc.learning import consistent_disturbance
+from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import ShrinkingHorizonController, simulate
 from casadi_rmpc.sets import Box, convex_hull
 from casadi_rmpc.solvers import QPSolver, circle_directions, direction_roa
 from casadi_rmpc.solvers.qp import Solution
-from casadi_rmpc.formulations.problems import K_CH4 as K
-from casadi_rmpc.formulations.problems import p2_54
 
 PROB = p2_54()
 SYS = PROB.system

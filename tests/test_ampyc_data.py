@@ -22,8 +22,13 @@ def _same(sys_params, prob, W=True):
 def test_problem_data_equals_ampycs_params():
     from ampyc.params import RMPCParams, RMPCSMPCParams, SFParams, SMPCParams
 
-    from casadi_rmpc.formulations.problems import (PENDULUM_SMPC_NOISE_COV, pendulum_rmpc, pendulum_rmpc_smpc,
-                                                  pendulum_sf, pendulum_smpc)
+    from casadi_rmpc.formulations.problems import (
+        PENDULUM_SMPC_NOISE_COV,
+        pendulum_rmpc,
+        pendulum_rmpc_smpc,
+        pendulum_sf,
+        pendulum_smpc,
+    )
 
     _same(SFParams().sys, pendulum_sf(), W=False)  # ampyc's SF example has no W (ours is our choice)
     smpc = SMPCParams()

@@ -1,4 +1,4 @@
-"""QUALITY.md F7: each class of bad input raises a typed error that names the argument."""
+"""Each class of bad input raises a typed error that names the argument."""
 
 import numpy as np
 import pytest
@@ -212,8 +212,8 @@ def test_missing_extras_are_named_before_the_run(monkeypatch):
 
 def test_run_prints_the_claims_line_and_strict_fails_on_a_claim(tmp_path, capsys, monkeypatch):
     import casadi_rmpc.scenarios.sets_p2_25 as sc
-    from casadi_rmpc.experiments.claims import Claim
     from casadi_rmpc.cli import STRICT_EXIT, main
+    from casadi_rmpc.experiments.claims import Claim
 
     assert main(["run", "sets_p2_25", "--fast", "--out", str(tmp_path / "a"), "--strict"]) == 0
     out = capsys.readouterr().out

@@ -4,8 +4,8 @@ scenario declares claims whose paths and checks are well formed."""
 import pytest
 
 import casadi_rmpc.scenarios as scenarios
-from casadi_rmpc.experiments.claims import Claim, evaluate_claims, lookup
 from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.experiments.claims import Claim, evaluate_claims, lookup
 
 RESULTS = {"a": {"b": [1.0, {"c": True}]}, "ratio": 1.2, "n": 0, "alpha_0.05": {"x": False}, "nan": float("nan")}
 

@@ -1,4 +1,4 @@
-"""Code generation (QUALITY.md F5, F10): compiled and interpreted solvers agree, libraries are hashed."""
+"""Code generation: compiled and interpreted solvers agree, libraries are hashed."""
 
 import os
 import shutil
@@ -7,6 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from casadi_rmpc.algorithms.lrbf import LRBFMPC
 from casadi_rmpc.codegen import build, compile_casadi_solver, compile_solver, generate, load
 from casadi_rmpc.errors import ArtifactMismatchError, CodegenUnsupportedError
 from casadi_rmpc.formulations import (
@@ -17,10 +18,8 @@ from casadi_rmpc.formulations import (
     shrinking_tube_mpc,
     simple_robust_mpc,
 )
-from casadi_rmpc.algorithms.lrbf import LRBFController
+from casadi_rmpc.formulations.problems import K_CH4, p2_25, p2_54
 from casadi_rmpc.solvers import QPSolver
-from casadi_rmpc.formulations.problems import K_CH4
-from casadi_rmpc.formulations.problems import p2_25, p2_54
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -39,7 +38,7 @@ def declarations():
         "shrinking_tube": lambda: shrinking_tube_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
         "rigid_tube": lambda: rigid_tube_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
         "disturbance_feedback": lambda: disturbance_feedback_mpc(s, K, A.W, A.X, A.U, N=5, Q=A.Q, R=A.R),
-        "lrbf": lambda: LRBFController().declaration,
+        "lrbf": lambda: LRBFMPC().declaration,
     }
     for Nt in (1, 3):
         out[f"ch3_N{Nt}"] = lambda Nt=Nt: simple_robust_mpc(L.system, K_LPV, L.W, L.X, L.U, N=Nt, Q=L.Q, R=L.R).declarations[-1]
@@ -203,7 +202,7 @@ def test_lrbf_on_the_real_time_backend_applies_the_interpreted_inputs(workdir):
     runs = {}
     for name, factory in (("interpreted", lambda d: Recorder(QPSolver(d, fallback=None))),
                           ("warm", lambda d: Recorder(compile_solver(d, workdir, fallback=None)))):
-        solver = LRBFController(solver_factory=factory)
+        solver = LRBFMPC(solver_factory=factory)
         runs[name] = (run_iterations(solver, "lrbf", "uniform", 0.05, J=4, seed=2), solver)
     (ri, si), (rw, sw) = runs["interpreted"], runs["warm"]
     ui, uw = np.array(si.solver.u), np.array(sw.solver.u)

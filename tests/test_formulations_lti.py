@@ -12,13 +12,13 @@ from casadi_rmpc.formulations import (
     rigid_tube_mpc,
     shrinking_tube_mpc,
 )
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, simulate
+from casadi_rmpc.scenarios import ex2_2_duality_reformulation
 from casadi_rmpc.sets import grid_roa
 from casadi_rmpc.solvers import QPSolver, direction_roa
 from casadi_rmpc.solvers.roa import circle_directions
-from casadi_rmpc.scenarios import ex2_2_duality_reformulation
-from casadi_rmpc.formulations.problems import p2_25
 
 PROB = p2_25()
 K, P = PROB.system.lqr(PROB.Q, PROB.R)
@@ -118,7 +118,7 @@ def test_robust_constraints_hold_for_the_plan_at_every_vertex_sequence(solvers):
 
 @pytest.mark.parametrize("method", ["shrinking_tube", "rigid_tube", "disturbance_feedback"])
 def test_closed_loop_zero_violations_from_roa_vertices(method, solvers):
-    """QUALITY.md F1: from ROA vertices and interior points, three samplers, 0 violations, 100% feasible."""
+    """Closed-loop guarantees: from ROA vertices and interior points, three samplers, 0 violations, 100% feasible."""
     s = solvers[method]
     roa = grid_roa(lambda x: s.solve(x).success, PROB.X, 12)
     V = roa.hull.vertices

@@ -3,14 +3,17 @@ Algorithm 6 in closed loop. Set results are checked independently (LPs, sampling
 
 import numpy as np
 import pytest
-
-from casadi_rmpc.errors import InvalidArgumentError
-from casadi_rmpc.algorithms.icl import ICLController, run_algorithm6, validate
-from casadi_rmpc.learning.constraints import (IterationCertificate, SVMConstraintEstimate, convex_hull_estimate,
-                                              iterations_required)
-from casadi_rmpc.sets import Box, Polytope
-
 from independent import lp_support
+
+from casadi_rmpc.algorithms.icl import ICLMPC, run_algorithm6, validate
+from casadi_rmpc.errors import InvalidArgumentError
+from casadi_rmpc.learning.constraints import (
+    IterationCertificate,
+    SVMConstraintEstimate,
+    convex_hull_estimate,
+    iterations_required,
+)
+from casadi_rmpc.sets import Box, Polytope
 
 pytest.importorskip("sklearn")
 
@@ -86,7 +89,7 @@ def test_svm_fallbacks_never_give_an_empty_set():
 
 @pytest.fixture(scope="module")
 def ctrl():
-    return ICLController()
+    return ICLMPC()
 
 
 def test_terminal_set_8_3_is_robust_controllable(ctrl):
@@ -140,7 +143,7 @@ def _old_iteration(ctrl, ws):
 
 
 def test_iteration_on_run_loop_equals_the_old_loop(ctrl):
-    """ICLController.iteration on run_loop gives the old loop's states, inputs, cost and stop,
+    """ICLMPC.iteration on run_loop gives the old loop's states, inputs, cost and stop,
     with the true constraints and with an estimate that makes (8.2) infeasible on the way."""
     rng = np.random.default_rng(5)
     p = ctrl.problem

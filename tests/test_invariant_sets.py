@@ -1,8 +1,10 @@
-"""QUALITY.md F3 (golden sets with iteration counts) and invariance certificates (issue 2)."""
+"""Golden sets with iteration counts and invariance certificates (issue 2)."""
 
 import numpy as np
 import pytest
+from independent import lp_support
 
+from casadi_rmpc.formulations.problems import p2_25, p2_54
 from casadi_rmpc.sets import (
     Box,
     Polytope,
@@ -16,9 +18,6 @@ from casadi_rmpc.sets import (
     succ,
 )
 from casadi_rmpc.systems import LTISystem
-from casadi_rmpc.formulations.problems import p2_25, p2_54
-
-from independent import lp_support
 
 # Borrelli, Bemporad, Morari, "Predictive Control for Linear and Hybrid Systems" (2017),
 # Example 10.5: x+ = [[0.5, 0], [1, -0.5]] x, X = {|x|_inf <= 10}.

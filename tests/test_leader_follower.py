@@ -7,9 +7,9 @@ import pytest
 
 from casadi_rmpc.algorithms import leader_follower as lf
 from casadi_rmpc.errors import InvalidArgumentError
-from casadi_rmpc.trajopt.leader import leader_nmpc, obstacle_cost
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.systems.rod import RodParameters, follower_state, rod_transport, swap_roles
+from casadi_rmpc.trajopt.leader import leader_nmpc, obstacle_cost
 
 P = RodParameters()
 CFG = lf.Config()

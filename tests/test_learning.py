@@ -1,4 +1,4 @@
-"""Confidence supports (Ch. 7): QUALITY.md F9 coverage, bad input, and the E17 counterexample."""
+"""Confidence supports (Ch. 7): coverage, bad input, and the E17 counterexample."""
 
 import numpy as np
 import pytest

@@ -3,12 +3,11 @@ each checked independently (sampling the true d, LP containment, the policy's ow
 
 import numpy as np
 import pytest
+from independent import lp_support
 
+from casadi_rmpc.algorithms.lipschitz_ampc import LipschitzAMPC, LipschitzProblem
 from casadi_rmpc.errors import InconsistentDataError, InvalidArgumentError
 from casadi_rmpc.learning.lipschitz import LipschitzData, box_ellipse, point_qc_matrix, qc_matrix
-from casadi_rmpc.algorithms.lipschitz_ampc import LipschitzAMPC, LipschitzProblem
-
-from independent import lp_support
 
 pytest.importorskip("cvxpy")
 d_true = LipschitzProblem.d

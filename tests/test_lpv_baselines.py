@@ -5,11 +5,11 @@ import pytest
 
 from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.formulations import polytopic_tube_mpc, terminal_cost_matrix
-from casadi_rmpc.sets import Box, is_robust_invariant, maximal_robust_positive_invariant, minimal_rpi_lpv
-from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.formulations.problems import K_CH4 as K4
 from casadi_rmpc.formulations.problems import KZ_E09 as KZ
 from casadi_rmpc.formulations.problems import p2_54
+from casadi_rmpc.sets import Box, is_robust_invariant, maximal_robust_positive_invariant, minimal_rpi_lpv
+from casadi_rmpc.solvers import QPSolver
 
 PROB = p2_54()
 SYS = PROB.system

@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 from scipy.stats import binom
 
+from casadi_rmpc.algorithms.lrbf import LRBFMPC, LRBFJob, run_iterations
 from casadi_rmpc.errors import InvalidArgumentError
-from casadi_rmpc.algorithms.lrbf import LRBFController, LRBFTask, run_iterations
 from casadi_rmpc.experiments.montecarlo import run_campaign
 from casadi_rmpc.sets import Box, Polytope
 
 
 @pytest.fixture(scope="module")
 def solver():
-    return LRBFController()
+    return LRBFMPC()
 
 
 def test_terminal_template_is_exact_and_robust(solver, rng):
@@ -85,7 +85,7 @@ def test_campaign_backends_agree():
     """In-process, a 2-process pool and a 2-worker Dask LocalCluster on loopback give identical results."""
     from distributed import Client, LocalCluster
 
-    task = LRBFTask("lrbf", "uniform", 0.05, 3)
+    task = LRBFJob("lrbf", "uniform", 0.05, 3)
     seeds = [0, 1, 2, 3]
     ref = run_campaign(task, seeds, workers=1, progress=False)
     pool = run_campaign(task, seeds, workers=2, progress=False)

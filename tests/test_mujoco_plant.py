@@ -5,9 +5,11 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from casadi_rmpc.errors import InvalidArgumentError  # noqa: E402
+from casadi_rmpc.errors import (
+    InvalidArgumentError,  # noqa: E402
+    PlantError,  # noqa: E402
+)
 from casadi_rmpc.plants import MujocoPlant  # noqa: E402
-from casadi_rmpc.errors import PlantError  # noqa: E402
 from casadi_rmpc.plants.mujoco_plant import asset_path  # noqa: E402
 
 ASSET = asset_path("block_rail.xml")

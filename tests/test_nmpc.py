@@ -11,9 +11,21 @@ from casadi_rmpc.runtime import InputPlanFallback, NMPCController, Source, simul
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.systems import NonlinearSystem
-from casadi_rmpc.trajopt import (OCP, SEGWAY_TRANSCRIPTION, DirectCollocation, MultipleShooting, PointCost,
-                                 RTIScheme, RTISolver, SingleShooting,
-                                 TrajectoryOptimizer, cartpole_swingup_ocp, compile_rti, segway_ocp, transcribe)
+from casadi_rmpc.trajopt import (
+    OCP,
+    SEGWAY_TRANSCRIPTION,
+    DirectCollocation,
+    MultipleShooting,
+    PointCost,
+    RTIScheme,
+    RTISolver,
+    SingleShooting,
+    TrajectoryOptimizer,
+    cartpole_swingup_ocp,
+    compile_rti,
+    segway_ocp,
+    transcribe,
+)
 from casadi_rmpc.trajopt.rti import rti_harness
 
 X0 = np.array([np.deg2rad(20.0), 0.0])

@@ -4,16 +4,19 @@ the guarantee (9.17) in closed loop, bad input, and the catch in MuJoCo."""
 
 import numpy as np
 import pytest
+from independent import lp_support, vertex_support
 
 from casadi_rmpc.algorithms import kendama as kd
 from casadi_rmpc.errors import EmptySetError, InvalidArgumentError, UnstableSystemError
-from casadi_rmpc.formulations import (initial_estimate, output_feedback_tube_mpc, output_feedback_tube_sets,
-                                      stage_offsets)
+from casadi_rmpc.formulations import (
+    initial_estimate,
+    output_feedback_tube_mpc,
+    output_feedback_tube_sets,
+    stage_offsets,
+)
 from casadi_rmpc.runtime import LuenbergerObserver, OutputFeedbackTubeController, run_loop
 from casadi_rmpc.sets import Box, Polytope
 from casadi_rmpc.solvers import QPSolver
-
-from independent import lp_support, vertex_support
 
 SYS = kd.system()
 V = Box([-0.05, -0.05], [0.05, 0.05])

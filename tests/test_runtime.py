@@ -7,12 +7,12 @@ import pytest
 
 from casadi_rmpc.errors import InvalidArgumentError, PlantError
 from casadi_rmpc.formulations import shrinking_tube_mpc
+from casadi_rmpc.formulations.problems import p2_25
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, Source, Step, run_loop
 from casadi_rmpc.sets import Box
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.solvers.solution import Solution, Status
-from casadi_rmpc.formulations.problems import p2_25
 
 
 def RobustController(solver, K, U, shift=None):

@@ -7,19 +7,18 @@ own policy; the compiled backend against the interpreted solver.
 
 import numpy as np
 import pytest
+from independent import lp_support
 
+from casadi_rmpc.algorithms import set_membership_ampc as sm
 from casadi_rmpc.errors import EmptySetError, InvalidArgumentError, NonFiniteError
 from casadi_rmpc.formulations import offset_adaptive_mpc, offset_terminal_set
+from casadi_rmpc.formulations.problems import p6_7, p6_23
 from casadi_rmpc.learning import LPVParameterSet, OffsetParameterSet, lms_estimate, rate_bounds
 from casadi_rmpc.plants import OffsetPlant
 from casadi_rmpc.runtime import AdaptiveController, MPCController
+from casadi_rmpc.scenarios import _ch6
 from casadi_rmpc.sets import Box, Polytope
 from casadi_rmpc.solvers import QPSolver
-from casadi_rmpc.algorithms import set_membership_ampc as sm
-from casadi_rmpc.scenarios import _ch6
-from casadi_rmpc.formulations.problems import p6_23, p6_7
-
-from independent import lp_support
 
 
 @pytest.fixture(scope="module")

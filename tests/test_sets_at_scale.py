@@ -7,22 +7,29 @@ import time
 
 import numpy as np
 import pytest
+from independent import lp_support
 
 from casadi_rmpc.errors import CodegenUnsupportedError, ComputationTooLargeError, UnstableSystemError
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc
 from casadi_rmpc.formulations.problems import chain_of_masses_problem, p2_25, quadrotor_hover_problem
 from casadi_rmpc.plants import LinearPlant
-from casadi_rmpc.sets import (Box, Polytope, disturbance_reachable_sets, disturbance_support, is_robust_invariant,
-                              maximal_positive_invariant, maximal_robust_positive_invariant, minimal_rpi_outer,
-                              rpi_in_template)
+from casadi_rmpc.sets import (
+    Box,
+    Polytope,
+    disturbance_reachable_sets,
+    disturbance_support,
+    is_robust_invariant,
+    maximal_positive_invariant,
+    maximal_robust_positive_invariant,
+    minimal_rpi_outer,
+    rpi_in_template,
+)
 from casadi_rmpc.sets import invariant as inv
 from casadi_rmpc.sets._backend import v_to_h
 from casadi_rmpc.sets._lp import PolyhedronLP
 from casadi_rmpc.sets._redundancy import irredundant_rows
 from casadi_rmpc.solvers import QPSolver, choose_plugin
 from casadi_rmpc.systems import LTISystem
-
-from independent import lp_support
 
 
 def _random_polytope(rng, n, m):

@@ -1,12 +1,11 @@
-"""QUALITY.md F2: properties of the set algebra on random polytopes in dimensions 1-4."""
+"""Properties of the set algebra on random polytopes in dimensions 1-4."""
 
 import numpy as np
 import pytest
+from independent import lp_support, vertex_support
 
 from casadi_rmpc.errors import EmptySetError, UnboundedSetError
 from casadi_rmpc.sets import Box, Polytope, convex_hull
-
-from independent import lp_support, vertex_support
 
 CASES_PER_DIM = 60  # 240 random polytopes (and as many second operands) per property
 

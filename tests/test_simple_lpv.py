@@ -5,11 +5,11 @@ import pytest
 
 from casadi_rmpc.errors import InvalidArgumentError
 from casadi_rmpc.formulations import net_additive_bound, simple_robust_mpc, terminal_cost_matrix
+from casadi_rmpc.formulations.problems import K_CH3 as K
+from casadi_rmpc.formulations.problems import p2_25, p2_54
 from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, simulate
 from casadi_rmpc.sets import grid_roa
-from casadi_rmpc.formulations.problems import K_CH3 as K
-from casadi_rmpc.formulations.problems import p2_25, p2_54
 from casadi_rmpc.solvers import QPSolver, SolverBank
 
 PROB = p2_54()

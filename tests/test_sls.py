@@ -10,13 +10,13 @@ pytest.importorskip("cvxpy")
 import cvxpy as cp  # noqa: E402
 
 from casadi_rmpc.errors import InvalidArgumentError  # noqa: E402
+from casadi_rmpc.formulations.problems import p2_54  # noqa: E402
 from casadi_rmpc.formulations.sls import fir_hinf_lmi, sls_constrained_lqr, small_gain_bound  # noqa: E402
 from casadi_rmpc.plants import LinearPlant  # noqa: E402
 from casadi_rmpc.runtime import SLSController, simulate  # noqa: E402
 from casadi_rmpc.sets import grid_points  # noqa: E402
 from casadi_rmpc.solvers.lmi import SLSConstrainedLQR  # noqa: E402
 from casadi_rmpc.solvers.sdp import solve_sdp  # noqa: E402
-from casadi_rmpc.formulations.problems import p2_54  # noqa: E402
 
 
 def hinf_by_frequency(G) -> float:

@@ -8,7 +8,8 @@ from scipy.stats import norm
 from casadi_rmpc.errors import InconsistentDataError, InvalidArgumentError
 from casadi_rmpc.experiments.montecarlo import clustered_interval, wilson_interval
 from casadi_rmpc.formulations import stochastic_mpc
-from casadi_rmpc.formulations.problems import PENDULUM_SMPC_NOISE_COV as COV, pendulum_smpc
+from casadi_rmpc.formulations.problems import PENDULUM_SMPC_NOISE_COV as COV
+from casadi_rmpc.formulations.problems import pendulum_smpc
 from casadi_rmpc.plants import MapPlant
 from casadi_rmpc.runtime import StochasticMPCController, run_loop
 from casadi_rmpc.sets import error_covariances, noise_covariance, prs_quantile, prs_tightening

@@ -12,6 +12,7 @@ import pytest
 
 import casadi_rmpc
 from casadi_rmpc import errors
+from casadi_rmpc._optional import EXTRA_MODULES
 
 ROOT = Path(casadi_rmpc.__file__).parent
 
@@ -24,7 +25,8 @@ LAYERS = [
     {"learning"},
     {"formulations"},
     {"solvers"},
-    {"codegen", "trajopt"},  # trajopt declares with formulations and solves with solvers
+    {"codegen"},  # C from declarations; what it accepts from above are protocols (codegen.protocols)
+    {"trajopt"},  # declares with formulations, solves with solvers, compiles and exports with codegen
     {"runtime"},
     {"plants"},
     {"experiments"},  # campaigns, run folders, claims, the runner and the report
@@ -50,9 +52,16 @@ def _package_modules():
 
 
 def _imports(module: str, path: Path):
+    """Every import of a casadi_rmpc module in ``path``, lazy ones included; those under
+    ``if TYPE_CHECKING:`` (annotations only, never run) are not imports."""
     tree = ast.parse(path.read_text())
     package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                   and getattr(block.test, "id", getattr(block.test, "attr", "")) == "TYPE_CHECKING"
+                   for n in ast.walk(block)}
     for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             for a in node.names:
                 if a.name.startswith("casadi_rmpc"):
@@ -147,7 +156,11 @@ def _public_objects():
             continue
         try:
             mod = importlib.import_module(info.name)
-        except ImportError as exc:  # an optional extra that is not installed
+        except ImportError as exc:
+            # only an optional extra that is not installed skips; any other ImportError (a broken
+            # import in our own code) fails
+            if exc.name not in set(EXTRA_MODULES.values()) | {"ampyc", "rockit", "do_mpc"}:
+                raise
             pytest.skip(f"{info.name}: {exc}")
         for name in getattr(mod, "__all__", []):
             obj = getattr(mod, name, None)
@@ -201,3 +214,53 @@ def test_every_benchmark_module_imports():
 
     for mod in pkgutil.iter_modules(benchmarks.__path__):
         importlib.import_module(f"casadi_rmpc.benchmarks.{mod.name}")
+
+
+def test_every_scenario_module_imports():
+    """The registry names a module per scenario; each must import (the CLI loads them on demand)."""
+    from casadi_rmpc.scenarios import REGISTRY, load
+
+    for sid in REGISTRY:
+        load(sid)
+
+
+def test_bench_runs_one_small_benchmark_from_the_command(tmp_path):
+    """`casadi-rmpc bench --fast --only sets`: the shipped command works end to end (it once died on
+    an ImportError no test saw); an unknown name is refused with the known ones."""
+    import json
+
+    from casadi_rmpc.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--fast", "--only", "sets", "--out", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["fast"] is True and "sets" in report and "machine" in report
+    assert main(["bench", "--fast", "--only", "no_such", "--out", str(out)]) == 2
+
+
+def test_no_import_cycles():
+    """No module reaches itself through imports, lazy ones inside functions included (a package's
+    ``__init__`` counts as the package: a submodule that imports its own package back is a cycle)."""
+    modules = dict(_package_modules())
+
+    def resolve(target):
+        while target and target not in modules:  # a name inside a module: the module (or package)
+            target = target.rpartition(".")[0]
+        return target or None
+
+    graph = {m: {t for t in (resolve(t) for t, _ in _imports(m, p)) if t and t != m} for m, p in modules.items()}
+    cycles, state = [], {}
+
+    def visit(m, stack):
+        state[m] = "open"
+        for t in sorted(graph[m]):
+            if state.get(t) == "open":
+                cycles.append(" -> ".join(stack[stack.index(t):] + [t]))
+            elif t not in state:
+                visit(t, stack + [t])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from casadi_rmpc.errors import DimensionError
+from casadi_rmpc.formulations.problems import p2_54
 from casadi_rmpc.sets import Box
 from casadi_rmpc.systems import LPVSystem, LTISystem, dlqr
-from casadi_rmpc.formulations.problems import p2_54
 
 
 def test_lqr_of_p2_25_is_stabilizing_and_solves_the_riccati_equation():
@@ -20,7 +20,7 @@ def test_lqr_of_p2_25_is_stabilizing_and_solves_the_riccati_equation():
 def test_lpv_vertex_form_enumerates_all_pairs():
     sys_ = p2_54().system
     assert len(sys_.vertex_pairs) == 16
-    # the true (A, B) of SCENARIOS.md P-2.54 sits at a vertex
+    # the true (A, B) of (2.54) sits at a vertex
     A_true, B_true = np.array([[1, 0.05], [0, 1]]), np.array([[0], [1.1]])
     assert any(np.allclose(A, A_true) and np.allclose(B, B_true) for A, B in sys_.vertex_pairs)
 

@@ -38,8 +38,9 @@ from ..plants import LinearPlant
 from ..runtime import MPCController, run_loop
 from ..sets import Polytope, TerminalTemplate
 from ..solvers import QPSolver
+from ..solvers.protocol import prepare_fallback
 
-__all__ = ["ICLProblem", "ICLController", "ICLRun", "IterationResult", "ICLValidationTask", "run_algorithm6", "validate",
+__all__ = ["ICLProblem", "ICLMPC", "ICLRun", "IterationResult", "ICLValidationJob", "run_algorithm6", "validate",
            "warm_start_data", "BETA", "WARM_STARTS"]
 
 #: β of Prop. 8.1 (open in the text; the author's code uses 1e-7)
@@ -59,7 +60,7 @@ class IterationResult:
     stopped: str = ""
 
 
-class ICLController:
+class ICLMPC:
     """(8.2)-(8.4) for a given state-constraint estimate; rebuilt only when the estimate changes."""
 
     def __init__(self, problem: ICLProblem = ICLProblem(), plugin: str = "daqp", solver_factory=None):
@@ -101,8 +102,7 @@ class ICLController:
                                              P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref),
                                              verify_terminal_set=False)
                 solver = self.solver_factory(d)
-                if callable(getattr(solver, "prepare_fallback", None)):
-                    solver.prepare_fallback()
+                prepare_fallback(solver)
                 self._cache[key] = (X_hat, solver)
                 self.rebuilds += 1
             if len(self._cache) > 32:
@@ -169,7 +169,7 @@ def _disturbances(problem: ICLProblem, seed, j: int) -> np.ndarray:
 WARM_STARTS = ("uniform_states", "random_input_trajectories")
 
 
-def warm_start_data(ctrl: ICLController, rng, kind: str = "uniform_states", count: int = 40):
+def warm_start_data(ctrl: ICLMPC, rng, kind: str = "uniform_states", count: int = 40):
     """Labelled data before iteration 1 (§8.5.1: "exciting the system with random inputs ... two
     trajectories"). ``"random_input_trajectories"``: ``count`` trajectories of T steps from x_S
     under u uniform in U (with ``|u| <= 30`` they leave the known box within a few steps);
@@ -193,7 +193,7 @@ def warm_start_data(ctrl: ICLController, rng, kind: str = "uniform_states", coun
     return X, ctrl.true.contains(X, tol=1e-9)
 
 
-def run_algorithm6(ctrl: ICLController, epsilon: float, seed: int, beta: float = BETA, max_iterations: int = 200,
+def run_algorithm6(ctrl: ICLMPC, epsilon: float, seed: int, beta: float = BETA, max_iterations: int = 200,
                    n_test: int = 1000, svm_options: dict | None = None, warm_start: str = "uniform_states",
                    warm_count: int = 40) -> ICLRun:
     """Algorithm 6 for one ε (0 for the convex-hull estimate). ``seed`` is an int or a list of
@@ -246,7 +246,7 @@ def run_algorithm6(ctrl: ICLController, epsilon: float, seed: int, beta: float =
     return run
 
 
-def validate(ctrl: ICLController, X_hat: Polytope, trials: int, seed) -> dict:
+def validate(ctrl: ICLMPC, X_hat: Polytope, trials: int, seed) -> dict:
     """§8.5.1-8.5.2: ``trials`` offline iterations with X̂ fixed, disturbance sequence m seeded by
     (seed, 999, m), identical across estimates: the fraction that violates the true constraints
     (ε̂) and the average closed-loop cost."""
@@ -262,8 +262,8 @@ def validate(ctrl: ICLController, X_hat: Polytope, trials: int, seed) -> dict:
 
 
 @dataclass(frozen=True)
-class ICLValidationTask:
-    """A picklable campaign task: ``task(m)`` runs validation iteration m with the estimate
+class ICLValidationJob:
+    """A picklable campaign job: ``job(m)`` runs validation iteration m with the estimate
     {A x <= b} (one interpreted controller per process), for ``montecarlo.run_campaign``."""
 
     A: tuple
@@ -274,7 +274,7 @@ class ICLValidationTask:
     def __call__(self, m: int) -> dict:
         cache = worker_cache("icl", self.problem)
         if "controller" not in cache:
-            cache["controller"] = ICLController(self.problem)
+            cache["controller"] = ICLMPC(self.problem)
         ctrl = cache["controller"]
         ctrl.use_scaled(Polytope(np.array(self.A), np.array(self.b)))
         res = ctrl.iteration(_disturbances(self.problem, [self.seed, 999], m))

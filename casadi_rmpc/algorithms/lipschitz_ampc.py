@@ -33,6 +33,7 @@ from ..plants import MapPlant
 from ..runtime import Source, Step, run_loop
 from ..sets import Box, Polytope, maximal_robust_positive_invariant
 from ..solvers import QPSolver
+from ..solvers.protocol import prepare_fallback
 from ..solvers.sdp import solve_sdp
 from ..solvers.solution import Status
 from ..systems import LTISystem
@@ -161,8 +162,7 @@ class LipschitzAMPC:
         d = lipschitz_adaptive_mpc(self.system, self.K, self.X, self.U, N=p.N, Q=self.Qm, R=self.Rm, P=self.P,
                                    terminal_set=XN)
         self.solver = self.solver_factory(d)
-        if callable(getattr(self.solver, "prepare_fallback", None)):
-            self.solver.prepare_fallback()
+        prepare_fallback(self.solver)
         self.rebuilds += 1
         self.terminal_history.append({"samples": len(self.data), "area": XN.volume()})
         return True

@@ -33,13 +33,14 @@ from ..plants import LinearPlant
 from ..runtime import MPCController, run_loop
 from ..sets import Box, Polytope, TerminalTemplate
 from ..solvers import QPSolver
+from ..solvers.protocol import prepare_fallback
 
-__all__ = ["LRBFProblem", "LRBFController", "LRBFIteration", "LRBFTask", "run_iterations", "cached_solver", "METHODS"]
+__all__ = ["LRBFProblem", "LRBFMPC", "LRBFIteration", "LRBFJob", "run_iterations", "cached_solver", "METHODS"]
 
 METHODS = ("lrbf", "hull", "true")
 
 
-class LRBFController:
+class LRBFMPC:
     """The MPC (7.4) of a problem, declared once; Ŵ^j and (7.5) are passed as parameters."""
 
     SCALES = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
@@ -73,8 +74,7 @@ class LRBFController:
             self.system, self.K, self.W_true, self.X, self.U, N=p.N, Q=self.Qm, R=self.Rm,
             P=self.P, terminal_set=XN, x_ref=np.array(p.x_ref), verify_terminal_set=False)
         self.solver = self.solver_factory(self.declaration)
-        if callable(getattr(self.solver, "prepare_fallback", None)):
-            self.solver.prepare_fallback()  # built with the declaration, not inside an iteration
+        prepare_fallback(self.solver)  # built with the declaration, not inside an iteration
         self.builds += 1
 
     def parameters(self, W_hat: Polytope) -> dict:
@@ -131,7 +131,7 @@ def draw_disturbances(family: str, shape, rng, w_lim: float = 3.0) -> np.ndarray
     raise InvalidArgumentError(f"family {family!r} unknown; valid: uniform, truncated_normal")
 
 
-def run_iterations(solver: LRBFController, method: str, family: str, alpha: float, J: int, seed: int) -> LRBFRun:
+def run_iterations(solver: LRBFMPC, method: str, family: str, alpha: float, J: int, seed: int) -> LRBFRun:
     """Algorithm 5 for ``method`` = "lrbf", or the baselines "hull" (Ŵ^j = C^hull(w^{1:j-1})) and
     "true" (Ŵ^j = W, giving V*). The disturbances of iteration j are drawn from
     ``stream(seed, j)`` (``experiments.seeds``), so every method sees the same realizations.
@@ -208,7 +208,7 @@ class LRBFIteration:
         return result.outcome.cost is not None
 
 
-def _one_iteration(solver: LRBFController, W_ctrl: Polytope, W_exact: Polytope, ws: np.ndarray, j: int):
+def _one_iteration(solver: LRBFMPC, W_ctrl: Polytope, W_exact: Polytope, ws: np.ndarray, j: int):
     p = solver.problem
     x_S = np.array(p.x_S, float)
     params = solver.parameters(W_ctrl)
@@ -226,17 +226,17 @@ def _one_iteration(solver: LRBFController, W_ctrl: Polytope, W_exact: Polytope, 
     return run_loop(MPCController(solver.solver, **params), plant, p.T, x0=x_S, task=task).outcome
 
 
-def cached_solver(problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp") -> LRBFController:
-    """One LRBFController per process and problem: campaign workers build the QP once, not per run."""
+def cached_solver(problem: LRBFProblem = LRBFProblem(), plugin: str = "daqp") -> LRBFMPC:
+    """One LRBFMPC per process and problem: campaign workers build the QP once, not per run."""
     cache = worker_cache("lrbf", problem, plugin)
     if "solver" not in cache:
-        cache["solver"] = LRBFController(problem, plugin)
+        cache["solver"] = LRBFMPC(problem, plugin)
     return cache["solver"]
 
 
 @dataclass(frozen=True)
-class LRBFTask:
-    """A picklable campaign task: ``task(m)`` runs J iterations of one method as run m of the
+class LRBFJob:
+    """A picklable campaign job: ``job(m)`` runs J iterations of one method as run m of the
     campaign seeded by ``seed`` (its streams are children of (seed, m))."""
 
     method: str

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import EmptySetError
 from ..experiments.seeds import seed_sequence
 from ..formulations import offset_adaptive_mpc, offset_terminal_set, simple_robust_mpc
-from ..formulations.problems import p6_23, p6_7
+from ..formulations.problems import p6_7, p6_23
 from ..formulations.simple_lpv import net_additive_bound_of, vertex_vector
 from ..learning import LPVParameterSet, OffsetParameterSet
 from ..plants import LinearPlant, OffsetPlant

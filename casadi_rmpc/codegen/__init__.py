@@ -19,19 +19,28 @@
 ``export(what, dir)`` writes a self-contained C99 folder of a controller: a QP or a bank of them
 (DAQP's own sources, static memory, the parameter packing, selection and certificate in C, an
 example, Makefile and CMake), Ch. 6's learner with it, or a nonlinear MPC's real-time iteration
-(``export_rti``); ``verify_export`` builds it with only a C compiler and checks it.
+(``trajopt.export_rti``, through ``SelfExporting``); ``verify_export`` builds it with only a C compiler and checks it.
 
-Library names carry a hash of the declaration, the plugin and its options (QUALITY.md F10); an
+Library names carry a hash of the declaration, the plugin and its options; an
 unchanged declaration is not rebuilt, and loading a library built for another declaration raises
 ``ArtifactMismatchError``. Nothing is unpickled: the hash is a C string compiled into the library.
 """
 
-from .compile import (CODEGEN_PLUGINS, NLP_CODEGEN_PLUGINS, CompiledNLPSolver, CompiledSolver, GeneratedSources,
-                      build, compile_casadi_solver, generate, load)
+from .compile import (
+                      CODEGEN_PLUGINS,
+                      NLP_CODEGEN_PLUGINS,
+                      CompiledNLPSolver,
+                      CompiledSolver,
+                      GeneratedSources,
+                      build,
+                      compile_casadi_solver,
+                      generate,
+                      load,
+)
 from .export import cortex_m4_sizes, export, verify_export
-from .export_rti import export_rti
+from .protocols import BankController, SelfExporting
 from .warm import WarmDaqpSolver, compile_bank, compile_solver, compile_warm_solver
 
 __all__ = ["compile_solver", "compile_bank", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
            "CompiledNLPSolver", "GeneratedSources", "CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "WarmDaqpSolver",
-           "compile_warm_solver", "export", "export_rti", "verify_export", "cortex_m4_sizes"]
+           "compile_warm_solver", "export", "SelfExporting", "BankController", "verify_export", "cortex_m4_sizes"]

@@ -20,8 +20,16 @@ from .._validate import as_vector, writable_folder
 from ..errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
 from ..formulations.declaration import Declaration, ProblemKind
 from ..solvers.nlp import nlp_options
-from ..solvers.qp import (NEEDS_DEFINITE, PLUGINS, PackedSolver, Solution, Status, _affine_outputs, definite_cost,
-                          plugin_options)
+from ..solvers.qp import (
+    NEEDS_DEFINITE,
+    PLUGINS,
+    PackedSolver,
+    Solution,
+    Status,
+    _affine_outputs,
+    definite_cost,
+    plugin_options,
+)
 
 __all__ = ["CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "GeneratedSources", "CompiledSolver", "CompiledNLPSolver",
            "generate", "build", "load", "compile_casadi_solver", "library_hash", "library_is_intact",

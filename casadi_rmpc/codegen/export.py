@@ -57,6 +57,7 @@ from . import _export_c as C
 from ._folder import claim_folder, replace_folder
 from .compile import library_hash
 from .daqp_sources import DAQP_VERSION, daqp_sources
+from .protocols import BankController, SelfExporting
 from .warm import warm_source
 
 __all__ = ["export", "export_members", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS"]
@@ -65,7 +66,7 @@ __all__ = ["export", "export_members", "verify_export", "cortex_m4_sizes", "EXPO
 EXPORT_LAYOUT = "static-v2"
 EXPORT_BACKENDS = ("daqp", "qrqp")
 _QRQP = {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}
-_PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
+PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
            "   gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
            "#if defined(__GNUC__) || defined(__clang__)\n#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n")
 
@@ -73,11 +74,10 @@ _PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters th
 def export_members(what):
     """(declarations, labels, rule) of what is exported; typed errors before anything is written."""
     from ..solvers.bank import SolverBank
-    from ..trajopt.rti import RTIScheme
 
-    if isinstance(what, RTIScheme):
-        return [what.declaration], [1], "rti"
-    if _is_controller(what):  # Algorithm 1's controller: its solvers' declarations, N_t = 1..N
+    if isinstance(what, SelfExporting):  # e.g. an RTIScheme: it writes its own folder
+        return [what.declaration], [1], "self"
+    if isinstance(what, BankController):  # Algorithm 1's controller: its solvers' declarations, N_t = 1..N
         return _checked_members([s.declaration for s in what.solvers], list(range(1, len(what.solvers) + 1)),
                                 "shrinking")
     if isinstance(what, SolverBank):
@@ -158,16 +158,12 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     ``states`` are then episodes (a list of measurement sequences), replayed in order.
 
     An ``RTIScheme`` (a nonlinear MPC) exports its real-time iteration instead
-    (``codegen.export_rti``; ``records``: ``RTISolver.record``'s samples for its example, or
+    (``trajopt.export_rti``; ``records``: ``RTISolver.record``'s samples for its example, or
     recorded from ``states`` when none are given). A folder that holds the
     export of another declaration is refused (``ArtifactMismatchError``) unless ``force``; a folder
     the library did not write is never replaced (``codegen._folder``)."""
-    from ..trajopt.rti import RTIScheme
-
-    if isinstance(what, RTIScheme):  # a nonlinear MPC: its real-time iteration (codegen.export_rti)
-        from .export_rti import export_rti
-
-        return export_rti(what, out_dir, name, records, force=force, states=states)
+    if isinstance(what, SelfExporting):  # a nonlinear MPC: its real-time iteration (trajopt.export_rti)
+        return what.export_folder(out_dir, name, records=records, force=force, states=states)
     if backend not in EXPORT_BACKENDS:
         raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
     decls, labels, rule = export_members(what)
@@ -177,9 +173,9 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     if backend == "qrqp" and len(decls) > 1:
         raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
     if rule == "shrinking":
-        ctl = what if _is_controller(what) else reference
+        ctl = what if isinstance(what, BankController) else reference
         rec = getattr(getattr(ctl, "reconstruction", None), "declaration", None)
-        if not _is_controller(ctl) or not isinstance(rec, Declaration):
+        if not isinstance(ctl, BankController) or not isinstance(rec, Declaration):
             raise InvalidArgumentError(
                 "Algorithm 1 exports as its controller: ShrinkingHorizonController(solvers, system, W, "
                 "reconstruction=a solver of formulations.disturbance_reconstruction(system, W)), whose least-norm "
@@ -287,7 +283,7 @@ def _generate(functions, c_file: Path, config: str) -> None:
         cg.generate()
     finally:
         os.chdir(cwd)
-    c_file.write_text(_PRAGMA + f'#include "{config}"\n' + c_file.read_text())
+    c_file.write_text(PRAGMA + f'#include "{config}"\n' + c_file.read_text())
 
 
 def _write_reconstruction(plan, folder: Path, digest: str) -> list:
@@ -356,7 +352,7 @@ def _write_daqp(plan, folder: Path, sources) -> list:
         lines = text.splitlines(keepends=True)
         last = max((i for i, ln in enumerate(lines) if ln.lstrip().startswith("#include")), default=-1)
         lines.insert(last + 1, '#include "rmpc_memory.h"\n')
-        (target / fname).write_text(_PRAGMA + '#include "rmpc_names.h"\n' + "".join(lines))
+        (target / fname).write_text(PRAGMA + '#include "rmpc_names.h"\n' + "".join(lines))
     C.write(target, {"rmpc_names.h": C.daqp_names_header(plan, _daqp_symbols(texts.values())),
                      "rmpc_memory.h": C.daqp_memory_header(plan)})
     C.write(folder, {f"{plan.name}_arena.c": C.arena_source(plan)})
@@ -383,14 +379,8 @@ def _reference(plan, build_dir: Path, interpreted: bool = False):
     return SolverBank([make(m.declaration) for m in plan.members], [m.label for m in plan.members])
 
 
-def _is_controller(ref) -> bool:
-    """A receding-horizon controller (Algorithm 1's ``ShrinkingHorizonController``): called per
-    measurement, returns Steps, keeps its own state."""
-    return callable(ref) and hasattr(ref, "horizon") and hasattr(ref, "reset") and hasattr(ref, "solvers")
-
-
 def _record(ref, xs, labels, nu, params=None, starts=frozenset({0})):
-    if _is_controller(ref):  # sequences: the controller's own steps
+    if isinstance(ref, BankController):  # sequences: the controller's own steps
         steps = []
         for i, x in enumerate(xs):
             if i in starts:  # a new episode: as <name>_reset() in C, the working sets too

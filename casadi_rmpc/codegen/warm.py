@@ -41,7 +41,16 @@ import casadi as ca
 import numpy as np
 
 from ..errors import BackendError, CodegenUnsupportedError, InvalidArgumentError, NotAQPError
-from ..solvers.qp import DAQP_PRIMAL_TOL, DENSE_MAX_ENTRIES, PackedSolver, Solution, Status, _affine_outputs, definite_cost, is_large_qp
+from ..solvers.qp import (
+    DAQP_PRIMAL_TOL,
+    DENSE_MAX_ENTRIES,
+    PackedSolver,
+    Solution,
+    Status,
+    _affine_outputs,
+    definite_cost,
+    is_large_qp,
+)
 from .compile import GeneratedSources, build, check_library_hash, library_hash, output_folder
 
 __all__ = ["extract_qp", "matrix_parameters", "generate_warm", "warm_source", "WarmDaqpSolver", "compile_warm_solver",

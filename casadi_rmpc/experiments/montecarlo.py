@@ -1,6 +1,6 @@
 """Monte-Carlo campaigns of independent closed-loop runs.
 
-``run_campaign(task, seeds)`` runs ``task(seed)`` for every seed on a local process pool (default),
+``run_campaign(job, seeds)`` runs ``job(seed)`` for every seed on a local process pool (default),
 in this process (``workers=1``), or on a Dask distributed cluster (``scheduler="tcp://host:port"``
 or a ``distributed.Client``). A run is a pure function of its seed, so the results are identical
 whichever backend is used. A run that raises is reported with its seed and traceback — never
@@ -35,32 +35,32 @@ class CampaignResult:
         return [self.results[s] for s in self.seeds if s in self.results]
 
 
-#: True in a pool worker while it runs a task (its SIGTERM handler unwinds the task, or exits when idle)
+#: True in a pool worker while it runs a job (its SIGTERM handler unwinds the job, or exits when idle)
 _IN_TASK = False
 
-#: what campaign tasks build once per process (see ``worker_cache``); the package's only
+#: what campaign jobs build once per process (see ``worker_cache``); the package's only
 #: module-level cache (tests/test_structure.py checks that)
 _PROCESS_CACHE: dict = {}
 
 
 def worker_cache(*key) -> dict:
-    """A dict that lives as long as this process, one per ``key``: a picklable campaign task
-    keeps in it what it builds once per worker (a solver, a plant, a design) instead of per task.
-    The key must hold everything the cached objects depend on (the task's own fields)."""
+    """A dict that lives as long as this process, one per ``key``: a picklable campaign job
+    keeps in it what it builds once per worker (a solver, a plant, a design) instead of per job.
+    The key must hold everything the cached objects depend on (the job's own fields)."""
     return _PROCESS_CACHE.setdefault(key, {})
 
 
 class _Safe:
     """Picklable wrapper: returns ("ok", value) or ("error", traceback) so no backend loses a failure."""
 
-    def __init__(self, task):
-        self.task = task
+    def __init__(self, job):
+        self.job = job
 
     def __call__(self, seed):
         global _IN_TASK
         _IN_TASK = True
         try:
-            return seed, "ok", self.task(seed)
+            return seed, "ok", self.job(seed)
         except Exception:  # noqa: BLE001 - reported to the caller with the seed
             return seed, "error", traceback.format_exc()
         finally:
@@ -70,43 +70,41 @@ class _Safe:
 def _bar(total: int, desc: str, enabled: bool):
     if not enabled:
         return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return None
+    from tqdm import tqdm  # a core dependency
+
     return tqdm(total=total, desc=desc, mininterval=1.0, leave=False)
 
 
 def _worker_signals() -> None:
     """A pool worker ignores Ctrl-C (the parent gets it and decides) and turns SIGTERM, which the
-    parent sends on an interrupt, into KeyboardInterrupt, so the task unwinds: a run folder is
+    parent sends on an interrupt, into KeyboardInterrupt, so the job unwinds: a run folder is
     marked interrupted, a child process group is stopped."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def interrupted(signum, frame):
-        if not _IN_TASK:  # idle between tasks: nothing to unwind, leave without a traceback
+        if not _IN_TASK:  # idle between jobs: nothing to unwind, leave without a traceback
             os._exit(128 + signum)
         raise KeyboardInterrupt(signum)
 
     signal.signal(signal.SIGTERM, interrupted)
 
 
-def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progress: bool = True,
+def run_campaign(job, seeds, workers: int | None = None, scheduler=None, progress: bool = True,
                  desc: str = "campaign") -> CampaignResult:
-    """Run ``task(seed)`` for each seed; see the module docstring for the backends.
+    """Run ``job(seed)`` for each seed; see the module docstring for the backends.
 
-    A seed here is a run's key (an int or a tuple such as (case, roll-out)); the task derives
+    A seed here is a run's key (an int or a tuple such as (case, roll-out)); the job derives
     its random streams from its own base seed and this key by ``experiments.seeds.stream``.
 
-    ``task`` must be picklable (a module-level function or an instance of a module-level class)
+    ``job`` must be picklable (a module-level function or an instance of a module-level class)
     for the process-pool and Dask backends.
     """
     seeds = list(seeds)
     if len(set(seeds)) != len(seeds):
         raise InvalidArgumentError("seeds must be distinct")
-    safe = _Safe(task)
+    safe = _Safe(job)
     out = CampaignResult(seeds)
     bar = _bar(len(seeds), desc, progress and len(seeds) > 1)
 
@@ -118,7 +116,8 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
 
     if scheduler is not None:
         out.backend = "dask"
-        from distributed import Client, as_completed as dask_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
 
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
         try:
@@ -140,7 +139,7 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
             # forever in its first BLAS call (seen here: both workers at 100% CPU, no progress).
             ctx = multiprocessing.get_context("spawn")
             # workers ignore Ctrl-C: the parent gets it, cancels what has not started, stops what
-            # runs (SIGTERM: the task unwinds as interrupted) and says so once
+            # runs (SIGTERM: the job unwinds as interrupted) and says so once
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_signals) as pool:
                 futures = [pool.submit(safe, s) for s in seeds]
                 try:
@@ -155,7 +154,7 @@ def run_campaign(task, seeds, workers: int | None = None, scheduler=None, progre
 
 
 def _stop_workers(pool, grace_s: float = 10.0) -> None:
-    """Cancel the pending tasks and stop the running ones (SIGTERM, then SIGKILL after ``grace_s``)."""
+    """Cancel the pending jobs and stop the running ones (SIGTERM, then SIGKILL after ``grace_s``)."""
     procs = list(getattr(pool, "_processes", {}).values())  # the executor keeps no public handle
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in procs:
@@ -169,7 +168,7 @@ def _stop_workers(pool, grace_s: float = 10.0) -> None:
 
 @dataclass
 class ClosedLoopTally:
-    """Counts over closed-loop runs (QUALITY.md F1): runs, steps, untightened state and input
+    """Counts over closed-loop runs: runs, steps, untightened state and input
     violations, steps without a certified input, and steps decided by a backup policy.
 
     ``add(result, X, U, steps)`` counts one LoopResult of a run that was asked for ``steps``
@@ -199,7 +198,7 @@ class ClosedLoopTally:
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (95 % for the default z; QUALITY.md F12)."""
+    """The Wilson score interval of a binomial proportion (95 % for the default z)."""
     if trials <= 0:
         return (0.0, 1.0)
     p = successes / trials

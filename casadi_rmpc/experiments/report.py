@@ -25,13 +25,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
-from ..errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
 from .._optional import check_extras
+from ..errors import InvalidArgumentError, RunFolderError, ScenarioFailedError, UnknownScenarioError
 from . import runner
 from .claims import evaluate_claims
 from .outputs import check_writable, now_iso, write_json
 
-__all__ = ["ScenarioTask", "verdict", "run_report", "write_report", "claims_markdown"]
+__all__ = ["ScenarioJob", "verdict", "run_report", "write_report", "claims_markdown"]
 
 
 def verdict(results: dict) -> tuple[str, list]:
@@ -46,8 +46,8 @@ def verdict(results: dict) -> tuple[str, list]:
 
 
 @dataclass(frozen=True)
-class ScenarioTask:
-    """A picklable campaign task: ``task(i)`` runs scenario ``ids[i]`` into ``out/<id>``. With a
+class ScenarioJob:
+    """A picklable campaign job: ``job(i)`` runs scenario ``ids[i]`` into ``out/<id>``. With a
     ``timeout`` (seconds) it runs in a child process of its own, killed when the time is up (the
     entry then says "timeout"); without one, in the worker itself. With ``reuse``, a complete
     ``results.json`` already in ``out/<id>`` from the same mode and seed is not run again: its
@@ -86,7 +86,7 @@ class ScenarioTask:
 
     def _run(self, module, sid: str, folder: Path, campaign: bool) -> dict:
         if self.timeout is None:
-            return runner.run_scenario(module, sid, self.fast, self.seed, folder, force=True,
+            return runner.run_module(module, sid, self.fast, self.seed, folder, force=True,
                                        **({"workers": 1} if campaign else {}))
         argv = ["run", sid, "--seed", str(self.seed), "--out", str(folder), "--force",
                 *(["--fast"] if self.fast else []), *(["--workers", "1"] if campaign else [])]
@@ -147,7 +147,7 @@ def run_report(out, registry, *, fast: bool = False, only=None, seed: int = 0, w
     returns the entries. With ``only``, the entries of the other scenarios already in ``out/report.json``
     (from a run in the same mode and seed) are kept, so one scenario can be re-run into a full
     report. ``timeout``: seconds per scenario; ``reuse``: evaluate the claims of results already in
-    ``out`` instead of running again (see ``ScenarioTask``)."""
+    ``out`` instead of running again (see ``ScenarioJob``)."""
     from .montecarlo import run_campaign
 
     ids = tuple(only) if only else tuple(registry)
@@ -166,7 +166,7 @@ def run_report(out, registry, *, fast: bool = False, only=None, seed: int = 0, w
             mode = "fast" if fast else "full"
             raise RunFolderError(f"--reuse: {out} holds no complete {mode}-mode results of seed {seed} for "
                                  f"{'these scenarios' if only else 'any scenario'}; run the report without --reuse")
-    task = ScenarioTask(ids, tuple(registry[sid] for sid in ids), str(out), fast, seed, timeout, reuse)
+    task = ScenarioJob(ids, tuple(registry[sid] for sid in ids), str(out), fast, seed, timeout, reuse)
     try:
         res = run_campaign(task, list(range(len(ids))), workers=workers, scheduler=scheduler, desc="report")
     except KeyboardInterrupt:

@@ -22,7 +22,7 @@ from ..errors import InvalidArgumentError
 from .claims import evaluate_claims
 from .outputs import RunFolder, check_writable
 
-__all__ = ["ScenarioRecord", "DEFAULT_CODEGEN_BOX", "run_scenario", "jsonable"]
+__all__ = ["ScenarioRecord", "DEFAULT_CODEGEN_BOX", "run_module", "jsonable"]
 
 
 def jsonable(obj):
@@ -89,8 +89,8 @@ class ScenarioRecord:
                                       ("campaign", self.runs_campaign)) if ok]
 
 
-def run_scenario(module, scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
-                 force: bool = False, workers: int | None = None, scheduler: str | None = None) -> dict:
+def run_module(module, scenario_id: str, fast: bool = False, seed: int = 0, out: str | Path | None = None,
+               force: bool = False, workers: int | None = None, scheduler: str | None = None) -> dict:
     """Run scenario ``module`` (registered as ``scenario_id``) and write ``results.json`` and its
     figures to ``out`` (a RunFolder: locked while it runs, ``run.json`` says whether it
     completed). ``workers`` and ``scheduler`` (a Dask address) go to scenarios that run

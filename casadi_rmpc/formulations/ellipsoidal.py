@@ -19,9 +19,9 @@ Declarations only (``casadi_rmpc.solvers.lmi`` solves them):
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .._optional import require
 from .._validate import as_psd

@@ -38,7 +38,7 @@ def p2_25() -> Problem:
         W=Box([-0.1, -0.1], [0.1, 0.1]),
         Q=10.0 * np.eye(2),
         R=np.array([[2.0]]),
-        source="SCENARIOS.md P-2.25 (Example 2.1, eq. 2.25)",
+        source="Example 2.1, eq. (2.25)",
     )
 
 
@@ -54,7 +54,7 @@ def p2_54() -> Problem:
         W=Box([-0.1, -0.1], [0.1, 0.1]),
         Q=10.0 * np.eye(2),
         R=np.array([[2.0]]),
-        source="SCENARIOS.md P-2.54 (Example 2.4, eq. 2.54)",
+        source="Example 2.4, eq. (2.54)",
     )
 
 
@@ -158,7 +158,7 @@ def p6_23() -> OffsetProblem:
         R=np.array([[10.0]]),
         N=6,
         x_S=np.array([-3.21, -0.25]),
-        source="SCENARIOS.md E14, (6.23)",
+        source="§6.6, (6.23)",
     )
 
 
@@ -200,7 +200,7 @@ def p6_7() -> LPVAdaptationProblem:
         Q=10.0 * np.eye(2),  # printed "Q = 10": read as 10 I_2
         R=np.array([[1.0]]),
         K=K_E15,
-        source="SCENARIOS.md E15/E16, §6.7.1",
+        source="§6.7.1",
     )
 
 

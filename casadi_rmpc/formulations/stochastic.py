@@ -99,7 +99,8 @@ def constraint_tightening_smpc(system, K, W, X, U, *, N: int, Q, R, p: float, P=
     one step ahead. Returns (declaration, its offsets as parameters); the offsets are also the
     declaration's defaults, so ``solve(x)`` alone is this SMPC, not (2.20)'s robust tube. Stage 0
     constrains the input only (x_t is measured, not decided)."""
-    from ..sets import Box as _Box, disturbance_reachable_sets, maximal_robust_positive_invariant
+    from ..sets import Box as _Box
+    from ..sets import disturbance_reachable_sets, maximal_robust_positive_invariant
     from .shrinking_tube import shrinking_tube_mpc
 
     system = check_lti(system)

@@ -13,8 +13,15 @@ from .confidence import (
 )
 from .consistency import consistent_disturbance
 from .scenario import box_sample_count, box_violation_tail, sample_box
-from .set_membership import (FORMS, LPVParameterSet, OffsetParameterSet, UpdateRecord, box_template, lms_estimate,
-                             rate_bounds)
+from .set_membership import (
+    FORMS,
+    LPVParameterSet,
+    OffsetParameterSet,
+    UpdateRecord,
+    box_template,
+    lms_estimate,
+    rate_bounds,
+)
 
 __all__ = ["confidence_support", "convex_hull_support", "author_support", "SymmetricUniform", "Uniform", "TruncatedNormal",
            "FAMILIES", "consistent_disturbance", "OffsetParameterSet", "LPVParameterSet", "UpdateRecord",

@@ -3,16 +3,16 @@ fallbacks, observers, the safety filter around any policy."""
 
 from .adaptive import AdaptiveController
 from .controllers import MPCController, PlanController, ShiftedPlanFallback
-from .nmpc import InputPlanFallback, NMPCController
 from .loop import LoopResult, run_loop, simulate
+from .nmpc import InputPlanFallback, NMPCController
 from .observers import LuenbergerObserver
 from .output_feedback import OutputFeedbackTubeController
 from .protocols import Controller, FallbackPolicy, Fault, Observer, Plant, Source, Step, Task
 from .rollout import RolloutController
 from .safety_filter import SafetyFilterController
-from .stochastic import SMPC_VARIANTS, StochasticMPCController
 from .shrinking import ShrinkingHorizonController
 from .sls import SLSController
+from .stochastic import SMPC_VARIANTS, StochasticMPCController
 
 __all__ = ["run_loop", "simulate", "LoopResult", "Plant", "Controller", "Observer", "Task", "FallbackPolicy",
            "Step", "Source", "Fault", "MPCController", "ShiftedPlanFallback", "PlanController", "LuenbergerObserver",

@@ -3,7 +3,7 @@
 ``MPCController(solver, fallback=...)`` wraps anything with ``solve(x, **params)`` returning a
 Solution (an interpreted or compiled solver, a ``SolverBank``). On an infeasible or failed solve,
 an exception in the solver, a NaN measurement or a deadline overrun it applies its fallback
-policy and logs a Fault (QUALITY.md F8); the next step solves normally again. Without a
+policy and logs a Fault; the next step solves normally again. Without a
 fallback, a failed solve yields a NaN input (the loop stops and the failure is visible), which is
 what the reproductions use: a robust MPC that fails inside its ROA must not be papered over.
 
@@ -28,6 +28,7 @@ import numpy as np
 from .._validate import as_matrix
 from ..errors import DimensionError, InvalidArgumentError
 from ..sets import as_polytope
+from ..solvers.protocol import prepare_fallback
 from .protocols import Fault, Source, Step
 
 __all__ = ["MPCController", "ShiftedPlanFallback", "PlanController"]
@@ -89,8 +90,7 @@ class MPCController:
             raise InvalidArgumentError(f"solver must have a solve(x) method; got {type(solver).__name__}")
         self.solver = solver
         # a solver's own fallback (HiGHS re-solve) is built now, never inside a control step
-        if callable(getattr(solver, "prepare_fallback", None)):
-            solver.prepare_fallback()
+        prepare_fallback(solver)
         self.fallback = fallback
         self.params = params
         self.faults: list[Fault] = []

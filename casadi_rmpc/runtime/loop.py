@@ -64,7 +64,7 @@ class LoopResult:
         return sum(s == "optimal" for s in self.status)
 
     def violations(self, X, U, tol: float = 1e-9) -> dict:
-        """Counts of untightened state and input constraint violations (QUALITY.md F1)."""
+        """Counts of untightened state and input constraint violations."""
         xs = self.x[np.all(np.isfinite(self.x), axis=1)]
         us = self.u[np.all(np.isfinite(self.u), axis=1)]
         return {"state": int(np.sum(~X.contains(xs, tol=tol))) if len(xs) else 0,

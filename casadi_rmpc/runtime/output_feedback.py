@@ -20,6 +20,7 @@ import numpy as np
 from .._validate import as_vector
 from ..formulations.output_feedback import stage_offsets
 from ..sets import as_polytope
+from ..solvers.protocol import prepare_fallback
 from .protocols import Fault, Source, Step
 
 __all__ = ["OutputFeedbackTubeController"]
@@ -42,8 +43,7 @@ class OutputFeedbackTubeController:
         self._x, self._nx = d.state_slice, d.nx
         self.K = np.asarray(K, float)
         self.u_lo, self.u_hi = as_polytope(U, "U").bounds()
-        if callable(getattr(solver, "prepare_fallback", None)):
-            solver.prepare_fallback()
+        prepare_fallback(solver)
         self.set_sets(sets)
         self.reset()
 

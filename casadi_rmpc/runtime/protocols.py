@@ -96,7 +96,7 @@ class Source(str, Enum):
 
 @dataclass(frozen=True)
 class Fault:
-    """A logged fault: step, kind, the action taken, a detail (QUALITY.md F8).
+    """A logged fault: step, kind, the action taken, a detail.
 
     kind: "infeasible" | "failed" | "inaccurate" | "exception" | "nan_measurement" | "deadline" |
     "plant" | "bad_input" | "bad_proposal" (a safety filter's policy gave no finite input)."""

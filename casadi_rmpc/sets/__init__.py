@@ -1,7 +1,9 @@
 """Polytopes and the invariant / controllable sets of Chapter 2 (Definitions 2.1-2.9)."""
 
+from .ellipsoid import Ellipsoid
 from .invariant import (
     InvariantSetResult,
+    controllable_sets,
     disturbance_reachable_sets,
     disturbance_support,
     is_robust_invariant,
@@ -10,17 +12,15 @@ from .invariant import (
     minimal_rpi_lpv,
     minimal_rpi_outer,
     pre,
-    rpi_in_template,
     robust_controllable_sets,
-    controllable_sets,
+    rpi_in_template,
     state_input_constraint_set,
     succ,
 )
-from .ellipsoid import Ellipsoid
-from .probabilistic import PRS_KINDS, PRSTightening, error_covariances, noise_covariance, prs_quantile, prs_tightening
-from .template import TerminalTemplate
-from .roa import GridROA, grid_points, grid_roa, share_inside, union_area
 from .polytope import TOL, Box, Polytope, as_bounded_polytope, as_polytope, convex_hull, irredundant_indices
+from .probabilistic import PRS_KINDS, PRSTightening, error_covariances, noise_covariance, prs_quantile, prs_tightening
+from .roa import GridROA, grid_points, grid_roa, share_inside, union_area
+from .template import TerminalTemplate
 
 __all__ = [
     "TerminalTemplate",

@@ -14,11 +14,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_matrix, as_positive_int
-from ..errors import (ComputationTooLargeError, DimensionError, EmptySetError, InvalidArgumentError,
-                      UnstableSystemError)
+from ..errors import ComputationTooLargeError, DimensionError, EmptySetError, InvalidArgumentError, UnstableSystemError
 from ..systems import spectral_radius
 from ._lp import support_lp
-from .polytope import TOL, VERTEX_MAX_DIM, VERTEX_METHODS_MAX_DIM, Polytope, as_bounded_polytope, as_polytope, convex_hull
+from .polytope import (
+    TOL,
+    VERTEX_MAX_DIM,
+    VERTEX_METHODS_MAX_DIM,
+    Polytope,
+    as_bounded_polytope,
+    as_polytope,
+    convex_hull,
+)
 
 __all__ = [
     "InvariantSetResult",

@@ -1,6 +1,6 @@
 """Convex polyhedra in H-representation {x : A x <= b}, with a lazily computed V-representation.
 
-All operations of §2.4 / §5 of SCENARIOS.md that the robust MPC layers need: affine image and
+All operations of the text's §2.4 and Ch. 5 that the robust MPC layers need: affine image and
 preimage, Minkowski sum (Def. 2.15), Pontryagin difference (Def. 2.16), intersection, convex hull,
 support function, containment, equality, emptiness, boundedness, volume, Chebyshev center and
 redundancy removal. Degenerate inputs (empty, a point, lower-dimensional, unbounded) give a
@@ -21,8 +21,14 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_bounds, as_matrix, as_vector
-from ..errors import (ComputationTooLargeError, DimensionError, EmptySetError, InvalidArgumentError,
-                      MissingDependencyError, UnboundedSetError)
+from ..errors import (
+    ComputationTooLargeError,
+    DimensionError,
+    EmptySetError,
+    InvalidArgumentError,
+    MissingDependencyError,
+    UnboundedSetError,
+)
 from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin, support_lp
 
@@ -99,10 +105,6 @@ class Polytope:
         P = cls(np.zeros((1, n)), np.array([-1.0]), _normalized=True)
         P._empty, P._bounded, P._vertices = True, True, np.zeros((0, n))
         return P
-
-    @classmethod
-    def from_pytope(cls, p) -> "Polytope":
-        return as_polytope(p, "p")
 
     # ----------------------------------------------------------------- representation
     @property

@@ -2,19 +2,12 @@
 
 from .bank import BankSolution, SolverBank
 from .nlp import DEFAULT_NLP_PLUGIN, NLP_PLUGINS, NLPSolver
+from .protocol import Solver, make_solver, prepare_fallback
 from .qp import DEFAULT_PLUGIN, PLUGINS, PackedSolver, QPSolver, choose_plugin
 from .roa import circle_directions, direction_hull, direction_roa, support_roa
 from .solution import Solution, Status
 
 __all__ = ["QPSolver", "NLPSolver", "SolverBank", "BankSolution", "PackedSolver", "Solution", "Status", "PLUGINS", "DEFAULT_PLUGIN",
            "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "direction_roa", "direction_hull", "support_roa", "circle_directions", "make_solver",
-           "choose_plugin"]
+           "choose_plugin", "Solver", "prepare_fallback"]
 
-
-def make_solver(declaration, plugin: str | None = None, **options):
-    """The interpreted solver for a declaration's kind: ``QPSolver`` for LP/QP, ``NLPSolver`` for NLP."""
-    from ..formulations.declaration import ProblemKind
-
-    if getattr(declaration, "kind", None) is ProblemKind.NLP:
-        return NLPSolver(declaration, plugin or DEFAULT_NLP_PLUGIN, **options)
-    return QPSolver(declaration, plugin or "auto", **options)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InvalidArgumentError
+from .protocol import make_solver, prepare_fallback
 from .solution import Status
 
 __all__ = ["SolverBank", "BankSolution"]
@@ -79,15 +80,12 @@ class SolverBank:
     @classmethod
     def interpreted(cls, declarations, labels=None, **solver_options) -> "SolverBank":
         """One interpreted solver per declaration (``make_solver``: QPSolver or NLPSolver)."""
-        from . import make_solver
-
         return cls([make_solver(d, **solver_options) for d in declarations], labels)
 
     def prepare_fallback(self) -> None:
         """Build every member's fallback solver now (see ``PackedSolver.prepare_fallback``)."""
         for s in self.solvers:
-            if callable(getattr(s, "prepare_fallback", None)):
-                s.prepare_fallback()
+            prepare_fallback(s)
 
     def __len__(self) -> int:
         return len(self.solvers)

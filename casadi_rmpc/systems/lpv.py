@@ -20,7 +20,7 @@ import numpy as np
 
 from .._validate import as_matrix
 from ..errors import DimensionError, InvalidArgumentError
-from .lti import LTISystem, spectral_radius
+from .lti import LTISystem
 
 __all__ = ["LPVSystem"]
 
@@ -106,7 +106,3 @@ class LPVSystem:
         """A_j + B_j K for every vertex pair: the vertices of P_AΔ ⊕ K P_BΔ (§3.2)."""
         K = as_matrix(K, "K", rows=self.nu, cols=self.nx)
         return [A + B @ K for A, B in self._pairs]
-
-    def is_quadratically_stable_candidate(self, K) -> bool:
-        """Assumption 3.1 checked at the vertices (a necessary condition for robust stability)."""
-        return all(spectral_radius(M) < 1.0 for M in self.closed_loop_vertices(K))

@@ -4,13 +4,12 @@ the same OCP as a receding-horizon NMPC (``OCP.to_mpc``) and its real-time itera
 
 from .leader import leader_nmpc, leader_ocp
 from .lqr import tvlqr
+from .nonlinear_tube import differential_inclusion, nonlinear_tube_ocp
 from .ocp import OCP, PointCost
 from .optimizer import Trajectory, TrajectoryOptimizer
-from .problems import (CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_swingup_ocp, segway_ocp,
-                       swingup_ocp)
+from .problems import CARTPOLE_TRANSCRIPTION, SEGWAY_TRANSCRIPTION, cartpole_swingup_ocp, segway_ocp, swingup_ocp
 from .rti import RTIScheme, RTISolver, SQPToTolerance, compile_rti
 from .safety_filter import safety_filter_nlp
-from .nonlinear_tube import differential_inclusion, nonlinear_tube_ocp
 from .transcription import DirectCollocation, MultipleShooting, SingleShooting, TrajectoryLayout, transcribe
 
 __all__ = ["OCP", "PointCost", "safety_filter_nlp", "nonlinear_tube_ocp", "differential_inclusion", "SQPToTolerance", "MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe", "TrajectoryOptimizer",

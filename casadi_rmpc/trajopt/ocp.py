@@ -7,7 +7,7 @@ OCP becomes a multiple-shooting or a collocation NLP without touching the model.
 is always the parameter ``x_init``: a new initial state re-solves the same NLP.
 
 The same OCP is a receding-horizon controller: ``OCP.to_mpc()`` declares it with the measured
-state as the parameter ``x_meas`` and a typed ``MPCInterface`` (``casadi_rmpc.trajopt.nmpc``).
+state as the parameter ``x_meas`` and a typed ``MPCInterface`` (``casadi_rmpc.formulations.declaration``), built by ``trajopt.transcription``.
 
 Convention at k = 0 (shared with the linear formulations, which constrain x_0 ∈ X): ``x_bounds``
 hold for x_0 .. x_N, so an initial or measured state outside them makes the problem infeasible.

@@ -43,14 +43,15 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .._process import run as run_process
 from .._capture import captured_output, first_line
+from .._process import run as run_process
 from .._validate import as_positive_int, as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
 from ..codegen.harness import harness_dir, run_harness
 from ..errors import BackendError, DimensionError, InvalidArgumentError, NonFiniteError, SolverError
 from ..solvers.qp import _affine_outputs
 from ..solvers.solution import Solution, Status
+from .export_rti import export_rti
 from .transcription import MultipleShooting, TrajectoryLayout
 
 __all__ = ["SQPToTolerance", "RTIScheme", "RTISolver", "compile_rti", "rti_harness", "RTI_QP_SOLVERS"]
@@ -167,6 +168,14 @@ class RTIScheme:
         sp = self.sparsity["H"]
         return np.array(ca.DM(sp, ca.DM(np.asarray(data, float)[:sp.nnz()])))
 
+    def export_folder(self, out_dir, name: str | None = None, *, records=None, force: bool = False,
+                      states=None) -> Path:
+        """The self-contained C99 folder of this iteration (``trajopt.export_rti``; what
+        ``codegen.export(scheme, ...)`` calls, the ``codegen.SelfExporting`` protocol)."""
+        if not records and states is not None:
+            records = recorded_samples(self, states)
+        return export_rti(self, out_dir, name, records, force=force)
+
     def _unflatten(self, data: ca.MX) -> dict:
         out, start = {}, 0
         for name, sp in self.sparsity.items():
@@ -270,6 +279,22 @@ def rti_harness(scheme: RTIScheme, library, records, out_dir, repeats: int = 50)
         if res.returncode != 0:
             raise BackendError(f"RTI harness build failed:\n{res.stdout[-2000:]}{res.stderr[-4000:]}")
     return run_harness(binary, vec, repeats)
+
+
+def recorded_samples(scheme: RTIScheme, states) -> list:
+    """An interpreted RTI's samples (z̄, p, x, u0) at ``states`` (rows, in order, each warm-started
+    from the last, as a loop would); a sample whose QP failed or whose x is outside x_0's bounds
+    records nothing."""
+    rti = RTISolver(scheme)
+    rti.record = []
+    nx = scheme.declaration.nx
+    for x in np.atleast_2d(np.asarray(states, float)):
+        if x.shape != (nx,):
+            raise InvalidArgumentError(f"states have {x.size} columns; the scheme has nx = {nx}")
+        before = len(rti.record)
+        if not rti.solve(x, certify=False).success:
+            del rti.record[before:]
+    return rti.record
 
 
 class _Evaluator:
@@ -511,7 +536,9 @@ class RTISolver:
         z = self._znew.copy()
         p = self._p.copy()
         u = self._u0.copy() if status is Status.OPTIMAL else np.full(d.nu, np.nan)
-        plan_fn = (lambda: {k: f(z, p) for k, f in self._outputs.items()})
+        def plan_fn():
+            return {k: f(z, p) for k, f in self._outputs.items()}
+
         # the status rests on the QP's success and x_0's bounds: the primal residual reported is
         # x_meas's violation of them (the NLP's own residual is ``kkt_residual()``)
         return Solution(status, u, z, float("nan"), float(self._viol[0]), elapsed, raw,

@@ -23,13 +23,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from ..errors import InvalidArgumentError
 from ..formulations.declaration import Declaration, DeclarationBuilder
-from .ocp import OCP
+
+if TYPE_CHECKING:  # the OCP calls transcribe (OCP.to_mpc); this module only names its type
+    from .ocp import OCP
 
 __all__ = ["MultipleShooting", "SingleShooting", "DirectCollocation", "TrajectoryLayout", "transcribe"]
 

@@ -38,13 +38,52 @@ The author's simulation criterion is recorded beside it: the ball never falls mo
 below the cup's target site within that 1 s.
 """
 
-from .author_code import AuthorStart, NearestEstimateObserver, PropagatedNominalController, author_catch_mpc, author_start
+from .author_code import (
+                    AuthorStart,
+                    NearestEstimateObserver,
+                    PropagatedNominalController,
+                    author_catch_mpc,
+                    author_start,
+)
 from .campaign import CatchCampaign, CatchCase
-from .catch import (APPROACH_TIME, DECELERATION, DT, K_GAIN, L_GAIN, ROLLOUT_S, U_MAX, BallPredictor, CatchController,
-                    CatchDesign, CatchTask, Q, R, RelativeVelocityPlant, RolloutOutcome, T, author_initial_state,
-                    catch_declaration, catch_rollout, design_catch, state_set, system)
-from .geometry import (AUTHOR_DROP, AUTHOR_E_TR, CUP_POINTS, GRAVITY, SUCCESS_SPEED, SUCCESS_TOL, TARGET_BELOW_CUP,
-                       VARIANTS, author_e_tr, box_bounds, relative_position, rest_offset)
+from .catch import (
+                    APPROACH_TIME,
+                    DECELERATION,
+                    DT,
+                    K_GAIN,
+                    L_GAIN,
+                    ROLLOUT_S,
+                    U_MAX,
+                    BallPredictor,
+                    CatchController,
+                    CatchDesign,
+                    CatchTask,
+                    Q,
+                    R,
+                    RelativeVelocityPlant,
+                    RolloutOutcome,
+                    T,
+                    author_initial_state,
+                    catch_declaration,
+                    catch_rollout,
+                    design_catch,
+                    state_set,
+                    system,
+)
+from .geometry import (
+                    AUTHOR_DROP,
+                    AUTHOR_E_TR,
+                    CUP_POINTS,
+                    GRAVITY,
+                    SUCCESS_SPEED,
+                    SUCCESS_TOL,
+                    TARGET_BELOW_CUP,
+                    VARIANTS,
+                    author_e_tr,
+                    box_bounds,
+                    relative_position,
+                    rest_offset,
+)
 from .swingup import BallTrace, SwingUpPlan, swingup_perturbation, swingup_rollout
 
 __all__ = ["AuthorStart", "NearestEstimateObserver", "PropagatedNominalController", "author_catch_mpc", "author_start",

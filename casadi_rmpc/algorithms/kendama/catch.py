@@ -14,10 +14,26 @@ from ...formulations.output_feedback import initial_estimate, output_feedback_tu
 from ...runtime import LuenbergerObserver, OutputFeedbackTubeController, PlanController, Source, Step, run_loop
 from ...sets import Box, Polytope
 from ...systems import LTISystem
-from .author_code import (CHOICES, AuthorStart, NearestEstimateObserver, PropagatedNominalController,
-                          author_catch_mpc, author_start)
-from .geometry import (_AUTHOR_POINT, AUTHOR_DROP, GRAVITY, SUCCESS_SPEED, SUCCESS_TOL, TARGET_BELOW_CUP, _point,
-                       author_e_tr, relative_position, rest_offset)
+from .author_code import (
+    CHOICES,
+    AuthorStart,
+    NearestEstimateObserver,
+    PropagatedNominalController,
+    author_catch_mpc,
+    author_start,
+)
+from .geometry import (
+    _AUTHOR_POINT,
+    AUTHOR_DROP,
+    GRAVITY,
+    SUCCESS_SPEED,
+    SUCCESS_TOL,
+    TARGET_BELOW_CUP,
+    _point,
+    author_e_tr,
+    relative_position,
+    rest_offset,
+)
 
 __all__ = ["DT", "T", "K_GAIN", "L_GAIN", "Q", "R", "U_MAX", "DECELERATION", "APPROACH_TIME",
            "ROLLOUT_S", "system", "state_set", "CatchDesign", "design_catch", "catch_declaration",

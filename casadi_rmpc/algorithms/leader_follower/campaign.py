@@ -1,4 +1,4 @@
-"""The picklable campaign task of §10.4.3: one (layout, strategy, plant) trial per run key."""
+"""The picklable campaign job of §10.4.3: one (layout, strategy, plant) trial per run key."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = ["LeaderFollowerTrial"]
 
 @dataclass(frozen=True)
 class LeaderFollowerTrial:
-    """A picklable campaign task: run key (layout index, strategy index, plant index), the plant
+    """A picklable campaign job: run key (layout index, strategy index, plant index), the plant
     index 0 for the text's model and 1 for MuJoCo; one leader NLP per worker process. ``library``: a compiled
     leader (``compile_solver(leader_nmpc(capacity=..., call_nodes=True))``'s library) that the
     workers load instead of building IPOPT interpreted; a worker that cannot see the file (a

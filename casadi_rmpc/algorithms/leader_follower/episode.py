@@ -13,8 +13,16 @@ from ...errors import InvalidArgumentError, PlantError
 from ...plants.rod_world import Layout, RodModelPlant, rod_hits
 from ...runtime.protocols import Source, Step
 from ...systems.rod import follower_state, rod_transport
-from .robots import (S0, S_TAR, STRATEGIES, Config, ObstacleMemory, _critical_point, follower_reaction,
-                     infer_critical_point)
+from .robots import (
+    S0,
+    S_TAR,
+    STRATEGIES,
+    Config,
+    ObstacleMemory,
+    _critical_point,
+    follower_reaction,
+    infer_critical_point,
+)
 
 __all__ = ["TrialResult", "LeaderController", "RodPeriodPlant", "TransportTask", "run_trial"]
 
