@@ -44,6 +44,7 @@ REGISTRY: dict[str, str] = {
     # beyond the text: the NMPC path (OCP -> real-time iteration in C -> MuJoCo) and its peer
     "nmpc_cartpole_swingup": "casadi_rmpc.scenarios.nmpc_cartpole_swingup",
     "nmpc_segway_vs_ampyc": "casadi_rmpc.scenarios.nmpc_segway_vs_ampyc",
+    "nmpc_multistage_vs_dompc": "casadi_rmpc.scenarios.nmpc_multistage_vs_dompc",
     # beyond the text: the method families of the best peer (ampyc), each with its guarantee tested
     "safety_filter": "casadi_rmpc.scenarios.safety_filter",
     "smpc_prs": "casadi_rmpc.scenarios.smpc_prs",

@@ -154,7 +154,18 @@ def _quadrotor_closed_loops(r):
         assert {"steps", "state_violations", "input_violations", "infeasible"} <= set(c)
 
 
+def _multistage_tree_and_peer(r):
+    """The results contract of issue 41: the tree, and do-mpc's side when it is installed."""
+    assert r["tree"]["scenarios"] == 9 and r["tree"]["variables"] == 1240
+    peer = r["do_mpc"]
+    assert isinstance(peer["installed"], bool)
+    if peer["installed"]:
+        assert {"agrees", "max_abs_du", "ratio"} <= set(peer) and peer["same_tree"]
+        assert peer["max_rel_du"] <= 1e-6
+
+
 CONTRACTS = {
+    "nmpc_multistage_vs_dompc": (_multistage_tree_and_peer,),
     "scale_chain_of_masses": (_ladder_cases,),
     "quadrotor_hover_robust": (_quadrotor_closed_loops,),
     "s3_4_3_rollout_vs_clqr84": (_rollout_ran,),

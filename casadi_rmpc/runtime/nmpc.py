@@ -18,7 +18,9 @@
 It has ``MPCController``'s contract (a NaN measurement, a solver exception, a failed or late
 solve: a logged Fault and the fallback). The default fallback is ``InputPlanFallback``: the last
 optimal plan's inputs, shifted by the samples since it was computed, then its last input.
-``steps_per_stage``: control samples per OCP stage (e.g. 5 for a 100 Hz loop on 50 ms stages):
+``previous_input``: the name of a parameter that receives, at every step, the input applied at
+the step before (zero after ``reset``): the u_{-1} of an input-rate penalty (``multistage_mpc``'s
+``u_prev``). ``steps_per_stage``: control samples per OCP stage (e.g. 5 for a 100 Hz loop on 50 ms stages):
 the guess is shifted one stage every that many samples.
 """
 
@@ -141,7 +143,7 @@ class NMPCController(MPCController):
     """A receding-horizon NMPC of ``OCP.to_mpc()`` (see the module docstring)."""
 
     def __init__(self, solver, fallback="plan", *, steps_per_stage: int = 1, iterations: int = 1, u_bounds=None,
-                 kkt: bool = True, **params):
+                 kkt: bool = True, previous_input: str | None = None, **params):
         d = getattr(solver, "declaration", None)
         if d is None or d.mpc is None or d.mpc.shift is None:
             raise InvalidArgumentError("NMPCController needs a solver of a receding-horizon declaration "
@@ -154,12 +156,22 @@ class NMPCController(MPCController):
         self.nmpc_solver = solver
         self.rti = isinstance(solver, RTISolver)
         self.kkt = bool(kkt)
+        if previous_input is not None:
+            if previous_input not in d.parameters:
+                raise InvalidArgumentError(f"previous_input {previous_input!r} is not a parameter of {d.name}; "
+                                           f"parameters: {sorted(d.parameters)}")
+            sl = d.parameters[previous_input][0]
+            if sl.stop - sl.start != d.nu:
+                raise DimensionError(f"previous_input {previous_input!r} has {sl.stop - sl.start} values; nu = {d.nu}")
+        self.previous_input = previous_input
+        self._u_applied = np.zeros(d.nu)
 
     def reset(self) -> None:
         """A new run: MPCController's reset and the shifted warm start forgotten (an RTI keeps its
         linearization point: set it with ``warm_start``)."""
         super().reset()
         self.solver.reset()
+        self._u_applied = np.zeros(self.nmpc_solver.declaration.nu)
 
     def warm_start(self, z) -> None:
         """The first guess of the next sample (e.g. a converged IPOPT solution at x_0)."""
@@ -170,7 +182,11 @@ class NMPCController(MPCController):
             self.solver._guess = z.copy()
 
     def __call__(self, x, deadline_s: float | None = None):
+        if self.previous_input is not None:  # the input applied last (an input-rate penalty's u_{-1})
+            self.params[self.previous_input] = self._u_applied.copy()
         step = super().__call__(x, deadline_s)
+        if self.previous_input is not None and np.all(np.isfinite(step.u)):
+            self._u_applied = np.asarray(step.u, float).copy()
         if self.rti:
             t = time.perf_counter()
             try:

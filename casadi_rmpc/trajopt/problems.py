@@ -9,6 +9,12 @@
   φ = 2.44 rad, φ̇ = 4.18 rad/s and the ball's free fall onto the cup's target point after a free
   time t_c; ``x_init`` (hanging at rest below the anchor at (0, 0.51) m) and ``hover_guess`` with
   it. The choices the text leaves open are listed in ``scenarios/s9_2_swingup_rollouts.CHOICES``.
+* ``cstr_multistage``: do-mpc's robust multi-stage CSTR (its ``examples/CSTR``): N = 20 steps of
+  0.005 h, C_b to 0.6 (stage and terminal cost (C_b - 0.6)²), input rates penalized 0.1 and 1e-3
+  in do-mpc's scaled units (F / 100, Q̇ / 2000), T_R <= 140 °C soft (penalty 100), the bounds of
+  the example, α ∈ {1, 1.05, 0.95} × β ∈ {1, 1.1, 0.9} (9 branches), robust horizon 1. do-mpc
+  collocates the continuous model; here one RK4 step per interval (the same map is handed to
+  do-mpc as a discrete model when the two are compared).
 * ``segway_ocp``: ampyc's nominal NMPC (``NonlinearMPCParams``): Euler at dt = 0.1, N = 6,
   Σ_{k<N} x'Qx + u'Ru with Q = 100 I, R = 10, |θ| <= 45°, |θ̇| <= 60°, |u| <= 5, x_N = 0.
 """
@@ -22,12 +28,12 @@ import casadi as ca
 import numpy as np
 
 from ..formulations.declaration import quad
-from ..systems.benchmarks import pendulum_on_cart, segway
+from ..systems.benchmarks import cstr, pendulum_on_cart, segway
 from ..systems.lagrangian import cart_pendulum
 from .ocp import OCP
 from .transcription import MultipleShooting
 
-__all__ = ["cartpole_swingup_ocp", "segway_ocp", "segway_robust_nmpc", "RobustSegway", "cartpole_robust_nmpc", "RobustCartPole", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
+__all__ = ["cstr_multistage", "MultiStageCSTR", "cartpole_swingup_ocp", "segway_ocp", "segway_robust_nmpc", "RobustSegway", "cartpole_robust_nmpc", "RobustCartPole", "swingup_ocp", "x_init", "hover_guess", "CARTPOLE_TRANSCRIPTION",
            "SEGWAY_TRANSCRIPTION", "SWINGUP"]
 
 #: §9.2's swing-up: the terminal swing state, string length, gravity, step, horizon, and the
@@ -174,3 +180,35 @@ def x_init() -> np.ndarray:
 def hover_guess(m_cup: float, m_ball: float, N: int = SWINGUP["N"]) -> np.ndarray:
     """Inputs that hold the cup still: the first guess of the NLP."""
     return np.tile([0.0, (m_cup + m_ball) * SWINGUP["G"]], (N, 1))
+
+
+@dataclass(frozen=True)
+class MultiStageCSTR:
+    """do-mpc's robust CSTR as the arguments of ``multistage_mpc`` (see the module docstring)."""
+
+    ocp: OCP
+    realizations: np.ndarray
+    robust_horizon: int
+    input_rate_weight: np.ndarray
+    soft_constraints: tuple
+    x0: np.ndarray
+    #: do-mpc's scaling of the variables (its IPOPT works on x / scaling, u / scaling)
+    scaling: dict
+
+
+def cstr_multistage(N: int = 20, dt: float = 0.005) -> MultiStageCSTR:
+    """The multi-stage CSTR of the module docstring."""
+    from .multistage import realization_grid
+
+    target = 0.6
+    ocp = OCP(cstr(), N=N, dt=dt, name="cstr",
+              stage_cost=lambda x, u, P: (x[1] - target) ** 2,
+              terminal_cost=lambda x, P, E: (x[1] - target) ** 2,
+              x_bounds=([0.1, 0.1, 50.0, 50.0], [2.0, 2.0, np.inf, 140.0]),
+              u_bounds=([5.0, -8500.0], [100.0, 0.0]))
+    # do-mpc's rterm penalizes the change of its scaled inputs: 0.1 (ΔF / 100)² + 1e-3 (ΔQ̇ / 2000)²
+    rate = np.array([0.1 / 100.0 ** 2, 1e-3 / 2000.0 ** 2])
+    grid = realization_grid({"alpha": [1.0, 1.05, 0.95], "beta": [1.0, 1.1, 0.9]}, ("alpha", "beta"))
+    soft = ((lambda x: x[2], 140.0, 100.0),)
+    return MultiStageCSTR(ocp, grid, 1, rate, soft, np.array([0.8, 0.5, 134.14, 130.0]),
+                          {"T_R": 100.0, "T_K": 100.0, "Q_dot": 2000.0, "F": 100.0})
