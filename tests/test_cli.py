@@ -205,11 +205,14 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
     import time
 
     out = tmp_path / "rep"
+    # two scenarios of 8 s and 13 s in fast mode: under load the pool may run them one after the
+    # other, so the signal goes 1 s after the first one starts, well before the report can end
     cmd = [sys.executable, "-c", "import sys; from casadi_rmpc.cli import main; sys.exit(main(sys.argv[1:]))",
-           "report", "--fast", "--only", "nmpc_cartpole_swingup", "s9_2_swingup_rollouts", "--workers", "2",
+           "report", "--fast", "--only", "nmpc_cartpole_swingup", "s7_5_1_lrbf_dsf_probability", "--workers", "2",
            "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
+
     def statuses():
         found = {}
         for path in out.glob("*/run.json"):
@@ -219,12 +222,11 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
                 pass
         return found
 
-    while time.time() < deadline and len(statuses()) < 2:
+    while time.time() < deadline and "running" not in statuses().values():
         time.sleep(0.2)
-    # at once: both fast-mode scenarios finish within about 8 s here. A compiler that dies of the
-    # same SIGINT is the user's Ctrl-C too (casadi_rmpc._process), so a scenario interrupted in its
-    # build ends interrupted, not failed
-    time.sleep(0.5)
+    # a compiler that dies of the same SIGINT is the user's Ctrl-C too (casadi_rmpc._process), so a
+    # scenario interrupted in its build ends interrupted, not failed
+    time.sleep(1.0)
     running = [sid for sid, st in statuses().items() if st == "running"]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -232,6 +234,7 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
     after = statuses()
     # one that finishes while the signal travels ends complete; none is left running or failed
     assert running and all(after[sid] in ("interrupted", "complete") for sid in running), (running, after)
+    assert "failed" not in after.values() and "running" not in after.values(), after
     assert "interrupted" in after.values(), after
 
 
