@@ -164,8 +164,14 @@ def _multistage_tree_and_peer(r):
         assert peer["max_rel_du"] <= 1e-6
 
 
+def _mhe_estimators(r):
+    assert set(r["rmse"]) == {"mhe", "ekf", "luenberger"} and all(len(v) == 4 for v in r["rmse"].values())
+    assert {"median", "p99"} <= set(r["latency_us"]) and r["consistency"]["mhe"] == 1.0
+
+
 CONTRACTS = {
     "nmpc_multistage_vs_dompc": (_multistage_tree_and_peer,),
+    "mhe_cartpole": (_mhe_estimators,),
     "scale_chain_of_masses": (_ladder_cases,),
     "quadrotor_hover_robust": (_quadrotor_closed_loops,),
     "s3_4_3_rollout_vs_clqr84": (_rollout_ran,),

@@ -1,14 +1,16 @@
-"""Observers: measurements -> the state estimate the controller sees (output feedback)."""
+"""Observers: measurements -> the state estimate the controller sees (output feedback): the
+Luenberger observer of an LTI model, the extended Kalman filter and moving-horizon estimation
+(``trajopt.moving_horizon_estimator``) of a nonlinear one."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .._validate import as_matrix, as_vector
-from ..errors import InvalidArgumentError, UnstableSystemError
+from ..errors import DimensionError, InvalidArgumentError, UnstableSystemError
 from ..systems.lti import spectral_radius
 
-__all__ = ["LuenbergerObserver"]
+__all__ = ["LuenbergerObserver", "ExtendedKalmanFilter", "MHEObserver"]
 
 
 class LuenbergerObserver:
@@ -56,3 +58,149 @@ class LuenbergerObserver:
             self.x_hat = pred + self.L @ (y - s.C @ pred)
         self._y_prev = y
         return self.x_hat.copy()
+
+
+class ExtendedKalmanFilter:
+    """The discrete-time EKF of x⁺ = F(x, u) + w, y = h(x) + v (w ~ N(0, Q), v ~ N(0, R)) for a
+    ``NonlinearSystem`` discretized over ``dt``: predictor-corrector, as the predictor-corrector
+    Luenberger observer (the innovation uses the measurement taken after the input)."""
+
+    def __init__(self, system, dt: float, measurement, Q, R, P0, x0_hat=None, method: str = "rk4"):
+        import casadi as ca
+
+        from .._validate import as_psd
+
+        nx = system.nx
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", system.nu)
+        y = ca.SX(measurement(xs)) if callable(measurement) else ca.mtimes(ca.DM(as_matrix(measurement, "measurement",
+                                                                                             cols=nx)), xs)
+        F = system.discretize(dt, method)
+        xn = F(xs, us, ca.DM(system.p_default))
+        self._f = ca.Function("ekf_f", [xs, us], [xn, ca.jacobian(xn, xs)])
+        self._h = ca.Function("ekf_h", [xs], [y, ca.jacobian(y, xs)])
+        self.ny = y.shape[0]
+        self.Q, self.R = as_psd(Q, "Q", nx), as_psd(R, "R", self.ny)
+        self.P0 = as_psd(P0, "P0", nx)
+        self._x0 = None if x0_hat is None else as_vector(x0_hat, "x0_hat", nx)
+        self.nx = nx
+        self.x_hat, self.P = None, None
+
+    def reset(self, y0) -> np.ndarray:
+        """The first estimate: ``x0_hat`` (required unless h is invertible at the origin's
+        linearization), corrected by y0."""
+        y0 = as_vector(y0, "y0", self.ny)
+        if self._x0 is None:
+            H = np.asarray(self._h(np.zeros(self.nx))[1], float)
+            self.x_hat = np.linalg.pinv(H) @ y0
+        else:
+            self.x_hat = self._x0.copy()
+        self.P = self.P0.copy()
+        self._correct(y0)
+        return self.x_hat.copy()
+
+    def _correct(self, y) -> None:
+        y_hat, H = (np.asarray(v, float) for v in self._h(self.x_hat))
+        S = H @ self.P @ H.T + self.R
+        K = np.linalg.solve(S, H @ self.P).T
+        self.x_hat = self.x_hat + K @ (y - y_hat.ravel())
+        self.P = (np.eye(self.nx) - K @ H) @ self.P
+
+    def update(self, y, u_prev) -> np.ndarray:
+        """Predict with the input applied, correct with the measurement after it."""
+        y = as_vector(y, "y", self.ny)
+        xn, A = (np.asarray(v, float) for v in self._f(self.x_hat, np.atleast_1d(np.asarray(u_prev, float))))
+        self.x_hat, self.P = xn.ravel(), A @ self.P @ A.T + self.Q
+        self._correct(y)
+        return self.x_hat.copy()
+
+
+class MHEObserver:
+    """``trajopt.moving_horizon_estimator``'s NLP as a runtime Observer, solved by ``solver``
+    (an ``NLPSolver`` of its declaration, or a compiled one).
+
+    The window keeps the last N+1 measurements and N inputs; before it is full the data sit at its
+    end and the masks (``measured``, ``active``) hold the prior through the empty part. The
+    arrival prior x̄ is ``x0_hat`` at first; once the window slides, the previous solution's
+    estimate of the state now at its start (its second node), the usual choice with a fixed
+    arrival weight. Each solve starts from the previous solution shifted one interval. A solve
+    that fails keeps the model's prediction from the last estimate, and is counted in ``faults``;
+    a measurement with NaN is skipped the same way (the estimator keeps its last estimate)."""
+
+    def __init__(self, solver, layout, x0_hat):
+        self.solver, self.layout = solver, layout
+        self.x0_hat = as_vector(x0_hat, "x0_hat", layout.nx)
+        self.faults: list[str] = []
+        self.last = None
+
+    def reset(self, y0) -> np.ndarray:
+        """A new run from the first measurement ``y0``."""
+        L = self.layout
+        self._y = [as_vector(y0, "y0", L.ny)]
+        self._u: list[np.ndarray] = []
+        self._x_bar = self.x0_hat.copy()
+        self._z = None
+        self.faults, self.x_hat = [], self.x0_hat.copy()
+        return self._solve()
+
+    def update(self, y, u_prev) -> np.ndarray:
+        """The estimate after input ``u_prev`` and measurement ``y``."""
+        L = self.layout
+        if not hasattr(self, "_y"):
+            raise InvalidArgumentError("MHEObserver.update before reset(y0): the window has no first measurement")
+        y = np.asarray(y, float).ravel()
+        u = np.atleast_1d(np.asarray(u_prev, float)).ravel()
+        if u.shape != (L.nu,):
+            raise DimensionError(f"u_prev has shape {u.shape}; the model has nu = {L.nu}")
+        if y.shape != (L.ny,):
+            raise DimensionError(f"y has shape {y.shape}; the estimator measures ny = {L.ny}")
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u))):
+            self.faults.append("nan_measurement: the estimate is the model's prediction")
+            self.x_hat = np.asarray(L.step(self.x_hat, np.nan_to_num(u)), float).ravel()
+            return self.x_hat.copy()
+        self._y.append(y)
+        self._u.append(u)
+        if len(self._y) > L.N + 1:  # the window slides: the prior moves to the new first state
+            if self._z is not None:
+                self._x_bar = self._z[L.x_index[1]].copy()
+            self._y, self._u = self._y[1:], self._u[1:]
+        return self._solve()
+
+    def _solve(self) -> np.ndarray:
+        L = self.layout
+        n = len(self._y)  # real samples, at the window's end
+        pad = L.N + 1 - n
+        Y = np.zeros((L.N + 1, L.ny))
+        Y[pad:] = self._y
+        U = np.zeros((L.N, L.nu))
+        if self._u:
+            U[pad:] = self._u
+        measured = np.r_[np.zeros(pad), np.ones(n)]
+        active = np.r_[np.zeros(pad), np.ones(n - 1)]
+        guess = self._guess(pad)
+        sol = self.solver.solve(z_init=guess, x_bar=self._x_bar, y=Y.ravel(), u=U.ravel(), active=active,
+                                measured=measured)
+        self.last = sol
+        if sol.success:
+            self._z = sol.z.copy()
+            self.x_hat = sol.z[L.x_index[-1]].copy()
+        else:
+            self.faults.append(f"{sol.status}: {sol.solver_status}")
+            u = self._u[-1] if self._u else np.zeros(L.nu)
+            self.x_hat = np.asarray(L.step(self.x_hat, u), float).ravel() if self._u else self.x_hat
+        return self.x_hat.copy()
+
+    def _guess(self, pad: int) -> np.ndarray:
+        L = self.layout
+        z = np.zeros(L.declaration.n_z)
+        if self._z is None:
+            for idx in L.x_index:
+                z[idx] = self._x_bar
+            return z
+        z[:] = self._z
+        if pad == 0:  # the window slid one interval: every node one on, the last predicted
+            for k in range(L.N):
+                z[L.x_index[k]] = self._z[L.x_index[k + 1]]
+            for k in range(L.N - 1):
+                z[L.w_index[k]] = self._z[L.w_index[k + 1]]
+            z[L.x_index[-1]] = np.asarray(L.step(self._z[L.x_index[-1]], self._u[-1]), float).ravel()
+        return z

@@ -1,0 +1,91 @@
+"""Moving-horizon estimation (trajopt.moving_horizon_estimator, runtime.MHEObserver) and the EKF:
+exact without noise, consistent with the noise bounds, faults and bad input typed."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casadi_rmpc.errors import DimensionError, InvalidArgumentError
+from casadi_rmpc.runtime import ExtendedKalmanFilter, MHEObserver
+from casadi_rmpc.solvers import NLPSolver
+from casadi_rmpc.systems import NonlinearSystem
+from casadi_rmpc.trajopt import moving_horizon_estimator
+
+DT = 0.05
+
+
+def _pendulum():
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    return NonlinearSystem(x, u, ca.vertcat(x[1], -9.81 * ca.sin(x[0]) - 0.2 * x[1] + u), name="pendulum")
+
+
+def _run(noise, seed=0, steps=60, N=10, bounds=True):
+    sys_ = _pendulum()
+    F = sys_.discretize(DT, "rk4")
+    rng = np.random.default_rng(seed)
+    C = np.array([[1.0, 0.0]])
+    v_bar = np.array([noise]) if noise else np.array([1e-9])
+    x = np.array([0.4, 0.0])
+    X, U = [x], []
+    for k in range(steps):
+        u = np.array([np.sin(0.3 * k)])
+        x = np.asarray(F(x, u, []), float).ravel()
+        X.append(x)
+        U.append(u)
+    X = np.array(X)
+    Y = X @ C.T + (rng.uniform(-noise, noise, (steps + 1, 1)) if noise else 0.0)
+    lay = moving_horizon_estimator(sys_, N=N, dt=DT, measurement=C, Q_w=1e4 * np.eye(2), R_v=np.eye(1) / v_bar[0] ** 2
+                                   if noise else np.eye(1), P_arrival=np.eye(2),
+                                   v_bounds=(-v_bar, v_bar) if bounds and noise else None)
+    obs = MHEObserver(NLPSolver(lay.declaration, options={"ipopt.print_level": 0, "print_time": False}), lay,
+                      x0_hat=[0.3, 0.1])
+    E = [obs.reset(Y[0])] + [obs.update(Y[k + 1], U[k]) for k in range(steps)]
+    return X, np.array(E), Y, C, v_bar, obs
+
+
+def test_without_noise_the_estimate_converges_to_the_state():
+    """A wrong prior (0.3, 0.1) against the true (0.4, 0): once the window holds enough
+    measurements of the angle, the velocity is recovered too (observability through the model)."""
+    X, E, *_ , obs = _run(0.0)
+    assert not obs.faults
+    assert np.max(np.abs(E[-20:] - X[-20:])) < 1e-3
+
+
+def test_a_bounded_mhe_explains_every_measurement_within_the_noise_bound():
+    X, E, Y, C, v_bar, obs = _run(0.02, steps=80)
+    resid = np.abs(Y - E @ C.T)
+    assert not obs.faults and np.all(resid <= v_bar + 1e-6)
+    assert np.sqrt(np.mean((E[20:, 0] - X[20:, 0]) ** 2)) < 0.02  # better than the raw measurement's bound
+
+
+def test_the_ekf_tracks_the_same_run():
+    sys_ = _pendulum()
+    X, _, Y, C, v_bar, _ = _run(0.02, steps=80)
+    ekf = ExtendedKalmanFilter(sys_, DT, C, 1e-6 * np.eye(2), (v_bar ** 2 / 3) * np.eye(1), np.eye(2), [0.3, 0.1])
+    U = [np.array([np.sin(0.3 * k)]) for k in range(80)]
+    E = np.array([ekf.reset(Y[0])] + [ekf.update(Y[k + 1], U[k]) for k in range(80)])
+    assert np.sqrt(np.mean((E[20:] - X[20:]) ** 2)) < 0.05
+
+
+def test_faults_and_bad_input_are_typed():
+    sys_ = _pendulum()
+    with pytest.raises(InvalidArgumentError, match="v_bounds must hold 0"):
+        moving_horizon_estimator(sys_, N=5, dt=DT, measurement=[[1.0, 0.0]], Q_w=np.eye(2), R_v=np.eye(1),
+                                 P_arrival=np.eye(2), v_bounds=([0.1], [0.2]))
+    with pytest.raises(DimensionError):
+        moving_horizon_estimator(sys_, N=5, dt=DT, measurement=[[1.0, 0.0, 0.0]], Q_w=np.eye(2), R_v=np.eye(1),
+                                 P_arrival=np.eye(2))
+    with pytest.raises(InvalidArgumentError, match="N must be >= 1"):
+        moving_horizon_estimator(sys_, N=0, dt=DT, measurement=[[1.0, 0.0]], Q_w=np.eye(2), R_v=np.eye(1),
+                                 P_arrival=np.eye(2))
+    lay = moving_horizon_estimator(sys_, N=5, dt=DT, measurement=[[1.0, 0.0]], Q_w=np.eye(2), R_v=np.eye(1),
+                                   P_arrival=np.eye(2))
+    obs = MHEObserver(NLPSolver(lay.declaration, options={"ipopt.print_level": 0, "print_time": False}), lay, [0, 0])
+    with pytest.raises(InvalidArgumentError, match="before reset"):
+        obs.update([0.1], [0.0])
+    x0 = obs.reset([0.1])
+    x1 = obs.update([np.nan], [0.0])  # a NaN measurement: a logged fault, the model's prediction
+    assert obs.faults and "nan_measurement" in obs.faults[0] and np.all(np.isfinite(x1))
+    assert np.allclose(x1, np.asarray(lay.step(x0, [0.0]), float).ravel())
+    with pytest.raises(DimensionError, match="ny = 1"):
+        obs.update([0.1, 0.2], [0.0])
