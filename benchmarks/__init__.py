@@ -22,6 +22,7 @@ def run_all(fast: bool = False, only=None) -> dict:
         bench_icl,
         bench_leader_follower,
         bench_lipschitz,
+        bench_loop_stalls,
         bench_lpv,
         bench_lti,
         bench_nmpc,
@@ -35,7 +36,8 @@ def run_all(fast: bool = False, only=None) -> dict:
              ("codegen_runtime", bench_codegen), ("trajopt_swingup", bench_trajopt),
              ("adaptive_ch6", bench_adaptive), ("icl_ch8", bench_icl), ("lipschitz_ch5", bench_lipschitz),
              ("catch_ch9", bench_catch), ("leader_follower_ch10", bench_leader_follower), ("nmpc", bench_nmpc),
-             ("ampyc_families", bench_families), ("embedded_export", bench_export), ("sets_at_scale", bench_scale))
+             ("ampyc_families", bench_families), ("embedded_export", bench_export), ("sets_at_scale", bench_scale),
+             ("loop_stalls", bench_loop_stalls))
     if only:
         unknown = sorted(set(only) - {name for name, _ in parts})
         if unknown:

@@ -53,6 +53,7 @@ def test_nmpc_page_runs(tmp_path, monkeypatch):
     pytest.importorskip("mujoco")
     ns = run_page("nmpc.md", tmp_path, monkeypatch)
     assert ns["leader"].size()["variables"] == 15
+    assert ns["tree"].tree.scenarios == 9 and ns["tree"].declaration.n_z == 1240  # do-mpc's CSTR tree
     result = ns["result"]
     assert not [f for f in result.faults if f.kind != "inaccurate"]  # the RTI's iterates, applied, aside
     assert abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2

@@ -17,6 +17,8 @@ plant raises ``PlantError``, or when the Task is done.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import time
 from dataclasses import dataclass, field
 
@@ -47,6 +49,8 @@ class LoopResult:
     estimates: np.ndarray | None = None
     records: list = field(default_factory=list)
     outcome: object = None
+    #: the slowest step and what it was spent on (see ``run_loop``'s ``collector``)
+    worst_step: dict = field(default_factory=dict)
 
     @property
     def status(self) -> list[str]:
@@ -87,14 +91,71 @@ def _as_input(u, k: int):
 
 
 def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, budget_s: float | None = None,
-             paced: bool = False, x0=None, task=None, observer=None, reset: bool = True) -> LoopResult:
+             paced: bool = False, x0=None, task=None, observer=None, reset: bool = True,
+             collector: str = "pause") -> LoopResult:
     """Run ``steps`` control steps of ``controller`` on ``plant`` (see the module docstring).
 
     control_dt: seconds per control step, an integer multiple of ``plant.dt`` (None: one plant
     step per control step, no deadline). budget_s: the controller's deadline per step (default
     control_dt). x0: initial state (required unless the plant already has one). reset: call the
     controller's ``reset()`` (where it has one) first, so a stateful controller starts a new run.
+
+    collector: Python's cyclic garbage collector during the loop. ``"pause"`` (default): the
+    objects alive at the start are frozen out of its reach and automatic collections are off
+    while the loop runs; the youngest generation is collected in a paced loop's idle time before
+    each tick (every 1000 steps between two steps of an unpaced one), so no collection lands inside
+    a step; the collector is as before once the loop returns. ``"on"``:
+    left as it is. ``LoopResult.worst_step`` names the slowest step and splits it into the
+    measurement (and observer), the controller and the plant, with the collector's time inside it
+    and the thread's CPU time (well below the wall time: the thread was descheduled, the OS's stall).
     """
+    if collector not in COLLECTOR_MODES:
+        raise InvalidArgumentError(f"collector {collector!r} unknown; valid: {COLLECTOR_MODES}")
+    with _collector(collector) as clock:
+        return _run_loop(controller, plant, steps, control_dt, budget_s, paced, x0, task, observer, reset,
+                         collector, clock)
+
+
+COLLECTOR_MODES = ("pause", "on")
+#: a paced loop collects the young generation before a tick when at least this much idle time is left
+IDLE_COLLECT_S = 0.002
+#: an unpaced loop (no idle time) collects the young generation between steps this often
+UNPACED_COLLECT_EVERY = 1000
+
+
+class _GCClock:
+    """Seconds the collector ran, accumulated from ``gc.callbacks``."""
+
+    def __init__(self):
+        self.total, self._start = 0.0, None
+
+    def __call__(self, phase, info):
+        if phase == "start":
+            self._start = time.perf_counter()
+        elif self._start is not None:
+            self.total += time.perf_counter() - self._start
+            self._start = None
+
+
+@contextlib.contextmanager
+def _collector(mode: str):
+    clock = _GCClock()
+    was_enabled = gc.isenabled()
+    if mode == "pause":  # freezing moves the live objects aside (no collection): cheap at every run
+        gc.freeze()
+        gc.disable()
+    gc.callbacks.append(clock)
+    try:
+        yield clock
+    finally:
+        gc.callbacks.remove(clock)
+        if mode == "pause":
+            gc.unfreeze()
+            if was_enabled:
+                gc.enable()
+
+
+def _run_loop(controller, plant, steps, control_dt, budget_s, paced, x0, task, observer, reset, collector, clock):
     steps = as_positive_int(steps, "steps")
     if budget_s is not None and not budget_s > 0:
         raise InvalidArgumentError(f"budget_s must be a positive number of seconds (np.inf: no deadline); got {budget_s!r}")
@@ -124,13 +185,17 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
     stopped, reason = False, ""
     next_tick = time.perf_counter()
     u_prev = None
+    worst = {"step_s": -1.0}
     for k in range(steps):
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
+        gc0 = clock.total
         y = measure(k)
         if observer is not None:
             y = observer.reset(y) if k == 0 else observer.update(y, u_prev)
             est.append(np.asarray(y, float))
+        t1 = time.perf_counter()
         step = controller(y, deadline_s=budget)
+        t2 = time.perf_counter()
         if not isinstance(step, Step):  # a bare function u = f(x): record it as a solver step
             step = Step(step, Source.SOLVER)
         lat = step.latency_s if np.isfinite(step.latency_s) else time.perf_counter() - t0
@@ -153,6 +218,10 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
             faults.append(Fault(k, "plant", "run stopped", str(exc)))
             stopped, reason = True, "plant error"
             break
+        t3 = time.perf_counter()
+        if t3 - t0 > worst["step_s"]:  # cpu_s well below step_s: the thread was not running (the OS)
+            worst = {"step_s": t3 - t0, "at": k, "measure_s": t1 - t0, "controller_s": t2 - t1, "plant_s": t3 - t2,
+                     "collector_s": clock.total - gc0, "cpu_s": time.thread_time() - cpu0}
         xs.append(x)
         u_prev = u
         if after_step is not None:
@@ -160,15 +229,20 @@ def run_loop(controller, plant, steps: int, control_dt: float | None = None, *, 
         if task is not None and task.done(k, x):
             reason = "task done"
             break
+        if collector == "pause" and not paced and k % UNPACED_COLLECT_EVERY == UNPACED_COLLECT_EVERY - 1:
+            gc.collect(0)  # between two steps, outside their timing: a long unpaced run's young garbage
         if paced:
             next_tick += control_dt
+            if collector == "pause" and next_tick - time.perf_counter() > IDLE_COLLECT_S:
+                gc.collect(0)  # the young generation, in the idle time before the next tick
             delay = next_tick - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
     faults = [s.fault for s in records if s.fault is not None] + faults
     u_arr = np.array(us).reshape(len(us), -1) if us else np.zeros((0, 0))
+    worst.update(collector_total_s=clock.total, collector=collector)
     result = LoopResult(np.array(xs), u_arr, records, np.array(lats), misses, faults,
-                        stopped, reason, None, np.array(est) if est else None, task_records)
+                        stopped, reason, None, np.array(est) if est else None, task_records, worst_step=worst)
     if task is not None:
         if callable(getattr(task, "outcome", None)):
             result.outcome = task.outcome(result)
