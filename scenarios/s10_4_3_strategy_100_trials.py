@@ -31,17 +31,21 @@ CLAIMS = (
     Claim("algorithm7_fastest", "Table 10.2: Algorithm 7 needs the fewest steps per collision-free trial (49 vs 87)", "claims/algorithm7_fastest"),
     Claim("ordering_reproduced_mujoco", "the same ordering on the MuJoCo plant", "claims/ordering_reproduced_mujoco"),
     Claim("no_campaign_crash", "every trial of the campaign completes and is counted", "claims/no_campaign_crash", kind="guarantee"),
+    Claim("sqp_algorithm7_inside_ipopt_interval", "the leader by the convexified SQP: Algorithm 7's success inside IPOPT's 95% Wilson interval", "claims/sqp_algorithm7_inside_ipopt_interval"),
+    Claim("sqp_leader_within_2ms", "the leader by the convexified SQP: median solve <= 2 ms (compiled in full mode)", "leader_solve_ms/sqp/median", "at_most", 2.0),
 )
 
 
 def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
     layouts = 4 if fast else 100
     library = None
+    sqp_library = None
     if not fast:
-        from casadi_rmpc.codegen import compile_solver
+        from casadi_rmpc.codegen import compile_solver, compile_sqp
         from casadi_rmpc.trajopt.leader import leader_nmpc
 
         library = str(compile_solver(leader_nmpc(call_nodes=True), out / "codegen").library)
+        sqp_library = str(compile_sqp(leader_nmpc(call_nodes=True), out / "codegen").library)
     task = lf.LeaderFollowerTrial(seed, library=library)
     runs = [(i, j, k) for i in range(layouts) for j in range(len(lf.STRATEGIES)) for k in range(len(task.PLANTS))]
     t0 = time.perf_counter()
@@ -59,6 +63,15 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
                          "follower_inference_error": {"max": max(f_err, default=None),
                                                       "median": float(np.median(f_err)) if f_err else None},
                          "switch_mismatches": sum(t["switch_mismatches"] for t in trials)}
+    # the same layouts on the text's model with the leader solved by the few-iteration SQP with a
+    # convexified Hessian (issue 41): an option reported beside IPOPT, which stays the reference
+    sqp_task = lf.LeaderFollowerTrial(seed, library=sqp_library, solver="sqp")
+    sqp_runs = [(i, j, 0) for i in range(layouts) for j in range(len(lf.STRATEGIES))]
+    sqp = run_campaign(sqp_task, sqp_runs, workers=workers, scheduler=scheduler, desc="leader-follower trials (SQP)")
+    sqp_by = {s: [sqp.results[(i, j, 0)] for i in range(layouts) if (i, j, 0) in sqp.results]
+              for j, s in enumerate(lf.STRATEGIES)}
+    sqp_trials = [t for ts in sqp_by.values() for t in ts]
+    sqp_table = {s: rates(sqp_by[s], [seed, s, "model", "sqp"]) for s in lf.STRATEGIES}
     table = plants["model"]["strategies"]
     a7, s2, s1 = table["algorithm7"], table["no_switching"], table["no_learning"]
     mj = plants["mujoco"]["strategies"]
@@ -70,14 +83,18 @@ def run(fast: bool, seed: int, out: Path, workers=None, scheduler=None) -> dict:
             t["avg_steps_cft"] is None or a7["avg_steps_cft"] <= t["avg_steps_cft"] for t in (s1, s2))),
         "ordering_reproduced_mujoco": bool(mj["no_learning"]["success"] <= mj["no_switching"]["success"]
                                            <= mj["algorithm7"]["success"]),
-        "no_campaign_crash": not res.failures,
+        "no_campaign_crash": not res.failures and not sqp.failures,
     }
+    a7_sqp = sqp_table["algorithm7"]
+    claims["sqp_algorithm7_inside_ipopt_interval"] = bool(a7["ci95"][0] - 1e-9 <= a7_sqp["success"] <= a7["ci95"][1] + 1e-9)
+    sqp_ms = {**solve_ms_summary(sqp_trials), "solver": sorted({t["leader_solver"] for t in sqp_trials})}
     return {"fast": fast, "layouts": layouts, "strategies": table, "text_table_10_2": TEXT_TABLE_10_2,
             "plant": "model: the text's model (10.3), Euler at δ and T_s - δ; mujoco: plants.MujocoRodPlant",
-            "plants": plants, "leader_solve_ms": plants["model"]["leader_solve_ms"],
+            "plants": plants, "leader_solve_ms": {"ipopt": plants["model"]["leader_solve_ms"], "sqp": sqp_ms},
+            "table_10_2": {"ipopt": table, "sqp": sqp_table},
             "follower_inference_error": plants["model"]["follower_inference_error"]["max"],
             "campaign_time_s": wall, "backend": res.backend,
-            "trial_errors": {str(s): tb.strip().splitlines()[-1] for s, tb in res.failures.items()},
+            "trial_errors": {str(s): tb.strip().splitlines()[-1] for s, tb in {**res.failures, **sqp.failures}.items()},
             "claims": claims, "choices": lf.CHOICES,
             "figures": [table_figure(table, out / "table10_2.png", "the text's model"),
                         table_figure(mj, out / "table10_2_mujoco.png", "MuJoCo")]}

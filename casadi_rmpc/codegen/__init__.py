@@ -34,8 +34,10 @@ from .compile import (
                       GeneratedSources,
                       build,
                       compile_casadi_solver,
+                      compile_sqp,
                       generate,
                       load,
+                      load_sqp,
 )
 from .export import cortex_m4_sizes, export, verify_export
 from .protocols import BankController, SelfExporting
@@ -43,4 +45,4 @@ from .warm import WarmDaqpSolver, compile_bank, compile_solver, compile_warm_sol
 
 __all__ = ["compile_solver", "compile_bank", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
            "CompiledNLPSolver", "GeneratedSources", "CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "WarmDaqpSolver",
-           "compile_warm_solver", "export", "SelfExporting", "BankController", "verify_export", "cortex_m4_sizes"]
+           "compile_warm_solver", "compile_sqp", "load_sqp", "export", "SelfExporting", "BankController", "verify_export", "cortex_m4_sizes"]

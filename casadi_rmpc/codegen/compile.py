@@ -40,7 +40,8 @@ CODEGEN_PLUGINS = {"daqp": ["-ldaqp"], "osqp": ["-losqp"], "qrqp": []}
 #: nlpsol plugins CasADi can generate (checked with casadi 3.8.2 and gcc), and their libraries
 NLP_CODEGEN_PLUGINS = {"ipopt": ["-lipopt"], "sqpmethod": [], "fatrop": ["-lfatrop", "-lblasfeo"]}
 #: warm.py's sources and the real-time iteration of trajopt.rti (its QP: DAQP or qrqp) too
-_LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"], "rti-daqp": ["-ldaqp"], "rti-qrqp": []}
+_LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"], "rti-daqp": ["-ldaqp"], "rti-qrqp": [],
+         "sqp": []}
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
 # Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
 # 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.
@@ -391,3 +392,31 @@ def compile_casadi_solver(declaration, out_dir, plugin: str | None = None, optio
     ``compile_solver`` (``casadi_rmpc.codegen.warm``)."""
     src = generate(declaration, out_dir, plugin, options)
     return load(build(src), declaration, src.plugin, options, **kwargs)
+
+
+def compile_sqp(declaration, out_dir, **kwargs):
+    """``solvers.ConvexSQPSolver`` on a compiled library of its (f, ∇f, ∇²f) (CasADi's generated C
+    at -O1, named and checked by the declaration's hash; reused when it exists intact)."""
+    from ..solvers.sqp import sqp_functions
+
+    name, digest = _sqp_name(declaration)
+    c_file = write_generated([sqp_functions(declaration, name)], out_dir, name, digest)
+    lib = build(GeneratedSources(name, digest, c_file, "sqp"), extra_flags=("-O1",))
+    return load_sqp(lib, declaration, **kwargs)
+
+
+def _sqp_name(declaration) -> tuple[str, str]:
+    digest = library_hash(declaration, "sqp", {"functions": "f-g-H-v1"})
+    return f"{declaration.name}_sqp_{digest}", digest
+
+
+def load_sqp(library, declaration, **kwargs):
+    """A ``solvers.ConvexSQPSolver`` on a library built by ``compile_sqp`` for ``declaration``
+    (ArtifactMismatchError if it was built for another); ``library`` on the solver says which."""
+    from ..solvers.sqp import ConvexSQPSolver
+
+    name, digest = _sqp_name(declaration)
+    check_library_hash(library, digest)
+    solver = ConvexSQPSolver(declaration, functions=ca.external(name, str(library)), **kwargs)
+    solver.library = Path(library)
+    return solver

@@ -25,12 +25,15 @@ class LeaderFollowerTrial:
     seed: int
     capacity: int = 96
     library: str | None = None
+    #: "ipopt" (the text's converged solve) or "sqp": the few-iteration SQP with a convexified
+    #: Hessian (solvers.ConvexSQPSolver, two starts), an option reported beside IPOPT
+    solver: str = "ipopt"
 
     PLANTS = ("model", "mujoco")
 
     def __call__(self, run: tuple) -> dict:
         layout_id, j, plant_id = run
-        cache = worker_cache("leader_follower", self.capacity, self.library)
+        cache = worker_cache("leader_follower", self.capacity, self.library, self.solver)
         if "solver" not in cache:
             cache["solver"], cache["kind"] = self._solver()
         layout = random_layout(stream(self.seed, layout_id))  # the same for every strategy and plant
@@ -49,6 +52,16 @@ class LeaderFollowerTrial:
 
         from ...solvers import NLPSolver
 
+        if self.solver == "sqp":
+            from ...solvers import ConvexSQPSolver
+
+            options = {"max_iterations": 30, "tol": 1e-6, "starts": 2}
+            if self.library is not None and Path(self.library).exists():
+                from ...codegen.compile import load_sqp
+
+                return load_sqp(self.library, leader_nmpc(capacity=self.capacity, call_nodes=True), **options), \
+                    "sqp compiled"
+            return ConvexSQPSolver(leader_nmpc(capacity=self.capacity), **options), "sqp interpreted"
         if self.library is not None and Path(self.library).exists():
             from ...codegen.compile import load
 
