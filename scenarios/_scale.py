@@ -101,7 +101,7 @@ def solver_for(decl, out_dir):
     """(solver, backend): the compiled real-time backend, or, where it refuses (above the dense
     size), the interpreted solver of the size rule (``solvers.qp.choose_plugin``)."""
     try:
-        return compile_solver(decl, out_dir), "compiled (warm DAQP)" if not decl.info.get("semidefinite_cost") \
+        return compile_solver(decl, out_dir), "compiled (warm DAQP)" if not decl.semidefinite_cost \
             else "compiled (CasADi's DAQP, proximal)"
     except CodegenUnsupportedError:
         solver = QPSolver(decl)

@@ -107,7 +107,7 @@ def _checked_members(decls, labels, rule):
                 f"{d.name}: export serves LP/QP declarations (DAQP or CasADi's qrqp, generated); an NLP exports "
                 "through its real-time iteration (trajopt.compile_rti) or compile_casadi_solver, which link their "
                 "solvers")
-        if d.info.get("semidefinite_cost"):
+        if d.semidefinite_cost:
             raise CodegenUnsupportedError(f"{d.name}: a semidefinite cost (a safety filter) needs DAQP's proximal "
                                           "iterations, which the export does not set up; supported: QPs whose cost "
                                           "is definite once x_0 is pinned")

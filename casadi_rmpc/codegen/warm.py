@@ -563,7 +563,7 @@ def compile_solver(declaration, out_dir, plugin: str | None = None, **kwargs):
                                    f"trajopt); got {type(declaration).__name__}")
     if declaration.kind is ProblemKind.NLP:
         return compile_casadi_solver(declaration, out_dir, plugin, **kwargs)
-    if declaration.info.get("semidefinite_cost"):
+    if declaration.semidefinite_cost:
         # the warm backend factors H once and updates DAQP's factors in place, which its proximal
         # iterations (needed for a singular H) do not allow: CasADi's generated daqp, proximal
         return compile_casadi_solver(declaration, out_dir, "daqp", **kwargs)

@@ -103,6 +103,9 @@ class Declaration:
     info: dict = field(default_factory=dict)
     set_parameters: dict = field(default_factory=dict)
     cost_hessian: ca.SX | None = None
+    #: the cost is only positive semidefinite in z once x_0 is pinned (a safety filter weights u_0
+    #: alone): QP solvers must regularize (DAQP's proximal iterations), the dense backends refuse
+    semidefinite_cost: bool = False
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
@@ -454,7 +457,7 @@ class DeclarationBuilder:
         self._ubg.append(ubv)
         self._ng += n
 
-    def build(self, info: dict | None = None, policy_blocks=(), shift=None) -> Declaration:
+    def build(self, info: dict | None = None, policy_blocks=(), shift=None, semidefinite_cost: bool = False) -> Declaration:
         """Freeze into a Declaration (checked at construction). A builder with an initial state
         yields an MPC declaration, which must define the output ``"u0"``; ``shift`` is its warm
         start one stage later (``MPCInterface.shift``)."""
@@ -474,6 +477,7 @@ class DeclarationBuilder:
             lbg=cat(self._lbg), ubg=cat(self._ubg), lbz=cat(self._lbz), ubz=cat(self._ubz),
             parameters=dict(self._params), outputs=dict(self.outputs), mpc=mpc, z_init=cat(self._zinit),
             info=dict(info or {}), set_parameters=dict(self._set_params), cost_hessian=self.cost_hessian,
+            semidefinite_cost=bool(semidefinite_cost),
         )
 
 

@@ -22,7 +22,7 @@ filter's. Computing C_k needs vertex enumeration: meant for small state dimensio
 The tightened sets keep the facet normals of X, U and X_N (few, well-scaled rows; a rigid tube's
 mRPI set E has hundreds of nearly parallel facets here, which left DAQP and HiGHS failing at
 states the theory keeps feasible). Only u_0 enters the cost, so the Hessian is singular along the
-rest of the plan: the declaration says so (``info["semidefinite_cost"]``) and the QP solvers use
+rest of the plan: the declaration says so (``Declaration.semidefinite_cost``) and the QP solvers use
 DAQP's proximal-point iterations (exact to round-off at the tolerances of ``solvers.qp``), whose
 "infeasible" is confirmed by the HiGHS fallback.
 """
@@ -106,8 +106,8 @@ def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None,
     b.outputs["u0"] = u0
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "predictive safety filter" + ("" if W is None else " on the shrinking tube (2.20)"),
-                    "N": N, "K": K.tolist(), "semidefinite_cost": True, "terminal_set": terminal_info,
-                    "terminal_set_facets": XN.n_constraints, "margin": margin})
+                    "N": N, "K": K.tolist(), "terminal_set": terminal_info,
+                    "terminal_set_facets": XN.n_constraints, "margin": margin}, semidefinite_cost=True)
 
 
 def _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info, margin) -> Declaration:

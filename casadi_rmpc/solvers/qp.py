@@ -78,7 +78,7 @@ _INFEASIBLE = {
 
 
 #: DAQP's proximal-point settings for a declaration whose cost is only semidefinite in z
-#: (``info["semidefinite_cost"]``, e.g. a safety filter: only u_0 is weighted). ``eta_prox`` this
+#: (``Declaration.semidefinite_cost``, e.g. a safety filter: only u_0 is weighted). ``eta_prox`` this
 #: small makes the outer iterations run until the step is at round-off, and ``primal_tol`` below
 #: DAQP's 1e-6 keeps them from stopping early on a degenerate plan, so the answer is the exact
 #: optimum (a proposed input a feasible plan starts with comes back unchanged to ~1e-15; with the
@@ -90,7 +90,7 @@ def plugin_options(d, plugin: str) -> dict:
     """The qpsol options of ``plugin`` for declaration ``d``: the quiet defaults of ``PLUGINS``,
     with DAQP's proximal iterations for a semidefinite cost (qrqp has none: refused)."""
     opts = dict(PLUGINS[plugin])
-    if d.info.get("semidefinite_cost"):
+    if d.semidefinite_cost:
         if plugin == "daqp":
             opts["daqp"] = {**opts.get("daqp", {}), **DAQP_PROXIMAL}
         elif plugin == "qrqp":
@@ -186,7 +186,7 @@ class PackedSolver:
         """Solve for a packed parameter vector (see ``Declaration.pack``)."""
         sol = self._solve_primary(p)
         retry = (Status.INACCURATE, Status.FAILED)
-        if self.declaration.info.get("semidefinite_cost"):
+        if self.declaration.semidefinite_cost:
             # DAQP's proximal iterations end without a dual certificate: its "infeasible" is
             # confirmed (or refuted, as seen on a safety filter at the state bound) by the fallback
             retry += (Status.INFEASIBLE,)

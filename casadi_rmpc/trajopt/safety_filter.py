@@ -56,7 +56,6 @@ def safety_filter_nlp(ocp: OCP, transcription=None, weight=None, margin: float =
     sl = d.parameters["u_learn"][0]
     Wt = np.eye(nu) if weight is None else np.atleast_2d(np.asarray(weight, float))
     du = d.outputs["u0"] - d.p[sl.start:sl.stop]
-    decl = dataclasses.replace(d, f=ca.dot(du, ca.mtimes(Wt, du)), cost_hessian=None,
-                               info={**d.info, "formulation": "nonlinear predictive safety filter",
-                                     "semidefinite_cost": True})
+    decl = dataclasses.replace(d, f=ca.dot(du, ca.mtimes(Wt, du)), cost_hessian=None, semidefinite_cost=True,
+                               info={**d.info, "formulation": "nonlinear predictive safety filter"})
     return dataclasses.replace(layout, declaration=decl)
