@@ -158,6 +158,12 @@ class PackedSolver:
     _p_default = None
     fallback: str | None = None
     _fallback_solver = None
+
+    @property
+    def _applied(self) -> str:
+        """The output applied to the plant (``MPCInterface.input_output``; "u0" without one)."""
+        m = self.declaration.mpc
+        return m.input_output if m is not None else "u0"
     fallback_count = 0
 
     def solve(self, x=None, **params) -> Solution:
@@ -232,7 +238,7 @@ class PackedSolver:
             return Solution._of(status, np.full(self.nu, np.nan), z, np.nan, resid, elapsed, raw, solver,
                                 int(iterations), lam_g, lam_z, dual_residual)
         p = p.copy()
-        u = self._outputs["u0"](z, p) if "u0" in self._outputs else np.zeros(0)
+        u = self._outputs[self._applied](z, p) if self._applied in self._outputs else np.zeros(0)
         plan_fn = lambda: {n: f(z, p) for n, f in self._outputs.items()}  # noqa: E731
         return Solution._of(status, u, z, float(objective), resid, elapsed, raw, solver, int(iterations), lam_g, lam_z,
                             dual_residual, plan_fn)

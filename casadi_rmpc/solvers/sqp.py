@@ -127,7 +127,7 @@ class ConvexSQPSolver:
                 best = other[:-1] + (best[-1] + other[-1],)
         ok, z, f, pg, it, elapsed = best
         self._z = z.copy()
-        u = np.asarray(self._outputs["u0"](z, p), float).ravel() if ok else np.full(d.nu, np.nan)
+        u = np.asarray(self._outputs[d.mpc.input_output](z, p), float).ravel() if ok else np.full(d.nu, np.nan)
         status = Status.OPTIMAL if ok else Status.INACCURATE
         raw = f"projected gradient {pg:.2g} after {it} iteration(s)" + ("" if ok else f" (> tol {self.tol:g})")
 
