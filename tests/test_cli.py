@@ -210,7 +210,10 @@ def test_report_stops_its_workers_on_ctrl_c(tmp_path):
     cmd = [sys.executable, "-c", "import sys; from casadi_rmpc.cli import main; sys.exit(main(sys.argv[1:]))",
            "report", "--fast", "--only", "nmpc_cartpole_swingup", "s7_5_1_lrbf_dsf_probability", "--workers", "2",
            "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a test run started in the background (`make test &`) inherits SIGINT ignored, and so would the
+    # report: it must see Ctrl-C as a user's terminal delivers it
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
 
     def statuses():
