@@ -6,6 +6,9 @@ of the QP, 70 lines at N = 20) through Python's ``sys.stderr``, and the C librar
 ``captured_output()`` swaps both for the length of a call and gives the text back, so a failure can carry its first useful line (``first_line``) in
 a typed error or a Fault instead of flooding the user's terminal.
 
+Python's streams and the descriptors belong to the process: a print from another thread while a
+call is captured is captured with it (the solvers here are called from one thread).
+
 Swapping Python's streams costs about 1 µs; the descriptors (``descriptors=True``) about 12 µs
 more, so the hot paths capture only the streams. The descriptors' file is opened once per process.
 """
