@@ -33,6 +33,7 @@ import numpy as np
 
 from ..codegen import _export_c as C
 from ..codegen._folder import claim_folder, replace_folder
+from ..codegen._templates import render
 from ..codegen.compile import library_hash
 from ..codegen.export import PRAGMA
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
@@ -61,8 +62,9 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
         sizes = _generate(scheme, name, tmp)
         plan = C.ExportPlan(name, [], "qrqp", "single", 0.0)
         C.write(tmp, {f"{name}_config.h": C.config_header(plan), f"{name}.h": _header(scheme, name, sizes),
-                      f"{name}.c": _source(scheme, name, sizes), "example_data.h": _example_data(name, recs),
-                      "example_main.c": _example_main(name)})
+                      f"{name}.c": _source(scheme, name, sizes), f"{name}_rti_data.h": _data_header(scheme, name, sizes),
+                      "example_data.h": _example_data(name, recs), "example_main.c": _example_main(name),
+                      "example_prelude.h": C.example_prelude(name.upper())})
         # -O1: the condensing's long straight-line C builds several times faster than at -O2 and
         # runs as fast (as trajopt.compile_rti found)
         makefile, cmake = C.build_files(plan, [f"{name}.c", f"{name}_rti.c"], opt="-O1")
@@ -95,169 +97,41 @@ def _generate(scheme, name: str, folder: Path) -> dict:
 
 
 def _header(scheme, name: str, sizes: dict) -> str:
-    d, N = scheme.declaration, name.upper()
+    d = scheme.declaration
     fields = "\n".join(f"  {name}_real {pn}[{n}];  /* parameter {pn!r} */" for pn, _, n, _ in C.parameter_fields(d))
-    return f"""/* {name}: the real-time iteration of a nonlinear MPC, exported by casadi_rmpc (C99, static memory). */
-#ifndef {N}_H
-#define {N}_H
-
-#ifdef {N}_SINGLE_PRECISION
-typedef float {name}_real;
-#else
-typedef double {name}_real;
-#endif
-
-#define {N}_NX {d.nx}
-#define {N}_NU {d.nu}
-#define {N}_NZ {d.n_z}  /* the NLP's variables: the guess */
-#define {N}_NQ {scheme.nq}  /* the condensed QP's variables */
-#define {N}_OK 0
-#define {N}_FAILED 1
-#define {N}_BAD_INPUT 3
-#define {N}_INFEASIBLE 4
-
-typedef struct {{
-  {name}_real x[{N}_NX];  /* the measured state (used by step; prepare ignores it) */
-{fields}
-}} {name}_inputs;
-
-typedef struct {{
-  {name}_real u[{N}_NU];  /* u_0 of the new iterate, or the last good input after a fault */
-  {name}_real x0_violation;  /* how far x is outside x_0's bounds (0 inside) */
-  int status;
-}} {name}_outputs;
-
-int {name}_init(void);
-void {name}_default_inputs({name}_inputs* in);
-void {name}_set_guess(const {name}_real* z);
-const {name}_real* {name}_guess(void);
-int {name}_prepare(const {name}_inputs* in);
-int {name}_feedback(const {name}_real* x, {name}_outputs* out);
-int {name}_step(const {name}_inputs* in, {name}_outputs* out);
-unsigned long {name}_arena_used(void);
-unsigned long {name}_arena_bytes(void);
-
-#endif
-"""
+    return render("rti_api.in.h", name=name, N=name.upper(), nx=d.nx, nu=d.nu, nz=d.n_z, nq=scheme.nq, fields=fields)
 
 
 def _source(scheme, name: str, sizes: dict) -> str:
+    return render("rti_api.in.c", name=name, N=name.upper())
+
+
+def _data_header(scheme, name: str, sizes: dict) -> str:
+    """The constants of one export (sizes, defaults, guess, shift, x_0's bounds) and its named
+    inputs' packing, one line per parameter: what ``rti_api.in.c`` includes."""
     d, N = scheme.declaration, name.upper()
     params = C.parameter_fields(d)
-    defaults = d.pack()
-    sx = d.state_slice
     sv = d.mpc.state_variable
-    lo, hi = d.lbz[sv], d.ubz[sv]
-    packs = "\n".join(f"  for (i = 0; i < {n}; ++i) p[{o} + i] = in->{pn}[i];" for pn, o, n, _ in params)
-    finite = "\n".join(f"  for (i = 0; i < {n}; ++i) ok = ok && isfinite(in->{pn}[i]);" for pn, _, n, _ in params)
-    sets = "\n".join(f"  for (i = 0; i < {n}; ++i) in->{pn}[i] = P_DEFAULT[{o} + i];" for pn, o, n, _ in params)
-    return f"""/* {name}: prepare / feedback of the real-time iteration (see {name}.h and README.md). */
-#include "{name}_config.h"
-#include <math.h>
-#include <string.h>
 
-#include "{name}.h"
-#include "{name}_rti.h"
+    def macro(head, lines):
+        return f"#define {N}_{head} " + (" \\\n  ".join(lines) if lines else "do {} while (0)") + "\n"
 
-#define NP {d.n_p}
-#define NDATA {sizes["data"]}
-static const {name}_real P_DEFAULT[NP] = {C.c_array(defaults)};
-static const {name}_real Z_INIT[{N}_NZ] = {C.c_array(d.z_init)};
-static const int SHIFT[{N}_NZ] = {{{", ".join(str(int(i)) for i in scheme.shift)}}};
-static const {name}_real X0_LO[{N}_NX] = {C.c_array(lo)};
-static const {name}_real X0_HI[{N}_NX] = {C.c_array(hi)};
-
-static casadi_int iwork[{max(sizes["iw"], 1)}];
-static casadi_real rwork[{max(sizes["w"], 1)}];
-static const casadi_real* arg[{max(sizes["arg"], 3)}];
-static casadi_real* res[{max(sizes["res"], 6)}];
-static {name}_real zbar[{N}_NZ], znew[{N}_NZ], p[NP], data[NDATA > 0 ? NDATA : 1], u_last[{N}_NU];
-static int prepared = 0;
-
-int {name}_init(void) {{
-  memcpy(zbar, Z_INIT, sizeof zbar);
-  memcpy(p, P_DEFAULT, sizeof p);
-  memset(u_last, 0, sizeof u_last);
-  prepared = 0;
-  return 0;
-}}
-
-void {name}_default_inputs({name}_inputs* in) {{
-  int i;
-  for (i = 0; i < {N}_NX; ++i) in->x[i] = 0;
-{sets}
-  (void)i;
-}}
-
-void {name}_set_guess(const {name}_real* z) {{
-  memcpy(zbar, z, sizeof zbar);
-  prepared = 0;
-}}
-
-const {name}_real* {name}_guess(void) {{ return zbar; }}
-
-unsigned long {name}_arena_used(void) {{ return 0; }}
-unsigned long {name}_arena_bytes(void) {{ return 0; }}
-
-int {name}_prepare(const {name}_inputs* in) {{
-  int i, ok = 1;
-  (void)in;
-{finite}
-  if (!ok) return {N}_BAD_INPUT;
-  /* the state slot keeps the last measurement, as RTISolver does */
-  {{ {name}_real keep[{N}_NX];
-    for (i = 0; i < {N}_NX; ++i) keep[i] = p[{sx.start} + i];
-    memcpy(p, P_DEFAULT, sizeof p);
-{packs}
-    for (i = 0; i < {N}_NX; ++i) p[{sx.start} + i] = keep[i]; }}
-  arg[0] = zbar;
-  arg[1] = p;
-  res[0] = data;
-  if ({name}_prepare_fn(arg, res, iwork, rwork, 0) != 0) return {N}_FAILED;
-  prepared = 1;
-  return {N}_OK;
-}}
-
-static int keep_last({name}_outputs* out, int status) {{
-  memcpy(out->u, u_last, sizeof u_last);
-  return out->status = status;
-}}
-
-int {name}_feedback(const {name}_real* x, {name}_outputs* out) {{
-  {name}_real u0[{N}_NU], viol = 0;
-  int i, ok = 1;
-  for (i = 0; i < {N}_NX; ++i) ok = ok && isfinite(x[i]);
-  out->x0_violation = 0;
-  if (!ok) return keep_last(out, {N}_BAD_INPUT);
-  for (i = 0; i < {N}_NX; ++i) {{
-    if (X0_LO[i] - x[i] > viol) viol = X0_LO[i] - x[i];
-    if (x[i] - X0_HI[i] > viol) viol = x[i] - X0_HI[i];
-  }}
-  out->x0_violation = viol;
-  if (viol > 1e-9) {{ prepared = 0; return keep_last(out, {N}_INFEASIBLE); }}
-  if (!prepared) return keep_last(out, {N}_FAILED);  /* call prepare first */
-  arg[0] = data;
-  arg[1] = zbar;
-  arg[2] = x;
-  res[0] = u0;
-  res[1] = znew;
-  res[2] = res[3] = res[4] = 0;
-  res[5] = &viol;
-  prepared = 0;
-  for (i = 0; i < {N}_NX; ++i) p[{sx.start} + i] = x[i];
-  if ({name}_feedback_fn(arg, res, iwork, rwork, 0) != 0) return keep_last(out, {N}_FAILED);
-  for (i = 0; i < {N}_NZ; ++i) zbar[i] = znew[SHIFT[i]];  /* the next sample's guess: one stage on */
-  memcpy(out->u, u0, sizeof u0);
-  memcpy(u_last, u0, sizeof u0);
-  return out->status = {N}_OK;
-}}
-
-int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
-  int st = {name}_prepare(in);
-  if (st != {N}_OK) return keep_last(out, st);
-  return {name}_feedback(in->x, out);
-}}
-"""
+    return "".join([
+        f"/* {name}: the constants of its real-time iteration (written by trajopt.export_rti) */\n",
+        f"#define {N}_NP {d.n_p}\n#define {N}_NDATA {sizes['data']}\n#define {N}_STATE_START {d.state_slice.start}\n",
+        f"#define {N}_IW {max(sizes['iw'], 1)}\n#define {N}_W {max(sizes['w'], 1)}\n",
+        f"#define {N}_ARG {max(sizes['arg'], 3)}\n#define {N}_RES {max(sizes['res'], 6)}\n",
+        f"static const {name}_real P_DEFAULT[{N}_NP] = {C.c_array(d.pack())};\n",
+        f"static const {name}_real Z_INIT[{N}_NZ] = {C.c_array(d.z_init)};\n",
+        f"static const int SHIFT[{N}_NZ] = {{{', '.join(str(int(i)) for i in scheme.shift)}}};\n",
+        f"static const {name}_real X0_LO[{N}_NX] = {C.c_array(d.lbz[sv])};\n",
+        f"static const {name}_real X0_HI[{N}_NX] = {C.c_array(d.ubz[sv])};\n",
+        macro("SET_DEFAULTS(in)", [f"for (i = 0; i < {n}; ++i) (in)->{pn}[i] = P_DEFAULT[{o} + i];"
+                                   for pn, o, n, _ in params]),
+        macro("CHECK_FINITE(in, ok)", [f"for (i = 0; i < {n}; ++i) (ok) = (ok) && isfinite((in)->{pn}[i]);"
+                                       for pn, _, n, _ in params]),
+        macro("PACK(in, p)", [f"for (i = 0; i < {n}; ++i) (p)[{o} + i] = (in)->{pn}[i];" for pn, o, n, _ in params]),
+    ])
 
 
 def _example_data(name: str, recs) -> str:
@@ -275,66 +149,7 @@ static const double EXAMPLE_U[EXAMPLE_CASES][{N}_NU] = {{{", ".join(C.c_array(v)
 
 
 def _example_main(name: str) -> str:
-    N = name.upper()
-    return f"""/* Example: replay the recorded samples (guess, prepare, feedback), check u_0 against Python's
- * (1e-7; float: reported), time the phases, print one JSON line; exit 0 when all match. The
- * parameters are the recorded p's (set through the inputs at their declared defaults here). */
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-
-#include "{name}.h"
-#include "example_data.h"
-
-{C.example_prelude(N)}int main(void) {{
-  {name}_inputs in;
-  {name}_outputs out;
-  static double tp[EXAMPLE_CASES * EXAMPLE_REPEATS], tf[EXAMPLE_CASES * EXAMPLE_REPEATS], ts[EXAMPLE_CASES * EXAMPLE_REPEATS];
-  static {name}_real z[{N}_NZ], x[{N}_NX];
-  long c, nt = 0, mismatches = 0;
-  int r, j;
-  double maxdiff = 0.0;
-  {name}_init();
-#ifdef COUNT_ALLOCATIONS
-  allocations = 0;
-#endif
-  {name}_default_inputs(&in);
-  for (r = 0; r < EXAMPLE_REPEATS; ++r) {{
-    for (c = 0; c < EXAMPLE_CASES; ++c, ++nt) {{
-      double t0, t1, t2;
-      for (j = 0; j < {N}_NZ; ++j) z[j] = ({name}_real)EXAMPLE_Z[c][j];
-      for (j = 0; j < {N}_NX; ++j) x[j] = in.x[j] = ({name}_real)EXAMPLE_X[c][j];
-      {name}_set_guess(z);
-      t0 = now_us();
-      {name}_prepare(&in);
-      t1 = now_us();
-      {name}_feedback(x, &out);
-      t2 = now_us();
-      tp[nt] = t1 - t0;
-      tf[nt] = t2 - t1;
-      ts[nt] = t2 - t0;
-      if (out.status != {N}_OK) {{ ++mismatches; continue; }}
-      for (j = 0; j < {N}_NU; ++j) maxdiff = fmax(maxdiff, fabs((double)out.u[j] - EXAMPLE_U[c][j]));
-    }}
-  }}
-  for (j = 0; j < {N}_NX; ++j) x[j] = NAN;
-  {name}_feedback(x, &out);
-  if (out.status != {N}_BAD_INPUT || !isfinite((double)out.u[0])) ++mismatches;
-  qsort(tp, nt, sizeof(double), cmp);
-  qsort(tf, nt, sizeof(double), cmp);
-  qsort(ts, nt, sizeof(double), cmp);
-  printf("{{\\"cases\\": %d, \\"status_mismatches\\": %ld, \\"horizon_mismatches\\": 0, \\"max_abs_diff\\": %.3e, "
-         "\\"allocations_after_init\\": %ld, \\"arena_used\\": 0, \\"arena_bytes\\": 0, "
-         "\\"step_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f, \\"max\\": %.3f}}, "
-         "\\"solved_step_us\\": {{\\"steps\\": %ld, \\"median\\": %.3f, \\"p99\\": %.3f}}, "
-         "\\"prepare_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f}}, \\"feedback_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f}}}}\\n",
-         EXAMPLE_CASES, mismatches / EXAMPLE_REPEATS, maxdiff, allocations, ts[nt / 2], ts[(long)(0.99 * (nt - 1))],
-         ts[nt - 1], nt, ts[nt / 2], ts[(long)(0.99 * (nt - 1))], tp[nt / 2], tp[(long)(0.99 * (nt - 1))], tf[nt / 2],
-         tf[(long)(0.99 * (nt - 1))]);
-  return (mismatches == 0 && maxdiff <= EXAMPLE_TOL) ? 0 : 1;
-}}
-"""
+    return render("rti_example_main.in.c", name=name, N=name.upper())
 
 
 def _readme(scheme, name: str, sizes: dict) -> str:

@@ -1,0 +1,209 @@
+/* The invariant C of the warm-started DAQP backend (casadi_rmpc.codegen.warm): appended to the
+   constants and #defines that warm_source writes per declaration; PREFIX, LIBHASH and HASH are
+   replaced by the symbol prefix, the hash function's name and the library's digest. */
+/* DAQP reads H and A and never writes them: H is used in place, A copied only when a matrix
+   parameter moves entries of it (NMP > 0). DAQP's constraints are the NZ simple bounds, then the
+   NGR general rows kept; row i of the declaration feeds constraint TGT[i] with scale SCL[i]. */
+#if NMP > 0
+static c_float Aw[NGR * NZ + 1];
+#define Am Aw
+#else
+static c_float Aw[1];
+#define Am ((c_float*)A)
+#endif
+static c_float f[NZ], bl[NZ + NGR], bu[NZ + NGR], b[NG + 1], lam[NZ + NGR], Az[NGR + 1];
+static int sense[NZ + NGR];
+static c_float mp_last[NMP + 1];
+static DAQPProblem qp;
+static DAQPWorkspace work;
+static int ready = 0, cold = 1, have_mp = 0;
+static long matrix_updates = 0;
+
+const char* LIBHASH(void) { return "HASH"; }
+
+int PREFIX_sizes(int* nz, int* ng, int* np) { *nz = NZ; *ng = NG; *np = NP; return 0; }
+
+void PREFIX_reset(void) { cold = 1; }  /* the next solve starts from the equalities only */
+
+long PREFIX_matrix_updates(void) { return matrix_updates; }
+
+/* A(p) = A0 + sum_j p_j A_j for the matrix parameters; 1 if it changed since the last solve */
+static int set_matrix(const c_float* p) {
+  if (NMP == 0) return 0;
+  int changed = !have_mp;
+  for (int k = 0; k < NMP && !changed; ++k) changed = p[MP[k]] != mp_last[k];
+  if (!changed) return 0;
+  for (int k = 0; k < NMP; ++k) mp_last[k] = p[MP[k]];
+  have_mp = 1;
+  for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] = A[AP_IDX[k]];  /* only the entries that move */
+  for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] += p[AP_P[k]] * AP_VAL[k];
+  return 1;
+}
+
+/* b(p) of every row, and DAQP's bounds as the tightest its rows give. Sides that cross by more
+   than rounding are an infeasible QP (two rows contradict): returns -1. Sides that meet (a
+   pinned stage of a shrinking horizon: -ē <= 0 and ē <= 0) are held twice DAQP's zero tolerance
+   apart, about their midpoint: DAQP would mark such a constraint an equality, join it to the
+   working set only in a cold start and never unmark it (the stage is free again at the next
+   task); held apart, it is an inequality DAQP activates at either side, as the two rows were. */
+static int set_bounds(const c_float* p) {
+  for (int i = 0; i < NZ; ++i) { bl[i] = LB[i]; bu[i] = UB[i]; }
+  for (int i = NZ; i < NZ + NGR; ++i) { bl[i] = -1e30; bu[i] = 1e30; }
+  for (int i = 0; i < NG; ++i) {
+    double s = B0[i];
+    for (int k = BP_PTR[i]; k < BP_PTR[i + 1]; ++k) s += BP_VAL[k] * p[BP_IDX[k]];
+    b[i] = s;
+    const c_float lo = LB[NZ + i] <= -1e30 ? -1e30 : LB[NZ + i] - s;
+    const c_float hi = UB[NZ + i] >= 1e30 ? 1e30 : UB[NZ + i] - s;
+    const int t = TGT[i];
+    const c_float c = SCL[i];
+    const c_float l = c > 0 ? (lo <= -1e30 ? -1e30 : lo / c) : (hi >= 1e30 ? -1e30 : hi / c);
+    const c_float h = c > 0 ? (hi >= 1e30 ? 1e30 : hi / c) : (lo <= -1e30 ? 1e30 : lo / c);
+    if (l > bl[t]) bl[t] = l;
+    if (h < bu[t]) bu[t] = h;
+  }
+  const c_float apart = 2 * DEFAULT_ZERO_TOL;  /* the solver keeps DAQP's default settings */
+  for (int i = 0; i < NZ + NGR; ++i) {
+    if (EQ[i] || bu[i] - bl[i] >= apart) continue;
+    const c_float mid = 0.5 * (bl[i] + bu[i]);
+    if (bl[i] - bu[i] > fmax(1e-9, 64 * REAL_EPS) * (1 + fabs(mid))) return -1;
+    const c_float w = apart + 4 * REAL_EPS * fabs(mid);
+    bl[i] = mid - 0.5 * w;
+    bu[i] = mid + 0.5 * w;
+  }
+  return 0;
+}
+
+/* DAQP's update_M + normalize_M (DAQP 0.5, utils.c) restricted to the general rows CROWS that
+   moved: M_r = A_r R^-1 (undoing the simple-bound scaling folded into Rinv), then the row's unit
+   scaling. Returns -1 (caller does the full update) for a row that became zero. */
+static int update_rows(void) {
+  const int n = work.n, stop_id = work.n - work.ms;
+  for (int q = 0; q < NCR; ++q) {
+    const int r = CROWS[q];
+    c_float* M = work.M;
+    const c_float* Ar = Am;
+    if (work.Rinv != NULL) {
+      int disp2 = n * (r + 1) - 1, disp = n * (n + 1) / 2, j = 0;
+      for (; j < stop_id; ++j) {
+        for (int i = 0; i < j; ++i) M[disp2 - i] += work.Rinv[--disp] * Ar[disp2 - j];
+        M[disp2 - j] = work.Rinv[--disp] * Ar[disp2 - j];
+      }
+      for (; j < n; ++j) {
+        for (int i = 0; i < j; ++i) M[disp2 - i] += (work.Rinv[--disp] / work.scaling[n - j - 1]) * Ar[disp2 - j];
+        M[disp2 - j] = (work.Rinv[--disp] / work.scaling[n - j - 1]) * Ar[disp2 - j];
+      }
+    } else {
+      for (int i = 0; i < n; ++i) M[r * n + i] = Ar[r * n + i] * (work.RinvD != NULL ? work.RinvD[i] : 1.0);
+    }
+    double s = 0;
+    for (int i = 0; i < n; ++i) s += M[r * n + i] * M[r * n + i];
+    if (s < work.settings->zero_tol) return -1;
+    s = 1.0 / sqrt(s);
+    work.scaling[work.ms + r] = s;
+    for (int i = 0; i < n; ++i) M[r * n + i] *= s;
+  }
+  return 0;
+}
+
+int PREFIX_init(void) {
+  if (ready) return 1;
+  if (NMP > 0 && NGR) memcpy(Aw, A, sizeof(c_float) * NGR * NZ);
+  set_matrix(PDEF);  /* set up with the default learned quantities, not with them zeroed */
+  for (int i = 0; i < NZ; ++i) f[i] = F0[i];
+  if (set_bounds(PDEF) < 0)  /* infeasible at the defaults: any consistent bounds do for the setup */
+    for (int i = 0; i < NZ + NGR; ++i) if (bl[i] > bu[i]) bu[i] = bl[i] + 1;
+  for (int i = 0; i < NZ + NGR; ++i) sense[i] = EQ[i] ? 5 : 0;
+  qp.n = NZ; qp.m = NZ + NGR; qp.ms = NZ;
+  qp.H = (c_float*)H; qp.f = f; qp.A = Am; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
+  c_float t;
+  int flag = setup_daqp(&qp, &work, &t);
+  /* the interpreted DAQP's setting (solvers.qp.DAQP_PRIMAL_TOL): a row violated by more is worked */
+  if (flag >= 0) work.settings->primal_tol = PRIMAL_TOL;
+  ready = flag >= 0;
+  cold = 0;  /* setup left only the equalities active */
+  return flag;
+}
+
+static double last_residual = INFINITY;
+
+/* the largest violation of lbz <= z <= ubz and lbg <= g <= ubg at the last solve (inf if a value
+   is not finite): the primal certificate, computed where z and g are */
+double PREFIX_residual(void) { return last_residual; }
+
+static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
+  double o = C0;
+  for (int i = 0; i < NZ; ++i) {
+    double hz = 0;
+    for (int j = 0; j < NZ; ++j) hz += H[i * NZ + j] * z[j];
+    o += 0.5 * z[i] * hz + f[i] * z[i];
+  }
+  for (int j = 0; j < NP; ++j) {
+    double pp = 0;
+    for (int k = PP_PTR[j]; k < PP_PTR[j + 1]; ++k) pp += PP_VAL[k] * p[PP_IDX[k]];
+    o += QV[j] * p[j] + 0.5 * p[j] * pp;
+  }
+  *obj = o;
+  for (int r = 0; r < NGR; ++r) {
+    double s = 0;
+    for (int j = 0; j < NZ; ++j) s += Am[r * NZ + j] * z[j];
+    Az[r] = s;
+  }
+  for (int i = 0; i < NG; ++i) g[i] = b[i] + SCL[i] * (TGT[i] < NZ ? z[TGT[i]] : Az[TGT[i] - NZ]);
+  double r = 0;
+  for (int i = 0; i < NZ + NG; ++i) {
+    const double v = i < NZ ? z[i] : g[i - NZ];
+    if (!isfinite(v)) { r = INFINITY; break; }
+    if (LB[i] - v > r) r = LB[i] - v;
+    if (v - UB[i] > r) r = v - UB[i];
+  }
+  last_residual = r;
+}
+
+/* z, g: outputs; obj: objective with its p-dependent constant; returns DAQP's exit flag */
+int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* iters, int warm) {
+  if (!ready && PREFIX_init() < 0) return -100;
+  for (int i = 0; i < NZ; ++i) {
+    double s = F0[i];
+    for (int k = FP_PTR[i]; k < FP_PTR[i + 1]; ++k) s += FP_VAL[k] * p[FP_IDX[k]];
+    f[i] = s;
+  }
+  if (set_bounds(p) < 0) {  /* certified infeasible by two of its rows, before DAQP */
+    for (int i = 0; i < NZ; ++i) z[i] = 0;
+    outputs(p, z, g, obj);  /* with the matrix of the last solve: set_matrix's update stays pending */
+    *iters = 0;
+    cold = 1;
+    return -1;
+  }
+  int moved = set_matrix(p);
+  if (moved) {  /* a learned set changed the constraint matrix: M = A R^-1 on the rows that moved */
+    if (2 * NCR < NGR && update_rows() == 0) {
+      reset_daqp_workspace(&work);  /* the working set's factorization used the old rows */
+      update_ldp(UPDATE_v + UPDATE_d, &work);
+    } else {
+      update_ldp(UPDATE_M + UPDATE_v + UPDATE_d, &work);
+    }
+    ++matrix_updates;
+    /* warm: re-factor the previous working set with the new rows; cold: the equalities only */
+    if (!(warm && !cold && activate_constraints(&work) >= 0)) {
+      for (int i = 0; i < NZ + NGR; ++i) if (!(work.sense[i] & IMMUTABLE)) work.sense[i] &= ~ACTIVE;
+      reset_daqp_workspace(&work);
+      activate_constraints(&work);
+    }
+  } else {
+    update_ldp(UPDATE_v + UPDATE_d, &work);
+  }
+  if (!warm || cold) {
+    deactivate_constraints(&work);
+    reset_daqp_workspace(&work);
+    activate_constraints(&work);
+  }
+  DAQPResult res;
+  res.x = z;
+  res.lam = lam;
+  daqp_solve(&res, &work);
+  cold = !(res.exitflag == 1 || res.exitflag == 2);
+  *iters = res.iter;
+  outputs(p, z, g, obj);
+  return res.exitflag;
+}
