@@ -183,61 +183,12 @@ def api_header(plan: ExportPlan) -> str:
     fields = "\n".join(f"  {name}_real {pn}[{n}];  /* parameter {pn!r} */" for pn, n, _ in plan.inputs())
     nz_max = max(m.declaration.n_z for m in plan.members)
     labels = ", ".join(str(m.label) for m in plan.members)
-    return f"""/* {name}: a robust MPC controller exported by casadi_rmpc (self-contained C99, static memory).
- * See README.md. */
-#ifndef {N}_H
-#define {N}_H
-
-#ifdef {N}_SINGLE_PRECISION
-typedef float {name}_real;
-#else
-typedef double {name}_real;
-#endif
-
-#define {N}_NX {d.nx}
-#define {N}_NU {d.nu}
-#define {N}_MEMBERS {len(plan.members)}  /* declarations solved per step; labels (horizons N_t): {labels} */
-#define {N}_NZ_MAX {nz_max}
-
-#define {N}_OK 0
-#define {N}_FAILED 1
-#define {N}_INACCURATE 2
-#define {N}_BAD_INPUT 3
-#define {N}_INFEASIBLE 4
-#define {N}_BACKUP 5  /* Algorithm 1: out.u is the stored plan's backup (4.15), certified by Theorem 4.1 */
-
-typedef struct {{
-  {name}_real x[{N}_NX];  /* the measured state */
-{fields}
-}} {name}_inputs;
-
-typedef struct {{
-  {name}_real u[{N}_NU];  /* the input to apply: the solver's, or the last certified one after a fault */
-  {name}_real z[{N}_NZ_MAX];  /* the decision vector of the chosen member ({N}_NZ_MAX entries, nz used) */
-  int nz;
-  {name}_real objective;  /* the declared cost at z */
-  {name}_real primal_residual;  /* largest violation of the chosen member's bounds at z */
-  int horizon;  /* the chosen member's label (its horizon N_t), 0 when none is certified */
-  int member_status[{N}_MEMBERS];  /* every member's status (-1: not solved this step, Algorithm 1) */
-  int status;  /* {N}_OK, or why out.u is the last certified input */
-}} {name}_outputs;
-
-/* Set the solvers up (DAQP's factorizations, from the static arena); called by the first step if
- * not before. Returns 0, or -1 when a setup failed (a Hessian that is not positive definite). */
-int {name}_init(void);
-/* Every parameter at its declared default (the measured state at 0). */
-void {name}_default_inputs({name}_inputs* in);
-/* Solve for the inputs; returns out->status. No allocation; the state kept between calls is the
- * working sets (warm starts) and the last certified input. */
-int {name}_step(const {name}_inputs* in, {name}_outputs* out);
-/* Forget the working sets and the last input (a new run). */
-void {name}_reset(void);
-/* Bytes of the static arena DAQP's setup used, and its size. */
-unsigned long {name}_arena_used(void);
-unsigned long {name}_arena_bytes(void);
-{learner_header(plan) if plan.learner is not None else ""}{f"/* Algorithm 1: transitions the least-norm reconstruction could not explain within W (a model mismatch). */{chr(10)}long {name}_model_mismatches(void);{chr(10)}" if plan.rule == "shrinking" else ""}
-#endif
-"""
+    extra = learner_header(plan) if plan.learner is not None else ""
+    if plan.rule == "shrinking":
+        extra += ("/* Algorithm 1: transitions the least-norm reconstruction could not explain within W (a model "
+                  f"mismatch). */\nlong {name}_model_mismatches(void);\n")
+    return render("export_api.in.h", name=name, N=N, nx=d.nx, nu=d.nu, members=len(plan.members), labels=labels,
+                  nz_max=nz_max, fields=fields, extra=extra)
 
 
 def _member_block(plan: ExportPlan, m: Member) -> str:
@@ -499,83 +450,9 @@ def example_prelude(N: str) -> str:
 
 
 def example_main(plan: ExportPlan) -> str:
-    N, name = plan.N, plan.name
-    return f"""/* Example: solve the recorded states, check the inputs against Python's, time the step, print one
- * JSON line. Exit 0 when every status and input matches (1e-7; EXAMPLE_TOL in a float build).
- * Built with -DCOUNT_ALLOCATIONS and -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc it counts the
- * heap allocations made after init (there are none: the memory is static). */
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-
-#include "{name}.h"
-#include "example_data.h"
-
-{example_prelude(N)}int main(void) {{
-  {name}_inputs in;
-  {name}_outputs out;
-  static double times[EXAMPLE_CASES * EXAMPLE_REPEATS], times_ok[EXAMPLE_CASES * EXAMPLE_REPEATS];
-  long c, nt = 0, nok = 0, mismatches = 0, horizon_mismatches = 0;
-  int r, j, got;
-  double maxdiff = 0.0;
-  if ({name}_init() != 0) return 2;
-#ifdef COUNT_ALLOCATIONS
-  allocations = 0;  /* count from here: after init */
-#endif
-  {name}_default_inputs(&in);
-  for (r = 0; r < EXAMPLE_REPEATS; ++r) {{
-    {name}_reset();  /* each repeat from the working sets Python's recording started from */
-#ifdef EXAMPLE_LEARNS
-    {name}_learner_reset();
-#endif
-    for (c = 0; c < EXAMPLE_CASES; ++c) {{
-      double t0;
-#ifdef EXAMPLE_EPISODES
-      if (EXAMPLE_RESET[c] && c > 0) {name}_reset();
-#endif
-#ifdef EXAMPLE_LEARNS
-      if (c > 0) {{  /* learn from the last transition of the recorded closed loop, on the target */
-        {name}_real xp[{N}_NX], up[{N}_NU], xn[{N}_NX];
-        for (j = 0; j < {N}_NX; ++j) {{ xp[j] = ({name}_real)EXAMPLE_X[c - 1][j]; xn[j] = ({name}_real)EXAMPLE_X[c][j]; }}
-        for (j = 0; j < {N}_NU; ++j) up[j] = ({name}_real)EXAMPLE_APPLIED[c - 1][j];
-        {name}_learn(xp, up, xn);
-      }}
-      {name}_learned_inputs(&in);
-#endif
-      for (j = 0; j < {N}_NX; ++j) in.x[j] = ({name}_real)EXAMPLE_X[c][j];
-      t0 = now_us();
-      {name}_step(&in, &out);
-      times[nt] = now_us() - t0;
-      if (out.status == {N}_OK || out.status == {N}_BACKUP) times_ok[nok++] = times[nt];
-      ++nt;
-      got = out.status == {N}_OK ? 1 : out.status == {N}_BACKUP ? 5 : 0;  /* 5: Algorithm 1's backup */
-      if (got != EXAMPLE_OK[c]) {{
-        ++mismatches;
-        continue;
-      }}
-      if (got) {{
-        for (j = 0; j < {N}_NU; ++j) maxdiff = fmax(maxdiff, fabs((double)out.u[j] - EXAMPLE_U[c][j]));
-        if (out.horizon != EXAMPLE_H[c]) ++horizon_mismatches;
-      }}
-    }}
-  }}
-  for (j = 0; j < {N}_NX; ++j) in.x[j] = NAN;  /* a bad measurement: an error status, never a NaN input */
-  {name}_step(&in, &out);
-  if (out.status != {N}_BAD_INPUT || !isfinite((double)out.u[0])) ++mismatches;
-  qsort(times, nt, sizeof(double), cmp);
-  qsort(times_ok, nok, sizeof(double), cmp);
-  if (nok == 0) times_ok[0] = 0;
-  printf("{{\\"cases\\": %d, \\"status_mismatches\\": %ld, \\"horizon_mismatches\\": %ld, \\"max_abs_diff\\": %.3e, "
-         "\\"allocations_after_init\\": %ld, \\"arena_used\\": %lu, \\"arena_bytes\\": %lu, "
-         "\\"step_us\\": {{\\"median\\": %.3f, \\"p99\\": %.3f, \\"max\\": %.3f}}, "
-         "\\"solved_step_us\\": {{\\"steps\\": %ld, \\"median\\": %.3f, \\"p99\\": %.3f}}}}\\n", EXAMPLE_CASES,
-         mismatches / EXAMPLE_REPEATS, horizon_mismatches / EXAMPLE_REPEATS, maxdiff, allocations,
-         {name}_arena_used(), {name}_arena_bytes(), times[nt / 2], times[(long)(0.99 * (nt - 1))], times[nt - 1],
-         nok, times_ok[nok / 2], times_ok[nok > 0 ? (long)(0.99 * (nok - 1)) : 0]);
-  return (mismatches == 0 && maxdiff <= EXAMPLE_TOL) ? 0 : 1;
-}}
-"""
+    """The example of a QP export (``codegen/export_example_main.in.c``): solve the recorded
+    states, check the inputs against Python's, time the step, print one JSON line."""
+    return render("export_example_main.in.c", name=plan.name, N=plan.N, prelude=example_prelude(plan.N))
 
 
 def build_files(plan: ExportPlan, sources: list, opt: str = "-O2") -> tuple[str, str]:
