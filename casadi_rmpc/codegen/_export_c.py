@@ -92,48 +92,19 @@ class ExportPlan:
 
 # --------------------------------------------------------------------------- config and DAQP glue
 def config_header(plan: ExportPlan) -> str:
-    N = plan.N
-    return f"""/* {plan.name}: build configuration (internal; included first by every file of the folder).
- * Define {N}_SINGLE_PRECISION (e.g. -D{N}_SINGLE_PRECISION) to build everything in float. */
-#ifndef {N}_CONFIG_H
-#define {N}_CONFIG_H
-#ifdef {N}_SINGLE_PRECISION
-#ifndef DAQP_SINGLE_PRECISION
-#define DAQP_SINGLE_PRECISION
-#endif
-#define casadi_real float
-#else
-#define casadi_real double
-#endif
-#define casadi_int int
-#endif
-"""
+    """The folder's build configuration (``codegen/export_config.in.h``): float or double."""
+    return render("export_config.in.h", name=plan.name, N=plan.N)
 
 
 def daqp_names_header(plan: ExportPlan, symbols) -> str:
+    """DAQP's external symbols renamed with the controller's prefix (``export_daqp_names.in.h``)."""
     lines = "\n".join(f"#define {s} {plan.name}_daqp_{s}" for s in sorted(symbols))
-    return f"""/* {plan.name}: DAQP's external symbols carry the controller's prefix, so several exported
- * controllers link into one program (included first by DAQP's files and by {plan.name}'s own). */
-#ifndef {plan.N}_DAQP_NAMES_H
-#define {plan.N}_DAQP_NAMES_H
-#include "../{plan.name}_config.h"
-{lines}
-#endif
-"""
+    return render("export_daqp_names.in.h", name=plan.name, N=plan.N, lines=lines)
 
 
 def daqp_memory_header(plan: ExportPlan) -> str:
-    return f"""/* {plan.name}: DAQP's allocations come from {plan.name}'s static arena ({plan.name}_arena.c), sized
- * exactly for its setup; nothing is ever taken from the heap. Included after DAQP's own includes. */
-#ifndef {plan.N}_DAQP_MEMORY_H
-#define {plan.N}_DAQP_MEMORY_H
-#include <stddef.h>
-void* {plan.name}_arena_malloc(size_t bytes);
-void {plan.name}_arena_free(void* block);
-#define malloc(bytes) {plan.name}_arena_malloc(bytes)
-#define free(block) {plan.name}_arena_free(block)
-#endif
-"""
+    """DAQP's malloc and free served by the static arena (``export_daqp_memory.in.h``)."""
+    return render("export_daqp_memory.in.h", name=plan.name, N=plan.N)
 
 
 def arena_source(plan: ExportPlan) -> str:
@@ -143,37 +114,7 @@ def arena_source(plan: ExportPlan) -> str:
     (``warm.daqp_constraints``)."""
     qps = plan.members + ([plan.reconstruction] if plan.reconstruction is not None else [])
     need = " + \\\n  ".join(f"NEED({m.declaration.n_z}, {daqp_constraints(m.declaration)})" for m in qps)
-    return f"""/* {plan.name}: the static arena DAQP allocates from (see daqp/rmpc_memory.h). */
-#include <stddef.h>
-
-#include "daqp/rmpc_names.h"
-#include "daqp/types.h"
-
-#define A8(bytes) ((((bytes) + 7u) / 8u) * 8u)
-#define F sizeof(c_float)
-#define I sizeof(int)
-/* n variables, m constraints of which n are simple bounds */
-#define NEED(n, m) (A8(sizeof(DAQPSettings)) + 5u * A8(((n) + 1u) * F) + A8(((n) + 1u) * I) \\
-  + A8(((n) + 1u) * ((n) + 2u) / 2u * F) + 3u * A8((n) * F) + 3u * A8((m) * F) + A8((n) * ((m) - (n)) * F) \\
-  + A8((m) * I) + A8(((n) + 1u) * (n) / 2u * F))
-#define ARENA_BYTES ({need})
-
-static double arena[ARENA_BYTES / sizeof(double) + 1];
-static size_t used = 0;
-
-void* {plan.name}_arena_malloc(size_t bytes) {{
-  size_t start = used;
-  if (A8(bytes) > ARENA_BYTES - used) return NULL;  /* never reached: the sizes are DAQP's */
-  used += A8(bytes);
-  return (char*)arena + start;
-}}
-
-void {plan.name}_arena_free(void* block) {{ (void)block; }}  /* the workspaces live for the program */
-
-unsigned long {plan.name}_arena_used(void) {{ return (unsigned long)used; }}
-
-unsigned long {plan.name}_arena_bytes(void) {{ return (unsigned long)ARENA_BYTES; }}
-"""
+    return render("export_arena.in.c", name=plan.name, need=need)
 
 
 # --------------------------------------------------------------------------- the API
