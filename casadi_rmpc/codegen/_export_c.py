@@ -508,121 +508,15 @@ def shrinking_source(plan: ExportPlan) -> tuple[str, str]:
         pb = m.declaration.mpc.policy_blocks
         blocks.append("{" + ", ".join(f"{{{k}, {j}}}" for k, j in pb) + "}" if pb else "{{0, 0}}")
     nblk = [len(m.declaration.mpc.policy_blocks) for m in plan.members]
-    decls = f"""
-/* ---- Algorithm 1's state: the time, the latest feasible plan, the transitions since */
-#define ALG_N {n}
-static {name}_real cand_v[ALG_N * {N}_NU], cand_M[ALG_N * ALG_N * {N}_NU * {N}_NX + 1];
-static {name}_real plan_v[ALG_N * {N}_NU], plan_M[ALG_N][ALG_N][{N}_NU * {N}_NX];
-static {name}_real hist_x[ALG_N + 1][{N}_NX], hist_u[ALG_N + 1][{N}_NU], hist_xn[ALG_N + 1][{N}_NX];
-static {name}_real w_hat[ALG_N][{N}_NX];
-static int have_plan = 0, plan_t = 0, plan_n = 0, n_hist = 0, n_w = 0, pending = 0;
-static long t_now = 0, model_mismatch = 0;
-static const int BLOCK_COUNT[ALG_N] = {{{", ".join(str(b) for b in nblk)}}};
-{"".join(f"static const int BLOCKS_{i}[][2] = {b};{chr(10)}" for i, b in enumerate(blocks))}static const int (*const BLOCKS[ALG_N])[2] = {{{", ".join(f"BLOCKS_{i}" for i in range(n))}}};
-
-int {rp}_qp_init(void);
-void {rp}_qp_reset(void);
-int {rp}_qp_solve(const {name}_real* p, {name}_real* z, {name}_real* g, {name}_real* obj, int* iters, int warm);
-#define {P}_NP {dr.n_p}
-#define {P}_NZ {dr.n_z}
-#define {P}_NG {dr.n_g}
-static const {name}_real {P}_LBZ[{P}_NZ] = {c_array(dr.lbz)};
-static const {name}_real {P}_UBZ[{P}_NZ] = {c_array(dr.ubz)};
-static const {name}_real {P}_LBG[{P}_NG] = {c_array(dr.lbg)};
-static const {name}_real {P}_UBG[{P}_NG] = {c_array(dr.ubg)};
-
-static {name}_real violation(const {name}_real* v, const {name}_real* lo, const {name}_real* hi, int n);
-
-/* the least-norm disturbance of the transition (x, u) -> xn; 0 with a mismatch when none is found */
-static void reconstruct(const {name}_real* x, const {name}_real* u, const {name}_real* xn, {name}_real* w) {{
-  static {name}_real p[{P}_NP], z[{P}_NZ], g[{P}_NG], gq[{P}_NG];
-  {name}_real obj, slack = 0;
-  int i, iters, flag;
-{packs}
-  flag = {rp}_qp_solve(p, z, gq, &obj, &iters, 1);
-  if (!(flag == 1 || flag == 2) && flag != -1) {{
-    {rp}_qp_reset();
-    flag = {rp}_qp_solve(p, z, gq, &obj, &iters, 0);
-  }}
-  if (flag == 1 || flag == 2) {{
-    arg[0] = z;
-    arg[1] = p;
-    res[0] = g;
-    {rp}_maps(arg, res, iwork, rwork, 0);
-  }}
-  if (!(flag == 1 || flag == 2) || violation(z, {P}_LBZ, {P}_UBZ, {P}_NZ) > RESIDUAL_TOL
-      || violation(g, {P}_LBG, {P}_UBG, {P}_NG) > RESIDUAL_TOL) {{
-    for (i = 0; i < {N}_NX; ++i) w[i] = 0;
-    ++model_mismatch;
-    return;
-  }}
-  for (i = 0; i < {N}_NX; ++i) {{
-    w[i] = z[{w_sl.start} + i];
-    slack += fabs(z[{s_sl.start} + i]);
-  }}
-  if (slack > 1e-7) ++model_mismatch;  /* the transition left the model: reported, w still used */
-}}
-
-long {name}_model_mismatches(void) {{ return model_mismatch; }}
-
-static void clear_algorithm1_state(void) {{
-  have_plan = plan_t = plan_n = n_hist = n_w = pending = 0;
-  t_now = 0;
-}}
-"""
+    decls = render("export_algorithm1_state.in.c", name=name, N=N, rp=rp, P=P, alg_n=n,
+                   block_count=", ".join(str(b) for b in nblk),
+                   blocks="".join(f"static const int BLOCKS_{i}[][2] = {b};\n" for i, b in enumerate(blocks)),
+                   block_names=", ".join(f"BLOCKS_{i}" for i in range(n)), lbz=c_array(dr.lbz), ubz=c_array(dr.ubz),
+                   lbg=c_array(dr.lbg), ubg=c_array(dr.ubg), np=dr.n_p, nz=dr.n_z, ng=dr.n_g, w_start=w_sl.start,
+                   s_start=s_sl.start, packs=packs)
     cases = "\n".join(f"    case {m.label}: st = solve_{m.prefix}(in, z, u0, &f, &resid); nz = {m.declaration.n_z}; break;"
                        for m in plan.members)
-    body = f"""  {{  /* Algorithm 1 */
-    int Nt = t_now <= ALG_N - 2 ? ALG_N - (int)t_now : 1, s, j, k, c, nz = 0, mi;
-    if (pending && n_hist > 0) memcpy(hist_xn[n_hist - 1], in->x, sizeof hist_xn[0]);  /* close the transition */
-    pending = 0;
-    st = {N}_FAILED;
-    switch (Nt) {{
-{cases}
-    }}
-    mi = Nt - 1;
-    for (i = 0; i < {N}_MEMBERS; ++i) out->member_status[i] = i == mi ? st : -1;
-    out->horizon = Nt;
-    out->nz = 0;
-    if (st == {N}_OK) {{  /* the new plan: ū, M_kj; the transitions start again */
-      memcpy(plan_v, cand_v, sizeof(cand_v[0]) * Nt * {N}_NU);
-      for (k = 0; k < BLOCK_COUNT[mi]; ++k)
-        memcpy(plan_M[BLOCKS[mi][k][0]][BLOCKS[mi][k][1]], cand_M + k * {N}_NU * {N}_NX, sizeof plan_M[0][0]);
-      have_plan = 1;
-      plan_t = (int)t_now;
-      plan_n = Nt;
-      n_hist = n_w = 0;
-      memcpy(out->u, u0, sizeof u0);
-      memcpy(out->z, z, sizeof(z[0]) * nz);
-      out->nz = nz;
-      out->objective = f;
-      out->primal_residual = resid;
-    }} else if (have_plan && (s = (int)t_now - plan_t) < plan_n) {{  /* the backup (4.15) */
-      while (n_w < s) {{
-        reconstruct(hist_x[n_w], hist_u[n_w], hist_xn[n_w], w_hat[n_w]);
-        ++n_w;
-      }}
-      for (i = 0; i < {N}_NU; ++i) out->u[i] = plan_v[s * {N}_NU + i];
-      for (j = 0; j < s; ++j)
-        for (i = 0; i < {N}_NU; ++i)
-          for (c = 0; c < {N}_NX; ++c) out->u[i] += plan_M[s][j][i + c * {N}_NU] * w_hat[j][c];
-      st = {N}_BACKUP;
-    }} else {{
-      memcpy(out->u, u_last, sizeof u_last);
-      if (st == {N}_OK) st = {N}_FAILED;
-    }}
-    if (n_hist < ALG_N + 1) {{
-      memcpy(hist_x[n_hist], in->x, sizeof hist_x[0]);
-      memcpy(hist_u[n_hist], out->u, sizeof hist_u[0]);
-      ++n_hist;
-      pending = 1;
-    }}
-    ++t_now;
-    if (st == {N}_OK || st == {N}_BACKUP) memcpy(u_last, out->u, sizeof u_last);
-    (void)best;
-    (void)infeasible;
-    return out->status = st;
-  }}"""
+    body = render("export_algorithm1_step.in.c", N=N, cases=cases)
     return decls, body
 
 
