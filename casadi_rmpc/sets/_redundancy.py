@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._lp import PolyhedronLP, chebyshev_ball
+from ._lp import PolyhedronLP, chebyshev_ball, support_lp
 
 #: random rays shot per row in the facet filter (their cost is O(rays x rows x n) flops)
 RAYS_PER_ROW = 4
@@ -85,3 +85,14 @@ def _facets_hit_by_rays(A: np.ndarray, b: np.ndarray, centre: np.ndarray, alive:
         clear = np.isfinite(two[:, 0]) & (two[:, 1] > two[:, 0] * (1 + 1e-7) + 1e-12)
         hit[idx[np.argmin(t[clear], axis=1)]] = True
     return hit
+
+
+def lp_irredundant_indices(A: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
+    """The rows of {A x <= b} kept by one LP each, in order: row i goes when maximizing a_i'x over
+    the kept rows and row i relaxed by 1 stays within b_i + tol (a small set's exact fallback)."""
+    keep = np.ones(len(b), bool)
+    for i in range(len(b)):
+        keep[i] = False
+        if support_lp(np.vstack([A[keep], A[i]]), np.append(b[keep], b[i] + 1.0), A[i]) > b[i] + tol:
+            keep[i] = True
+    return np.flatnonzero(keep)

@@ -30,7 +30,7 @@ from ..errors import (
     UnboundedSetError,
 )
 from . import _backend
-from ._lp import chebyshev_ball, infeasibility_margin, support_lp
+from ._lp import chebyshev_ball, infeasibility_margin
 
 __all__ = ["Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "irredundant_indices",
            "MAX_MINKOWSKI_POINTS", "VERTEX_METHODS_MAX_DIM", "VERTEX_MAX_DIM", "MAX_BOX_VERTICES"]
@@ -321,7 +321,10 @@ class Polytope:
         else:
             out = _backend.canonicalize(self._A, self._b)
             if out is None:
-                out = _lp_irredundant(self._A, self._b)
+                from ._redundancy import lp_irredundant_indices
+
+                keep = lp_irredundant_indices(self._A, self._b, TOL)
+                out = self._A[keep], self._b[keep]
         P = Polytope(*out)
         P._vertices, P._empty, P._bounded = self._vertices, False, self._bounded
         return P
@@ -563,18 +566,6 @@ def _normalize(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return A, b
 
 
-def _lp_irredundant(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    keep = np.ones(len(b), bool)
-    for i in range(len(b)):
-        keep[i] = False
-        rows = keep.copy()
-        Ai = np.vstack([A[rows], A[i]])
-        bi = np.append(b[rows], b[i] + 1.0)
-        if support_lp(Ai, bi, A[i]) > b[i] + TOL:
-            keep[i] = True
-    return A[keep], b[keep]
-
-
 def irredundant_indices(A, b) -> np.ndarray:
     """Indices of the rows of {A x <= b} that are not implied by the others (same row order).
 
@@ -604,9 +595,6 @@ def irredundant_indices(A, b) -> np.ndarray:
                 continue  # a duplicate of a kept row
             keep.append(i)
         return np.array(keep, int)
-    keep = np.ones(len(b), bool)
-    for i in range(len(b)):
-        keep[i] = False
-        if support_lp(np.vstack([A[keep], A[i]]), np.append(b[keep], b[i] + 1.0), A[i]) > b[i] + TOL:
-            keep[i] = True
-    return np.flatnonzero(keep)
+    from ._redundancy import lp_irredundant_indices
+
+    return lp_irredundant_indices(A, b, TOL)
