@@ -142,83 +142,31 @@ def _member_block(plan: ExportPlan, m: Member) -> str:
     packs = "\n".join(f"  for (i = 0; i < {n}; ++i) p[{o} + i] = in->{pn}[i];" for pn, o, n in m.params)
     policy = ""
     if plan.rule == "shrinking":  # the plan's ū and M_kj, stored for the backup (4.15)
-        policy = (f"  if (status == {plan.N}_OK) {{\n    arg[0] = z;\n    arg[1] = p;\n    res[0] = cand_v;\n"
-                  f"    res[1] = cand_M;\n    {m.prefix}_policy(arg, res, iwork, rwork, 0);\n  }}\n")
+        policy = render("export_member_policy.in.c", N=plan.N, prefix=m.prefix)
     if m.cuts is not None:
         Cm, hm = m.cuts
-        cut_data = (f"#define {P}_NCUT {len(hm)}\n"
-                    f"static const {plan.name}_real {P}_CUT_C[{P}_NCUT][{d.nx}] = {{{', '.join(c_array(c) for c in Cm)}}};\n"
-                    f"static const {plan.name}_real {P}_CUT_H[{P}_NCUT] = {c_array(hm)};\n")
-        reject = (f"  if (step_at_defaults) {{  /* outside a supporting half-space of the feasible states: infeasible */\n"
-                  f"    for (i = 0; i < {P}_NCUT; ++i) {{\n"
-                  f"      {plan.name}_real s = 0;\n"
-                  f"      for (j = 0; j < {d.nx}; ++j) s += {P}_CUT_C[i][j] * in->x[j];\n"
-                  f"      if (s > {P}_CUT_H[i]) {{\n"
-                  + (f"        {m.prefix}_qp_reset();  /* as after DAQP's own infeasible exit: next solve cold */\n"
-                     if plan.backend == "daqp" else "")
-                  + f"        return {plan.N}_INFEASIBLE;\n      }}\n    }}\n  }}\n")
+        cut_data = render("export_member_cuts.in.c", P=P, ncut=len(hm), plan_name=plan.name, d_nx=d.nx,
+                          cut_c=", ".join(c_array(c) for c in Cm), cut_h=c_array(hm))
+        qp_reset = (f"        {m.prefix}_qp_reset();  /* as after DAQP's own infeasible exit: next solve cold */\n"
+                    if plan.backend == "daqp" else "")
+        reject = render("export_member_reject.in.c", P=P, plan_name=plan.name, d_nx=d.nx, qp_reset=qp_reset, N=plan.N)
     else:
         cut_data, reject = "", ""
     if plan.backend == "daqp":
-        solve = f"""  flag = {m.prefix}_qp_solve(p, z, gq, &obj, &iters, 1);
-  status = certify_{m.prefix}(flag, z, p, u0, f, resid);
-  if (status != {plan.N}_OK && flag != -1) {{  /* a warm start that stalled: the same data from cold */
-    {m.prefix}_qp_reset();
-    flag = {m.prefix}_qp_solve(p, z, gq, &obj, &iters, 0);
-    status = certify_{m.prefix}(flag, z, p, u0, f, resid);
-  }}"""
+        solve = render("export_member_solve_daqp.in.c", m_prefix=m.prefix, plan_N=plan.N)
         ok_flag = "flag == 1 || flag == 2"
         extra_decl = f"  {plan.name}_real gq[{max(d.n_g, 1)}], obj;\n  int iters;\n"
         infeasible = f"  if (flag == -1) return {plan.N}_INFEASIBLE;  /* DAQP's dual certificate */\n"
     else:
-        solve = f"""  arg[0] = p;
-  res[0] = z;
-  flag = {m.prefix}_qp(arg, res, iwork, rwork, 0);
-  status = certify_{m.prefix}(flag, z, p, u0, f, resid);"""
+        solve = render("export_member_solve_qrqp.in.c", m_prefix=m.prefix)
         ok_flag = "flag == 0"
         extra_decl = ""
         infeasible = ""
-    return f"""
-/* ---- member {m.label}: declaration {d.name} ({d.n_z} variables, {d.n_g} constraints) */
-#define {P}_NP {d.n_p}
-#define {P}_NZ {d.n_z}
-#define {P}_NG {d.n_g}
-static const {plan.name}_real {P}_P_DEFAULT[{P}_NP] = {c_array(defaults)};
-static const {plan.name}_real {P}_LBZ[{P}_NZ] = {c_array(d.lbz)};
-static const {plan.name}_real {P}_UBZ[{P}_NZ] = {c_array(d.ubz)};
-static const {plan.name}_real {P}_LBG[{P}_NG > 0 ? {P}_NG : 1] = {c_array(d.lbg)};
-static const {plan.name}_real {P}_UBG[{P}_NG > 0 ? {P}_NG : 1] = {c_array(d.ubg)};
-{cut_data}
-/* the certificate: the declaration's g, u0 and cost at z (CasADi), its bounds within tolerance */
-static int certify_{m.prefix}(int flag, const {plan.name}_real* z, const {plan.name}_real* p, {plan.name}_real* u0,
-                         {plan.name}_real* f, {plan.name}_real* resid) {{
-  static {plan.name}_real g[{P}_NG > 0 ? {P}_NG : 1];
-  {plan.name}_real vz, vg;
-{infeasible}  if (!({ok_flag})) return {plan.N}_FAILED;
-  arg[0] = z;
-  arg[1] = p;
-  res[0] = g;
-  res[1] = u0;
-  res[2] = f;
-  {m.prefix}_maps(arg, res, iwork, rwork, 0);
-  vz = violation(z, {P}_LBZ, {P}_UBZ, {P}_NZ);
-  vg = violation(g, {P}_LBG, {P}_UBG, {P}_NG);
-  *resid = vz > vg ? vz : vg;
-  return *resid <= RESIDUAL_TOL ? {plan.N}_OK : {plan.N}_INACCURATE;
-}}
-
-static int solve_{m.prefix}(const {plan.name}_inputs* in, {plan.name}_real* z, {plan.name}_real* u0,
-                        {plan.name}_real* f, {plan.name}_real* resid) {{
-  static {plan.name}_real p[{P}_NP];
-{extra_decl}  int i, j, flag, status;
-{reject}  (void)j;
-  memcpy(p, {P}_P_DEFAULT, sizeof p);
-  for (i = 0; i < {plan.N}_NX; ++i) p[{sx.start} + i] = in->x[i];
-{packs}
-{solve}
-{policy}  return status;
-}}
-"""
+    return render("export_member.in.c", m_label=m.label, d_name=d.name, d_n_z=d.n_z, d_n_g=d.n_g, P=P, d_n_p=d.n_p,
+                  plan_name=plan.name, defaults=c_array(defaults), lbz=c_array(d.lbz), ubz=c_array(d.ubz),
+                  lbg=c_array(d.lbg), ubg=c_array(d.ubg), cut_data=cut_data, m_prefix=m.prefix,
+                  infeasible=infeasible, ok_flag=ok_flag, plan_N=plan.N, extra_decl=extra_decl,
+                  reject=reject, sx_start=sx.start, packs=packs, solve=solve, policy=policy)
 
 
 def api_source(plan: ExportPlan) -> str:
@@ -230,9 +178,7 @@ def api_source(plan: ExportPlan) -> str:
     same = "\n".join(f"  for (i = 0; i < {n}; ++i) same = same && in->{pn}[i] == d.{pn}[i];" for pn, n, _ in inputs)
     ws = plan.work_sizes()
     if plan.backend == "daqp":
-        decls = "\n".join(f"int {m.prefix}_qp_init(void);\nvoid {m.prefix}_qp_reset(void);\n"
-                          f"int {m.prefix}_qp_solve(const {name}_real* p, {name}_real* z, {name}_real* g, "
-                          f"{name}_real* obj, int* iters, int warm);" for m in plan.members)
+        decls = "\n".join(render("export_member_decls_daqp.in.c", m_prefix=m.prefix, name=name) for m in plan.members)
         qps = plan.members + ([plan.reconstruction] if plan.reconstruction is not None else [])
         init = "\n".join(f"  if ({m.prefix}_qp_init() < 0) return -1;" for m in qps)
         reset = "\n".join(f"  {m.prefix}_qp_reset();" for m in qps) + ("\n  clear_algorithm1_state();" if plan.rule == "shrinking" else "")
@@ -245,34 +191,14 @@ def api_source(plan: ExportPlan) -> str:
                            + ([plan.reconstruction] if plan.reconstruction is not None else []))
     blocks = "".join(_member_block(plan, m) for m in plan.members)
     at_defaults_call = "" if all(m.cuts is None for m in plan.members) else "  step_at_defaults = at_defaults(in);\n"
-    defaults_check = "" if all(m.cuts is None for m in plan.members) else f"""
-/* every input but the state at its declared default (the feasibility cuts assume them); set once
-   per step, read by every member */
-static int step_at_defaults = 0;
-static int at_defaults(const {name}_inputs* in) {{
-  {name}_inputs d;
-  int i, same = 1;
-  {name}_default_inputs(&d);
-{same}
-  (void)i;
-  (void)in;
-  return same;
-}}
-"""
+    defaults_check = "" if all(m.cuts is None for m in plan.members) else render("export_defaults_check.in.c",
+                                                                                 name=name,
+                                                                                 same=same)
     nz_max = max(m.declaration.n_z for m in plan.members)
     calls = []
     for i, m in enumerate(plan.members):
-        calls.append(f"""  st = solve_{m.prefix}(in, z, u0, &f, &resid);
-  out->member_status[{i}] = st;
-  if (st == {N}_OK && (best < 0 || f < out->objective)) {{
-    best = {i};
-    memcpy(out->z, z, sizeof(z[0]) * {m.declaration.n_z});
-    memcpy(out->u, u0, sizeof u0);
-    out->nz = {m.declaration.n_z};
-    out->objective = f;
-    out->primal_residual = resid;
-    out->horizon = {m.label};
-  }}""")
+        calls.append(render("export_member_call.in.c", m_prefix=m.prefix, i=i, N=N,
+                            m_declaration_n_z=m.declaration.n_z, m_label=m.label))
     rule = {"cheapest": "every member solved, the cheapest certified one applied: (3.9)",
             "shrinking": "Algorithm 1: the shrinking horizon (4.8), the backup (4.15) when infeasible",
             "single": "one declaration"}[plan.rule]
@@ -280,85 +206,12 @@ static int at_defaults(const {name}_inputs* in) {{
     if plan.rule == "shrinking":
         extra_decls, shrinking = shrinking_source(plan)
         calls = [shrinking]
-    return f"""/* {name}: the controller's C side (see {name}.h and README.md). Selection: {rule}. */
-#include "{name}_config.h"
-{includes}#include <math.h>
-#include <string.h>
-
-#include "{name}.h"
-{maps_headers}
-{decls}
-
-#ifdef {N}_SINGLE_PRECISION
-static const {name}_real RESIDUAL_TOL = {max(plan.residual_tol, 1e-4)!r};  /* float: ~1e-7 relative rounding */
-#else
-static const {name}_real RESIDUAL_TOL = {plan.residual_tol!r};
-#endif
-
-/* CasADi's work memory for the maps (and qrqp), static and shared by the members */
-static casadi_int iwork[{ws["iw"]}];
-static casadi_real rwork[{ws["w"]}];
-static const casadi_real* arg[{ws["arg"]}];
-static casadi_real* res[{ws["res"]}];
-static {name}_real u_last[{N}_NU];
-static int ready = 0;
-{extra_decls}
-static {name}_real violation(const {name}_real* v, const {name}_real* lo, const {name}_real* hi, int n) {{
-  {name}_real worst = 0;
-  int i;
-  for (i = 0; i < n; ++i) {{
-    if (lo[i] - v[i] > worst) worst = lo[i] - v[i];
-    if (v[i] - hi[i] > worst) worst = v[i] - hi[i];
-  }}
-  return worst;
-}}
-{defaults_check}{blocks}
-int {name}_init(void) {{
-  if (ready) return 0;
-{init}
-  ready = 1;
-  return 0;
-}}
-
-void {name}_reset(void) {{
-  int i;
-{reset}
-  for (i = 0; i < {N}_NU; ++i) u_last[i] = 0;
-}}
-
-void {name}_default_inputs({name}_inputs* in) {{
-  int i;
-  for (i = 0; i < {N}_NX; ++i) in->x[i] = 0;
-{sets}
-  (void)i;
-}}
-
-static int keep_last({name}_outputs* out, int status) {{
-  memcpy(out->u, u_last, sizeof u_last);
-  out->horizon = 0;
-  out->nz = 0;
-  return out->status = status;
-}}
-
-int {name}_step(const {name}_inputs* in, {name}_outputs* out) {{
-  static {name}_real z[{nz_max}];
-  {name}_real u0[{N}_NU], f, resid;
-  int i, ok = 1, st, best = -1, infeasible = 1;
-  for (i = 0; i < {N}_NX; ++i) ok = ok && isfinite(in->x[i]);
-{finite}
-  out->primal_residual = INFINITY;
-  for (i = 0; i < {N}_MEMBERS; ++i) out->member_status[i] = {N}_BAD_INPUT;
-  if (!ok) return keep_last(out, {N}_BAD_INPUT);
-  if (!ready && {name}_init() < 0) return keep_last(out, {N}_FAILED);
-{at_defaults_call}{chr(10).join(calls)}
-  if (best < 0) {{
-    for (i = 0; i < {N}_MEMBERS; ++i) infeasible = infeasible && out->member_status[i] == {N}_INFEASIBLE;
-    return keep_last(out, infeasible ? {N}_INFEASIBLE : out->member_status[{N}_MEMBERS - 1]);
-  }}
-  memcpy(u_last, out->u, sizeof u_last);
-  return out->status = {N}_OK;
-}}
-"""
+    return render("export_api_source.in.c", name=name, rule=rule, includes=includes, maps_headers=maps_headers,
+                  decls=decls, N=N, residual_tol_float=repr(max(plan.residual_tol, 1e-4)),
+                  residual_tol=repr(plan.residual_tol), iw=ws["iw"], w=ws["w"], arg=ws["arg"],
+                  res=ws["res"], extra_decls=extra_decls, defaults_check=defaults_check, blocks=blocks,
+                  init=init, reset=reset, sets=sets, nz_max=nz_max, finite=finite,
+                  at_defaults_call=at_defaults_call, calls=chr(10).join(calls))
 
 
 # --------------------------------------------------------------------------- example and build

@@ -1,0 +1,7 @@
+  flag = @m_prefix@_qp_solve(p, z, gq, &obj, &iters, 1);
+  status = certify_@m_prefix@(flag, z, p, u0, f, resid);
+  if (status != @plan_N@_OK && flag != -1) {  /* a warm start that stalled: the same data from cold */
+    @m_prefix@_qp_reset();
+    flag = @m_prefix@_qp_solve(p, z, gq, &obj, &iters, 0);
+    status = certify_@m_prefix@(flag, z, p, u0, f, resid);
+  }
