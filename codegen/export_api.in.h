@@ -1,17 +1,6 @@
 /* @name@: a robust MPC controller exported by casadi_rmpc (self-contained C99, static memory).
  * See README.md. */
-#ifndef @N@_H
-#define @N@_H
-
-#ifdef @N@_SINGLE_PRECISION
-typedef float @name@_real;
-#else
-typedef double @name@_real;
-#endif
-
-#define @N@_NX @nx@
-#define @N@_NU @nu@
-#define @N@_MEMBERS @members@  /* declarations solved per step; labels (horizons N_t): @labels@ */
+@top@#define @N@_MEMBERS @members@  /* declarations solved per step; labels (horizons N_t): @labels@ */
 #define @N@_NZ_MAX @nz_max@
 
 #define @N@_OK 0

@@ -1,16 +1,5 @@
 /* @name@: the real-time iteration of a nonlinear MPC, exported by casadi_rmpc (C99, static memory). */
-#ifndef @N@_H
-#define @N@_H
-
-#ifdef @N@_SINGLE_PRECISION
-typedef float @name@_real;
-#else
-typedef double @name@_real;
-#endif
-
-#define @N@_NX @nx@
-#define @N@_NU @nu@
-#define @N@_NZ @nz@  /* the NLP's variables: the guess */
+@top@#define @N@_NZ @nz@  /* the NLP's variables: the guess */
 #define @N@_NQ @nq@  /* the condensed QP's variables */
 #define @N@_OK 0
 #define @N@_FAILED 1

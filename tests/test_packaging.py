@@ -43,7 +43,7 @@ def test_wheel_holds_the_package_data_and_no_generic_top_level_names(wheel):
                    "casadi_rmpc/_harness/export_daqp_memory.in.h", "casadi_rmpc/_harness/export_arena.in.c",
                    "casadi_rmpc/_harness/export_learner.in.c", "casadi_rmpc/_harness/export_learner_api.in.h",
                    "casadi_rmpc/_harness/export_algorithm1_state.in.c", "casadi_rmpc/_harness/export_algorithm1_step.in.c",
-                   "casadi_rmpc/_harness/export_api_source.in.c", "casadi_rmpc/_harness/export_defaults_check.in.c", "casadi_rmpc/_harness/export_member.in.c", "casadi_rmpc/_harness/export_member_call.in.c", "casadi_rmpc/_harness/export_member_cuts.in.c", "casadi_rmpc/_harness/export_member_decls_daqp.in.c", "casadi_rmpc/_harness/export_member_policy.in.c", "casadi_rmpc/_harness/export_member_reject.in.c", "casadi_rmpc/_harness/export_member_solve_daqp.in.c", "casadi_rmpc/_harness/export_member_solve_qrqp.in.c",
+                   "casadi_rmpc/_harness/export_api_source.in.c", "casadi_rmpc/_harness/export_header_top.in.h", "casadi_rmpc/_harness/export_defaults_check.in.c", "casadi_rmpc/_harness/export_member.in.c", "casadi_rmpc/_harness/export_member_call.in.c", "casadi_rmpc/_harness/export_member_cuts.in.c", "casadi_rmpc/_harness/export_member_decls_daqp.in.c", "casadi_rmpc/_harness/export_member_policy.in.c", "casadi_rmpc/_harness/export_member_reject.in.c", "casadi_rmpc/_harness/export_member_solve_daqp.in.c", "casadi_rmpc/_harness/export_member_solve_qrqp.in.c",
                    "casadi_rmpc/_harness/Makefile", "casadi_rmpc/scenarios/flagship_ch3_mujoco.py",
                    "casadi_rmpc/benchmarks/bench_lti.py", "casadi_rmpc/py.typed"):
         assert needed in names, needed

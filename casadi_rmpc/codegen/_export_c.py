@@ -128,8 +128,13 @@ def api_header(plan: ExportPlan) -> str:
     if plan.rule == "shrinking":
         extra += ("/* Algorithm 1: transitions the least-norm reconstruction could not explain within W (a model "
                   f"mismatch). */\nlong {name}_model_mismatches(void);\n")
-    return render("export_api.in.h", name=name, N=N, nx=d.nx, nu=d.nu, members=len(plan.members), labels=labels,
-                  nz_max=nz_max, fields=fields, extra=extra)
+    return render("export_api.in.h", name=name, N=N, top=header_top(name, d.nx, d.nu), members=len(plan.members),
+                  labels=labels, nz_max=nz_max, fields=fields, extra=extra)
+
+
+def header_top(name: str, nx: int, nu: int) -> str:
+    """The include guard, the real type and the sizes every exported API header opens with."""
+    return render("export_header_top.in.h", name=name, N=name.upper(), nx=nx, nu=nu)
 
 
 def _member_block(plan: ExportPlan, m: Member) -> str:

@@ -99,7 +99,8 @@ def _generate(scheme, name: str, folder: Path) -> dict:
 def _header(scheme, name: str, sizes: dict) -> str:
     d = scheme.declaration
     fields = "\n".join(f"  {name}_real {pn}[{n}];  /* parameter {pn!r} */" for pn, _, n, _ in C.parameter_fields(d))
-    return render("rti_api.in.h", name=name, N=name.upper(), nx=d.nx, nu=d.nu, nz=d.n_z, nq=scheme.nq, fields=fields)
+    return render("rti_api.in.h", name=name, N=name.upper(), top=C.header_top(name, d.nx, d.nu), nz=d.n_z,
+                  nq=scheme.nq, fields=fields)
 
 
 def _source(scheme, name: str, sizes: dict) -> str:
