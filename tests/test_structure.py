@@ -206,22 +206,38 @@ def test_every_error_class_is_raised_somewhere():
 
 def test_every_benchmark_module_imports():
     """`casadi-rmpc bench` imports every benchmark: one that no longer imports breaks the command
-    (seen: bench_icl importing a helper the seed rule removed)."""
+    (seen: bench_icl importing a helper the seed rule removed). Each ``bench_*`` module has a
+    ``run(fast)`` and is one of the parts ``run_all`` runs (a benchmark not wired in never runs)."""
     import importlib
+    import inspect
     import pkgutil
 
     import casadi_rmpc.benchmarks as benchmarks
 
-    for mod in pkgutil.iter_modules(benchmarks.__path__):
-        importlib.import_module(f"casadi_rmpc.benchmarks.{mod.name}")
+    names = [m.name for m in pkgutil.iter_modules(benchmarks.__path__)]
+    modules = {n: importlib.import_module(f"casadi_rmpc.benchmarks.{n}") for n in names}
+    benches = sorted(n for n in names if n.startswith("bench_"))
+    assert benches, "no benchmark modules found"
+    for n in benches:
+        assert callable(getattr(modules[n], "run", None)), f"{n} has no run(fast)"
+        assert "fast" in inspect.signature(modules[n].run).parameters, f"{n}.run takes no fast flag"
+    wired = set(re.findall(r"\b(bench_\w+)\)", inspect.getsource(benchmarks.run_all)))
+    assert wired == set(benches), f"not run by casadi-rmpc bench: {sorted(set(benches) - wired)}"
 
 
 def test_every_scenario_module_imports():
-    """The registry names a module per scenario; each must import (the CLI loads them on demand)."""
+    """The registry names a module per scenario; each imports (the CLI loads them on demand) and
+    has what the runner needs: ``run``, a one-line ``SUMMARY`` and ``CLAIMS`` with distinct names."""
+    from casadi_rmpc.experiments.claims import Claim
     from casadi_rmpc.scenarios import REGISTRY, load
 
+    assert REGISTRY
     for sid in REGISTRY:
-        load(sid)
+        mod = load(sid)
+        assert callable(getattr(mod, "run", None)), f"{sid}: no run(fast, seed, out)"
+        assert isinstance(mod.SUMMARY, str) and mod.SUMMARY and "\n" not in mod.SUMMARY, sid
+        names = [c.name for c in mod.CLAIMS]
+        assert all(isinstance(c, Claim) for c in mod.CLAIMS) and len(set(names)) == len(names), sid
 
 
 def test_bench_runs_one_small_benchmark_from_the_command(tmp_path):
