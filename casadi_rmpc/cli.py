@@ -135,7 +135,6 @@ def _export(args) -> int:
     from .codegen.export import cortex_m4_sizes, export, export_members, verify_export
     from .errors import CodegenUnsupportedError
     from .experiments.outputs import write_json
-    from .trajopt.rti import RTIScheme
 
     try:
         targets, box = _export_targets(args.id)
@@ -151,7 +150,7 @@ def _export(args) -> int:
         spec = dict(what) if isinstance(what, dict) else {"what": what}  # a dict: export()'s keywords too
         what = spec.pop("what")
         try:
-            nx = what.declaration.nx if isinstance(what, RTIScheme) else export_members(what)[0][0].nx
+            nx = export_members(what)[0][0].nx  # an RTIScheme too (codegen.SelfExporting)
             if "states" not in spec:
                 spec["states"] = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
             folder = export(what, out, name, force=args.force, **spec)

@@ -131,6 +131,7 @@ class MHEObserver:
         self.x0_hat = as_vector(x0_hat, "x0_hat", layout.nx)
         self.faults: list[str] = []
         self.last = None
+        self._y = None  # the window's measurements, from reset on
 
     def reset(self, y0) -> np.ndarray:
         """A new run from the first measurement ``y0``."""
@@ -145,7 +146,7 @@ class MHEObserver:
     def update(self, y, u_prev) -> np.ndarray:
         """The estimate after input ``u_prev`` and measurement ``y``."""
         L = self.layout
-        if not hasattr(self, "_y"):
+        if self._y is None:
             raise InvalidArgumentError("MHEObserver.update before reset(y0): the window has no first measurement")
         y = np.asarray(y, float).ravel()
         u = np.atleast_1d(np.asarray(u_prev, float)).ravel()

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .._validate import as_matrix, as_positive_int, as_vector
+from .._validate import as_positive_int, as_vector
 from ..errors import DimensionError, InvalidArgumentError
 from ..formulations.declaration import Declaration, DeclarationBuilder
 from .ocp import OCP
@@ -211,14 +211,14 @@ def _index(b: DeclarationBuilder, name: str) -> np.ndarray:
 
 
 def realization_grid(values: dict, order) -> np.ndarray:
-    """Every combination of per-parameter values (do-mpc's ``set_uncertainty_values``): rows in
-    the order of the Cartesian product of ``values[name]`` over ``order``, the first value of each
-    (the nominal) varying slowest."""
+    """Every combination of per-parameter values (do-mpc's ``set_uncertainty_values``): one row
+    per element of the Cartesian product of ``values[name]`` over ``order`` (the first parameter
+    varying slowest; with each list's nominal first, the first row is the nominal)."""
     lists = []
     for name in order:
         if name not in values:
             raise InvalidArgumentError(f"realization_grid: no values for parameter {name!r}")
-        v = as_matrix(np.atleast_2d(values[name]).reshape(1, -1), name)[0]
+        v = as_vector(np.ravel(values[name]), name)
         if v.size == 0:
             raise InvalidArgumentError(f"realization_grid: parameter {name!r} has no values")
         lists.append(v)
