@@ -26,7 +26,6 @@ from ..solvers.qp import (
     PackedSolver,
     Solution,
     Status,
-    _affine_outputs,
     definite_cost,
     plugin_options,
 )
@@ -267,15 +266,12 @@ class CompiledSolver(PackedSolver):
                  fallback: str | None = "highs"):
         library = Path(library)
         check_library_hash(library, expected_hash)
-        self.declaration = d = declaration
+        super().__init__(declaration, residual_tol=residual_tol, fallback=fallback)
+        d = declaration
         self.library, self.name, self.hash = library, name, expected_hash
-        self.residual_tol = float(residual_tol)
-        self.fallback = fallback
-        self.nu = d.nu if d.mpc is not None else 0
         self._f = ca.external(name, str(library))
         self._phase1 = ca.external(f"{name}_phase1", str(library))
         self._p = np.zeros(d.n_p)
-        self._zg = np.zeros(d.n_z + d.n_g)
         self._obj, self._s = np.zeros(1), np.zeros(1)
         self._buf, self._eval = self._f.buffer()
         self._buf.set_arg(0, memoryview(self._p))
@@ -285,10 +281,6 @@ class CompiledSolver(PackedSolver):
         self._pbuf, self._peval = self._phase1.buffer()
         self._pbuf.set_arg(0, memoryview(self._p))
         self._pbuf.set_res(0, memoryview(self._s))
-        self._zg_lb = np.concatenate([d.lbz, d.lbg])
-        self._zg_ub = np.concatenate([d.ubz, d.ubg])
-        self._p_default = d.pack()
-        self._outputs = _affine_outputs(d)
         self.prepare_fallback()
 
     def _solve_primary(self, p: np.ndarray) -> Solution:
@@ -319,22 +311,15 @@ class CompiledNLPSolver(PackedSolver):
                  warm_start: bool = True):
         library = Path(library)
         check_library_hash(library, expected_hash)
-        self.declaration = d = declaration
+        super().__init__(declaration, residual_tol=residual_tol)
         self.library, self.name, self.hash = library, name, expected_hash
-        self.residual_tol = float(residual_tol)
         self.warm_start = bool(warm_start)
-        self.nu = d.nu if d.mpc is not None else 0
         self._f = ca.external(name, str(library))
         try:
             self._f_warm = ca.external(f"{name}_warm", str(library))
         except RuntimeError:  # a plugin without the warm variant (sqpmethod, FATROP)
             self._f_warm = self._f
         self._override = None
-        self._zg = np.zeros(d.n_z + d.n_g)
-        self._zg_lb = np.concatenate([d.lbz, d.lbg])
-        self._zg_ub = np.concatenate([d.ubz, d.ubg])
-        self._p_default = d.pack()
-        self._outputs = _affine_outputs(d)
         self._guess = None
 
     def reset(self) -> None:

@@ -47,7 +47,6 @@ from ..solvers.qp import (
     PackedSolver,
     Solution,
     Status,
-    _affine_outputs,
     definite_cost,
     is_large_qp,
 )
@@ -273,11 +272,9 @@ class WarmDaqpSolver(PackedSolver):
         d = declaration
         self.matrix_parameters = matrix_parameters(d)
         lib = check_library_hash(library, expected)
-        self.declaration, self.library, self.hash = d, Path(library), expected
+        super().__init__(d, residual_tol=residual_tol, fallback=fallback)
+        self.library, self.hash = Path(library), expected
         self.warm = bool(warm)
-        self.residual_tol = float(residual_tol)
-        self.fallback = fallback
-        self.nu = d.nu if d.mpc is not None else 0
         if lib.casadi_rmpc_warm_init() < 0:
             raise BackendError(f"{self.library.name}: DAQP setup failed (is H positive definite?)")
         self._reset = lib.casadi_rmpc_warm_reset
@@ -290,15 +287,10 @@ class WarmDaqpSolver(PackedSolver):
         dp = ctypes.POINTER(ctypes.c_double)
         self._solve.argtypes = [dp, dp, dp, dp, ctypes.POINTER(ctypes.c_int), ctypes.c_int]
         self._p = np.zeros(d.n_p)
-        self._zg = np.zeros(d.n_z + d.n_g)
         self._obj = np.zeros(1)
         self._iters = ctypes.c_int(0)
         self._args = (self._p.ctypes.data_as(dp), self._zg.ctypes.data_as(dp),
                       self._zg[d.n_z:].ctypes.data_as(dp), self._obj.ctypes.data_as(dp), ctypes.byref(self._iters))
-        self._zg_lb = np.concatenate([d.lbz, d.lbg])
-        self._zg_ub = np.concatenate([d.ubz, d.ubg])
-        self._p_default = d.pack()
-        self._outputs = _affine_outputs(d)
         #: warm solves that failed and were solved again from a cold working set
         self.cold_retries = 0
         self.prepare_fallback()

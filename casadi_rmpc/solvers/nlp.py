@@ -14,10 +14,10 @@ import time
 import casadi as ca
 import numpy as np
 
-from .._validate import as_probability, as_vector
+from .._validate import as_vector
 from ..errors import InvalidArgumentError, SolverError
 from ..formulations.declaration import ProblemKind
-from .qp import PackedSolver, _affine_outputs, check_declaration
+from .qp import PackedSolver, check_declaration
 from .solution import Solution, Status
 
 __all__ = ["NLPSolver", "NLP_PLUGINS", "DEFAULT_NLP_PLUGIN", "nlp_options", "hessian_of_lagrangian"]
@@ -92,8 +92,8 @@ class NLPSolver(PackedSolver):
     def __init__(self, declaration, plugin: str = DEFAULT_NLP_PLUGIN, *, options: dict | None = None,
                  residual_tol: float = 1e-6, warm_start: bool = True, expand: bool = True):
         d = check_declaration(declaration, tuple(ProblemKind), "NLPSolver")
-        self.declaration, self.plugin = d, plugin
-        self.residual_tol = as_probability(residual_tol, "residual_tol")
+        super().__init__(d, residual_tol=residual_tol)
+        self.plugin = plugin
         self.warm_start = bool(warm_start)
         problem = {"x": d.z, "p": d.p, "f": d.f, "g": d.g}
         self._solvers = {}
@@ -106,12 +106,6 @@ class NLPSolver(PackedSolver):
         lam_g, lam_z = ca.SX.sym("lam_g", d.n_g), ca.SX.sym("lam_z", d.n_z)
         lag = d.f + ca.dot(lam_g, d.g) + ca.dot(lam_z, d.z)
         self._kkt = ca.Function("kkt", [d.z, d.p, lam_g, lam_z], [ca.gradient(lag, d.z), d.g])
-        self.nu = d.nu if d.mpc is not None else 0
-        self._zg = np.zeros(d.n_z + d.n_g)
-        self._zg_lb = np.concatenate([d.lbz, d.lbg])
-        self._zg_ub = np.concatenate([d.ubz, d.ubg])
-        self._p_default = d.pack()
-        self._outputs = _affine_outputs(d)
         self._guess = None  # (z, lam_g, lam_z) of the previous optimal solve
         self._override = None
 

@@ -154,17 +154,23 @@ class PackedSolver:
     the same problem (built once, on first need) and its answer is returned.
     """
 
-    declaration = None
-    _p_default = None
-    fallback: str | None = None
-    _fallback_solver = None
-
-    @property
-    def _applied(self) -> str:
-        """The output applied to the plant (``MPCInterface.input_output``; "u0" without one)."""
-        m = self.declaration.mpc
-        return m.input_output if m is not None else "u0"
-    fallback_count = 0
+    def __init__(self, declaration: Declaration, *, residual_tol: float = 1e-6, fallback: str | None = None):
+        """The set-up every solver of a Declaration shares: its bounds over z and g in one array
+        (the residual check is two reductions), its default parameters, its affine output maps,
+        and an unbuilt fallback. Subclasses call it first, then build their own solver."""
+        d = declaration
+        self.declaration = d
+        self.residual_tol = as_probability(residual_tol, "residual_tol")
+        self.fallback = fallback
+        self._fallback_solver = None
+        self.fallback_count = 0
+        self.nu = d.nu if d.mpc is not None else 0
+        self._applied = d.mpc.input_output if d.mpc is not None else "u0"
+        self._zg = np.zeros(d.n_z + d.n_g)
+        self._zg_lb = np.concatenate([d.lbz, d.lbg])
+        self._zg_ub = np.concatenate([d.ubz, d.ubg])
+        self._p_default = d.pack()
+        self._outputs = _affine_outputs(d)
 
     def solve(self, x=None, **params) -> Solution:
         """Solve for measured state ``x`` (MPC declarations) and named parameter overrides."""
@@ -205,11 +211,6 @@ class PackedSolver:
 
     def _solve_primary(self, p: np.ndarray) -> Solution:  # pragma: no cover - abstract
         raise NotImplementedError
-
-    # Set by subclasses: z and g in one array, with their bounds, and the affine output maps.
-    _zg = _zg_lb = _zg_ub = _outputs = None
-    residual_tol = 1e-6
-    nu = 0
 
     def _certify(self, ok: bool) -> tuple[Status | None, float]:
         """'optimal' or 'inaccurate' when the solver reports success, else None (the caller
@@ -273,35 +274,24 @@ class QPSolver(PackedSolver):
             if value is not None and value not in PLUGINS:
                 raise InvalidArgumentError(f"{name} {value!r} is not supported; valid: {sorted(PLUGINS)}")
         opts = {"error_on_fail": False, **plugin_options(d, plugin), **(options or {})}
-        self.declaration = d
+        super().__init__(d, residual_tol=residual_tol, fallback=fallback if fallback != plugin else None)
         self.plugin = plugin
-        self.residual_tol = as_probability(residual_tol, "residual_tol")
         f = definite_cost(d) if plugin in NEEDS_DEFINITE else d.f
         try:
             self._qp = ca.qpsol(f"{d.name}_{plugin}", plugin, {"x": d.z, "p": d.p, "f": f, "g": d.g}, opts)
         except RuntimeError as exc:  # e.g. an unknown option: CasADi's message names it
             raise SolverError(f"qpsol({plugin!r}) for {d.name}: {str(exc).strip().splitlines()[-1]}") from None
-        self.nu = d.nu if d.mpc is not None else 0
-        self.fallback = fallback if fallback != plugin else None
-        self._fallback_solver = None
-        self.fallback_count = 0
         # Zero-copy calls through CasADi's buffer API: converting numpy arrays to DM costs ~50 µs
         # a call from Python, the QP itself a few µs (measured on P-2.25). Not thread-safe.
         self._buf, self._eval = self._qp.buffer()
         self._in = [d.z_init.copy(), d.pack(), d.lbz.copy(), d.ubz.copy(), d.lbg.copy(),
                     d.ubg.copy(), d.lam_z_init.copy(), d.lam_g_init.copy()]
-        # z and g share one array so that the residual check is two reductions
-        self._zg = np.zeros(d.n_z + d.n_g)
-        self._zg_lb = np.concatenate([d.lbz, d.lbg])
-        self._zg_ub = np.concatenate([d.ubz, d.ubg])
         self._res = [self._zg[:d.n_z], np.zeros(1), self._zg[d.n_z:], np.zeros(d.n_z), np.zeros(d.n_g),
                      np.zeros(d.n_p)]
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
         for i, a in enumerate(self._res):
             self._buf.set_res(i, memoryview(a))
-        self._p_default = self._in[1].copy()
-        self._outputs = _affine_outputs(d)
 
     def _solve_primary(self, p: np.ndarray) -> Solution:
         self._in[1][:] = p
