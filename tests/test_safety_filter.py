@@ -144,7 +144,7 @@ def test_bad_input():
     from casadi_rmpc.formulations import shrinking_tube_mpc
 
     plain = QPSolver(shrinking_tube_mpc(SYS, K, PROB.W, PROB.X, PROB.U, N=5, Q=PROB.Q, R=PROB.R))
-    with pytest.raises(InvalidArgumentError, match="u_learn"):
+    with pytest.raises(InvalidArgumentError, match="proposal parameter"):
         SafetyFilterController(plain, policy=lambda x: K @ x)
     with pytest.raises(InvalidArgumentError, match="LTI"):
         from casadi_rmpc.formulations.problems import p2_54

@@ -364,3 +364,33 @@ def test_more_bad_input_is_typed(case):
     fn, error, message = _more_cases()[case]
     with pytest.raises(error, match=message):
         fn()
+
+
+# ------------------------------------------------------------------ issue 39: typed MPC interface
+def test_runtime_controllers_read_the_typed_interface_not_info_or_parameter_names():
+    """A stochastic MPC and a safety filter carry their horizon, gain, model and parameter roles
+    in ``MPCInterface``; a declaration whose interface names an undeclared role or a gain of the
+    wrong shape is refused at construction."""
+    import dataclasses
+
+    from casadi_rmpc.formulations import safety_filter
+    from casadi_rmpc.formulations.declaration import Declaration
+    from casadi_rmpc.formulations.problems import pendulum_smpc
+    from casadi_rmpc.runtime import SafetyFilterController
+
+    p = pendulum_smpc()
+    Ks, _ = p.system.lqr(p.Q, p.R)
+    m = stochastic_mpc(p.system, Ks, p.X, p.U, N=10, Q=p.Q, R=p.R).mpc
+    assert (m.horizon, m.nominal_parameter, m.proposal_parameter) == (10, "z_nominal", None)
+    np.testing.assert_array_equal(m.gain, Ks)
+    np.testing.assert_array_equal(m.model[0], p.system.A)
+    f = safety_filter(P.system, P.X, P.U, N=5, K=K)
+    assert (f.mpc.horizon, f.mpc.proposal_parameter) == (5, "u_learn")
+    # the filter's fallback gain is the interface's, with info's copy gone
+    ctrl = SafetyFilterController(QPSolver(dataclasses.replace(f, info={})), policy=lambda x: K @ x)
+    np.testing.assert_array_equal(ctrl.K, K)
+    fields = {fl.name: getattr(f, fl.name) for fl in dataclasses.fields(Declaration)}
+    with pytest.raises(InvalidArgumentError, match="proposal_parameter 'u_other' is not declared"):
+        Declaration(**{**fields, "mpc": dataclasses.replace(f.mpc, proposal_parameter="u_other")})
+    with pytest.raises(DimensionError, match=r"gain is \(2, 2\); expected \(1, 2\)"):
+        Declaration(**{**fields, "mpc": dataclasses.replace(f.mpc, gain=np.eye(2))})

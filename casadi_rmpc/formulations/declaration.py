@@ -53,6 +53,13 @@ class MPCInterface:
     disturbance-feedback policy (empty for other policies); ``shift``: for a receding-horizon
     NLP, the index map of its warm start one stage later (the guess of the next sample is
     ``z[shift]``: x_k <- x_{k+1}, u_k <- u_{k+1}, the last stage repeated), or None.
+
+    What a runtime controller needs beyond the solve, typed instead of read from ``info``:
+    ``horizon`` N; ``gain`` the feedback K of the policy u = K(x - z) + v (or of a filter's
+    fallback), None without one; ``model`` the (A, B) that predicts the nominal state z;
+    ``nominal_parameter`` the parameter that receives z (a stochastic MPC's nominal state), and
+    ``proposal_parameter`` the one that receives the input a safety filter certifies; None where
+    the formulation has no such role.
     """
 
     state_variable: slice
@@ -63,6 +70,11 @@ class MPCInterface:
     input_output: str = "u0"
     policy_blocks: tuple = ()
     shift: np.ndarray | None = None
+    horizon: int | None = None
+    gain: np.ndarray | None = None
+    model: tuple | None = None
+    nominal_parameter: str | None = None
+    proposal_parameter: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,6 +218,19 @@ class Declaration:
             if shift.shape != (self.n_z,) or not np.issubdtype(shift.dtype, np.integer) or \
                     shift.min(initial=0) < 0 or shift.max(initial=0) >= self.n_z:
                 raise DimensionError(f"{self.name}: the MPC interface's shift must be {self.n_z} indices into z")
+        for role in ("nominal_parameter", "proposal_parameter"):
+            name = getattr(m, role)
+            if name is not None and name not in self.parameters:
+                raise InvalidArgumentError(f"{self.name}: the MPC interface's {role} {name!r} is not declared")
+        if m.gain is not None and np.shape(m.gain) != (m.nu, m.nx):
+            raise DimensionError(f"{self.name}: the MPC interface's gain is {np.shape(m.gain)}; expected ({m.nu}, {m.nx})")
+        if m.model is not None and (len(m.model) != 2 or np.shape(m.model[0]) != (m.nx, m.nx)
+                                    or np.shape(m.model[1]) != (m.nx, m.nu)):
+            raise DimensionError(f"{self.name}: the MPC interface's model must be (A, B) of shapes "
+                                 f"({m.nx}, {m.nx}) and ({m.nx}, {m.nu})")
+        if m.horizon is not None and (int(m.horizon) != m.horizon or m.horizon < 1):
+            raise InvalidArgumentError(f"{self.name}: the MPC interface's horizon must be a positive integer; "
+                                       f"got {m.horizon!r}")
 
     # -- sizes
     @property
@@ -457,18 +482,27 @@ class DeclarationBuilder:
         self._ubg.append(ubv)
         self._ng += n
 
-    def build(self, info: dict | None = None, policy_blocks=(), shift=None, semidefinite_cost: bool = False) -> Declaration:
+    def build(self, info: dict | None = None, policy_blocks=(), shift=None, semidefinite_cost: bool = False,
+              **interface) -> Declaration:
         """Freeze into a Declaration (checked at construction). A builder with an initial state
         yields an MPC declaration, which must define the output ``"u0"``; ``shift`` is its warm
-        start one stage later (``MPCInterface.shift``)."""
+        start one stage later, and ``interface`` the typed fields of ``MPCInterface`` (horizon,
+        gain, model, nominal_parameter, proposal_parameter)."""
         mpc = None
         if self._x0 is not None:
             if "u0" not in self.outputs:
                 raise DimensionError(f"{self.name}: an MPC declaration must define the output 'u0'")
+            if "gain" in interface and interface["gain"] is not None:
+                interface["gain"] = np.array(interface["gain"], float)
+            if "model" in interface and interface["model"] is not None:
+                interface["model"] = tuple(np.array(M, float) for M in interface["model"])
             mpc = MPCInterface(state_variable=self._x0, state_rows=self._x0_rows,
                                nx=self._x0.stop - self._x0.start, nu=int(self.outputs["u0"].shape[0]),
                                policy_blocks=tuple(policy_blocks),
-                               shift=None if shift is None else np.asarray(shift, dtype=np.int64))
+                               shift=None if shift is None else np.asarray(shift, dtype=np.int64), **interface)
+        elif interface:
+            raise InvalidArgumentError(f"{self.name}: {sorted(interface)} describe a receding-horizon controller; "
+                                       "this declaration has no initial state")
         cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
         return Declaration(
             name=self.name, kind=self.kind,

@@ -149,5 +149,5 @@ def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, termin
                     "terminal_set": terminal_info + " (LQR K if K is None)",
                     "regularization": regularization,
                     "w_representation": robust.representation,
-                    "dual_blocks": len(robust.duals)}, policy_blocks=sorted(Ms))
+                    "dual_blocks": len(robust.duals)}, policy_blocks=sorted(Ms), horizon=N)
 

@@ -37,7 +37,7 @@ def nominal_mpc(system, X, U, *, N: int, Q, R, P=None, terminal_set=None, K=None
     b.cost += quad(x, P)
     b.outputs["u0"] = us[0]
     b.outputs["u"] = _stack(us)
-    return b.build({"formulation": "nominal MPC", "N": N, "terminal_cost": "LQR Riccati matrix P"})
+    return b.build({"formulation": "nominal MPC", "N": N, "terminal_cost": "LQR Riccati matrix P"}, horizon=N)
 
 
 def _stack(parts):

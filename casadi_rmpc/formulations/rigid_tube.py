@@ -122,4 +122,5 @@ def rigid_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, K_e=None, sets: 
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "rigid tube MPC (2.24)", "N": N, "K": K.tolist(), "K_e": K_e.tolist(),
                     "terminal_cost": "LQR Riccati matrix P",
-                    "terminal_set": "nominal maximal PI set in the tightened constraints", **sets.info})
+                    "terminal_set": "nominal maximal PI set in the tightened constraints", **sets.info},
+                   horizon=N, gain=K_e)

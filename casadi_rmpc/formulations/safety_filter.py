@@ -107,7 +107,8 @@ def safety_filter(system, X, U, *, N: int, K, W=None, R=None, terminal_set=None,
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "predictive safety filter" + ("" if W is None else " on the shrinking tube (2.20)"),
                     "N": N, "K": K.tolist(), "terminal_set": terminal_info,
-                    "terminal_set_facets": XN.n_constraints, "margin": margin}, semidefinite_cost=True)
+                    "terminal_set_facets": XN.n_constraints, "margin": margin}, semidefinite_cost=True,
+                   horizon=N, gain=K, proposal_parameter="u_learn")
 
 
 def _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info, margin) -> Declaration:
@@ -127,4 +128,5 @@ def _explicit(system, X, U, N, K, W, W_used, R, XN, terminal_info, margin) -> De
     b.outputs["u0"] = u
     return b.build({"formulation": "explicit safety filter: A x + B u in C_{N-1}" + ("" if W is None else " ⊖ W"),
                     "N": N, "K": K.tolist(), "terminal_set": terminal_info, "next_state_set_facets": nxt.n_constraints,
-                    "safe_set": "C_N, the N-step controllable set to X_N with the input free", "margin": margin})
+                    "safe_set": "C_N, the N-step controllable set to X_N with the input free", "margin": margin},
+                   horizon=N, gain=K, proposal_parameter="u_learn")

@@ -78,4 +78,4 @@ def shrinking_tube_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set
     return b.build({"formulation": "shrinking tube MPC (2.20)", "N": N, "K": K.tolist(),
                     "terminal_cost": "LQR Riccati matrix P", "terminal_set": terminal_info,
                     "stage_cost": "l(xbar, K xbar + v) as in (2.25)",
-                    "constraint_index": "k = 0..N-1 for (2.20c-d)"})
+                    "constraint_index": "k = 0..N-1 for (2.20c-d)"}, horizon=N, gain=K)

@@ -86,7 +86,9 @@ def stochastic_mpc(system, K, X, U, *, N: int, Q, R, P=None, terminal: str = "or
     b.outputs["v"] = ca.vertcat(*vs)
     return b.build({"formulation": "stochastic MPC with PRS tightenings (indirect feedback / recovery initialization)",
                     "N": N, "K": K.tolist(), "A": A.tolist(), "B": B.tolist(),
-                    "terminal": "z_N = 0" if Zf is None else "maximal PI set of A + BK in the stationary tightening", "cost": "on the expected state x̄ from the measurement"})
+                    "terminal": "z_N = 0" if Zf is None else "maximal PI set of A + BK in the stationary tightening",
+                    "cost": "on the expected state x̄ from the measurement"},
+                   horizon=N, gain=K, model=(A, B), nominal_parameter="z_nominal")
 
 
 def constraint_tightening_smpc(system, K, W, X, U, *, N: int, Q, R, p: float, P=None):

@@ -30,19 +30,23 @@ class SafetyFilterController:
 
     def __init__(self, solver, policy, fallback=None, K=None):
         d = getattr(solver, "declaration", None)
-        if d is None or "u_learn" not in d.parameters:
-            raise InvalidArgumentError("SafetyFilterController needs a safety-filter solver (a declaration with "
-                                       "the parameter u_learn)")
+        m = getattr(d, "mpc", None)
+        if m is None or m.proposal_parameter is None:
+            raise InvalidArgumentError("SafetyFilterController needs a safety-filter solver (formulations.safety_filter "
+                                       "or trajopt.safety_filter_nlp: a declaration whose MPC interface names the "
+                                       "proposal parameter)")
         if not callable(policy):
             raise InvalidArgumentError(f"policy must be callable (x -> u or (x, k) -> u); got {type(policy).__name__}")
         self.policy = policy
         self._with_step = len(inspect.signature(policy).parameters) >= 2
         self.nu = d.nu
-        K = d.info.get("K", np.zeros((d.nu, d.nx))) if K is None else K
+        if K is None:
+            K = m.gain if m.gain is not None else np.zeros((d.nu, d.nx))
         # checked here: a wrong K would crash the loop at the first bad proposal, the one moment the
         # filter promises a certified input (docs/safety.md)
         self.K = as_matrix(K, "K", rows=d.nu, cols=d.nx)
-        self.inner = MPCController(solver, fallback=fallback, u_learn=np.zeros(self.nu))
+        self._proposal_name = m.proposal_parameter
+        self.inner = MPCController(solver, fallback=fallback, **{self._proposal_name: np.zeros(self.nu)})
         self.faults: list[Fault] = []
         self.k = 0
 
@@ -67,7 +71,7 @@ class SafetyFilterController:
 
     def __call__(self, x, deadline_s: float | None = None) -> Step:
         u_learn, fault = self._proposal(x)
-        self.inner.set_params(u_learn=u_learn)
+        self.inner.set_params(**{self._proposal_name: u_learn})
         step = self.inner(x, deadline_s)
         self.k += 1
         change = float(np.max(np.abs(np.asarray(step.u, float) - u_learn))) if np.all(np.isfinite(step.u)) else None

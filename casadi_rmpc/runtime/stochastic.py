@@ -29,15 +29,17 @@ class StochasticMPCController:
 
     def __init__(self, solver, tightening, variant: str = "indirect_feedback", fallback=None, **params):
         d = getattr(solver, "declaration", None)
-        if d is None or "z_nominal" not in d.parameters:
-            raise InvalidArgumentError("StochasticMPCController needs a solver of formulations.stochastic_mpc")
+        m = getattr(d, "mpc", None)
+        if m is None or m.nominal_parameter is None or m.model is None or m.gain is None or m.horizon is None:
+            raise InvalidArgumentError("StochasticMPCController needs a solver of formulations.stochastic_mpc (a "
+                                       "declaration whose MPC interface has a nominal parameter, model, gain and horizon)")
         if variant not in SMPC_VARIANTS:
             raise InvalidArgumentError(f"variant {variant!r} unknown; valid: {SMPC_VARIANTS}")
         if not isinstance(tightening, PRSTightening):
             raise InvalidArgumentError(f"tightening must be a sets.PRSTightening (prs_tightening); got "
                                        f"{type(tightening).__name__}")
         self.declaration, self.tightening, self.variant = d, tightening, variant
-        self.N = int(d.info.get("N"))
+        self.N = int(m.horizon)
         need = {"state_tightening": tightening.state.shape[1], "input_tightening": tightening.input.shape[1]}
         for name, rows in need.items():
             size = d.parameters[name][0].stop - d.parameters[name][0].start
@@ -47,8 +49,9 @@ class StochasticMPCController:
         if len(tightening.state) < self.N:
             raise InvalidArgumentError(f"the tightening covers times 0..{len(tightening.state) - 1}; the first solve "
                                        f"alone needs 0..{self.N - 1}: prs_tightening(..., T=the run's steps + N - 1)")
-        self.K = np.asarray(d.info["K"], float)
-        self.A, self.B = np.asarray(d.info["A"], float), np.asarray(d.info["B"], float)  # z's model
+        self.K = m.gain
+        self.A, self.B = m.model  # z's model
+        self._nominal = m.nominal_parameter
         self.params = params  # e.g. the cost's x_ref, u_ref: passed at every solve
         self.inner = MPCController(solver, fallback=fallback)
         self.reset()
@@ -59,7 +62,7 @@ class StochasticMPCController:
         self.inner.reset()
 
     def _solve(self, x, z, t, deadline_s):
-        self.inner.set_params(z_nominal=z, **self.tightening.window(t, self.N), **self.params)
+        self.inner.set_params(**{self._nominal: z}, **self.tightening.window(t, self.N), **self.params)
         return self.inner(x, deadline_s)
 
     def __call__(self, x, deadline_s: float | None = None) -> Step:
