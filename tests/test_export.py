@@ -52,6 +52,11 @@ def test_export_builds_alone_and_matches_python(tube):
     assert names >= {"tube.c", "tube.h", "tube_config.h", "tube_arena.c", "tube_m0_maps.c", "tube_m0_qp.c", "daqp",
                      "Makefile", "CMakeLists.txt", "example_main.c", "example_data.h", "README.md"}
     assert (folder / "daqp" / "LICENSE").read_text().startswith("MIT License")
+    desc = json.loads((folder / "description.json").read_text())  # the export's record, beside its stamp
+    assert (desc["backend"], desc["rule"], desc["digest"]) == ("daqp", "single", (folder / "export.hash").read_text().split()[0])
+    (m,) = desc["members"]
+    assert (m["n_z"], m["n_g"], m["nx"], m["nu"], m["fingerprint"]) == (d.n_z, d.n_g, 2, 1, d.fingerprint())
+    assert "tube.c" in desc["sources"] and desc["options"]["feasibility_cuts"] == 64
     host = verify_export(folder)  # -std=c99 -Wall -Wextra -Werror -pedantic, no path from Python or CasADi
     _check(host)
     assert host["arena_used"] == host["arena_bytes"] > 0  # sized exactly for DAQP's setup
@@ -124,6 +129,14 @@ def test_export_refuses_what_it_cannot_serve_and_foreign_folders(tube, tmp_path)
     d, folder = tube
     with pytest.raises(CodegenUnsupportedError, match="LP/QP"):
         export(cartpole_swingup_ocp().to_mpc().declaration, tmp_path)
+    from casadi_rmpc.codegen import ExportOptions
+
+    with pytest.raises(InvalidArgumentError, match=r"unknown option\(s\) \['feasibility_cut'\]"):  # misspelt
+        export(d, tmp_path, feasibility_cut=3)
+    with pytest.raises(InvalidArgumentError, match="backend 'osqp'"):
+        ExportOptions(backend="osqp")
+    with pytest.raises(InvalidArgumentError, match="feasibility_cuts must be an integer >= 0"):
+        export(d, tmp_path, ExportOptions(feasibility_cuts=-1))
     other = shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=3, Q=P.Q, R=P.R)
     with pytest.raises(ArtifactMismatchError, match="another declaration"):
         export(other, folder.parent, "tube")

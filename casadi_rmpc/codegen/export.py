@@ -57,14 +57,15 @@ from . import _export_c as C
 from ._folder import claim_folder, replace_folder
 from .compile import library_hash
 from .daqp_sources import DAQP_VERSION, daqp_sources
+from .options import DESCRIPTION, EXPORT_BACKENDS, ExportOptions, description, options_of
 from .protocols import BankController, SelfExporting
 from .warm import warm_source
 
-__all__ = ["export", "export_members", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS"]
+__all__ = ["export", "export_members", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS",
+           "ExportOptions"]
 
 #: what an exported folder holds (part of its hash: a change of layout regenerates)
 EXPORT_LAYOUT = "static-v2"
-EXPORT_BACKENDS = ("daqp", "qrqp")
 _QRQP = {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}
 PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
            "   gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
@@ -127,10 +128,12 @@ def _checked_members(decls, labels, rule):
     return decls, [int(lab) for lab in labels], rule
 
 
-def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", states=None, reference=None,
-           residual_tol: float = 1e-6, feasibility_cuts: int = 64, learner=None, learner_parameter: str = "theta_offsets",
-           trace=None, records=None, force: bool = False) -> Path:
+def export(what, out_dir, name: str | None = None, options: ExportOptions | None = None, **keywords) -> Path:
     """Write the self-contained folder of ``what`` (see the module docstring) and return it.
+
+    ``options``: an ``ExportOptions``; its fields may be given as keywords too (a keyword that is
+    no field is refused). The folder's ``description.json`` records the options, the members'
+    sizes and fingerprints, and the files.
 
     ``states``: states recorded into the example (default: 50 uniform in [-1, 1]^nx); ``reference``:
     a solver (or SolverBank) whose inputs the example must reproduce (default: the real-time
@@ -162,14 +165,12 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
     recorded from ``states`` when none are given). A folder that holds the
     export of another declaration is refused (``ArtifactMismatchError``) unless ``force``; a folder
     the library did not write is never replaced (``codegen._folder``)."""
+    opt = options_of(options, keywords)
+    backend, states, reference, learner, trace = opt.backend, opt.states, opt.reference, opt.learner, opt.trace
     if isinstance(what, SelfExporting):  # a nonlinear MPC: its real-time iteration (trajopt.export_rti)
-        return what.export_folder(out_dir, name, records=records, force=force, states=states)
-    if backend not in EXPORT_BACKENDS:
-        raise InvalidArgumentError(f"export backend {backend!r}; supported: {EXPORT_BACKENDS}")
+        return what.export_folder(out_dir, name, records=opt.records, force=opt.force, states=states)
     decls, labels, rule = export_members(what)
-    learner_plan = None if learner is None else _learner_plan(learner, learner_parameter, decls)
-    if learner is not None and trace is None:
-        raise InvalidArgumentError("an export with a learner replays a closed loop: pass trace=(X, U)")
+    learner_plan = None if learner is None else _learner_plan(learner, opt.learner_parameter, decls)
     if backend == "qrqp" and len(decls) > 1:
         raise CodegenUnsupportedError("the qrqp export serves one declaration; banks export with backend='daqp'")
     if rule == "shrinking":
@@ -183,7 +184,7 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         reference, reconstruction = ctl, rec
     name = C.c_name(name or decls[-1].name)
     digest = _export_hash(decls + ([reconstruction] if rule == "shrinking" else []), labels + [0] * (rule == "shrinking"),
-                          backend, residual_tol, feasibility_cuts)
+                          backend, opt.residual_tol, opt.feasibility_cuts)
     if learner_plan is not None:  # the learner's data and the trace are part of what the folder holds
         import hashlib
 
@@ -191,14 +192,14 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         for v in (learner_plan.offsets0, learner_plan.A, learner_plan.rate_support, *trace):
             h.update(np.ascontiguousarray(v, float).tobytes())
         digest = h.hexdigest()[:16]
-    folder = claim_folder(out_dir, name, digest, force)
+    folder = claim_folder(out_dir, name, digest, opt.force)
     sources = daqp_sources() if backend == "daqp" else None
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
         tmp.mkdir()
-        members = [C.Member(d, f"{name}_m{i}", lab, {}, _feasibility_cuts(d, feasibility_cuts))
+        members = [C.Member(d, f"{name}_m{i}", lab, {}, _feasibility_cuts(d, opt.feasibility_cuts))
                    for i, (d, lab) in enumerate(zip(decls, labels))]
-        plan = C.ExportPlan(name, members, backend, rule, float(residual_tol), learner_plan)
+        plan = C.ExportPlan(name, members, backend, rule, float(opt.residual_tol), learner_plan)
         files = [f"{name}.c"]
         if rule == "shrinking":
             plan.reconstruction = C.Member(reconstruction, f"{name}_rec", 0, {})
@@ -215,7 +216,8 @@ def export(what, out_dir, name: str | None = None, *, backend: str = "daqp", sta
         against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference", learner, trace)
         makefile, cmake = C.build_files(plan, files)
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan),
-                      "reference.json": json.dumps(against_interpreted, indent=1) + "\n"})
+                      "reference.json": json.dumps(against_interpreted, indent=1) + "\n",
+                      DESCRIPTION: description(plan, opt, digest, files)})
         return replace_folder(tmp, folder, digest)
 
 
