@@ -3,7 +3,9 @@ the states) against the same real-time backend called from Python on the same st
 process; the Cortex-M4F flash and RAM of each folder.
 
 Goals (issue 27): Ch. 3 bank from cold states <= 1 ms, DF <= 70 µs, catch QP <= 20 µs; the
-Ch. 3 bank (five horizons) in <= 64 KiB flash and <= 16 KiB RAM."""
+Ch. 3 bank (five horizons) in <= 64 KiB flash and <= 16 KiB RAM. Issue 39: Algorithm 1's Python
+step (ShrinkingHorizonController on the real-time backend, with its least-norm reconstruction)
+<= 60 µs, against its exported C step on the same episodes."""
 
 from __future__ import annotations
 
@@ -55,6 +57,38 @@ def _python_step_us(what, states, build_dir) -> dict:
     return stats_us(times)
 
 
+def _algorithm1(tmp: Path, fast: bool) -> dict:
+    """Algorithm 1 on P-2.54 (N = 3) over S4.5.1's export episodes, where the backup (4.15) runs:
+    the Python controller per step (passes interleaved, the first one a warm-up) and the export's
+    C step on the same episodes."""
+    from casadi_rmpc.formulations import algorithm1, disturbance_reconstruction
+    from casadi_rmpc.formulations.problems import K_CH4
+    from casadi_rmpc.runtime import ShrinkingHorizonController
+    from casadi_rmpc.scenarios.s4_5_1_alg1_vs_tube15 import export_episodes
+
+    q = p2_54()
+    a = algorithm1(q.system, K_CH4, q.W, q.X, q.U, N=3, Q=q.Q, R=q.R)
+    build = tmp / "alg1_solvers"
+    ctl = ShrinkingHorizonController([compile_solver(d, build, fallback=None) for d in a.declarations], q.system, q.W,
+                                     reconstruction=compile_solver(disturbance_reconstruction(q.system, q.W), build,
+                                                                   fallback=None))
+    episodes = export_episodes(20 if fast else 60, seed=3)
+    times = []
+    for rep in range(3 if fast else 10):
+        for ep in episodes:
+            ctl.reset()
+            for x in ep:
+                t = time.perf_counter()
+                ctl(x)
+                if rep:
+                    times.append(time.perf_counter() - t)
+    host = verify_export(export(ctl, tmp, "algorithm1_N3", states=episodes), single=False)
+    py = stats_us(times)
+    return {"python_step_us": py, "c_step_us": host["step_us"], "status_mismatches": host["status_mismatches"],
+            "horizon_mismatches": host["horizon_mismatches"],
+            "python_over_c_median": py["median"] / max(host["step_us"]["median"], 1e-9), "goal_python_us": 60.0}
+
+
 def run(fast: bool = False) -> dict:
     n = 100 if fast else 1000
     out = {"states": n, "controllers": {}}
@@ -70,6 +104,7 @@ def run(fast: bool = False) -> dict:
                 "status_mismatches": host["status_mismatches"], "max_abs_diff": host["max_abs_diff"],
                 "allocations_after_init": host["allocations_after_init"], "float": host.get("single"),
                 "cortex_m4": None if m4 is None else {k: m4[k] for k in ("double", "single", "compiler")}}
+        out["algorithm1"] = _algorithm1(Path(tmp), fast)
     return out
 
 

@@ -74,10 +74,12 @@ def description(plan, options: ExportOptions, digest: str, files) -> str:
 
     def member(m):
         d = m.declaration
+        state = d.mpc.state_parameter if d.mpc is not None else None  # the reconstruction LP has none
         return {"prefix": m.prefix, "label": m.label, "declaration": d.name, "fingerprint": d.fingerprint(),
-                "n_z": d.n_z, "n_g": d.n_g, "n_p": d.n_p, "nx": d.nx, "nu": d.nu,
-                "parameters": [{"name": n, "offset": o, "size": s} for n, o, s in m.params],
-                "feasibility_cuts": 0 if m.cuts is None else len(m.cuts[1])}
+                "n_z": d.n_z, "n_g": d.n_g, "n_p": d.n_p, "nx": d.nx if state else None, "nu": d.nu if state else None,
+                "parameters": [{"name": n, "offset": sl.start, "size": sl.stop - sl.start}
+                               for n, (sl, _) in sorted(d.parameters.items(), key=lambda kv: kv[1][0].start)],
+                "state_parameter": state, "feasibility_cuts": 0 if m.cuts is None else len(m.cuts[1])}
 
     text = {"casadi_rmpc": __version__, "name": plan.name, "digest": digest, "backend": plan.backend,
             "rule": plan.rule, "residual_tol": plan.residual_tol,
