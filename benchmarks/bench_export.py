@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from casadi_rmpc.algorithms import kendama as kd
-from casadi_rmpc.codegen import compile_solver, cortex_m4_sizes, export, verify_export
+from casadi_rmpc.codegen import compile_solver, cortex_m4_report, export, verify_export
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc, simple_robust_mpc
 from casadi_rmpc.formulations.problems import K_CH3, p2_25, p2_54
 from casadi_rmpc.sets import Box
@@ -82,11 +82,13 @@ def _algorithm1(tmp: Path, fast: bool) -> dict:
                 ctl(x)
                 if rep:
                     times.append(time.perf_counter() - t)
-    host = verify_export(export(ctl, tmp, "algorithm1_N3", states=episodes), single=False)
+    folder = export(ctl, tmp, "algorithm1_N3", states=episodes)
+    host = verify_export(folder, single=False)
     py = stats_us(times)
     return {"python_step_us": py, "c_step_us": host["step_us"], "status_mismatches": host["status_mismatches"],
             "horizon_mismatches": host["horizon_mismatches"],
-            "python_over_c_median": py["median"] / max(host["step_us"]["median"], 1e-9), "goal_python_us": 60.0}
+            "python_over_c_median": py["median"] / max(host["step_us"]["median"], 1e-9), "goal_python_us": 60.0,
+            "cortex_m4": cortex_m4_report(folder)}
 
 
 def run(fast: bool = False) -> dict:
@@ -97,13 +99,13 @@ def run(fast: bool = False) -> dict:
             folder = export(what, tmp, name, states=states)
             host = verify_export(folder)
             py = _python_step_us(what, states, Path(tmp) / ".reference")
-            m4 = cortex_m4_sizes(folder)
+            m4 = cortex_m4_report(folder)  # None without the tools (codegen.cortex_m4.toolchain says why)
             out["controllers"][name] = {
                 "c_step_us": host["step_us"], "c_solved_step_us": host["solved_step_us"], "python_step_us": py,
                 "python_over_c_median": py["median"] / max(host["step_us"]["median"], 1e-9),
                 "status_mismatches": host["status_mismatches"], "max_abs_diff": host["max_abs_diff"],
                 "allocations_after_init": host["allocations_after_init"], "float": host.get("single"),
-                "cortex_m4": None if m4 is None else {k: m4[k] for k in ("double", "single", "compiler")}}
+                "cortex_m4": m4}
         out["algorithm1"] = _algorithm1(Path(tmp), fast)
     return out
 

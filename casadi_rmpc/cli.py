@@ -127,12 +127,35 @@ def _export_targets(target: str):
     return rec.export_controllers(), rec.codegen_box
 
 
+def _print_m4(m4: dict) -> bool:
+    """One line per precision of the emulated Cortex-M4F; False when a run does not fit the part,
+    exits non-zero or loses a status."""
+    part, good = m4["part"], True
+    for precision, r in m4["emulated"]["precision"].items():
+        if not r["fits_part"]:
+            print(f"    Cortex-M4 {precision}: REFUSED, does not fit {part['name']} ({part['flash_kib']} KiB flash, "
+                  f"{part['ram_kib']} KiB RAM): overflows by {r['overflow_bytes']} bytes", flush=True)
+            good = False
+            continue
+        fine = r["exit_code"] == 0 and r["status_mismatches"] == 0
+        good = good and fine
+        ips = r["instructions_per_step"]
+        print(f"    Cortex-M4 {precision}: {'matches' if fine else 'DOES NOT MATCH'}, {r['status_mismatches']} status "
+              f"mismatches, max rel |du| {r['max_rel_diff']:.1e}, {ips['median']:.0f} instructions per step median "
+              f"(max {ips['max']:.0f}, ~{ips['median'] / part['mhz']:.0f} us at {part['mhz']:g} MHz)", flush=True)
+    print(f"    Cortex-M4 controller: {m4['float']['flash_bytes']} B flash, {m4['float']['ram_bytes']} B RAM in float "
+          f"({m4['flash_bytes']} / {m4['ram_bytes']} B in double)", flush=True)
+    return good
+
+
 def _export(args) -> int:
     """``casadi-rmpc export ID|module:function --out DIR``: every controller as a self-contained
-    C99 folder DIR/<controller>/, verified by a clean-room build and the example, with its
-    Cortex-M4 object sizes where ziglang is installed; DIR/export.json (exit 1 when a controller
-    is refused or a folder does not match)."""
-    from .codegen.export import cortex_m4_sizes, export, export_members, verify_export
+    C99 folder DIR/<controller>/, verified by a clean-room build and the example, then run on an
+    emulated Cortex-M4F in float and double where the tools are installed (codegen.cortex_m4);
+    DIR/export.json (exit 1 when a controller is refused, a folder does not match, a float build
+    loses a status, or a runner does not fit the part)."""
+    from .codegen.cortex_m4 import cortex_m4_report, toolchain
+    from .codegen.export import export, export_members, verify_export
     from .errors import CodegenUnsupportedError
     from .experiments.outputs import write_json
 
@@ -153,6 +176,8 @@ def _export(args) -> int:
             nx = export_members(what)[0][0].nx  # an RTIScheme too (codegen.SelfExporting)
             if "states" not in spec:
                 spec["states"] = stream(args.seed, "codegen_states").uniform(-box, box, (args.samples, nx))
+            if args.part is not None:
+                spec["part"] = args.part
             folder = export(what, out, name, force=args.force, **spec)
         except CodegenUnsupportedError as exc:  # nothing written for it: the command did not do what was asked
             report["controllers"][name] = {"refused": str(exc)}
@@ -160,15 +185,22 @@ def _export(args) -> int:
             ok = False
             continue
         host = verify_export(folder)
-        entry = {"folder": folder.name, "host": host, "cortex_m4": cortex_m4_sizes(folder)}
+        m4 = None if args.no_m4 else cortex_m4_report(folder)
+        entry = {"folder": folder.name, "host": host, "cortex_m4": m4}
         report["controllers"][name] = entry
-        good = host["exit_code"] == 0 and host["allocations_after_init"] == 0
+        # a float build that loses a status is a failure, on the host as on the target
+        good = host["exit_code"] == 0 and host["allocations_after_init"] == 0 and \
+            host.get("single", {}).get("status_mismatches", 0) == 0
+        print(f"    {'matches' if good else 'DOES NOT MATCH'}: {host['status_mismatches']} status mismatches "
+              f"({host.get('single', {}).get('status_mismatches', 0)} in float), max |du| {host['max_abs_diff']:.1e}, "
+              f"{host['allocations_after_init']} allocations, step {host['step_us']['median']:.1f} us median "
+              f"(p99 {host['step_us']['p99']:.1f})", flush=True)
+        if m4 is not None:
+            good = _print_m4(m4) and good
         ok = ok and good
-        m4 = entry["cortex_m4"]
-        print(f"    {'matches' if good else 'DOES NOT MATCH'}: {host['status_mismatches']} status mismatches, "
-              f"max |du| {host['max_abs_diff']:.1e}, {host['allocations_after_init']} allocations, "
-              f"step {host['step_us']['median']:.1f} us median (p99 {host['step_us']['p99']:.1f})"
-              + (f"; Cortex-M4 {m4['flash_bytes']} B flash, {m4['ram_bytes']} B RAM" if m4 else ""), flush=True)
+    if not args.no_m4 and toolchain() is not None:
+        print(f"Cortex-M4: not run ({toolchain()})")
+        report["cortex_m4_skipped"] = toolchain()
     write_json(out / "export.json", runner.jsonable(report))
     print(f"export report: {out / 'export.json'}")
     return 0 if ok else 1
@@ -210,6 +242,10 @@ def main(argv=None) -> int:
     p_ex.add_argument("--force", action="store_true",
                       help="replace a folder this library exported (its export.hash stamp) for another declaration; "
                            "a folder without the stamp, or holding files the export did not write, is never replaced")
+    p_ex.add_argument("--part", default=None, help="the Cortex-M4F whose flash and RAM the bare-metal runner links "
+                                                   "into: a name of codegen.PARTS (default cortex-m4f-512k-128k)")
+    p_ex.add_argument("--no-m4", action="store_true",
+                      help="skip the emulated Cortex-M4F runs (QEMU); the host checks still run")
     p_rep = sub.add_parser("report", help="run scenarios, write REPORT.md and an index.html gallery")
     p_rep.add_argument("--fast", action="store_true", help="every scenario in its fast mode")
     p_rep.add_argument("--only", nargs="+", default=None, metavar="ID", help="these scenarios only")

@@ -14,6 +14,37 @@ static c_float Aw[1];
 static c_float f[NZ], bl[NZ + NGR], bu[NZ + NGR], b[NG + 1], lam[NZ + NGR], Az[NGR + 1];
 static int sense[NZ + NGR];
 static c_float mp_last[NMP + 1];
+/* wacc: the accumulators of f(p), b(p), g and the certificate. Double in a double build; in a
+   float build float too, since a Cortex-M4F has no double FPU (each double operation would be a
+   library call of tens of instructions); the certificate then adds its rounding bound (outputs). */
+#ifdef DAQP_SINGLE_PRECISION
+typedef float wacc;
+#define WABS fabsf
+#define WSQRT sqrtf
+#else
+typedef double wacc;
+#define WABS fabs
+#define WSQRT sqrt
+#endif
+static const c_float WBIG = 1e30, WHALF = 0.5;
+/* DAQP's default tolerances are set for double (zero_tol 1e-11, dual_tol 1e-12, prog_tol 1e-14:
+   below float's epsilon, 1.2e-7, so a float solve cycles to its iteration limit); a float build
+   sets tolerances float reaches, relative to DAQP's unit-normalized rows. */
+/* FLOAT_EPS_PROX (from warm_source): where H's condition number is above 1e4, float factors it as
+   H + eps I, with eps = lambda_max 1e-4, and DAQP's proximal iterations converge to the QP's own
+   solution (the interpreted and double solvers never regularize); more iterations are allowed. */
+#ifdef DAQP_SINGLE_PRECISION
+#define WARM_PRIMAL_TOL ((c_float)FLOAT_PRIMAL_TOL)
+#define WARM_DUAL_TOL 1e-6f
+#define WARM_ZERO_TOL 1e-7f
+#define WARM_PROG_TOL 1e-7f
+#define WARM_PIVOT_TOL 1e-4f
+#define WARM_ITER_LIMIT (FLOAT_EPS_PROX > 0 ? 10000 : 1000)
+static DAQPSettings float_settings;
+#else
+#define WARM_PRIMAL_TOL PRIMAL_TOL
+#define WARM_ZERO_TOL DEFAULT_ZERO_TOL
+#endif
 static DAQPProblem qp;
 static DAQPWorkspace work;
 static int ready = 0, cold = 1, have_mp = 0;
@@ -48,28 +79,38 @@ static int set_matrix(const c_float* p) {
    task); held apart, it is an inequality DAQP activates at either side, as the two rows were. */
 static int set_bounds(const c_float* p) {
   for (int i = 0; i < NZ; ++i) { bl[i] = LB[i]; bu[i] = UB[i]; }
-  for (int i = NZ; i < NZ + NGR; ++i) { bl[i] = -1e30; bu[i] = 1e30; }
+  for (int i = NZ; i < NZ + NGR; ++i) { bl[i] = -WBIG; bu[i] = WBIG; }
   for (int i = 0; i < NG; ++i) {
-    double s = B0[i];
+    wacc s = B0[i];
     for (int k = BP_PTR[i]; k < BP_PTR[i + 1]; ++k) s += BP_VAL[k] * p[BP_IDX[k]];
     b[i] = s;
-    const c_float lo = LB[NZ + i] <= -1e30 ? -1e30 : LB[NZ + i] - s;
-    const c_float hi = UB[NZ + i] >= 1e30 ? 1e30 : UB[NZ + i] - s;
+    const c_float lo = LB[NZ + i] <= -WBIG ? -WBIG : LB[NZ + i] - b[i];
+    const c_float hi = UB[NZ + i] >= WBIG ? WBIG : UB[NZ + i] - b[i];
     const int t = TGT[i];
     const c_float c = SCL[i];
-    const c_float l = c > 0 ? (lo <= -1e30 ? -1e30 : lo / c) : (hi >= 1e30 ? -1e30 : hi / c);
-    const c_float h = c > 0 ? (hi >= 1e30 ? 1e30 : hi / c) : (lo <= -1e30 ? 1e30 : lo / c);
+    const c_float l = c > 0 ? (lo <= -WBIG ? -WBIG : lo / c) : (hi >= WBIG ? -WBIG : hi / c);
+    const c_float h = c > 0 ? (hi >= WBIG ? WBIG : hi / c) : (lo <= -WBIG ? WBIG : lo / c);
     if (l > bl[t]) bl[t] = l;
     if (h < bu[t]) bu[t] = h;
   }
-  const c_float apart = 2 * DEFAULT_ZERO_TOL;  /* the solver keeps DAQP's default settings */
+#ifdef DAQP_SINGLE_PRECISION
+  /* the certificate's margin (warm.float_margins): each inequality moved inward by DAQP's primal
+     tolerance in its own units, where both sides stay apart; finite sides only */
+  for (int i = 0; i < NZ + NGR; ++i) {
+    const c_float m = FLOAT_MARGIN[i];
+    if (EQ[i] || bu[i] - bl[i] <= 4 * m) continue;
+    if (bl[i] > -WBIG) bl[i] += m;
+    if (bu[i] < WBIG) bu[i] -= m;
+  }
+#endif
+  const c_float apart = 2 * WARM_ZERO_TOL, cross = (c_float)(64 * REAL_EPS > 1e-9 ? 64 * REAL_EPS : 1e-9);
   for (int i = 0; i < NZ + NGR; ++i) {
     if (EQ[i] || bu[i] - bl[i] >= apart) continue;
-    const c_float mid = 0.5 * (bl[i] + bu[i]);
-    if (bl[i] - bu[i] > fmax(1e-9, 64 * REAL_EPS) * (1 + fabs(mid))) return -1;
-    const c_float w = apart + 4 * REAL_EPS * fabs(mid);
-    bl[i] = mid - 0.5 * w;
-    bu[i] = mid + 0.5 * w;
+    const c_float mid = WHALF * (bl[i] + bu[i]);
+    if (bl[i] - bu[i] > cross * (1 + WABS(mid))) return -1;
+    const c_float w = apart + (c_float)(4 * REAL_EPS) * WABS(mid);
+    bl[i] = mid - WHALF * w;
+    bu[i] = mid + WHALF * w;
   }
   return 0;
 }
@@ -94,12 +135,12 @@ static int update_rows(void) {
         M[disp2 - j] = (work.Rinv[--disp] / work.scaling[n - j - 1]) * Ar[disp2 - j];
       }
     } else {
-      for (int i = 0; i < n; ++i) M[r * n + i] = Ar[r * n + i] * (work.RinvD != NULL ? work.RinvD[i] : 1.0);
+      for (int i = 0; i < n; ++i) M[r * n + i] = Ar[r * n + i] * (work.RinvD != NULL ? work.RinvD[i] : (c_float)1);
     }
-    double s = 0;
+    wacc s = 0;
     for (int i = 0; i < n; ++i) s += M[r * n + i] * M[r * n + i];
     if (s < work.settings->zero_tol) return -1;
-    s = 1.0 / sqrt(s);
+    s = 1 / WSQRT(s);
     work.scaling[work.ms + r] = s;
     for (int i = 0; i < n; ++i) M[r * n + i] *= s;
   }
@@ -117,9 +158,20 @@ int PREFIX_init(void) {
   qp.n = NZ; qp.m = NZ + NGR; qp.ms = NZ;
   qp.H = (c_float*)H; qp.f = f; qp.A = Am; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
   c_float t;
+#ifdef DAQP_SINGLE_PRECISION
+  daqp_default_settings(&float_settings);
+  float_settings.primal_tol = WARM_PRIMAL_TOL;
+  float_settings.dual_tol = WARM_DUAL_TOL;
+  float_settings.zero_tol = WARM_ZERO_TOL;
+  float_settings.progress_tol = WARM_PROG_TOL;
+  float_settings.pivot_tol = WARM_PIVOT_TOL;
+  float_settings.iter_limit = WARM_ITER_LIMIT;
+  float_settings.eps_prox = FLOAT_EPS_PROX;
+  work.settings = &float_settings;
+#endif
   int flag = setup_daqp(&qp, &work, &t);
   /* the interpreted DAQP's setting (solvers.qp.DAQP_PRIMAL_TOL): a row violated by more is worked */
-  if (flag >= 0) work.settings->primal_tol = PRIMAL_TOL;
+  if (flag >= 0) work.settings->primal_tol = WARM_PRIMAL_TOL;
   ready = flag >= 0;
   cold = 0;  /* setup left only the equalities active */
   return flag;
@@ -132,39 +184,39 @@ static double last_residual = INFINITY;
 double PREFIX_residual(void) { return last_residual; }
 
 static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
-  double o = C0;
+  wacc o = C0;
   for (int i = 0; i < NZ; ++i) {
-    double hz = 0;
+    wacc hz = 0;
     for (int j = 0; j < NZ; ++j) hz += H[i * NZ + j] * z[j];
-    o += 0.5 * z[i] * hz + f[i] * z[i];
+    o += WHALF * z[i] * hz + f[i] * z[i];
   }
   for (int j = 0; j < NP; ++j) {
-    double pp = 0;
+    wacc pp = 0;
     for (int k = PP_PTR[j]; k < PP_PTR[j + 1]; ++k) pp += PP_VAL[k] * p[PP_IDX[k]];
-    o += QV[j] * p[j] + 0.5 * p[j] * pp;
+    o += QV[j] * p[j] + WHALF * p[j] * pp;
   }
   *obj = o;
   for (int r = 0; r < NGR; ++r) {
-    double s = 0;
+    wacc s = 0;
     for (int j = 0; j < NZ; ++j) s += Am[r * NZ + j] * z[j];
     Az[r] = s;
   }
   for (int i = 0; i < NG; ++i) g[i] = b[i] + SCL[i] * (TGT[i] < NZ ? z[TGT[i]] : Az[TGT[i] - NZ]);
-  double r = 0;
+  wacc r = 0;
   for (int i = 0; i < NZ + NG; ++i) {
-    const double v = i < NZ ? z[i] : g[i - NZ];
-    if (!isfinite(v)) { r = INFINITY; break; }
+    const wacc v = i < NZ ? z[i] : g[i - NZ];
+    if (!isfinite(v)) { r = WBIG; break; }
     if (LB[i] - v > r) r = LB[i] - v;
     if (v - UB[i] > r) r = v - UB[i];
   }
-  last_residual = r;
+  last_residual = r >= WBIG ? INFINITY : (double)r;
 }
 
 /* z, g: outputs; obj: objective with its p-dependent constant; returns DAQP's exit flag */
 int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* iters, int warm) {
   if (!ready && PREFIX_init() < 0) return -100;
   for (int i = 0; i < NZ; ++i) {
-    double s = F0[i];
+    wacc s = F0[i];
     for (int k = FP_PTR[i]; k < FP_PTR[i + 1]; ++k) s += FP_VAL[k] * p[FP_IDX[k]];
     f[i] = s;
   }

@@ -38,6 +38,8 @@ def test_wheel_holds_the_package_data_and_no_generic_top_level_names(wheel):
                    "casadi_rmpc/_harness/rti_api.in.h", "casadi_rmpc/_harness/rti_example_main.in.c",
                    "casadi_rmpc/_harness/example_prelude.in.h", "casadi_rmpc/_harness/Makefile.export.in",
                    "casadi_rmpc/_harness/CMakeLists.export.in.txt", "casadi_rmpc/_harness/README.export.in.md",
+                   "casadi_rmpc/_harness/m4_startup.c", "casadi_rmpc/_harness/m4_clock.h",
+                   "casadi_rmpc/_harness/m4_link.in.ld",
                    "casadi_rmpc/_harness/export_example_main.in.c", "casadi_rmpc/_harness/export_api.in.h",
                    "casadi_rmpc/_harness/export_config.in.h", "casadi_rmpc/_harness/export_daqp_names.in.h",
                    "casadi_rmpc/_harness/export_daqp_memory.in.h", "casadi_rmpc/_harness/export_arena.in.c",

@@ -39,11 +39,13 @@ from .compile import (
                       load,
                       load_sqp,
 )
-from .export import cortex_m4_sizes, export, verify_export
+from .cortex_m4 import PARTS, Part, cortex_m4_report, cortex_m4_sizes, emulate
+from .export import export, verify_export
 from .options import ExportOptions
 from .protocols import BankController, SelfExporting
 from .warm import WarmDaqpSolver, compile_bank, compile_solver, compile_warm_solver
 
 __all__ = ["compile_solver", "compile_bank", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
            "CompiledNLPSolver", "GeneratedSources", "CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "WarmDaqpSolver",
-           "compile_warm_solver", "compile_sqp", "load_sqp", "export", "ExportOptions", "SelfExporting", "BankController", "verify_export", "cortex_m4_sizes"]
+           "compile_warm_solver", "compile_sqp", "load_sqp", "export", "ExportOptions", "SelfExporting", "BankController", "verify_export", "cortex_m4_sizes",
+           "cortex_m4_report", "emulate", "Part", "PARTS"]

@@ -31,7 +31,8 @@ __all__ = ["STAMP", "claim_folder", "stamp_text", "replace_folder"]
 STAMP = "export.hash"
 _DIGEST = re.compile(r"^[0-9a-f]{16}$")
 #: what the export's Makefile and a CMake build leave in its folder (``make clean``'s list)
-_BUILD_PRODUCTS = ("*.o", "*.a", "example", "example_counted", "example_single", "example.exe", "build", "build/*")
+_BUILD_PRODUCTS = ("*.o", "*.a", "*.su", "*.elf", "example", "example_counted", "example_single", "example.exe", "build",
+                   "build/*")
 
 
 def _stamp(folder: Path) -> tuple[str, list[str] | None] | None:

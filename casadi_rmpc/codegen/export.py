@@ -41,7 +41,6 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -56,16 +55,17 @@ from ..solvers.qp import definite_cost, is_large_qp
 from . import _export_c as C
 from ._folder import claim_folder, replace_folder
 from .compile import library_hash
+from .cortex_m4 import runner_files
 from .daqp_sources import DAQP_VERSION, daqp_sources
 from .options import DESCRIPTION, EXPORT_BACKENDS, ExportOptions, description, options_of
 from .protocols import BankController, SelfExporting
 from .warm import warm_source
 
-__all__ = ["export", "export_members", "verify_export", "cortex_m4_sizes", "EXPORT_LAYOUT", "EXPORT_BACKENDS",
+__all__ = ["export", "export_members", "verify_export", "EXPORT_LAYOUT", "EXPORT_BACKENDS",
            "ExportOptions"]
 
 #: what an exported folder holds (part of its hash: a change of layout regenerates)
-EXPORT_LAYOUT = "static-v2"
+EXPORT_LAYOUT = "static-v3"  # v3: the m4/ runner
 _QRQP = {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}
 PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
            "   gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
@@ -168,7 +168,7 @@ def export(what, out_dir, name: str | None = None, options: ExportOptions | None
     opt = options_of(options, keywords)
     backend, states, reference, learner, trace = opt.backend, opt.states, opt.reference, opt.learner, opt.trace
     if isinstance(what, SelfExporting):  # a nonlinear MPC: its real-time iteration (trajopt.export_rti)
-        return what.export_folder(out_dir, name, records=opt.records, force=opt.force, states=states)
+        return what.export_folder(out_dir, name, records=opt.records, force=opt.force, states=states, part=opt.part)
     decls, labels, rule = export_members(what)
     learner_plan = None if learner is None else _learner_plan(learner, opt.learner_parameter, decls)
     if backend == "qrqp" and len(decls) > 1:
@@ -184,7 +184,7 @@ def export(what, out_dir, name: str | None = None, options: ExportOptions | None
         reference, reconstruction = ctl, rec
     name = C.c_name(name or decls[-1].name)
     digest = _export_hash(decls + ([reconstruction] if rule == "shrinking" else []), labels + [0] * (rule == "shrinking"),
-                          backend, opt.residual_tol, opt.feasibility_cuts)
+                          backend, opt.residual_tol, opt.feasibility_cuts, opt.part)
     if learner_plan is not None:  # the learner's data and the trace are part of what the folder holds
         import hashlib
 
@@ -214,6 +214,7 @@ def export(what, out_dir, name: str | None = None, options: ExportOptions | None
         C.write(tmp, {f"{name}_config.h": C.config_header(plan), f"{name}.h": C.api_header(plan),
                       f"{name}.c": C.api_source(plan)})
         against_interpreted = _write_example(plan, tmp, states, reference, Path(out_dir) / ".reference", learner, trace)
+        C.write(tmp, runner_files(opt.part))  # m4/: the bare-metal runner (codegen.cortex_m4)
         makefile, cmake = C.build_files(plan, files)
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": C.readme(plan),
                       "reference.json": json.dumps(against_interpreted, indent=1) + "\n",
@@ -268,9 +269,10 @@ def _feasibility_cuts(d, n: int):
     return D[ok], h + 1e-6 * (1 + np.abs(h))
 
 
-def _export_hash(decls, labels, backend, residual_tol, cuts) -> str:
+def _export_hash(decls, labels, backend, residual_tol, cuts, part) -> str:
     parts = [library_hash(d, f"export-{backend}", {"layout": EXPORT_LAYOUT, "residual_tol": residual_tol,
-                                                     "label": lab, "daqp": DAQP_VERSION, "cuts": cuts})
+                                                     "label": lab, "daqp": DAQP_VERSION, "cuts": cuts,
+                                                     "part": [part.name, part.flash_kib, part.ram_kib, part.stack_kib]})
              for d, lab in zip(decls, labels)]
     return parts[0] if len(parts) == 1 else library_hash(decls[0], "export-bank", {"members": parts})
 
@@ -453,14 +455,6 @@ def _run(cmd, cwd) -> subprocess.CompletedProcess:
     return run_process(cmd, cwd=cwd, capture_output=True, text=True)
 
 
-def _sources(folder: Path) -> list:
-    """The SOURCES of an exported folder's Makefile."""
-    for line in (folder / "Makefile").read_text().splitlines():
-        if line.startswith("SOURCES ="):
-            return line.split("=", 1)[1].split()
-    raise BackendError(f"{folder}/Makefile lists no SOURCES")
-
-
 def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
     """Copy the folder to a clean temporary directory, build the example there with only the C
     compiler (``-std=c99 -Wall -Wextra -Werror -pedantic``, no include or library path from
@@ -500,67 +494,3 @@ def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
         host["single"] = {k: s[k] for k in ("max_abs_diff", "status_mismatches", "horizon_mismatches", "step_us", "solved_step_us",
                                             "arena_bytes")}
     return host
-
-
-#: the Cortex-M4F target: thumb, hard float; musl's headers give math.h and string.h (the
-#: objects are measured, not linked, so no C library is needed)
-CORTEX_M4_FLAGS = ("-target", "thumb-linux-musleabihf", "-mcpu=cortex_m4", "-mfloat-abi=hard", "-mthumb", "-std=c99",
-                   "-Os", "-ffunction-sections", "-fdata-sections")
-
-
-def _object_sizes(objs, cwd) -> dict:
-    res = _run(["size", "-A", *objs], cwd)
-    text = rodata = data = bss = 0
-    for line in res.stdout.splitlines():
-        parts = line.split()
-        if len(parts) >= 2 and parts[1].isdigit():
-            sec, n = parts[0], int(parts[1])
-            if sec.startswith(".text"):
-                text += n
-            elif sec.startswith(".rodata"):
-                rodata += n
-            elif sec.startswith(".data"):
-                data += n
-            elif sec.startswith(".bss") or sec == "COMMON":
-                bss += n
-    return {"text": text, "rodata": rodata, "data": data, "bss": bss}
-
-
-def cortex_m4_sizes(folder) -> dict | None:
-    """Cross-compile the controller's C (every file of SOURCES, DAQP's included) for a Cortex-M4F
-    with the clang of the ``ziglang`` package, in double and single precision, and measure the
-    objects with ``size``: flash = text + rodata + data, RAM = data + bss (the static work
-    arrays and DAQP's arena). The stack is reported apart from clang's frame sizes: the largest
-    frame and ``stack_bound_bytes``, the sum of every function's frame, a bound on any call chain
-    when every frame is static and nothing recurses (DAQP and the generated C do not). None when
-    ziglang or ``size`` is missing."""
-    import importlib.util
-
-    if importlib.util.find_spec("ziglang") is None or shutil.which("size") is None:
-        return None
-    folder = Path(folder).resolve()
-    name = folder.name
-    out = {"compiler": "python -m ziglang cc " + " ".join(CORTEX_M4_FLAGS)}
-    for precision, defines in (("double", []), ("single", [f"-D{name.upper()}_SINGLE_PRECISION"])):
-        with tempfile.TemporaryDirectory() as tmp:
-            objs, frames, dynamic = [], [], False
-            for src in _sources(folder):
-                obj = Path(tmp) / (src.replace("/", "_")[:-2] + ".o")
-                su = obj.with_suffix(".su")
-                res = _run([sys.executable, "-m", "ziglang", "cc", *CORTEX_M4_FLAGS, *defines, "-Xclang",
-                            "-stack-usage-file", "-Xclang", str(su), "-c", str(folder / src), "-o", str(obj)], tmp)
-                if res.returncode != 0:
-                    raise BackendError(f"cross-compiling {src} for Cortex-M4 ({precision}) failed:\n{res.stderr[-2000:]}")
-                objs.append(str(obj))
-                for line in su.read_text().splitlines() if su.exists() else []:
-                    parts = line.split("\t")
-                    if len(parts) == 3 and parts[1].isdigit():
-                        frames.append(int(parts[1]))
-                        dynamic = dynamic or parts[2] != "static"
-            sec = _object_sizes(objs, tmp)
-        out[precision] = {"flash_bytes": sec["text"] + sec["rodata"] + sec["data"], "ram_bytes": sec["data"] + sec["bss"],
-                          "sections": sec, "stack_frame_max_bytes": max(frames, default=None),
-                          # no recursion and no dynamic frames: no call chain uses more than every frame
-                          "stack_bound_bytes": None if dynamic or not frames else sum(frames)}
-    out.update(flash_bytes=out["double"]["flash_bytes"], ram_bytes=out["double"]["ram_bytes"], precision="double")
-    return out

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .._validate import as_probability
 from ..errors import InvalidArgumentError
+from .cortex_m4 import DEFAULT_PART, part_of
 
 __all__ = ["ExportOptions", "EXPORT_BACKENDS", "options_of", "description", "DESCRIPTION"]
 
@@ -33,7 +34,9 @@ class ExportOptions:
     tolerance; ``feasibility_cuts``: supporting half-spaces of each member's feasible set;
     ``learner``, ``learner_parameter``, ``trace``: Ch. 6's learner on the target and the closed
     loop it replays; ``records``: an RTI's recorded samples; ``force``: replace a stamped export
-    of another declaration (never a folder the library did not write)."""
+    of another declaration (never a folder the library did not write); ``part``: the Cortex-M4F
+    whose flash and RAM the bare-metal runner links into (a name of ``codegen.PARTS`` or a
+    ``codegen.Part``; one without an FPU is refused)."""
 
     backend: str = "daqp"
     states: object = None
@@ -45,8 +48,10 @@ class ExportOptions:
     trace: object = None
     records: object = None
     force: bool = False
+    part: object = DEFAULT_PART
 
     def __post_init__(self):
+        object.__setattr__(self, "part", part_of(self.part))
         if self.backend not in EXPORT_BACKENDS:
             raise InvalidArgumentError(f"export backend {self.backend!r}; supported: {EXPORT_BACKENDS}")
         as_probability(self.residual_tol, "residual_tol")
@@ -82,7 +87,7 @@ def description(plan, options: ExportOptions, digest: str, files) -> str:
                 "state_parameter": state, "feasibility_cuts": 0 if m.cuts is None else len(m.cuts[1])}
 
     text = {"casadi_rmpc": __version__, "name": plan.name, "digest": digest, "backend": plan.backend,
-            "rule": plan.rule, "residual_tol": plan.residual_tol,
+            "rule": plan.rule, "residual_tol": plan.residual_tol, "part": dataclasses.asdict(options.part),
             "options": {"feasibility_cuts": int(options.feasibility_cuts), "learner": options.learner is not None,
                         "learner_parameter": options.learner_parameter if options.learner is not None else None},
             "members": [member(m) for m in plan.members],

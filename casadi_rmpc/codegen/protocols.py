@@ -17,8 +17,8 @@ class SelfExporting(Protocol):
     declaration: object
 
     def export_folder(self, out_dir, name: str | None = None, *, records=None, force: bool = False,
-                      states=None) -> Path:
-        """Write ``out_dir/<name>/`` and return it."""
+                      states=None, part=None) -> Path:
+        """Write ``out_dir/<name>/`` and return it (``part``: the Cortex-M4F of its runner)."""
         ...
 
 

@@ -35,16 +35,20 @@ from ..codegen import _export_c as C
 from ..codegen._folder import claim_folder, replace_folder
 from ..codegen._templates import render
 from ..codegen.compile import library_hash
+from ..codegen.cortex_m4 import DEFAULT_PART, part_of, runner_files
 from ..codegen.export import PRAGMA
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
 
 __all__ = ["export_rti"]
 
 
-def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False) -> Path:
+def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False,
+               part=DEFAULT_PART) -> Path:
     """Write the folder of ``scheme`` (an ``RTIScheme``; see the module docstring) with
     ``records`` (``RTISolver.record``'s samples) as its example; ``RTIScheme.export_folder`` is
-    the entry point, which records samples itself when none are given."""
+    the entry point, which records samples itself when none are given. ``part``: the Cortex-M4F
+    of the bare-metal runner (``codegen.cortex_m4``)."""
+    part = part_of(part)
     if scheme.qp_solver != "qrqp":
         raise CodegenUnsupportedError("the RTI export solves its QP by CasADi's generated qrqp (static memory); "
                                       f"this scheme uses {scheme.qp_solver!r}: build RTIScheme(layout, qp_solver='qrqp')")
@@ -54,7 +58,8 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
                                    "RTISolver, run it, and pass records=rti.record (or states= to record at)")
     d = scheme.declaration
     name = C.c_name(name or f"{d.name}_rti")
-    digest = library_hash(d, "export-rti-qrqp", {"regularization": scheme.regularization, "layout": "rti-v1"})
+    digest = library_hash(d, "export-rti-qrqp", {"regularization": scheme.regularization, "layout": "rti-v2",
+                                                 "part": [part.name, part.flash_kib, part.ram_kib, part.stack_kib]})
     folder = claim_folder(out_dir, name, digest, force)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
@@ -67,6 +72,7 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
                       "example_prelude.h": C.example_prelude(name.upper())})
         # -O1: the condensing's long straight-line C builds several times faster than at -O2 and
         # runs as fast (as trajopt.compile_rti found)
+        C.write(tmp, runner_files(part))  # m4/: the bare-metal runner
         makefile, cmake = C.build_files(plan, [f"{name}.c", f"{name}_rti.c"], opt="-O1")
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": _readme(scheme, name, sizes)})
         return replace_folder(tmp, folder, digest)

@@ -169,12 +169,12 @@ class RTIScheme:
         return np.array(ca.DM(sp, ca.DM(np.asarray(data, float)[:sp.nnz()])))
 
     def export_folder(self, out_dir, name: str | None = None, *, records=None, force: bool = False,
-                      states=None) -> Path:
+                      states=None, part=None) -> Path:
         """The self-contained C99 folder of this iteration (``trajopt.export_rti``; what
         ``codegen.export(scheme, ...)`` calls, the ``codegen.SelfExporting`` protocol)."""
         if not records and states is not None:
             records = recorded_samples(self, states)
-        return export_rti(self, out_dir, name, records, force=force)
+        return export_rti(self, out_dir, name, records, force=force, **({} if part is None else {"part": part}))
 
     def _unflatten(self, data: ca.MX) -> dict:
         out, start = {}, 0
