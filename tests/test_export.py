@@ -9,7 +9,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from casadi_rmpc.codegen import cortex_m4_sizes, export, verify_export
+from casadi_rmpc.codegen import cortex_m4_report, cortex_m4_sizes, export, verify_export
+from casadi_rmpc.codegen.cortex_m4 import toolchain
 from casadi_rmpc.codegen.daqp_sources import daqp_sources
 from casadi_rmpc.errors import ArtifactMismatchError, BackendError, CodegenUnsupportedError, InvalidArgumentError
 from casadi_rmpc.formulations import disturbance_feedback_mpc, rigid_tube_mpc, shrinking_tube_mpc
@@ -71,9 +72,12 @@ def test_export_builds_alone_and_matches_python(tube):
     lambda: disturbance_feedback_mpc(P.system, K, P.W, P.X, P.U, N=5, Q=P.Q, R=P.R),
 ], ids=["rigid_tube", "disturbance_feedback"])
 def test_export_of_the_other_tubes_matches_python(build, sources, out):
-    host = verify_export(export(build(), out, states=STATES), single=False)
+    host = verify_export(export(build(), out, states=STATES))
     _check(host)
     assert host["interpreted_max_abs_diff"] <= 2e-6  # the rigid tube's optimum is flat along its centre
+    # float keeps every status (issue 40: 54 and 652 of 1000 were lost before): float tolerances, the
+    # certificate's margin, and DF's ill-conditioned H (cond 3.8e6) factored with prox iterations
+    assert host["single"]["status_mismatches"] == 0 and host["single"]["max_rel_diff"] <= 1e-4
 
 
 def test_no_heap_and_prefixed_symbols(tube, out, tmp_path):
@@ -155,16 +159,59 @@ def test_qrqp_backend_still_stands_alone(tmp_path):
     _check(host, cases=200)
 
 
+M4_TOOLS = toolchain()
+needs_m4 = pytest.mark.skipif(M4_TOOLS is not None, reason=f"Cortex-M4 toolchain: {M4_TOOLS}")
+
+
+@needs_m4
 def test_cortex_m4_objects(tube):
-    pytest.importorskip("ziglang")
     sizes = cortex_m4_sizes(tube[1])
-    if sizes is None:
-        pytest.skip("binutils' size is not installed")
     for precision in ("double", "single"):
         s = sizes[precision]
         assert s["flash_bytes"] > 0 and s["ram_bytes"] > 0 and s["stack_bound_bytes"] >= s["stack_frame_max_bytes"]
     assert sizes["single"]["ram_bytes"] < sizes["double"]["ram_bytes"]
+    assert sizes["float"] == {k: sizes["single"][k] for k in ("flash_bytes", "ram_bytes")}
     json.dumps(sizes)
+
+
+@needs_m4
+def test_the_tube_runs_on_an_emulated_cortex_m4_in_float_and_double(tube):
+    """QEMU's mps2-an386 (Cortex-M4F) runs the bare-metal example on the 1000 recorded states: the
+    host's statuses in float and double, inputs to 1e-4 relative in float and 1e-9 in double, and
+    instructions counted per step; the shrinking tube of P-2.25 fits 32 KiB flash and 8 KiB RAM."""
+    m4 = cortex_m4_report(tube[1])
+    assert m4["part"]["name"] == "cortex-m4f-512k-128k"
+    runs = m4["emulated"]["precision"]
+    for precision, tol in (("single", 1e-4), ("double", 1e-9)):
+        r = runs[precision]
+        assert r["fits_part"] and r["exit_code"] == 0 and r["cases"] == 1000, r
+        assert r["status_mismatches"] == 0 and r["max_rel_diff"] <= tol
+        ips = r["instructions_per_step"]
+        assert 0 < ips["median"] <= ips["max"] and r["estimated_us_at_part_clock"]["median"] == ips["median"] / 168.0
+    # float: no double arithmetic left in the step, so fewer instructions than the emulated doubles
+    assert runs["single"]["instructions_per_step"]["median"] < runs["double"]["instructions_per_step"]["median"] / 3
+    assert m4["float"]["flash_bytes"] <= 32 * 1024 and m4["float"]["ram_bytes"] <= 8 * 1024
+
+
+@needs_m4
+def test_a_part_too_small_is_refused_with_the_bytes_it_lacks(tmp_path):
+    from casadi_rmpc.codegen import Part, emulate
+
+    d = shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=5, Q=P.Q, R=P.R)
+    folder = export(d, tmp_path, "tiny", states=STATES[:50], part=Part("tiny", flash_kib=8, ram_kib=4, stack_kib=1))
+    assert "LENGTH = 8K" in (folder / "m4" / "link.ld").read_text()
+    r = emulate(folder, "single")
+    assert r["fits_part"] is False and r["overflow_bytes"]["FLASH"] > 0
+
+
+def test_a_part_without_an_fpu_is_refused_before_anything_is_written(tmp_path):
+    from casadi_rmpc.codegen import ExportOptions
+
+    with pytest.raises(CodegenUnsupportedError, match="stm32f103rb has no FPU"):
+        ExportOptions(part="stm32f103rb")
+    with pytest.raises(InvalidArgumentError, match="part 'stm32f999' unknown"):
+        export(shrinking_tube_mpc(P.system, K, P.W, P.X, P.U, N=3, Q=P.Q, R=P.R), tmp_path, part="stm32f999")
+    assert not any(tmp_path.iterdir())
 
 
 def test_the_ch6_learner_runs_on_the_target(sources, out):

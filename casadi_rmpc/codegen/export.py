@@ -491,6 +491,6 @@ def verify_export(folder, compiler: str = "gcc", single: bool = True) -> dict:
         host.update(json.loads((folder / "reference.json").read_text()))
     if single:
         s = out["example_single"]
-        host["single"] = {k: s[k] for k in ("max_abs_diff", "status_mismatches", "horizon_mismatches", "step_us", "solved_step_us",
-                                            "arena_bytes")}
+        host["single"] = {k: s[k] for k in ("max_abs_diff", "max_rel_diff", "status_mismatches", "horizon_mismatches",
+                                            "step_us", "solved_step_us", "arena_bytes")}
     return host
