@@ -30,17 +30,14 @@ static const c_float WBIG = 1e30, WHALF = 0.5;
 /* DAQP's default tolerances are set for double (zero_tol 1e-11, dual_tol 1e-12, prog_tol 1e-14:
    below float's epsilon, 1.2e-7, so a float solve cycles to its iteration limit); a float build
    sets tolerances float reaches, relative to DAQP's unit-normalized rows. */
-/* FLOAT_EPS_PROX (from warm_source): where H's condition number is above 1e4, float factors it as
-   H + eps I, with eps = lambda_max 1e-4, and DAQP's proximal iterations converge to the QP's own
-   solution (the interpreted and double solvers never regularize); more iterations are allowed. */
 #ifdef DAQP_SINGLE_PRECISION
 #define WARM_PRIMAL_TOL ((c_float)FLOAT_PRIMAL_TOL)
 #define WARM_DUAL_TOL 1e-6f
 #define WARM_ZERO_TOL 1e-7f
 #define WARM_PROG_TOL 1e-7f
 #define WARM_PIVOT_TOL 1e-4f
-#define WARM_ITER_LIMIT (FLOAT_EPS_PROX > 0 ? 10000 : 1000)
 static DAQPSettings float_settings;
+static c_float bump[NZ + NGR];  /* the refinement's extra margins, per DAQP constraint (solve) */
 #else
 #define WARM_PRIMAL_TOL PRIMAL_TOL
 #define WARM_ZERO_TOL DEFAULT_ZERO_TOL
@@ -97,7 +94,7 @@ static int set_bounds(const c_float* p) {
   /* the certificate's margin (warm.float_margins): each inequality moved inward by DAQP's primal
      tolerance in its own units, where both sides stay apart; finite sides only */
   for (int i = 0; i < NZ + NGR; ++i) {
-    const c_float m = FLOAT_MARGIN[i];
+    const c_float m = FLOAT_MARGIN[i] + bump[i];
     if (EQ[i] || bu[i] - bl[i] <= 4 * m) continue;
     if (bl[i] > -WBIG) bl[i] += m;
     if (bu[i] < WBIG) bu[i] -= m;
@@ -165,8 +162,9 @@ int PREFIX_init(void) {
   float_settings.zero_tol = WARM_ZERO_TOL;
   float_settings.progress_tol = WARM_PROG_TOL;
   float_settings.pivot_tol = WARM_PIVOT_TOL;
-  float_settings.iter_limit = WARM_ITER_LIMIT;
-  float_settings.eps_prox = FLOAT_EPS_PROX;
+  /* DAQP calls 10 steps without a visible rise of its objective a cycle; in float a degenerate QP's
+     rises fall below the objective's rounding for longer (P-2.25's DF: 652 of 1000 states "cycled") */
+  float_settings.cycle_tol = 100;
   work.settings = &float_settings;
 #endif
   int flag = setup_daqp(&qp, &work, &t);
@@ -212,9 +210,33 @@ static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
   last_residual = r >= WBIG ? INFINITY : (double)r;
 }
 
+#ifdef DAQP_SINGLE_PRECISION
+/* Refinement of a float answer the certificate would refuse (its residual above half the float
+   tolerance FLOAT_RESIDUAL_TOL): each violated row moves its DAQP constraint inward by twice its
+   violation, in the constraint's units. Seen on P-2.25's DF: terminal rows with terms in the
+   hundreds evaluated 1e-4 to 1e-3 outside, which one re-solve from the same working set mends.
+   Returns 0 when no constraint could move. */
+static int refine(const c_float* z, const c_float* g) {
+  int moved = 0;
+  for (int i = 0; i < NZ + NG; ++i) {
+    const c_float v = i < NZ ? z[i] : g[i - NZ];
+    const c_float over = v - UB[i] > LB[i] - v ? v - UB[i] : LB[i] - v;
+    if (!(over > 0)) continue;
+    const int t = i < NZ ? i : TGT[i - NZ];
+    const c_float c = i < NZ ? 1 : WABS(SCL[i - NZ]);
+    bump[t] += 2 * over / c;
+    moved = 1;
+  }
+  return moved;
+}
+#endif
+
 /* z, g: outputs; obj: objective with its p-dependent constant; returns DAQP's exit flag */
 int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* iters, int warm) {
   if (!ready && PREFIX_init() < 0) return -100;
+#ifdef DAQP_SINGLE_PRECISION
+  memset(bump, 0, sizeof bump);
+#endif
   for (int i = 0; i < NZ; ++i) {
     wacc s = F0[i];
     for (int k = FP_PTR[i]; k < FP_PTR[i + 1]; ++k) s += FP_VAL[k] * p[FP_IDX[k]];
@@ -257,5 +279,15 @@ int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* it
   cold = !(res.exitflag == 1 || res.exitflag == 2);
   *iters = res.iter;
   outputs(p, z, g, obj);
+#ifdef DAQP_SINGLE_PRECISION
+  for (int pass = 0; pass < 2 && !cold && last_residual > 0.5 * FLOAT_RESIDUAL_TOL && refine(z, g); ++pass) {
+    set_bounds(p);
+    update_ldp(UPDATE_d, &work);
+    daqp_solve(&res, &work);  /* warm, from the working set just found */
+    cold = !(res.exitflag == 1 || res.exitflag == 2);
+    *iters += res.iter;
+    outputs(p, z, g, obj);
+  }
+#endif
   return res.exitflag;
 }

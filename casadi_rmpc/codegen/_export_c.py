@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import DimensionError
 from ._templates import render
-from .warm import daqp_constraints
+from .warm import FLOAT_RESIDUAL_TOL, daqp_constraints
 
 _INF = 1e300  # a bound of ±inf in the certificate's constants
 
@@ -212,7 +212,7 @@ def api_source(plan: ExportPlan) -> str:
         extra_decls, shrinking = shrinking_source(plan)
         calls = [shrinking]
     return render("export_api_source.in.c", name=name, rule=rule, includes=includes, maps_headers=maps_headers,
-                  decls=decls, N=N, residual_tol_float=repr(max(plan.residual_tol, 1e-4)),
+                  decls=decls, N=N, residual_tol_float=repr(max(plan.residual_tol, FLOAT_RESIDUAL_TOL)),
                   residual_tol=repr(plan.residual_tol), iw=ws["iw"], w=ws["w"], arg=ws["arg"],
                   res=ws["res"], extra_decls=extra_decls, defaults_check=defaults_check, blocks=blocks,
                   init=init, reset=reset, sets=sets, nz_max=nz_max, finite=finite,
