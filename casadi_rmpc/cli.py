@@ -134,9 +134,9 @@ def _print_m4(m4: dict) -> bool:
     for precision, r in m4["emulated"]["precision"].items():
         if not r["fits_part"]:
             print(f"    Cortex-M4 {precision}: REFUSED, does not fit {part['name']} ({part['flash_kib']} KiB flash, "
-                  f"{part['ram_kib']} KiB RAM): overflows by {r['overflow_bytes']} bytes", flush=True)
+                  f"{part['ram_kib']} KiB RAM): overflows by {r['overflow_bytes']} bytes; run on the board's "
+                  "memory instead:", flush=True)
             good = False
-            continue
         fine = r["exit_code"] == 0 and r["status_mismatches"] == 0
         good = good and fine
         ips = r["instructions_per_step"]

@@ -10,9 +10,10 @@ static const @plan_name@_real @P@_LBG[@P@_NG > 0 ? @P@_NG : 1] = @lbg@;
 static const @plan_name@_real @P@_UBG[@P@_NG > 0 ? @P@_NG : 1] = @ubg@;
 @cut_data@
 /* the certificate: the declaration's g, u0 and cost at z (CasADi), its bounds within tolerance */
+static @plan_name@_real cert_g_@m_prefix@[@P@_NG > 0 ? @P@_NG : 1];
 static int certify_@m_prefix@(int flag, const @plan_name@_real* z, const @plan_name@_real* p, @plan_name@_real* u0,
                          @plan_name@_real* f, @plan_name@_real* resid) {
-  static @plan_name@_real g[@P@_NG > 0 ? @P@_NG : 1];
+  @plan_name@_real* g = cert_g_@m_prefix@;
   @plan_name@_real vz, vg;
 @infeasible@  if (!(@ok_flag@)) return @plan_N@_FAILED;
   arg[0] = z;

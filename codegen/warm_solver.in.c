@@ -215,8 +215,9 @@ static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
    tolerance FLOAT_RESIDUAL_TOL): each violated row moves its DAQP constraint inward by twice its
    violation, in the constraint's units. Seen on P-2.25's DF: terminal rows with terms in the
    hundreds evaluated 1e-4 to 1e-3 outside, which one re-solve from the same working set mends.
-   Returns 0 when no constraint could move. */
-static int refine(const c_float* z, const c_float* g) {
+   Returns 0 when no constraint could move. PREFIX_tighten is the same against a g computed
+   elsewhere (an export's certificate), PREFIX_resolve the re-solve that follows it. */
+int PREFIX_tighten(const c_float* z, const c_float* g) {
   int moved = 0;
   for (int i = 0; i < NZ + NG; ++i) {
     const c_float v = i < NZ ? z[i] : g[i - NZ];
@@ -228,6 +229,19 @@ static int refine(const c_float* z, const c_float* g) {
     moved = 1;
   }
   return moved;
+}
+
+int PREFIX_resolve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* iters) {
+  DAQPResult res;
+  res.x = z;
+  res.lam = lam;
+  set_bounds(p);
+  update_ldp(UPDATE_d, &work);
+  daqp_solve(&res, &work);  /* warm, from the working set just found */
+  cold = !(res.exitflag == 1 || res.exitflag == 2);
+  *iters += res.iter;
+  outputs(p, z, g, obj);
+  return res.exitflag;
 }
 #endif
 
@@ -279,15 +293,10 @@ int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* it
   cold = !(res.exitflag == 1 || res.exitflag == 2);
   *iters = res.iter;
   outputs(p, z, g, obj);
+  int flag = res.exitflag;
 #ifdef DAQP_SINGLE_PRECISION
-  for (int pass = 0; pass < 2 && !cold && last_residual > 0.5 * FLOAT_RESIDUAL_TOL && refine(z, g); ++pass) {
-    set_bounds(p);
-    update_ldp(UPDATE_d, &work);
-    daqp_solve(&res, &work);  /* warm, from the working set just found */
-    cold = !(res.exitflag == 1 || res.exitflag == 2);
-    *iters += res.iter;
-    outputs(p, z, g, obj);
-  }
+  for (int pass = 0; pass < 2 && !cold && last_residual > 0.5 * FLOAT_RESIDUAL_TOL && PREFIX_tighten(z, g); ++pass)
+    flag = PREFIX_resolve(p, z, g, obj, iters);
 #endif
-  return res.exitflag;
+  return flag;
 }

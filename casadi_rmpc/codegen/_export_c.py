@@ -183,7 +183,8 @@ def api_source(plan: ExportPlan) -> str:
     same = "\n".join(f"  for (i = 0; i < {n}; ++i) same = same && in->{pn}[i] == d.{pn}[i];" for pn, n, _ in inputs)
     ws = plan.work_sizes()
     if plan.backend == "daqp":
-        decls = "\n".join(render("export_member_decls_daqp.in.c", m_prefix=m.prefix, name=name) for m in plan.members)
+        decls = "\n".join(render("export_member_decls_daqp.in.c", m_prefix=m.prefix, name=name, N=N)
+                          for m in plan.members)
         qps = plan.members + ([plan.reconstruction] if plan.reconstruction is not None else [])
         init = "\n".join(f"  if ({m.prefix}_qp_init() < 0) return -1;" for m in qps)
         reset = "\n".join(f"  {m.prefix}_qp_reset();" for m in qps) + ("\n  clear_algorithm1_state();" if plan.rule == "shrinking" else "")

@@ -92,11 +92,18 @@ def part_of(part) -> Part:
     return part
 
 
+#: QEMU's mps2-an386: 4 MiB of SSRAM at 0 (its "flash") and 4 MiB at 0x20000000
+BOARD = Part("mps2-an386", 4096, 4096)
+
+
 def runner_files(part: Part) -> dict:
-    """The folder's ``m4/`` files for ``part``: start-up, instruction clock, linker script."""
-    return {"m4/startup.c": render("m4_startup.c"), "m4/m4_clock.h": render("m4_clock.h"),
-            "m4/link.ld": render("m4_link.in.ld", flash_kib=str(part.flash_kib), ram_kib=str(part.ram_kib),
-                                 stack_kib=str(part.stack_kib))}
+    """The folder's ``m4/`` files for ``part``: start-up, instruction clock, the part's linker
+    script, and the board's (``link_board.ld``, for a controller too large for the part)."""
+    def link(p):
+        return render("m4_link.in.ld", flash_kib=str(p.flash_kib), ram_kib=str(p.ram_kib), stack_kib=str(p.stack_kib))
+
+    return {"m4/startup.c": render("m4_startup.c"), "m4/m4_clock.h": render("m4_clock.h"), "m4/link.ld": link(part),
+            "m4/link_board.ld": link(BOARD)}
 
 
 def toolchain() -> str | None:
@@ -180,7 +187,8 @@ def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dic
     copy and run it on QEMU: the example's JSON (cases, status_mismatches, max_rel_diff,
     instructions_per_step: {median, p99, max}, ...) with its exit code, the runner's own sizes
     and ``fits_part``. A runner that does not fit the part does not link: then ``fits_part`` is
-    False and ``overflow`` says by how many bytes each region overflowed (nothing runs)."""
+    False, ``overflow_bytes`` says by how much each region overflowed, and the run is on the
+    board's memory instead (``linked_for``), so its statuses and instructions are still known."""
     if precision not in ("single", "double"):
         raise InvalidArgumentError(f"precision must be 'single' or 'double'; got {precision!r}")
     _require_tools()
@@ -189,15 +197,21 @@ def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dic
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp) / folder.name
         shutil.copytree(folder, work)
+        link, over = [], None
         res = run_process(["make", "-s", elf], cwd=work, capture_output=True, text=True)
         if res.returncode != 0:
             over = {m.group(1): int(m.group(2)) for m in _OVERFLOW.finditer(res.stderr)}
-            if over:
-                return {"fits_part": False, "overflow_bytes": over}
-            raise BackendError(f"the Cortex-M4 runner of {folder.name} did not build ({precision}):\n{res.stderr[-3000:]}")
+            if not over:
+                raise BackendError(f"the Cortex-M4 runner of {folder.name} did not build ({precision}):\n"
+                                   f"{res.stderr[-3000:]}")
+            link = ["M4_LINK=m4/link_board.ld"]  # too large for the part: run it on the board's memory
+            res = run_process(["make", "-s", elf, *link], cwd=work, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise BackendError(f"the Cortex-M4 runner of {folder.name} does not fit even the board "
+                                   f"({precision}):\n{res.stderr[-3000:]}")
         sec = _object_sizes([elf], work)
         try:
-            run = run_process(["make", "-s", "m4-run" if precision == "single" else "m4-run-double"], cwd=work,
+            run = run_process(["make", "-s", "m4-run" if precision == "single" else "m4-run-double", *link], cwd=work,
                               capture_output=True, text=True, timeout=timeout_s)
         except subprocess.TimeoutExpired:
             raise BackendError(f"the emulated {folder.name} ({precision}) did not finish in {timeout_s:.0f} s") from None
@@ -206,7 +220,8 @@ def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dic
         raise BackendError(f"the emulated {folder.name} ({precision}) printed no result (exit {run.returncode}):\n"
                            f"{run.stdout[-2000:]}{run.stderr[-2000:]}")
     result = json.loads(lines[-1])
-    result.update(exit_code=run.returncode, fits_part=True,
+    result.update(exit_code=run.returncode, fits_part=over is None, overflow_bytes=over,
+                  linked_for="part" if over is None else BOARD.name,
                   runner={"flash_bytes": sec["text"] + sec["rodata"] + sec["data"], "ram_bytes": sec["data"] + sec["bss"]})
     return result
 
@@ -226,9 +241,8 @@ def cortex_m4_report(folder, precisions=("single", "double")) -> dict | None:
     emulated = {}
     for precision in precisions:
         r = emulate(folder, precision)
-        if r["fits_part"]:
-            ips = r["instructions_per_step"]
-            r["estimated_us_at_part_clock"] = {k: ips[k] / part.mhz for k in ("median", "max")}
+        ips = r["instructions_per_step"]
+        r["estimated_us_at_part_clock"] = {k: ips[k] / part.mhz for k in ("median", "max")}
         emulated[precision] = r
     out = {**sizes, "part": asdict(part), "emulated": {"precision": emulated},
            "estimate": f"µs = instructions / {part.mhz:g} MHz (one instruction per cycle; see codegen.cortex_m4)"}
