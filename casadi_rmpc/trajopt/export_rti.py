@@ -39,7 +39,10 @@ from ..codegen.cortex_m4 import DEFAULT_PART, part_of, runner_files
 from ..codegen.export import PRAGMA
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
 
-__all__ = ["export_rti"]
+__all__ = ["export_rti", "FLOAT_QRQP_OPTIONS"]
+
+#: qrqp's tolerances in an exported RTI's float build (its defaults, 1e-8, are for double)
+FLOAT_QRQP_OPTIONS = {"constr_viol_tol": 1e-5, "dual_inf_tol": 1e-5}
 
 
 def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False,
@@ -87,18 +90,22 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
 def _generate(scheme, name: str, folder: Path) -> dict:
     prepare = _renamed(scheme.prepare_fn, f"{name}_prepare_fn")
     feedback = _renamed(scheme.feedback_fn, f"{name}_feedback_fn")
+    # the float build's QP: qrqp's primal and dual tolerances (1e-8) are below float's epsilon, so a
+    # float solve never stops (all 30 samples of the cart-pole failed, at 7 ms each)
+    single = _renamed(scheme.feedback_function(FLOAT_QRQP_OPTIONS), f"{name}_feedback_fn_single")
     cwd = os.getcwd()
     try:
         os.chdir(folder)
         cg = ca.CodeGenerator(f"{name}_rti.c", {"with_header": True, "casadi_int": "int"})
         cg.add(prepare)
         cg.add(feedback)
+        cg.add(single)
         cg.generate()
     finally:
         os.chdir(cwd)
     c_file = folder / f"{name}_rti.c"
     c_file.write_text(PRAGMA + f'#include "{name}_config.h"\n' + c_file.read_text())
-    return {k: max(int(getattr(f, f"sz_{k}")()) for f in (prepare, feedback)) for k in ("arg", "res", "iw", "w")} | {
+    return {k: max(int(getattr(f, f"sz_{k}")()) for f in (prepare, feedback, single)) for k in ("arg", "res", "iw", "w")} | {
         "data": scheme.n_data}
 
 

@@ -186,6 +186,17 @@ class RTIScheme:
 
     def _build_feedback(self) -> None:
         d, nx = self.declaration, self.nx
+        self.feedback_fn = self.feedback_function()
+        zb, pp, xm = ca.MX.sym("z_bar", d.n_z), ca.MX.sym("p", d.n_p), ca.MX.sym("x_meas", nx)
+        outs = self.feedback_fn(self.prepare_fn(zb, pp), zb, xm)
+        self.step_fn = ca.Function("rti_step", [zb, pp, xm], [outs[0], outs[1][self.shift.tolist()], outs[5]],
+                                   ["z_bar", "p", "x_meas"], ["u0", "z_next", "x0_violation"])
+
+    def feedback_function(self, qp_options: dict | None = None) -> ca.Function:
+        """The feedback (data, z_bar, x_meas) -> (u0, z_new, dq, lam_a, lam_q, x0_violation), its QP
+        solver's options updated by ``qp_options`` (the export's float build loosens qrqp's
+        tolerances of 1e-8, below float's epsilon)."""
+        d, nx = self.declaration, self.nx
         data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
         P = self._unflatten(data)
         x0 = zbar[d.mpc.state_variable]
@@ -197,7 +208,7 @@ class RTIScheme:
             shift = ca.mtimes(P["A_delta"], delta)
             qp_args.update(a=ca.densify(P["A"]), lba=P["lbA"] - shift, uba=P["ubA"] - shift)
         qp = ca.conic("rti_qp", self.qp_solver, {"h": ca.Sparsity.dense(self.nq, self.nq), "a": sp_A},
-                      _QP_OPTIONS[self.qp_solver])
+                      {**_QP_OPTIONS[self.qp_solver], **(qp_options or {})})
         r = qp(**qp_args)
         dq = r["x"]
         dz = ca.mtimes(P["T"], dq) + P["t"] + ca.mtimes(P["S"], delta)
@@ -205,14 +216,8 @@ class RTIScheme:
         u0 = z_new[self.layout.u_index[0].tolist()]
         lo, hi = d.lbz[d.mpc.state_variable], d.ubz[d.mpc.state_variable]
         viol = ca.mmax(ca.vertcat(ca.fmax(ca.DM(lo) - x, 0), ca.fmax(x - ca.DM(hi), 0), ca.DM(0)))
-        self.feedback_fn = ca.Function("rti_feedback", [data, zbar, x],
-                                       [u0, z_new, dq, r["lam_a"], r["lam_x"], viol],
-                                       ["data", "z_bar", "x_meas"],
-                                       ["u0", "z_new", "dq", "lam_a", "lam_q", "x0_violation"])
-        zb, pp, xm = ca.MX.sym("z_bar", d.n_z), ca.MX.sym("p", d.n_p), ca.MX.sym("x_meas", nx)
-        outs = self.feedback_fn(self.prepare_fn(zb, pp), zb, xm)
-        self.step_fn = ca.Function("rti_step", [zb, pp, xm], [outs[0], outs[1][self.shift.tolist()], outs[5]],
-                                   ["z_bar", "p", "x_meas"], ["u0", "z_next", "x0_violation"])
+        return ca.Function("rti_feedback", [data, zbar, x], [u0, z_new, dq, r["lam_a"], r["lam_x"], viol],
+                           ["data", "z_bar", "x_meas"], ["u0", "z_new", "dq", "lam_a", "lam_q", "x0_violation"])
 
     def _build_kkt(self) -> None:
         d, P = self.declaration, self._pieces_symbolic
