@@ -222,8 +222,7 @@ def test_cli_export_finds_the_users_module_in_the_current_folder(tmp_path, monke
         "from casadi_rmpc.formulations import shrinking_tube_mpc\nfrom casadi_rmpc.formulations.problems import p2_25\n"
         "from casadi_rmpc.trajopt import cartpole_swingup_ocp\n"
         "def build():\n    p = p2_25()\n    K, _ = p.system.lqr(p.Q, p.R)\n"
-        "    return {'tube': {'what': shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=3, Q=p.Q, R=p.R), "
-        "'backend': 'qrqp'}}\n"
+        "    return {'tube': {'what': shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=3, Q=p.Q, R=p.R)}}\n"
         "def nlp():\n    return cartpole_swingup_ocp().to_mpc().declaration\n")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr("sys.path", [p for p in __import__("sys").path if p not in ("", str(tmp_path))])
@@ -394,3 +393,21 @@ def test_runtime_controllers_read_the_typed_interface_not_info_or_parameter_name
         Declaration(**{**fields, "mpc": dataclasses.replace(f.mpc, proposal_parameter="u_other")})
     with pytest.raises(DimensionError, match=r"gain is \(2, 2\); expected \(1, 2\)"):
         Declaration(**{**fields, "mpc": dataclasses.replace(f.mpc, gain=np.eye(2))})
+
+
+# ------------------------------------------------------------------ issue 40: a lost float status is loud
+def test_a_float_build_that_loses_statuses_fails_the_export(tmp_path, monkeypatch, capsys):
+    """CasADi's generated qrqp fails every solve in float: `casadi-rmpc export` reports the lost
+    statuses in export.json and exits 1, never 0 with a quietly broken float build."""
+    from casadi_rmpc.cli import main
+
+    (tmp_path / "floatcheck.py").write_text(
+        "from casadi_rmpc.formulations import shrinking_tube_mpc\nfrom casadi_rmpc.formulations.problems import p2_25\n"
+        "def build():\n    p = p2_25()\n    K, _ = p.system.lqr(p.Q, p.R)\n"
+        "    return {'tube': {'what': shrinking_tube_mpc(p.system, K, p.W, p.X, p.U, N=3, Q=p.Q, R=p.R), "
+        "'backend': 'qrqp'}}\n")
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", "floatcheck:build", "--out", "exp", "--samples", "20", "--no-m4"]) == 1
+    host = json.loads((tmp_path / "exp" / "export.json").read_text())["controllers"]["tube"]["host"]
+    assert host["status_mismatches"] == 0 and host["single"]["status_mismatches"] > 0
+    assert f"({host['single']['status_mismatches']} in float)" in capsys.readouterr().out

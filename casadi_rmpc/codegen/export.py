@@ -67,6 +67,10 @@ __all__ = ["export", "export_members", "verify_export", "EXPORT_LAYOUT", "EXPORT
 #: what an exported folder holds (part of its hash: a change of layout regenerates)
 EXPORT_LAYOUT = "static-v3"  # v3: the m4/ runner
 _QRQP = {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}
+#: qrqp's tolerances in an RTI's float build (its defaults, 1e-8, are below float's epsilon: the
+#: cart-pole RTI lost all 30 samples, 15 with these). The qrqp backend of a QP export loses every
+#: float status with or without them (its generated factorization fails in float): use DAQP there.
+FLOAT_QRQP_OPTIONS = {"constr_viol_tol": 1e-5, "dual_inf_tol": 1e-5}
 PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
            "   gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
            "#if defined(__GNUC__) || defined(__clang__)\n#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n")

@@ -36,13 +36,10 @@ from ..codegen._folder import claim_folder, replace_folder
 from ..codegen._templates import render
 from ..codegen.compile import library_hash
 from ..codegen.cortex_m4 import DEFAULT_PART, part_of, runner_files
-from ..codegen.export import PRAGMA
+from ..codegen.export import FLOAT_QRQP_OPTIONS, PRAGMA
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
 
-__all__ = ["export_rti", "FLOAT_QRQP_OPTIONS"]
-
-#: qrqp's tolerances in an exported RTI's float build (its defaults, 1e-8, are for double)
-FLOAT_QRQP_OPTIONS = {"constr_viol_tol": 1e-5, "dual_inf_tol": 1e-5}
+__all__ = ["export_rti"]
 
 
 def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False,
