@@ -84,5 +84,8 @@
          (unsigned long)@name@_arena_used(), (unsigned long)@name@_arena_bytes(), (double)times[nt / 2],
          (double)times[(long)(0.99 * (nt - 1))], (double)times[nt - 1], nok, (double)times_ok[nok / 2],
          (double)times_ok[nok > 0 ? (long)(0.99 * (nok - 1)) : 0]);
+#ifdef EXAMPLE_CORTEX_M4
+  printf("{\"stack_used_bytes\": %lu}\n", m4_stack_used());
+#endif
   return (mismatches == 0 && maxdiff <= EXAMPLE_TOL) ? 0 : 1;
 }

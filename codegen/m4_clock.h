@@ -39,3 +39,5 @@ static void m4_calibrate(void) {
 }
 
 static double now_us(void) { return (double)m4_ticks() * m4_instructions_per_tick; }
+
+unsigned long m4_stack_used(void); /* m4/startup.c: the stack's high-water mark in bytes */

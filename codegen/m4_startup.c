@@ -5,10 +5,23 @@
  * (semihosting SYS_EXIT_EXTENDED, ADP_Stopped_ApplicationExit). A fault exits with code 3. */
 #include <stdint.h>
 
-extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
+extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack, end;
 extern int main(void);
 extern void initialise_monitor_handles(void);
 void m4_exit(int code);
+unsigned long m4_stack_used(void);
+
+#define M4_PAINT 0xA5A5A5A5u
+
+/* The stack's high-water mark: the free RAM between the heap's start and the stack is painted at
+   reset; the stack grows down from the top of RAM, so the lowest word below which 16 painted
+   words follow is as deep as it went (newlib's heap grows up from `end`, below that run). */
+unsigned long m4_stack_used(void) {
+  uint32_t* w = &_estack - 1;
+  int run = 0;
+  for (; w > &end && run < 16; --w) run = *w == M4_PAINT ? run + 1 : 0;
+  return (unsigned long)((char*)&_estack - (char*)(w + 16));
+}
 
 static int semihost(int op, void* arg) {
   register int r0 __asm__("r0") = op;
@@ -28,6 +41,11 @@ void Reset_Handler(void) {
   uint32_t *s = &_sidata, *d = &_sdata;
   while (d < &_edata) *d++ = *s++;
   for (d = &_sbss; d < &_ebss;) *d++ = 0;
+  {  /* paint the free RAM below this frame (m4_stack_used) */
+    uint32_t* sp;
+    __asm__ volatile("mov %0, sp" : "=r"(sp));
+    for (d = &end; d < sp - 16;) *d++ = M4_PAINT;
+  }
   *(volatile uint32_t*)0xE000ED88u |= 0xFu << 20;  /* CPACR: CP10 and CP11, the FPU, full access */
   __asm__ volatile("dsb\n isb");
   initialise_monitor_handles();

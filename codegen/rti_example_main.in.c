@@ -65,5 +65,8 @@ int main(void) {
          (double)ts[(long)(0.99 * (nt - 1))], (double)ts[nt - 1], nt, (double)ts[nt / 2],
          (double)ts[(long)(0.99 * (nt - 1))], (double)tp[nt / 2], (double)tp[(long)(0.99 * (nt - 1))],
          (double)tf[nt / 2], (double)tf[(long)(0.99 * (nt - 1))], (double)tf[nt - 1]);
+#ifdef EXAMPLE_CORTEX_M4
+  printf("{\"stack_used_bytes\": %lu}\n", m4_stack_used());
+#endif
   return (mismatches == 0 && maxdiff <= EXAMPLE_TOL) ? 0 : 1;
 }

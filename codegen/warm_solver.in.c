@@ -4,13 +4,10 @@
 /* DAQP reads H and A and never writes them: H is used in place, A copied only when a matrix
    parameter moves entries of it (NMP > 0). DAQP's constraints are the NZ simple bounds, then the
    NGR general rows kept; row i of the declaration feeds constraint TGT[i] with scale SCL[i]. */
-#if NMP > 0
-static c_float Aw[NGR * NZ + 1];
-#define Am Aw
-#else
-static c_float Aw[1];
-#define Am ((c_float*)A)
-#endif
+/* Arow: the NCR rows of A whose entries move (CROWS[q] in row q), at the last parameters; the other
+   rows stay in A, constant (flash on a microcontroller): no copy of A in RAM. */
+static c_float Arow[NCR * NZ + 1];
+static int row_q[NGR + 1];  /* q of a kept row in Arow, -1 for a row that does not move */
 static c_float f[NZ], bl[NZ + NGR], bu[NZ + NGR], b[NG + 1], lam[NZ + NGR], Az[NGR + 1];
 static int sense[NZ + NGR];
 static c_float mp_last[NMP + 1];
@@ -63,8 +60,8 @@ static int set_matrix(const c_float* p) {
   if (!changed) return 0;
   for (int k = 0; k < NMP; ++k) mp_last[k] = p[MP[k]];
   have_mp = 1;
-  for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] = A[AP_IDX[k]];  /* only the entries that move */
-  for (int k = 0; k < NAP; ++k) Aw[AP_IDX[k]] += p[AP_P[k]] * AP_VAL[k];
+  for (int q = 0; q < NCR; ++q) memcpy(Arow + q * NZ, A + CROWS[q] * NZ, sizeof(c_float) * NZ);
+  for (int k = 0; k < NAP; ++k) Arow[row_q[AP_IDX[k] / NZ] * NZ + AP_IDX[k] % NZ] += p[AP_P[k]] * AP_VAL[k];
   return 1;
 }
 
@@ -114,13 +111,14 @@ static int set_bounds(const c_float* p) {
 
 /* DAQP's update_M + normalize_M (DAQP 0.5, utils.c) restricted to the general rows CROWS that
    moved: M_r = A_r R^-1 (undoing the simple-bound scaling folded into Rinv), then the row's unit
-   scaling. Returns -1 (caller does the full update) for a row that became zero. */
+   scaling. A row that became zero is ignored, as DAQP's normalize_M ignores one (IMMUTABLE), until
+   it moves again. */
 static int update_rows(void) {
   const int n = work.n, stop_id = work.n - work.ms;
   for (int q = 0; q < NCR; ++q) {
     const int r = CROWS[q];
     c_float* M = work.M;
-    const c_float* Ar = Am;
+    const c_float* Ar = Arow + q * NZ - r * NZ;  /* indexed as the full matrix: row r at its offset */
     if (work.Rinv != NULL) {
       int disp2 = n * (r + 1) - 1, disp = n * (n + 1) / 2, j = 0;
       for (; j < stop_id; ++j) {
@@ -136,7 +134,11 @@ static int update_rows(void) {
     }
     wacc s = 0;
     for (int i = 0; i < n; ++i) s += M[r * n + i] * M[r * n + i];
-    if (s < work.settings->zero_tol) return -1;
+    if (s < work.settings->zero_tol) {
+      work.sense[work.ms + r] |= IMMUTABLE;
+      continue;
+    }
+    if (!EQ[work.ms + r]) work.sense[work.ms + r] &= ~IMMUTABLE;
     s = 1 / WSQRT(s);
     work.scaling[work.ms + r] = s;
     for (int i = 0; i < n; ++i) M[r * n + i] *= s;
@@ -146,14 +148,14 @@ static int update_rows(void) {
 
 int PREFIX_init(void) {
   if (ready) return 1;
-  if (NMP > 0 && NGR) memcpy(Aw, A, sizeof(c_float) * NGR * NZ);
-  set_matrix(PDEF);  /* set up with the default learned quantities, not with them zeroed */
+  for (int r = 0; r < NGR; ++r) row_q[r] = -1;
+  for (int q = 0; q < NCR; ++q) row_q[CROWS[q]] = q;
   for (int i = 0; i < NZ; ++i) f[i] = F0[i];
   if (set_bounds(PDEF) < 0)  /* infeasible at the defaults: any consistent bounds do for the setup */
     for (int i = 0; i < NZ + NGR; ++i) if (bl[i] > bu[i]) bu[i] = bl[i] + 1;
   for (int i = 0; i < NZ + NGR; ++i) sense[i] = EQ[i] ? 5 : 0;
   qp.n = NZ; qp.m = NZ + NGR; qp.ms = NZ;
-  qp.H = (c_float*)H; qp.f = f; qp.A = Am; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
+  qp.H = (c_float*)H; qp.f = f; qp.A = (c_float*)A; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
   c_float t;
 #ifdef DAQP_SINGLE_PRECISION
   daqp_default_settings(&float_settings);
@@ -170,6 +172,10 @@ int PREFIX_init(void) {
   int flag = setup_daqp(&qp, &work, &t);
   /* the interpreted DAQP's setting (solvers.qp.DAQP_PRIMAL_TOL): a row violated by more is worked */
   if (flag >= 0) work.settings->primal_tol = WARM_PRIMAL_TOL;
+  if (flag >= 0 && set_matrix(PDEF)) {  /* the moved rows at the default learned quantities */
+    update_rows();
+    reset_daqp_workspace(&work);
+  }
   ready = flag >= 0;
   cold = 0;  /* setup left only the equalities active */
   return flag;
@@ -195,8 +201,9 @@ static void outputs(const c_float* p, c_float* z, c_float* g, c_float* obj) {
   }
   *obj = o;
   for (int r = 0; r < NGR; ++r) {
+    const c_float* a = row_q[r] < 0 ? A + r * NZ : Arow + row_q[r] * NZ;
     wacc s = 0;
-    for (int j = 0; j < NZ; ++j) s += Am[r * NZ + j] * z[j];
+    for (int j = 0; j < NZ; ++j) s += a[j] * z[j];
     Az[r] = s;
   }
   for (int i = 0; i < NG; ++i) g[i] = b[i] + SCL[i] * (TGT[i] < NZ ? z[TGT[i]] : Az[TGT[i] - NZ]);
@@ -265,12 +272,9 @@ int PREFIX_solve(const c_float* p, c_float* z, c_float* g, c_float* obj, int* it
   }
   int moved = set_matrix(p);
   if (moved) {  /* a learned set changed the constraint matrix: M = A R^-1 on the rows that moved */
-    if (2 * NCR < NGR && update_rows() == 0) {
-      reset_daqp_workspace(&work);  /* the working set's factorization used the old rows */
-      update_ldp(UPDATE_v + UPDATE_d, &work);
-    } else {
-      update_ldp(UPDATE_M + UPDATE_v + UPDATE_d, &work);
-    }
+    update_rows();
+    reset_daqp_workspace(&work);  /* the working set's factorization used the old rows */
+    update_ldp(UPDATE_v + UPDATE_d, &work);
     ++matrix_updates;
     /* warm: re-factor the previous working set with the new rows; cold: the equalities only */
     if (!(warm && !cold && activate_constraints(&work) >= 0)) {

@@ -188,6 +188,8 @@ def test_the_tube_runs_on_an_emulated_cortex_m4_in_float_and_double(tube):
         assert r["status_mismatches"] == 0 and r["max_rel_diff"] <= tol
         ips = r["instructions_per_step"]
         assert 0 < ips["median"] <= ips["max"] and r["estimated_us_at_part_clock"]["median"] == ips["median"] / 168.0
+        # the stack's high-water mark, measured on the target, within the part's reserve
+        assert 0 < r["stack_used_bytes"] <= 8 * 1024 and r["stack_within_reserve"]
     # float: no double arithmetic left in the step, so fewer instructions than the emulated doubles
     assert runs["single"]["instructions_per_step"]["median"] < runs["double"]["instructions_per_step"]["median"] / 3
     assert m4["float"]["flash_bytes"] <= 32 * 1024 and m4["float"]["ram_bytes"] <= 8 * 1024

@@ -52,7 +52,7 @@ class Part:
     flash_kib: int
     ram_kib: int
     fpu: bool = True
-    stack_kib: int = 16
+    stack_kib: int = 8  # the exports' frames sum to 3 KB at most (stack_bound_bytes); printf's own beside
     mhz: float = 168.0
 
     def __post_init__(self):
@@ -185,8 +185,8 @@ _OVERFLOW = re.compile(r"region `(\w+)' overflowed by (\d+) bytes")
 def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dict:
     """Build the folder's runner (``make example_m4.elf``, or ``example_m4_double.elf``) in a clean
     copy and run it on QEMU: the example's JSON (cases, status_mismatches, max_rel_diff,
-    instructions_per_step: {median, p99, max}, ...) with its exit code, the runner's own sizes
-    and ``fits_part``. A runner that does not fit the part does not link: then ``fits_part`` is
+    instructions_per_step: {median, p99, max}, ..., and the stack's high-water mark,
+    stack_used_bytes) with its exit code, the runner's own sizes and ``fits_part``. A runner that does not fit the part does not link: then ``fits_part`` is
     False, ``overflow_bytes`` says by how much each region overflowed, and the run is on the
     board's memory instead (``linked_for``), so its statuses and instructions are still known."""
     if precision not in ("single", "double"):
@@ -219,7 +219,9 @@ def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dic
     if not lines:
         raise BackendError(f"the emulated {folder.name} ({precision}) printed no result (exit {run.returncode}):\n"
                            f"{run.stdout[-2000:]}{run.stderr[-2000:]}")
-    result = json.loads(lines[-1])
+    result = {}
+    for line in lines:  # the example's line, then the runner's stack high-water mark
+        result.update(json.loads(line))
     result.update(exit_code=run.returncode, fits_part=over is None, overflow_bytes=over,
                   linked_for="part" if over is None else BOARD.name,
                   runner={"flash_bytes": sec["text"] + sec["rodata"] + sec["data"], "ram_bytes": sec["data"] + sec["bss"]})
@@ -243,6 +245,7 @@ def cortex_m4_report(folder, precisions=("single", "double")) -> dict | None:
         r = emulate(folder, precision)
         ips = r["instructions_per_step"]
         r["estimated_us_at_part_clock"] = {k: ips[k] / part.mhz for k in ("median", "max")}
+        r["stack_within_reserve"] = r.get("stack_used_bytes", 0) <= part.stack_kib * 1024
         emulated[precision] = r
     out = {**sizes, "part": asdict(part), "emulated": {"precision": emulated},
            "estimate": f"µs = instructions / {part.mhz:g} MHz (one instruction per cycle; see codegen.cortex_m4)"}
