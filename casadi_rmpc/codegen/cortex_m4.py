@@ -69,7 +69,7 @@ class Part:
 #: parts by name; the default is the issue's class of part: 512 KiB flash, 128 KiB RAM, 168 MHz
 PARTS = {p.name: p for p in (
     Part("cortex-m4f-512k-128k", 512, 128),
-    Part("stm32f405rg", 1024, 128),  # its 64 KiB CCM is not counted: DAQP's data must be DMA-able RAM
+    Part("stm32f405rg", 1024, 128),  # its 64 KiB CCM is a separate region: the runner links one contiguous RAM
     Part("stm32f411re", 512, 128, mhz=100.0),
     Part("stm32f303re", 512, 64, mhz=72.0),
     Part("stm32f103rb", 128, 20, fpu=False, mhz=72.0),  # a Cortex-M3: no FPU
