@@ -198,9 +198,10 @@ def _export(args) -> int:
         if m4 is not None:
             good = _print_m4(m4) and good
         ok = ok and good
-    if not args.no_m4 and toolchain() is not None:
-        print(f"Cortex-M4: not run ({toolchain()})")
-        report["cortex_m4_skipped"] = toolchain()
+    missing = None if args.no_m4 else toolchain()
+    if missing is not None:
+        print(f"Cortex-M4: not run ({missing})")
+        report["cortex_m4_skipped"] = missing
     write_json(out / "export.json", runner.jsonable(report))
     print(f"export report: {out / 'export.json'}")
     return 0 if ok else 1

@@ -86,7 +86,7 @@ int @name@_feedback(const @name@_real* x, @name@_outputs* out) {
   res[5] = &viol;
   prepared = 0;
   for (i = 0; i < @N@_NX; ++i) p[@N@_STATE_START + i] = x[i];
-#ifdef @N@_SINGLE_PRECISION /* qrqp with tolerances float reaches (codegen.export.FLOAT_QRQP_OPTIONS) */
+#ifdef @N@_SINGLE_PRECISION /* qrqp with tolerances float reaches (trajopt.export_rti.FLOAT_QRQP_OPTIONS) */
   if (@name@_feedback_fn_single(arg, res, iwork, rwork, 0) != 0) return keep_last(out, @N@_FAILED);
 #else
   if (@name@_feedback_fn(arg, res, iwork, rwork, 0) != 0) return keep_last(out, @N@_FAILED);

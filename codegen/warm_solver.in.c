@@ -1,9 +1,9 @@
 /* The invariant C of the warm-started DAQP backend (casadi_rmpc.codegen.warm): appended to the
    constants and #defines that warm_source writes per declaration; PREFIX, LIBHASH and HASH are
    replaced by the symbol prefix, the hash function's name and the library's digest. */
-/* DAQP reads H and A and never writes them: H is used in place, A copied only when a matrix
-   parameter moves entries of it (NMP > 0). DAQP's constraints are the NZ simple bounds, then the
-   NGR general rows kept; row i of the declaration feeds constraint TGT[i] with scale SCL[i]. */
+/* DAQP reads H and A and never writes them: both are used in place (constant, in flash on a
+   microcontroller). DAQP's constraints are the NZ simple bounds, then the NGR general rows kept;
+   row i of the declaration feeds constraint TGT[i] with scale SCL[i]. */
 /* Arow: the NCR rows of A whose entries move (CROWS[q] in row q), at the last parameters; the other
    rows stay in A, constant (flash on a microcontroller): no copy of A in RAM. */
 static c_float Arow[NCR * NZ + 1];
@@ -13,7 +13,7 @@ static int sense[NZ + NGR];
 static c_float mp_last[NMP + 1];
 /* wacc: the accumulators of f(p), b(p), g and the certificate. Double in a double build; in a
    float build float too, since a Cortex-M4F has no double FPU (each double operation would be a
-   library call of tens of instructions); the certificate then adds its rounding bound (outputs). */
+   library call of tens of instructions); the margins and the refinement below make up for it. */
 #ifdef DAQP_SINGLE_PRECISION
 typedef float wacc;
 #define WABS fabsf
@@ -113,7 +113,7 @@ static int set_bounds(const c_float* p) {
    moved: M_r = A_r R^-1 (undoing the simple-bound scaling folded into Rinv), then the row's unit
    scaling. A row that became zero is ignored, as DAQP's normalize_M ignores one (IMMUTABLE), until
    it moves again. */
-static int update_rows(void) {
+static void update_rows(void) {
   const int n = work.n, stop_id = work.n - work.ms;
   for (int q = 0; q < NCR; ++q) {
     const int r = CROWS[q];
@@ -143,7 +143,6 @@ static int update_rows(void) {
     work.scaling[work.ms + r] = s;
     for (int i = 0; i < n; ++i) M[r * n + i] *= s;
   }
-  return 0;
 }
 
 int PREFIX_init(void) {
@@ -158,8 +157,7 @@ int PREFIX_init(void) {
   qp.H = (c_float*)H; qp.f = f; qp.A = (c_float*)A; qp.bupper = bu; qp.blower = bl; qp.sense = sense;
   c_float t;
 #ifdef DAQP_SINGLE_PRECISION
-  daqp_default_settings(&float_settings);
-  float_settings.primal_tol = WARM_PRIMAL_TOL;
+  daqp_default_settings(&float_settings);  /* the primal tolerance is set below, in both precisions */
   float_settings.dual_tol = WARM_DUAL_TOL;
   float_settings.zero_tol = WARM_ZERO_TOL;
   float_settings.progress_tol = WARM_PROG_TOL;

@@ -206,6 +206,9 @@ def test_a_part_too_small_is_refused_with_the_bytes_it_lacks(tmp_path):
     assert r["fits_part"] is False and r["overflow_bytes"]["FLASH"] > 0
     # still run, on the board's memory: the statuses are known even where the part is too small
     assert r["linked_for"] == "mps2-an386" and r["status_mismatches"] == 0 and r["cases"] == 50
+    # the report reads the folder's own part back (a part of the user's, not in codegen.PARTS)
+    m4 = cortex_m4_report(folder, precisions=("single",))
+    assert m4["part"]["name"] == "tiny" and m4["part"]["flash_kib"] == 8
 
 
 def test_a_part_without_an_fpu_is_refused_before_anything_is_written(tmp_path):

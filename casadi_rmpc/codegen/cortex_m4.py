@@ -92,18 +92,21 @@ def part_of(part) -> Part:
     return part
 
 
+#: the declared part in an exported folder
+PART_FILE = "m4/part.json"
 #: QEMU's mps2-an386: 4 MiB of SSRAM at 0 (its "flash") and 4 MiB at 0x20000000
 BOARD = Part("mps2-an386", 4096, 4096)
 
 
 def runner_files(part: Part) -> dict:
     """The folder's ``m4/`` files for ``part``: start-up, instruction clock, the part's linker
-    script, and the board's (``link_board.ld``, for a controller too large for the part)."""
+    script, the board's (``link_board.ld``, for a controller too large for the part), and the
+    part itself (``part.json``, which ``cortex_m4_report`` reads back)."""
     def link(p):
         return render("m4_link.in.ld", flash_kib=str(p.flash_kib), ram_kib=str(p.ram_kib), stack_kib=str(p.stack_kib))
 
     return {"m4/startup.c": render("m4_startup.c"), "m4/m4_clock.h": render("m4_clock.h"), "m4/link.ld": link(part),
-            "m4/link_board.ld": link(BOARD)}
+            "m4/link_board.ld": link(BOARD), PART_FILE: json.dumps(asdict(part), indent=1) + "\n"}
 
 
 def toolchain() -> str | None:
@@ -186,9 +189,10 @@ def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dic
     """Build the folder's runner (``make example_m4.elf``, or ``example_m4_double.elf``) in a clean
     copy and run it on QEMU: the example's JSON (cases, status_mismatches, max_rel_diff,
     instructions_per_step: {median, p99, max}, ..., and the stack's high-water mark,
-    stack_used_bytes) with its exit code, the runner's own sizes and ``fits_part``. A runner that does not fit the part does not link: then ``fits_part`` is
-    False, ``overflow_bytes`` says by how much each region overflowed, and the run is on the
-    board's memory instead (``linked_for``), so its statuses and instructions are still known."""
+    stack_used_bytes) with its exit code, the runner's own sizes and ``fits_part``. A runner that
+    does not fit the part does not link: then ``fits_part`` is False, ``overflow_bytes`` says by
+    how much each region overflowed, and the run is on the board's memory instead
+    (``linked_for``), so its statuses and instructions are still known."""
     if precision not in ("single", "double"):
         raise InvalidArgumentError(f"precision must be 'single' or 'double'; got {precision!r}")
     _require_tools()
@@ -230,16 +234,13 @@ def emulate(folder, precision: str = "single", timeout_s: float = 1800.0) -> dic
 
 def cortex_m4_report(folder, precisions=("single", "double")) -> dict | None:
     """The ``cortex_m4`` entry of export.json: the controller's sizes (double, and ``float``), the
-    part (from the folder's description.json), and per precision the emulated run's cases, status
+    part (the folder's ``m4/part.json``), and per precision the emulated run's cases, status
     mismatches, largest relative input difference and instructions per step, with the estimate
     in µs at the part's clock. None when the tools are missing."""
     sizes = cortex_m4_sizes(folder)
     if sizes is None:
         return None
-    folder = Path(folder)
-    desc = folder / "description.json"
-    part = part_of(json.loads(desc.read_text()).get("part", {}).get("name", DEFAULT_PART)) if desc.exists() \
-        else PARTS[DEFAULT_PART]
+    part = Part(**json.loads((Path(folder) / PART_FILE).read_text()))
     emulated = {}
     for precision in precisions:
         r = emulate(folder, precision)

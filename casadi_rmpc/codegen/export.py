@@ -36,6 +36,7 @@ timing argument without PROFILING): the only warnings gcc gives with ``-std=c99 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -67,10 +68,6 @@ __all__ = ["export", "export_members", "verify_export", "EXPORT_LAYOUT", "EXPORT
 #: what an exported folder holds (part of its hash: a change of layout regenerates)
 EXPORT_LAYOUT = "static-v3"  # v3: the m4/ runner
 _QRQP = {"error_on_fail": True, "print_iter": False, "print_header": False, "print_info": False}
-#: qrqp's tolerances in an RTI's float build (its defaults, 1e-8, are below float's epsilon: the
-#: cart-pole RTI lost all 30 samples, 15 with these). The qrqp backend of a QP export loses every
-#: float status with or without them (its generated factorization fails in float): use DAQP there.
-FLOAT_QRQP_OPTIONS = {"constr_viol_tol": 1e-5, "dual_inf_tol": 1e-5}
 PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters they do not use, the one warning of\n"
            "   gcc -std=c99 -Wall -Wextra -pedantic here. */\n"
            "#if defined(__GNUC__) || defined(__clang__)\n#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n")
@@ -276,7 +273,7 @@ def _feasibility_cuts(d, n: int):
 def _export_hash(decls, labels, backend, residual_tol, cuts, part) -> str:
     parts = [library_hash(d, f"export-{backend}", {"layout": EXPORT_LAYOUT, "residual_tol": residual_tol,
                                                      "label": lab, "daqp": DAQP_VERSION, "cuts": cuts,
-                                                     "part": [part.name, part.flash_kib, part.ram_kib, part.stack_kib]})
+                                                     "part": dataclasses.asdict(part)})
              for d, lab in zip(decls, labels)]
     return parts[0] if len(parts) == 1 else library_hash(decls[0], "export-bank", {"members": parts})
 

@@ -24,6 +24,7 @@ feedback, and checks u_0 (1e-7) and the time of each phase. Status codes as ``co
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 from pathlib import Path
@@ -36,10 +37,15 @@ from ..codegen._folder import claim_folder, replace_folder
 from ..codegen._templates import render
 from ..codegen.compile import library_hash
 from ..codegen.cortex_m4 import DEFAULT_PART, part_of, runner_files
-from ..codegen.export import FLOAT_QRQP_OPTIONS, PRAGMA
+from ..codegen.export import PRAGMA
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
 
-__all__ = ["export_rti"]
+__all__ = ["export_rti", "FLOAT_QRQP_OPTIONS"]
+
+#: qrqp's tolerances in the float build (its defaults, 1e-8, are below float's epsilon: the
+#: cart-pole RTI lost all 30 samples, 15 with these). The qrqp backend of a QP export loses every
+#: float status with or without them (its generated factorization fails in float): DAQP serves there.
+FLOAT_QRQP_OPTIONS = {"constr_viol_tol": 1e-5, "dual_inf_tol": 1e-5}
 
 
 def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force: bool = False,
@@ -59,7 +65,7 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
     d = scheme.declaration
     name = C.c_name(name or f"{d.name}_rti")
     digest = library_hash(d, "export-rti-qrqp", {"regularization": scheme.regularization, "layout": "rti-v2",
-                                                 "part": [part.name, part.flash_kib, part.ram_kib, part.stack_kib]})
+                                                 "part": dataclasses.asdict(part)})
     folder = claim_folder(out_dir, name, digest, force)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
@@ -87,8 +93,6 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
 def _generate(scheme, name: str, folder: Path) -> dict:
     prepare = _renamed(scheme.prepare_fn, f"{name}_prepare_fn")
     feedback = _renamed(scheme.feedback_fn, f"{name}_feedback_fn")
-    # the float build's QP: qrqp's primal and dual tolerances (1e-8) are below float's epsilon, so a
-    # float solve never stops (all 30 samples of the cart-pole failed, at 7 ms each)
     single = _renamed(scheme.feedback_function(FLOAT_QRQP_OPTIONS), f"{name}_feedback_fn_single")
     cwd = os.getcwd()
     try:
