@@ -64,6 +64,36 @@ def test_lp_redundancy_removal_of_duplicates_unbounded_and_lower_dimensional_set
     assert R.n_constraints == 6 and R.equals(flat)
 
 
+def test_witness_rays_certify_facets_the_lps_agree_with():
+    """Constraint generation's witnesses (the points each added row cut off) decide rows by rays,
+    not LPs: the rows kept equal those of the LP-only removal, and each kept row is a facet by an
+    independent LP (relaxed, it no longer holds), each dropped row implied (scipy's LPs)."""
+    prob = chain_of_masses_problem(3)
+    s, K = prob.system, prob.system.lqr(prob.Q, prob.R)[0]
+    O0 = inv.state_input_constraint_set(s, K, prob.X, prob.U).remove_redundancy()
+    calls = {}
+    original = Polytope.remove_redundancy
+
+    def spy(self, witnesses=None):
+        if witnesses is not None:
+            calls["A"], calls["b"], calls["w"] = self.A, self.b, witnesses
+        return original(self, witnesses)
+
+    Polytope.remove_redundancy = spy
+    try:
+        inv._constraint_generation(O0, [s.closed_loop(K)], prob.W, 200, None)
+    finally:
+        Polytope.remove_redundancy = original
+    A, b, w = calls["A"], calls["b"], calls["w"]
+    assert np.isfinite(w).all(axis=1).sum() >= len(b) - O0.n_constraints  # every generated row has one
+    with_w, without = irredundant_rows(A, b, 1e-9, w), irredundant_rows(A, b, 1e-9)
+    assert with_w.tolist() == without.tolist()
+    for i in range(len(b)):
+        others = np.delete(np.arange(len(b)), i)
+        value = lp_support(np.vstack([A[others], A[i]]), np.append(b[others], b[i] + 1.0), A[i])
+        assert (value > b[i] + 1e-9) == (i in set(with_w))
+
+
 def test_polyhedron_lp_matches_scipy_on_bounded_unbounded_and_empty_sets():
     rng = np.random.default_rng(0)
     P = _random_polytope(rng, 6, 40)

@@ -58,6 +58,29 @@ def chebyshev_ball(A: np.ndarray, b: np.ndarray, radius_cap: float = 1e9):
 _DUAL_GAP = 1e-8
 
 
+def chain_order(D: np.ndarray) -> np.ndarray:
+    """A permutation of the rows of D that visits each next the most aligned unvisited row (a greedy
+    nearest-neighbour chain on the unit directions), so that each warm-started LP starts from the
+    basis of a nearby direction: on a 20-state invariant set (1608 rows) it cut the dual simplex
+    iterations per direction from 24 to about 7. O(m^2 n) flops, no m x m matrix."""
+    m = len(D)
+    if m <= 2:
+        return np.arange(m)
+    U = D / np.maximum(np.linalg.norm(D, axis=1, keepdims=True), 1e-300)
+    order = np.empty(m, int)
+    left = np.ones(m, bool)
+    cur = 0
+    for k in range(m):
+        order[k] = cur
+        left[cur] = False
+        if k == m - 1:
+            break
+        score = U @ U[cur]
+        score[~left] = -np.inf
+        cur = int(np.argmax(score))
+    return order
+
+
 class PolyhedronLP:
     """One HiGHS model of {x : A x <= b}, kept between solves, for batches of support functions.
 
@@ -82,6 +105,7 @@ class PolyhedronLP:
         #: It stays valid when rows are added or relaxed by at most what the caller knows.
         self.box = box
         self.fallbacks = 0
+        self.point: np.ndarray | None = None
         m, n = A.shape
         self.n = n
         self._A = np.array(A, float)
@@ -90,6 +114,10 @@ class PolyhedronLP:
         h = highspy.Highs()
         h.setOptionValue("output_flag", False)
         h.setOptionValue("simplex_strategy", 1)  # dual simplex: a new right-hand side keeps dual feasibility
+        # no scaling: the rows are unit normals already, and rescaling at every run doubled the dual
+        # simplex iterations from a warm basis (24 against 48 per direction on a 20-state set); the
+        # certified bound below guards the accuracy either way
+        h.setOptionValue("simplex_scale_strategy", 0)
         h.setOptionValue("primal_feasibility_tolerance", 1e-10)
         h.setOptionValue("dual_feasibility_tolerance", 1e-10)
         inf = highspy.kHighsInf
@@ -107,6 +135,8 @@ class PolyhedronLP:
         self._inf = inf
 
     def maximize(self, d: np.ndarray) -> float:
+        """max d'x; ``self.point`` is then a maximizer (feasible to rounding), or None when the
+        answer came from the fallback."""
         h, hs = self._h, self._hs
         d = np.asarray(d, float)
         h.changeRowsBounds(self.n, self._rows, d, d)
@@ -119,6 +149,7 @@ class PolyhedronLP:
         # not optimal (no λ: unbounded along d; an unbounded dual: the set is empty), or the
         # bounds did not meet: the primal LP on the current rows decides, from scratch
         self.fallbacks += 1
+        self.point = None
         return support_lp(self._A[keep], self._b[keep], d)
 
     def _certified_value(self, d: np.ndarray, keep: np.ndarray) -> float | None:
@@ -138,7 +169,10 @@ class PolyhedronLP:
         x = np.asarray(sol.row_dual)
         if float((A @ x - b).max(initial=-np.inf)) > _DUAL_GAP or not np.isfinite(upper):
             return None
-        return upper if upper - float(d @ x) <= _DUAL_GAP * max(1.0, abs(upper)) else None
+        if upper - float(d @ x) > _DUAL_GAP * max(1.0, abs(upper)):
+            return None
+        self.point = x
+        return upper
 
     def _box(self) -> tuple[np.ndarray, np.ndarray]:
         """A box around the set (given, or 2n LPs once; +-inf where it is unbounded)."""
@@ -156,8 +190,19 @@ class PolyhedronLP:
         return infeasibility_margin(self._A[keep], self._b[keep]) <= 1e-9
 
     def support(self, D: np.ndarray) -> np.ndarray:
-        """max d'x for every row d of D, warm-started one after another."""
-        return np.array([self.maximize(d) for d in np.atleast_2d(D)])
+        """max d'x for every row d of D, warm-started one after another (in ``chain_order``)."""
+        return self.support_points(D)[0]
+
+    def support_points(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(max d'x, a maximizer) for every row d of D, in ``chain_order``; a maximizer the
+        fallback did not give is a row of NaN."""
+        D = np.atleast_2d(D)
+        out, points = np.empty(len(D)), np.full((len(D), self.n), np.nan)
+        for i in chain_order(D):
+            out[i] = self.maximize(D[i])
+            if self.point is not None:
+                points[i] = self.point
+        return out, points
 
     def add_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         """Append rows A x <= b (their indices follow the existing rows)."""

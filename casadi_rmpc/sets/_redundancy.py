@@ -9,7 +9,8 @@ Three cheap filters decide most rows before any LP about a single row is solved:
 3. ray shooting from the Chebyshev centre: the row a ray leaves the set through, when no other row
    ties, holds a facet, so it is kept.
 
-The rows still undecided get one warm-started LP each: row i is redundant iff max a_i'x over the
+The rows still undecided get one warm-started LP each, in a chain of neighbouring directions
+(``chain_order``): row i is redundant iff max a_i'x over the
 other current rows (row i relaxed) stays <= b_i + tol. A row found redundant is dropped at once, so
 of two rows that imply each other exactly one stays.
 """
@@ -18,14 +19,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._lp import PolyhedronLP, chebyshev_ball, support_lp
+from ._lp import PolyhedronLP, chain_order, chebyshev_ball, support_lp
 
 #: random rays shot per row in the facet filter (their cost is O(rays x rows x n) flops)
 RAYS_PER_ROW = 4
 
 
-def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
-    """Indices (ascending) of rows not implied by the others, for unit-norm rows of a non-empty set."""
+def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float, witnesses: np.ndarray | None = None) -> np.ndarray:
+    """Indices (ascending) of rows not implied by the others, for unit-norm rows of a non-empty set.
+    ``witnesses``: points outside the set (rows of NaN are ignored); a ray from the centre towards
+    each is shot as well (constraint generation passes the LP maximizers each added row cut off:
+    on a 20-state tube set they certify all 3664 facets without an LP)."""
     m, n = A.shape
     if m == 0:
         return np.zeros(0, int)
@@ -46,8 +50,13 @@ def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
                 lp.set_row_bound(i, np.inf)
             alive &= ~inactive
             decided |= inactive
-        decided |= _facets_hit_by_rays(A, b, ball[0], alive)
-    for i in np.flatnonzero(~decided):
+        has = None if witnesses is None else np.all(np.isfinite(witnesses), axis=1)
+        targets = None if witnesses is None else witnesses[has] - ball[0]
+        decided |= _facets_hit_by_rays(A, b, ball[0], alive, targets)
+        if witnesses is not None and np.any(has & ~decided):
+            decided |= _facets_hit_near_witnesses(A, b, ball[0], alive, ~decided & has, witnesses)
+    undecided = np.flatnonzero(~decided)
+    for i in undecided[chain_order(A[undecided])]:  # neighbouring directions: short warm starts
         if lp.row_is_redundant(i, A[i], tol):
             alive[i] = False
     return np.flatnonzero(alive)
@@ -66,13 +75,16 @@ def _smallest_of_equal_normals(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return keep
 
 
-def _facets_hit_by_rays(A: np.ndarray, b: np.ndarray, centre: np.ndarray, alive: np.ndarray) -> np.ndarray:
+def _facets_hit_by_rays(A: np.ndarray, b: np.ndarray, centre: np.ndarray, alive: np.ndarray,
+                        targets: np.ndarray | None = None) -> np.ndarray:
     """Rows (a mask) through which a ray from the interior ``centre`` leaves the set with no tie:
-    each holds a facet. Rays: every row's own normal and ``RAYS_PER_ROW`` random ones per row."""
+    each holds a facet. Rays: every row's own normal, ``RAYS_PER_ROW`` random ones per row and the
+    directions ``targets`` given."""
     idx = np.flatnonzero(alive)
     Aa, slack = A[idx], b[idx] - A[idx] @ centre
     rng = np.random.default_rng(0)  # a fixed stream: the result does not depend on it, only the LP count
-    D = np.vstack([Aa, rng.standard_normal((RAYS_PER_ROW * len(idx), A.shape[1]))])
+    D = np.vstack([Aa, rng.standard_normal((RAYS_PER_ROW * len(idx), A.shape[1]))]
+                  + ([] if targets is None else [targets]))
     hit = np.zeros(len(b), bool)
     for chunk in np.array_split(D, max(1, len(D) // 2000)):
         rate = chunk @ Aa.T  # (rays, rows)
@@ -84,6 +96,46 @@ def _facets_hit_by_rays(A: np.ndarray, b: np.ndarray, centre: np.ndarray, alive:
         two = np.partition(t, 1, axis=1)[:, :2]
         clear = np.isfinite(two[:, 0]) & (two[:, 1] > two[:, 0] * (1 + 1e-7) + 1e-12)
         hit[idx[np.argmin(t[clear], axis=1)]] = True
+    return hit
+
+
+#: interior points a ray towards an unhit row's witness starts from (``_facets_hit_near_witnesses``)
+NEAR_POINTS = 8
+
+
+def _facets_hit_near_witnesses(A, b, centre, alive, rows, witnesses) -> np.ndarray:
+    """More facets, still without an LP, for the ``rows`` whose witness w_i (a point only row i and
+    rows added after it cut off) a ray from the centre did not reach through row i: rays towards
+    w_i from the interior points nearest row i's hyperplane. The interior points are where the
+    rays towards all witnesses leave the set, pulled 0.1 % back towards the centre; a ray that
+    leaves through one row with no tie certifies that row's facet."""
+    idx = np.flatnonzero(alive)
+    Aa, ba = A[idx], b[idx]
+    W = witnesses[np.all(np.isfinite(witnesses), axis=1)]
+    D = W - centre
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = D @ Aa.T
+        t = np.where(rate > 1e-12, (ba - Aa @ centre) / rate, np.inf)
+    t_exit = t.min(axis=1)
+    ok = np.isfinite(t_exit)
+    Q = centre + 0.999 * t_exit[ok, None] * D[ok]  # interior points near the boundary
+    hit = np.zeros(len(b), bool)
+    if len(Q) == 0:
+        return hit
+    for i in np.flatnonzero(rows):
+        if hit[i]:
+            continue
+        slack = b[i] - Q @ A[i]
+        near = Q[np.argsort(np.where(slack > 0, slack, np.inf))[:NEAR_POINTS]]
+        d = witnesses[i] - near
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = d @ Aa.T
+            tt = np.where(r > 1e-12, (ba - near @ Aa.T) / r, np.inf)
+        if tt.shape[1] < 2:
+            continue
+        two = np.partition(tt, 1, axis=1)[:, :2]
+        clear = np.isfinite(two[:, 0]) & (two[:, 1] > two[:, 0] * (1 + 1e-7) + 1e-12)
+        hit[idx[np.argmin(tt[clear], axis=1)]] = True
     return hit
 
 

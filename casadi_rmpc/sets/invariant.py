@@ -245,7 +245,10 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
     lp = PolyhedronLP(O.A, O.b, box=O.bounds())  # O_k ⊆ O_0: O_0's box holds every later set
     lo, hi = lp.box
     rows_A, rows_b = [O.A], [O.b]
+    # the points each added row cut off (their LP maximizers): the final redundancy removal's rays
+    witnesses = [np.full(O.A.shape, np.nan)]
     front_A, front_b = O.A, O.b
+    origin_inside = bool(np.all(O.b >= 0))  # then every O_k holding it is non-empty, no LP needed
     converged, empty, k = False, False, 0
     for k in range(1, max_iter + 1):
         hW = W.support(front_A) if W is not None else np.zeros(len(front_b))
@@ -260,7 +263,10 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
         # a row O_0's bounding box already implies needs no LP
         undecided = np.maximum(Ak * hi, Ak * lo).sum(axis=1) > bk + TOL
         new = np.zeros(len(bk), bool)
-        new[undecided] = [lp.maximize(a) > c + TOL for a, c in zip(Ak[undecided], bk[undecided])]
+        points = np.full(Ak.shape, np.nan)
+        idx = np.flatnonzero(undecided)
+        values, points[idx] = lp.support_points(Ak[idx])
+        new[idx] = values > bk[idx] + TOL
         if not new.any():
             converged = True
             break
@@ -268,7 +274,9 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
         lp.add_rows(front_A, front_b)
         rows_A.append(front_A)
         rows_b.append(front_b)
-        if not lp.maximize_feasible():
+        witnesses.append(points[new])
+        origin_inside = origin_inside and bool(np.all(front_b >= 0))
+        if not origin_inside and not lp.maximize_feasible():
             empty = True
             break
         if progress is not None:
@@ -276,7 +284,7 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
     if empty:
         return Polytope.empty(O.dim), True, k
     out = Polytope(np.vstack(rows_A), np.concatenate(rows_b), _normalized=True)
-    return out.remove_redundancy(), converged, k
+    return out.remove_redundancy(np.vstack(witnesses)), converged, k
 
 
 def _pre_fixed_point(O: Polytope, mats, W: Polytope | None, max_iter: int, progress):

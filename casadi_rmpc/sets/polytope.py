@@ -305,13 +305,15 @@ class Polytope:
         return ball
 
     # ----------------------------------------------------------------- operations
-    def remove_redundancy(self) -> "Polytope":
+    def remove_redundancy(self, witnesses=None) -> "Polytope":
         """An equal polytope without redundant rows: in the plane by the vertices (cdd
-        canonicalization, LP fallback), above it by LPs only (``sets._redundancy``)."""
+        canonicalization, LP fallback), above it by LPs only (``sets._redundancy``).
+        ``witnesses`` (above the plane): points outside the set, one per row or NaN, that let rays
+        certify facets without an LP (``_redundancy.irredundant_rows``)."""
         if self.is_empty:
             return Polytope.empty(self.dim)
         if self.dim > VERTEX_METHODS_MAX_DIM:
-            keep = irredundant_indices(self._A, self._b)
+            keep = irredundant_indices(self._A, self._b, witnesses)
             P = Polytope(self._A[keep], self._b[keep], _normalized=True)
             P._vertices, P._empty, P._bounded, P._box = self._vertices, False, self._bounded, self._box
             return P
@@ -566,7 +568,7 @@ def _normalize(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return A, b
 
 
-def irredundant_indices(A, b) -> np.ndarray:
+def irredundant_indices(A, b, witnesses=None) -> np.ndarray:
     """Indices of the rows of {A x <= b} that are not implied by the others (same row order).
 
     In the plane, full-dimensional bounded sets: rows tight at >= n affinely independent vertices
@@ -580,7 +582,7 @@ def irredundant_indices(A, b) -> np.ndarray:
     if P.dim > VERTEX_METHODS_MAX_DIM:
         from ._redundancy import irredundant_rows
 
-        return irredundant_rows(A, b, TOL)
+        return irredundant_rows(A, b, TOL, witnesses)
     if P.dim >= 2 and P._full_dim_bounded():
         V = P.vertices
         n = P.dim
