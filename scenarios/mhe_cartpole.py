@@ -9,6 +9,9 @@ noise. Three estimators replay the same measurements and inputs:
 * ``trajopt.moving_horizon_estimator`` + ``runtime.MHEObserver``: N = 20 intervals (0.2 s), the
   noise bounds as bounds on w and v (a bounded MHE), weights from the noise variances, solved by
   IPOPT (interpreted; compiled in full mode);
+* the same estimator by real-time iteration (``trajopt.MHERTISolver``: Gauss-Newton QPs condensed
+  onto (w, x_0), DAQP, repeated until the NLP's residual is 1e-6), interpreted in the trials and
+  compiled in full mode for its latency;
 * ``runtime.ExtendedKalmanFilter`` with the same model and the noises' variances;
 * ``runtime.LuenbergerObserver`` on the model linearized at the upright state (the observer the
   library had), its gain the steady-state Kalman gain of that linearization.
@@ -34,9 +37,12 @@ from casadi_rmpc.systems import LTISystem
 from casadi_rmpc.timing import stats_us
 from casadi_rmpc.trajopt import (
     CARTPOLE_TRANSCRIPTION,
+    MHERTIScheme,
+    MHERTISolver,
     RTIScheme,
     RTISolver,
     cartpole_swingup_ocp,
+    compile_mhe_rti,
     moving_horizon_estimator,
 )
 
@@ -46,8 +52,10 @@ CLAIMS = (
           "consistency/mhe", "at_least", 1.0, kind="guarantee"),
     Claim("mhe_not_worse_than_ekf", "the MHE's angle RMSE is at most the EKF's (same model, same data)",
           "rmse_ratio_theta_mhe_over_ekf", "at_most", 1.0),
-    Claim("mhe_within_budget", "MHE by RTI: at most 100 µs per update in C (not built: IPOPT's time is reported)",
-          "latency_us/rti_c_median", "at_most", 100.0),
+    Claim("mhe_rti_equals_ipopt", "the MHE by RTI gives IPOPT's estimates (largest difference over the trials "
+          "<= 1e-4)", "mhe_rti/max_abs_diff_to_ipopt", "at_most", 1e-4),
+    Claim("mhe_within_budget", "MHE by RTI: at most 100 µs per update in C (full mode: the compiled library "
+          "through runtime.MHEObserver)", "latency_us/rti_c_median", "at_most", 100.0),
 )
 DT = 0.01
 HORIZON = 20
@@ -60,6 +68,9 @@ CHOICES = {
     "controller": "the swing-up RTI (N = 20, 50 ms stages, 5 samples per stage) on the true state",
     "mhe": f"N = {HORIZON}, Q_w = 3 / w̄² (per state, w̄ >= 1e-3), R_v = 3 / v̄² (the uniform variances' inverses), "
            "P_arrival = 10 I, w and v bounded by their boxes; prior x̄ the previous window's second node",
+    "mhe_rti": "the same NLP by Gauss-Newton RTI (trajopt.MHERTISolver, DAQP on the QP condensed onto (w, x_0)), "
+               "iterated from the shifted window until its primal residual is <= 1e-6 (at most 3 QPs); its estimates "
+               "are used when the stationarity residual is still above 1e-6 (accept_inaccurate)",
     "ekf": "Q = w̄² / 3, R = v̄² / 3, P_0 = 0.1 I",
     "luenberger": "predictor-corrector on the upright linearization, L the steady-state Kalman gain (same Q, R)",
     "consistency": "the share of steps with |y_k - C x̂_k| <= v̄ + 1e-6 in every component",
@@ -87,12 +98,24 @@ def _trajectory(seed: int, steps: int):
     return ocp.system, X, np.array(U), Y
 
 
+X0_HAT = np.array([0.0, np.pi, 0.0, 0.0])
+
+
+def _layout(system):
+    w = np.maximum(W_BOUND, 1e-3)
+    return moving_horizon_estimator(system, N=HORIZON, dt=DT, measurement=C, Q_w=np.diag(3 / w ** 2),
+                                    R_v=np.diag(3 / V_BOUND ** 2), P_arrival=10 * np.eye(4),
+                                    w_bounds=(-w, w), v_bounds=(-V_BOUND, V_BOUND))
+
+
+def _rti_estimator(layout, library=None) -> MHEObserver:
+    return MHEObserver(MHERTISolver(MHERTIScheme(layout), library), layout, X0_HAT, accept_inaccurate=True)
+
+
 def _estimators(system, compiled_dir=None):
     w = np.maximum(W_BOUND, 1e-3)
-    x0_hat = np.array([0.0, np.pi, 0.0, 0.0])
-    layout = moving_horizon_estimator(system, N=HORIZON, dt=DT, measurement=C, Q_w=np.diag(3 / w ** 2),
-                                      R_v=np.diag(3 / V_BOUND ** 2), P_arrival=10 * np.eye(4),
-                                      w_bounds=(-w, w), v_bounds=(-V_BOUND, V_BOUND))
+    x0_hat = X0_HAT
+    layout = _layout(system)
     options = {"ipopt.print_level": 0, "print_time": False}
     if compiled_dir is None:
         solver = NLPSolver(layout.declaration, options=options)
@@ -107,7 +130,7 @@ def _estimators(system, compiled_dir=None):
     P = _dare(lin.A, C, Q, R)
     L = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
     luen = LuenbergerObserver(LTISystem(lin.A, lin.B, C, dt=DT), L, x0_hat=x0_hat - np.array([0, 2 * np.pi, 0, 0]))
-    return {"mhe": MHEObserver(solver, layout, x0_hat),
+    return {"mhe": MHEObserver(solver, layout, x0_hat), "mhe_rti": _rti_estimator(layout),
             "ekf": ExtendedKalmanFilter(system, DT, C, Q, R, 0.1 * np.eye(4), x0_hat),
             "luenberger": luen}
 
@@ -137,12 +160,12 @@ def _replay(obs, X, U, Y, wrap: bool):
 
 def run(fast: bool, seed: int, out: Path) -> dict:
     trials, steps = (1, 150) if fast else (10, 300)
-    names = ("mhe", "ekf", "luenberger")
+    names = ("mhe", "mhe_rti", "ekf", "luenberger")
     sq = {n: [] for n in names}
     sq_last = {n: [] for n in names}
     consistent = {n: [] for n in names}
     times = {n: [] for n in names}
-    faults = 0
+    faults, rti_faults, rti_diff = 0, 0, 0.0
     example = None
     for trial in range(trials):
         system, X, U, Y = _trajectory(seed * 1000 + trial, steps)
@@ -158,23 +181,34 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             times[name] += t
             if name == "mhe":
                 faults += len(obs.faults)
+                E_ipopt = E
+            if name == "mhe_rti":
+                rti_faults += len(obs.faults)
+                rti_diff = max(rti_diff, float(np.abs(E - E_ipopt).max()))
             if trial == 0:
                 example[1][name] = E
     rmse = {n: np.sqrt(np.mean(np.concatenate(sq[n]), axis=0)).tolist() for n in names}
     rmse_last = {n: np.sqrt(np.mean(np.concatenate(sq_last[n]), axis=0)).tolist() for n in names}
     latency = stats_us(times["mhe"])
     latency.update({"ekf": stats_us(times["ekf"]), "luenberger": stats_us(times["luenberger"]),
-                    "rti_c_median": None})
+                    "mhe_rti_interpreted": stats_us(times["mhe_rti"]), "rti_c_median": None})
+    rti = {"max_abs_diff_to_ipopt": rti_diff, "faults": rti_faults, "qp_solver": "daqp (condensed onto (w, x_0))"}
     if not fast:
         system, X, U, Y = _trajectory(seed * 1000, steps)
         compiled = _estimators(system, out / "codegen")["mhe"]
         _, t = _replay(compiled, X, U, Y, wrap=False)
         latency["mhe_compiled"] = stats_us(t)
+        layout = _layout(system)
+        observer = _rti_estimator(layout, compile_mhe_rti(MHERTIScheme(layout), out / "codegen"))
+        _, t = _replay(observer, X, U, Y, wrap=False)
+        latency["mhe_rti_compiled"] = stats_us(t)
+        latency["rti_c_median"] = latency["mhe_rti_compiled"]["median"]
+        rti["compiled_faults"] = len(observer.faults)
     results = {
         "rmse": rmse, "rmse_last_second": rmse_last, "state_names": ["p", "θ", "v", "ω"],
         "rmse_ratio_theta_mhe_over_ekf": rmse["mhe"][1] / rmse["ekf"][1],
         "consistency": {n: float(np.mean(np.concatenate(consistent[n]))) for n in names},
-        "latency_us": latency, "mhe_faults": faults, "trials": trials, "steps": steps, "choices": CHOICES,
+        "latency_us": latency, "mhe_faults": faults, "mhe_rti": rti, "trials": trials, "steps": steps, "choices": CHOICES,
     }
     results["figures"] = [_figure(example, out / "mhe_cartpole.png")]
     return results
@@ -195,5 +229,5 @@ def _figure(example, path) -> str:
     axes[0].set_ylim(-0.2, 0.2)
     axes[1].set_ylim(-2, 2)
     axes[0].legend(fontsize=7)
-    axes[0].set_title("Estimation errors during a swing-up: MHE, EKF, Luenberger")
+    axes[0].set_title("Estimation errors during a swing-up: MHE (IPOPT, RTI), EKF, Luenberger")
     return plotting.save(fig, path)

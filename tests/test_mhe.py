@@ -5,11 +5,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from casadi_rmpc.errors import DimensionError, InvalidArgumentError
+from casadi_rmpc.errors import ArtifactMismatchError, CodegenUnsupportedError, DimensionError, InvalidArgumentError
 from casadi_rmpc.runtime import ExtendedKalmanFilter, MHEObserver
 from casadi_rmpc.solvers import NLPSolver
 from casadi_rmpc.systems import NonlinearSystem
-from casadi_rmpc.trajopt import moving_horizon_estimator
+from casadi_rmpc.trajopt import MHERTIScheme, MHERTISolver, compile_mhe_rti, moving_horizon_estimator
 
 DT = 0.05
 
@@ -19,7 +19,7 @@ def _pendulum():
     return NonlinearSystem(x, u, ca.vertcat(x[1], -9.81 * ca.sin(x[0]) - 0.2 * x[1] + u), name="pendulum")
 
 
-def _run(noise, seed=0, steps=60, N=10, bounds=True):
+def _run(noise, seed=0, steps=60, N=10, bounds=True, solver=None):
     sys_ = _pendulum()
     F = sys_.discretize(DT, "rk4")
     rng = np.random.default_rng(seed)
@@ -37,8 +37,11 @@ def _run(noise, seed=0, steps=60, N=10, bounds=True):
     lay = moving_horizon_estimator(sys_, N=N, dt=DT, measurement=C, Q_w=1e4 * np.eye(2), R_v=np.eye(1) / v_bar[0] ** 2
                                    if noise else np.eye(1), P_arrival=np.eye(2),
                                    v_bounds=(-v_bar, v_bar) if bounds and noise else None)
-    obs = MHEObserver(NLPSolver(lay.declaration, options={"ipopt.print_level": 0, "print_time": False}), lay,
-                      x0_hat=[0.3, 0.1])
+    if solver is None:
+        obs = MHEObserver(NLPSolver(lay.declaration, options={"ipopt.print_level": 0, "print_time": False}), lay,
+                          x0_hat=[0.3, 0.1])
+    else:
+        obs = MHEObserver(solver(lay), lay, x0_hat=[0.3, 0.1], accept_inaccurate=True)
     E = [obs.reset(Y[0])] + [obs.update(Y[k + 1], U[k]) for k in range(steps)]
     return X, np.array(E), Y, C, v_bar, obs
 
@@ -89,3 +92,44 @@ def test_faults_and_bad_input_are_typed():
     assert np.allclose(x1, np.asarray(lay.step(x0, [0.0]), float).ravel())
     with pytest.raises(DimensionError, match="ny = 1"):
         obs.update([0.1, 0.2], [0.0])
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "hpipm"])
+def test_mhe_by_rti_gives_ipopts_estimates_and_keeps_the_noise_bounds(qp_solver):
+    """The real-time iteration (condensed DAQP, or HPIPM on the sparse QP) against IPOPT on the
+    same bounded window: the same estimates (to the 1e-6 residuals both stop at), every one
+    consistent with the bound, no fault."""
+    X, E_ipopt, Y, C, v_bar, _ = _run(0.05, seed=3)
+    solver = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver=qp_solver))  # noqa: E731
+    _, E, _, _, _, obs = _run(0.05, seed=3, solver=solver)
+    assert not obs.faults
+    assert np.max(np.abs(E - E_ipopt)) < 1e-4
+    assert np.all(np.abs(Y - E @ C.T) <= v_bar + 1e-6)
+    assert obs.last.status.value in ("optimal", "inaccurate") and obs.last.primal_residual <= 1e-6
+
+
+def test_compiled_mhe_rti_matches_the_interpreted_one(tmp_path):
+    solver = lambda lay: MHERTISolver(MHERTIScheme(lay))  # noqa: E731
+    _, E_interp, *_ = _run(0.05, seed=4, steps=30, solver=solver)
+    compiled = lambda lay: MHERTISolver(MHERTIScheme(lay), compile_mhe_rti(MHERTIScheme(lay), tmp_path))  # noqa: E731
+    _, E_c, _, _, _, obs = _run(0.05, seed=4, steps=30, solver=compiled)
+    assert obs.solver.compiled and not obs.faults
+    assert np.max(np.abs(E_c - E_interp)) < 1e-9
+
+
+def test_mhe_rti_bad_input_is_typed(tmp_path):
+    lay = moving_horizon_estimator(_pendulum(), N=5, dt=DT, measurement=[[1.0, 0.0]], Q_w=np.eye(2), R_v=np.eye(1),
+                                   P_arrival=np.eye(2))
+    with pytest.raises(InvalidArgumentError, match="qp_solver"):
+        MHERTIScheme(lay, qp_solver="osqp")
+    with pytest.raises(InvalidArgumentError, match="MHELayout"):
+        MHERTIScheme(lay.declaration)
+    with pytest.raises(InvalidArgumentError, match="primal_tol"):
+        MHERTISolver(lay, primal_tol=0.0)
+    with pytest.raises(CodegenUnsupportedError, match="daqp"):
+        compile_mhe_rti(MHERTIScheme(lay, qp_solver="hpipm"), tmp_path)
+    other = moving_horizon_estimator(_pendulum(), N=6, dt=DT, measurement=[[1.0, 0.0]], Q_w=np.eye(2),
+                                     R_v=np.eye(1), P_arrival=np.eye(2))
+    library = compile_mhe_rti(MHERTIScheme(other), tmp_path)
+    with pytest.raises(ArtifactMismatchError, match="another declaration"):
+        MHERTISolver(MHERTIScheme(lay), library)  # another estimator's library

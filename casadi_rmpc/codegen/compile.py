@@ -38,9 +38,10 @@ __all__ = ["CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "GeneratedSources", "Compil
 CODEGEN_PLUGINS = {"daqp": ["-ldaqp"], "osqp": ["-losqp"], "qrqp": []}
 #: nlpsol plugins CasADi can generate (checked with casadi 3.8.2 and gcc), and their libraries
 NLP_CODEGEN_PLUGINS = {"ipopt": ["-lipopt"], "sqpmethod": [], "fatrop": ["-lfatrop", "-lblasfeo"]}
-#: warm.py's sources and the real-time iteration of trajopt.rti (its QP: DAQP or qrqp) too
+#: warm.py's sources and the real-time iterations of trajopt.rti and trajopt.mhe_rti (their QP: DAQP,
+#: qrqp, or HPIPM's Riccati interior point on BLASFEO) too
 _LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"], "rti-daqp": ["-ldaqp"], "rti-qrqp": [],
-         "sqp": []}
+         "rti-hpipm": ["-lhpipm", "-lblasfeo"], "sqp": []}
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
 # Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
 # 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.

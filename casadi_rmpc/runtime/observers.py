@@ -8,6 +8,7 @@ import numpy as np
 
 from .._validate import as_matrix, as_vector
 from ..errors import DimensionError, InvalidArgumentError, UnstableSystemError
+from ..solvers.solution import Status
 from ..systems.lti import spectral_radius
 
 __all__ = ["LuenbergerObserver", "ExtendedKalmanFilter", "MHEObserver"]
@@ -126,8 +127,11 @@ class MHEObserver:
     that fails keeps the model's prediction from the last estimate, and is counted in ``faults``;
     a measurement with NaN is skipped the same way (the estimator keeps its last estimate)."""
 
-    def __init__(self, solver, layout, x0_hat):
+    def __init__(self, solver, layout, x0_hat, *, accept_inaccurate: bool = False):
         self.solver, self.layout = solver, layout
+        #: take an inaccurate answer as an estimate: a real-time iteration's (``trajopt.MHERTISolver``)
+        #: is consistent with the model and the bounds, only not yet the NLP's minimizer
+        self.accepted = (Status.OPTIMAL, Status.INACCURATE) if accept_inaccurate else (Status.OPTIMAL,)
         self.x0_hat = as_vector(x0_hat, "x0_hat", layout.nx)
         self.faults: list[str] = []
         self.last = None
@@ -181,7 +185,7 @@ class MHEObserver:
         sol = self.solver.solve(z_init=guess, x_bar=self._x_bar, y=Y.ravel(), u=U.ravel(), active=active,
                                 measured=measured)
         self.last = sol
-        if sol.success:
+        if sol.status in self.accepted:
             self._z = sol.z.copy()
             self.x_hat = sol.z[L.x_index[-1]].copy()
         else:

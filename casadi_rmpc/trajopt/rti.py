@@ -51,6 +51,7 @@ from ..codegen.harness import harness_dir, run_harness
 from ..errors import BackendError, DimensionError, InvalidArgumentError, NonFiniteError, SolverError
 from ..solvers.qp import _affine_outputs
 from ..solvers.solution import Solution, Status
+from .condensing import condense, flatten, kkt_function, unflatten
 from .export_rti import export_rti
 from .transcription import MultipleShooting, TrajectoryLayout
 
@@ -91,74 +92,14 @@ class RTIScheme:
     # -- the condensed QP, symbolically
     def _build(self) -> None:
         lay, d = self.layout, self.declaration
-        nx, nu, N = self.nx, self.nu, self.N
-        z, p = d.z, d.p
-        x_idx, u_idx = lay.x_index, lay.u_index
         e_idx = np.concatenate([v for v in lay.extra_index.values()]).astype(int) if lay.extra_index else \
             np.zeros(0, int)
-        q_idx = np.concatenate([u_idx.ravel(), e_idx]).astype(int)
-        nq = len(q_idx)
-        dyn = np.asarray(lay.dynamics_rows)
-        pinned = set(np.asarray(d.mpc.state_rows).tolist()) | set(dyn.tolist())
-        other = np.array([i for i in range(d.n_g) if i not in pinned], int)
-        g_dyn = d.g[dyn.tolist()]
-        J_dyn = ca.jacobian(g_dyn, z)
-        # Δz = T q + t + S δ0, built stage by stage (x_0: T = 0, t = 0, S = I)
-        T, t, S = ca.SX(d.n_z, nq), ca.SX(d.n_z, 1), ca.SX(d.n_z, nx)
-        for j, zi in enumerate(q_idx):
-            T[int(zi), j] = 1
-        Tk, tk, Sk = ca.SX(nx, nq), ca.SX(nx, 1), ca.SX.eye(nx)
-        S[x_idx[0].tolist(), :] = Sk
-        for k in range(N):
-            rows = list(range(k * nx, (k + 1) * nx))
-            A = -J_dyn[rows, x_idx[k].tolist()]
-            B = -J_dyn[rows, u_idx[k].tolist()]
-            Bq = ca.SX(nx, nq)
-            Bq[:, list(range(k * nu, (k + 1) * nu))] = B
-            Tk = ca.mtimes(A, Tk) + Bq
-            tk = ca.mtimes(A, tk) - g_dyn[rows]
-            Sk = ca.mtimes(A, Sk)
-            xi = x_idx[k + 1].tolist()
-            T[xi, :], t[xi], S[xi, :] = Tk, tk, Sk
-        Hf = ca.hessian(d.f, z)[0]
-        grad = ca.gradient(d.f, z)
-        TH = ca.mtimes(T.T, Hf)
-        H = ca.mtimes(TH, T) + self.regularization * ca.SX.eye(nq)
-        g0 = ca.mtimes(T.T, grad) + ca.mtimes(TH, t)
-        G = ca.mtimes(TH, S)
-        # inequality rows: state bounds x_1..x_N with a finite side, then the path/terminal rows of g
-        xs = [(k, i) for k in range(1, N + 1) for i in range(nx)
-              if np.isfinite(d.lbz[x_idx[k][i]]) or np.isfinite(d.ubz[x_idx[k][i]])]
-        sel = [int(x_idx[k][i]) for k, i in xs]
-        zbar_sel = z[sel] if sel else ca.SX(0, 1)
-        A_rows, lo_rows, hi_rows, Ad_rows = [], [], [], []
-        if sel:
-            A_rows.append(T[sel, :])
-            lo_rows.append(d.lbz[sel] - zbar_sel - t[sel])
-            hi_rows.append(d.ubz[sel] - zbar_sel - t[sel])
-            Ad_rows.append(S[sel, :])
-        if len(other):
-            g_o = d.g[other.tolist()]
-            J_o = ca.jacobian(g_o, z)
-            A_rows.append(ca.mtimes(J_o, T))
-            off = g_o + ca.mtimes(J_o, t)
-            lo_rows.append(d.lbg[other] - off)
-            hi_rows.append(d.ubg[other] - off)
-            Ad_rows.append(ca.mtimes(J_o, S))
-        m = sum(r.shape[0] for r in A_rows)
-        A_c = ca.vertcat(*A_rows) if A_rows else ca.SX(0, nq)
-        lbA = ca.vertcat(*lo_rows) if lo_rows else ca.SX(0, 1)
-        ubA = ca.vertcat(*hi_rows) if hi_rows else ca.SX(0, 1)
-        A_d = ca.vertcat(*Ad_rows) if Ad_rows else ca.SX(0, nx)
-        lbq = d.lbz[q_idx] - z[q_idx.tolist()]
-        ubq = d.ubz[q_idx] - z[q_idx.tolist()]
-        pieces = {"H": H, "g0": g0, "G": G, "A": A_c, "lbA": lbA, "ubA": ubA, "A_delta": A_d, "lbq": lbq,
-                  "ubq": ubq, "T": T, "t": t, "S": S}
-        self.sparsity = {k: v.sparsity() for k, v in pieces.items()}
+        pieces, m, nq = condense(d, lay.x_index, lay.u_index, e_idx, lay.dynamics_rows, d.mpc.state_rows,
+                                 regularization=self.regularization)
+        flat, self.sparsity = flatten(pieces)
         self.m, self.nq = m, nq
-        flat = ca.vertcat(*[ca.vertcat(*v.nonzeros()) if v.nnz() else ca.SX(0, 1) for v in pieces.values()])
         self.n_data = flat.shape[0]
-        self.prepare_fn = ca.Function("rti_prepare", [z, p], [flat], ["z_bar", "p"], ["data"])
+        self.prepare_fn = ca.Function("rti_prepare", [d.z, d.p], [flat], ["z_bar", "p"], ["data"])
         self._pieces_symbolic = pieces
         self._build_feedback()
         self._build_kkt()
@@ -176,14 +117,6 @@ class RTIScheme:
             records = recorded_samples(self, states)
         return export_rti(self, out_dir, name, records, force=force, **({} if part is None else {"part": part}))
 
-    def _unflatten(self, data: ca.MX) -> dict:
-        out, start = {}, 0
-        for name, sp in self.sparsity.items():
-            n = sp.nnz()
-            out[name] = ca.MX(sp, data[start:start + n]) if n else ca.MX(sp.size1(), sp.size2())
-            start += n
-        return out
-
     def _build_feedback(self) -> None:
         d, nx = self.declaration, self.nx
         self.feedback_fn = self.feedback_function()
@@ -198,7 +131,7 @@ class RTIScheme:
         tolerances of 1e-8, below float's epsilon)."""
         d, nx = self.declaration, self.nx
         data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
-        P = self._unflatten(data)
+        P = unflatten(data, self.sparsity)
         x0 = zbar[d.mpc.state_variable]
         delta = x - x0
         g = P["g0"] + ca.mtimes(P["G"], delta)
@@ -220,18 +153,7 @@ class RTIScheme:
                            ["data", "z_bar", "x_meas"], ["u0", "z_new", "dq", "lam_a", "lam_q", "x0_violation"])
 
     def _build_kkt(self) -> None:
-        d, P = self.declaration, self._pieces_symbolic
-        lam_a, lam_q = ca.SX.sym("lam_a", self.m), ca.SX.sym("lam_q", self.nq)
-        T = P["T"]
-        stat = ca.mtimes(T.T, ca.gradient(d.f, d.z)) + lam_q
-        if self.m:
-            stat += ca.mtimes(P["A"].T, lam_a)
-        viol = ca.vertcat(ca.fmax(d.lbg - d.g, 0), ca.fmax(d.g - d.ubg, 0), ca.fmax(d.lbz - d.z, 0),
-                          ca.fmax(d.z - d.ubz, 0))
-        primal = ca.mmax(ca.vertcat(viol, ca.DM(0)))
-        dual = ca.mmax(ca.vertcat(ca.fabs(stat), ca.DM(0)))
-        self.kkt_fn = ca.Function("rti_kkt", [d.z, d.p, lam_a, lam_q], [primal, dual],
-                                  ["z", "p", "lam_a", "lam_q"], ["primal", "dual"])
+        self.kkt_fn = kkt_function(self.declaration, self._pieces_symbolic, self.m, self.nq, "rti_kkt")
 
     def functions(self) -> list:
         """The functions a compiled library holds: prepare, feedback, the fused step, kkt."""

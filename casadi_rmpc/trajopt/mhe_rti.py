@@ -1,0 +1,240 @@
+"""Moving-horizon estimation by real-time iteration: one condensed Gauss-Newton QP per sample.
+
+``MHERTISolver(layout)`` takes the estimator of ``mhe.moving_horizon_estimator`` and builds, once,
+one CasADi function ``mhe_rti_step(z̄, p) -> z⁺, λ_A, λ_q``: the NLP linearized at the guess z̄
+(the previous window's solution shifted one interval, which ``runtime.MHEObserver`` passes as
+``z_init``) and condensed onto q = (Δw_0..Δw_{N-1}, Δx_0) (``condensing.condense`` with a free
+x_0: its arrival cost holds it), the QP solved by DAQP, z⁺ = z̄ + T q + t (or the sparse QP by
+HPIPM, interpreted). Its C compiles into one library with the KKT residual function
+(``compile_mhe_rti``) and runs with no Python in between.
+
+A sample's status is earned like the NLP's: the iteration repeats (at most ``max_iterations``,
+default 3) until the NLP's primal residual, the dynamics gaps and the w, v bounds included, is at
+most ``primal_tol``. Then the estimate is consistent with the model and the noise bounds, which
+is the bounded MHE's promise; the status is optimal when the stationarity residual is within
+``kkt_tol`` too, and inaccurate (a consistent iterate, not yet the NLP's minimizer) otherwise.
+``MHEObserver`` takes inaccurate estimates as estimates (``accept_inaccurate``).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .._validate import as_positive_int, as_vector
+from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
+from ..errors import CodegenUnsupportedError, InvalidArgumentError
+from ..solvers.solution import Solution, Status
+from .condensing import condense, flatten, kkt_function, unflatten
+from .mhe import MHELayout
+from .rti import _QP_OPTIONS, _Evaluator
+
+__all__ = ["MHERTIScheme", "MHERTISolver", "compile_mhe_rti", "MHE_QP_SOLVERS"]
+
+#: the NLP's largest constraint violation (dynamics gaps, w and v bounds) an estimate may keep (the
+#: residual check of every other solver here, ``PackedSolver(residual_tol=1e-6)``)
+PRIMAL_TOL = 1e-6
+#: its stationarity residual for the status optimal
+KKT_TOL = 1e-6
+
+
+#: the QP solvers of the step: DAQP / qrqp on the QP condensed onto (w, x_0), or HPIPM on the sparse
+#: QP (the stages' Riccati recursion, no condensing)
+MHE_QP_SOLVERS = ("daqp", "qrqp", "hpipm")
+#: what HPIPM reads for an infinite bound of a step (CasADi's default, 1e8, left its interior point
+#: at its iteration limit on the cart-pole's QPs, whose answers were right; 1e5 converges in 4
+#: iterations). A step that reaches half of it is refused (``MHERTISolver``): the bound was active
+HPIPM_INF = 1e5
+#: HPIPM's options: its robust mode at its own tolerances (its answers matched OSQP's at 1e-10 to
+#: 4e-12 on the cart-pole's QPs)
+_HPIPM_OPTIONS = {"hpipm": {"mode": "robust"}, "inf": HPIPM_INF, "error_on_fail": True}
+
+
+class MHERTIScheme:
+    """The step and KKT functions of one estimator's real-time iteration (module docstring).
+
+    ``qp_solver``: "daqp" (default) and "qrqp" solve the Gauss-Newton QP condensed onto
+    q = (Δw_0..Δw_{N-1}, Δx_0) (``condensing.condense``, x_0 free), a dense QP of N n_x + n_x
+    variables; "hpipm" solves it sparse, by the stages' Riccati recursion, in the order HPIPM reads
+    ([x_0 w_0 x_1 w_1 .. x_N], each stage's dynamics gap before its own rows), interpreted only
+    (``compile_mhe_rti`` says why)."""
+
+    def __init__(self, layout: MHELayout, *, qp_solver: str = "daqp", regularization: float = 1e-8):
+        if not isinstance(layout, MHELayout):
+            raise InvalidArgumentError(f"MHERTIScheme needs the MHELayout of moving_horizon_estimator; got "
+                                       f"{type(layout).__name__}")
+        if qp_solver not in MHE_QP_SOLVERS:
+            raise InvalidArgumentError(f"qp_solver {qp_solver!r} unknown; valid: {list(MHE_QP_SOLVERS)}")
+        if not (np.isfinite(regularization) and regularization >= 0):
+            raise InvalidArgumentError(f"regularization must be >= 0; got {regularization!r}")
+        self.layout, self.declaration = layout, layout.declaration
+        self.qp_solver, self.regularization = qp_solver, float(regularization)
+        # the dynamics are the estimator's first N nx rows (moving_horizon_estimator declares them first)
+        self._dynamics = np.arange(layout.N * layout.nx)
+        if qp_solver == "hpipm":
+            self._build_sparse()
+        else:
+            self._build_condensed()
+
+    def _build_condensed(self) -> None:
+        d, L = self.declaration, self.layout
+        pieces, self.m, self.nq = condense(d, L.x_index, L.w_index, np.zeros(0, int), self._dynamics,
+                                           free_initial=True, regularization=self.regularization)
+        flat, sparsity = flatten(pieces)
+        prepare = ca.Function("mhe_rti_prepare", [d.z, d.p], [flat])
+        zb, pp = ca.MX.sym("z_bar", d.n_z), ca.MX.sym("p", d.n_p)
+        P = unflatten(prepare(zb, pp), sparsity)
+        qp_args = {"h": ca.densify(P["H"]), "g": P["g0"], "lbx": P["lbq"], "ubx": P["ubq"]}
+        if self.m:
+            qp_args.update(a=ca.densify(P["A"]), lba=P["lbA"], uba=P["ubA"])
+        qp = ca.conic("mhe_rti_qp", self.qp_solver, {"h": ca.Sparsity.dense(self.nq, self.nq),
+                                                     "a": ca.Sparsity.dense(self.m, self.nq)},
+                      _QP_OPTIONS[self.qp_solver])
+        r = qp(**qp_args)
+        z_new = zb + ca.mtimes(P["T"], r["x"]) + P["t"]
+        self.step_fn = ca.Function("mhe_rti_step", [zb, pp], [z_new, r["lam_a"], r["lam_x"]],
+                                   ["z_bar", "p"], ["z_new", "lam_a", "lam_q"])
+        self.kkt_fn = kkt_function(d, pieces, self.m, self.nq, "mhe_rti_kkt")
+
+    def _stage_orders(self):
+        """(z in HPIPM's stage order, g in it): every row that is not a dynamics gap goes to the one
+        stage whose variables it reads (a row reading two stages is refused: HPIPM's rows are per stage)."""
+        d, L = self.declaration, self.layout
+        stage = np.full(d.n_z, -1)
+        for k in range(L.N + 1):
+            stage[L.x_index[k]] = k
+        for k in range(L.N):
+            stage[L.w_index[k]] = k
+        z_order = np.concatenate([np.r_[L.x_index[k], L.w_index[k]] for k in range(L.N)] + [L.x_index[L.N]])
+        rows, cols = (np.asarray(v, int) for v in ca.jacobian(d.g, d.z).sparsity().get_triplet())
+        by_stage = [[] for _ in range(L.N + 1)]
+        for r in range(self._dynamics.size, d.n_g):
+            stages = set(stage[cols[rows == r]].tolist())
+            if len(stages) != 1:
+                raise InvalidArgumentError(f"MHE row {r} reads the variables of stages {sorted(stages)}: HPIPM needs "
+                                           "each row within one stage; use qp_solver='daqp'")
+            by_stage[stages.pop()].append(r)
+        nx = L.nx
+        g_order = np.concatenate([np.r_[np.arange(k * nx, (k + 1) * nx), by_stage[k]] for k in range(L.N)]
+                                 + [np.asarray(by_stage[L.N], int)]).astype(int)
+        return z_order.astype(int), g_order
+
+    def _build_sparse(self) -> None:
+        d = self.declaration
+        zo, go = self._stage_orders()
+        zl, gl = zo.tolist(), go.tolist()
+        J = ca.jacobian(d.g, d.z)
+        H = ca.hessian(d.f, d.z)[0] + self.regularization * ca.SX.eye(d.n_z)
+        grad, g = ca.gradient(d.f, d.z), d.g
+        self.linearize_fn = linearize = ca.Function("mhe_rti_linearize", [d.z, d.p],
+                                [H[zl, zl], grad[zl], J[gl, zl], d.lbg[go] - g[gl], d.ubg[go] - g[gl],
+                                 d.lbz[zo] - d.z[zl], d.ubz[zo] - d.z[zl]])
+        zb, pp = ca.MX.sym("z_bar", d.n_z), ca.MX.sym("p", d.n_p)
+        Hs, gs, As, lba, uba, lbx, ubx = linearize(zb, pp)
+        qp = ca.conic("mhe_rti_qp", "hpipm", {"h": Hs.sparsity(), "a": As.sparsity()}, _HPIPM_OPTIONS)
+        r = qp(h=Hs, g=gs, a=As, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        z_inv, g_inv = np.argsort(zo).tolist(), np.argsort(go).tolist()
+        self.m, self.nq = d.n_g, d.n_z
+        self.step_fn = ca.Function("mhe_rti_step", [zb, pp], [zb + r["x"][z_inv], r["lam_a"][g_inv], r["lam_x"][z_inv]],
+                                   ["z_bar", "p"], ["z_new", "lam_a", "lam_q"])
+        # the NLP's own KKT residual: T = I, every row of g (the QP's multipliers are the NLP's)
+        self.kkt_fn = kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": J}, d.n_g, d.n_z, "mhe_rti_kkt")
+
+    def functions(self) -> list:
+        return [self.step_fn, self.kkt_fn]
+
+    def size(self) -> dict:
+        return {"variables": self.nq, "constraints": self.m, "nlp_variables": self.declaration.n_z,
+                "qp_solver": self.qp_solver}
+
+
+def _library_hash(scheme: MHERTIScheme) -> str:
+    qp_options = _HPIPM_OPTIONS if scheme.qp_solver == "hpipm" else _QP_OPTIONS[scheme.qp_solver]
+    return library_hash(scheme.declaration, f"mhe-rti-{scheme.qp_solver}",
+                        {"regularization": scheme.regularization, "layout": "mhe-rti-v1", "qp": qp_options})
+
+
+def compile_mhe_rti(scheme: MHERTIScheme, out_dir, compiler: str = "gcc") -> Path:
+    """The C of ``scheme.functions()`` as one library (named by a hash of the declaration and the
+    QP solver), built and returned; reused when it exists intact."""
+    if not isinstance(scheme, MHERTIScheme):
+        raise InvalidArgumentError(f"compile_mhe_rti needs an MHERTIScheme; got {type(scheme).__name__}")
+    if scheme.qp_solver == "hpipm":
+        raise CodegenUnsupportedError(
+            "compile_mhe_rti: CasADi's generated C of its HPIPM interface failed every other cart-pole QP that the "
+            "interpreted interface solves (its options struct is copied whole, and it allocates per call): use "
+            "qp_solver='daqp' for C, or run HPIPM interpreted")
+    digest = _library_hash(scheme)
+    name = f"{scheme.declaration.name}_mhe_rti_{scheme.qp_solver}_{digest}"
+    c_file = write_generated(scheme.functions(), Path(out_dir), name, digest)
+    # -O1 as the NMPC's RTI: the condensing is long straight-line C
+    return build(GeneratedSources(name, digest, c_file, f"rti-{scheme.qp_solver}"), compiler, extra_flags=("-O1",))
+
+
+class MHERTISolver:
+    """``solve(z_init=None, **params) -> Solution`` for ``runtime.MHEObserver`` (module docstring).
+
+    ``scheme``: an ``MHERTIScheme`` (or the ``MHELayout``, which builds one); ``library``: its
+    ``compile_mhe_rti`` library (hash-checked), None to run the CasADi functions interpreted."""
+
+    def __init__(self, scheme, library=None, *, max_iterations: int = 3, primal_tol: float = PRIMAL_TOL,
+                 kkt_tol: float = KKT_TOL):
+        scheme = MHERTIScheme(scheme) if isinstance(scheme, MHELayout) else scheme
+        if not isinstance(scheme, MHERTIScheme):
+            raise InvalidArgumentError(f"MHERTISolver needs an MHERTIScheme or an MHELayout; got "
+                                       f"{type(scheme).__name__}")
+        for name, tol in (("primal_tol", primal_tol), ("kkt_tol", kkt_tol)):
+            if not (np.isfinite(tol) and tol > 0):
+                raise InvalidArgumentError(f"{name} must be a positive number; got {tol!r}")
+        self.scheme, self.declaration = scheme, scheme.declaration
+        self.max_iterations = as_positive_int(max_iterations, "max_iterations")
+        self.primal_tol, self.kkt_tol = float(primal_tol), float(kkt_tol)
+        fns = {f.name(): f for f in scheme.functions()}
+        self.compiled = library is not None
+        if library is not None:
+            check_library_hash(Path(library), _library_hash(scheme))
+            fns = {name: ca.external(name, str(library)) for name in fns}
+        d = self.declaration
+        self._z, self._p, self._znew = d.z_init.copy(), d.pack(), np.zeros(d.n_z)
+        self._lam_a, self._lam_q = np.zeros(scheme.m), np.zeros(scheme.nq)
+        self._primal, self._dual = np.zeros(1), np.zeros(1)
+        quiet = not self.compiled
+        self._step = _Evaluator(fns["mhe_rti_step"], [self._z, self._p], [self._znew, self._lam_a, self._lam_q],
+                                quiet)
+        self._kkt = _Evaluator(fns["mhe_rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
+                               [self._primal, self._dual], quiet)
+        #: the seconds of the last sample's iterations alone (the KKT checks between them excluded)
+        self.step_s = np.nan
+
+    def solve(self, z_init=None, **params) -> Solution:
+        """Iterate from ``z_init`` (default: the last iterate) with the estimator's parameters
+        (``y``, ``u``, ``x_bar``, ``measured``, ``active``)."""
+        d = self.declaration
+        if z_init is not None:
+            self._z[:] = as_vector(z_init, "z_init", d.n_z)
+        self._p[:] = d.pack(**params)
+        elapsed, status, message, it = 0.0, Status.FAILED, "", 0
+        for it in range(1, self.max_iterations + 1):
+            t = time.perf_counter()
+            ok = self._step() and bool(np.isfinite(self._znew).all())
+            elapsed += time.perf_counter() - t
+            if not ok:
+                message = f"qp failed ({self.scheme.qp_solver}: {self._step.message})"
+                break
+            if self.scheme.qp_solver == "hpipm" and float(np.abs(self._znew - self._z).max()) >= HPIPM_INF / 2:
+                message = f"a step reached HPIPM's stand-in for an infinite bound ({HPIPM_INF:g}): the QP was cut off"
+                break
+            self._z[:] = self._znew
+            primal, dual = (float(v[0]) for v in (self._primal, self._dual)) if self._kkt() else (np.inf, np.inf)
+            if primal <= self.primal_tol:
+                status = Status.OPTIMAL if dual <= self.kkt_tol else Status.INACCURATE
+                message = f"primal {primal:.2g}, dual {dual:.2g} after {it} iteration(s)"
+                break
+            message = f"primal residual {primal:.3g} > {self.primal_tol:g} after {it} iteration(s)"
+        self.step_s = elapsed
+        return Solution._of(status, np.zeros(0), self._z.copy(), float("nan"), float(self._primal[0]), elapsed,
+                            message, f"mhe-rti-{self.scheme.qp_solver}" + ("-compiled" if self.compiled else ""), it,
+                            lam_g=self._lam_a.copy(), lam_z=self._lam_q.copy(), dual_residual=float(self._dual[0]))
