@@ -42,27 +42,33 @@ def sqp_functions(declaration: Declaration, name: str = "sqp_fgh") -> ca.Functio
 
 
 def _box_qp(H, g, lo, hi, max_sweeps: int = 50):
-    """min ½ Δ'HΔ + g'Δ s.t. lo <= Δ <= hi for H positive definite: a primal active set."""
-    n = len(g)
-    free = np.ones(n, bool)
-    delta = np.zeros(n)
+    """min ½ Δ'HΔ + g'Δ s.t. lo <= Δ <= hi for H positive definite: a primal active set. A pinned
+    variable sits exactly on its bound (it is set by the clip), so the bound test is an equality."""
+    # start with the variables that sit on a bound (Δ = 0 there) and are pushed out of the box
+    # pinned: in a receding horizon the active bounds mostly stay, and each sweep frees or pins one
+    free = ~(((lo == 0) & (g > 0)) | ((hi == 0) & (g < 0)))
+    delta = np.zeros(len(g))
     for _ in range(max_sweeps):
-        fixed = ~free
-        rhs = -(g[free] + H[np.ix_(free, fixed)] @ delta[fixed])
+        fi, fx = np.flatnonzero(free), np.flatnonzero(~free)
         step = delta.copy()
-        if free.any():
-            step[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        if fi.size:
+            rhs = -g[fi]
+            if fx.size:
+                rhs -= H[fi[:, None], fx] @ delta[fx]
+            step[fi] = np.linalg.solve(H[fi[:, None], fi], rhs)
         out = free & ((step < lo - 1e-12) | (step > hi + 1e-12))
         if out.any():  # a free variable left its box: pin it and solve again
-            delta = np.clip(step, lo, hi)
+            delta = np.minimum(np.maximum(step, lo), hi)
             free &= ~out
             continue
         delta = step
-        grad = H @ delta + g  # multipliers of the pinned ones: release one with the wrong sign
-        wrong = fixed & (((np.isclose(delta, lo)) & (grad < -1e-12)) | ((np.isclose(delta, hi)) & (grad > 1e-12)))
+        if not fx.size:
+            return delta
+        grad = H[fx] @ delta + g[fx]  # multipliers of the pinned ones: release one with the wrong sign
+        wrong = ((delta[fx] == lo[fx]) & (grad < -1e-12)) | ((delta[fx] == hi[fx]) & (grad > 1e-12))
         if not wrong.any():
             return delta
-        free[np.argmax(np.where(wrong, np.abs(grad), -1))] = True
+        free[fx[np.argmax(np.where(wrong, np.abs(grad), -1))]] = True
     return delta
 
 
