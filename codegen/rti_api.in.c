@@ -15,6 +15,8 @@ static casadi_real* res[@N@_RES];
 static @name@_real zbar[@N@_NZ], znew[@N@_NZ], p[@N@_NP], data[@N@_NDATA > 0 ? @N@_NDATA : 1], u_last[@N@_NU];
 static int prepared = 0;
 
+@qp_solve@
+
 int @name@_init(void) {
   memcpy(zbar, Z_INIT, sizeof zbar);
   memcpy(p, P_DEFAULT, sizeof p);
@@ -37,8 +39,6 @@ void @name@_set_guess(const @name@_real* z) {
 
 const @name@_real* @name@_guess(void) { return zbar; }
 
-unsigned long @name@_arena_used(void) { return 0; }
-unsigned long @name@_arena_bytes(void) { return 0; }
 
 int @name@_prepare(const @name@_inputs* in) {
   int i, ok = 1;
@@ -65,7 +65,7 @@ static int keep_last(@name@_outputs* out, int status) {
 }
 
 int @name@_feedback(const @name@_real* x, @name@_outputs* out) {
-  @name@_real u0[@N@_NU], viol = 0;
+  @name@_real u0[@N@_NU], viol = 0;  /* x's distance outside x_0's bounds */
   int i, ok = 1;
   for (i = 0; i < @N@_NX; ++i) ok = ok && isfinite(x[i]);
   out->x0_violation = 0;
@@ -77,20 +77,9 @@ int @name@_feedback(const @name@_real* x, @name@_outputs* out) {
   out->x0_violation = viol;
   if (viol > 1e-9) { prepared = 0; return keep_last(out, @N@_INFEASIBLE); }
   if (!prepared) return keep_last(out, @N@_FAILED);  /* call prepare first */
-  arg[0] = data;
-  arg[1] = zbar;
-  arg[2] = x;
-  res[0] = u0;
-  res[1] = znew;
-  res[2] = res[3] = res[4] = 0;
-  res[5] = &viol;
   prepared = 0;
   for (i = 0; i < @N@_NX; ++i) p[@N@_STATE_START + i] = x[i];
-#ifdef @N@_SINGLE_PRECISION /* qrqp with tolerances float reaches (trajopt.export_rti.FLOAT_QRQP_OPTIONS) */
-  if (@name@_feedback_fn_single(arg, res, iwork, rwork, 0) != 0) return keep_last(out, @N@_FAILED);
-#else
-  if (@name@_feedback_fn(arg, res, iwork, rwork, 0) != 0) return keep_last(out, @N@_FAILED);
-#endif
+  if (!feedback_qp(x, u0)) return keep_last(out, @N@_FAILED);
   for (i = 0; i < @N@_NZ; ++i) zbar[i] = znew[SHIFT[i]];  /* the next sample's guess: one stage on */
   memcpy(out->u, u0, sizeof u0);
   memcpy(u_last, u0, sizeof u0);

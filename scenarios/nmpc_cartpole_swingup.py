@@ -217,11 +217,11 @@ def _figure(examples, ocp, path) -> str:
 
 
 def export_controllers() -> dict:
-    """`casadi-rmpc export`: the swing-up's real-time iteration (qrqp) with 60 recorded samples of
-    an interpreted RTISolver on the nominal model from near the hanging state."""
+    """`casadi-rmpc export`: the swing-up's real-time iteration (its QP by DAQP's own C) with 60
+    recorded samples of an interpreted RTISolver on the nominal model from near the hanging state."""
     layout = cartpole_swingup_ocp().to_mpc(CARTPOLE_TRANSCRIPTION)
     d = layout.declaration
-    scheme = RTIScheme(layout, qp_solver="qrqp")
+    scheme = RTIScheme(layout)
     rti = RTISolver(scheme)
     x = HANGING + PERTURBATION / 2
     rti.set_guess(NLPSolver(d).solve(x).z)

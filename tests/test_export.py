@@ -264,16 +264,15 @@ def test_the_ch9_catch_qp_exports(sources, out):
 
 
 def test_the_cartpole_rti_exports(tmp_path):
-    """The NMPC path: the cart-pole's real-time iteration (qrqp) as a folder; its example replays
-    an interpreted RTISolver's samples (guess, prepare, feedback) and matches u_0."""
+    """The NMPC path: the cart-pole's real-time iteration as a folder, its QP by DAQP's own C; its
+    example replays an interpreted RTISolver's samples (guess, prepare, feedback) and matches u_0
+    in double, and keeps every status in float (qrqp's float build lost 15 of 30)."""
     from casadi_rmpc.solvers import NLPSolver
     from casadi_rmpc.trajopt import CARTPOLE_TRANSCRIPTION, RTIScheme, RTISolver, cartpole_swingup_ocp
 
     layout = cartpole_swingup_ocp().to_mpc(CARTPOLE_TRANSCRIPTION)
     d = layout.declaration
-    with pytest.raises(CodegenUnsupportedError, match="qrqp"):
-        export(RTIScheme(layout), tmp_path, "daqp_rti", records=[[0, 0, 0, 0]])
-    scheme = RTIScheme(layout, qp_solver="qrqp")
+    scheme = RTIScheme(layout)
     rti = RTISolver(scheme)
     x = np.array([0.1, np.pi + 0.1, 0.1, 0.1])
     rti.set_guess(NLPSolver(d).solve(x).z)
@@ -284,10 +283,16 @@ def test_the_cartpole_rti_exports(tmp_path):
         x = rti.guess[d.mpc.state_variable] + rng.normal(0, 1e-3, 4)
     folder = export(scheme, tmp_path, "cartpole", records=rti.record)
     assert "int cartpole_feedback(" in (folder / "cartpole.h").read_text()
-    host = verify_export(folder, single=False)
+    assert (folder / "daqp" / "LICENSE").exists() and (folder / "cartpole_arena.c").exists()
+    host = verify_export(folder)
     assert host["exit_code"] == 0 and host["status_mismatches"] == 0 and host["cases"] == 30
     assert host["max_abs_diff"] <= 1e-7 and host["allocations_after_init"] == 0
     assert host["prepare_us"]["median"] > 0 and host["feedback_us"]["median"] > 0
+    # float keeps every status; its inputs are the same answer to float's conditioning of the
+    # condensed QP (5.7e-4 relative on these samples, 1.3e-5 on a swing-up's: the issue's 1e-4 is
+    # not met everywhere, and docs/codegen.md says so), not another one
+    single = host["single"]
+    assert single["status_mismatches"] == 0 and single["max_rel_diff"] <= 1e-2
 
 
 def test_algorithm1_exports_with_its_backup(sources, out):

@@ -344,9 +344,10 @@ def _daqp_symbols(c_texts) -> set:
     return out
 
 
-def _write_daqp(plan, folder: Path, sources) -> list:
+def _write_daqp(plan, folder: Path, sources, arena: str | None = None) -> list:
     """DAQP's sources into ``daqp/``: each .c file starts with the renaming header and the unused-
-    parameter pragma, and takes malloc/free from the arena after its own includes."""
+    parameter pragma, and takes malloc/free from the arena after its own includes. ``arena``: the
+    arena's source (default: sized for the plan's members, ``_export_c.arena_source``)."""
     target = folder / "daqp"
     target.mkdir()
     texts = {p.name: p.read_text() for p in sources.c_files}
@@ -360,7 +361,7 @@ def _write_daqp(plan, folder: Path, sources) -> list:
         (target / fname).write_text(PRAGMA + '#include "rmpc_names.h"\n' + "".join(lines))
     C.write(target, {"rmpc_names.h": C.daqp_names_header(plan, _daqp_symbols(texts.values())),
                      "rmpc_memory.h": C.daqp_memory_header(plan)})
-    C.write(folder, {f"{plan.name}_arena.c": C.arena_source(plan)})
+    C.write(folder, {f"{plan.name}_arena.c": arena if arena is not None else C.arena_source(plan)})
     return [f"{plan.name}_arena.c"] + [f"daqp/{f}" for f in texts]
 
 

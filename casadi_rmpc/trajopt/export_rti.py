@@ -6,8 +6,7 @@ It lives beside the RTI, above ``codegen``, whose folder rules, C helpers and bu
 
 ``export_rti(scheme, out_dir, name, records)`` writes ``out_dir/<name>/`` as ``codegen.export``
 does for QPs: CasADi's generated C of the preparation (linearize and condense along the guess,
-before the measurement) and of the feedback (the condensed QP by CasADi's generated ``qrqp``,
-inline and static, and the full step), behind the API
+before the measurement) and of the feedback, behind the API
 
 * ``<name>_init()``: the guess at the declaration's initial guess; ``<name>_set_guess(z)``
   (e.g. a converged IPOPT solution);
@@ -17,9 +16,14 @@ inline and static, and the full step), behind the API
   ``RTISolver.solve`` does;
 * ``<name>_step(&in, &out)``: both, for a loop that does not split them.
 
-The scheme's QP must be ``qrqp`` (DAQP's CasADi interface sets DAQP up at every call, on the
-heap). The example replays ``RTISolver.record``'s samples (z̄, p, x, u_0): guess, prepare,
-feedback, and checks u_0 (1e-7) and the time of each phase. Status codes as ``codegen.export``.
+The feedback's QP (``EXPORT_QP_SOLVERS``): with ``RTIScheme(layout)`` (DAQP) the generated C gives
+the condensed QP's data and the step from its solution, and DAQP's own C (``daqp/``, as a QP export
+ships it; its workspace in a static arena) solves it from a cold start at every sample, as the host
+RTI's CasADi DAQP does: the same answers in double, and float keeps every status (DAQP with the
+tolerances float reaches, ``rti_qp_daqp.in.c``). With ``qp_solver="qrqp"`` CasADi's generated qrqp
+runs inline (no solver sources at all; its float build loses statuses). The example replays
+``RTISolver.record``'s samples (z̄, p, x, u_0): guess, prepare, feedback, and checks u_0 (1e-7)
+and the time of each phase. Status codes as ``codegen.export``.
 """
 
 from __future__ import annotations
@@ -37,10 +41,15 @@ from ..codegen._folder import claim_folder, replace_folder
 from ..codegen._templates import render
 from ..codegen.compile import library_hash
 from ..codegen.cortex_m4 import DEFAULT_PART, part_of, runner_files
-from ..codegen.export import PRAGMA
+from ..codegen.daqp_sources import daqp_sources
+from ..codegen.export import PRAGMA, _write_daqp
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
 
-__all__ = ["export_rti", "FLOAT_QRQP_OPTIONS"]
+__all__ = ["export_rti", "FLOAT_QRQP_OPTIONS", "EXPORT_QP_SOLVERS"]
+
+#: the feedback QP's solvers of the export: DAQP's own C (default: it keeps float's statuses), or
+#: CasADi's generated qrqp inline (no library at all)
+EXPORT_QP_SOLVERS = ("daqp", "qrqp")
 
 #: qrqp's tolerances in the float build (its defaults, 1e-8, are below float's epsilon: the
 #: cart-pole RTI lost all 30 samples, 15 with these). The qrqp backend of a QP export loses every
@@ -55,23 +64,27 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
     the entry point, which records samples itself when none are given. ``part``: the Cortex-M4F
     of the bare-metal runner (``codegen.cortex_m4``)."""
     part = part_of(part)
-    if scheme.qp_solver != "qrqp":
-        raise CodegenUnsupportedError("the RTI export solves its QP by CasADi's generated qrqp (static memory); "
-                                      f"this scheme uses {scheme.qp_solver!r}: build RTIScheme(layout, qp_solver='qrqp')")
+    if scheme.qp_solver not in EXPORT_QP_SOLVERS:
+        raise CodegenUnsupportedError(f"the RTI export solves its QP by {' or '.join(EXPORT_QP_SOLVERS)}; this scheme "
+                                      f"uses {scheme.qp_solver!r}: build RTIScheme(layout, qp_solver='daqp')")
     recs = [r for r in (records or []) if len(r) == 4 and np.all(np.isfinite(r[3]))]
     if not recs:
         raise InvalidArgumentError("export_rti needs recorded samples for its example: set rti.record = [] on an "
                                    "RTISolver, run it, and pass records=rti.record (or states= to record at)")
     d = scheme.declaration
     name = C.c_name(name or f"{d.name}_rti")
-    digest = library_hash(d, "export-rti-qrqp", {"regularization": scheme.regularization, "layout": "rti-v2",
-                                                 "part": dataclasses.asdict(part)})
+    digest = library_hash(d, f"export-rti-{scheme.qp_solver}", {"regularization": scheme.regularization,
+                                                                "layout": "rti-v3", "part": dataclasses.asdict(part)})
     folder = claim_folder(out_dir, name, digest, force)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
         tmp.mkdir()
         sizes = _generate(scheme, name, tmp)
-        plan = C.ExportPlan(name, [], "qrqp", "single", 0.0)
+        plan = C.ExportPlan(name, [], scheme.qp_solver, "single", 0.0)
+        sources = [f"{name}.c", f"{name}_rti.c"]
+        if scheme.qp_solver == "daqp":  # DAQP's own C, its workspace in a static arena sized for the QP
+            arena = render("export_arena.in.c", name=name, need=f"NEED({scheme.nq}, {scheme.nq + scheme.m})")
+            sources += _write_daqp(plan, tmp, daqp_sources(), arena)
         C.write(tmp, {f"{name}_config.h": C.config_header(plan), f"{name}.h": _header(scheme, name, sizes),
                       f"{name}.c": _source(scheme, name, sizes), f"{name}_rti_data.h": _data_header(scheme, name, sizes),
                       "example_data.h": _example_data(name, recs), "example_main.c": _example_main(name),
@@ -79,7 +92,7 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
         # -O1: the condensing's long straight-line C builds several times faster than at -O2 and
         # runs as fast (as trajopt.compile_rti found)
         C.write(tmp, runner_files(part))  # m4/: the bare-metal runner
-        makefile, cmake = C.build_files(plan, [f"{name}.c", f"{name}_rti.c"], opt="-O1")
+        makefile, cmake = C.build_files(plan, sources, opt="-O1")
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": _readme(scheme, name, sizes)})
         return replace_folder(tmp, folder, digest)
 
@@ -91,22 +104,27 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
 
 
 def _generate(scheme, name: str, folder: Path) -> dict:
-    prepare = _renamed(scheme.prepare_fn, f"{name}_prepare_fn")
-    feedback = _renamed(scheme.feedback_fn, f"{name}_feedback_fn")
-    single = _renamed(scheme.feedback_function(FLOAT_QRQP_OPTIONS), f"{name}_feedback_fn_single")
+    """CasADi's C of the preparation and of the feedback: for qrqp the whole feedback (its QP
+    inline) in double and with float's tolerances; for DAQP the QP's data and the step from its
+    solution, around DAQP's own C (``rti_qp_daqp.in.c``)."""
+    fns = [_renamed(scheme.prepare_fn, f"{name}_prepare_fn")]
+    if scheme.qp_solver == "daqp":
+        fns += [scheme.qp_data_function(f"{name}_qp_data_fn"), scheme.recover_function(f"{name}_recover_fn")]
+    else:
+        fns += [_renamed(scheme.feedback_fn, f"{name}_feedback_fn"),
+                _renamed(scheme.feedback_function(FLOAT_QRQP_OPTIONS), f"{name}_feedback_fn_single")]
     cwd = os.getcwd()
     try:
         os.chdir(folder)
         cg = ca.CodeGenerator(f"{name}_rti.c", {"with_header": True, "casadi_int": "int"})
-        cg.add(prepare)
-        cg.add(feedback)
-        cg.add(single)
+        for fn in fns:
+            cg.add(fn)
         cg.generate()
     finally:
         os.chdir(cwd)
     c_file = folder / f"{name}_rti.c"
     c_file.write_text(PRAGMA + f'#include "{name}_config.h"\n' + c_file.read_text())
-    return {k: max(int(getattr(f, f"sz_{k}")()) for f in (prepare, feedback, single)) for k in ("arg", "res", "iw", "w")} | {
+    return {k: max(int(getattr(f, f"sz_{k}")()) for f in fns) for k in ("arg", "res", "iw", "w")} | {
         "data": scheme.n_data}
 
 
@@ -118,7 +136,8 @@ def _header(scheme, name: str, sizes: dict) -> str:
 
 
 def _source(scheme, name: str, sizes: dict) -> str:
-    return render("rti_api.in.c", name=name, N=name.upper())
+    solve = render(f"rti_qp_{scheme.qp_solver}.in.c", name=name, N=name.upper())
+    return render("rti_api.in.c", name=name, N=name.upper(), qp_solve=solve)
 
 
 def _data_header(scheme, name: str, sizes: dict) -> str:
@@ -135,7 +154,8 @@ def _data_header(scheme, name: str, sizes: dict) -> str:
         f"/* {name}: the constants of its real-time iteration (written by trajopt.export_rti) */\n",
         f"#define {N}_NP {d.n_p}\n#define {N}_NDATA {sizes['data']}\n#define {N}_STATE_START {d.state_slice.start}\n",
         f"#define {N}_IW {max(sizes['iw'], 1)}\n#define {N}_W {max(sizes['w'], 1)}\n",
-        f"#define {N}_ARG {max(sizes['arg'], 3)}\n#define {N}_RES {max(sizes['res'], 6)}\n",
+        f"#define {N}_ARG {max(sizes['arg'], 4)}\n#define {N}_RES {max(sizes['res'], 7)}\n",
+        f"#define {N}_NA {scheme.m}  /* the condensed QP's rows */\n",
         f"static const {name}_real P_DEFAULT[{N}_NP] = {C.c_array(d.pack())};\n",
         f"static const {name}_real Z_INIT[{N}_NZ] = {C.c_array(d.z_init)};\n",
         f"static const int SHIFT[{N}_NZ] = {{{', '.join(str(int(i)) for i in scheme.shift)}}};\n",
@@ -169,10 +189,12 @@ def _example_main(name: str) -> str:
 
 def _readme(scheme, name: str, sizes: dict) -> str:
     d, N = scheme.declaration, name.upper()
+    solver = ("DAQP 0.5.1's own C (D. Arnström, MIT licence: `daqp/LICENSE`), its workspace in the static arena of "
+              f"`{name}_arena.c`" if scheme.qp_solver == "daqp" else "CasADi's generated qrqp, inline")
     return f"""# {name}: an exported nonlinear MPC (real-time iteration)
 
 Generated by `casadi_rmpc.trajopt.export_rti` from `{d.name}` ({d.n_z} NLP variables; condensed QP:
-{scheme.nq} variables, {scheme.m} rows, solved by CasADi's generated qrqp). Self-contained C99.
+{scheme.nq} variables, {scheme.m} rows, solved by {solver}). Self-contained C99.
 
 ```
 make && ./example      # replays recorded samples, checks u_0 against Python's, prints JSON
@@ -191,5 +213,5 @@ for (;;) {{
 
 Status: `{N}_OK`, `{N}_FAILED` (the QP failed, or feedback without prepare), `{N}_BAD_INPUT`,
 `{N}_INFEASIBLE` (x outside x_0's bounds). After a fault `out.u` is the last good input. No
-heap: CasADi's work arrays ({sizes["w"]} reals, {sizes["iw"]} ints) and the guess are static.
+heap: CasADi's work arrays ({sizes["w"]} reals, {sizes["iw"]} ints), the QP's data and the guess are static.
 """

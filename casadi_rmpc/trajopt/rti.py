@@ -152,6 +152,32 @@ class RTIScheme:
         return ca.Function("rti_feedback", [data, zbar, x], [u0, z_new, dq, r["lam_a"], r["lam_x"], viol],
                            ["data", "z_bar", "x_meas"], ["u0", "z_new", "dq", "lam_a", "lam_q", "x0_violation"])
 
+    def qp_data_function(self, name: str = "rti_qp_data") -> ca.Function:
+        """(data, z_bar, x_meas) -> (H, g, A', lbA, ubA, lbq, ubq): the feedback's condensed QP for
+        a solver of one's own (the export's DAQP), dense; A transposed so that its column-major
+        storage is A row by row, as DAQP reads it."""
+        d, nx = self.declaration, self.nx
+        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
+        P = unflatten(data, self.sparsity)
+        delta = x - zbar[d.mpc.state_variable]
+        shift = ca.mtimes(P["A_delta"], delta) if self.m else ca.MX(0, 1)
+        return ca.Function(name, [data, zbar, x],
+                           [ca.densify(P["H"]), P["g0"] + ca.mtimes(P["G"], delta), ca.densify(P["A"]).T,
+                            P["lbA"] - shift, P["ubA"] - shift, P["lbq"], P["ubq"]],
+                           ["data", "z_bar", "x_meas"], ["H", "g", "At", "lbA", "ubA", "lbq", "ubq"])
+
+    def recover_function(self, name: str = "rti_recover") -> ca.Function:
+        """(data, z_bar, x_meas, dq) -> (u0, z_new): the full step z⁺ = z̄ + T dq + t + S δ of a
+        QP solution dq (``qp_data_function``'s)."""
+        d, nx = self.declaration, self.nx
+        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
+        dq = ca.MX.sym("dq", self.nq)
+        P = unflatten(data, self.sparsity)
+        delta = x - zbar[d.mpc.state_variable]
+        z_new = zbar + ca.mtimes(P["T"], dq) + P["t"] + ca.mtimes(P["S"], delta)
+        return ca.Function(name, [data, zbar, x, dq], [z_new[self.layout.u_index[0].tolist()], z_new],
+                           ["data", "z_bar", "x_meas", "dq"], ["u0", "z_new"])
+
     def _build_kkt(self) -> None:
         self.kkt_fn = kkt_function(self.declaration, self._pieces_symbolic, self.m, self.nq, "rti_kkt")
 
