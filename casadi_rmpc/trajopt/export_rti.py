@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -74,7 +75,7 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
     d = scheme.declaration
     name = C.c_name(name or f"{d.name}_rti")
     digest = library_hash(d, f"export-rti-{scheme.qp_solver}", {"regularization": scheme.regularization,
-                                                                "layout": "rti-v3", "part": dataclasses.asdict(part)})
+                                                                "layout": "rti-v4", "part": dataclasses.asdict(part)})
     folder = claim_folder(out_dir, name, digest, force)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
@@ -89,10 +90,8 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
                       f"{name}.c": _source(scheme, name, sizes), f"{name}_rti_data.h": _data_header(scheme, name, sizes),
                       "example_data.h": _example_data(name, recs), "example_main.c": _example_main(name),
                       "example_prelude.h": C.example_prelude(name.upper())})
-        # -O1: the condensing's long straight-line C builds several times faster than at -O2 and
-        # runs as fast (as trajopt.compile_rti found)
         C.write(tmp, runner_files(part))  # m4/: the bare-metal runner
-        makefile, cmake = C.build_files(plan, sources, opt="-O1")
+        makefile, cmake = C.build_files(plan, sources)
         C.write(tmp, {"Makefile": makefile, "CMakeLists.txt": cmake, "README.md": _readme(scheme, name, sizes)})
         return replace_folder(tmp, folder, digest)
 
@@ -107,7 +106,9 @@ def _generate(scheme, name: str, folder: Path) -> dict:
     """CasADi's C of the preparation and of the feedback: for qrqp the whole feedback (its QP
     inline) in double and with float's tolerances; for DAQP the QP's data and the step from its
     solution, around DAQP's own C (``rti_qp_daqp.in.c``)."""
-    fns = [_renamed(scheme.prepare_fn, f"{name}_prepare_fn")]
+    # the condensing as loops over the stages (RTIScheme.prepare_loops_function): the straight-line
+    # products of the host library took 711 KB of a Cortex-M4's flash and 3 minutes to build
+    fns = [_renamed(scheme.prepare_loops_function(), f"{name}_prepare_fn")]
     if scheme.qp_solver == "daqp":
         fns += [scheme.qp_data_function(f"{name}_qp_data_fn"), scheme.recover_function(f"{name}_recover_fn")]
     else:
@@ -123,9 +124,30 @@ def _generate(scheme, name: str, folder: Path) -> dict:
     finally:
         os.chdir(cwd)
     c_file = folder / f"{name}_rti.c"
-    c_file.write_text(PRAGMA + f'#include "{name}_config.h"\n' + c_file.read_text())
+    c_file.write_text(PRAGMA + f'#include "{name}_config.h"\n' + _float_math(name) + _typed_literals(c_file.read_text()))
     return {k: max(int(getattr(f, f"sz_{k}")()) for f in fns) for k in ("arg", "res", "iw", "w")} | {
         "data": scheme.n_data}
+
+
+#: the <math.h> functions CasADi's generated C calls, by their float names in a float build
+_MATH = ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "exp", "log", "sqrt", "pow",
+         "fabs", "floor", "ceil", "fmod", "fmin", "fmax", "erf", "copysign", "log1p", "expm1")
+#: a floating literal of the generated C (CasADi writes 1.0000000000000000e-08, 0., 2.)
+_LITERAL = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][-+]?\d+)?|\d+[eE][-+]?\d+)(?![\w.])")
+
+
+def _float_math(name: str) -> str:
+    """In a float build, the generated C's sin(x), sqrt(x), ... call sinf, sqrtf: on a Cortex-M4F
+    a double function is software (about 1500 instructions for a sine), and the cart-pole's
+    preparation spent most of its 600 000 instructions in 320 of them."""
+    lines = "\n".join(f"#define {f}(...) {f}f(__VA_ARGS__)" for f in _MATH)
+    return f"#include <math.h>\n#ifdef {name.upper()}_SINGLE_PRECISION\n{lines}\n#endif\n"
+
+
+def _typed_literals(text: str) -> str:
+    """Every floating literal of the generated C as a casadi_real (a float in a float build: an
+    untyped 1e-08 makes its product a double one, in software on a Cortex-M4F)."""
+    return _LITERAL.sub(lambda m: f"((casadi_real){m.group(1)})", text)
 
 
 def _header(scheme, name: str, sizes: dict) -> str:

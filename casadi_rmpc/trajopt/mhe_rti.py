@@ -81,8 +81,8 @@ class MHERTIScheme:
 
     def _build_condensed(self) -> None:
         d, L = self.declaration, self.layout
-        pieces, self.m, self.nq = condense(d, L.x_index, L.w_index, np.zeros(0, int), self._dynamics,
-                                           free_initial=True, regularization=self.regularization)
+        pieces, self.m, self.nq, _ = condense(d, L.x_index, L.w_index, np.zeros(0, int), self._dynamics,
+                                              free_initial=True, regularization=self.regularization)
         flat, sparsity = flatten(pieces)
         prepare = ca.Function("mhe_rti_prepare", [d.z, d.p], [flat])
         zb, pp = ca.MX.sym("z_bar", d.n_z), ca.MX.sym("p", d.n_p)

@@ -94,8 +94,8 @@ class RTIScheme:
         lay, d = self.layout, self.declaration
         e_idx = np.concatenate([v for v in lay.extra_index.values()]).astype(int) if lay.extra_index else \
             np.zeros(0, int)
-        pieces, m, nq = condense(d, lay.x_index, lay.u_index, e_idx, lay.dynamics_rows, d.mpc.state_rows,
-                                 regularization=self.regularization)
+        self._condensing = (lay.x_index, lay.u_index, e_idx, lay.dynamics_rows, d.mpc.state_rows)
+        pieces, m, nq, _ = condense(d, *self._condensing, regularization=self.regularization)
         flat, self.sparsity = flatten(pieces)
         self.m, self.nq = m, nq
         self.n_data = flat.shape[0]
@@ -151,6 +151,15 @@ class RTIScheme:
         viol = ca.mmax(ca.vertcat(ca.fmax(ca.DM(lo) - x, 0), ca.fmax(x - ca.DM(hi), 0), ca.DM(0)))
         return ca.Function("rti_feedback", [data, zbar, x], [u0, z_new, dq, r["lam_a"], r["lam_x"], viol],
                            ["data", "z_bar", "x_meas"], ["u0", "z_new", "dq", "lam_a", "lam_q", "x0_violation"])
+
+    def prepare_loops_function(self, name: str = "rti_prepare_loops") -> ca.Function:
+        """``prepare_fn`` (the same data vector) with the condensing as matrix operations
+        (``condensing.condense(symbolic=ca.MX)``): its generated C is loops over the stages, not
+        straight-line products, which is what the export compiles for a microcontroller."""
+        pieces, _, _, (z, p) = condense(self.declaration, *self._condensing, regularization=self.regularization,
+                                        symbolic=ca.MX)
+        flat, _ = flatten(pieces, self.sparsity)
+        return ca.Function(name, [z, p], [flat], ["z_bar", "p"], ["data"])
 
     def qp_data_function(self, name: str = "rti_qp_data") -> ca.Function:
         """(data, z_bar, x_meas) -> (H, g, A', lbA, ubA, lbq, ubq): the feedback's condensed QP for
