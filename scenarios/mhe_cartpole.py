@@ -192,7 +192,9 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     latency = stats_us(times["mhe"])
     latency.update({"ekf": stats_us(times["ekf"]), "luenberger": stats_us(times["luenberger"]),
                     "mhe_rti_interpreted": stats_us(times["mhe_rti"]), "rti_c_median": None})
-    rti = {"max_abs_diff_to_ipopt": rti_diff, "faults": rti_faults, "qp_solver": "daqp (condensed onto (w, x_0))"}
+    # the contract's rmse holds the three estimators compared; the RTI's figures sit under mhe_rti
+    rti = {"max_abs_diff_to_ipopt": rti_diff, "faults": rti_faults, "qp_solver": "daqp (condensed onto (w, x_0))",
+           "rmse": rmse.pop("mhe_rti"), "rmse_last_second": rmse_last.pop("mhe_rti")}
     if not fast:
         system, X, U, Y = _trajectory(seed * 1000, steps)
         compiled = _estimators(system, out / "codegen")["mhe"]

@@ -144,9 +144,11 @@ class MHERTIScheme:
         self.kkt_fn = kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": J}, d.n_g, d.n_z, "mhe_rti_kkt")
 
     def functions(self) -> list:
+        """The functions a compiled library holds: the step and the KKT residual."""
         return [self.step_fn, self.kkt_fn]
 
     def size(self) -> dict:
+        """Sizes of the step's QP (condensed, or the sparse one HPIPM solves)."""
         return {"variables": self.nq, "constraints": self.m, "nlp_variables": self.declaration.n_z,
                 "qp_solver": self.qp_solver}
 
