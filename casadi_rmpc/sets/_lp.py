@@ -188,8 +188,9 @@ class PolyhedronLP:
         """max e'x for a box side, on this warm model: the dual value b'λ (λ >= 0 with A'λ = e to
         the solver's rounding) moved out by ``_BOX_SLACK`` relative, which holds the rounding of
         λ (1e-10 on a residual against sets within 1e4 of the origin); a from-scratch primal LP
-        where the dual is not optimal (unbounded sides, empty sets) or its gap is open. Eight times
-        faster than 2n fresh LPs on a 20-state set (1608 rows)."""
+        where the dual is not optimal (unbounded sides, empty sets) or its gap is open. A warm solve
+        per side instead of a fresh LP (8 ms each on a 20-state set of 1608 rows): the 20-state
+        maximal PI set went from 9.6 to 8.0 s."""
         h, keep = self._h, ~self._dropped
         h.changeRowsBounds(self.n, self._rows, e, e)
         h.run()
