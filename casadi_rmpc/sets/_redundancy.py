@@ -28,8 +28,9 @@ RAYS_PER_ROW = 4
 def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float, witnesses: np.ndarray | None = None) -> np.ndarray:
     """Indices (ascending) of rows not implied by the others, for unit-norm rows of a non-empty set.
     ``witnesses``: points outside the set (rows of NaN are ignored); a ray from the centre towards
-    each is shot as well (constraint generation passes the LP maximizers each added row cut off:
-    on a 20-state tube set they certify all 3664 facets without an LP)."""
+    each is shot as well, then from interior points near each undecided row (constraint generation
+    passes the LP maximizers each added row cut off: on a 20-state tube set of 3664 facets the
+    removal went from 43.7 to 6.6 s)."""
     m, n = A.shape
     if m == 0:
         return np.zeros(0, int)
@@ -87,16 +88,24 @@ def _facets_hit_by_rays(A: np.ndarray, b: np.ndarray, centre: np.ndarray, alive:
                   + ([] if targets is None else [targets]))
     hit = np.zeros(len(b), bool)
     for chunk in np.array_split(D, max(1, len(D) // 2000)):
-        rate = chunk @ Aa.T  # (rays, rows)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(rate > 1e-12, slack / rate, np.inf)
-        if t.shape[1] < 2:
-            hit[idx[np.isfinite(t[:, 0])]] = True
-            continue
-        two = np.partition(t, 1, axis=1)[:, :2]
-        clear = np.isfinite(two[:, 0]) & (two[:, 1] > two[:, 0] * (1 + 1e-7) + 1e-12)
-        hit[idx[np.argmin(t[clear], axis=1)]] = True
+        hit[idx[_clear_exits(_exit_times(slack, chunk @ Aa.T))]] = True
     return hit
+
+
+def _exit_times(slack: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """t at which each ray (a row of ``rate``: its direction against every row) reaches each row,
+    inf where it moves away from the row; ``slack``: b - A x at the rays' origin(s)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(rate > 1e-12, slack / rate, np.inf)
+
+
+def _clear_exits(t: np.ndarray) -> np.ndarray:
+    """The row each ray leaves through first, for the rays whose first exit has no tie."""
+    if t.shape[1] < 2:
+        return np.zeros(int(np.isfinite(t[:, 0]).sum()), int)
+    two = np.partition(t, 1, axis=1)[:, :2]
+    clear = np.isfinite(two[:, 0]) & (two[:, 1] > two[:, 0] * (1 + 1e-7) + 1e-12)
+    return np.argmin(t[clear], axis=1)
 
 
 #: interior points a ray towards an unhit row's witness starts from (``_facets_hit_near_witnesses``)
@@ -113,10 +122,7 @@ def _facets_hit_near_witnesses(A, b, centre, alive, rows, witnesses) -> np.ndarr
     Aa, ba = A[idx], b[idx]
     W = witnesses[np.all(np.isfinite(witnesses), axis=1)]
     D = W - centre
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rate = D @ Aa.T
-        t = np.where(rate > 1e-12, (ba - Aa @ centre) / rate, np.inf)
-    t_exit = t.min(axis=1)
+    t_exit = _exit_times(ba - Aa @ centre, D @ Aa.T).min(axis=1)
     ok = np.isfinite(t_exit)
     Q = centre + 0.999 * t_exit[ok, None] * D[ok]  # interior points near the boundary
     hit = np.zeros(len(b), bool)
@@ -127,15 +133,7 @@ def _facets_hit_near_witnesses(A, b, centre, alive, rows, witnesses) -> np.ndarr
             continue
         slack = b[i] - Q @ A[i]
         near = Q[np.argsort(np.where(slack > 0, slack, np.inf))[:NEAR_POINTS]]
-        d = witnesses[i] - near
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = d @ Aa.T
-            tt = np.where(r > 1e-12, (ba - near @ Aa.T) / r, np.inf)
-        if tt.shape[1] < 2:
-            continue
-        two = np.partition(tt, 1, axis=1)[:, :2]
-        clear = np.isfinite(two[:, 0]) & (two[:, 1] > two[:, 0] * (1 + 1e-7) + 1e-12)
-        hit[idx[np.argmin(tt[clear], axis=1)]] = True
+        hit[idx[_clear_exits(_exit_times(ba - near @ Aa.T, (witnesses[i] - near) @ Aa.T))]] = True
     return hit
 
 
