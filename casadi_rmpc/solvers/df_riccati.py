@@ -1,0 +1,308 @@
+"""Disturbance feedback (2.29) on a box W by Riccati recursions: the structured solver for a
+user's plant, where the dual QP of Example 2.2 has 10^3-10^4 variables.
+
+Problem (2.29) with the policy (2.27)-(2.28) is, in the responses Φ_{k,j} of x_k to w_j
+(Φ_{j+1,j} = I, Φ_{k+1,j} = A Φ_{k,j} + B M_{k,j}) and the nominal plan (x̄, ū):
+
+    min  J(x̄, ū) + ε Σ ||M_{k,j}||²   s.t.  H x̄_k + τ_k(Φ) <= h  for every row of X, U, X_N,
+
+with τ_k(Φ) = Σ_{j<k} (H Φ_{k,j} c + |H Φ_{k,j}| r) the exact worst case over the box
+W = {c - r <= w <= c + r} (its support function, the ℓ1 form of ``_duality.RobustRows``). For a
+fixed Φ this is the shrinking tube's QP (2.20) with τ as its offsets, so F(Φ) = V(τ(Φ)) + ε||M||²
+is convex in Φ. The solver descends on F, as Fast SLS does for an ellipsoidal W (Leeman, Köhler,
+Messerer, Lahr, Diehl, Zeilinger 2024), alternating
+
+1. the nominal QP at the current tightening (declared once, compiled or interpreted): its value
+   F, and the multipliers μ of the tightened rows from its KKT conditions on the active rows;
+2. the Lagrangian's Φ-part, min_Φ Σ μ τ(Φ) + ε||M||², with a proximal term ρ/2 ||Φ - Φ_t||²,
+   which splits into one LQ problem per column (j, m) of the responses (an n_x-state system
+   started at e_m at stage j + 1); each |a| is majorized by a²/(2|a_t|) + |a_t|/2 at the current
+   iterate (one reweighted Riccati recursion per column, all columns in one batch);
+3. a line search on F along the segment to that point (F is convex, τ convex in Φ); ρ shrinks
+   after a full step and grows after a short one (a trust region: the multipliers weigh only the
+   rows active now, and a long step makes others infeasible).
+
+A fixed point satisfies the KKT conditions of (2.29), hence is its optimum. Every iterate is
+**robustly feasible**: its nominal QP is solved with the exact tightening of its own Φ, so its
+policy keeps x in X and u in U for every w ∈ W^N. The first iterate is u = K x (the shrinking
+tube, 2.20) or the previous solution shifted with K at the end (DF's recursive-feasibility
+candidate), so the solver is feasible wherever the shrinking tube is and after every feasible
+step; from a state where neither start is feasible it answers infeasible although (2.29) may not
+be (``info["feasible_set"]``). The stopping rule (a relative decrease of F below ``tol`` or
+``max_iterations``) bounds the time; the optimality it reached is what the exact QP is measured
+against in the tests and in ``scale_chain_of_masses``. Measured on the chain of masses (N = 10,
+compiled nominal QP): 2-40 ms per solve at n_x = 4 and 8-60 ms at n_x = 12, against 50-1200 ms
+and 1.8-2.4 s for the exact QP (OSQP, PIQP); F within 1e-4 relative of the exact QP's on most
+states, 1.8 % above it on the worst of those tried (the descent is first order on a nonsmooth F).
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .._validate import as_positive_int, as_vector
+from ..errors import InvalidArgumentError
+from .solution import Solution, Status
+
+__all__ = ["RiccatiDFSolver"]
+
+#: the smallest |a| the majorizer divides by (an entry that is zero stays near zero)
+_MAJORIZER_FLOOR = 1e-9
+
+
+class RiccatiDFSolver:
+    """``solve(x)`` -> Solution of (2.29) for the system, K, box W, X, U, X_N and weights of
+    ``disturbance_feedback_mpc`` (see the module docstring). ``nominal_solver(declaration)``
+    builds the solver of the nominal QP (default: the interpreted DAQP; ``codegen.compile_solver``
+    for the compiled one). ``plan``: ``v`` (the nominal inputs ū_k, as DF's), ``M`` (as DF's
+    output: M_{k,j} for 1 <= k < N, j < k, each column-major), ``x`` (x̄)."""
+
+    def __init__(self, system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None, regularization: float = 1e-4,
+                 nominal_solver=None, max_iterations: int = 30, tol: float = 1e-6, rho: float = 1.0, verify_terminal_set: bool = True):
+        from ..formulations import shrinking_tube_mpc
+        from ..formulations._common import check_gain, check_lti, check_set, check_weights, terminal_set_for
+        from ..formulations._duality import box_row_indices
+
+        system = check_lti(system)
+        N, Q, R, P = check_weights(system, N, Q, R, P)
+        K = check_gain(system, K)
+        W = check_set(W, "W", system.nx)
+        if box_row_indices(W) is None:
+            raise InvalidArgumentError("RiccatiDFSolver needs a box W (rows ±e_i): its tightening is the ℓ1 form; "
+                                       "use disturbance_feedback_mpc with QPSolver for a general polytope")
+        X, U = check_set(X, "X", system.nx), check_set(U, "U", system.nu)
+        XN, terminal_info = terminal_set_for(system, K, W, X, U, terminal_set, verify=verify_terminal_set,
+                                             where="RiccatiDFSolver")
+        if not regularization > 0:
+            raise InvalidArgumentError(f"regularization must be positive (it makes each column's LQ problem "
+                                       f"strictly convex); got {regularization!r}")
+        self.max_iterations = as_positive_int(max_iterations, "max_iterations")
+        self.tol = float(tol)
+        self.rho = float(rho)
+        self.A, self.B, self.K, self.N, self.eps = system.A, system.B, np.asarray(K, float), N, float(regularization)
+        self.nx, self.nu = system.nx, system.nu
+        up, lo = box_row_indices(W)
+        hi, low = W.b[up], -W.b[lo]
+        self.c, self.r = (hi + low) / 2, (hi - low) / 2
+        self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN = X.A, X.b, U.A, U.b, XN.A, XN.b
+        self.declaration = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN,
+                                              verify_terminal_set=False)
+        d = self.declaration
+        if nominal_solver is None:
+            from .qp import QPSolver
+
+            nominal_solver = lambda decl: QPSolver(decl, "daqp")  # noqa: E731
+        self.nominal = nominal_solver(d)
+        # the multipliers come from the nominal answer's KKT conditions, so that any nominal solver
+        # serves (the compiled warm DAQP returns no duals): ∇f + Σ_active μ_i ∇g_i = 0, μ >= 0
+        self._kkt_data = ca.Function("nominal_kkt", [d.z, d.p], [d.g, ca.gradient(d.f, d.z), ca.jacobian(d.g, d.z)])
+        jac = ca.Function("offset_jacobian", [d.z, d.p], [ca.jacobian(d.g, d.p)])
+        J = np.asarray(jac(np.zeros(d.n_z), np.zeros(d.p.shape[0])))
+        self._offset_maps = {name: -J[:, d.parameters[name][0]] for name in
+                             ("state_offsets", "input_offsets", "terminal_offsets")}
+        self._warm = None  # (Phi, Mu) of the last feasible solve
+        self.info = {"formulation": "disturbance feedback MPC (2.29) on a box W, by Riccati descent "
+                                    "(casadi_rmpc.solvers.df_riccati)",
+                     "terminal_set": terminal_info, "regularization": self.eps,
+                     "feasible_set": "that of the shrinking tube (2.20) or the shifted previous solution; "
+                                     "(2.29)'s own may be larger", "columns": N * self.nx}
+
+    # ---- the responses and their tightening ---------------------------------------------------
+    def _gain_responses(self):
+        """Φ, M of u = K x: Φ_{k,j} = (A + BK)^{k-1-j}, M_{k,j} = K Φ_{k,j} (the shrinking tube)."""
+        N, nx, nu = self.N, self.nx, self.nu
+        Phi, Mu = np.zeros((N + 1, N, nx, nx)), np.zeros((N, N, nu, nx))
+        Acl = self.A + self.B @ self.K
+        for j in range(N):
+            P = np.eye(nx)
+            for k in range(j + 1, N + 1):
+                Phi[k, j] = P
+                if k < N:
+                    Mu[k, j] = self.K @ P
+                P = Acl @ P
+        return Phi, Mu
+
+    def _shifted(self, Phi, Mu):
+        """The previous solution one step on: Φ'_{k,j} = Φ_{k+1,j+1}, M'_{k,j} = M_{k+1,j+1}, and
+        M'_{N-1,j} = K Φ'_{N-1,j} at the end (the terminal controller of DF's recursive feasibility)."""
+        N = self.N
+        P2, M2 = np.zeros_like(Phi), np.zeros_like(Mu)
+        P2[1:N, :N - 1] = Phi[2:, 1:]
+        M2[1:N - 1, :N - 1] = Mu[2:, 1:]
+        for j in range(N - 1):
+            M2[N - 1, j] = self.K @ P2[N - 1, j]
+        P2[N, :N - 1] = np.einsum("ab,jbc->jac", self.A + self.B @ self.K, P2[N - 1, :N - 1])
+        for k in range(1, N + 1):
+            P2[k, k - 1] = np.eye(self.nx)
+        return P2, M2
+
+    def _offsets(self, Phi, Mu):
+        """h - τ for the state, input and terminal rows (k = 0 untightened)."""
+        N = self.N
+        mask = np.tril(np.ones((N, N)), -1)[:, :, None]  # j < k
+        Gx = np.einsum("ia,kjab->kjib", self.Hx, Phi[:N])
+        tx = ((Gx @ self.c + np.abs(Gx) @ self.r) * mask).sum(axis=1)
+        Gu = np.einsum("ia,kjab->kjib", self.Hu, Mu)
+        tu = ((Gu @ self.c + np.abs(Gu) @ self.r) * mask).sum(axis=1)
+        GN = np.einsum("ia,jab->jib", self.HN, Phi[N])
+        tN = (GN @ self.c + np.abs(GN) @ self.r).sum(axis=0)
+        return {"state_offsets": (self.hx - tx).ravel(), "input_offsets": (self.hu - tu).ravel(),
+                "terminal_offsets": self.hN - tN}
+
+    def _value(self, x, Phi, Mu):
+        """(nominal Solution, F, its parameter vector) at (Φ, M); F = inf where the nominal QP is not solved."""
+        offsets = self._offsets(Phi, Mu)
+        sol = self.nominal.solve(x, **offsets)
+        F = sol.objective + self.eps * float(np.sum(Mu * Mu)) if sol.status is Status.OPTIMAL else np.inf
+        return sol, F, (x, offsets)
+
+    def _multipliers(self, sol, p):
+        """λ_g on the rows active at the nominal answer (within 1e-7 of a bound, relative to the
+        bound's scale: >= 0 at an upper bound, <= 0 at a lower one, free on an equality), by bounded
+        least squares on ∇f + J_A' λ_A = 0; zero elsewhere."""
+        from scipy.optimize import lsq_linear
+
+        d = self.declaration
+        g, grad, Jg = (np.asarray(v) for v in self._kkt_data(sol.z, d.pack(p[0], **p[1])))
+        g, grad = g.ravel(), grad.ravel()
+        upper = np.isfinite(d.ubg) & ((d.ubg - g) <= 1e-7 * (1.0 + np.abs(d.ubg)))
+        lower = np.isfinite(d.lbg) & ((g - d.lbg) <= 1e-7 * (1.0 + np.abs(d.lbg)))
+        active = np.flatnonzero(upper | lower)
+        lam = np.zeros(d.n_g)
+        if active.size:
+            lo = np.where(lower[active], -np.inf, 0.0)
+            hi = np.where(upper[active], np.inf, 0.0)
+            lam[active] = lsq_linear(Jg[active].T, -grad, bounds=(lo, hi), method="bvls").x
+        return lam
+
+    def _columns_step(self, Phi, Mu, sol, p, rho: float):
+        """argmin of the majorized Σ μ τ(Φ) + ε||M||² + ρ/2 ||(Φ, M) - (Φ_t, M_t)||², every column
+        (j, m) in one batch. The proximal term keeps the step where the rows the multipliers do not
+        weigh (inactive at Φ_t) stay feasible; ρ is the descent's trust-region knob."""
+        N, nx, nu, A, B = self.N, self.nx, self.nu, self.A, self.B
+        lam = self._multipliers(sol, p)
+        mu = {name: lam @ M for name, M in self._offset_maps.items()}
+        mux = np.maximum(mu["state_offsets"].reshape(N, -1), 0.0)
+        muu = np.maximum(mu["input_offsets"].reshape(N, -1), 0.0)
+        muN = np.maximum(mu["terminal_offsets"], 0.0)
+        r, c = self.r, self.c
+        C = N * nx  # column (j, m) at index j * nx + m
+
+        def weights(H, mus, G):
+            """Σ_i μ_i r_m / |a_i| H_i' H_i per column, and the linear term Σ_i μ_i c_m H_i."""
+            act = mus > 0
+            if not act.any():
+                return np.zeros((C, H.shape[1], H.shape[1])), np.zeros((C, H.shape[1]))
+            Ha, ma = H[act], mus[act]
+            a = np.einsum("ia,jam->jmi", Ha, G).reshape(C, -1)  # (column, active row)
+            w = ma[None, :] * np.tile(r, N)[:, None] / np.maximum(np.abs(a), _MAJORIZER_FLOOR)
+            lin = np.tile(c, N)[:, None] * (Ha.T @ ma)[None, :]
+            return np.einsum("ia,ci,ib->cab", Ha, w, Ha), lin
+
+        def cols(G):  # (N, d, nx) blocks [j][:, m] -> (C, d) columns
+            return np.swapaxes(G, 1, 2).reshape(C, -1)
+
+        S, s = weights(self.HN, muN, Phi[N])
+        S, s = S + rho * np.eye(nx), s - rho * cols(Phi[N])
+        gains = [None] * N
+        for k in range(N - 1, 0, -1):
+            Qk, qk = weights(self.Hx, mux[k], Phi[k])
+            Rk, rk = weights(self.Hu, muu[k], Mu[k])
+            Qk, qk = Qk + rho * np.eye(nx), qk - rho * cols(Phi[k])
+            Rk, rk = Rk + (2 * self.eps + rho) * np.eye(nu), rk - rho * cols(Mu[k])
+            SB = S @ B
+            Ruu = Rk + np.einsum("ba,cbd->cad", B, SB)
+            Kk = -np.linalg.solve(Ruu, np.einsum("cba,bd->cad", SB, A))
+            kk = -np.linalg.solve(Ruu, (np.einsum("ba,cb->ca", B, s) + rk)[..., None])[..., 0]
+            gains[k] = (Kk, kk)
+            s = qk + np.einsum("ba,cb->ca", A, np.einsum("cab,cb->ca", SB, kk) + s)
+            S = Qk + np.einsum("ba,cbd->cad", A, S @ A) + np.einsum("ba,cbd->cad", A, SB @ Kk)
+            S = (S + np.swapaxes(S, 1, 2)) / 2
+        Phi2, Mu2 = np.zeros_like(Phi), np.zeros_like(Mu)
+        phi = np.zeros((C, nx))
+        start = np.repeat(np.arange(N), nx) + 1  # column (j, m) starts at stage j + 1
+        e = np.tile(np.eye(nx), (N, 1))
+        for k in range(1, N + 1):
+            phi = np.where((start == k)[:, None], e, phi)
+            live = start <= k
+            Phi2[k] = _as_blocks(np.where(live[:, None], phi, 0.0), N, nx)
+            if k < N:
+                Kk, kk = gains[k]
+                psi = np.where(live[:, None], np.einsum("cab,cb->ca", Kk, phi) + kk, 0.0)
+                Mu2[k] = _as_blocks(psi, N, nx)
+                phi = phi @ A.T + psi @ B.T
+        return Phi2, Mu2
+
+    # ---- the descent ----------------------------------------------------------------------------
+    def solve(self, x, **params) -> Solution:
+        if params:
+            raise InvalidArgumentError(f"RiccatiDFSolver takes only the state; got {sorted(params)}")
+        t0 = time.perf_counter()
+        x = as_vector(x, "x", self.nx)
+        starts = ([self._shifted(*self._warm)] if self._warm is not None else []) + [self._gain_responses()]
+        for Phi, Mu in starts:
+            sol, F, p = self._value(x, Phi, Mu)
+            if np.isfinite(F):
+                break
+        if not np.isfinite(F):
+            self._warm = None
+            return self._answer(x, sol, None, None, F, 0, t0)
+        it, rho = 0, self.rho
+        for it in range(1, self.max_iterations + 1):
+            P1, M1 = self._columns_step(Phi, Mu, sol, p, rho)
+            alpha, accepted = 1.0, False
+            while alpha >= 1.0 / 64:
+                Pa, Ma = Phi + alpha * (P1 - Phi), Mu + alpha * (M1 - Mu)
+                sa, Fa, pa = self._value(x, Pa, Ma)
+                if Fa < F:
+                    accepted = True
+                    break
+                alpha /= 2
+            rho = rho / 4 if alpha == 1.0 else rho * 8
+            if not accepted:
+                if rho > 1e6:
+                    break
+                continue
+            decrease = F - Fa
+            Phi, Mu, sol, F, p = Pa, Ma, sa, Fa, pa
+            if decrease <= self.tol * max(abs(F), 1.0):
+                break
+        self._warm = (Phi, Mu)
+        return self._answer(x, sol, Phi, Mu, F, it, t0)
+
+    def reset(self) -> None:
+        """Forget the previous solution (the next solve starts from u = K x)."""
+        self._warm = None
+
+    def _answer(self, x, sol, Phi, Mu, F, iterations, t0) -> Solution:
+        elapsed = time.perf_counter() - t0
+        if Phi is None:
+            return Solution._of(sol.status, np.full(self.nu, np.nan), sol.z, float("inf"), sol.primal_residual,
+                                elapsed, sol.solver_status, "riccati-df", iterations)
+        N = self.N
+        Ms = np.concatenate([Mu[k, j].T.ravel() for k in range(1, N) for j in range(k)]) if N > 1 else np.zeros(0)
+        plan = sol.plan
+
+        def plan_fn():
+            return {"u0": np.asarray(plan["u0"]), "v": self._nominal_inputs(x, plan["v"]), "M": Ms,
+                    "Phi": Phi, "Mu": Mu}
+
+        return Solution._of(Status.OPTIMAL, np.asarray(sol.u, float), sol.z, float(F), sol.primal_residual, elapsed,
+                            sol.solver_status, "riccati-df", iterations, sol.lam_g, sol.lam_z, plan_fn=plan_fn)
+
+    def _nominal_inputs(self, x, v):
+        """ū_k = K x̄_k + v_k along the nominal prediction from x (DF's v)."""
+        v = np.asarray(v, float).reshape(self.N, self.nu)
+        out = np.zeros_like(v)
+        for k in range(self.N):
+            out[k] = self.K @ x + v[k]
+            x = self.A @ x + self.B @ out[k]
+        return out.ravel()
+
+
+def _as_blocks(cols, N: int, nx: int):
+    """(N nx, d) rows of columns (j, m) -> (N, d, nx) blocks [j][:, m]."""
+    return np.swapaxes(cols.reshape(N, nx, -1), 1, 2)
