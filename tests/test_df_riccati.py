@@ -1,0 +1,153 @@
+"""Disturbance feedback (2.29) by Riccati descent (``solvers.df_riccati``) on a user's plant: every
+answer robustly feasible (checked by LPs over W^N, not by the solver's own tightening), never worse
+than the shrinking tube it starts from, near the exact QP's optimum, and safe in closed loop."""
+
+import numpy as np
+import pytest
+
+from casadi_rmpc.errors import InvalidArgumentError, UnstableSystemError
+from casadi_rmpc.formulations import disturbance_feedback_mpc
+from casadi_rmpc.formulations.problems import chain_of_masses_problem
+from casadi_rmpc.plants import LinearPlant
+from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, simulate
+from casadi_rmpc.sets import Polytope, maximal_robust_positive_invariant
+from casadi_rmpc.solvers import QPSolver
+from casadi_rmpc.solvers.df_riccati import RiccatiDFSolver
+
+from independent import lp_support
+
+N = 10
+
+
+@pytest.fixture(scope="module")
+def chain():
+    """The 4-state chain of masses with its maximal RPI set, the structured and the exact solver."""
+    prob = chain_of_masses_problem(2)
+    K, _ = prob.system.lqr(prob.Q, prob.R)
+    XN = maximal_robust_positive_invariant(prob.system, K, X=prob.X, U=prob.U, W=prob.W).set
+    fast = RiccatiDFSolver(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=XN,
+                           verify_terminal_set=False)
+    exact = QPSolver(disturbance_feedback_mpc(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R,
+                                              terminal_set=XN, verify_terminal_set=False))
+    return prob, K, XN, fast, exact
+
+
+def _states(prob, count, scale, seed=3):
+    return np.random.default_rng(seed).uniform(-1, 1, (count, prob.system.nx)) * scale
+
+
+def _responses(A, B, x0, v, Mu):
+    """x_k = x̄_k + Σ_j Φ_{k,j} w_j, u_k = v_k + Σ_j M_{k,j} w_j of the policy (2.27): the nominal
+    states and the disturbance maps, formed here from M alone."""
+    nx = A.shape[0]
+    xbar, Phi = [x0], {}
+    for k in range(N):
+        xbar.append(A @ xbar[-1] + B @ v[k])
+    for j in range(N):
+        P = np.eye(nx)
+        for k in range(j + 1, N + 1):
+            Phi[k, j] = P
+            if k < N:
+                P = A @ P + B @ Mu[k, j]
+    return xbar, Phi
+
+
+def _worst_violation(prob, XN, x0, sol):
+    """max over the robust rows of [max_{w ∈ W^N} row(x_k or u_k) - h], each maximum by a HiGHS LP
+    on W (W^N is a product, so the maximum is a sum of supports of W)."""
+    A, B, W = prob.system.A, prob.system.B, prob.W
+    v = np.asarray(sol.plan["v"]).reshape(N, -1)
+    Mu = sol.plan["Mu"]
+    xbar, Phi = _responses(A, B, x0, v, Mu)
+    worst = -np.inf
+    for k in range(1, N + 1):
+        H, h = (XN.A, XN.b) if k == N else (prob.X.A, prob.X.b)
+        for i in range(H.shape[0]):
+            total = H[i] @ xbar[k] + sum(lp_support(W.A, W.b, Phi[k, j].T @ H[i]) for j in range(k))
+            worst = max(worst, total - h[i])
+        if k < N:
+            for i in range(prob.U.A.shape[0]):
+                g = prob.U.A[i]
+                total = g @ v[k] + sum(lp_support(W.A, W.b, Mu[k, j].T @ g) for j in range(k))
+                worst = max(worst, total - prob.U.b[i])
+    return worst
+
+
+def test_every_answer_is_robustly_feasible_by_independent_lps(chain):
+    prob, K, XN, fast, _ = chain
+    solved = 0
+    for x0 in _states(prob, 6, 2.5):
+        fast.reset()
+        sol = fast.solve(x0)
+        if not sol.success:
+            continue
+        solved += 1
+        assert _worst_violation(prob, XN, x0, sol) <= 1e-7
+        assert np.allclose(sol.u, sol.plan["v"][:prob.system.nu])
+    assert solved >= 3
+
+
+def test_never_worse_than_the_shrinking_tube_and_near_the_exact_optimum(chain):
+    """F starts at the shrinking tube's value (u = K x) and only decreases; against the exact QP's
+    policy, evaluated by the same F (its nominal QP re-solved at that policy's tightening)."""
+    prob, K, XN, fast, exact = chain
+    A, B = prob.system.A, prob.system.B
+    gaps = []
+    for x0 in _states(prob, 8, 2.5, seed=1):
+        ref = exact.solve(x0)
+        fast.reset()
+        sol = fast.solve(x0)
+        assert sol.success == ref.success  # these states: feasible for both or neither
+        if not ref.success:
+            continue
+        _, F_tube, _ = fast._value(x0, *fast._gain_responses())
+        assert sol.objective <= F_tube + 1e-9
+        M = np.asarray(ref.plan["M"]).ravel()
+        Mu = np.zeros((N, N, 1, prob.system.nx))
+        i = 0
+        for k in range(1, N):
+            for j in range(k):
+                Mu[k, j] = M[i:i + prob.system.nx].reshape(prob.system.nx, 1).T
+                i += prob.system.nx
+        _, Phi = _responses(A, B, x0, np.zeros((N, 1)), Mu)
+        Phis = np.zeros((N + 1, N, prob.system.nx, prob.system.nx))
+        for (k, j), P in Phi.items():
+            Phis[k, j] = P
+        _, F_exact, _ = fast._value(x0, Phis, Mu)
+        gaps.append((sol.objective - F_exact) / F_exact)
+    gaps = np.array(gaps)
+    assert len(gaps) >= 4
+    # the exact QP also carries ε||λ||² on its dual auxiliaries, so it can sit a little above F's optimum
+    assert gaps.min() >= -1e-4
+    # measured: 1e-5 - 1e-4 on most states, 1.8 % on the worst (first order on a nonsmooth F)
+    assert np.median(gaps) <= 1e-3 and gaps.max() <= 5e-2, gaps
+
+
+def test_closed_loop_under_vertex_disturbances_is_safe_and_feasible(chain):
+    prob, K, XN, fast, _ = chain
+    fast.reset()
+    ctrl = MPCController(fast, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
+    x0 = np.array([1.5, -1.0, 0.5, 0.8])
+    res = simulate(ctrl, LinearPlant(prob.system, prob.W, "vertex", seed=7), x0, 60)
+    viol = res.violations(prob.X, prob.U)
+    assert viol["state"] == 0 and viol["input"] == 0
+    assert all(s.solution is not None and s.solution.success for s in res.steps)  # recursive feasibility
+    assert not res.faults
+
+
+def test_bad_input_is_refused_with_the_way_out(chain):
+    prob, K, XN, _, _ = chain
+    nx = prob.system.nx
+    diamond = Polytope(np.vstack([np.eye(nx), -np.eye(nx), np.ones((1, nx))]), np.r_[0.01 * np.ones(2 * nx), 0.01])
+    with pytest.raises(InvalidArgumentError, match="box W"):
+        RiccatiDFSolver(prob.system, K, diamond, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=XN,
+                        verify_terminal_set=False)
+    with pytest.raises(UnstableSystemError):
+        RiccatiDFSolver(prob.system, np.zeros((1, nx)) + 5.0, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R,
+                        terminal_set=XN, verify_terminal_set=False)
+    with pytest.raises(InvalidArgumentError, match="regularization"):
+        RiccatiDFSolver(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=XN,
+                        verify_terminal_set=False, regularization=0.0)
+    fast = chain[3]
+    with pytest.raises(InvalidArgumentError):
+        fast.solve(np.zeros(nx), w_offsets=prob.W.b)
