@@ -4,6 +4,7 @@ than the shrinking tube it starts from, near the exact QP's optimum, and safe in
 
 import numpy as np
 import pytest
+from independent import lp_support
 
 from casadi_rmpc.errors import InvalidArgumentError, UnstableSystemError
 from casadi_rmpc.formulations import disturbance_feedback_mpc
@@ -13,8 +14,6 @@ from casadi_rmpc.runtime import MPCController, ShiftedPlanFallback, simulate
 from casadi_rmpc.sets import Polytope, maximal_robust_positive_invariant
 from casadi_rmpc.solvers import QPSolver
 from casadi_rmpc.solvers.df_riccati import RiccatiDFSolver
-
-from independent import lp_support
 
 N = 10
 
