@@ -25,13 +25,17 @@ from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, SafetyFilterController, ShiftedPlanFallback, simulate
 from casadi_rmpc.sets import maximal_positive_invariant, maximal_robust_positive_invariant
 from casadi_rmpc.solvers import QPSolver
+from casadi_rmpc.solvers.df_riccati import RiccatiDFSolver
 
 FORMULATIONS = ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback")
+#: (2.29) by the structured solver (``solvers.df_riccati``) beside the exact QP
+STRUCTURED_DF = "disturbance_feedback_riccati"
 LABELS = {"nominal": "nominal MPC", "shrinking_tube": "shrinking tube (2.20)", "rigid_tube": "rigid tube (2.24)",
-          "disturbance_feedback": "disturbance feedback (2.29)", "safety_filter": "robust safety filter"}
+          "disturbance_feedback": "disturbance feedback (2.29)", "safety_filter": "robust safety filter",
+          STRUCTURED_DF: "disturbance feedback (2.29), Riccati descent"}
 #: the plan each formulation's fallback shifts (ShiftedPlanFallback)
 SHIFT = {"nominal": "open_loop", "shrinking_tube": "tube", "rigid_tube": "tube", "disturbance_feedback": "open_loop",
-         "safety_filter": "tube"}
+         "safety_filter": "tube", STRUCTURED_DF: "open_loop"}
 
 
 @dataclass
@@ -75,7 +79,7 @@ def plant_sets(prob, formulations) -> PlantSets:
 
 #: the sets each formulation's offline time includes
 SET_KEYS = {"nominal": ("mpi",), "shrinking_tube": ("mrpi",), "rigid_tube": ("rigid",),
-            "disturbance_feedback": ("mrpi",), "safety_filter": ()}
+            "disturbance_feedback": ("mrpi",), "safety_filter": (), STRUCTURED_DF: ("mrpi",)}
 
 
 def declare(formulation: str, prob, ps: PlantSets, N: int):
@@ -107,6 +111,19 @@ def solver_for(decl, out_dir):
         solver = QPSolver(decl)
         return solver, f"interpreted {solver.choice['plugin']} (fallback {solver.choice['fallback']}): " \
                        f"{solver.choice['reason']}"
+
+
+def structured_df(prob, ps: PlantSets, N: int, out_dir):
+    """(solver, backend, n_var, n_g, bytes) of (2.29) by ``RiccatiDFSolver`` on the maximal RPI set,
+    its nominal QP compiled (warm DAQP): the unknowns are v and M as in the QP, the rows the nominal
+    QP's, the memory the nominal QP's dense data and the responses Φ, M."""
+    s = prob.system
+    solver = RiccatiDFSolver(s, ps.K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=ps.sets["mrpi"],
+                             verify_terminal_set=False, nominal_solver=lambda d: compile_solver(d, out_dir))
+    d = solver.declaration
+    n_var = N * s.nu + s.nu * s.nx * N * (N - 1) // 2
+    memory = qp_bytes(d, "compiled") + 8 * ((N + 1) * N * s.nx * s.nx + N * N * s.nu * s.nx)
+    return solver, "Riccati descent (solvers.df_riccati), nominal QP compiled (warm DAQP)", n_var, int(d.n_g), memory
 
 
 def qp_bytes(decl, backend: str) -> int:

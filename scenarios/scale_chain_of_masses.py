@@ -3,8 +3,9 @@
 A user's plant, not the book's: ``formulations.problems.chain_of_masses_problem`` (springs and light
 dampers between unit masses, the force on the last one, box X, U and W, W scaled so that the mRPI
 set uses 30 % of U along the LQR gain), with the library's defaults everywhere. For each of the
-nominal MPC, the shrinking tube (2.20), the rigid tube (2.24) and disturbance feedback (2.29), at
-each size: the offline time (the plant's sets, computed once per plant and certified by LPs, plus
+nominal MPC, the shrinking tube (2.20), the rigid tube (2.24) and disturbance feedback (2.29), the
+last also by the structured solver ``solvers.df_riccati`` (its nominal QP compiled; its offline
+time includes that compile), at each size: the offline time (the plant's sets, computed once per plant and certified by LPs, plus
 the declaration), the QP's size, the backend the user gets (the compiled real-time DAQP, or the
 interpreted sparse solver above the dense size), its solve time over a closed loop (median, p99),
 the QP data it holds, and the closed loop's violations and infeasible steps; a refusal is a typed
@@ -50,11 +51,17 @@ CLAIMS = (
           "goals/df_solve_us_nx12", "at_most", 2000.0),
     Claim("df_solve_4_states", "n_x = 4, N = 10: disturbance feedback solves in <= 1 ms (median; 12.3 s before)",
           "goals/df_solve_us_nx4", "at_most", 1000.0),
+    Claim("df_riccati_solve_12_states", "n_x = 12, N = 10: disturbance feedback by Riccati descent solves in <= 2 ms "
+          "(median; the exact QP's goal)", "goals/df_riccati_solve_us_nx12", "at_most", 2000.0),
+    Claim("df_riccati_solve_4_states", "n_x = 4, N = 10: disturbance feedback by Riccati descent solves in <= 1 ms "
+          "(median; the exact QP's goal)", "goals/df_riccati_solve_us_nx4", "at_most", 1000.0),
     Claim("offline_20_states", "n_x = 20, N = 10: every formulation that builds does so in <= 60 s",
           "goals/offline_s_nx20", "at_most", 60.0),
     Claim("offline_growth_cubic", "the offline time's fitted exponent in n_x is <= 3 for every formulation",
           "goals/max_offline_exponent", "at_most", 3.0),
 )
+#: every formulation of the ladder: the QPs of Ch. 2 and (2.29) by the structured solver
+LADDER = _scale.FORMULATIONS + (_scale.STRUCTURED_DF,)
 FULL = {"nx": (2, 4, 8, 12, 20), "N": (10, 20, 30), "steps": 200, "df_budget_s": 60.0}
 FAST = {"nx": (2, 4, 8), "N": (10,), "steps": 20, "df_budget_s": 3.0}
 
@@ -68,27 +75,45 @@ def _x0(nx: int) -> np.ndarray:
     return np.concatenate([0.5 * np.ones(nx // 2), np.zeros(nx // 2)])
 
 
-def _case(formulation, prob, ps, N, grid, seed, out, start_scale: float = 1.0) -> dict:
-    nx = prob.system.nx
-    rec = {"formulation": formulation, "nx": nx, "N": N}
+def _built(formulation, prob, ps, N, out):
+    """(record, solver, backend, QP bytes), or (record, None, None, None) where it did not build.
+    The structured DF solver declares its nominal QP and compiles it in one (its declare_s)."""
+    rec = {}
+    if formulation == _scale.STRUCTURED_DF:
+        built, outcome, build_s, msg = _scale.safe_call(lambda: _scale.structured_df(prob, ps, N, out / "codegen"))
+        rec.update(outcome=outcome, declare_s=build_s, compile_s=0.0)
+        if outcome != "ok":
+            return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None}, None, None, None
+        solver, backend, n_var, n_g, memory = built
+        return {**rec, "n_var": n_var, "n_g": n_g}, solver, backend, memory
     decl, outcome, build_s, msg = _scale.safe_call(lambda: _scale.declare(formulation, prob, ps, N))
-    sets_s = sum(ps.seconds[k] for k in _scale.SET_KEYS[formulation])
-    rec.update(outcome=outcome, offline_s=sets_s + build_s, sets_s=sets_s, declare_s=build_s)
+    rec.update(outcome=outcome, declare_s=build_s)
     if outcome != "ok":
-        return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None,
-                "solve_us": None, "backend": None}
+        return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None}, None, None, None
     rec.update(n_var=int(decl.n_z), n_g=int(decl.n_g))
     (solver, backend), outcome, compile_s, msg = _scale.safe_call(lambda: _scale.solver_for(decl, out / "codegen"))
+    rec.update(compile_s=compile_s)
     if outcome != "ok":
-        return {**rec, "outcome": outcome, "refused_s": compile_s, "message": msg, "solve_us": None, "backend": None}
+        return {**rec, "outcome": outcome, "refused_s": compile_s, "message": msg}, None, None, None
+    return rec, solver, backend, _scale.qp_bytes(decl, backend)
+
+
+def _case(formulation, prob, ps, N, grid, seed, out, start_scale: float = 1.0) -> dict:
+    nx = prob.system.nx
+    built, solver, backend, memory = _built(formulation, prob, ps, N, out)
+    sets_s = sum(ps.seconds[k] for k in _scale.SET_KEYS[formulation])
+    rec = {"formulation": formulation, "nx": nx, "N": N, **built, "sets_s": sets_s,
+           "offline_s": sets_s + built["declare_s"]}
+    if solver is None:
+        return {**rec, "solve_us": None, "backend": None}
     x0, scale, first_s = _scale.feasible_start(solver.solve, start_scale * _x0(nx))
     scale *= start_scale
     T = grid["steps"]
-    if formulation == "disturbance_feedback" and np.isfinite(first_s):
+    if formulation.startswith("disturbance_feedback") and np.isfinite(first_s):
         T = int(max(3, min(T, grid["df_budget_s"] / max(first_s, 1e-9))))
     loop = _scale.run(formulation, solver, prob, ps.K, x0, T, "uniform", stream(seed, "chain", nx, N).integers(2 ** 31))
     times = loop.pop("solve_times_s")
-    return {**rec, "backend": backend, "compile_s": compile_s, "qp_bytes": _scale.qp_bytes(decl, backend),
+    return {**rec, "backend": backend, "qp_bytes": memory,
             "x0_scale": scale, "solve_us": stats_us(times) if times else None, "closed_loop": loop}
 
 
@@ -117,10 +142,12 @@ def _goals(cases) -> dict:
 
     tubes = ("shrinking_tube", "rigid_tube")
     at20 = [c["offline_s"] for c in cases if c["nx"] == 20 and c["N"] == 10 and c["outcome"] == "ok"]
-    exps = [e for f in _scale.FORMULATIONS if (e := _exponent(cases, f, "offline_s")) is not None]
+    exps = [e for f in LADDER if (e := _exponent(cases, f, "offline_s")) is not None]
     return {"tubes_offline_s_nx12": pick(12, tubes, "offline_s"), "tubes_solve_us_nx12": pick(12, tubes, "solve_us"),
             "df_solve_us_nx12": pick(12, ("disturbance_feedback",), "solve_us"),
             "df_solve_us_nx4": pick(4, ("disturbance_feedback",), "solve_us"),
+            "df_riccati_solve_us_nx12": pick(12, (_scale.STRUCTURED_DF,), "solve_us"),
+            "df_riccati_solve_us_nx4": pick(4, (_scale.STRUCTURED_DF,), "solve_us"),
             "offline_s_nx20": max(at20) if at20 else None, "max_offline_exponent": max(exps) if exps else None}
 
 
@@ -128,7 +155,7 @@ def _figure(cases, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    for f in _scale.FORMULATIONS:
+    for f in LADDER:
         for N, style in zip((10, 20, 30), ("-o", "--s", ":^")):
             ok = sorted((c for c in cases if c["formulation"] == f and c["N"] == N and c["outcome"] == "ok"),
                         key=lambda c: c["nx"])
@@ -157,15 +184,15 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     for nx in grid["nx"]:
         prob = chain_of_masses_problem(nx // 2)
         t = time.perf_counter()
-        ps = _scale.plant_sets(prob, _scale.FORMULATIONS)
+        ps = _scale.plant_sets(prob, LADDER)
         _log(f"n_x = {nx}: sets in {time.perf_counter() - t:.1f} s ({ps.info})")
         design[str(nx)] = {"sets_s": ps.seconds, "certified": ps.certified, **ps.info, "w": float(prob.W.b[0])}
         for N in grid["N"]:
             scale = 1.0
-            for f in _scale.FORMULATIONS:
+            for f in LADDER:
                 # disturbance feedback starts where the shrinking tube (same terminal set, a smaller
                 # ROA) was feasible: a sparse solver's infeasible probe costs as much as many solves
-                c = _case(f, prob, ps, N, grid, seed, out, scale if f == "disturbance_feedback" else 1.0)
+                c = _case(f, prob, ps, N, grid, seed, out, scale if f.startswith("disturbance_feedback") else 1.0)
                 if f == "shrinking_tube" and c.get("x0_scale"):
                     scale = c["x0_scale"]
                 cases.append(c)
@@ -177,7 +204,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     return {
         "cases": cases,
         "exponents": {f: {"offline": _exponent(cases, f, "offline_s"), "online": _exponent(cases, f, "solve_us")}
-                      for f in _scale.FORMULATIONS},
+                      for f in LADDER},
         "design": design,
         "goals": _goals(cases),
         "untyped_errors": sum(c["outcome"] == "error" for c in cases),

@@ -191,35 +191,42 @@ class RiccatiDFSolver:
         r, c = self.r, self.c
         C = N * nx  # column (j, m) at index j * nx + m
 
-        def weights(H, mus, G):
-            """Σ_i μ_i r_m / |a_i| H_i' H_i per column, and the linear term Σ_i μ_i c_m H_i."""
+        rN, cN = np.tile(r, N)[:, None], np.tile(c, N)[:, None]
+
+        def weights(H, mus, G, prox):
+            """Σ_i μ_i r_m / |a_i| H_i' H_i + prox I per column, and the linear term Σ_i μ_i c_m H_i."""
             act = mus > 0
             if not act.any():
-                return np.zeros((C, H.shape[1], H.shape[1])), np.zeros((C, H.shape[1]))
+                return prox, 0.0
             Ha, ma = H[act], mus[act]
             a = np.einsum("ia,jam->jmi", Ha, G).reshape(C, -1)  # (column, active row)
-            w = ma[None, :] * np.tile(r, N)[:, None] / np.maximum(np.abs(a), _MAJORIZER_FLOOR)
-            lin = np.tile(c, N)[:, None] * (Ha.T @ ma)[None, :]
-            return np.einsum("ia,ci,ib->cab", Ha, w, Ha), lin
+            w = ma[None, :] * rN / np.maximum(np.abs(a), _MAJORIZER_FLOOR)
+            return np.einsum("ia,ci,ib->cab", Ha, w, Ha) + prox, cN * (Ha.T @ ma)[None, :]
 
         def cols(G):  # (N, d, nx) blocks [j][:, m] -> (C, d) columns
             return np.swapaxes(G, 1, 2).reshape(C, -1)
 
-        S, s = weights(self.HN, muN, Phi[N])
-        S, s = S + rho * np.eye(nx), s - rho * cols(Phi[N])
+        Qprox, Rprox = rho * np.eye(nx), (2 * self.eps + rho) * np.eye(nu)
+        S, s = weights(self.HN, muN, Phi[N], Qprox)
+        S, s = np.broadcast_to(S, (C, nx, nx)), s - rho * cols(Phi[N])
         gains = [None] * N
+        AT, BT = A.T, B.T
         for k in range(N - 1, 0, -1):
-            Qk, qk = weights(self.Hx, mux[k], Phi[k])
-            Rk, rk = weights(self.Hu, muu[k], Mu[k])
-            Qk, qk = Qk + rho * np.eye(nx), qk - rho * cols(Phi[k])
-            Rk, rk = Rk + (2 * self.eps + rho) * np.eye(nu), rk - rho * cols(Mu[k])
+            Qk, qk = weights(self.Hx, mux[k], Phi[k], Qprox)
+            Rk, rk = weights(self.Hu, muu[k], Mu[k], Rprox)
+            qk, rk = qk - rho * cols(Phi[k]), rk - rho * cols(Mu[k])
             SB = S @ B
-            Ruu = Rk + np.einsum("ba,cbd->cad", B, SB)
-            Kk = -np.linalg.solve(Ruu, np.einsum("cba,bd->cad", SB, A))
-            kk = -np.linalg.solve(Ruu, (np.einsum("ba,cb->ca", B, s) + rk)[..., None])[..., 0]
+            Ruu = Rk + BT @ SB
+            rhs = np.swapaxes(SB, 1, 2) @ A
+            lin = s @ B + rk
+            if nu == 1:  # the common single-input case: a division, not a batch of 1x1 solves
+                Kk, kk = -rhs / Ruu, -lin / Ruu[:, 0]
+            else:
+                Kk = -np.linalg.solve(Ruu, rhs)
+                kk = -np.linalg.solve(Ruu, lin[..., None])[..., 0]
             gains[k] = (Kk, kk)
-            s = qk + np.einsum("ba,cb->ca", A, np.einsum("cab,cb->ca", SB, kk) + s)
-            S = Qk + np.einsum("ba,cbd->cad", A, S @ A) + np.einsum("ba,cbd->cad", A, SB @ Kk)
+            s = qk + (np.einsum("cab,cb->ca", SB, kk) + s) @ A
+            S = Qk + AT @ (S @ A + SB @ Kk)
             S = (S + np.swapaxes(S, 1, 2)) / 2
         Phi2, Mu2 = np.zeros_like(Phi), np.zeros_like(Mu)
         phi = np.zeros((C, nx))
