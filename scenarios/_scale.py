@@ -113,6 +113,31 @@ def solver_for(decl, out_dir):
                        f"{solver.choice['reason']}"
 
 
+def build(formulation: str, prob, ps: PlantSets, N: int, out_dir):
+    """(record, solver, backend, bytes held) of one formulation the way a user gets it, or (record,
+    None, None, None) where it did not build; the record has ``outcome``, ``declare_s``,
+    ``compile_s``, ``n_var``, ``n_g`` (and ``refused_s``, ``message``). The structured DF solver
+    declares its nominal QP and compiles it in one (its declare_s)."""
+    rec = {}
+    if formulation == STRUCTURED_DF:
+        built, outcome, build_s, msg = safe_call(lambda: structured_df(prob, ps, N, out_dir))
+        rec.update(outcome=outcome, declare_s=build_s, compile_s=0.0)
+        if outcome != "ok":
+            return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None}, None, None, None
+        solver, backend, n_var, n_g, memory = built
+        return {**rec, "n_var": n_var, "n_g": n_g}, solver, backend, memory
+    decl, outcome, build_s, msg = safe_call(lambda: declare(formulation, prob, ps, N))
+    rec.update(outcome=outcome, declare_s=build_s)
+    if outcome != "ok":
+        return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None}, None, None, None
+    rec.update(n_var=int(decl.n_z), n_g=int(decl.n_g))
+    (solver, backend), outcome, compile_s, msg = safe_call(lambda: solver_for(decl, out_dir))
+    rec.update(compile_s=compile_s)
+    if outcome != "ok":
+        return {**rec, "outcome": outcome, "refused_s": compile_s, "message": msg}, None, None, None
+    return rec, solver, backend, qp_bytes(decl, backend)
+
+
 def structured_df(prob, ps: PlantSets, N: int, out_dir):
     """(solver, backend, n_var, n_g, bytes) of (2.29) by ``RiccatiDFSolver`` on the maximal RPI set,
     its nominal QP compiled (warm DAQP): the unknowns are v and M as in the QP, the rows the nominal

@@ -3,12 +3,14 @@
 ``formulations.problems.quadrotor_hover_problem``: the hover linearization (12 states, 4 inputs,
 dt = 0.1 s), box X and U, Bryson's weights, W = 1 % of the state box on every state, and the
 library's defaults everywhere (LQR K, N = 10, the sets by LPs). The nominal MPC, the shrinking
-tube (2.20), the rigid tube (2.24), disturbance feedback (2.29) and the robust safety filter
+tube (2.20), the rigid tube (2.24), disturbance feedback (2.29) (the exact QP, and by Riccati
+descent) and the robust safety filter
 (around an aggressive LQR that ignores the constraints) run in closed loop from random starts
 (each halved until its QP is feasible) under vertex and uniform disturbances, and every step is
 checked against the untightened X and U (tolerance 1e-9). Full mode: 25 runs of 200 steps per
 sampler (10^4 steps per formulation); disturbance feedback, whose sparse QP takes seconds at this
-size, 1 run of 30 steps per sampler. Fast mode: 2 runs of 20 steps (disturbance feedback: 1 step).
+size, 1 run of 30 steps per sampler; disturbance feedback by the structured solver
+(``solvers.df_riccati``, its nominal QP compiled) as many steps as the tubes. Fast mode: 2 runs of 20 steps (disturbance feedback: 1 step).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from casadi_rmpc.timing import stats_us
 from . import _scale
 
 SUMMARY = "Beyond the text: a 12-state quadrotor at hover, the nominal MPC, tubes, disturbance feedback and the safety filter in closed loop"
-ROBUST = ("shrinking_tube", "rigid_tube", "disturbance_feedback", "safety_filter")
+ROBUST = ("shrinking_tube", "rigid_tube", "disturbance_feedback", _scale.STRUCTURED_DF, "safety_filter")
 FORMULATIONS = ("nominal",) + ROBUST
 CLAIMS = (
     Claim("robust_no_violations", "the robust formulations (tubes, disturbance feedback, safety filter): 0 violations "
@@ -70,12 +72,11 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     starts = rng.uniform(-0.3, 0.3, size=(grid["runs"], 12)) * prob.X.b[:12]
     closed, build, examples = {}, {}, {}
     for f in FORMULATIONS:
-        decl, outcome, declare_s, msg = _scale.safe_call(lambda: _scale.declare(f, prob, ps, 10))
-        if outcome != "ok":
-            closed[f] = {"outcome": outcome, "message": msg}
+        rec, solver, backend, _ = _scale.build(f, prob, ps, 10, out / "codegen")
+        if solver is None:
+            closed[f] = {"outcome": rec["outcome"], "message": rec["message"]}
             continue
-        (solver, backend), _, compile_s, _ = _scale.safe_call(lambda: _scale.solver_for(decl, out / "codegen"))
-        offline = declare_s + sum(ps.seconds[k] for k in _scale.SET_KEYS[f])
+        offline = rec["declare_s"] + sum(ps.seconds[k] for k in _scale.SET_KEYS[f])
         runs, steps = (grid["df_runs"], grid["df_steps"]) if f == "disturbance_feedback" else (grid["runs"], grid["steps"])
         tally = {"steps": 0, "state_violations": 0, "input_violations": 0, "infeasible": 0, "faults": 0,
                  "runs": 0, "start_scales": []}
@@ -93,8 +94,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                     tally[k] += loop[k]
                 tally["runs"] += 1
         closed[f] = {**tally, "outcome": "ok", "sampler": list(SAMPLERS), "solve_us": stats_us(times) if times else None}
-        build[f] = {"offline_s": offline, "declare_s": declare_s, "compile_s": compile_s, "backend": backend,
-                    "n_var": int(decl.n_z), "n_g": int(decl.n_g)}
+        build[f] = {"offline_s": offline, "declare_s": rec["declare_s"], "compile_s": rec["compile_s"],
+                    "backend": backend, "n_var": rec["n_var"], "n_g": rec["n_g"]}
         examples[f] = (solver, starts[0])
         _log(f"{f}: {tally['steps']} steps, {tally['state_violations']} + {tally['input_violations']} violations, "
              f"{tally['infeasible']} infeasible, solve {closed[f]['solve_us']}")
@@ -114,7 +115,9 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         "choices": {"problem": prob.source, "starts": "uniform in 30 % of the state box, halved until feasible",
                     "safety_filter_policy": "LQR with R / 100, unclipped", "N": 10,
                     "disturbance_feedback_steps": "fewer than the others: its sparse QP (about 1.5e4 variables) "
-                                                  "takes seconds per solve at 12 states"},
+                                                  "takes seconds per solve at 12 states",
+                    "disturbance_feedback_riccati": "(2.29) by solvers.df_riccati on the same terminal set, its "
+                                                    "nominal QP compiled; as many steps as the tubes"},
     }
 
 

@@ -75,32 +75,9 @@ def _x0(nx: int) -> np.ndarray:
     return np.concatenate([0.5 * np.ones(nx // 2), np.zeros(nx // 2)])
 
 
-def _built(formulation, prob, ps, N, out):
-    """(record, solver, backend, QP bytes), or (record, None, None, None) where it did not build.
-    The structured DF solver declares its nominal QP and compiles it in one (its declare_s)."""
-    rec = {}
-    if formulation == _scale.STRUCTURED_DF:
-        built, outcome, build_s, msg = _scale.safe_call(lambda: _scale.structured_df(prob, ps, N, out / "codegen"))
-        rec.update(outcome=outcome, declare_s=build_s, compile_s=0.0)
-        if outcome != "ok":
-            return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None}, None, None, None
-        solver, backend, n_var, n_g, memory = built
-        return {**rec, "n_var": n_var, "n_g": n_g}, solver, backend, memory
-    decl, outcome, build_s, msg = _scale.safe_call(lambda: _scale.declare(formulation, prob, ps, N))
-    rec.update(outcome=outcome, declare_s=build_s)
-    if outcome != "ok":
-        return {**rec, "refused_s": build_s, "message": msg, "n_var": None, "n_g": None}, None, None, None
-    rec.update(n_var=int(decl.n_z), n_g=int(decl.n_g))
-    (solver, backend), outcome, compile_s, msg = _scale.safe_call(lambda: _scale.solver_for(decl, out / "codegen"))
-    rec.update(compile_s=compile_s)
-    if outcome != "ok":
-        return {**rec, "outcome": outcome, "refused_s": compile_s, "message": msg}, None, None, None
-    return rec, solver, backend, _scale.qp_bytes(decl, backend)
-
-
 def _case(formulation, prob, ps, N, grid, seed, out, start_scale: float = 1.0) -> dict:
     nx = prob.system.nx
-    built, solver, backend, memory = _built(formulation, prob, ps, N, out)
+    built, solver, backend, memory = _scale.build(formulation, prob, ps, N, out / "codegen")
     sets_s = sum(ps.seconds[k] for k in _scale.SET_KEYS[formulation])
     rec = {"formulation": formulation, "nx": nx, "N": N, **built, "sets_s": sets_s,
            "offline_s": sets_s + built["declare_s"]}

@@ -134,21 +134,26 @@ def _lrbf_cases(r):  # one entry per (family, α), per-iteration lists, no lost 
             assert len(c[key]) == r["J"]
 
 
+#: the size ladder's formulations: the QPs of Ch. 2 and (2.29) by the structured solver
+LADDER = ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback", "disturbance_feedback_riccati")
+
+
 def _ladder_cases(r):  # issue 37's results contract: one case per (formulation, n_x, N), nothing lost
     keys = {"formulation", "nx", "N", "outcome", "offline_s", "n_var", "n_g", "solve_us", "backend"}
     assert r["cases"] and all(keys <= set(c) for c in r["cases"])
     assert {(c["formulation"], c["nx"], c["N"]) for c in r["cases"]} == {
-        (f, nx, 10) for f in ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback") for nx in (2, 4, 8)}
+        (f, nx, 10) for f in LADDER for nx in (2, 4, 8)}
     for c in r["cases"]:
         assert c["outcome"] in ("ok", "refused")
         if c["outcome"] == "ok":
             assert c["solve_us"]["median"] <= c["solve_us"]["p99"] and c["n_var"] > 0 and c["backend"]
-    assert set(r["exponents"]) == {"nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback"}
+    assert set(r["exponents"]) == set(LADDER)
     assert all({"offline", "online"} <= set(e) for e in r["exponents"].values())
 
 
 def _quadrotor_closed_loops(r):
-    for f in ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback", "safety_filter"):
+    for f in ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback", "disturbance_feedback_riccati",
+              "safety_filter"):
         c = r["closed_loop"][f]
         assert c["outcome"] == "ok" and c["steps"] > 0
         assert {"steps", "state_violations", "input_violations", "infeasible"} <= set(c)

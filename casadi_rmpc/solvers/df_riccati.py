@@ -245,6 +245,9 @@ class RiccatiDFSolver:
 
     # ---- the descent ----------------------------------------------------------------------------
     def solve(self, x, **params) -> Solution:
+        """The descent from the shifted previous answer (else from u = K x) at state ``x``; status
+        optimal with the last feasible iterate, ``iterations`` the descent steps taken, or the
+        nominal QP's status where neither start is feasible."""
         if params:
             raise InvalidArgumentError(f"RiccatiDFSolver takes only the state; got {sorted(params)}")
         t0 = time.perf_counter()
