@@ -97,11 +97,20 @@ class RiccatiDFSolver:
             nominal_solver = lambda decl: QPSolver(decl, "daqp")  # noqa: E731
         self.nominal = nominal_solver(d)
         # the multipliers come from the nominal answer's KKT conditions, so that any nominal solver
-        # serves (the compiled warm DAQP returns no duals): ∇f + Σ_active μ_i ∇g_i = 0, μ >= 0
-        self._kkt_data = ca.Function("nominal_kkt", [d.z, d.p], [d.g, ca.gradient(d.f, d.z), ca.jacobian(d.g, d.z)])
-        jac = ca.Function("offset_jacobian", [d.z, d.p], [ca.jacobian(d.g, d.p)])
-        J = np.asarray(jac(np.zeros(d.n_z), np.zeros(d.p.shape[0])))
-        self._offset_maps = {name: -J[:, d.parameters[name][0]] for name in
+        # serves (the compiled warm DAQP returns no duals): ∇f + Σ_active μ_i ∇g_i = 0, μ >= 0. The
+        # nominal QP's g and ∇f are affine in (z, p): their matrices are taken once.
+        grad = ca.gradient(d.f, d.z)
+        maps = ca.Function("nominal_kkt_maps", [d.z, d.p], [ca.jacobian(d.g, d.z), ca.jacobian(d.g, d.p), d.g,
+                                                            ca.jacobian(grad, d.z), ca.jacobian(grad, d.p), grad])
+        z0, p0 = np.zeros(d.n_z), np.zeros(d.n_p)
+        from scipy.sparse import csc_matrix, csr_matrix
+
+        self._Gz, Gp, g0, Fz, Fp, f0 = (np.asarray(ca.DM(v)) for v in maps(z0, p0))
+        self._Gp, self._Fz, self._Fp = csr_matrix(Gp), csr_matrix(Fz), csr_matrix(Fp)
+        self._g0, self._f0 = g0.ravel(), f0.ravel()
+
+        # an offset enters its row as -1: μ of the rows = λ_g' (-∂g/∂offsets), a sparse product
+        self._offset_maps = {name: csc_matrix(-Gp[:, d.parameters[name][0]]) for name in
                              ("state_offsets", "input_offsets", "terminal_offsets")}
         self._warm = None  # (Phi, Mu) of the last feasible solve
         self.info = {"formulation": "disturbance feedback MPC (2.29) on a box W, by Riccati descent "
@@ -143,11 +152,11 @@ class RiccatiDFSolver:
         """h - τ for the state, input and terminal rows (k = 0 untightened)."""
         N = self.N
         mask = np.tril(np.ones((N, N)), -1)[:, :, None]  # j < k
-        Gx = np.einsum("ia,kjab->kjib", self.Hx, Phi[:N])
+        Gx = self.Hx @ Phi[:N]
         tx = ((Gx @ self.c + np.abs(Gx) @ self.r) * mask).sum(axis=1)
-        Gu = np.einsum("ia,kjab->kjib", self.Hu, Mu)
+        Gu = self.Hu @ Mu
         tu = ((Gu @ self.c + np.abs(Gu) @ self.r) * mask).sum(axis=1)
-        GN = np.einsum("ia,jab->jib", self.HN, Phi[N])
+        GN = self.HN @ Phi[N]
         tN = (GN @ self.c + np.abs(GN) @ self.r).sum(axis=0)
         return {"state_offsets": (self.hx - tx).ravel(), "input_offsets": (self.hu - tu).ravel(),
                 "terminal_offsets": self.hN - tN}
@@ -166,8 +175,10 @@ class RiccatiDFSolver:
         from scipy.optimize import lsq_linear
 
         d = self.declaration
-        g, grad, Jg = (np.asarray(v) for v in self._kkt_data(sol.z, d.pack(p[0], **p[1])))
-        g, grad = g.ravel(), grad.ravel()
+        pv, z = d.pack(p[0], **p[1]), np.asarray(sol.z, float)
+        g = self._Gz @ z + self._Gp @ pv + self._g0
+        grad = self._Fz @ z + self._Fp @ pv + self._f0
+        Jg = self._Gz
         upper = np.isfinite(d.ubg) & ((d.ubg - g) <= 1e-7 * (1.0 + np.abs(d.ubg)))
         lower = np.isfinite(d.lbg) & ((g - d.lbg) <= 1e-7 * (1.0 + np.abs(d.lbg)))
         active = np.flatnonzero(upper | lower)
@@ -184,37 +195,39 @@ class RiccatiDFSolver:
         weigh (inactive at Φ_t) stay feasible; ρ is the descent's trust-region knob."""
         N, nx, nu, A, B = self.N, self.nx, self.nu, self.A, self.B
         lam = self._multipliers(sol, p)
-        mu = {name: lam @ M for name, M in self._offset_maps.items()}
+        mu = {name: M.T @ lam for name, M in self._offset_maps.items()}
         mux = np.maximum(mu["state_offsets"].reshape(N, -1), 0.0)
         muu = np.maximum(mu["input_offsets"].reshape(N, -1), 0.0)
         muN = np.maximum(mu["terminal_offsets"], 0.0)
-        r, c = self.r, self.c
-        C = N * nx  # column (j, m) at index j * nx + m
+        # column (j, m) at index j * nx + m: at stage k only the columns of j < k exist, the first k nx
+        rN, cN = np.tile(self.r, N)[:, None], np.tile(self.c, N)[:, None]
 
-        rN, cN = np.tile(r, N)[:, None], np.tile(c, N)[:, None]
-
-        def weights(H, mus, G, prox):
-            """Σ_i μ_i r_m / |a_i| H_i' H_i + prox I per column, and the linear term Σ_i μ_i c_m H_i."""
+        def weights(H, mus, G, prox, n):
+            """Σ_i μ_i r_m / |a_i| H_i' H_i + prox I for the columns of j < n, and the linear term
+            Σ_i μ_i c_m H_i; G holds the current blocks [j][:, m]."""
             act = mus > 0
             if not act.any():
                 return prox, 0.0
             Ha, ma = H[act], mus[act]
-            a = np.einsum("ia,jam->jmi", Ha, G).reshape(C, -1)  # (column, active row)
-            w = ma[None, :] * rN / np.maximum(np.abs(a), _MAJORIZER_FLOOR)
-            return np.einsum("ia,ci,ib->cab", Ha, w, Ha) + prox, cN * (Ha.T @ ma)[None, :]
+            a = np.swapaxes(Ha @ G[:n], 1, 2).reshape(n * nx, -1)  # (column, active row)
+            w = ma[None, :] * rN[:n * nx] / np.maximum(np.abs(a), _MAJORIZER_FLOOR)
+            return np.einsum("ia,ci,ib->cab", Ha, w, Ha) + prox, cN[:n * nx] * (Ha.T @ ma)[None, :]
 
-        def cols(G):  # (N, d, nx) blocks [j][:, m] -> (C, d) columns
-            return np.swapaxes(G, 1, 2).reshape(C, -1)
+        def cols(G, n):  # blocks [j][:, m] of j < n -> (n nx, d) columns
+            return np.swapaxes(G[:n], 1, 2).reshape(n * nx, -1)
 
         Qprox, Rprox = rho * np.eye(nx), (2 * self.eps + rho) * np.eye(nu)
-        S, s = weights(self.HN, muN, Phi[N], Qprox)
-        S, s = np.broadcast_to(S, (C, nx, nx)), s - rho * cols(Phi[N])
+        S, s = weights(self.HN, muN, Phi[N], Qprox, N - 1)
+        s = s - rho * cols(Phi[N], N - 1)
+        S = np.broadcast_to(S, (len(s), nx, nx))
         gains = [None] * N
         AT, BT = A.T, B.T
         for k in range(N - 1, 0, -1):
-            Qk, qk = weights(self.Hx, mux[k], Phi[k], Qprox)
-            Rk, rk = weights(self.Hu, muu[k], Mu[k], Rprox)
-            qk, rk = qk - rho * cols(Phi[k]), rk - rho * cols(Mu[k])
+            n = k * nx
+            S, s = S[:n], s[:n]
+            Qk, qk = weights(self.Hx, mux[k], Phi[k], Qprox, k)
+            Rk, rk = weights(self.Hu, muu[k], Mu[k], Rprox, k)
+            qk, rk = qk - rho * cols(Phi[k], k), rk - rho * cols(Mu[k], k)
             SB = S @ B
             Ruu = Rk + BT @ SB
             rhs = np.swapaxes(SB, 1, 2) @ A
@@ -229,18 +242,16 @@ class RiccatiDFSolver:
             S = Qk + AT @ (S @ A + SB @ Kk)
             S = (S + np.swapaxes(S, 1, 2)) / 2
         Phi2, Mu2 = np.zeros_like(Phi), np.zeros_like(Mu)
-        phi = np.zeros((C, nx))
-        start = np.repeat(np.arange(N), nx) + 1  # column (j, m) starts at stage j + 1
-        e = np.tile(np.eye(nx), (N, 1))
+        phi = np.zeros((N * nx, nx))
         for k in range(1, N + 1):
-            phi = np.where((start == k)[:, None], e, phi)
-            live = start <= k
-            Phi2[k] = _as_blocks(np.where(live[:, None], phi, 0.0), N, nx)
+            n = k * nx
+            phi[n - nx:n] = np.eye(nx)  # the columns of w_{k-1} start here
+            Phi2[k, :k] = _as_blocks(phi[:n], k, nx)
             if k < N:
                 Kk, kk = gains[k]
-                psi = np.where(live[:, None], np.einsum("cab,cb->ca", Kk, phi) + kk, 0.0)
-                Mu2[k] = _as_blocks(psi, N, nx)
-                phi = phi @ A.T + psi @ B.T
+                psi = np.einsum("cab,cb->ca", Kk, phi[:n]) + kk
+                Mu2[k, :k] = _as_blocks(psi, k, nx)
+                phi[:n] = phi[:n] @ AT + psi @ BT
         return Phi2, Mu2
 
     # ---- the descent ----------------------------------------------------------------------------
@@ -313,6 +324,6 @@ class RiccatiDFSolver:
         return out.ravel()
 
 
-def _as_blocks(cols, N: int, nx: int):
-    """(N nx, d) rows of columns (j, m) -> (N, d, nx) blocks [j][:, m]."""
-    return np.swapaxes(cols.reshape(N, nx, -1), 1, 2)
+def _as_blocks(cols, n: int, nx: int):
+    """(n nx, d) rows of columns (j, m) -> (n, d, nx) blocks [j][:, m]."""
+    return np.swapaxes(cols.reshape(n, nx, -1), 1, 2)
