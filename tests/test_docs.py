@@ -32,6 +32,8 @@ def test_your_own_problem_page_runs(tmp_path, monkeypatch, capsys):
     assert ns["lpv_run"].violations(ns["X2"], ns["U2"]) == {"state": 0, "input": 0} and not ns["lpv_run"].faults
     assert ns["quad_run"].violations(ns["quad"].X, ns["quad"].U) == {"state": 0, "input": 0}
     assert not ns["quad_run"].faults and ns["quad_tube"].info["E"]["tube"] == "template"
+    assert ns["quad_df_run"].violations(ns["quad"].X, ns["quad"].U) == {"state": 0, "input": 0}
+    assert not ns["quad_df_run"].faults
     assert "raise epsilon" in capsys.readouterr().out
 
 
