@@ -84,6 +84,7 @@ class RiccatiDFSolver:
         self.rho = float(rho)
         self.A, self.B, self.K, self.N, self.eps = system.A, system.B, np.asarray(K, float), N, float(regularization)
         self.nx, self.nu = system.nx, system.nu
+        self._eye_x, self._eye_u = np.eye(self.nx), np.eye(self.nu)
         up, lo = box_row_indices(W)
         hi, low = W.b[up], -W.b[lo]
         self.c, self.r = (hi + low) / 2, (hi - low) / 2
@@ -184,9 +185,14 @@ class RiccatiDFSolver:
         active = np.flatnonzero(upper | lower)
         lam = np.zeros(d.n_g)
         if active.size:
+            JA = Jg[active].T
+            sol_ls = np.linalg.lstsq(JA, -grad, rcond=None)[0]
             lo = np.where(lower[active], -np.inf, 0.0)
             hi = np.where(upper[active], np.inf, 0.0)
-            lam[active] = lsq_linear(Jg[active].T, -grad, bounds=(lo, hi), method="bvls").x
+            if np.all(sol_ls >= lo - 1e-12) and np.all(sol_ls <= hi + 1e-12):
+                lam[active] = sol_ls  # the usual case: the least-squares multipliers have the right signs
+            else:  # degenerate: more active rows than the gradient needs; the signs by bounded least squares
+                lam[active] = lsq_linear(JA, -grad, bounds=(lo, hi), method="bvls").x
         return lam
 
     def _columns_step(self, Phi, Mu, sol, p, rho: float):
@@ -216,7 +222,7 @@ class RiccatiDFSolver:
         def cols(G, n):  # blocks [j][:, m] of j < n -> (n nx, d) columns
             return np.swapaxes(G[:n], 1, 2).reshape(n * nx, -1)
 
-        Qprox, Rprox = rho * np.eye(nx), (2 * self.eps + rho) * np.eye(nu)
+        Qprox, Rprox = rho * self._eye_x, (2 * self.eps + rho) * self._eye_u
         S, s = weights(self.HN, muN, Phi[N], Qprox, N - 1)
         s = s - rho * cols(Phi[N], N - 1)
         S = np.broadcast_to(S, (len(s), nx, nx))
@@ -245,7 +251,7 @@ class RiccatiDFSolver:
         phi = np.zeros((N * nx, nx))
         for k in range(1, N + 1):
             n = k * nx
-            phi[n - nx:n] = np.eye(nx)  # the columns of w_{k-1} start here
+            phi[n - nx:n] = self._eye_x  # the columns of w_{k-1} start here
             Phi2[k, :k] = _as_blocks(phi[:n], k, nx)
             if k < N:
                 Kk, kk = gains[k]
