@@ -22,7 +22,8 @@ Messerer, Lahr, Diehl, Zeilinger 2024), alternating
    after a full step and grows after a short one (a trust region: the multipliers weigh only the
    rows active now, and a long step makes others infeasible).
 
-A fixed point satisfies the KKT conditions of (2.29), hence is its optimum. Every iterate is
+A fixed point satisfies the KKT conditions of (2.29) with ε||M||² (the dual QP of
+``disturbance_feedback_mpc`` also carries ε||λ||² on its auxiliaries), hence is its optimum. Every iterate is
 **robustly feasible**: its nominal QP is solved with the exact tightening of its own Φ, so its
 policy keeps x in X and u in U for every w ∈ W^N. The first iterate is u = K x (the shrinking
 tube, 2.20) or the previous solution shifted with K at the end (DF's recursive-feasibility
@@ -31,9 +32,11 @@ step; from a state where neither start is feasible it answers infeasible althoug
 be (``info["feasible_set"]``). The stopping rule (a relative decrease of F below ``tol`` or
 ``max_iterations``) bounds the time; the optimality it reached is what the exact QP is measured
 against in the tests and in ``scale_chain_of_masses``. Measured on the chain of masses (N = 10,
-compiled nominal QP): 2-40 ms per solve at n_x = 4 and 8-60 ms at n_x = 12, against 50-1200 ms
-and 1.8-2.4 s for the exact QP (OSQP, PIQP); F within 1e-4 relative of the exact QP's on most
-states, 1.8 % above it on the worst of those tried (the descent is first order on a nonsmooth F).
+compiled nominal QP, this machine): in closed loop, warm, 1.0 / 9 / 12 ms median per solve at
+n_x = 4 / 8 / 12 (5-7 descent steps), against 15-40 ms / 0.46 s / 1.7-3.7 s for the exact QP
+(OSQP, PIQP); from cold states 2-40 ms at n_x = 4. F is within 1e-4 relative of the exact QP's
+on most states, 1.8 % above it on the worst of those tried: the descent is first order on a
+nonsmooth F and can stall where the nominal QP's active set changes.
 """
 
 from __future__ import annotations
@@ -55,10 +58,14 @@ _MAJORIZER_FLOOR = 1e-9
 
 class RiccatiDFSolver:
     """``solve(x)`` -> Solution of (2.29) for the system, K, box W, X, U, X_N and weights of
-    ``disturbance_feedback_mpc`` (see the module docstring). ``nominal_solver(declaration)``
-    builds the solver of the nominal QP (default: the interpreted DAQP; ``codegen.compile_solver``
-    for the compiled one). ``plan``: ``v`` (the nominal inputs ū_k, as DF's), ``M`` (as DF's
-    output: M_{k,j} for 1 <= k < N, j < k, each column-major), ``x`` (x̄)."""
+    ``disturbance_feedback_mpc`` (see the module docstring; the terminal set defaults to the
+    maximal RPI set under K, a given one is verified unless ``verify_terminal_set`` is False).
+    ``nominal_solver(declaration)`` builds the solver of the nominal QP, built once here (default:
+    the interpreted DAQP; ``codegen.compile_solver`` for the compiled one). ``max_iterations`` and
+    ``tol`` (relative decrease of F) stop the descent; ``rho`` is the trust region's first weight.
+    ``plan``: ``v`` (the nominal inputs ū_k, as DF's), ``M`` (as DF's output: M_{k,j} for
+    1 <= k < N, j < k, each column-major), ``Phi`` (N+1, N, n_x, n_x) and ``Mu`` (N, N, n_u, n_x),
+    the responses Φ_{k,j} and gains M_{k,j} as arrays."""
 
     def __init__(self, system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None, regularization: float = 1e-4,
                  nominal_solver=None, max_iterations: int = 30, tol: float = 1e-6, rho: float = 1.0, verify_terminal_set: bool = True):
@@ -263,8 +270,8 @@ class RiccatiDFSolver:
     # ---- the descent ----------------------------------------------------------------------------
     def solve(self, x, **params) -> Solution:
         """The descent from the shifted previous answer (else from u = K x) at state ``x``; status
-        optimal with the last feasible iterate, ``iterations`` the descent steps taken, or the
-        nominal QP's status where neither start is feasible."""
+        optimal with the last feasible iterate, ``iterations`` the descent steps tried (a step the
+        line search refused counts), or the nominal QP's status where neither start is feasible."""
         if params:
             raise InvalidArgumentError(f"RiccatiDFSolver takes only the state; got {sorted(params)}")
         t0 = time.perf_counter()
