@@ -150,3 +150,12 @@ def test_bad_input_is_refused_with_the_way_out(chain):
     fast = chain[3]
     with pytest.raises(InvalidArgumentError):
         fast.solve(np.zeros(nx), w_offsets=prob.W.b)
+
+
+def test_the_export_refuses_it_plainly(chain, tmp_path):
+    """Its .declaration is only the nominal QP: exporting that would be the shrinking tube, silently."""
+    from casadi_rmpc.codegen import export
+    from casadi_rmpc.errors import CodegenUnsupportedError
+
+    with pytest.raises(CodegenUnsupportedError, match="does not export yet"):
+        export(chain[3], tmp_path / "df")

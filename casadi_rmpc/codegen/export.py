@@ -76,7 +76,13 @@ PRAGMA = ("/* Built into casadi_rmpc's export: its functions take parameters the
 def export_members(what):
     """(declarations, labels, rule) of what is exported; typed errors before anything is written."""
     from ..solvers.bank import SolverBank
+    from ..solvers.df_riccati import RiccatiDFSolver
 
+    if isinstance(what, RiccatiDFSolver):  # its .declaration is only its nominal QP: exporting that would be silent
+        raise CodegenUnsupportedError(
+            "RiccatiDFSolver does not export yet (its descent runs in Python around a compiled nominal QP; its "
+            ".declaration alone is the shrinking tube's QP): export disturbance_feedback_mpc(...)'s declaration "
+            "(the exact QP, dense DAQP, for small problems) or a tube formulation")
     if isinstance(what, SelfExporting):  # e.g. an RTIScheme: it writes its own folder
         return [what.declaration], [1], "self"
     if isinstance(what, BankController):  # Algorithm 1's controller: its solvers' declarations, N_t = 1..N
