@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from casadi_rmpc.codegen import compile_solver
+from casadi_rmpc.codegen import compile_df_riccati, compile_solver
 from casadi_rmpc.errors import CodegenUnsupportedError, RmpcError
 from casadi_rmpc.formulations import (
     disturbance_feedback_mpc,
@@ -25,7 +25,6 @@ from casadi_rmpc.plants import LinearPlant
 from casadi_rmpc.runtime import MPCController, SafetyFilterController, ShiftedPlanFallback, simulate
 from casadi_rmpc.sets import maximal_positive_invariant, maximal_robust_positive_invariant
 from casadi_rmpc.solvers import QPSolver
-from casadi_rmpc.solvers.df_riccati import RiccatiDFSolver
 
 FORMULATIONS = ("nominal", "shrinking_tube", "rigid_tube", "disturbance_feedback")
 #: (2.29) by the structured solver (``solvers.df_riccati``) beside the exact QP
@@ -140,15 +139,16 @@ def build(formulation: str, prob, ps: PlantSets, N: int, out_dir):
 
 def structured_df(prob, ps: PlantSets, N: int, out_dir):
     """(solver, backend, n_var, n_g, bytes) of (2.29) by ``RiccatiDFSolver`` on the maximal RPI set,
-    its nominal QP compiled (warm DAQP): the unknowns are v and M as in the QP, the rows the nominal
-    QP's, the memory the nominal QP's dense data and the responses Φ, M."""
+    compiled (``codegen.compile_df_riccati``: the nominal QP on the warm DAQP, the inner loops in
+    C): the unknowns are v and M as in the QP, the rows the nominal QP's, the memory the nominal
+    QP's dense data and the responses Φ, M."""
     s = prob.system
-    solver = RiccatiDFSolver(s, ps.K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=ps.sets["mrpi"],
-                             verify_terminal_set=False, nominal_solver=lambda d: compile_solver(d, out_dir))
+    solver = compile_df_riccati(s, ps.K, prob.W, prob.X, prob.U, out_dir=out_dir, N=N, Q=prob.Q, R=prob.R,
+                                terminal_set=ps.sets["mrpi"], verify_terminal_set=False)
     d = solver.declaration
     n_var = N * s.nu + s.nu * s.nx * N * (N - 1) // 2
     memory = qp_bytes(d, "compiled") + 8 * ((N + 1) * N * s.nx * s.nx + N * N * s.nu * s.nx)
-    return solver, "Riccati descent (solvers.df_riccati), nominal QP compiled (warm DAQP)", n_var, int(d.n_g), memory
+    return solver, "Riccati descent (codegen.compile_df_riccati: warm DAQP nominal QP, C kernel)", n_var, int(d.n_g), memory
 
 
 def qp_bytes(decl, backend: str) -> int:

@@ -159,3 +159,56 @@ def test_the_export_refuses_it_plainly(chain, tmp_path):
 
     with pytest.raises(CodegenUnsupportedError, match="does not export yet"):
         export(chain[3], tmp_path / "df")
+
+
+def test_the_c_kernel_equals_the_numpy_one(chain, tmp_path):
+    """``codegen.compile_df_riccati``: the tightening and the column recursions in C give numpy's
+    numbers to rounding, and the same descent (the chain: one input)."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc: the kernel is C")
+    from casadi_rmpc.codegen import compile_df_riccati
+
+    prob, K, XN, fast, _ = chain
+    compiled = compile_df_riccati(prob.system, K, prob.W, prob.X, prob.U, out_dir=tmp_path, N=N, Q=prob.Q, R=prob.R,
+                                  terminal_set=XN, verify_terminal_set=False)
+    assert compiled.kernel is not None and compiled.kernel.offsets_in_c
+    Phi, Mu = fast._gain_responses()
+    rng = np.random.default_rng(5)
+    Phi, Mu = Phi + 0.01 * rng.standard_normal(Phi.shape), Mu + 0.01 * rng.standard_normal(Mu.shape)
+    Phi[:, :, :, :] *= np.tril(np.ones((N + 1, N)), -1)[:, :, None, None]  # only Φ_{k,j}, j < k, exist
+    ref, got = fast._offsets(Phi, Mu), compiled.kernel.offsets(Phi, Mu)
+    assert all(np.allclose(ref[k], got[k], rtol=0, atol=1e-12) for k in ref)
+    x0 = np.array([1.5, -1.0, 0.5, 0.8])
+    fast.reset()
+    sol = fast.solve(x0)
+    p = (x0, fast._offsets(*fast._gain_responses()))
+    nominal = fast.nominal.solve(x0, **p[1])
+    P1, M1 = fast._columns_step(*fast._gain_responses(), nominal, p, 0.7)
+    P2, M2 = compiled._columns_step(*fast._gain_responses(), nominal, p, 0.7)
+    assert np.abs(P1 - P2).max() <= 1e-12 and np.abs(M1 - M2).max() <= 1e-12
+    compiled.reset()
+    assert abs(compiled.solve(x0).objective - sol.objective) <= 1e-9 * abs(sol.objective)
+
+
+def test_the_c_kernel_with_several_inputs(tmp_path):
+    """The quadrotor's four inputs: the kernel's Cholesky of each column's input weight."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc: the kernel is C")
+    from casadi_rmpc.codegen import compile_df_riccati
+    from casadi_rmpc.formulations.problems import quadrotor_hover_problem
+
+    quad = quadrotor_hover_problem()
+    K, _ = quad.system.lqr(quad.Q, quad.R)
+    kw = dict(N=N, Q=quad.Q, R=quad.R)
+    compiled = compile_df_riccati(quad.system, K, quad.W, quad.X, quad.U, out_dir=tmp_path, **kw)
+    plain = RiccatiDFSolver(quad.system, K, quad.W, quad.X, quad.U, terminal_set=compiled.terminal_set,
+                            verify_terminal_set=False, nominal_solver=lambda d: compiled.nominal, **kw)
+    x0 = 0.2 * quad.X.b[:12]
+    a, b = plain.solve(x0), compiled.solve(x0)
+    assert a.success and b.success and a.iterations == b.iterations
+    assert abs(a.objective - b.objective) <= 1e-9 * abs(a.objective)
+    assert np.abs(np.asarray(a.plan["M"]) - np.asarray(b.plan["M"])).max() <= 1e-9

@@ -40,6 +40,7 @@ from .compile import (
                       load_sqp,
 )
 from .cortex_m4 import PARTS, Part, cortex_m4_report, cortex_m4_sizes, emulate
+from .df_kernel import compile_df_riccati
 from .export import export, verify_export
 from .options import ExportOptions
 from .protocols import BankController, SelfExporting
@@ -48,4 +49,4 @@ from .warm import WarmDaqpSolver, compile_bank, compile_solver, compile_warm_sol
 __all__ = ["compile_solver", "compile_bank", "generate", "build", "load", "compile_casadi_solver", "CompiledSolver",
            "CompiledNLPSolver", "GeneratedSources", "CODEGEN_PLUGINS", "NLP_CODEGEN_PLUGINS", "WarmDaqpSolver",
            "compile_warm_solver", "compile_sqp", "load_sqp", "export", "ExportOptions", "SelfExporting", "BankController", "verify_export", "cortex_m4_sizes",
-           "cortex_m4_report", "emulate", "Part", "PARTS"]
+           "cortex_m4_report", "emulate", "Part", "PARTS", "compile_df_riccati"]

@@ -41,7 +41,7 @@ NLP_CODEGEN_PLUGINS = {"ipopt": ["-lipopt"], "sqpmethod": [], "fatrop": ["-lfatr
 #: warm.py's sources and the real-time iterations of trajopt.rti and trajopt.mhe_rti (their QP: DAQP,
 #: qrqp, or HPIPM's Riccati interior point on BLASFEO) too
 _LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"], "rti-daqp": ["-ldaqp"], "rti-qrqp": [],
-         "rti-hpipm": ["-lhpipm", "-lblasfeo"], "sqp": []}
+         "rti-hpipm": ["-lhpipm", "-lblasfeo"], "sqp": [], "df-kernel": []}
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
 # Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
 # 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.

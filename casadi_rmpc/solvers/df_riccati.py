@@ -37,6 +37,9 @@ n_x = 4 / 8 / 12 (5-7 descent steps), against 15-40 ms / 0.46 s / 1.7-3.7 s for 
 (OSQP, PIQP); from cold states 2-40 ms at n_x = 4. F is within 1e-4 relative of the exact QP's
 on most states, 1.8 % above it on the worst of those tried: the descent is first order on a
 nonsmooth F and can stall where the nominal QP's active set changes.
+
+The inner loops run in numpy here; ``codegen.compile_df_riccati`` gives the same solver with its
+nominal QP compiled and the loops in C (``kernel``; the same numbers to rounding).
 """
 
 from __future__ import annotations
@@ -96,6 +99,7 @@ class RiccatiDFSolver:
         hi, low = W.b[up], -W.b[lo]
         self.c, self.r = (hi + low) / 2, (hi - low) / 2
         self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN = X.A, X.b, U.A, U.b, XN.A, XN.b
+        self.terminal_set = XN
         self.declaration = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN,
                                               verify_terminal_set=False)
         d = self.declaration
@@ -121,6 +125,9 @@ class RiccatiDFSolver:
         self._offset_maps = {name: csc_matrix(-Gp[:, d.parameters[name][0]]) for name in
                              ("state_offsets", "input_offsets", "terminal_offsets")}
         self._warm = None  # (Phi, Mu) of the last feasible solve
+        self.majorizer_floor = _MAJORIZER_FLOOR
+        #: the inner loops' implementation: None is numpy; ``codegen.compile_df_riccati`` sets the C one
+        self.kernel = None
         self.info = {"formulation": "disturbance feedback MPC (2.29) on a box W, by Riccati descent "
                                     "(casadi_rmpc.solvers.df_riccati)",
                      "terminal_set": terminal_info, "regularization": self.eps,
@@ -171,7 +178,8 @@ class RiccatiDFSolver:
 
     def _value(self, x, Phi, Mu):
         """(nominal Solution, F, its parameter vector) at (Φ, M); F = inf where the nominal QP is not solved."""
-        offsets = self._offsets(Phi, Mu)
+        in_c = self.kernel is not None and self.kernel.offsets_in_c
+        offsets = self.kernel.offsets(Phi, Mu) if in_c else self._offsets(Phi, Mu)
         sol = self.nominal.solve(x, **offsets)
         F = sol.objective + self.eps * float(np.sum(Mu * Mu)) if sol.status is Status.OPTIMAL else np.inf
         return sol, F, (x, offsets)
@@ -212,6 +220,8 @@ class RiccatiDFSolver:
         mux = np.maximum(mu["state_offsets"].reshape(N, -1), 0.0)
         muu = np.maximum(mu["input_offsets"].reshape(N, -1), 0.0)
         muN = np.maximum(mu["terminal_offsets"], 0.0)
+        if self.kernel is not None:
+            return self.kernel.columns(Phi, Mu, mux, muu, muN, rho)
         # column (j, m) at index j * nx + m: at stage k only the columns of j < k exist, the first k nx
         rN, cN = np.tile(self.r, N)[:, None], np.tile(self.c, N)[:, None]
 
@@ -223,7 +233,7 @@ class RiccatiDFSolver:
                 return prox, 0.0
             Ha, ma = H[act], mus[act]
             a = np.swapaxes(Ha @ G[:n], 1, 2).reshape(n * nx, -1)  # (column, active row)
-            w = ma[None, :] * rN[:n * nx] / np.maximum(np.abs(a), _MAJORIZER_FLOOR)
+            w = ma[None, :] * rN[:n * nx] / np.maximum(np.abs(a), self.majorizer_floor)
             return np.einsum("ia,ci,ib->cab", Ha, w, Ha) + prox, cN[:n * nx] * (Ha.T @ ma)[None, :]
 
         def cols(G, n):  # blocks [j][:, m] of j < n -> (n nx, d) columns

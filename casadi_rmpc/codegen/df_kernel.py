@@ -1,0 +1,109 @@
+"""The structured disturbance-feedback solver compiled: ``compile_df_riccati`` is
+``solvers.RiccatiDFSolver`` with its nominal QP on the real-time backend (``compile_solver``) and its
+two inner loops (the tightening of the rows by the responses, one reweighted Riccati recursion
+per response column) in C (``codegen/df_riccati_kernel.c``, invariant C: one library per machine
+and folder serves every size). The descent itself, the multipliers and the line search stay in
+Python; the kernel's answers equal the numpy kernel's to rounding (``tests/test_df_riccati.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BackendError
+from .compile import GeneratedSources, build, check_library_hash, output_folder
+from .harness import harness_dir
+
+__all__ = ["compile_df_riccati", "RiccatiKernel", "build_kernel"]
+
+#: the kernel's C file in the harness folder
+KERNEL_SOURCE = "df_riccati_kernel.c"
+#: the largest (terminal rows x n_x) whose tightening the kernel computes (see RiccatiKernel)
+OFFSETS_IN_C_MAX = 2000
+
+
+def build_kernel(out_dir) -> Path:
+    """The kernel's shared library in ``out_dir`` (its name and compiled-in hash from the C text;
+    reused when intact)."""
+    text = (harness_dir() / KERNEL_SOURCE).read_text()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    name = f"df_riccati_kernel_{digest}"
+    out = output_folder(out_dir, f"{name}.c")
+    c_file = out / f"{name}.c"
+    if not c_file.exists():
+        tmp = c_file.with_suffix(".c.tmp")
+        tmp.write_text(text + f'\nconst char* casadi_rmpc_library_hash(void) {{ return "{digest}"; }}\n')
+        tmp.replace(c_file)
+    lib = build(GeneratedSources(name, digest, c_file, "df-kernel"))
+    check_library_hash(lib, digest)
+    return lib
+
+
+class RiccatiKernel:
+    """``offsets(Phi, Mu)`` and ``columns(Phi, Mu, mux, muu, muN, rho)`` of a ``RiccatiDFSolver``
+    (its numpy kernel's contract) on the C library ``library``."""
+
+    def __init__(self, solver, library):
+        self.lib = ctypes.CDLL(str(library))
+        s = solver
+        self.N, self.nx, self.nu = s.N, s.nx, s.nu
+        self.sizes = (s.Hx.shape[0], s.Hu.shape[0], s.HN.shape[0])
+        arr = lambda a: np.ascontiguousarray(a, float)  # noqa: E731
+        self.A, self.B, self.Hx, self.hx, self.Hu, self.hu = map(arr, (s.A, s.B, s.Hx, s.hx, s.Hu, s.hu))
+        self.HN, self.hN, self.c, self.r = map(arr, (s.HN, s.hN, s.c, s.r))
+        self.eps, self.floor = s.eps, s.majorizer_floor
+        N, nx, nu = self.N, self.nx, self.nu
+        self.work = np.zeros(N * (nu * nx + nu) + 6 * nx * nx + 4 * nx * nu + nu * nu + 6 * nx + 4 * nu + 16)
+        dp, i, d = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
+        self.lib.df_offsets.argtypes = [i] * 6 + [dp] * 13
+        self.lib.df_offsets.restype = None
+        self.lib.df_columns.argtypes = [i] * 6 + [dp] * 12 + [d, d, d, dp, dp, dp]
+        self.lib.df_columns.restype = ctypes.c_int
+        self._p = p = lambda a: a.ctypes.data_as(dp)  # noqa: E731
+        sx, su, sN = self.sizes
+        # the constant arguments converted once (a ctypes conversion costs about a microsecond)
+        self._offsets_args = (N, nx, nu, sx, su, sN, *map(p, (self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN,
+                                                             self.c, self.r)))
+        self._columns_args = (N, nx, nu, sx, su, sN, *map(p, (self.A, self.B, self.Hx, self.Hu, self.HN, self.c,
+                                                             self.r)))
+        self._out = (np.empty(N * sx), np.empty(N * su), np.empty(sN))
+        self._out_p = tuple(map(p, self._out))
+        #: the terminal rows' tightening is a product with every Φ_{N,j}: above this many entries of
+        #: H_N numpy's BLAS does it faster than the kernel's loops (measured: 530 x 12 rows, 0.17 ms
+        #: against 0.33 ms), and the solver's own numpy tightening is used
+        self.offsets_in_c = sN * nx <= OFFSETS_IN_C_MAX
+
+    def offsets(self, Phi, Mu):
+        """h - τ of the state, input and terminal rows, as the solver's parameters (fresh arrays)."""
+        Phi, Mu = np.ascontiguousarray(Phi), np.ascontiguousarray(Mu)
+        self.lib.df_offsets(*self._offsets_args, self._p(Phi), self._p(Mu), *self._out_p)
+        ox, ou, oN = (v.copy() for v in self._out)
+        return {"state_offsets": ox, "input_offsets": ou, "terminal_offsets": oN}
+
+    def columns(self, Phi, Mu, mux, muu, muN, rho: float):
+        """The new (Φ, M) of the reweighted Riccati recursions (the solver's ``_columns_step``)."""
+        Phi2, Mu2 = np.zeros_like(Phi), np.zeros_like(Mu)
+        Phi, Mu = np.ascontiguousarray(Phi), np.ascontiguousarray(Mu)
+        mux, muu, muN = (np.ascontiguousarray(v, float) for v in (mux, muu, muN))
+        p = self._p
+        flag = self.lib.df_columns(*self._columns_args, p(Phi), p(Mu), p(mux), p(muu), p(muN), float(rho), self.eps,
+                                   self.floor, p(Phi2), p(Mu2), p(self.work))
+        if flag != 0:
+            raise BackendError("df_riccati kernel: a column's input weight lost positive definiteness")
+        return Phi2, Mu2
+
+
+def compile_df_riccati(system, K, W, X, U, *, out_dir, **kwargs):
+    """``solvers.RiccatiDFSolver(system, K, W, X, U, **kwargs)`` with its nominal QP compiled
+    (``compile_solver`` into ``out_dir``) and its inner loops in C (the kernel, built into
+    ``out_dir`` too). ``kwargs``: N, Q, R and the solver's other keywords."""
+    from ..solvers.df_riccati import RiccatiDFSolver
+    from .warm import compile_solver
+
+    solver = RiccatiDFSolver(system, K, W, X, U, nominal_solver=lambda d: compile_solver(d, out_dir), **kwargs)
+    solver.kernel = RiccatiKernel(solver, build_kernel(out_dir))
+    return solver
