@@ -17,6 +17,7 @@ def run_all(fast: bool = False, only=None) -> dict:
         bench_campaign,
         bench_catch,
         bench_codegen,
+        bench_df,
         bench_export,
         bench_families,
         bench_icl,
@@ -37,6 +38,7 @@ def run_all(fast: bool = False, only=None) -> dict:
              ("adaptive_ch6", bench_adaptive), ("icl_ch8", bench_icl), ("lipschitz_ch5", bench_lipschitz),
              ("catch_ch9", bench_catch), ("leader_follower_ch10", bench_leader_follower), ("nmpc", bench_nmpc),
              ("ampyc_families", bench_families), ("embedded_export", bench_export), ("sets_at_scale", bench_scale),
+             ("df_at_scale", bench_df),
              ("loop_stalls", bench_loop_stalls))
     if only:
         unknown = sorted(set(only) - {name for name, _ in parts})
