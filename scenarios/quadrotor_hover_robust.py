@@ -31,7 +31,8 @@ from casadi_rmpc.timing import stats_us
 
 from . import _scale
 
-SUMMARY = "Beyond the text: a 12-state quadrotor at hover, the nominal MPC, tubes, disturbance feedback and the safety filter in closed loop"
+SUMMARY = ("Beyond the text: a 12-state quadrotor at hover, the nominal MPC, tubes, disturbance feedback (the exact QP "
+           "and by Riccati descent) and the safety filter in closed loop")
 ROBUST = ("shrinking_tube", "rigid_tube", "disturbance_feedback", _scale.STRUCTURED_DF, "safety_filter")
 FORMULATIONS = ("nominal",) + ROBUST
 CLAIMS = (
