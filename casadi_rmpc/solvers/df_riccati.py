@@ -32,10 +32,10 @@ step; from a state where neither start is feasible it answers infeasible althoug
 be (``info["feasible_set"]``). The stopping rule (a relative decrease of F below ``tol`` or
 ``max_iterations``) bounds the time; the optimality it reached is what the exact QP is measured
 against in the tests and in ``scale_chain_of_masses``. Measured on the chain of masses (N = 10,
-compiled nominal QP, this machine): in closed loop, warm, 1.0 / 9 / 12 ms median per solve at
-n_x = 4 / 8 / 12 (5-7 descent steps), against 15-40 ms / 0.46 s / 1.7-3.7 s for the exact QP
-(OSQP, PIQP); from cold states 2-40 ms at n_x = 4. F is within 1e-4 relative of the exact QP's
-on most states, 1.8 % above it on the worst of those tried: the descent is first order on a
+``codegen.compile_df_riccati``, in closed loop, the full ``scale_chain_of_masses`` run): 0.62 /
+6.1 / 12.4 / 55 ms median per solve at n_x = 4 / 8 / 12 / 20, against 32 / 530 / 1930 ms for the
+exact QP (OSQP, PIQP; refused at 20 states). F is within 5e-4 relative of the exact QP's policy
+on 52 of 53 cold states tried (median 1e-5) and 1.8 % above it on one: the descent is first order on a
 nonsmooth F and can stall where the nominal QP's active set changes.
 
 The inner loops run in numpy here; ``codegen.compile_df_riccati`` gives the same solver with its
