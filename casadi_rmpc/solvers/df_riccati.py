@@ -31,7 +31,7 @@ candidate), so the solver is feasible wherever the shrinking tube is and after e
 step; from a state where neither start is feasible it answers infeasible although (2.29) may not
 be (``info["feasible_set"]``). The stopping rule (a relative decrease of F below ``tol`` or
 ``max_iterations``) bounds the time; the optimality it reached is what the exact QP is measured
-against in the tests and in ``scale_chain_of_masses``. Measured on the chain of masses (N = 10,
+against in the tests and in ``benchmarks/bench_df.py``. Measured on the chain of masses (N = 10,
 ``codegen.compile_df_riccati``, in closed loop, the full ``scale_chain_of_masses`` run): 0.62 /
 6.1 / 12.4 / 55 ms median per solve at n_x = 4 / 8 / 12 / 20, against 32 / 530 / 1930 ms for the
 exact QP (OSQP, PIQP; refused at 20 states). F is within 5e-4 relative of the exact QP's policy
