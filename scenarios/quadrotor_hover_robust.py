@@ -9,8 +9,9 @@ descent) and the robust safety filter
 (each halved until its QP is feasible) under vertex and uniform disturbances, and every step is
 checked against the untightened X and U (tolerance 1e-9). Full mode: 25 runs of 200 steps per
 sampler (10^4 steps per formulation); disturbance feedback, whose sparse QP takes seconds at this
-size, 1 run of 30 steps per sampler; disturbance feedback by the structured solver
-(``solvers.df_riccati``, its nominal QP compiled) as many steps as the tubes. Fast mode: 2 runs of 20 steps (disturbance feedback: 1 step).
+size, 1 run of 30 steps per sampler; disturbance feedback by Riccati descent
+(``codegen.compile_df_riccati``) as many steps as the tubes. Fast mode: 2 runs of 20 steps
+(disturbance feedback: 1 step).
 """
 
 from __future__ import annotations
