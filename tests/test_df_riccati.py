@@ -212,3 +212,44 @@ def test_the_c_kernel_with_several_inputs(tmp_path):
     assert a.success and b.success and a.iterations == b.iterations
     assert abs(a.objective - b.objective) <= 1e-9 * abs(a.objective)
     assert np.abs(np.asarray(a.plan["M"]) - np.asarray(b.plan["M"])).max() <= 1e-9
+
+
+def test_a_failing_nominal_solver_is_a_status_and_the_loop_falls_back(chain):
+    """Fault injection: every nominal QP of the third step fails. The solver says so (no input), the
+    controller logs it and applies its fallback, and the next steps solve again."""
+    from casadi_rmpc.errors import DimensionError
+    from casadi_rmpc.solvers import Status
+
+    prob, K, XN, fast, _ = chain
+
+    class Flaky:
+        fail = False
+
+        def __init__(self, inner):
+            self.inner = inner
+
+        def solve(self, x, **params):
+            sol = self.inner.solve(x, **params)
+            if self.fail:
+                return type(sol)._of(Status.FAILED, np.full(1, np.nan), sol.z, float("nan"), float("inf"), 0.0,
+                                     "injected", "flaky", 0)
+            return sol
+
+    flaky = RiccatiDFSolver(prob.system, K, prob.W, prob.X, prob.U, N=N, Q=prob.Q, R=prob.R, terminal_set=XN,
+                            verify_terminal_set=False, nominal_solver=lambda d: Flaky(QPSolver(d, "daqp")))
+    ctrl = MPCController(flaky, fallback=ShiftedPlanFallback(K, prob.U, shift="open_loop"))
+    plant = LinearPlant(prob.system, prob.W, "vertex", seed=3)
+    x = plant.reset(np.array([1.5, -1.0, 0.5, 0.8]))
+    steps = []
+    for t in range(6):
+        flaky.nominal.fail = t == 2
+        step = ctrl(x)
+        steps.append(step)
+        x = plant.step(step.u)
+    assert steps[2].source.value == "fallback", ctrl.faults
+    assert steps[2].solution.status is Status.FAILED, ctrl.faults
+    assert np.all(np.isfinite(steps[2].u)) and prob.U.contains(steps[2].u)
+    assert all(s.solution.success for i, s in enumerate(steps) if i != 2)
+    assert [f.kind for f in ctrl.faults] == ["failed"]
+    with pytest.raises(DimensionError):
+        flaky.solve(np.zeros(3))
