@@ -29,25 +29,6 @@ def _stats(v) -> dict:
             "samples": int(v.size)}
 
 
-def _policy_value(solver, x0, M):
-    """F at the exact QP's gains M (its nominal QP re-solved at their tightening)."""
-    N, nx, nu = solver.N, solver.nx, solver.nu
-    Mu = np.zeros((N, N, nu, nx))
-    i = 0
-    for k in range(1, N):
-        for j in range(k):
-            Mu[k, j] = M[i:i + nu * nx].reshape(nx, nu).T
-            i += nu * nx
-    Phi = np.zeros((N + 1, N, nx, nx))
-    for j in range(N):
-        P = np.eye(nx)
-        for k in range(j + 1, N + 1):
-            Phi[k, j] = P
-            if k < N:
-                P = solver.A @ P + solver.B @ Mu[k, j]
-    return solver._value(x0, Phi, Mu)[1]
-
-
 def _case(n_masses: int, states: int, seed: int) -> dict:
     prob = chain_of_masses_problem(n_masses)
     nx = prob.system.nx
@@ -76,7 +57,7 @@ def _case(n_masses: int, states: int, seed: int) -> dict:
             times[name].append(time.perf_counter() - t)
         times["exact_qp"].append(t_exact)
         a = runs["riccati_c"]
-        gaps.append((a.objective - _policy_value(compiled, x0, np.asarray(ref.plan["M"]).ravel())) / abs(a.objective)
+        gaps.append((a.objective - compiled.value_at(x0, ref.plan["M"])) / abs(a.objective)
                     if a.success else float("inf"))
     out = {k: _stats(v) for k, v in times.items()}
     out["exact_plugin"] = exact.choice["plugin"]

@@ -82,6 +82,8 @@ def test_every_answer_is_robustly_feasible_by_independent_lps(chain):
             continue
         solved += 1
         assert _worst_violation(prob, XN, x0, sol) <= 1e-7
+        Phi, Mu = fast.responses_of(sol.plan["M"])  # the M output's layout round-trips
+        assert np.allclose(Phi, sol.plan["Phi"], atol=1e-12) and np.allclose(Mu, sol.plan["Mu"], atol=1e-12)
         assert np.allclose(sol.u, sol.plan["v"][:prob.system.nu])
     assert solved >= 3
 
@@ -90,7 +92,6 @@ def test_never_worse_than_the_shrinking_tube_and_near_the_exact_optimum(chain):
     """F starts at the shrinking tube's value (u = K x) and only decreases; against the exact QP's
     policy, evaluated by the same F (its nominal QP re-solved at that policy's tightening)."""
     prob, K, XN, fast, exact = chain
-    A, B = prob.system.A, prob.system.B
     gaps = []
     for x0 in _states(prob, 8, 2.5, seed=1):
         ref = exact.solve(x0)
@@ -101,18 +102,7 @@ def test_never_worse_than_the_shrinking_tube_and_near_the_exact_optimum(chain):
             continue
         _, F_tube, _ = fast._value(x0, *fast._gain_responses())
         assert sol.objective <= F_tube + 1e-9
-        M = np.asarray(ref.plan["M"]).ravel()
-        Mu = np.zeros((N, N, 1, prob.system.nx))
-        i = 0
-        for k in range(1, N):
-            for j in range(k):
-                Mu[k, j] = M[i:i + prob.system.nx].reshape(prob.system.nx, 1).T
-                i += prob.system.nx
-        _, Phi = _responses(A, B, x0, np.zeros((N, 1)), Mu)
-        Phis = np.zeros((N + 1, N, prob.system.nx, prob.system.nx))
-        for (k, j), P in Phi.items():
-            Phis[k, j] = P
-        _, F_exact, _ = fast._value(x0, Phis, Mu)
+        F_exact = fast.value_at(x0, ref.plan["M"])
         gaps.append((sol.objective - F_exact) / F_exact)
     gaps = np.array(gaps)
     assert len(gaps) >= 4

@@ -128,6 +128,7 @@ class RiccatiDFSolver:
         self.majorizer_floor = _MAJORIZER_FLOOR
         #: the inner loops' implementation: None is numpy; ``codegen.compile_df_riccati`` sets the C one
         self.kernel = None
+        self._gain = self._gain_responses()  # the first iterate of every cold solve (never modified)
         self.info = {"formulation": "disturbance feedback MPC (2.29) on a box W, by Riccati descent "
                                     "(casadi_rmpc.solvers.df_riccati)",
                      "terminal_set": terminal_info, "regularization": self.eps,
@@ -148,6 +149,31 @@ class RiccatiDFSolver:
                     Mu[k, j] = self.K @ P
                 P = Acl @ P
         return Phi, Mu
+
+    def responses_of(self, M):
+        """(Φ, M) arrays of the gains ``M`` in the layout of the ``M`` output (DF's and this
+        solver's: M_{k,j} for 1 <= k < N, j < k, each column-major), with Φ_{k+1,j} = A Φ_{k,j} + B M_{k,j}."""
+        N, nx, nu = self.N, self.nx, self.nu
+        M = as_vector(M, "M", nu * nx * N * (N - 1) // 2)
+        Phi, Mu = np.zeros((N + 1, N, nx, nx)), np.zeros((N, N, nu, nx))
+        i = 0
+        for k in range(1, N):
+            for j in range(k):
+                Mu[k, j] = M[i:i + nu * nx].reshape(nx, nu).T
+                i += nu * nx
+        for j in range(N):
+            P = np.eye(nx)
+            for k in range(j + 1, N + 1):
+                Phi[k, j] = P
+                if k < N:
+                    P = self.A @ P + self.B @ Mu[k, j]
+        return Phi, Mu
+
+    def value_at(self, x, M) -> float:
+        """F at state ``x`` for the gains ``M`` (the ``M`` output's layout, e.g. the exact QP's):
+        the nominal QP solved at their tightening, plus ε||M||²; inf where it is infeasible. What
+        the descent's answers are measured against."""
+        return self._value(as_vector(x, "x", self.nx), *self.responses_of(M))[1]
 
     def _shifted(self, Phi, Mu):
         """The previous solution one step on: Φ'_{k,j} = Φ_{k+1,j+1}, M'_{k,j} = M_{k+1,j+1}, and
@@ -286,7 +312,7 @@ class RiccatiDFSolver:
             raise InvalidArgumentError(f"RiccatiDFSolver takes only the state; got {sorted(params)}")
         t0 = time.perf_counter()
         x = as_vector(x, "x", self.nx)
-        starts = ([self._shifted(*self._warm)] if self._warm is not None else []) + [self._gain_responses()]
+        starts = ([self._shifted(*self._warm)] if self._warm is not None else []) + [self._gain]
         for Phi, Mu in starts:
             sol, F, p = self._value(x, Phi, Mu)
             if np.isfinite(F):
