@@ -115,14 +115,17 @@ def test_obstacle_cost_is_zero_beyond_its_radius():
 
 @pytest.mark.parametrize("call_nodes", [False, True])
 def test_structured_hessian_equals_the_ad_hessian(call_nodes, rng):
-    """leader_nmpc's cost_hessian (2x2 blocks per rod point) is exactly CasADi's AD Hessian of
-    its cost, at random states, inputs and clouds with some points near the rod."""
+    """leader_nmpc's cost_hessian (2x2 blocks per rod point) and cost_gradient are exactly
+    CasADi's AD Hessian and gradient of its cost, at random states, inputs and clouds with some
+    points near the rod."""
     import casadi as ca
 
     cap = 12
     d = leader_nmpc(capacity=cap, call_nodes=call_nodes)
     ad = ca.Function("ad", [d.z, d.p], [ca.hessian(d.f, d.z)[0]])
     mine = ca.Function("mine", [d.z, d.p], [d.cost_hessian])
+    ad_g = ca.Function("ad_g", [d.z, d.p], [ca.gradient(d.f, d.z)])
+    mine_g = ca.Function("mine_g", [d.z, d.p], [d.cost_gradient])
     for _ in range(3):
         S = np.array([7.0, -1.0, 7.0, -0.5, 0.2, 0.1]) + rng.normal(0, 0.1, 6)
         cloud = np.c_[rng.uniform(5.0, 8.0, cap), rng.uniform(6.0, 8.0, cap)].ravel()
@@ -130,6 +133,31 @@ def test_structured_hessian_equals_the_ad_hessian(call_nodes, rng):
         z = np.r_[S, rng.uniform(-2, 2, d.n_z - 6)]
         H_ad, H = np.asarray(ad(z, p)), np.asarray(mine(z, p))
         assert np.abs(H_ad).max() > 1.0 and np.allclose(H, H_ad, atol=1e-9 * np.abs(H_ad).max())
+        g_ad, g = np.asarray(ad_g(z, p)), np.asarray(mine_g(z, p))
+        assert np.abs(g_ad).max() > 1.0 and np.allclose(g, g_ad, atol=1e-9 * np.abs(g_ad).max())
+
+
+def test_obstacle_cost_derivatives_in_closed_form_equal_ad(rng):
+    """The closed-form gradient and Hessian of ℓ(‖p - c‖) equal CasADi's AD of obstacle_cost to
+    rounding, inside the radius (where the Hessian is nonzero), outside (zero) and near the centre."""
+    import casadi as ca
+
+    from casadi_rmpc.trajopt.leader import obstacle_cost_derivatives
+
+    q, c = ca.SX.sym("q", 2), ca.SX.sym("c", 2)
+    ell = obstacle_cost(ca.sqrt(ca.sumsqr(q - c) + 1e-9))
+    ad = ca.Function("ad", [q, c], [ca.gradient(ell, q), ca.hessian(ell, q)[0]])
+    closed = ca.Function("closed", [q, c], list(obstacle_cost_derivatives(q, c)))
+    dist = np.r_[rng.uniform(0, 0.6, 200), 1e-6, 0.2999, 0.3001]
+    for r in dist:
+        angle = rng.uniform(0, 2 * np.pi)
+        cc = rng.normal(size=2)
+        qq = cc + r * np.array([np.cos(angle), np.sin(angle)])
+        (g1, G1), (g2, G2) = ([np.asarray(v) for v in f(qq, cc)] for f in (ad, closed))
+        scale = 1.0 + np.abs(G1).max()
+        assert np.allclose(g1, g2, atol=1e-12 * scale) and np.allclose(G1, G2, atol=1e-12 * scale)
+        if r > 0.3:
+            assert not np.any(G2) and not np.any(g2)
 
 
 def test_leader_nmpc_is_the_ocp_of_10_19(rng):

@@ -259,15 +259,18 @@ def _point_ocp(**kw):
 
 
 def test_point_cost_declares_the_exact_hessian(rng):
-    """A PointCost's structured Hessian (derivatives by AD, or given) is CasADi's AD Hessian of the
-    cost, and stage_cost_state='next' penalizes x_1..x_N (the cost does not depend on x_0)."""
+    """A PointCost's structured Hessian and gradient (derivatives by AD, or given) are CasADi's AD
+    Hessian and gradient of the cost, and stage_cost_state='next' penalizes x_1..x_N (the cost does not depend on x_0)."""
     d = _point_ocp().to_mpc(SingleShooting("rk4")).declaration
     ad = ca.Function("ad", [d.z, d.p], [ca.hessian(d.f, d.z)[0]])
     mine = ca.Function("mine", [d.z, d.p], [d.cost_hessian])
+    ad_g = ca.Function("ad_g", [d.z, d.p], [ca.gradient(d.f, d.z)])
+    mine_g = ca.Function("mine_g", [d.z, d.p], [d.cost_gradient])
     for _ in range(3):
         z, p = rng.normal(size=d.n_z), d.pack(rng.normal(size=2))
         H_ad = np.asarray(ad(z, p))
         assert np.abs(H_ad).max() > 0.1 and np.allclose(np.asarray(mine(z, p)), H_ad, atol=1e-10)
+        assert np.allclose(np.asarray(mine_g(z, p)), np.asarray(ad_g(z, p)), atol=1e-10)
     # the cost depends on x_0 only through the dynamics: with the inputs fixed, x_0's gradient
     # through x_1 is the only one (zero input and x_0 = 0 is an equilibrium of the pendulum's model)
     sol = NLPSolver(_point_ocp().to_mpc().declaration).solve(np.array([0.3, 0.0]))

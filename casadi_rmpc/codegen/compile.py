@@ -381,19 +381,19 @@ def compile_casadi_solver(declaration, out_dir, plugin: str | None = None, optio
 
 
 def compile_sqp(declaration, out_dir, **kwargs):
-    """``solvers.ConvexSQPSolver`` on a compiled library of its (f, ∇f, ∇²f) (CasADi's generated C
-    at -O1, named and checked by the declaration's hash; reused when it exists intact)."""
+    """``solvers.ConvexSQPSolver`` on a compiled library of its f and (∇f, ∇²f) (``sqp_functions``,
+    CasADi's generated C at -O2, named and checked by the declaration's hash; reused when it exists intact)."""
     from ..solvers.sqp import sqp_functions
 
     name, digest = _sqp_name(declaration)
-    c_file = write_generated([sqp_functions(declaration, name)], out_dir, name, digest)
+    c_file = write_generated(list(sqp_functions(declaration, name)), out_dir, name, digest)
     # -O2: the call nodes keep the C small (6 s to build), and it evaluates in 200 µs against 270 at -O1
     lib = build(GeneratedSources(name, digest, c_file, "sqp"), extra_flags=("-O2",))
     return load_sqp(lib, declaration, **kwargs)
 
 
 def _sqp_name(declaration) -> tuple[str, str]:
-    digest = library_hash(declaration, "sqp", {"functions": "f-g-H-v1"})
+    digest = library_hash(declaration, "sqp", {"functions": "f|g-H-v2"})
     return f"{declaration.name}_sqp_{digest}", digest
 
 
@@ -404,6 +404,7 @@ def load_sqp(library, declaration, **kwargs):
 
     name, digest = _sqp_name(declaration)
     check_library_hash(library, digest)
-    solver = ConvexSQPSolver(declaration, functions=ca.external(name, str(library)), **kwargs)
+    functions = tuple(ca.external(f"{name}_{part}", str(library)) for part in ("f", "gH"))
+    solver = ConvexSQPSolver(declaration, functions=functions, **kwargs)
     solver.library = Path(library)
     return solver

@@ -89,7 +89,10 @@ class Declaration:
     ``cost_hessian`` (NLP only, optional) is ∇²f in z as an SX expression of (z, p), for a
     formulation that knows its structure (a sum over rod points of 2x2 blocks, say): cheaper to
     evaluate and to generate than CasADi's AD of f; the NLP solvers and code generation then use
-    it for the Lagrangian's Hessian (``solvers.nlp.hessian_of_lagrangian``).
+    it for the Lagrangian's Hessian (``solvers.nlp.hessian_of_lagrangian``). ``cost_gradient``
+    (NLP only, optional, declared with ``cost_hessian``) is ∇f in z the same way: the two share the
+    structure's evaluations (one pass over an obstacle cloud gives both), which the few-iteration
+    SQP (``solvers.ConvexSQPSolver``) reads; IPOPT keeps its own AD of f.
 
     Construction checks everything once (shapes, bounds, the parameter layout, free symbols, the
     kind, the interface) and raises ``DimensionError``, ``InvalidArgumentError`` or
@@ -115,6 +118,7 @@ class Declaration:
     info: dict = field(default_factory=dict)
     set_parameters: dict = field(default_factory=dict)
     cost_hessian: ca.SX | None = None
+    cost_gradient: ca.SX | None = None
     #: the cost is only positive semidefinite in z once x_0 is pinned (a safety filter weights u_0
     #: alone): QP solvers must regularize (DAQP's proximal iterations), the dense backends refuse
     semidefinite_cost: bool = False
@@ -183,18 +187,22 @@ class Declaration:
             raise NotAQPError(f"{self.name}: declared {self.kind.value} but the cost is not {what} in z")
 
     def _check_cost_hessian(self) -> None:
-        H = self.cost_hessian
-        if H is None:
-            return
-        if self.kind is not ProblemKind.NLP:
-            raise InvalidArgumentError(f"{self.name}: a cost_hessian is for NLP declarations (a QP's is constant)")
-        if not isinstance(H, ca.SX) or H.shape != (self.n_z, self.n_z):
-            raise DimensionError(f"{self.name}: cost_hessian must be an SX matrix of shape ({self.n_z}, {self.n_z})")
-        try:
-            ca.Function("check_hessian", [self.z, self.p], [H])
-        except RuntimeError as exc:
-            raise InvalidArgumentError(f"{self.name}: cost_hessian uses symbols that are neither variables nor "
-                                       f"parameters ({str(exc).splitlines()[-1]})") from None
+        for what, M, shape in (("cost_hessian", self.cost_hessian, (self.n_z, self.n_z)),
+                               ("cost_gradient", self.cost_gradient, (self.n_z, 1))):
+            if M is None:
+                continue
+            if self.kind is not ProblemKind.NLP:
+                raise InvalidArgumentError(f"{self.name}: a {what} is for NLP declarations (a QP's is affine)")
+            if not isinstance(M, ca.SX) or M.shape != shape:
+                raise DimensionError(f"{self.name}: {what} must be an SX matrix of shape {shape}")
+            try:
+                ca.Function(f"check_{what}", [self.z, self.p], [M])
+            except RuntimeError as exc:
+                raise InvalidArgumentError(f"{self.name}: {what} uses symbols that are neither variables nor "
+                                           f"parameters ({str(exc).splitlines()[-1]})") from None
+        if self.cost_gradient is not None and self.cost_hessian is None:
+            raise InvalidArgumentError(f"{self.name}: a cost_gradient is declared with the cost_hessian it shares "
+                                       "its evaluations with")
 
     def _check_mpc(self) -> None:
         m = self.mpc
@@ -342,6 +350,8 @@ class Declaration:
         h.update(fun.serialize().encode())
         if self.cost_hessian is not None:
             h.update(ca.Function("cost_hessian", [self.z, self.p], [self.cost_hessian]).serialize().encode())
+        if self.cost_gradient is not None:
+            h.update(ca.Function("cost_gradient", [self.z, self.p], [self.cost_gradient]).serialize().encode())
         for arr in (self.lbg, self.ubg, self.lbz, self.ubz):
             h.update(np.ascontiguousarray(arr, float).tobytes())
         for name, (sl, default) in sorted(self.parameters.items()):
@@ -382,6 +392,8 @@ class DeclarationBuilder:
         self.cost = ca.SX(0)
         #: optional ∇²cost in z (NLP; see Declaration.cost_hessian), in the order variables were declared
         self.cost_hessian = None
+        #: optional ∇cost in z, declared with it (Declaration.cost_gradient)
+        self.cost_gradient = None
         self.outputs: dict = {}
         #: where each named variable sits in z
         self.variable_slices: dict = {}
@@ -511,7 +523,7 @@ class DeclarationBuilder:
             lbg=cat(self._lbg), ubg=cat(self._ubg), lbz=cat(self._lbz), ubz=cat(self._ubz),
             parameters=dict(self._params), outputs=dict(self.outputs), mpc=mpc, z_init=cat(self._zinit),
             info=dict(info or {}), set_parameters=dict(self._set_params), cost_hessian=self.cost_hessian,
-            semidefinite_cost=bool(semidefinite_cost),
+            cost_gradient=self.cost_gradient, semidefinite_cost=bool(semidefinite_cost),
         )
 
 

@@ -13,9 +13,12 @@ only where it is convex, a generalized Gauss-Newton in spirit), solved exactly b
 set on the box (a dozen variables: a few linear solves), then an Armijo backtracking on f. It
 stops when the projected gradient is at most ``tol`` (status optimal) or after ``max_iterations``
 (status inaccurate: an iterate, applied or not by the caller's choice, with the projected
-gradient in ``solver_status``). ``functions``: a CasADi Function (z, p) -> (f, ∇f, ∇²f) (default
-built from the declaration, its ``cost_hessian`` if declared, else AD), e.g. one loaded from a
-compiled library (``codegen.compile_sqp``).
+gradient in ``solver_status``). ``functions``: the pair of ``sqp_functions``, f for the line
+search's trials and (∇f, ∇²f) at the points it accepts (the declaration's ``cost_gradient`` and
+``cost_hessian`` if declared, else AD), e.g. loaded from a compiled library
+(``codegen.compile_sqp``); both are evaluated through CasADi's buffer API on fixed arrays
+(``buffered.BufferedFunction``): a Python call of a Function costs about 70 µs in conversions
+alone, which was a quarter of the leader's solve.
 """
 
 from __future__ import annotations
@@ -26,19 +29,25 @@ import casadi as ca
 import numpy as np
 
 from .._validate import as_vector
-from ..errors import InvalidArgumentError, NotAQPError
+from ..errors import InvalidArgumentError, NotAQPError, SolverError
 from ..formulations.declaration import Declaration, ProblemKind
+from .buffered import BufferedFunction
 from .qp import _affine_outputs
 from .solution import Solution, Status
 
 __all__ = ["ConvexSQPSolver", "sqp_functions"]
 
 
-def sqp_functions(declaration: Declaration, name: str = "sqp_fgh") -> ca.Function:
-    """(z, p) -> (f, ∇f, ∇²f) of ``declaration`` (its declared ``cost_hessian`` when it has one)."""
+def sqp_functions(declaration: Declaration, name: str = "sqp") -> tuple[ca.Function, ca.Function]:
+    """The SQP's two functions of ``declaration``: ``{name}_f`` (z, p) -> f, for the line search's
+    trials, and ``{name}_gH`` (z, p) -> (∇f, ∇²f) dense, for the points it accepts (its declared
+    ``cost_gradient`` and ``cost_hessian`` when it has them, else AD of f). Split so that a trial
+    evaluates f alone and an accepted point its derivatives alone."""
     d = declaration
     H = d.cost_hessian if d.cost_hessian is not None else ca.hessian(d.f, d.z)[0]
-    return ca.Function(name, [d.z, d.p], [d.f, ca.gradient(d.f, d.z), ca.densify(H)], ["z", "p"], ["f", "g", "H"])
+    g = d.cost_gradient if d.cost_gradient is not None else ca.gradient(d.f, d.z)
+    return (ca.Function(f"{name}_f", [d.z, d.p], [d.f], ["z", "p"], ["f"]),
+            ca.Function(f"{name}_gH", [d.z, d.p], [ca.densify(g), ca.densify(H)], ["z", "p"], ["g", "H"]))
 
 
 def _box_qp(H, g, lo, hi, max_sweeps: int = 50):
@@ -78,7 +87,7 @@ class ConvexSQPSolver:
     ``shift``) or, first, from the declaration's guess."""
 
     def __init__(self, declaration: Declaration, *, max_iterations: int = 4, tol: float = 1e-6,
-                 curvature_floor: float = 1e-6, functions: ca.Function | None = None, warm_start: bool = True,
+                 curvature_floor: float = 1e-6, functions: tuple | None = None, warm_start: bool = True,
                  starts: int = 1):
         d = declaration
         if not isinstance(d, Declaration) or d.kind is not ProblemKind.NLP or d.mpc is None:
@@ -96,7 +105,12 @@ class ConvexSQPSolver:
         self._x = np.arange(d.mpc.state_variable.start, d.mpc.state_variable.stop)
         self._q = np.setdiff1d(np.arange(d.n_z), self._x)
         self._lo, self._hi = d.lbz[self._q], d.ubz[self._q]
-        self._fgh = functions if functions is not None else sqp_functions(d)
+        value_fn, derivatives_fn = functions if functions is not None else sqp_functions(d)
+        # the evaluations' fixed arrays: the point and parameters in, f, ∇f and ∇²f (column-major) out
+        self._zb, self._pb = np.zeros(d.n_z), np.zeros(d.n_p)
+        self._fb, self._gb, self._Hb = np.zeros(1), np.zeros(d.n_z), np.zeros(d.n_z * d.n_z)
+        self._value = BufferedFunction(value_fn, [self._zb, self._pb], [self._fb])
+        self._derivatives = BufferedFunction(derivatives_fn, [self._zb, self._pb], [self._gb, self._Hb])
         self._p_default = d.pack()
         self._shift = np.asarray(d.mpc.shift) if d.mpc.shift is not None else np.arange(d.n_z)
         self._outputs = _affine_outputs(d)
@@ -110,9 +124,18 @@ class ConvexSQPSolver:
     def prepare_fallback(self) -> None:
         """Nothing to prepare (the solver has no second one)."""
 
-    def _eval(self, z, p):
-        f, g, H = self._fgh(z, p)
-        return float(f), np.asarray(g, float).ravel(), np.asarray(H, float)
+    def _f(self, z) -> float:
+        """f at z (the parameters already in place)."""
+        self._zb[:] = z
+        return float(self._fb[0]) if self._value() else np.inf
+
+    def _gH(self, z) -> tuple:
+        """(∇f, ∇²f) at z, copies."""
+        self._zb[:] = z
+        if not self._derivatives():
+            raise SolverError(f"{self.declaration.name}: the SQP's derivatives failed ({self._derivatives.message})")
+        n = len(z)
+        return self._gb.copy(), self._Hb.reshape(n, n, order="F").copy()
 
     def solve(self, x, *, z_init=None, **params) -> Solution:
         """The SQP iterations at measured state ``x`` (see the module docstring), from ``z_init``
@@ -149,7 +172,9 @@ class ConvexSQPSolver:
         q = np.clip(z[self._q], self._lo, self._hi)
         z[self._q] = q
         t0 = time.perf_counter()
-        f, g, H = self._eval(z, p)
+        self._pb[:] = p
+        f = self._f(z)
+        g, H = self._gH(z)
         it, pg = 0, np.inf
         for it in range(1, self.max_iterations + 1):
             gq, Hq = g[self._q], H[np.ix_(self._q, self._q)]
@@ -161,11 +186,12 @@ class ConvexSQPSolver:
             while True:  # Armijo on f: the step is a descent direction of the convexified model
                 z_try = z.copy()
                 z_try[self._q] = q + step * delta
-                f_try, g_try, H_try = self._eval(z_try, p)
+                f_try = self._f(z_try)
                 if f_try <= f + 1e-4 * step * slope or step < 1e-4:
                     break
                 step *= 0.5
-            z, q, f, g, H = z_try, z_try[self._q], f_try, g_try, H_try
+            z, q, f = z_try, z_try[self._q], f_try
+            g, H = self._gH(z)
             pg = float(np.max(np.abs(np.clip(q - g[self._q], self._lo, self._hi) - q))) if len(q) else 0.0
             if pg <= self.tol:
                 break

@@ -14,9 +14,10 @@ s.t.  S_k = S_{k-1} + T_s f_c(S_{k-1}, u_{k-1}, K_2 u_{k-1})   (Euler, (10.10c):
   sum differs from ℓ(dist) only where several points are within d_s, and it is C¹ (IPOPT needs
   derivatives; the author's ℓ, 6/(0.001 + d) within 0.3 m and 0.1 outside, is discontinuous).
 - The cloud penalty is the OCP's ``PointCost`` on the rod's d points of x_1..x_N, so the cost's
-  Hessian is declared with its structure (``cost_hessian``): each rod point p_{k,i} enters only
+  gradient and Hessian are declared with their structure (``cost_gradient``, ``cost_hessian``): each rod point p_{k,i} enters only
   through Σ_j mask_j ℓ(‖p - c_j‖), whose gradient g and 2x2 Hessian G in p are one loop over the
-  cloud, so ∇²f = Σ_{k,i} (J' G J + Σ_r g_r ∇²p_r) + ∇²(tracking), J = ∂p/∂z. That is exact (a
+  cloud (g and G in closed form, ``obstacle_cost_derivatives``), so ∇f = Σ_{k,i} J' g + ∇(tracking)
+  and ∇²f = Σ_{k,i} (J' G J + Σ_r g_r ∇²p_r) + ∇²(tracking), J = ∂p/∂z. That is exact (a
   test compares it with CasADi's AD of f), costs 2x2 blocks instead of CasADi's dense
   reverse-over-forward sweeps through the dynamics for every (stage, α, point) term, and with
   ``call_nodes`` its generated C holds the cloud loop once (1.1 MB per IPOPT solver; a library
@@ -40,7 +41,7 @@ from ..systems.rod import RodParameters, rod_transport
 from .ocp import OCP, PointCost
 from .transcription import SingleShooting, transcribe
 
-__all__ = ["leader_ocp", "leader_nmpc", "obstacle_cost", "ALPHAS"]
+__all__ = ["leader_ocp", "leader_nmpc", "obstacle_cost", "obstacle_cost_derivatives", "ALPHAS"]
 
 #: α samples along the rod (d = 11: both robots and nine points between)
 ALPHAS = tuple(np.linspace(0.0, 1.0, 11))
@@ -71,14 +72,33 @@ def _cloud_penalty(capacity: int, d_s: float, weight: float, call_node: bool):
     return ca.Function("cloud_penalty", [P, obs, m], [total], {"never_inline": True})
 
 
+def obstacle_cost_derivatives(p, c, d_s: float = 0.3, weight: float = 150.0, eps: float = 0.01):
+    """(g, G): the gradient and Hessian in p of ℓ(‖p - c‖) (``obstacle_cost``), in closed form on
+    SX: with d = √(‖p - c‖² + 1e-9), a = max(0, d_s - d), s = d + ε and u = (p - c)/d,
+
+        ℓ' = -w a (2 s + a) / s²,   ℓ'' = 2 w (s + a)² / s³ where a > 0, else 0,
+        g = ℓ' u,   G = ℓ'' u u' + (ℓ' / d) (I - u u').
+
+    Equal to CasADi's AD of ℓ to rounding (a test checks it), at half the instructions: this is
+    the inner loop of the leader's derivatives (3 stages x 11 rod points x the cloud)."""
+    diff = p - c
+    d = ca.sqrt(ca.sumsqr(diff) + 1e-9)
+    a = ca.fmax(d_s - d, 0)
+    s = d + eps
+    r = 1 / s
+    l1 = -weight * a * (2 * s + a) * r * r
+    l2 = ca.if_else(a > 0, 2 * weight * (s + a) ** 2 * r * r * r, 0)
+    u = diff / d
+    k = l1 / d
+    return l1 * u, (l2 - k) * ca.mtimes(u, u.T) + k * ca.SX.eye(2)
+
+
 def _cloud_derivatives(capacity: int, d_s: float, weight: float, call_node: bool):
     """(g, G) = gradient and Hessian in p of Σ_j mask_j ℓ(‖p - c_j‖), as one Function of
-    (p, C, mask): the per-point derivatives mapped over the cloud (a loop in generated C), kept
-    as a call node when ``call_node``."""
+    (p, C, mask): the per-point derivatives (``obstacle_cost_derivatives``) mapped over the cloud
+    (a loop in generated C), kept as a call node when ``call_node``."""
     q, c = ca.SX.sym("p", 2), ca.SX.sym("c", 2)
-    d = ca.sqrt(ca.sumsqr(q - c) + 1e-9)
-    ell = obstacle_cost(d, d_s, weight)
-    g, G = ca.gradient(ell, q), ca.hessian(ell, q)[0]
+    g, G = obstacle_cost_derivatives(q, c, d_s, weight)
     one = ca.Function("obstacle_cost_derivatives", [q, c], [g, ca.reshape(G, 4, 1)])
     P, obs, m = ca.MX.sym("p", 2), ca.MX.sym("obstacles", 2 * capacity), ca.MX.sym("mask", capacity)
     gs, Gs = one.map(capacity, "serial")(ca.repmat(P, 1, capacity), ca.reshape(obs, 2, capacity))

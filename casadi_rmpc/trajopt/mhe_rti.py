@@ -27,10 +27,11 @@ import numpy as np
 from .._validate import as_positive_int, as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
 from ..errors import CodegenUnsupportedError, InvalidArgumentError
+from ..solvers.buffered import BufferedFunction
 from ..solvers.solution import Solution, Status
 from .condensing import condense, flatten, kkt_function, unflatten
 from .mhe import MHELayout
-from .rti import _QP_OPTIONS, _Evaluator
+from .rti import _QP_OPTIONS
 
 __all__ = ["MHERTIScheme", "MHERTISolver", "compile_mhe_rti", "MHE_QP_SOLVERS"]
 
@@ -204,9 +205,9 @@ class MHERTISolver:
         self._lam_a, self._lam_q = np.zeros(scheme.m), np.zeros(scheme.nq)
         self._primal, self._dual = np.zeros(1), np.zeros(1)
         quiet = not self.compiled
-        self._step = _Evaluator(fns["mhe_rti_step"], [self._z, self._p], [self._znew, self._lam_a, self._lam_q],
+        self._step = BufferedFunction(fns["mhe_rti_step"], [self._z, self._p], [self._znew, self._lam_a, self._lam_q],
                                 quiet)
-        self._kkt = _Evaluator(fns["mhe_rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
+        self._kkt = BufferedFunction(fns["mhe_rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
                                [self._primal, self._dual], quiet)
         #: the seconds of the last sample's iterations alone (the KKT checks between them excluded)
         self.step_s = np.nan

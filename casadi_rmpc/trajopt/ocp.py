@@ -19,7 +19,8 @@ Stage costs are ``stage_cost(x_k, u_k, P)`` (k = 0 .. N-1) by default; ``stage_c
 gives ``stage_cost(x_{k+1}, u_k, P)``, the convention of MPCs that penalize the predicted states
 x_1 .. x_N only (the leader MPC (10.19)). A ``PointCost`` is a sum of one smooth penalty over points
 attached to the state (a rod's sample points near an obstacle cloud, say), at x_1 .. x_N; its
-Hessian is declared by its structure (``Declaration.cost_hessian``, see ``PointCost``).
+gradient and Hessian are declared by their structure (``Declaration.cost_gradient`` and
+``cost_hessian``, see ``PointCost``).
 """
 
 from __future__ import annotations
@@ -70,14 +71,15 @@ class PointCost:
         elif not isinstance(self.derivatives, ca.Function) or self.derivatives.n_out() != 2:
             raise InvalidArgumentError("PointCost.derivatives must be a CasADi Function returning (g, G)")
 
-    def hessian_terms(self, point, z, args) -> ca.SX:
-        """J' G J + Σ_r g_r ∇²p_r for one point (an SX expression of z)."""
+    def derivative_terms(self, point, z, args) -> tuple:
+        """(J' g, J' G J + Σ_r g_r ∇²p_r) for one point: its gradient and Hessian terms in z (SX
+        expressions of z), from one evaluation of ``derivatives``."""
         g, G = self.derivatives(point, *args)
         n = point.shape[0]
         G = ca.reshape(G, n, n)
         J = ca.jacobian(point, z)
         gsym = ca.SX.sym("g", n)
-        return ca.mtimes([J.T, G, J]) + ca.substitute(ca.hessian(ca.dot(gsym, point), z)[0], gsym, g)
+        return ca.mtimes(J.T, g), ca.mtimes([J.T, G, J]) + ca.substitute(ca.hessian(ca.dot(gsym, point), z)[0], gsym, g)
 
 
 def _derivatives_by_ad(penalty: ca.Function) -> ca.Function:

@@ -34,7 +34,6 @@ guess); the interpreted functions and a compiled library have the same buffers a
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import time
@@ -43,12 +42,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .._capture import captured_output, first_line
 from .._process import run as run_process
 from .._validate import as_positive_int, as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
 from ..codegen.harness import harness_dir, run_harness
 from ..errors import BackendError, DimensionError, InvalidArgumentError, NonFiniteError, SolverError
+from ..solvers.buffered import BufferedFunction
 from ..solvers.qp import _affine_outputs
 from ..solvers.solution import Solution, Status
 from .condensing import condense, flatten, kkt_function, unflatten
@@ -259,33 +258,6 @@ def recorded_samples(scheme: RTIScheme, states) -> list:
     return rti.record
 
 
-class _Evaluator:
-    """One function evaluated through CasADi's buffer API on fixed numpy arrays (no copies).
-    ``quiet``: an interpreted function's C-level print is captured (a failed conic inside an MX
-    function prints every input of its QP); ``message`` keeps the last failure's first line."""
-
-    def __init__(self, fn: ca.Function, args: list, results: list, quiet: bool = False):
-        self.buf, self._eval = fn.buffer()
-        self.args, self.results = args, results
-        self.quiet, self.message = quiet, ""
-        for i, a in enumerate(args):
-            self.buf.set_arg(i, memoryview(a))
-        for i, r in enumerate(results):
-            self.buf.set_res(i, memoryview(r))
-
-    def __call__(self) -> bool:
-        error = ""
-        with contextlib.ExitStack() as stack:
-            out = stack.enter_context(captured_output()) if self.quiet else None
-            try:
-                self._eval()
-            except RuntimeError as exc:  # an interpreted conic with error_on_fail raises where C returns a flag
-                error = str(exc)
-        ok = not error and self.buf.ret() == 0
-        self.message = "" if ok else first_line(error, out.text if out is not None else "") or "returned a failure flag"
-        return ok
-
-
 class RTISolver:
     """The real-time iteration of an ``RTIScheme`` (see the module docstring).
 
@@ -329,10 +301,10 @@ class RTISolver:
         self._lam_a, self._lam_q, self._viol = np.zeros(scheme.m), np.zeros(scheme.nq), np.zeros(1)
         self._primal, self._dual = np.zeros(1), np.zeros(1)
         quiet = not self.compiled  # interpreted CasADi prints a failed QP's inputs; the library's C prints nothing
-        self._prepare = _Evaluator(fns["rti_prepare"], [self._z, self._p], [self._data], quiet)
-        self._feedback = _Evaluator(fns["rti_feedback"], [self._data, self._z, self._x],
+        self._prepare = BufferedFunction(fns["rti_prepare"], [self._z, self._p], [self._data], quiet)
+        self._feedback = BufferedFunction(fns["rti_feedback"], [self._data, self._z, self._x],
                                     [self._u0, self._znew, self._dq, self._lam_a, self._lam_q, self._viol], quiet)
-        self._kkt = _Evaluator(fns["rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
+        self._kkt = BufferedFunction(fns["rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
                                [self._primal, self._dual], quiet)
         self._prepared = False
         self._outputs = _affine_outputs(d)  # numpy maps where the outputs are affine (a plan read per step)

@@ -56,7 +56,7 @@ def safety_filter_nlp(ocp: OCP, transcription=None, weight=None, margin: float =
     sl = d.parameters["u_learn"][0]
     Wt = np.eye(nu) if weight is None else np.atleast_2d(np.asarray(weight, float))
     du = d.outputs["u0"] - d.p[sl.start:sl.stop]
-    decl = dataclasses.replace(d, f=ca.dot(du, ca.mtimes(Wt, du)), cost_hessian=None, semidefinite_cost=True,
+    decl = dataclasses.replace(d, f=ca.dot(du, ca.mtimes(Wt, du)), cost_hessian=None, cost_gradient=None, semidefinite_cost=True,
                                mpc=dataclasses.replace(d.mpc, proposal_parameter="u_learn"),
                                info={**d.info, "formulation": "nonlinear predictive safety filter"})
     return dataclasses.replace(layout, declaration=decl)

@@ -278,17 +278,20 @@ def transcribe(ocp: OCP, transcription=None, *, mpc: bool = False) -> Trajectory
 
 
 def _add_point_costs(b: DeclarationBuilder, ocp: OCP, xs: list, P: dict) -> None:
-    """Add the OCP's point costs at x_1..x_N and declare the cost's Hessian by structure (see
-    ``PointCost``): AD for the other cost terms, the per-point blocks for the penalties."""
+    """Add the OCP's point costs at x_1..x_N and declare the cost's gradient and Hessian by
+    structure (see ``PointCost``): AD for the other cost terms, the per-point terms for the
+    penalties (one evaluation of their derivatives serves both)."""
     z = b.decision_vector
-    H = ca.hessian(b.cost, z)[0]
+    grad, H = ca.gradient(b.cost, z), ca.hessian(b.cost, z)[0]
     for pc in ocp.point_costs:
         args = [P[name] for name in pc.parameters]
         for x in xs[1:]:
             for point in pc.points(x, P):
                 b.cost += pc.penalty(point, *args)
-                H += pc.hessian_terms(point, z, args)
-    b.cost_hessian = H
+                g_terms, H_terms = pc.derivative_terms(point, z, args)
+                grad += g_terms
+                H += H_terms
+    b.cost_gradient, b.cost_hessian = grad, H
 
 
 def _shift_map(n_z: int, x_index, u_index, colloc_index) -> np.ndarray:
