@@ -14,14 +14,25 @@ static const casadi_real* arg[@N@_ARG];
 static casadi_real* res[@N@_RES];
 static @name@_real zbar[@N@_NZ], znew[@N@_NZ], p[@N@_NP], data[@N@_NDATA > 0 ? @N@_NDATA : 1], u_last[@N@_NU];
 static int prepared = 0;
+static int pending = 0;  /* the last feedback's whole step is not yet the guess (its u_0 went out at once) */
 
 @qp_solve@
+
+/* the pending step into the guess: znew one stage on */
+static int take_step(void) {
+  int i;
+  if (!pending) return 1;
+  pending = 0;
+  if (!complete_step()) return 0;
+  for (i = 0; i < @N@_NZ; ++i) zbar[i] = znew[SHIFT[i]];
+  return 1;
+}
 
 int @name@_init(void) {
   memcpy(zbar, Z_INIT, sizeof zbar);
   memcpy(p, P_DEFAULT, sizeof p);
   memset(u_last, 0, sizeof u_last);
-  prepared = 0;
+  prepared = pending = 0;
   return 0;
 }
 
@@ -34,10 +45,13 @@ void @name@_default_inputs(@name@_inputs* in) {
 
 void @name@_set_guess(const @name@_real* z) {
   memcpy(zbar, z, sizeof zbar);
-  prepared = 0;
+  prepared = pending = 0;
 }
 
-const @name@_real* @name@_guess(void) { return zbar; }
+const @name@_real* @name@_guess(void) {
+  take_step();
+  return zbar;
+}
 
 
 int @name@_prepare(const @name@_inputs* in) {
@@ -45,6 +59,7 @@ int @name@_prepare(const @name@_inputs* in) {
   (void)in;
   @N@_CHECK_FINITE(in, ok);
   if (!ok) return @N@_BAD_INPUT;
+  if (!take_step()) return @N@_FAILED;  /* the last feedback's step is this preparation's guess */
   /* the state slot keeps the last measurement, as RTISolver does */
   { @name@_real keep[@N@_NX];
     for (i = 0; i < @N@_NX; ++i) keep[i] = p[@N@_STATE_START + i];
@@ -55,6 +70,7 @@ int @name@_prepare(const @name@_inputs* in) {
   arg[1] = p;
   res[0] = data;
   if (@name@_prepare_fn(arg, res, iwork, rwork, 0) != 0) return @N@_FAILED;
+  if (!prepare_qp()) return @N@_FAILED;  /* the QP's factorization, where its solver has one */
   prepared = 1;
   return @N@_OK;
 }
@@ -80,7 +96,7 @@ int @name@_feedback(const @name@_real* x, @name@_outputs* out) {
   prepared = 0;
   for (i = 0; i < @N@_NX; ++i) p[@N@_STATE_START + i] = x[i];
   if (!feedback_qp(x, u0)) return keep_last(out, @N@_FAILED);
-  for (i = 0; i < @N@_NZ; ++i) zbar[i] = znew[SHIFT[i]];  /* the next sample's guess: one stage on */
+  pending = 1;  /* the next sample's guess: the whole step one stage on, taken by the next prepare */
   memcpy(out->u, u0, sizeof u0);
   memcpy(u_last, u0, sizeof u0);
   return out->status = @N@_OK;

@@ -3,6 +3,11 @@
 unsigned long @name@_arena_used(void) { return 0; }
 unsigned long @name@_arena_bytes(void) { return 0; }
 
+/* nothing to prepare (qrqp factorizes inside the feedback function), and the feedback gives the
+ * whole step at once */
+static int prepare_qp(void) { return 1; }
+static int complete_step(void) { return 1; }
+
 static int feedback_qp(const @name@_real* x, @name@_real* u0) {
   @name@_real viol = 0;
   arg[0] = data;

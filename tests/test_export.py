@@ -293,6 +293,36 @@ def test_the_cartpole_rti_exports(tmp_path):
     # not met everywhere, and docs/codegen.md says so), not another one
     single = host["single"]
     assert single["status_mismatches"] == 0 and single["max_rel_diff"] <= 1e-2
+    # the feedback returns u_0's rows of the step at once; the whole step is the next preparation's
+    data = np.asarray(scheme.prepare_fn(rti.record[0][0], rti.record[0][1])).ravel()
+    z, xm, dq = rti.record[0][0], rti.record[0][2], rng.normal(size=scheme.nq)
+    u0, _ = scheme.recover_function()(data, z, xm, dq)
+    assert np.allclose(np.asarray(scheme.first_input_function()(data, z, xm, dq)), np.asarray(u0), atol=1e-12)
+
+
+@needs_m4
+def test_the_cartpole_rti_feedback_on_the_cortex_m4(tmp_path):
+    """On the emulated Cortex-M4F in float, the RTI's feedback (after the measurement) keeps every
+    status and stays within the issue's 40 000 instructions at every sample: the QP's factorization
+    is in the preparation (H and A do not depend on x) and the whole step waits for the next one."""
+    from casadi_rmpc.solvers import NLPSolver
+    from casadi_rmpc.trajopt import CARTPOLE_TRANSCRIPTION, RTIScheme, RTISolver, cartpole_swingup_ocp
+
+    ocp = cartpole_swingup_ocp()
+    layout = ocp.to_mpc(CARTPOLE_TRANSCRIPTION)
+    rti = RTISolver(RTIScheme(layout))
+    x = np.array([0.0, np.pi, 0.0, 0.0])
+    rti.set_guess(NLPSolver(layout.declaration).solve(x).z)
+    rti.record = []
+    F = ocp.system.discretize(ocp.dt, "rk4")
+    for _ in range(30):  # a swing-up's first samples, as docs/codegen.md measures them
+        sol = rti.solve(x, certify=False)
+        assert sol.success
+        x = np.asarray(F(x, sol.u, []), float).ravel()
+    folder = export(rti.scheme, tmp_path, "cartpole", records=rti.record)
+    r = cortex_m4_report(folder, precisions=("single",))["emulated"]["precision"]["single"]
+    assert r["exit_code"] == 0 and r["cases"] == 30 and r["status_mismatches"] == 0 and r["max_rel_diff"] <= 1e-2
+    assert r["feedback_instructions"]["max"] <= 40_000 < r["prepare_instructions"]["median"]
 
 
 def test_algorithm1_exports_with_its_backup(sources, out):

@@ -10,14 +10,16 @@ before the measurement) and of the feedback, behind the API
 
 * ``<name>_init()``: the guess at the declaration's initial guess; ``<name>_set_guess(z)``
   (e.g. a converged IPOPT solution);
-* ``<name>_prepare(&in)``: the preparation at the current guess with the inputs' parameters;
+* ``<name>_prepare(&in)``: the preparation at the current guess with the inputs' parameters
+  (with DAQP also the factorization of the condensed QP's H and A, which do not depend on x);
 * ``<name>_feedback(x, &out)``: the QP for the measured state, the input u_0 to apply and a
   status; the guess moves to the new iterate shifted one stage (``MPCInterface.shift``), as
-  ``RTISolver.solve`` does;
+  ``RTISolver.solve`` does (with DAQP the whole step is computed by the next ``prepare`` or
+  ``guess``: the feedback computes u_0's rows only, ``RTIScheme.first_input_function``);
 * ``<name>_step(&in, &out)``: both, for a loop that does not split them.
 
 The feedback's QP (``EXPORT_QP_SOLVERS``): with ``RTIScheme(layout)`` (DAQP) the generated C gives
-the condensed QP's data and the step from its solution, and DAQP's own C (``daqp/``, as a QP export
+the condensed QP's data, u_0 and the step from its solution, and DAQP's own C (``daqp/``, as a QP export
 ships it; its workspace in a static arena) solves it from a cold start at every sample, as the host
 RTI's CasADi DAQP does: the same answers in double, and float keeps every status (DAQP with the
 tolerances float reaches, ``rti_qp_daqp.in.c``). With ``qp_solver="qrqp"`` CasADi's generated qrqp
@@ -75,7 +77,7 @@ def export_rti(scheme, out_dir, name: str | None = None, records=None, *, force:
     d = scheme.declaration
     name = C.c_name(name or f"{d.name}_rti")
     digest = library_hash(d, f"export-rti-{scheme.qp_solver}", {"regularization": scheme.regularization,
-                                                                "layout": "rti-v4", "part": dataclasses.asdict(part)})
+                                                                "layout": "rti-v6", "part": dataclasses.asdict(part)})
     folder = claim_folder(out_dir, name, digest, force)
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         tmp = Path(tmp) / name
@@ -110,7 +112,8 @@ def _generate(scheme, name: str, folder: Path) -> dict:
     # products of the host library took 711 KB of a Cortex-M4's flash and 3 minutes to build
     fns = [_renamed(scheme.prepare_loops_function(), f"{name}_prepare_fn")]
     if scheme.qp_solver == "daqp":
-        fns += [scheme.qp_data_function(f"{name}_qp_data_fn"), scheme.recover_function(f"{name}_recover_fn")]
+        fns += [scheme.qp_data_function(f"{name}_qp_data_fn"), scheme.first_input_function(f"{name}_u0_fn"),
+                scheme.recover_function(f"{name}_recover_fn")]
     else:
         fns += [_renamed(scheme.feedback_fn, f"{name}_feedback_fn"),
                 _renamed(scheme.feedback_function(FLOAT_QRQP_OPTIONS), f"{name}_feedback_fn_single")]
@@ -227,7 +230,7 @@ make && ./example      # replays recorded samples, checks u_0 against Python's, 
 {name}_init();  {name}_default_inputs(&in);
 {name}_set_guess(z_ipopt);            /* optional: a converged solution to start from */
 for (;;) {{
-  {name}_prepare(&in);                /* before the measurement */
+  {name}_prepare(&in);                /* before the measurement (with DAQP: its factorization too) */
   read_state(in.x);
   {name}_feedback(in.x, &out);        /* after it: one QP; apply out.u at once */
 }}

@@ -186,6 +186,18 @@ class RTIScheme:
         return ca.Function(name, [data, zbar, x, dq], [z_new[self.layout.u_index[0].tolist()], z_new],
                            ["data", "z_bar", "x_meas", "dq"], ["u0", "z_new"])
 
+    def first_input_function(self, name: str = "rti_first_input") -> ca.Function:
+        """(data, z_bar, x_meas, dq) -> u0: the rows of ``recover_function``'s step that a feedback
+        returns at once (the export's; the rest of the step waits for the next preparation)."""
+        d, nx = self.declaration, self.nx
+        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
+        dq = ca.MX.sym("dq", self.nq)
+        P = unflatten(data, self.sparsity)
+        delta = x - zbar[d.mpc.state_variable]
+        rows = self.layout.u_index[0].tolist()
+        u0 = zbar[rows] + ca.mtimes(P["T"][rows, :], dq) + P["t"][rows] + ca.mtimes(P["S"][rows, :], delta)
+        return ca.Function(name, [data, zbar, x, dq], [u0], ["data", "z_bar", "x_meas", "dq"], ["u0"])
+
     def _build_kkt(self) -> None:
         self.kkt_fn = kkt_function(self.declaration, self._pieces_symbolic, self.m, self.nq, "rti_kkt")
 
