@@ -174,29 +174,29 @@ class RTIScheme:
                             P["lbA"] - shift, P["ubA"] - shift, P["lbq"], P["ubq"]],
                            ["data", "z_bar", "x_meas"], ["H", "g", "At", "lbA", "ubA", "lbq", "ubq"])
 
-    def recover_function(self, name: str = "rti_recover") -> ca.Function:
-        """(data, z_bar, x_meas, dq) -> (u0, z_new): the full step z⁺ = z̄ + T dq + t + S δ of a
-        QP solution dq (``qp_data_function``'s)."""
-        d, nx = self.declaration, self.nx
-        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
+    def _step_rows(self, rows=None):
+        """The inputs (data, z_bar, x_meas, dq) and rows ``rows`` (all when None) of the step
+        z⁺ = z̄ + T dq + t + S δ of a QP solution dq (``qp_data_function``'s), δ = x - x̄_0."""
+        d = self.declaration
+        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", self.nx)
         dq = ca.MX.sym("dq", self.nq)
         P = unflatten(data, self.sparsity)
         delta = x - zbar[d.mpc.state_variable]
-        z_new = zbar + ca.mtimes(P["T"], dq) + P["t"] + ca.mtimes(P["S"], delta)
-        return ca.Function(name, [data, zbar, x, dq], [z_new[self.layout.u_index[0].tolist()], z_new],
+        sel = slice(None) if rows is None else rows
+        step = zbar[sel] + ca.mtimes(P["T"][sel, :], dq) + P["t"][sel] + ca.mtimes(P["S"][sel, :], delta)
+        return [data, zbar, x, dq], step
+
+    def recover_function(self, name: str = "rti_recover") -> ca.Function:
+        """(data, z_bar, x_meas, dq) -> (u0, z_new): the full step of a QP solution dq."""
+        ins, z_new = self._step_rows()
+        return ca.Function(name, ins, [z_new[self.layout.u_index[0].tolist()], z_new],
                            ["data", "z_bar", "x_meas", "dq"], ["u0", "z_new"])
 
     def first_input_function(self, name: str = "rti_first_input") -> ca.Function:
         """(data, z_bar, x_meas, dq) -> u0: the rows of ``recover_function``'s step that a feedback
         returns at once (the export's; the rest of the step waits for the next preparation)."""
-        d, nx = self.declaration, self.nx
-        data, zbar, x = ca.MX.sym("data", self.n_data), ca.MX.sym("z_bar", d.n_z), ca.MX.sym("x_meas", nx)
-        dq = ca.MX.sym("dq", self.nq)
-        P = unflatten(data, self.sparsity)
-        delta = x - zbar[d.mpc.state_variable]
-        rows = self.layout.u_index[0].tolist()
-        u0 = zbar[rows] + ca.mtimes(P["T"][rows, :], dq) + P["t"][rows] + ca.mtimes(P["S"][rows, :], delta)
-        return ca.Function(name, [data, zbar, x, dq], [u0], ["data", "z_bar", "x_meas", "dq"], ["u0"])
+        ins, u0 = self._step_rows(self.layout.u_index[0].tolist())
+        return ca.Function(name, ins, [u0], ["data", "z_bar", "x_meas", "dq"], ["u0"])
 
     def _build_kkt(self) -> None:
         self.kkt_fn = kkt_function(self.declaration, self._pieces_symbolic, self.m, self.nq, "rti_kkt")
