@@ -8,6 +8,7 @@ import numpy as np
 
 from .._validate import as_matrix, as_vector
 from ..errors import DimensionError, InvalidArgumentError, UnstableSystemError
+from ..solvers.buffered import BufferedFunction
 from ..solvers.solution import Status
 from ..systems.lti import spectral_radius
 
@@ -136,6 +137,10 @@ class MHEObserver:
         self.faults: list[str] = []
         self.last = None
         self._y = None  # the window's measurements, from reset on
+        # the model's step x⁺ = F(x, u) on fixed arrays (a Python call of a CasADi Function costs
+        # about 70 µs in conversions, a buffered one under 1 µs; it runs at every update)
+        self._step_x, self._step_u, self._step_out = np.zeros(layout.nx), np.zeros(layout.nu), np.zeros(layout.nx)
+        self._step = BufferedFunction(layout.step, [self._step_x, self._step_u], [self._step_out])
 
     def reset(self, y0) -> np.ndarray:
         """A new run from the first measurement ``y0``."""
@@ -160,7 +165,7 @@ class MHEObserver:
             raise DimensionError(f"y has shape {y.shape}; the estimator measures ny = {L.ny}")
         if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u))):
             self.faults.append("nan_measurement: the estimate is the model's prediction")
-            self.x_hat = np.asarray(L.step(self.x_hat, np.nan_to_num(u)), float).ravel()
+            self.x_hat = self._predict(self.x_hat, np.nan_to_num(u))
             return self.x_hat.copy()
         self._y.append(y)
         self._u.append(u)
@@ -191,7 +196,7 @@ class MHEObserver:
         else:
             self.faults.append(f"{sol.status}: {sol.solver_status}")
             u = self._u[-1] if self._u else np.zeros(L.nu)
-            self.x_hat = np.asarray(L.step(self.x_hat, u), float).ravel() if self._u else self.x_hat
+            self.x_hat = self._predict(self.x_hat, u) if self._u else self.x_hat
         return self.x_hat.copy()
 
     def _guess(self, pad: int) -> np.ndarray:
@@ -207,5 +212,11 @@ class MHEObserver:
                 z[L.x_index[k]] = self._z[L.x_index[k + 1]]
             for k in range(L.N - 1):
                 z[L.w_index[k]] = self._z[L.w_index[k + 1]]
-            z[L.x_index[-1]] = np.asarray(L.step(self._z[L.x_index[-1]], self._u[-1]), float).ravel()
+            z[L.x_index[-1]] = self._predict(self._z[L.x_index[-1]], self._u[-1])
         return z
+
+    def _predict(self, x, u) -> np.ndarray:
+        """F(x, u), the model's step (a copy)."""
+        self._step_x[:], self._step_u[:] = x, u
+        self._step()
+        return self._step_out.copy()
