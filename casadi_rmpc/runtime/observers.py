@@ -78,9 +78,15 @@ class ExtendedKalmanFilter:
                                                                                              cols=nx)), xs)
         F = system.discretize(dt, method)
         xn = F(xs, us, ca.DM(system.p_default))
-        self._f = ca.Function("ekf_f", [xs, us], [xn, ca.jacobian(xn, xs)])
-        self._h = ca.Function("ekf_h", [xs], [y, ca.jacobian(y, xs)])
-        self.ny = y.shape[0]
+        self.ny = ny = y.shape[0]
+        # the model's step and the measurement with their Jacobians, on fixed arrays (buffered: a
+        # Python call of a CasADi Function costs about 70 µs in conversions, which was most of an update)
+        self._fx, self._fu = np.zeros(nx), np.zeros(system.nu)
+        self._fxn, self._fA, self._hy, self._hH = np.zeros(nx), np.zeros(nx * nx), np.zeros(ny), np.zeros(ny * nx)
+        self._f = BufferedFunction(ca.Function("ekf_f", [xs, us], [xn, ca.densify(ca.jacobian(xn, xs))]),
+                                   [self._fx, self._fu], [self._fxn, self._fA])
+        self._h = BufferedFunction(ca.Function("ekf_h", [xs], [ca.densify(y), ca.densify(ca.jacobian(y, xs))]),
+                                   [self._fx], [self._hy, self._hH])
         self.Q, self.R = as_psd(Q, "Q", nx), as_psd(R, "R", self.ny)
         self.P0 = as_psd(P0, "P0", nx)
         self._x0 = None if x0_hat is None else as_vector(x0_hat, "x0_hat", nx)
@@ -92,7 +98,7 @@ class ExtendedKalmanFilter:
         linearization), corrected by y0."""
         y0 = as_vector(y0, "y0", self.ny)
         if self._x0 is None:
-            H = np.asarray(self._h(np.zeros(self.nx))[1], float)
+            H = self._measure(np.zeros(self.nx))[1]
             self.x_hat = np.linalg.pinv(H) @ y0
         else:
             self.x_hat = self._x0.copy()
@@ -100,8 +106,14 @@ class ExtendedKalmanFilter:
         self._correct(y0)
         return self.x_hat.copy()
 
+    def _measure(self, x) -> tuple:
+        """(h(x), ∂h/∂x) as arrays."""
+        self._fx[:] = x
+        self._h()
+        return self._hy.copy(), self._hH.reshape(self.nx, self.ny).T.copy()
+
     def _correct(self, y) -> None:
-        y_hat, H = (np.asarray(v, float) for v in self._h(self.x_hat))
+        y_hat, H = self._measure(self.x_hat)
         S = H @ self.P @ H.T + self.R
         K = np.linalg.solve(S, H @ self.P).T
         self.x_hat = self.x_hat + K @ (y - y_hat.ravel())
@@ -110,8 +122,10 @@ class ExtendedKalmanFilter:
     def update(self, y, u_prev) -> np.ndarray:
         """Predict with the input applied, correct with the measurement after it."""
         y = as_vector(y, "y", self.ny)
-        xn, A = (np.asarray(v, float) for v in self._f(self.x_hat, np.atleast_1d(np.asarray(u_prev, float))))
-        self.x_hat, self.P = xn.ravel(), A @ self.P @ A.T + self.Q
+        self._fx[:], self._fu[:] = self.x_hat, np.atleast_1d(np.asarray(u_prev, float))
+        self._f()
+        A = self._fA.reshape(self.nx, self.nx).T  # CasADi's column-major storage
+        self.x_hat, self.P = self._fxn.copy(), A @ self.P @ A.T + self.Q
         self._correct(y)
         return self.x_hat.copy()
 
