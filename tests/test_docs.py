@@ -59,6 +59,9 @@ def test_nmpc_page_runs(tmp_path, monkeypatch):
     result = ns["result"]
     assert not [f for f in result.faults if f.kind != "inaccurate"]  # the RTI's iterates, applied, aside
     assert abs(((result.x[-1, 1] + 3.14159) % 6.28318) - 3.14159) < 0.2
+    # the buffered step of the page's own loop is the model's step
+    F = ns["ocp"].system.discretize(ns["ocp"].dt, "rk4")
+    assert np.allclose(ns["x_next"], np.asarray(F(ns["x0"], 0.0, [])).ravel(), atol=1e-12)
 
 
 def test_safety_page_runs(tmp_path, monkeypatch):
