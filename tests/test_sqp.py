@@ -7,6 +7,7 @@ import pytest
 
 from casadi_rmpc.errors import ArtifactMismatchError, InvalidArgumentError, NotAQPError
 from casadi_rmpc.solvers import ConvexSQPSolver, NLPSolver
+from casadi_rmpc.solvers.sqp import sqp_functions
 from casadi_rmpc.systems import pendulum_on_cart
 from casadi_rmpc.trajopt import OCP
 from casadi_rmpc.trajopt.leader import leader_nmpc
@@ -63,3 +64,6 @@ def test_what_it_cannot_solve_is_refused():
         ConvexSQPSolver(transcribe(ocp, SingleShooting("rk4")).declaration)
     with pytest.raises(InvalidArgumentError, match="starts must be 1 or 2"):
         ConvexSQPSolver(transcribe(ocp, SingleShooting("rk4"), mpc=True).declaration, starts=3)
+    d = transcribe(ocp, SingleShooting("rk4"), mpc=True).declaration
+    with pytest.raises(InvalidArgumentError, match="pair of sqp_functions"):
+        ConvexSQPSolver(d, functions=sqp_functions(d)[1])  # one Function, not the pair

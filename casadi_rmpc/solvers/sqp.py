@@ -105,6 +105,10 @@ class ConvexSQPSolver:
         self._x = np.arange(d.mpc.state_variable.start, d.mpc.state_variable.stop)
         self._q = np.setdiff1d(np.arange(d.n_z), self._x)
         self._lo, self._hi = d.lbz[self._q], d.ubz[self._q]
+        if functions is not None and not (isinstance(functions, (tuple, list)) and len(functions) == 2
+                                          and all(isinstance(f, ca.Function) for f in functions)):
+            raise InvalidArgumentError("ConvexSQPSolver's functions are the pair of sqp_functions (f, then (∇f, ∇²f)); "
+                                       f"got {type(functions).__name__}")
         value_fn, derivatives_fn = functions if functions is not None else sqp_functions(d)
         # the evaluations' fixed arrays: the point and parameters in, f, ∇f and ∇²f (column-major) out
         self._zb, self._pb = np.zeros(d.n_z), np.zeros(d.n_p)
