@@ -176,9 +176,9 @@ def test_a_declared_cost_hessian_is_checked_and_used():
         b.build()
 
 
-def test_a_declared_cost_gradient_is_checked_and_used_by_the_sqp():
+def test_a_declared_cost_gradient_is_checked_and_used():
     """Declaration.cost_gradient: refused with the wrong shape or without its cost_hessian; the
-    SQP reads it (a deliberately wrong one moves its answer), IPOPT keeps its own AD of f."""
+    SQP and IPOPT (grad_f) read it: with it they agree, and a deliberately wrong one moves both."""
     import dataclasses
 
     import casadi as ca
@@ -190,12 +190,13 @@ def test_a_declared_cost_gradient_is_checked_and_used_by_the_sqp():
     d = leader_nmpc(capacity=4)
     x = np.array([2.95, 0.0, 3.9, 0.0, 0.05, 0.0])  # near the target: the inputs inside their bounds
     exact = ConvexSQPSolver(d, max_iterations=30, tol=1e-9).solve(x)
-    ipopt = NLPSolver(dataclasses.replace(d, cost_gradient=d.cost_gradient + 1.0)).solve(x)
-    wrong = ConvexSQPSolver(dataclasses.replace(d, cost_gradient=d.cost_gradient + 1.0), max_iterations=30).solve(x)
+    ipopt = NLPSolver(d).solve(x)
     assert np.max(np.abs(exact.u)) < 0.4 and exact.success and ipopt.success
     assert np.max(np.abs(exact.u - ipopt.u)) <= 1e-5
-    # the wrong gradient's stationary point is elsewhere: the SQP does not stop at the true optimum
-    assert not (wrong.success and np.max(np.abs(wrong.u - exact.u)) <= 1e-2)
+    wrong = dataclasses.replace(d, cost_gradient=d.cost_gradient + 1.0)
+    # the wrong gradient's stationary point is elsewhere: neither solver stops at the true optimum
+    for sol in (ConvexSQPSolver(wrong, max_iterations=30).solve(x), NLPSolver(wrong).solve(x)):
+        assert not (sol.success and np.max(np.abs(sol.u - exact.u)) <= 1e-2)
     with pytest.raises(DimensionError, match="shape"):
         dataclasses.replace(d, cost_gradient=ca.SX.zeros(2, 1))
     with pytest.raises(InvalidArgumentError, match="cost_hessian"):

@@ -91,8 +91,8 @@ class Declaration:
     evaluate and to generate than CasADi's AD of f; the NLP solvers and code generation then use
     it for the Lagrangian's Hessian (``solvers.nlp.hessian_of_lagrangian``). ``cost_gradient``
     (NLP only, optional, declared with ``cost_hessian``) is ∇f in z the same way: the two share the
-    structure's evaluations (one pass over an obstacle cloud gives both), which the few-iteration
-    SQP (``solvers.ConvexSQPSolver``) reads; IPOPT keeps its own AD of f.
+    structure's evaluations (one pass over an obstacle cloud gives both); the few-iteration SQP
+    (``solvers.ConvexSQPSolver``) and IPOPT (its ``grad_f``) read it.
 
     Construction checks everything once (shapes, bounds, the parameter layout, free symbols, the
     kind, the interface) and raises ``DimensionError``, ``InvalidArgumentError`` or

@@ -60,7 +60,8 @@ def hessian_of_lagrangian(declaration, plugin: str):
 
 def nlp_options(plugin: str, options: dict | None = None, warm: bool = False, declaration=None) -> dict:
     """The nlpsol options of ``plugin``: quiet defaults, IPOPT's warm-start set, the declaration's
-    own Hessian (``hessian_of_lagrangian``) when it has one, FATROP's structure detection for a
+    own Hessian (``hessian_of_lagrangian``) and gradient (IPOPT's ``grad_f``) when it has them,
+    FATROP's structure detection for a
     receding-horizon OCP (``OCP.to_mpc``), the user's."""
     if plugin not in NLP_PLUGINS:
         raise InvalidArgumentError(f"NLP plugin {plugin!r} is not supported; valid: {sorted(NLP_PLUGINS)}")
@@ -73,6 +74,12 @@ def nlp_options(plugin: str, options: dict | None = None, warm: bool = False, de
     hess = hessian_of_lagrangian(declaration, plugin) if declaration is not None and plugin != "fatrop" else None
     if hess is not None:
         opts["hess_lag"] = hess
+    if plugin == "ipopt" and declaration is not None and declaration.cost_gradient is not None:
+        # the declared ∇f (a point cost's Σ J' g) instead of CasADi's reverse sweep through f: the
+        # leader (10.19) by IPOPT went 22.7 -> 15.9 ms per solve interpreted (the same inputs to
+        # 2e-14); compiled it is the same 6.2 ms either way (measured in one process)
+        d = declaration
+        opts["grad_f"] = ca.Function("nlp_grad_f", [d.z, d.p], [d.f, d.cost_gradient], ["x", "p"], ["f", "grad"])
     if warm and plugin == "ipopt":
         opts.update(_IPOPT_WARM)
     opts.update(options or {})
