@@ -282,7 +282,7 @@ def _add_point_costs(b: DeclarationBuilder, ocp: OCP, xs: list, P: dict) -> None
     structure (see ``PointCost``): AD for the other cost terms, the per-point terms for the
     penalties (one evaluation of their derivatives serves both)."""
     z = b.decision_vector
-    grad, H = ca.gradient(b.cost, z), ca.hessian(b.cost, z)[0]
+    H, grad = ca.hessian(b.cost, z)  # CasADi's hessian gives the gradient with it
     for pc in ocp.point_costs:
         args = [P[name] for name in pc.parameters]
         for x in xs[1:]:
