@@ -47,176 +47,395 @@ void df_offsets(int N, int nx, int nu, int sx, int su, int sN, const double *Hx,
   }
 }
 
-/* Q += Σ_i w_i H_i H_i' and q += Σ_i μ_i c_m H_i over the rows with μ_i > 0, w_i = μ_i r_m / |a_i|
- * (a_i = H_i v, the majorizer of |a_i| at the current column v; floor for a zero entry). */
-static void add_weights(double *Qm, double *q, const double *H, const double *mu, int rows, int n, const double *v,
-                        int vstride, double rm, double cm, double floor_) {
+/* The column loops below work on batches: every quantity of the columns alive at a stage is stored
+ * column-last (SoA), v[e * C + c] for the entry e of column c = j nx + m, so that every inner loop
+ * runs over the columns with unit stride and the compiler vectorizes it whatever nx and nu are.
+ * C is the batch's capacity, the (N - 1) nx columns of the disturbances w_0 ... w_{N-2} (the
+ * column of w_{N-1} has no input to choose: Φ_{N,N-1} = I). */
+
+/* Mat[e][f] += Σ_i w_i H_ie H_if and vec[e] += Σ_i μ_i c_m H_ie over the rows with μ_i > 0, for
+ * the n columns of v (dim x C): w_i = μ_i r_m / |a_i|, a_i = H_i v (the majorizer of |a_i| at the
+ * current column; floor for a zero entry). Zero entries of H_i are skipped (a box row costs O(n)). */
+static void add_weights(double *Mat, double *vec, const double *H, const double *mu, int rows, int dim,
+                        const double *v, int n, int C, const double *rc, const double *cc, double floor_,
+                        double *a, double *w) {
   for (int i = 0; i < rows; ++i) {
     if (!(mu[i] > 0.0)) continue;
-    const double *Hi = H + i * n;
-    double a = 0.0;
-    for (int e = 0; e < n; ++e) a += Hi[e] * v[e * vstride];
-    double w = mu[i] * rm / (fabs(a) > floor_ ? fabs(a) : floor_);
-    for (int e = 0; e < n; ++e) {
-      q[e] += mu[i] * cm * Hi[e];
-      for (int f = 0; f < n; ++f) Qm[e * n + f] += w * Hi[e] * Hi[f];
+    const double *Hi = H + (long)i * dim, mi = mu[i];
+    for (int c = 0; c < n; ++c) a[c] = 0.0;
+    for (int e = 0; e < dim; ++e) {
+      const double h = Hi[e], *ve = v + (long)e * C;
+      if (h != 0.0)
+        for (int c = 0; c < n; ++c) a[c] += h * ve[c];
+    }
+    for (int c = 0; c < n; ++c) {
+      const double m = fabs(a[c]);
+      w[c] = mi * rc[c] / (m > floor_ ? m : floor_);
+    }
+    for (int e = 0; e < dim; ++e) {
+      const double he = Hi[e];
+      if (he == 0.0) continue;
+      double *vece = vec + (long)e * C;
+      for (int c = 0; c < n; ++c) vece[c] += mi * he * cc[c];
+      for (int f = 0; f < dim; ++f) {
+        const double hef = he * Hi[f];
+        if (hef == 0.0) continue;
+        double *Mef = Mat + ((long)e * dim + f) * C;
+        for (int c = 0; c < n; ++c) Mef[c] += w[c] * hef;
+      }
     }
   }
 }
 
-/* x = -M^{-1} y for an SPD (n x n) M by Cholesky in place (M destroyed), for `cols` right-hand sides
- * stored as the columns of y (n x cols, row-major). Returns 0, or -1 if M is not positive definite. */
-static int spd_solve_neg(double *Mm, int n, double *y, int cols) {
-  for (int i = 0; i < n; ++i) {
-    for (int k = 0; k < i; ++k) Mm[i * n + i] -= Mm[i * n + k] * Mm[i * n + k];
-    if (!(Mm[i * n + i] > 0.0)) return -1;
-    Mm[i * n + i] = sqrt(Mm[i * n + i]);
-    for (int j = i + 1; j < n; ++j) {
-      for (int k = 0; k < i; ++k) Mm[j * n + i] -= Mm[j * n + k] * Mm[i * n + k];
-      Mm[j * n + i] /= Mm[i * n + i];
+/* out[a][b] (+)= Σ_e X[a][e] Y[e][b] for X batched (ra x re x C) and Y a constant (re x rb) matrix,
+ * or (trans) Σ_e Y[e][a] X[e][b] for X batched (re x rb x C) and Y constant (re x ra); `accumulate`
+ * keeps out's contents. */
+static void batch_times_const(double *out, const double *X, const double *Y, int ra, int re, int rb, int n, int C,
+                              int trans, int accumulate) {
+  for (int a = 0; a < ra; ++a)
+    for (int b = 0; b < rb; ++b) {
+      double *o = out + ((long)a * rb + b) * C;
+      if (!accumulate)
+        for (int c = 0; c < n; ++c) o[c] = 0.0;
+      for (int e = 0; e < re; ++e) {
+        const double y = trans ? Y[e * ra + a] : Y[e * rb + b];
+        if (y == 0.0) continue;
+        const double *x = trans ? X + ((long)e * rb + b) * C : X + ((long)a * re + e) * C;
+        for (int c = 0; c < n; ++c) o[c] += y * x[c];
+      }
+    }
+}
+
+/* X <- -M^{-1} X for every column's SPD (d x d) M (batched, destroyed: its Cholesky factor) and
+ * X (d x cols, batched). Returns 0, or -1 if some M is not positive definite. */
+static int batch_spd_solve_neg(double *M, int d, double *X, int cols, int n, int C) {
+#define EL(P, i, j, w) (P + ((long)(i) * (w) + (j)) * C)
+  for (int i = 0; i < d; ++i) {
+    double *Lii = EL(M, i, i, d);
+    for (int k = 0; k < i; ++k) {
+      const double *Lik = EL(M, i, k, d);
+      for (int c = 0; c < n; ++c) Lii[c] -= Lik[c] * Lik[c];
+    }
+    for (int c = 0; c < n; ++c) {
+      if (!(Lii[c] > 0.0)) return -1;
+      Lii[c] = sqrt(Lii[c]);
+    }
+    for (int j = i + 1; j < d; ++j) {
+      double *Lji = EL(M, j, i, d);
+      for (int k = 0; k < i; ++k) {
+        const double *Ljk = EL(M, j, k, d), *Lik = EL(M, i, k, d);
+        for (int c = 0; c < n; ++c) Lji[c] -= Ljk[c] * Lik[c];
+      }
+      for (int c = 0; c < n; ++c) Lji[c] /= Lii[c];
     }
   }
   for (int col = 0; col < cols; ++col) {
-    for (int i = 0; i < n; ++i) {  /* L z = y */
-      double s = y[i * cols + col];
-      for (int k = 0; k < i; ++k) s -= Mm[i * n + k] * y[k * cols + col];
-      y[i * cols + col] = s / Mm[i * n + i];
+    for (int i = 0; i < d; ++i) {  /* L z = x */
+      double *xi = EL(X, i, col, cols);
+      for (int k = 0; k < i; ++k) {
+        const double *Lik = EL(M, i, k, d), *xk = EL(X, k, col, cols);
+        for (int c = 0; c < n; ++c) xi[c] -= Lik[c] * xk[c];
+      }
+      const double *Lii = EL(M, i, i, d);
+      for (int c = 0; c < n; ++c) xi[c] /= Lii[c];
     }
-    for (int i = n - 1; i >= 0; --i) {  /* L' x = z */
-      double s = y[i * cols + col];
-      for (int k = i + 1; k < n; ++k) s -= Mm[k * n + i] * y[k * cols + col];
-      y[i * cols + col] = s / Mm[i * n + i];
+    for (int i = d - 1; i >= 0; --i) {  /* L' x = z, negated at the end */
+      double *xi = EL(X, i, col, cols);
+      for (int k = i + 1; k < d; ++k) {
+        const double *Lki = EL(M, k, i, d), *xk = EL(X, k, col, cols);
+        for (int c = 0; c < n; ++c) xi[c] -= Lki[c] * xk[c];
+      }
+      const double *Lii = EL(M, i, i, d);
+      for (int c = 0; c < n; ++c) xi[c] /= Lii[c];
     }
-    for (int i = 0; i < n; ++i) y[i * cols + col] = -y[i * cols + col];
+    for (int i = 0; i < d; ++i) {
+      double *xi = EL(X, i, col, cols);
+      for (int c = 0; c < n; ++c) xi[c] = -xi[c];
+    }
+  }
+#undef EL
+  return 0;
+}
+
+/* out[e][c] = the blocks [j][e][m] of a (N, rows, nx) array (Φ_k or M_k) for the n columns c = j nx + m. */
+static void gather_columns(double *out, const double *blocks, int rows, int nx, int n, int C) {
+  for (int c0 = 0; c0 < n; c0 += nx) {
+    const int j = c0 / nx;
+    for (int e = 0; e < rows; ++e) memcpy(out + (long)e * C + c0, blocks + ((long)j * rows + e) * nx, sizeof(double) * nx);
+  }
+}
+
+/* The inverse of gather_columns. */
+static void scatter_columns(double *blocks, const double *in, int rows, int nx, int n, int C) {
+  for (int c0 = 0; c0 < n; c0 += nx) {
+    const int j = c0 / nx;
+    for (int e = 0; e < rows; ++e) memcpy(blocks + ((long)j * rows + e) * nx, in + (long)e * C + c0, sizeof(double) * nx);
+  }
+}
+
+/* Cholesky in place of one SPD (d x d) M (row-major, lower factor). Returns 0, or -1 if M is not
+ * positive definite. */
+static int spd_factor(double *M, int d) {
+  for (int i = 0; i < d; ++i) {
+    for (int k = 0; k < i; ++k) M[i * d + i] -= M[i * d + k] * M[i * d + k];
+    if (!(M[i * d + i] > 0.0)) return -1;
+    M[i * d + i] = sqrt(M[i * d + i]);
+    for (int j = i + 1; j < d; ++j) {
+      for (int k = 0; k < i; ++k) M[j * d + i] -= M[j * d + k] * M[i * d + k];
+      M[j * d + i] /= M[i * d + i];
+    }
   }
   return 0;
+}
+
+/* X <- -M^{-1} X for the factor L of spd_factor, shared by the n batched vectors X (d x C). */
+static void shared_spd_solve_neg(const double *L, int d, double *X, int n, int C) {
+  for (int i = 0; i < d; ++i) {
+    double *xi = X + (long)i * C;
+    for (int k = 0; k < i; ++k) {
+      const double l = L[i * d + k], *xk = X + (long)k * C;
+      for (int c = 0; c < n; ++c) xi[c] -= l * xk[c];
+    }
+    for (int c = 0; c < n; ++c) xi[c] /= L[i * d + i];
+  }
+  for (int i = d - 1; i >= 0; --i) {
+    double *xi = X + (long)i * C;
+    for (int k = i + 1; k < d; ++k) {
+      const double l = L[k * d + i], *xk = X + (long)k * C;
+      for (int c = 0; c < n; ++c) xi[c] -= l * xk[c];
+    }
+    for (int c = 0; c < n; ++c) xi[c] = -xi[c] / L[i * d + i];
+  }
+}
+
+/* out = X Y (+ out if accumulate) for dense row-major X (ra x re), Y (re x rb), or X' Y (trans_x: X is re x ra). */
+static void dense_mm(double *out, const double *X, const double *Y, int ra, int re, int rb, int trans_x, int accumulate) {
+  for (int a = 0; a < ra; ++a)
+    for (int b = 0; b < rb; ++b) {
+      double t = accumulate ? out[a * rb + b] : 0.0;
+      for (int e = 0; e < re; ++e) t += (trans_x ? X[e * ra + a] : X[a * re + e]) * Y[e * rb + b];
+      out[a * rb + b] = t;
+    }
+}
+
+/* The doubles df_columns needs as `work`. */
+long df_columns_work_size(int N, int nx, int nu) {
+  const long C = (long)(N > 1 ? N - 1 : 0) * nx, Cf = (long)N * nx;
+  const long z = (long)(nx + nu) * (nx + nu);
+  return C * (4L * nx * nx + 2L * nx * nu + nu + (long)nu * nu + 4L * nx + nu + 4 + (long)N * nu * (nx + 1)) +
+         Cf * (2L * nx + nu) + 8 * z + 16;
 }
 
 /* One reweighted Riccati recursion per column (j, m): min Σ_k [½ φ'Q_k φ + q_k'φ + ½ ψ'R_k ψ +
  * r_k'ψ] over φ_{k+1} = A φ_k + B ψ_k, φ_{j+1} = e_m, with Q_k, R_k the majorized weights of the
  * rows' multipliers plus the proximal ρ (R_k also 2ε) and q_k, r_k the proximal pull to the current
- * column and W's centre. Writes the new Phi2, Mu2 (zeroed by the caller). work: at least
- * N (nu nx + nu) + 6 nx nx + 4 nx nu + nu nu + 6 nx + 4 nu doubles. Returns 0, or -1 on a failed Cholesky. */
+ * column and W's centre; every column alive at a stage in one batch. Writes the new Phi2, Mu2
+ * (zeroed by the caller). work: df_columns_work_size(N, nx, nu) doubles. Returns 0, or -1 on a
+ * failed Cholesky. */
 int df_columns(int N, int nx, int nu, int sx, int su, int sN, const double *A, const double *B, const double *Hx,
                const double *Hu, const double *HN, const double *c, const double *r, const double *Phi,
                const double *Mu, const double *mux, const double *muu, const double *muN, double rho, double eps,
                double floor_, double *Phi2, double *Mu2, double *work) {
-  double *Kg = work;                     /* N x nu x nx gains */
-  double *kf = Kg + (long)N * nu * nx;   /* N x nu feed-forwards */
-  double *S = kf + (long)N * nu, *Sn = S + nx * nx, *SA = Sn + nx * nx, *T = SA + nx * nx;
-  double *Qk = T + nx * nx, *Rk = Qk + nx * nx, *SB = Rk + nu * nu, *rhs = SB + nx * nu;
-  double *s = rhs + nu * (nx + 1), *qk = s + nx, *rk = qk + nx, *tmp = rk + nu, *phi = tmp + nx;
-  double *lin = phi + nx;
-  for (int j = 0; j < N; ++j)
-    for (int m = 0; m < nx; ++m) {
-      double rm = r[m], cm = c[m];
-      if (j == N - 1) {  /* the column of the last disturbance: Φ_{N,N-1} = I, no input to choose */
-        PHI(Phi2, N, j, m, m) = 1.0;
-        continue;
+  const int C = (N > 1 ? N - 1 : 0) * nx, Cf = N * nx, xx = nx * nx, d1 = nx + 1;
+  double *S = work, *SA = S + (long)xx * C, *T = SA + (long)xx * C, *Sn = T + (long)xx * C;
+  double *SB = Sn + (long)xx * C, *rhs = SB + (long)nx * nu * C, *Ruu = rhs + (long)nu * d1 * C;
+  double *s = Ruu + (long)nu * nu * C, *tmp = s + (long)nx * C, *sn = tmp + (long)nx * C, *v = sn + (long)nx * C;
+  double *a = v + (long)nx * C, *w = a + C, *rc = w + C, *cc = rc + C, *gains = cc + C;
+  double *phi = gains + (long)N * nu * d1 * C, *phin = phi + (long)nx * Cf, *psi = phin + (long)nx * Cf;
+  /* the shared stages' matrices (see kstar below) */
+  double *S0 = psi + (long)nu * Cf, *SA0 = S0 + xx, *SB0 = SA0 + xx, *SB0t = SB0 + nx * nu, *R0 = SB0t + nx * nu;
+  double *BSA0 = R0 + nu * nu, *K0 = BSA0 + nu * nx, *T0 = K0 + nu * nx;
+  /* kstar: the last stage with an active row (the terminal rows count as stage N). Above it every
+   * column has the same weights (ρ I, (2ε + ρ) I): one Riccati recursion serves them all and only
+   * the linear terms are per column; from kstar down the recursion is per column. The same answer
+   * either way, at a fraction of the work when the active rows are early (or there are none). */
+  int kstar = 0;
+  for (int i = 0; i < sN; ++i)
+    if (muN[i] > 0.0) kstar = N;
+  for (int k = N - 1; k >= 1 && kstar == 0; --k) {
+    for (int i = 0; i < sx; ++i)
+      if (mux[(long)k * sx + i] > 0.0) kstar = k;
+    for (int i = 0; i < su; ++i)
+      if (muu[(long)k * su + i] > 0.0) kstar = k;
+  }
+  for (int q = 0; q < C; ++q) {
+    rc[q] = r[q % nx];
+    cc[q] = c[q % nx];
+  }
+  if (C > 0) {
+    /* the terminal stage N, the C columns of j <= N - 2 */
+    gather_columns(v, Phi + (long)N * N * xx, nx, nx, C, C);
+    for (int e = 0; e < nx; ++e)
+      for (int q = 0; q < C; ++q) s[(long)e * C + q] = -rho * v[(long)e * C + q];
+    if (kstar == N) {
+      memset(S, 0, sizeof(double) * xx * C);
+      for (int e = 0; e < nx; ++e)
+        for (int q = 0; q < C; ++q) S[((long)e * nx + e) * C + q] = rho;
+      add_weights(S, s, HN, muN, sN, nx, v, C, C, rc, cc, floor_, a, w);
+    } else {
+      memset(S0, 0, sizeof(double) * xx);
+      for (int e = 0; e < nx; ++e) S0[e * nx + e] = rho;
+    }
+  }
+  for (int k = N - 1; k >= 1; --k) {
+    const int n = k * nx;
+    double *G = gains + (long)k * nu * d1 * C;
+    if (k > kstar) {  /* a shared stage: S0 for every column, the linear terms batched */
+      dense_mm(SA0, S0, A, nx, nx, nx, 0, 0);
+      dense_mm(SB0, S0, B, nx, nx, nu, 0, 0);
+      dense_mm(R0, B, SB0, nu, nx, nu, 1, 0);
+      for (int e = 0; e < nu; ++e) R0[e * nu + e] += 2.0 * eps + rho;
+      dense_mm(BSA0, SB0, A, nu, nx, nx, 1, 0);
+      if (spd_factor(R0, nu) != 0) return -1;
+      memcpy(K0, BSA0, sizeof(double) * nu * nx);
+      shared_spd_solve_neg(R0, nu, K0, nx, nx);  /* K0 = -R0^{-1} B' S A (its columns as a batch of nx) */
+      gather_columns(v, Mu + (long)k * N * nu * nx, nu, nx, n, C);
+      double *kk = rhs;  /* nu x C: lin = -ρ ψ_t + B' s, then kk = -R0^{-1} lin */
+      for (int e = 0; e < nu; ++e) {
+        double *ke = kk + (long)e * C;
+        const double *ve = v + (long)e * C;
+        for (int q = 0; q < n; ++q) ke[q] = -rho * ve[q];
       }
-      /* terminal stage N */
-      memset(S, 0, sizeof(double) * nx * nx);
-      memset(s, 0, sizeof(double) * nx);
-      add_weights(S, s, HN, muN, sN, nx, &PHI(Phi, N, j, 0, m), nx, rm, cm, floor_);
-      for (int a = 0; a < nx; ++a) {
-        S[a * nx + a] += rho;
-        s[a] -= rho * PHI(Phi, N, j, a, m);
+      batch_times_const(kk, s, B, nu, nx, 1, n, C, 1, 1);
+      shared_spd_solve_neg(R0, nu, kk, n, C);
+      for (int e = 0; e < nu; ++e) {
+        for (int b = 0; b < nx; ++b) {
+          double *o = G + ((long)e * d1 + b) * C;
+          const double kv = K0[e * nx + b];
+          for (int q = 0; q < n; ++q) o[q] = kv;
+        }
+        memcpy(G + ((long)e * d1 + nx) * C, kk + (long)e * C, sizeof(double) * n);
       }
-      for (int k = N - 1; k > j; --k) {
-        memset(Qk, 0, sizeof(double) * nx * nx);
-        memset(qk, 0, sizeof(double) * nx);
-        memset(Rk, 0, sizeof(double) * nu * nu);
-        memset(rk, 0, sizeof(double) * nu);
-        add_weights(Qk, qk, Hx, mux + (long)k * sx, sx, nx, &PHI(Phi, k, j, 0, m), nx, rm, cm, floor_);
-        add_weights(Rk, rk, Hu, muu + (long)k * su, su, nu, &MU(Mu, k, j, 0, m), nx, rm, cm, floor_);
-        for (int a = 0; a < nx; ++a) {
-          Qk[a * nx + a] += rho;
-          qk[a] -= rho * PHI(Phi, k, j, a, m);
-        }
-        for (int a = 0; a < nu; ++a) {
-          Rk[a * nu + a] += 2.0 * eps + rho;
-          rk[a] -= rho * MU(Mu, k, j, a, m);
-        }
-        /* SB = S B, SA = S A (row by row of A and B: contiguous inner loops) */
-        memset(SB, 0, sizeof(double) * nx * nu);
-        memset(SA, 0, sizeof(double) * nx * nx);
-        for (int a = 0; a < nx; ++a)
-          for (int e = 0; e < nx; ++e) {
-            const double Sae = S[a * nx + e], *Ae = A + e * nx, *Be = B + e * nu;
-            double *SAa = SA + a * nx, *SBa = SB + a * nu;
-            for (int b = 0; b < nx; ++b) SAa[b] += Sae * Ae[b];
-            for (int b = 0; b < nu; ++b) SBa[b] += Sae * Be[b];
-          }
-        /* Ruu = R + B' S B; rhs = [B' S A | B' s + r] (nu x (nx + 1)) */
-        for (int a = 0; a < nu; ++a) {
-          for (int b = 0; b < nu; ++b) {
-            double t = 0.0;
-            for (int e = 0; e < nx; ++e) t += B[e * nu + a] * SB[e * nu + b];
-            Rk[a * nu + b] += t;
-          }
-          double *ra = rhs + a * (nx + 1);
-          for (int b = 0; b < nx; ++b) ra[b] = 0.0;
-          for (int e = 0; e < nx; ++e) {
-            const double coef = SB[e * nu + a], *Ae = A + e * nx;
-            for (int b = 0; b < nx; ++b) ra[b] += coef * Ae[b];
-          }
-          double t = rk[a];
-          for (int e = 0; e < nx; ++e) t += B[e * nu + a] * s[e];
-          rhs[a * (nx + 1) + nx] = t;
-        }
-        if (spd_solve_neg(Rk, nu, rhs, nx + 1) != 0) return -1;
-        double *K = Kg + (long)k * nu * nx, *kk = kf + (long)k * nu;
-        for (int a = 0; a < nu; ++a) {
-          for (int b = 0; b < nx; ++b) K[a * nx + b] = rhs[a * (nx + 1) + b];
-          kk[a] = rhs[a * (nx + 1) + nx];
-        }
-        /* s ← q + A'(SB kk + s);  S ← Q + A'(S A + SB K), symmetrized */
-        for (int a = 0; a < nx; ++a) {
-          double t = s[a];
-          for (int b = 0; b < nu; ++b) t += SB[a * nu + b] * kk[b];
-          tmp[a] = t;
-          for (int b = 0; b < nx; ++b) {
-            double u = SA[a * nx + b];
-            for (int e = 0; e < nu; ++e) u += SB[a * nu + e] * K[e * nx + b];
-            T[a * nx + b] = u;
-          }
-        }
-        for (int a = 0; a < nx; ++a) {
-          double t = qk[a];
-          for (int e = 0; e < nx; ++e) t += A[e * nx + a] * tmp[e];
-          s[a] = t;
-        }
-        memcpy(Sn, Qk, sizeof(double) * nx * nx);  /* Sn = Q + A' T, by rows of T */
-        for (int e = 0; e < nx; ++e)
-          for (int a = 0; a < nx; ++a) {
-            const double Aea = A[e * nx + a], *Te = T + e * nx;
-            double *Sna = Sn + a * nx;
-            for (int b = 0; b < nx; ++b) Sna[b] += Aea * Te[b];
-          }
-        for (int a = 0; a < nx; ++a)
-          for (int b = 0; b < nx; ++b) S[a * nx + b] = 0.5 * (Sn[a * nx + b] + Sn[b * nx + a]);
+      for (int e = 0; e < nx; ++e)
+        for (int b = 0; b < nu; ++b) SB0t[b * nx + e] = SB0[e * nu + b];
+      memcpy(tmp, s, sizeof(double) * nx * C);  /* tmp = s + SB0 kk */
+      batch_times_const(tmp, kk, SB0t, nx, nu, 1, n, C, 1, 1);
+      gather_columns(v, Phi + (long)k * N * xx, nx, nx, n, C);
+      for (int e = 0; e < nx; ++e) {  /* sn = -ρ φ_t + A' tmp */
+        double *se = sn + (long)e * C;
+        const double *ve = v + (long)e * C;
+        for (int q = 0; q < n; ++q) se[q] = -rho * ve[q];
       }
-      /* forward from φ_{j+1} = e_m */
-      memset(phi, 0, sizeof(double) * nx);
-      phi[m] = 1.0;
-      for (int k = j + 1; k <= N; ++k) {
-        for (int a = 0; a < nx; ++a) PHI(Phi2, k, j, a, m) = phi[a];
-        if (k == N) break;
-        const double *K = Kg + (long)k * nu * nx, *kk = kf + (long)k * nu;
-        for (int a = 0; a < nu; ++a) {
-          double t = kk[a];
-          for (int b = 0; b < nx; ++b) t += K[a * nx + b] * phi[b];
-          lin[a] = t;
-          MU(Mu2, k, j, a, m) = t;
-        }
-        for (int a = 0; a < nx; ++a) {
-          double t = 0.0;
-          for (int b = 0; b < nx; ++b) t += A[a * nx + b] * phi[b];
-          for (int b = 0; b < nu; ++b) t += B[a * nu + b] * lin[b];
-          tmp[a] = t;
-        }
-        memcpy(phi, tmp, sizeof(double) * nx);
+      batch_times_const(sn, tmp, A, nx, nx, 1, n, C, 1, 1);
+      memcpy(s, sn, sizeof(double) * nx * C);
+      memcpy(T0, SA0, sizeof(double) * xx);  /* S0 <- sym(ρ I + A'(S A + S B K0)) */
+      dense_mm(T0, SB0, K0, nx, nu, nx, 0, 1);
+      dense_mm(SA0, A, T0, nx, nx, nx, 1, 0);
+      for (int e = 0; e < nx; ++e)
+        for (int f = 0; f < nx; ++f) S0[e * nx + f] = 0.5 * (SA0[e * nx + f] + SA0[f * nx + e]) + (e == f ? rho : 0.0);
+      continue;
+    }
+    if (k == kstar && kstar < N)  /* the first per-column stage: every column starts from S0 */
+      for (int ef = 0; ef < xx; ++ef)
+        for (int q = 0; q < n; ++q) S[(long)ef * C + q] = S0[ef];
+    /* SA = S A, SB = S B; Ruu = (2ε + ρ) I + B' SB + input weights; rhs = [B' S A | B' s + r_k] */
+    batch_times_const(SA, S, A, nx, nx, nx, n, C, 0, 0);
+    batch_times_const(SB, S, B, nx, nx, nu, n, C, 0, 0);
+    batch_times_const(Ruu, SB, B, nu, nx, nu, n, C, 1, 0);
+    gather_columns(v, Mu + (long)k * N * nu * nx, nu, nx, n, C);
+    for (int e = 0; e < nu; ++e) {
+      double *Ree = Ruu + ((long)e * nu + e) * C, *lin = rhs + ((long)e * d1 + nx) * C;
+      const double *ve = v + (long)e * C;
+      for (int q = 0; q < n; ++q) {
+        Ree[q] += 2.0 * eps + rho;
+        lin[q] = -rho * ve[q];
+      }
+      for (int f = 0; f < nx; ++f) {  /* lin += B' s */
+        const double bfe = B[f * nu + e], *sf = s + (long)f * C;
+        if (bfe != 0.0)
+          for (int q = 0; q < n; ++q) lin[q] += bfe * sf[q];
       }
     }
+    /* the input rows' weights: their linear part into sn (scratch, nu x C), then into rhs's last column */
+    for (int e = 0; e < nu; ++e) memset(sn + (long)e * C, 0, sizeof(double) * n);
+    add_weights(Ruu, sn, Hu, muu + (long)k * su, su, nu, v, n, C, rc, cc, floor_, a, w);
+    for (int e = 0; e < nu; ++e) {
+      double *lin = rhs + ((long)e * d1 + nx) * C;
+      const double *se = sn + (long)e * C;
+      for (int q = 0; q < n; ++q) lin[q] += se[q];
+    }
+    for (int e = 0; e < nu; ++e)  /* rhs[e][b] = (B' S A)[e][b] = Σ_f SB[f][e] A[f][b] */
+      for (int b = 0; b < nx; ++b) {
+        double *o = rhs + ((long)e * d1 + b) * C;
+        for (int q = 0; q < n; ++q) o[q] = 0.0;
+        for (int f = 0; f < nx; ++f) {
+          const double afb = A[f * nx + b], *sb = SB + ((long)f * nu + e) * C;
+          if (afb != 0.0)
+            for (int q = 0; q < n; ++q) o[q] += afb * sb[q];
+        }
+      }
+    if (batch_spd_solve_neg(Ruu, nu, rhs, d1, n, C) != 0) return -1;
+    memcpy(G, rhs, sizeof(double) * nu * d1 * C);  /* the gains K_k (nu x nx) and feed-forward k_k */
+    /* tmp = s + SB kk;  T = SA + SB K */
+    for (int e = 0; e < nx; ++e) {
+      double *te = tmp + (long)e * C;
+      memcpy(te, s + (long)e * C, sizeof(double) * n);
+      for (int b = 0; b < nu; ++b) {
+        const double *sb = SB + ((long)e * nu + b) * C, *kb = rhs + ((long)b * d1 + nx) * C;
+        for (int q = 0; q < n; ++q) te[q] += sb[q] * kb[q];
+      }
+      for (int b = 0; b < nx; ++b) {
+        double *o = T + ((long)e * nx + b) * C;
+        memcpy(o, SA + ((long)e * nx + b) * C, sizeof(double) * n);
+        for (int f = 0; f < nu; ++f) {
+          const double *sb = SB + ((long)e * nu + f) * C, *kf = rhs + ((long)f * d1 + b) * C;
+          for (int q = 0; q < n; ++q) o[q] += sb[q] * kf[q];
+        }
+      }
+    }
+    /* sn = -ρ φ_k + A' tmp + state weights;  Sn = ρ I + A' T + state weights, then S = sym(Sn) */
+    gather_columns(v, Phi + (long)k * N * xx, nx, nx, n, C);
+    batch_times_const(sn, tmp, A, nx, nx, 1, n, C, 1, 0);
+    batch_times_const(Sn, T, A, nx, nx, nx, n, C, 1, 0);
+    for (int e = 0; e < nx; ++e) {
+      double *see = Sn + ((long)e * nx + e) * C, *se = sn + (long)e * C;
+      const double *ve = v + (long)e * C;
+      for (int q = 0; q < n; ++q) {
+        see[q] += rho;
+        se[q] -= rho * ve[q];
+      }
+    }
+    add_weights(Sn, sn, Hx, mux + (long)k * sx, sx, nx, v, n, C, rc, cc, floor_, a, w);
+    for (int e = 0; e < nx; ++e)
+      for (int f = e; f < nx; ++f) {
+        double *o1 = S + ((long)e * nx + f) * C, *o2 = S + ((long)f * nx + e) * C;
+        const double *i1 = Sn + ((long)e * nx + f) * C, *i2 = Sn + ((long)f * nx + e) * C;
+        for (int q = 0; q < n; ++q) o1[q] = o2[q] = 0.5 * (i1[q] + i2[q]);
+      }
+    memcpy(s, sn, sizeof(double) * nx * C);
+  }
+  /* forward: the columns of w_{k-1} start at stage k from φ = e_m */
+  for (int k = 1; k <= N; ++k) {
+    const int n = k * nx;
+    for (int e = 0; e < nx; ++e)
+      for (int m = 0; m < nx; ++m) phi[(long)e * Cf + (k - 1) * nx + m] = (e == m);
+    scatter_columns(Phi2 + (long)k * N * xx, phi, nx, nx, n, Cf);
+    if (k == N) break;
+    const double *G = gains + (long)k * nu * d1 * C;
+    for (int e = 0; e < nu; ++e) {  /* ψ = K φ + kk */
+      double *pe = psi + (long)e * Cf;
+      memcpy(pe, G + ((long)e * d1 + nx) * C, sizeof(double) * n);
+      for (int b = 0; b < nx; ++b) {
+        const double *Keb = G + ((long)e * d1 + b) * C, *pb = phi + (long)b * Cf;
+        for (int q = 0; q < n; ++q) pe[q] += Keb[q] * pb[q];
+      }
+    }
+    scatter_columns(Mu2 + (long)k * N * nu * nx, psi, nu, nx, n, Cf);
+    for (int e = 0; e < nx; ++e) {  /* φ ← A φ + B ψ */
+      double *o = phin + (long)e * Cf;
+      for (int q = 0; q < n; ++q) o[q] = 0.0;
+      for (int b = 0; b < nx; ++b) {
+        const double aeb = A[e * nx + b], *pb = phi + (long)b * Cf;
+        if (aeb != 0.0)
+          for (int q = 0; q < n; ++q) o[q] += aeb * pb[q];
+      }
+      for (int b = 0; b < nu; ++b) {
+        const double beb = B[e * nu + b], *pb = psi + (long)b * Cf;
+        if (beb != 0.0)
+          for (int q = 0; q < n; ++q) o[q] += beb * pb[q];
+      }
+    }
+    memcpy(phi, phin, sizeof(double) * nx * Cf);
+  }
   return 0;
 }

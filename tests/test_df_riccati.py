@@ -175,11 +175,44 @@ def test_the_c_kernel_equals_the_numpy_one(chain, tmp_path):
     sol = fast.solve(x0)
     p = (x0, fast._offsets(*fast._gain_responses()))
     nominal = fast.nominal.solve(x0, **p[1])
-    P1, M1 = fast._columns_step(*fast._gain_responses(), nominal, p, 0.7)
-    P2, M2 = compiled._columns_step(*fast._gain_responses(), nominal, p, 0.7)
+    mus = fast._row_multipliers(nominal, p)
+    P1, M1 = fast._columns_step(*fast._gain_responses(), mus, 0.7)
+    P2, M2 = compiled._columns_step(*fast._gain_responses(), mus, 0.7)
     assert np.abs(P1 - P2).max() <= 1e-12 and np.abs(M1 - M2).max() <= 1e-12
     compiled.reset()
     assert abs(compiled.solve(x0).objective - sol.objective) <= 1e-9 * abs(sol.objective)
+
+
+@pytest.mark.parametrize("active", ["none", "early", "late", "terminal"])
+def test_the_c_kernel_shares_the_recursion_above_the_last_active_row(chain, tmp_path, active):
+    """Above the last stage with an active row every column has the same weights, and the kernel runs
+    one Riccati recursion for all of them: the same columns as numpy's per-column recursions, for
+    multipliers with no active row, active rows at stage 1 only, at stage N - 1, and on the
+    terminal rows."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc: the kernel is C")
+    from casadi_rmpc.codegen import compile_df_riccati
+
+    prob, K, XN, fast, _ = chain
+    compiled = compile_df_riccati(prob.system, K, prob.W, prob.X, prob.U, out_dir=tmp_path, N=N, Q=prob.Q, R=prob.R,
+                                  terminal_set=XN, verify_terminal_set=False)
+    rng = np.random.default_rng(11)
+    Phi, Mu = fast._gain_responses()
+    Phi, Mu = Phi + 0.01 * rng.standard_normal(Phi.shape), Mu + 0.01 * rng.standard_normal(Mu.shape)
+    Phi *= np.tril(np.ones((N + 1, N)), -1)[:, :, None, None]
+    mux, muu = np.zeros((N, prob.X.n_constraints)), np.zeros((N, prob.U.n_constraints))
+    muN = np.zeros(XN.n_constraints)
+    if active == "early":
+        mux[1, 0], muu[1, 1] = 0.3, 0.2
+    elif active == "late":
+        mux[N - 1, 2], mux[2, 1] = 0.4, 0.1
+    elif active == "terminal":
+        muN[:3] = 0.5
+    P1, M1 = fast.columns(Phi, Mu, mux, muu, muN, 0.3)
+    P2, M2 = compiled.kernel.columns(Phi, Mu, mux, muu, muN, 0.3)
+    assert np.abs(P1 - P2).max() <= 1e-11 and np.abs(M1 - M2).max() <= 1e-11
 
 
 def test_the_c_kernel_with_several_inputs(tmp_path):

@@ -57,8 +57,10 @@ class RiccatiKernel:
         self.HN, self.hN, self.c, self.r = map(arr, (s.HN, s.hN, s.c, s.r))
         self.eps, self.floor = s.eps, s.majorizer_floor
         N, nx, nu = self.N, self.nx, self.nu
-        self.work = np.zeros(N * (nu * nx + nu) + 6 * nx * nx + 4 * nx * nu + nu * nu + 6 * nx + 4 * nu + 16)
         dp, i, d = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
+        self.lib.df_columns_work_size.argtypes = [i] * 3
+        self.lib.df_columns_work_size.restype = ctypes.c_long
+        self.work = np.zeros(self.lib.df_columns_work_size(N, nx, nu))
         self.lib.df_offsets.argtypes = [i] * 6 + [dp] * 13
         self.lib.df_offsets.restype = None
         self.lib.df_columns.argtypes = [i] * 6 + [dp] * 12 + [d, d, d, dp, dp, dp]

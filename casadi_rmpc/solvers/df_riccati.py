@@ -98,6 +98,7 @@ class RiccatiDFSolver:
         up, lo = box_row_indices(W)
         hi, low = W.b[up], -W.b[lo]
         self.c, self.r = (hi + low) / 2, (hi - low) / 2
+        self._centred = not np.any(self.c)  # W symmetric about 0: the tightening has no linear part
         self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN = X.A, X.b, U.A, U.b, XN.A, XN.b
         self.terminal_set = XN
         self.declaration = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN,
@@ -190,15 +191,22 @@ class RiccatiDFSolver:
         return P2, M2
 
     def _offsets(self, Phi, Mu):
-        """h - τ for the state, input and terminal rows (k = 0 untightened)."""
-        N = self.N
-        mask = np.tril(np.ones((N, N)), -1)[:, :, None]  # j < k
-        Gx = self.Hx @ Phi[:N]
-        tx = ((Gx @ self.c + np.abs(Gx) @ self.r) * mask).sum(axis=1)
-        Gu = self.Hu @ Mu
-        tu = ((Gu @ self.c + np.abs(Gu) @ self.r) * mask).sum(axis=1)
-        GN = self.HN @ Phi[N]
-        tN = (GN @ self.c + np.abs(GN) @ self.r).sum(axis=0)
+        """h - τ for the state, input and terminal rows (k = 0 untightened). Each family of rows is
+        one matrix product with every response column side by side (one BLAS call, not N^2 small ones)."""
+        N, nx = self.N, self.nx
+        mask = np.tril(np.ones((N, N)), -1)[None, :, :]  # j < k
+
+        def tightening(H, blocks):  # blocks (..., d, nx) -> Σ over the columns of h_W, per row and leading index
+            lead, d = blocks.shape[:-2], blocks.shape[-2]
+            G = (H @ np.moveaxis(blocks, -2, 0).reshape(d, -1)).reshape(-1, nx)
+            t = np.abs(G, out=np.empty_like(G)) @ self.r
+            if self._centred is False:
+                t += G @ self.c
+            return t.reshape((H.shape[0],) + lead)
+
+        tx = (tightening(self.Hx, Phi[:N]) * mask).sum(axis=2).T
+        tu = (tightening(self.Hu, Mu) * mask).sum(axis=2).T
+        tN = tightening(self.HN, Phi[N]).sum(axis=1)
         return {"state_offsets": (self.hx - tx).ravel(), "input_offsets": (self.hu - tu).ravel(),
                 "terminal_offsets": self.hN - tN}
 
@@ -236,18 +244,28 @@ class RiccatiDFSolver:
                 lam[active] = lsq_linear(JA, -grad, bounds=(lo, hi), method="bvls").x
         return lam
 
-    def _columns_step(self, Phi, Mu, sol, p, rho: float):
-        """argmin of the majorized Σ μ τ(Φ) + ε||M||² + ρ/2 ||(Φ, M) - (Φ_t, M_t)||², every column
-        (j, m) in one batch. The proximal term keeps the step where the rows the multipliers do not
-        weigh (inactive at Φ_t) stay feasible; ρ is the descent's trust-region knob."""
-        N, nx, nu, A, B = self.N, self.nx, self.nu, self.A, self.B
+    def _row_multipliers(self, sol, p):
+        """(μ_x (N, state rows), μ_u (N, input rows), μ_N): the multipliers of the tightened rows at
+        the nominal answer ``sol`` of parameters ``p`` (``_multipliers`` mapped onto the offsets)."""
         lam = self._multipliers(sol, p)
         mu = {name: M.T @ lam for name, M in self._offset_maps.items()}
-        mux = np.maximum(mu["state_offsets"].reshape(N, -1), 0.0)
-        muu = np.maximum(mu["input_offsets"].reshape(N, -1), 0.0)
-        muN = np.maximum(mu["terminal_offsets"], 0.0)
+        return (np.maximum(mu["state_offsets"].reshape(self.N, -1), 0.0),
+                np.maximum(mu["input_offsets"].reshape(self.N, -1), 0.0), np.maximum(mu["terminal_offsets"], 0.0))
+
+    def _columns_step(self, Phi, Mu, mus, rho: float):
+        """argmin of the majorized Σ μ τ(Φ) + ε||M||² + ρ/2 ||(Φ, M) - (Φ_t, M_t)||², every column
+        (j, m) in one batch, for the row multipliers ``mus`` (``_row_multipliers``). The proximal
+        term keeps the step where the rows the multipliers do not weigh (inactive at Φ_t) stay
+        feasible; ρ is the descent's trust-region knob."""
         if self.kernel is not None:
-            return self.kernel.columns(Phi, Mu, mux, muu, muN, rho)
+            return self.kernel.columns(Phi, Mu, *mus, rho)
+        return self.columns(Phi, Mu, *mus, rho)
+
+    def columns(self, Phi, Mu, mux, muu, muN, rho: float):
+        """The new (Φ, M) of the reweighted Riccati recursions for the multipliers ``mux`` (N, state
+        rows), ``muu`` (N, input rows), ``muN`` (terminal rows), in numpy: the C kernel's contract
+        (``codegen.df_kernel.RiccatiKernel.columns``) and its reference."""
+        N, nx, nu, A, B = self.N, self.nx, self.nu, self.A, self.B
         # column (j, m) at index j * nx + m: at stage k only the columns of j < k exist, the first k nx
         rN, cN = np.tile(self.r, N)[:, None], np.tile(self.c, N)[:, None]
 
@@ -313,16 +331,17 @@ class RiccatiDFSolver:
         t0 = time.perf_counter()
         x = as_vector(x, "x", self.nx)
         starts = ([self._shifted(*self._warm)] if self._warm is not None else []) + [self._gain]
-        for Phi, Mu in starts:
+        for warm, (Phi, Mu) in zip([True] * (len(starts) - 1) + [False], starts):
             sol, F, p = self._value(x, Phi, Mu)
             if np.isfinite(F):
                 break
         if not np.isfinite(F):
             self._warm = None
             return self._answer(x, sol, None, None, F, 0, t0)
-        it, rho = 0, self.rho
+        it, rho = 0, (self._warm_rho if warm else self.rho)
+        mus = self._row_multipliers(sol, p)  # once per accepted point (a refused step keeps them)
         for it in range(1, self.max_iterations + 1):
-            P1, M1 = self._columns_step(Phi, Mu, sol, p, rho)
+            P1, M1 = self._columns_step(Phi, Mu, mus, rho)
             alpha, accepted = 1.0, False
             while alpha >= 1.0 / 64:
                 Pa, Ma = Phi + alpha * (P1 - Phi), Mu + alpha * (M1 - Mu)
@@ -340,7 +359,8 @@ class RiccatiDFSolver:
             Phi, Mu, sol, F, p = Pa, Ma, sa, Fa, pa
             if decrease <= self.tol * max(abs(F), 1.0):
                 break
-        self._warm = (Phi, Mu)
+            mus = self._row_multipliers(sol, p)
+        self._warm, self._warm_rho = (Phi, Mu), min(max(rho, 1e-9), self.rho)
         return self._answer(x, sol, Phi, Mu, F, it, t0)
 
     def reset(self) -> None:
