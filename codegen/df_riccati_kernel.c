@@ -5,47 +5,13 @@
  * double), so nothing is allocated here.
  *
  * Layouts: Phi (N+1, N, nx, nx) with Phi[k][j] = Φ_{k,j}; Mu (N, N, nu, nx) with Mu[k][j] = M_{k,j};
- * row matrices H (rows, n) and offsets h (rows); W = {c - r <= w <= c + r}. */
+ * row matrices H (rows, n) and offsets h (rows); W = {c - r <= w <= c + r}. A family of rows for
+ * the tightening is given up to sign: U (unique rows, n), and per row H_i = sign_i U_{idx_i}. */
 #include <math.h>
 #include <string.h>
 
 #define PHI(P, k, j, a, b) P[((((long)(k) * N + (j)) * nx + (a)) * nx + (b))]
 #define MU(M, k, j, a, b) M[((((long)(k) * N + (j)) * nu + (a)) * nx + (b))]
-
-/* Σ_b (g_b c_b + |g_b| r_b) with g = H_i G, G an (n x nx) block: h_W(G' H_i), the support of W. */
-static double row_support(const double *Hi, const double *G, int n, int nx, const double *c, const double *r) {
-  double g[nx];  /* g = H_i G, accumulated row by row (contiguous in G) */
-  memset(g, 0, sizeof(double) * nx);
-  for (int a = 0; a < n; ++a) {
-    const double h = Hi[a], *Ga = G + a * nx;
-    if (h != 0.0)
-      for (int b = 0; b < nx; ++b) g[b] += h * Ga[b];
-  }
-  double t = 0.0;
-  for (int b = 0; b < nx; ++b) t += g[b] * c[b] + fabs(g[b]) * r[b];
-  return t;
-}
-
-/* h - τ for the state rows (N x sx, k = 0 untightened), the input rows (N x su) and the terminal
- * rows (sN): τ_k = Σ_{j<k} h_W(Φ_{k,j}' H_i) (inputs: M_{k,j}). */
-void df_offsets(int N, int nx, int nu, int sx, int su, int sN, const double *Hx, const double *hx, const double *Hu,
-                const double *hu, const double *HN, const double *hN, const double *c, const double *r,
-                const double *Phi, const double *Mu, double *ox, double *ou, double *oN) {
-  for (int k = 0; k < N; ++k) {
-    for (int i = 0; i < sx; ++i) ox[k * sx + i] = hx[i];
-    for (int i = 0; i < su; ++i) ou[k * su + i] = hu[i];
-  }
-  for (int k = 1; k < N; ++k)
-    for (int j = 0; j < k; ++j) {
-      for (int i = 0; i < sx; ++i) ox[k * sx + i] -= row_support(Hx + i * nx, &PHI(Phi, k, j, 0, 0), nx, nx, c, r);
-      for (int i = 0; i < su; ++i) ou[k * su + i] -= row_support(Hu + i * nu, &MU(Mu, k, j, 0, 0), nu, nx, c, r);
-    }
-  for (int i = 0; i < sN; ++i) {
-    double t = 0.0;
-    for (int j = 0; j < N; ++j) t += row_support(HN + i * nx, &PHI(Phi, N, j, 0, 0), nx, nx, c, r);
-    oN[i] = hN[i] - t;
-  }
-}
 
 /* The column loops below work on batches: every quantity of the columns alive at a stage is stored
  * column-last (SoA), v[e * C + c] for the entry e of column c = j nx + m, so that every inner loop
@@ -438,4 +404,89 @@ int df_columns(int N, int nx, int nu, int sx, int su, int sN, const double *A, c
     memcpy(phi, phin, sizeof(double) * nx * Cf);
   }
   return 0;
+}
+
+/* Σ_q |g_q| w_q (abs) or Σ_q g_q w_q, in eight independent partial sums (a single running sum is
+ * bound by the latency of its additions, not by their number). */
+static double weighted_sum(const double *g, const double *w, int n, int abs_) {
+  double p[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  int q = 0;
+  for (; q + 8 <= n; q += 8)
+    for (int l = 0; l < 8; ++l) p[l] += (abs_ ? fabs(g[q + l]) : g[q + l]) * w[q + l];
+  double t = ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7]));
+  for (; q < n; ++q) t += (abs_ ? fabs(g[q]) : g[q]) * w[q];
+  return t;
+}
+
+/* The support of W on every unique row of a family for the n columns of X (d x C, column-last):
+ * tabs[u] = Σ_c |g_c| r_c and tlin[u] = Σ_c g_c c_c (skipped when W is centred), g = U_u X. */
+static void family_support(const double *U, int urows, int d, const double *X, int n, int C, const double *rc,
+                           const double *cc, int centred, double *g, double *tabs, double *tlin) {
+  int u = 0;
+  for (; u + 4 <= urows; u += 4) {  /* four rows at a time: each load of X serves four products */
+    const double *U0 = U + (long)u * d, *U1 = U0 + d, *U2 = U1 + d, *U3 = U2 + d;
+    double *g0 = g, *g1 = g + C, *g2 = g1 + C, *g3 = g2 + C;
+    for (int q = 0; q < n; ++q) g0[q] = g1[q] = g2[q] = g3[q] = 0.0;
+    for (int e = 0; e < d; ++e) {
+      const double h0 = U0[e], h1 = U1[e], h2 = U2[e], h3 = U3[e], *xe = X + (long)e * C;
+      if (h0 == 0.0 && h1 == 0.0 && h2 == 0.0 && h3 == 0.0) continue;
+      for (int q = 0; q < n; ++q) {
+        const double x = xe[q];
+        g0[q] += h0 * x;
+        g1[q] += h1 * x;
+        g2[q] += h2 * x;
+        g3[q] += h3 * x;
+      }
+    }
+    for (int b = 0; b < 4; ++b) {
+      tabs[u + b] = weighted_sum(g + (long)b * C, rc, n, 1);
+      tlin[u + b] = centred ? 0.0 : weighted_sum(g + (long)b * C, cc, n, 0);
+    }
+  }
+  for (; u < urows; ++u) {
+    const double *Uu = U + (long)u * d;
+    for (int q = 0; q < n; ++q) g[q] = 0.0;
+    for (int e = 0; e < d; ++e) {
+      const double h = Uu[e], *xe = X + (long)e * C;
+      if (h != 0.0)
+        for (int q = 0; q < n; ++q) g[q] += h * xe[q];
+    }
+    tabs[u] = weighted_sum(g, rc, n, 1);
+    tlin[u] = centred ? 0.0 : weighted_sum(g, cc, n, 0);
+  }
+}
+
+/* The doubles df_offsets needs as `work`, umax the most unique rows of a family. */
+long df_offsets_work_size(int N, int nx, int umax) { return (long)N * nx * (nx + 6) + 2L * umax + 16; }
+
+/* h - τ for the state rows (N x sx, k = 0 untightened), the input rows (N x su) and the terminal
+ * rows (sN): τ_k,i = Σ_{j<k} h_W(Φ_{k,j}' H_i) (inputs: M_{k,j}; terminal: Σ_{j<N} over Φ_{N,j}), each
+ * family given up to sign (h_W(-g) = h_W(g) - 2 g'c). work: df_offsets_work_size doubles. */
+void df_offsets(int N, int nx, int nu, int sx, int su, int sN, int ux, int uu, int uN, const double *Ux,
+                const int *ix, const double *gx, const double *hx, const double *Uu, const int *iu, const double *gu,
+                const double *hu, const double *UN, const int *iN, const double *gN, const double *hN,
+                const double *c, const double *r, int centred, const double *Phi, const double *Mu, double *ox,
+                double *ou, double *oN, double *work) {
+  const int Cf = N * nx, xx = nx * nx;
+  int umax = ux > uu ? ux : uu;
+  if (uN > umax) umax = uN;
+  double *X = work, *g = X + (long)nx * Cf, *rc = g + 4L * Cf, *cc = rc + Cf, *tabs = cc + Cf, *tlin = tabs + umax;
+  for (int q = 0; q < Cf; ++q) {
+    rc[q] = r[q % nx];
+    cc[q] = c[q % nx];
+  }
+  for (int i = 0; i < sx; ++i) ox[i] = hx[i];
+  for (int i = 0; i < su; ++i) ou[i] = hu[i];
+  for (int k = 1; k < N; ++k) {
+    const int n = k * nx;
+    gather_columns(X, Phi + (long)k * N * xx, nx, nx, n, Cf);
+    family_support(Ux, ux, nx, X, n, Cf, rc, cc, centred, g, tabs, tlin);
+    for (int i = 0; i < sx; ++i) ox[(long)k * sx + i] = hx[i] - (tabs[ix[i]] + gx[i] * tlin[ix[i]]);
+    gather_columns(X, Mu + (long)k * N * nu * nx, nu, nx, n, Cf);
+    family_support(Uu, uu, nu, X, n, Cf, rc, cc, centred, g, tabs, tlin);
+    for (int i = 0; i < su; ++i) ou[(long)k * su + i] = hu[i] - (tabs[iu[i]] + gu[i] * tlin[iu[i]]);
+  }
+  gather_columns(X, Phi + (long)N * N * xx, nx, nx, Cf, Cf);
+  family_support(UN, uN, nx, X, Cf, Cf, rc, cc, centred, g, tabs, tlin);
+  for (int i = 0; i < sN; ++i) oN[i] = hN[i] - (tabs[iN[i]] + gN[i] * tlin[iN[i]]);
 }

@@ -163,7 +163,7 @@ def test_the_c_kernel_equals_the_numpy_one(chain, tmp_path):
     prob, K, XN, fast, _ = chain
     compiled = compile_df_riccati(prob.system, K, prob.W, prob.X, prob.U, out_dir=tmp_path, N=N, Q=prob.Q, R=prob.R,
                                   terminal_set=XN, verify_terminal_set=False)
-    assert compiled.kernel is not None and compiled.kernel.offsets_in_c
+    assert compiled.kernel is not None
     Phi, Mu = fast._gain_responses()
     rng = np.random.default_rng(5)
     Phi, Mu = Phi + 0.01 * rng.standard_normal(Phi.shape), Mu + 0.01 * rng.standard_normal(Mu.shape)
@@ -181,6 +181,38 @@ def test_the_c_kernel_equals_the_numpy_one(chain, tmp_path):
     assert np.abs(P1 - P2).max() <= 1e-12 and np.abs(M1 - M2).max() <= 1e-12
     compiled.reset()
     assert abs(compiled.solve(x0).objective - sol.objective) <= 1e-9 * abs(sol.objective)
+
+
+def test_the_tightening_over_rows_up_to_sign_on_an_off_centre_w(chain, tmp_path):
+    """The tightening shares a row and its exact negative (h_W(-g) = h_W(g) - 2 g'c): on a W that is
+    not centred at 0, numpy's and the C kernel's offsets equal the support of W summed over the
+    responses row by row, by independent LPs."""
+    import shutil
+
+    from casadi_rmpc.codegen import compile_df_riccati
+
+    prob, K, XN, _, _ = chain
+    shift = np.array([0.3, -0.2, 0.1, 0.25]) * prob.W.b[: prob.system.nx]
+    W = Polytope(prob.W.A, prob.W.b + prob.W.A @ shift)
+    kw = dict(N=N, Q=prob.Q, R=prob.R, terminal_set=XN, verify_terminal_set=False)
+    fast = RiccatiDFSolver(prob.system, K, W, prob.X, prob.U, **kw)
+    assert not fast._centred and len(fast._rows["N"][0]) < XN.n_constraints
+    rng = np.random.default_rng(2)
+    Phi, Mu = fast._gain_responses()
+    Phi, Mu = Phi + 0.05 * rng.standard_normal(Phi.shape), Mu + 0.05 * rng.standard_normal(Mu.shape)
+    Phi *= np.tril(np.ones((N + 1, N)), -1)[:, :, None, None]
+    Mu *= np.tril(np.ones((N, N)), -1)[:, :, None, None]
+    got = [fast._offsets(Phi, Mu)]
+    if shutil.which("gcc") is not None:
+        got.append(compile_df_riccati(prob.system, K, W, prob.X, prob.U, out_dir=tmp_path, **kw).kernel.offsets(Phi, Mu))
+    k = 3
+    want_x = [prob.X.b[i] - sum(lp_support(W.A, W.b, Phi[k, j].T @ prob.X.A[i]) for j in range(k))
+              for i in range(prob.X.n_constraints)]
+    want_N = [XN.b[i] - sum(lp_support(W.A, W.b, Phi[N, j].T @ XN.A[i]) for j in range(N)) for i in range(0, XN.n_constraints, 7)]
+    for off in got:
+        sx = prob.X.n_constraints
+        assert np.allclose(off["state_offsets"][k * sx:(k + 1) * sx], want_x, rtol=0, atol=1e-9)
+        assert np.allclose(off["terminal_offsets"][::7], want_N, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("active", ["none", "early", "late", "terminal"])

@@ -22,8 +22,6 @@ __all__ = ["compile_df_riccati", "RiccatiKernel", "build_kernel"]
 
 #: the kernel's C file in the harness folder
 KERNEL_SOURCE = "df_riccati_kernel.c"
-#: the largest (terminal rows x n_x) whose tightening the kernel computes (see RiccatiKernel)
-OFFSETS_IN_C_MAX = 2000
 
 
 def build_kernel(out_dir) -> Path:
@@ -61,28 +59,35 @@ class RiccatiKernel:
         self.lib.df_columns_work_size.argtypes = [i] * 3
         self.lib.df_columns_work_size.restype = ctypes.c_long
         self.work = np.zeros(self.lib.df_columns_work_size(N, nx, nu))
-        self.lib.df_offsets.argtypes = [i] * 6 + [dp] * 13
+        ip = ctypes.POINTER(ctypes.c_int)
+        self.lib.df_offsets.argtypes = [i] * 9 + [dp, ip, dp, dp] * 3 + [dp, dp, i, dp, dp, dp, dp, dp, dp]
         self.lib.df_offsets.restype = None
+        self.lib.df_offsets_work_size.argtypes = [i] * 3
+        self.lib.df_offsets_work_size.restype = ctypes.c_long
         self.lib.df_columns.argtypes = [i] * 6 + [dp] * 12 + [d, d, d, dp, dp, dp]
         self.lib.df_columns.restype = ctypes.c_int
         self._p = p = lambda a: a.ctypes.data_as(dp)  # noqa: E731
         sx, su, sN = self.sizes
+        # the families of rows up to sign, as the solver's numpy tightening takes them
+        self._families = []
+        for (U, idx, sign), h in zip((s._rows["x"], s._rows["u"], s._rows["N"]), (self.hx, self.hu, self.hN)):
+            self._families.append((arr(U), np.ascontiguousarray(idx, np.int32), arr(sign), h))
+        uniques = [len(f[0]) for f in self._families]
+        self._offsets_work = np.zeros(self.lib.df_offsets_work_size(N, nx, max(uniques)))
         # the constant arguments converted once (a ctypes conversion costs about a microsecond)
-        self._offsets_args = (N, nx, nu, sx, su, sN, *map(p, (self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN,
-                                                             self.c, self.r)))
+        fam_args = []
+        for U, idx, sign, h in self._families:
+            fam_args += [p(U), idx.ctypes.data_as(ip), p(sign), p(h)]
+        self._offsets_args = (N, nx, nu, sx, su, sN, *uniques, *fam_args, p(self.c), p(self.r), int(s._centred))
         self._columns_args = (N, nx, nu, sx, su, sN, *map(p, (self.A, self.B, self.Hx, self.Hu, self.HN, self.c,
                                                              self.r)))
         self._out = (np.empty(N * sx), np.empty(N * su), np.empty(sN))
         self._out_p = tuple(map(p, self._out))
-        #: the terminal rows' tightening is a product with every Φ_{N,j}: above this many entries of
-        #: H_N numpy's BLAS does it faster than the kernel's loops (measured: 530 x 12 rows, 0.17 ms
-        #: against 0.33 ms), and the solver's own numpy tightening is used
-        self.offsets_in_c = sN * nx <= OFFSETS_IN_C_MAX
 
     def offsets(self, Phi, Mu):
         """h - τ of the state, input and terminal rows, as the solver's parameters (fresh arrays)."""
         Phi, Mu = np.ascontiguousarray(Phi), np.ascontiguousarray(Mu)
-        self.lib.df_offsets(*self._offsets_args, self._p(Phi), self._p(Mu), *self._out_p)
+        self.lib.df_offsets(*self._offsets_args, self._p(Phi), self._p(Mu), *self._out_p, self._p(self._offsets_work))
         ox, ou, oN = (v.copy() for v in self._out)
         return {"state_offsets": ox, "input_offsets": ou, "terminal_offsets": oN}
 

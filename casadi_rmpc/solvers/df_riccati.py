@@ -101,6 +101,7 @@ class RiccatiDFSolver:
         self._centred = not np.any(self.c)  # W symmetric about 0: the tightening has no linear part
         self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN = X.A, X.b, U.A, U.b, XN.A, XN.b
         self.terminal_set = XN
+        self._rows = {"x": _rows_up_to_sign(self.Hx), "u": _rows_up_to_sign(self.Hu), "N": _rows_up_to_sign(self.HN)}
         self.declaration = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN,
                                               verify_terminal_set=False)
         d = self.declaration
@@ -116,14 +117,14 @@ class RiccatiDFSolver:
         maps = ca.Function("nominal_kkt_maps", [d.z, d.p], [ca.jacobian(d.g, d.z), ca.jacobian(d.g, d.p), d.g,
                                                             ca.jacobian(grad, d.z), ca.jacobian(grad, d.p), grad])
         z0, p0 = np.zeros(d.n_z), np.zeros(d.n_p)
-        from scipy.sparse import csc_matrix, csr_matrix
+        from scipy.sparse import csr_matrix
 
         self._Gz, Gp, g0, Fz, Fp, f0 = (np.asarray(ca.DM(v)) for v in maps(z0, p0))
         self._Gp, self._Fz, self._Fp = csr_matrix(Gp), csr_matrix(Fz), csr_matrix(Fp)
         self._g0, self._f0 = g0.ravel(), f0.ravel()
 
-        # an offset enters its row as -1: μ of the rows = λ_g' (-∂g/∂offsets), a sparse product
-        self._offset_maps = {name: csc_matrix(-Gp[:, d.parameters[name][0]]) for name in
+        # an offset enters its row as -1: μ of the rows = (-∂g/∂offsets)' λ_g, a sparse product (stored transposed)
+        self._offset_maps = {name: csr_matrix(-Gp[:, d.parameters[name][0]].T) for name in
                              ("state_offsets", "input_offsets", "terminal_offsets")}
         self._warm = None  # (Phi, Mu) of the last feasible solve
         self.majorizer_floor = _MAJORIZER_FLOOR
@@ -192,28 +193,32 @@ class RiccatiDFSolver:
 
     def _offsets(self, Phi, Mu):
         """h - τ for the state, input and terminal rows (k = 0 untightened). Each family of rows is
-        one matrix product with every response column side by side (one BLAS call, not N^2 small ones)."""
+        one matrix product with every response column side by side (one BLAS call, not N^2 small
+        ones), over the rows up to sign: h_W(-G) = h_W(G) - 2 G c, so a row -h_i (a symmetric X, U
+        or terminal set has them all) costs nothing more."""
         N, nx = self.N, self.nx
         mask = np.tril(np.ones((N, N)), -1)[None, :, :]  # j < k
 
-        def tightening(H, blocks):  # blocks (..., d, nx) -> Σ over the columns of h_W, per row and leading index
+        def tightening(rows, blocks):  # blocks (..., d, nx) -> Σ over the columns of h_W, per row and leading index
+            U, idx, sign = rows
             lead, d = blocks.shape[:-2], blocks.shape[-2]
-            G = (H @ np.moveaxis(blocks, -2, 0).reshape(d, -1)).reshape(-1, nx)
-            t = np.abs(G, out=np.empty_like(G)) @ self.r
-            if self._centred is False:
-                t += G @ self.c
-            return t.reshape((H.shape[0],) + lead)
+            G = (U @ np.moveaxis(blocks, -2, 0).reshape(d, -1)).reshape(-1, nx)
+            t = (np.abs(G, out=np.empty_like(G)) @ self.r).reshape(U.shape[0], -1)
+            if not self._centred:
+                t = t[idx] + sign[:, None] * (G @ self.c).reshape(U.shape[0], -1)[idx]
+            else:
+                t = t[idx]
+            return t.reshape((len(idx),) + lead)
 
-        tx = (tightening(self.Hx, Phi[:N]) * mask).sum(axis=2).T
-        tu = (tightening(self.Hu, Mu) * mask).sum(axis=2).T
-        tN = tightening(self.HN, Phi[N]).sum(axis=1)
+        tx = (tightening(self._rows["x"], Phi[:N]) * mask).sum(axis=2).T
+        tu = (tightening(self._rows["u"], Mu) * mask).sum(axis=2).T
+        tN = tightening(self._rows["N"], Phi[N]).sum(axis=1)
         return {"state_offsets": (self.hx - tx).ravel(), "input_offsets": (self.hu - tu).ravel(),
                 "terminal_offsets": self.hN - tN}
 
     def _value(self, x, Phi, Mu):
         """(nominal Solution, F, its parameter vector) at (Φ, M); F = inf where the nominal QP is not solved."""
-        in_c = self.kernel is not None and self.kernel.offsets_in_c
-        offsets = self.kernel.offsets(Phi, Mu) if in_c else self._offsets(Phi, Mu)
+        offsets = self.kernel.offsets(Phi, Mu) if self.kernel is not None else self._offsets(Phi, Mu)
         sol = self.nominal.solve(x, **offsets)
         F = sol.objective + self.eps * float(np.sum(Mu * Mu)) if sol.status is Status.OPTIMAL else np.inf
         return sol, F, (x, offsets)
@@ -248,7 +253,7 @@ class RiccatiDFSolver:
         """(μ_x (N, state rows), μ_u (N, input rows), μ_N): the multipliers of the tightened rows at
         the nominal answer ``sol`` of parameters ``p`` (``_multipliers`` mapped onto the offsets)."""
         lam = self._multipliers(sol, p)
-        mu = {name: M.T @ lam for name, M in self._offset_maps.items()}
+        mu = {name: M @ lam for name, M in self._offset_maps.items()}
         return (np.maximum(mu["state_offsets"].reshape(self.N, -1), 0.0),
                 np.maximum(mu["input_offsets"].reshape(self.N, -1), 0.0), np.maximum(mu["terminal_offsets"], 0.0))
 
@@ -396,3 +401,19 @@ class RiccatiDFSolver:
 def _as_blocks(cols, n: int, nx: int):
     """(n nx, d) rows of columns (j, m) -> (n, d, nx) blocks [j][:, m]."""
     return np.swapaxes(cols.reshape(n, nx, -1), 1, 2)
+
+
+def _rows_up_to_sign(H):
+    """(U, idx, sign): the rows of H up to sign, H_i = sign_i U_{idx_i}, a row and its exact
+    negative sharing one row of U (bitwise: -0.0 and 0.0 are the same entry)."""
+    first, idx, sign, keep = {}, np.empty(len(H), int), np.ones(len(H)), []
+    for i, row in enumerate(np.asarray(H, float)):
+        key, neg = (row + 0.0).tobytes(), (-row + 0.0).tobytes()
+        if neg in first:
+            idx[i], sign[i] = first[neg], -1.0
+        elif key in first:
+            idx[i] = first[key]
+        else:
+            first[key] = idx[i] = len(keep)
+            keep.append(row)
+    return np.array(keep).reshape(-1, H.shape[1]), idx, sign
