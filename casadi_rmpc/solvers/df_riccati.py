@@ -20,7 +20,10 @@ Messerer, Lahr, Diehl, Zeilinger 2024), alternating
    iterate (one reweighted Riccati recursion per column, all columns in one batch);
 3. a line search on F along the segment to that point (F is convex, τ convex in Φ); ρ shrinks
    after a full step and grows after a short one (a trust region: the multipliers weigh only the
-   rows active now, and a long step makes others infeasible).
+   rows active now, and a long step makes others infeasible). A warm solve starts from the ρ the
+   previous one ended with (capped at ``rho``): the next state's problem is close to the last,
+   and restarting the trust region at ``rho`` cost 10 descent steps per closed-loop solve on the
+   12-state chain where 2 now reach the same F.
 
 A fixed point satisfies the KKT conditions of (2.29) with ε||M||² (the dual QP of
 ``disturbance_feedback_mpc`` also carries ε||λ||² on its auxiliaries), hence is its optimum. Every iterate is
@@ -37,6 +40,10 @@ against in the tests and in ``benchmarks/bench_df.py``. Measured on the chain of
 exact QP (OSQP, PIQP; refused at 20 states). F is within 5e-4 relative of the exact QP's policy
 on 52 of 53 cold states tried (median 1e-5) and 1.8 % above it on one: the descent is first order on a
 nonsmooth F and can stall where the nominal QP's active set changes.
+
+Above the last stage with an active row every column has the same weights (ρ I and (2ε + ρ) I),
+so one Riccati recursion serves all columns there and only the linear terms are per column; the
+C kernel does that (the same columns to rounding), the numpy reference recurses per column.
 
 The inner loops run in numpy here; ``codegen.compile_df_riccati`` gives the same solver with its
 nominal QP compiled and the loops in C (``kernel``; the same numbers to rounding).
