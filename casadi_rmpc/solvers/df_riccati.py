@@ -72,13 +72,16 @@ class RiccatiDFSolver:
     maximal RPI set under K, a given one is verified unless ``verify_terminal_set`` is False).
     ``nominal_solver(declaration)`` builds the solver of the nominal QP, built once here (default:
     the interpreted DAQP; ``codegen.compile_solver`` for the compiled one). ``max_iterations`` and
-    ``tol`` (relative decrease of F) stop the descent; ``rho`` is the trust region's first weight.
+    ``tol`` (relative decrease of F) stop the descent; ``rho`` is the trust region's first weight
+    (default: ``regularization``, the weight ε||M||² already puts on the same unknowns; from
+    ρ = 1 a cold solve took 9.5 / 9.5 / 11 descent steps on the 4 / 8 / 12-state chain's cold
+    states, from ε 3 / 3 / 7.5 with F as close to the exact QP's or closer).
     ``plan``: ``v`` (the nominal inputs ū_k, as DF's), ``M`` (as DF's output: M_{k,j} for
     1 <= k < N, j < k, each column-major), ``Phi`` (N+1, N, n_x, n_x) and ``Mu`` (N, N, n_u, n_x),
     the responses Φ_{k,j} and gains M_{k,j} as arrays."""
 
     def __init__(self, system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None, regularization: float = 1e-4,
-                 nominal_solver=None, max_iterations: int = 30, tol: float = 1e-6, rho: float = 1.0, verify_terminal_set: bool = True):
+                 nominal_solver=None, max_iterations: int = 30, tol: float = 1e-6, rho: float | None = None, verify_terminal_set: bool = True):
         from ..formulations import shrinking_tube_mpc
         from ..formulations._common import check_gain, check_lti, check_set, check_weights, terminal_set_for
         from ..formulations._duality import box_row_indices
@@ -98,7 +101,9 @@ class RiccatiDFSolver:
                                        f"strictly convex); got {regularization!r}")
         self.max_iterations = as_positive_int(max_iterations, "max_iterations")
         self.tol = float(tol)
-        self.rho = float(rho)
+        self.rho = float(regularization if rho is None else rho)
+        if not self.rho > 0:
+            raise InvalidArgumentError(f"rho must be positive (the trust region's weight); got {rho!r}")
         self.A, self.B, self.K, self.N, self.eps = system.A, system.B, np.asarray(K, float), N, float(regularization)
         self.nx, self.nu = system.nx, system.nu
         self._eye_x, self._eye_u = np.eye(self.nx), np.eye(self.nu)
