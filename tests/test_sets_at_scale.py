@@ -275,3 +275,82 @@ def test_lpv_maximal_rpi_beyond_the_plane_by_lps_is_certified():
     hW = W.support(S.A)
     for M in lpv.closed_loop_vertices(K):
         assert max(lp_support(S.A, S.b, M.T @ a) + w - c for a, c, w in zip(S.A, S.b, hW)) <= 1e-7
+
+
+def test_a_symmetric_set_answers_half_its_lps_with_the_same_values():
+    """Central symmetry (``sets._symmetry``): on a symmetric 10-D set a batch of supports over
+    directions in ± pairs runs one LP per pair, with the values of the full batch (to the LPs'
+    certified tolerance) and maximizers negated; redundancy removal keeps the same rows; a set
+    that is not symmetric, or a shifted one, is not taken for one."""
+    import highspy
+
+    from casadi_rmpc.sets._symmetry import rows_up_to_sign, twins
+
+    rng = np.random.default_rng(4)
+    n, m = 10, 60
+    H = np.vstack([rng.standard_normal((m, n)), np.eye(n)])
+    H /= np.linalg.norm(H, axis=1, keepdims=True)
+    A, b = np.vstack([H, -H]), np.concatenate([np.ones(m + n), np.ones(m + n)])
+    assert twins(A, b) is not None and twins(A, b + np.r_[1e-3, np.zeros(len(b) - 1)]) is None
+    D = rng.standard_normal((40, n))
+    D = np.vstack([D, -D, D[:5]])
+    reps, idx, sign = rows_up_to_sign(D)
+    assert len(reps) == 40 and np.array_equal(D, sign[:, None] * D[reps][idx])
+    runs = {}
+    out = {}
+    for symmetric in (False, True):
+        lp = PolyhedronLP(A, b)
+        lp.symmetric = symmetric
+        count = [0]
+        original = highspy.Highs.run
+
+        def counted(self, *a, _count=count, _run=original):
+            _count[0] += 1
+            return _run(self, *a)
+
+        highspy.Highs.run = counted
+        try:
+            out[symmetric] = lp.support_points(D)
+        finally:
+            highspy.Highs.run = original
+        runs[symmetric] = count[0]
+    assert runs[False] - runs[True] == 45  # the 40 negated and 5 repeated directions (both also find a box: 2n LPs)
+    assert np.allclose(out[True][0], out[False][0], rtol=0, atol=1e-8)
+    assert np.allclose(out[True][0], [lp_support(A, b, d) for d in D], rtol=0, atol=1e-8)
+    assert np.allclose(out[True][1][40:80], -out[True][1][:40])
+    import casadi_rmpc.sets._redundancy as red
+
+    keep = irredundant_rows(A, b, 1e-9)
+    tw = twins(A, b)
+    assert all(tw[i] in set(keep) for i in keep)  # the kept rows come in pairs
+    red.twins = lambda A, b: None  # the same removal without the shortcut
+    try:
+        assert np.array_equal(irredundant_rows(A, b, 1e-9), keep)
+    finally:
+        red.twins = twins
+    plain = Polytope(A, b + np.r_[1e-3, np.zeros(len(b) - 1)])
+    assert not plain._lp_model().symmetric
+    assert Polytope(A, b)._lp_model().symmetric
+
+
+def test_the_maximal_rpi_set_by_symmetric_generation_is_the_same_set():
+    """The 8-state chain's maximal RPI set, generated with the symmetric shortcut and without it:
+    the same rows (offsets to 1e-9), certified invariant."""
+    prob = chain_of_masses_problem(4)
+    K, _ = prob.system.lqr(prob.Q, prob.R)
+    res = maximal_robust_positive_invariant(prob.system, K, X=prob.X, U=prob.U, W=prob.W)
+    original = PolyhedronLP.support_points
+
+    def no_shortcut(self, D):
+        return PolyhedronLP._support_points(self, np.atleast_2d(D))
+
+    PolyhedronLP.support_points = no_shortcut
+    try:
+        ref = maximal_robust_positive_invariant(prob.system, K, X=prob.X, U=prob.U, W=prob.W)
+    finally:
+        PolyhedronLP.support_points = original
+    assert res.is_invariant and ref.is_invariant and res.set.n_constraints == ref.set.n_constraints
+    d = np.abs(res.set.A[:, None, :] - ref.set.A[None, :, :]).max(axis=2)
+    match = d.argmin(axis=1)
+    assert d.min(axis=1).max() <= 1e-12 and len(set(match)) == ref.set.n_constraints
+    assert np.abs(res.set.b - ref.set.b[match]).max() <= 1e-9

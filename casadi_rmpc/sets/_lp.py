@@ -106,6 +106,9 @@ class PolyhedronLP:
         #: a box around the set, for the certified bounds (``_certified_value``); found when needed.
         #: It stays valid when rows are added or relaxed by at most what the caller knows.
         self.box = box
+        #: the set is centrally symmetric (``_symmetry``): a batch needs one LP per direction pair.
+        #: The caller that knows it sets it (``Polytope._lp_model``, constraint generation).
+        self.symmetric = False
         self.fallbacks = 0
         self.point: np.ndarray | None = None
         m, n = A.shape
@@ -216,8 +219,19 @@ class PolyhedronLP:
 
     def support_points(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(max d'x, a maximizer) for every row d of D, in ``chain_order``; a maximizer the
-        fallback did not give is a row of NaN."""
+        fallback did not give is a row of NaN. On a symmetric set (``symmetric``) a direction and
+        its exact negative share one LP: h(-d) = h(d), the maximizer negated."""
         D = np.atleast_2d(D)
+        if self.symmetric and len(D) > 1:
+            from ._symmetry import rows_up_to_sign
+
+            reps, idx, sign = rows_up_to_sign(D)
+            if len(reps) < len(D):
+                values, points = self._support_points(D[reps])
+                return values[idx], points[idx] * sign[:, None]
+        return self._support_points(D)
+
+    def _support_points(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out, points = np.empty(len(D)), np.full((len(D), self.n), np.nan)
         for i in chain_order(D):
             out[i] = self.maximize(D[i])

@@ -9,6 +9,11 @@ Three cheap filters decide most rows before any LP about a single row is solved:
 3. ray shooting from the Chebyshev centre: the row a ray leaves the set through, when no other row
    ties, holds a facet, so it is kept.
 
+On a centrally symmetric set a row and its exact negative share every verdict, so the rows still
+undecided get one LP per pair (``_symmetry``): a row redundant in {A x <= b} has its twin
+redundant by x -> -x, and the two can go together (the certificate of one needs not the other
+when the origin is inside, b >= 0).
+
 The rows still undecided get one warm-started LP each, in a chain of neighbouring directions
 (``chain_order``): row i is redundant iff max a_i'x over the
 other current rows (row i relaxed) stays <= b_i + tol. A row found redundant is dropped at once, so
@@ -20,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._lp import PolyhedronLP, chain_order, chebyshev_ball, support_lp
+from ._symmetry import twins
 
 #: random rays shot per row in the facet filter (their cost is O(rays x rows x n) flops)
 RAYS_PER_ROW = 4
@@ -37,12 +43,15 @@ def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float, witnesses: np.nda
     alive = _smallest_of_equal_normals(A, b)
     decided = np.zeros(m, bool)
     decided[~alive] = True
+    twin = twins(A, b)  # a symmetric set: a row and its twin share every verdict (``_symmetry``)
     lp = PolyhedronLP(A, b)
+    lp.symmetric = twin is not None
     for i in np.flatnonzero(~alive):
         lp.set_row_bound(i, np.inf)
     ball = chebyshev_ball(A, b)
     if ball is not None and ball[1] > 1e-9:
-        lo, hi = -lp.support(-np.eye(n)), lp.support(np.eye(n))
+        h = lp.support(np.vstack([np.eye(n), -np.eye(n)]))  # one batch: a symmetric set's box exactly so
+        lo, hi = -h[n:], h[:n]
         if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)):
             lp.box = (lo, hi)  # for the certified LP bounds: dropping implied rows keeps the set
             box_max = np.maximum(A * hi, A * lo).sum(axis=1)
@@ -56,10 +65,17 @@ def irredundant_rows(A: np.ndarray, b: np.ndarray, tol: float, witnesses: np.nda
         decided |= _facets_hit_by_rays(A, b, ball[0], alive, targets)
         if witnesses is not None and np.any(has & ~decided):
             decided |= _facets_hit_near_witnesses(A, b, ball[0], alive, ~decided & has, witnesses)
+    if twin is not None:
+        decided |= decided[twin]
     undecided = np.flatnonzero(~decided)
+    if twin is not None:  # one LP per pair; a redundant row's twin is implied by the same rows negated
+        undecided = undecided[undecided < twin[undecided]]
     for i in undecided[chain_order(A[undecided])]:  # neighbouring directions: short warm starts
         if lp.row_is_redundant(i, A[i], tol):
             alive[i] = False
+            if twin is not None:
+                alive[twin[i]] = False
+                lp.set_row_bound(twin[i], np.inf)
     return np.flatnonzero(alive)
 
 

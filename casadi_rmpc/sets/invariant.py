@@ -242,7 +242,11 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
 
     if O.is_empty:
         return O, True, 1
+    from ._symmetry import twins
+
     lp = PolyhedronLP(O.A, O.b, box=O.bounds())  # O_k ⊆ O_0: O_0's box holds every later set
+    # O_0 and W symmetric about 0: every block is (its rows come in exact ± pairs), half the LPs
+    lp.symmetric = twins(O.A, O.b) is not None and (W is None or twins(W.A, W.b) is not None)
     lo, hi = lp.box
     rows_A, rows_b = [O.A], [O.b]
     # the points each added row cut off (their LP maximizers): the final redundancy removal's rays
@@ -272,6 +276,7 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
             break
         front_A, front_b = Ak[new], bk[new]
         lp.add_rows(front_A, front_b)
+        lp.symmetric = lp.symmetric and twins(front_A, front_b) is not None  # kept only while exact
         rows_A.append(front_A)
         rows_b.append(front_b)
         witnesses.append(points[new])

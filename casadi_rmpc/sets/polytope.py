@@ -81,7 +81,10 @@ class Polytope:
         from ._lp import PolyhedronLP
 
         if self._lp is None:
+            from ._symmetry import twins
+
             self._lp = PolyhedronLP(self._A, self._b)
+            self._lp.symmetric = twins(self._A, self._b) is not None
         return self._lp
 
     # ----------------------------------------------------------------- constructors

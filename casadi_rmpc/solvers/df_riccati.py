@@ -113,7 +113,7 @@ class RiccatiDFSolver:
         self._centred = not np.any(self.c)  # W symmetric about 0: the tightening has no linear part
         self.Hx, self.hx, self.Hu, self.hu, self.HN, self.hN = X.A, X.b, U.A, U.b, XN.A, XN.b
         self.terminal_set = XN
-        self._rows = {"x": _rows_up_to_sign(self.Hx), "u": _rows_up_to_sign(self.Hu), "N": _rows_up_to_sign(self.HN)}
+        self._rows = {name: _family(H) for name, H in (("x", self.Hx), ("u", self.Hu), ("N", self.HN))}
         self.declaration = shrinking_tube_mpc(system, K, W, X, U, N=N, Q=Q, R=R, P=P, terminal_set=XN,
                                               verify_terminal_set=False)
         d = self.declaration
@@ -415,17 +415,9 @@ def _as_blocks(cols, n: int, nx: int):
     return np.swapaxes(cols.reshape(n, nx, -1), 1, 2)
 
 
-def _rows_up_to_sign(H):
-    """(U, idx, sign): the rows of H up to sign, H_i = sign_i U_{idx_i}, a row and its exact
-    negative sharing one row of U (bitwise: -0.0 and 0.0 are the same entry)."""
-    first, idx, sign, keep = {}, np.empty(len(H), int), np.ones(len(H)), []
-    for i, row in enumerate(np.asarray(H, float)):
-        key, neg = (row + 0.0).tobytes(), (-row + 0.0).tobytes()
-        if neg in first:
-            idx[i], sign[i] = first[neg], -1.0
-        elif key in first:
-            idx[i] = first[key]
-        else:
-            first[key] = idx[i] = len(keep)
-            keep.append(row)
-    return np.array(keep).reshape(-1, H.shape[1]), idx, sign
+def _family(H):
+    """(U, idx, sign) of a family of rows up to sign: H_i = sign_i U_{idx_i} (``sets._symmetry``)."""
+    from ..sets._symmetry import rows_up_to_sign
+
+    reps, idx, sign = rows_up_to_sign(H)
+    return np.asarray(H, float)[reps].reshape(-1, np.shape(H)[1]), idx, sign
