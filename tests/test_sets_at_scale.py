@@ -249,7 +249,7 @@ def test_disturbance_feedback_too_large_is_refused_within_a_second_naming_the_kn
     prob = chain_of_masses_problem(10)
     K, _ = prob.system.lqr(prob.Q, prob.R)
     t = time.perf_counter()
-    with pytest.raises(ComputationTooLargeError, match="max_variables"):
+    with pytest.raises(ComputationTooLargeError, match="RiccatiDFSolver.*max_variables"):
         disturbance_feedback_mpc(prob.system, K, prob.W, prob.X, prob.U, N=30, Q=prob.Q, R=prob.R)
     assert time.perf_counter() - t < 1.0
 

@@ -86,8 +86,9 @@ def _refuse_above(size: int, max_variables: int, nx: int, N: int, what: str) -> 
     if size > max_variables:
         raise ComputationTooLargeError(
             f"disturbance_feedback_mpc: about {size} variables predicted at n_x = {nx}, N = {N} ({what}; the gains "
-            f"and duals grow like N^2 n_x (n_x + n_u)), above max_variables = {max_variables}: lower N, use the rigid "
-            "or shrinking tube, or raise max_variables")
+            f"and duals grow like N^2 n_x (n_x + n_u)), above max_variables = {max_variables}: for a box W solve the same problem by "
+            "Riccati recursions (solvers.RiccatiDFSolver, compiled: codegen.compile_df_riccati), or lower N, use the "
+            "rigid or shrinking tube, or raise max_variables")
 
 
 def disturbance_feedback_mpc(system, K, W, X, U, *, N: int, Q, R, P=None, terminal_set=None,
