@@ -22,8 +22,8 @@ Messerer, Lahr, Diehl, Zeilinger 2024), alternating
    after a full step and grows after a short one (a trust region: the multipliers weigh only the
    rows active now, and a long step makes others infeasible). A warm solve starts from the ρ the
    previous one ended with (capped at ``rho``): the next state's problem is close to the last,
-   and restarting the trust region at ``rho`` cost 10 descent steps per closed-loop solve on the
-   12-state chain where 2 now reach the same F.
+   and restarting the trust region at ρ = 1 every solve cost 10 descent steps per closed-loop
+   solve on the 12-state chain where 2 reach the same F.
 
 A fixed point satisfies the KKT conditions of (2.29) with ε||M||² (the dual QP of
 ``disturbance_feedback_mpc`` also carries ε||λ||² on its auxiliaries), hence is its optimum. Every iterate is
