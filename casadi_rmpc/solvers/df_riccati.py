@@ -35,8 +35,8 @@ step; from a state where neither start is feasible it answers infeasible althoug
 be (``info["feasible_set"]``). The stopping rule (a relative decrease of F below ``tol`` or
 ``max_iterations``) bounds the time; the optimality it reached is what the exact QP is measured
 against in the tests and in ``benchmarks/bench_df.py``. Measured on the chain of masses (N = 10,
-``codegen.compile_df_riccati``, in closed loop, the full ``scale_chain_of_masses`` run): 0.62 /
-6.1 / 12.4 / 55 ms median per solve at n_x = 4 / 8 / 12 / 20, against 32 / 530 / 1930 ms for the
+``codegen.compile_df_riccati``, in closed loop, the full ``scale_chain_of_masses`` run): 0.46 /
+0.62 / 0.93 / 3.2 ms median per solve at n_x = 4 / 8 / 12 / 20, against 41 / 617 / 2491 ms for the
 exact QP (OSQP, PIQP; refused at 20 states). F is within 5e-4 relative of the exact QP's policy
 on 52 of 53 cold states tried (median 1e-5) and 1.8 % above it on one: the descent is first order on a
 nonsmooth F and can stall where the nominal QP's active set changes.
