@@ -10,9 +10,6 @@
 #include <math.h>
 #include <string.h>
 
-#define PHI(P, k, j, a, b) P[((((long)(k) * N + (j)) * nx + (a)) * nx + (b))]
-#define MU(M, k, j, a, b) M[((((long)(k) * N + (j)) * nu + (a)) * nx + (b))]
-
 /* The column loops below work on batches: every quantity of the columns alive at a stage is stored
  * column-last (SoA), v[e * C + c] for the entry e of column c = j nx + m, so that every inner loop
  * runs over the columns with unit stride and the compiler vectorizes it whatever nx and nu are.
@@ -422,28 +419,7 @@ static double weighted_sum(const double *g, const double *w, int n, int abs_) {
  * tabs[u] = Σ_c |g_c| r_c and tlin[u] = Σ_c g_c c_c (skipped when W is centred), g = U_u X. */
 static void family_support(const double *U, int urows, int d, const double *X, int n, int C, const double *rc,
                            const double *cc, int centred, double *g, double *tabs, double *tlin) {
-  int u = 0;
-  for (; u + 4 <= urows; u += 4) {  /* four rows at a time: each load of X serves four products */
-    const double *U0 = U + (long)u * d, *U1 = U0 + d, *U2 = U1 + d, *U3 = U2 + d;
-    double *g0 = g, *g1 = g + C, *g2 = g1 + C, *g3 = g2 + C;
-    for (int q = 0; q < n; ++q) g0[q] = g1[q] = g2[q] = g3[q] = 0.0;
-    for (int e = 0; e < d; ++e) {
-      const double h0 = U0[e], h1 = U1[e], h2 = U2[e], h3 = U3[e], *xe = X + (long)e * C;
-      if (h0 == 0.0 && h1 == 0.0 && h2 == 0.0 && h3 == 0.0) continue;
-      for (int q = 0; q < n; ++q) {
-        const double x = xe[q];
-        g0[q] += h0 * x;
-        g1[q] += h1 * x;
-        g2[q] += h2 * x;
-        g3[q] += h3 * x;
-      }
-    }
-    for (int b = 0; b < 4; ++b) {
-      tabs[u + b] = weighted_sum(g + (long)b * C, rc, n, 1);
-      tlin[u + b] = centred ? 0.0 : weighted_sum(g + (long)b * C, cc, n, 0);
-    }
-  }
-  for (; u < urows; ++u) {
+  for (int u = 0; u < urows; ++u) {
     const double *Uu = U + (long)u * d;
     for (int q = 0; q < n; ++q) g[q] = 0.0;
     for (int e = 0; e < d; ++e) {
@@ -457,7 +433,7 @@ static void family_support(const double *U, int urows, int d, const double *X, i
 }
 
 /* The doubles df_offsets needs as `work`, umax the most unique rows of a family. */
-long df_offsets_work_size(int N, int nx, int umax) { return (long)N * nx * (nx + 6) + 2L * umax + 16; }
+long df_offsets_work_size(int N, int nx, int umax) { return (long)N * nx * (nx + 3) + 2L * umax + 16; }
 
 /* h - τ for the state rows (N x sx, k = 0 untightened), the input rows (N x su) and the terminal
  * rows (sN): τ_k,i = Σ_{j<k} h_W(Φ_{k,j}' H_i) (inputs: M_{k,j}; terminal: Σ_{j<N} over Φ_{N,j}), each
@@ -470,7 +446,7 @@ void df_offsets(int N, int nx, int nu, int sx, int su, int sN, int ux, int uu, i
   const int Cf = N * nx, xx = nx * nx;
   int umax = ux > uu ? ux : uu;
   if (uN > umax) umax = uN;
-  double *X = work, *g = X + (long)nx * Cf, *rc = g + 4L * Cf, *cc = rc + Cf, *tabs = cc + Cf, *tlin = tabs + umax;
+  double *X = work, *g = X + (long)nx * Cf, *rc = g + Cf, *cc = rc + Cf, *tabs = cc + Cf, *tlin = tabs + umax;
   for (int q = 0; q < Cf; ++q) {
     rc[q] = r[q % nx];
     cc[q] = c[q % nx];

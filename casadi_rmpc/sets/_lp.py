@@ -6,6 +6,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from ..errors import BackendError
+from ._symmetry import rows_up_to_sign
 
 _OPTS = {"presolve": True}
 
@@ -223,8 +224,6 @@ class PolyhedronLP:
         its exact negative share one LP: h(-d) = h(d), the maximizer negated."""
         D = np.atleast_2d(D)
         if self.symmetric and len(D) > 1:
-            from ._symmetry import rows_up_to_sign
-
             reps, idx, sign = rows_up_to_sign(D)
             if len(reps) < len(D):
                 values, points = self._support_points(D[reps])

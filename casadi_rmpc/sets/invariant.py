@@ -17,6 +17,7 @@ from .._validate import as_matrix, as_positive_int
 from ..errors import ComputationTooLargeError, DimensionError, EmptySetError, InvalidArgumentError, UnstableSystemError
 from ..systems import spectral_radius
 from ._lp import support_lp
+from ._symmetry import twins
 from .polytope import (
     TOL,
     VERTEX_MAX_DIM,
@@ -242,8 +243,6 @@ def _constraint_generation(O: Polytope, mats, W: Polytope | None, max_iter: int,
 
     if O.is_empty:
         return O, True, 1
-    from ._symmetry import twins
-
     lp = PolyhedronLP(O.A, O.b, box=O.bounds())  # O_k ⊆ O_0: O_0's box holds every later set
     # O_0 and W symmetric about 0: every block is (its rows come in exact ± pairs), half the LPs
     lp.symmetric = twins(O.A, O.b) is not None and (W is None or twins(W.A, W.b) is not None)

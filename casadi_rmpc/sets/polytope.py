@@ -31,6 +31,7 @@ from ..errors import (
 )
 from . import _backend
 from ._lp import chebyshev_ball, infeasibility_margin
+from ._symmetry import twins
 
 __all__ = ["Polytope", "Box", "as_polytope", "as_bounded_polytope", "convex_hull", "irredundant_indices",
            "MAX_MINKOWSKI_POINTS", "VERTEX_METHODS_MAX_DIM", "VERTEX_MAX_DIM", "MAX_BOX_VERTICES"]
@@ -81,8 +82,6 @@ class Polytope:
         from ._lp import PolyhedronLP
 
         if self._lp is None:
-            from ._symmetry import twins
-
             self._lp = PolyhedronLP(self._A, self._b)
             self._lp.symmetric = twins(self._A, self._b) is not None
         return self._lp

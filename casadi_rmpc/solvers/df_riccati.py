@@ -347,15 +347,17 @@ class RiccatiDFSolver:
             raise InvalidArgumentError(f"RiccatiDFSolver takes only the state; got {sorted(params)}")
         t0 = time.perf_counter()
         x = as_vector(x, "x", self.nx)
-        starts = ([self._shifted(*self._warm)] if self._warm is not None else []) + [self._gain]
-        for warm, (Phi, Mu) in zip([True] * (len(starts) - 1) + [False], starts):
+        # (Φ, M, the trust region's first weight): the shifted previous answer with the weight it
+        # ended with, then u = K x with ``rho``
+        starts = ([(*self._shifted(*self._warm), self._warm_rho)] if self._warm is not None else [])
+        for Phi, Mu, rho in starts + [(*self._gain, self.rho)]:
             sol, F, p = self._value(x, Phi, Mu)
             if np.isfinite(F):
                 break
         if not np.isfinite(F):
             self._warm = None
             return self._answer(x, sol, None, None, F, 0, t0)
-        it, rho = 0, (self._warm_rho if warm else self.rho)
+        it = 0
         mus = self._row_multipliers(sol, p)  # once per accepted point (a refused step keeps them)
         for it in range(1, self.max_iterations + 1):
             P1, M1 = self._columns_step(Phi, Mu, mus, rho)
