@@ -9,9 +9,12 @@ noise. Three estimators replay the same measurements and inputs:
 * ``trajopt.moving_horizon_estimator`` + ``runtime.MHEObserver``: N = 20 intervals (0.2 s), the
   noise bounds as bounds on w and v (a bounded MHE), weights from the noise variances, solved by
   IPOPT (interpreted; compiled in full mode);
-* the same estimator by real-time iteration (``trajopt.MHERTISolver``: Gauss-Newton QPs condensed
-  onto (w, x_0), DAQP, repeated until the NLP's residual is 1e-6), interpreted in the trials and
-  compiled in full mode for its latency;
+* the same estimator by real-time iteration (``trajopt.MHERTISolver``: Gauss-Newton QPs kept
+  sparse and solved by the stage kernel, ``qp_solver="riccati"``: a Riccati recursion and a dual
+  active set in C, repeated until the NLP's residual is 1e-6), its stages' data interpreted in the
+  trials and compiled in full mode for its latency; beside it the same iteration on the QPs
+  condensed onto (w, x_0) and solved by DAQP (the library's default), which must give the same
+  estimates, and whose compiled latency is the baseline of the kernel's;
 * ``runtime.ExtendedKalmanFilter`` with the same model and the noises' variances;
 * ``runtime.LuenbergerObserver`` on the model linearized at the upright state (the observer the
   library had), its gain the steady-state Kalman gain of that linearization.
@@ -56,6 +59,9 @@ CLAIMS = (
           "<= 1e-4)", "mhe_rti/max_abs_diff_to_ipopt", "at_most", 1e-4),
     Claim("mhe_within_budget", "MHE by RTI: at most 100 µs per update in C (full mode: the compiled library "
           "through runtime.MHEObserver)", "latency_us/rti_c_median", "at_most", 100.0),
+    Claim("stage_kernel_equals_condensed", "the RTI's sparse QPs by the stage kernel give the condensed DAQP's "
+          "estimates (the same QPs; largest difference over the trials <= 1e-8)",
+          "mhe_rti/max_abs_diff_to_condensed_daqp", "at_most", 1e-8, kind="guarantee"),
 )
 DT = 0.01
 HORIZON = 20
@@ -68,9 +74,11 @@ CHOICES = {
     "controller": "the swing-up RTI (N = 20, 50 ms stages, 5 samples per stage) on the true state",
     "mhe": f"N = {HORIZON}, Q_w = 3 / w̄² (per state, w̄ >= 1e-3), R_v = 3 / v̄² (the uniform variances' inverses), "
            "P_arrival = 10 I, w and v bounded by their boxes; prior x̄ the previous window's second node",
-    "mhe_rti": "the same NLP by Gauss-Newton RTI (trajopt.MHERTISolver, DAQP on the QP condensed onto (w, x_0)), "
-               "iterated from the shifted window until its primal residual is <= 1e-6 (at most 3 QPs); its estimates "
-               "are used when the stationarity residual is still above 1e-6 (accept_inaccurate)",
+    "mhe_rti": "the same NLP by Gauss-Newton RTI (trajopt.MHERTISolver, the sparse QP by the stage kernel: Riccati "
+               "recursion and a dual active set), iterated from the shifted window until its primal residual is "
+               "<= 1e-6 (at most 3 QPs); its estimates are used when the stationarity residual is still above 1e-6 "
+               "(accept_inaccurate); the same iteration on the QP condensed onto (w, x_0) by DAQP as the cross-check "
+               "and the latency's baseline",
     "ekf": "Q = w̄² / 3, R = v̄² / 3, P_0 = 0.1 I",
     "luenberger": "predictor-corrector on the upright linearization, L the steady-state Kalman gain (same Q, R)",
     "consistency": "the share of steps with |y_k - C x̂_k| <= v̄ + 1e-6 in every component",
@@ -108,8 +116,9 @@ def _layout(system):
                                     w_bounds=(-w, w), v_bounds=(-V_BOUND, V_BOUND))
 
 
-def _rti_estimator(layout, library=None) -> MHEObserver:
-    return MHEObserver(MHERTISolver(MHERTIScheme(layout), library), layout, X0_HAT, accept_inaccurate=True)
+def _rti_estimator(layout, library=None, qp_solver="riccati") -> MHEObserver:
+    scheme = MHERTIScheme(layout, qp_solver=qp_solver)
+    return MHEObserver(MHERTISolver(scheme, library), layout, X0_HAT, accept_inaccurate=True)
 
 
 def _estimators(system, compiled_dir=None):
@@ -131,6 +140,7 @@ def _estimators(system, compiled_dir=None):
     L = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
     luen = LuenbergerObserver(LTISystem(lin.A, lin.B, C, dt=DT), L, x0_hat=x0_hat - np.array([0, 2 * np.pi, 0, 0]))
     return {"mhe": MHEObserver(solver, layout, x0_hat), "mhe_rti": _rti_estimator(layout),
+            "mhe_rti_condensed": _rti_estimator(layout, qp_solver="daqp"),
             "ekf": ExtendedKalmanFilter(system, DT, C, Q, R, 0.1 * np.eye(4), x0_hat),
             "luenberger": luen}
 
@@ -160,12 +170,12 @@ def _replay(obs, X, U, Y, wrap: bool):
 
 def run(fast: bool, seed: int, out: Path) -> dict:
     trials, steps = (1, 150) if fast else (10, 300)
-    names = ("mhe", "mhe_rti", "ekf", "luenberger")
+    names = ("mhe", "mhe_rti", "mhe_rti_condensed", "ekf", "luenberger")
     sq = {n: [] for n in names}
     sq_last = {n: [] for n in names}
     consistent = {n: [] for n in names}
     times = {n: [] for n in names}
-    faults, rti_faults, rti_diff = 0, 0, 0.0
+    faults, rti_faults, rti_diff, condensed_diff = 0, 0, 0.0, 0.0
     example = None
     for trial in range(trials):
         system, X, U, Y = _trajectory(seed * 1000 + trial, steps)
@@ -185,27 +195,40 @@ def run(fast: bool, seed: int, out: Path) -> dict:
             if name == "mhe_rti":
                 rti_faults += len(obs.faults)
                 rti_diff = max(rti_diff, float(np.abs(E - E_ipopt).max()))
-            if trial == 0:
+                E_rti = E
+            if name == "mhe_rti_condensed":
+                condensed_diff = max(condensed_diff, float(np.abs(E - E_rti).max()))
+            if trial == 0 and name != "mhe_rti_condensed":  # the kernel's estimates, drawn once
                 example[1][name] = E
     rmse = {n: np.sqrt(np.mean(np.concatenate(sq[n]), axis=0)).tolist() for n in names}
     rmse_last = {n: np.sqrt(np.mean(np.concatenate(sq_last[n]), axis=0)).tolist() for n in names}
     latency = stats_us(times["mhe"])
     latency.update({"ekf": stats_us(times["ekf"]), "luenberger": stats_us(times["luenberger"]),
-                    "mhe_rti_interpreted": stats_us(times["mhe_rti"]), "rti_c_median": None})
+                    "mhe_rti_interpreted": stats_us(times["mhe_rti"]),
+                    "mhe_rti_condensed_interpreted": stats_us(times["mhe_rti_condensed"]), "rti_c_median": None})
     # the contract's rmse holds the three estimators compared; the RTI's figures sit under mhe_rti
-    rti = {"max_abs_diff_to_ipopt": rti_diff, "faults": rti_faults, "qp_solver": "daqp (condensed onto (w, x_0))",
+    rti = {"max_abs_diff_to_ipopt": rti_diff, "faults": rti_faults,
+           "qp_solver": "riccati (the stage kernel on the sparse QP)", "max_abs_diff_to_condensed_daqp": condensed_diff,
            "rmse": rmse.pop("mhe_rti"), "rmse_last_second": rmse_last.pop("mhe_rti")}
+    for table in (rmse, rmse_last):
+        table.pop("mhe_rti_condensed")
     if not fast:
         system, X, U, Y = _trajectory(seed * 1000, steps)
         compiled = _estimators(system, out / "codegen")["mhe"]
         _, t = _replay(compiled, X, U, Y, wrap=False)
         latency["mhe_compiled"] = stats_us(t)
         layout = _layout(system)
-        observer = _rti_estimator(layout, compile_mhe_rti(MHERTIScheme(layout), out / "codegen"))
-        _, t = _replay(observer, X, U, Y, wrap=False)
-        latency["mhe_rti_compiled"] = stats_us(t)
+        # the kernel and the condensed DAQP compiled, replayed in turn on the same run (the baseline
+        # in the same process)
+        for name, qp_solver in (("mhe_rti_compiled", "riccati"), ("mhe_rti_condensed_compiled", "daqp")):
+            library = compile_mhe_rti(MHERTIScheme(layout, qp_solver=qp_solver), out / "codegen")
+            observer = _rti_estimator(layout, library, qp_solver)
+            _, t = _replay(observer, X, U, Y, wrap=False)
+            latency[name] = stats_us(t)
+            rti[f"{name}_faults"] = len(observer.faults)
         latency["rti_c_median"] = latency["mhe_rti_compiled"]["median"]
-        rti["compiled_faults"] = len(observer.faults)
+        rti["speedup_over_condensed_compiled"] = (latency["mhe_rti_condensed_compiled"]["median"]
+                                                  / latency["mhe_rti_compiled"]["median"])
     results = {
         "rmse": rmse, "rmse_last_second": rmse_last, "state_names": ["p", "θ", "v", "ω"],
         "rmse_ratio_theta_mhe_over_ekf": rmse["mhe"][1] / rmse["ekf"][1],

@@ -94,9 +94,9 @@ def test_faults_and_bad_input_are_typed():
         obs.update([0.1, 0.2], [0.0])
 
 
-@pytest.mark.parametrize("qp_solver", ["daqp", "hpipm"])
+@pytest.mark.parametrize("qp_solver", ["daqp", "hpipm", "riccati"])
 def test_mhe_by_rti_gives_ipopts_estimates_and_keeps_the_noise_bounds(qp_solver):
-    """The real-time iteration (condensed DAQP, or HPIPM on the sparse QP) against IPOPT on the
+    """The real-time iteration (condensed DAQP, HPIPM or the stage kernel on the sparse QP) against IPOPT on the
     same bounded window: the same estimates (to the 1e-6 residuals both stop at), every one
     consistent with the bound, no fault."""
     X, E_ipopt, Y, C, v_bar, _ = _run(0.05, seed=3)
@@ -115,6 +115,22 @@ def test_compiled_mhe_rti_matches_the_interpreted_one(tmp_path):
     _, E_c, _, _, _, obs = _run(0.05, seed=4, steps=30, solver=compiled)
     assert obs.solver.compiled and not obs.faults
     assert np.max(np.abs(E_c - E_interp)) < 1e-9
+
+
+def test_the_compiled_stage_kernel_gives_the_condensed_daqps_estimates(tmp_path):
+    """qp_solver="riccati" compiled (the stages' data in C, the kernel beside it) against the
+    condensed DAQP interpreted: the same QPs, so the same estimates to the QPs' rounding."""
+    daqp = lambda lay: MHERTISolver(MHERTIScheme(lay))  # noqa: E731
+    _, E_daqp, *_ = _run(0.05, seed=5, steps=40, solver=daqp)
+
+    def staged(lay):
+        scheme = MHERTIScheme(lay, qp_solver="riccati")
+        return MHERTISolver(scheme, compile_mhe_rti(scheme, tmp_path))
+
+    _, E, _, _, _, obs = _run(0.05, seed=5, steps=40, solver=staged)
+    assert obs.solver.compiled and not obs.faults
+    assert np.max(np.abs(E - E_daqp)) < 1e-8
+    assert "mhe-rti-riccati-compiled" == obs.last.solver
 
 
 def test_mhe_rti_bad_input_is_typed(tmp_path):

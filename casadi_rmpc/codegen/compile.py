@@ -41,7 +41,7 @@ NLP_CODEGEN_PLUGINS = {"ipopt": ["-lipopt"], "sqpmethod": [], "fatrop": ["-lfatr
 #: warm.py's sources and the real-time iterations of trajopt.rti and trajopt.mhe_rti (their QP: DAQP,
 #: qrqp, or HPIPM's Riccati interior point on BLASFEO) too
 _LINK = {**CODEGEN_PLUGINS, **NLP_CODEGEN_PLUGINS, "daqp-warm": ["-ldaqp"], "rti-daqp": ["-ldaqp"], "rti-qrqp": [],
-         "rti-hpipm": ["-lhpipm", "-lblasfeo"], "sqp": [], "df-kernel": []}
+         "rti-hpipm": ["-lhpipm", "-lblasfeo"], "sqp": [], "df-kernel": [], "stage-qp": []}
 PHASE1_TOL = 1e-7  # a phase-1 optimum above this certifies infeasibility
 # Regularization of z in phase 1: its optimum s* is never below the true minimal violation, and
 # 1e-8 (condition number ~1e8) made daqp return s* = 2e-8 where the violation was 1e-3.
@@ -234,6 +234,27 @@ def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> P
         fh.write(f"{digest} {sources.hash}\n")
     os.replace(tmp, lib)
     os.replace(tmp_side, _sidecar(lib))
+    return lib
+
+
+def build_harness_library(source: str, out_dir, plugin: str, defines: dict | None = None) -> Path:
+    """One of the harness folder's invariant C files (``source``: a kernel that serves every size)
+    as a shared library in ``out_dir``, named and hash-stamped by its text; reused when intact.
+    ``defines``: macros written above the text (a build for one shape), part of the name and hash."""
+    from .harness import harness_dir
+
+    defines = defines or {}
+    text = "".join(f"#define {k} {v}\n" for k, v in defines.items()) + (harness_dir() / source).read_text()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    name = f"{Path(source).stem}_{digest}"
+    out = output_folder(out_dir, f"{name}.c")
+    c_file = out / f"{name}.c"
+    if not c_file.exists():
+        tmp = c_file.with_suffix(".c.tmp")
+        tmp.write_text(text + f'\nconst char* casadi_rmpc_library_hash(void) {{ return "{digest}"; }}\n')
+        tmp.replace(c_file)
+    lib = build(GeneratedSources(name, digest, c_file, plugin))
+    check_library_hash(lib, digest)
     return lib
 
 

@@ -9,14 +9,12 @@ Python; the kernel's answers equal the numpy kernel's to rounding (``tests/test_
 from __future__ import annotations
 
 import ctypes
-import hashlib
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import BackendError
-from .compile import GeneratedSources, build, check_library_hash, output_folder
-from .harness import harness_dir
+from .compile import build_harness_library
 
 __all__ = ["compile_df_riccati", "RiccatiKernel", "build_kernel"]
 
@@ -25,20 +23,8 @@ KERNEL_SOURCE = "df_riccati_kernel.c"
 
 
 def build_kernel(out_dir) -> Path:
-    """The kernel's shared library in ``out_dir`` (its name and compiled-in hash from the C text;
-    reused when intact)."""
-    text = (harness_dir() / KERNEL_SOURCE).read_text()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    name = f"df_riccati_kernel_{digest}"
-    out = output_folder(out_dir, f"{name}.c")
-    c_file = out / f"{name}.c"
-    if not c_file.exists():
-        tmp = c_file.with_suffix(".c.tmp")
-        tmp.write_text(text + f'\nconst char* casadi_rmpc_library_hash(void) {{ return "{digest}"; }}\n')
-        tmp.replace(c_file)
-    lib = build(GeneratedSources(name, digest, c_file, "df-kernel"))
-    check_library_hash(lib, digest)
-    return lib
+    """The kernel's shared library in ``out_dir`` (``compile.build_harness_library``)."""
+    return build_harness_library(KERNEL_SOURCE, out_dir, "df-kernel")
 
 
 class RiccatiKernel:

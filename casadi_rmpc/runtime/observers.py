@@ -155,6 +155,11 @@ class MHEObserver:
         # about 70 µs in conversions, a buffered one under 1 µs; it runs at every update)
         self._step_x, self._step_u, self._step_out = np.zeros(layout.nx), np.zeros(layout.nu), np.zeros(layout.nx)
         self._step = BufferedFunction(layout.step, [self._step_x, self._step_u], [self._step_out])
+        # the shifted guess as one gather: x_k <- x_{k+1}, w_k <- w_{k+1}; the rest stays
+        self._shift = np.arange(layout.declaration.n_z)
+        self._shift[layout.x_index[:-1].ravel()] = layout.x_index[1:].ravel()
+        self._shift[layout.w_index[:-1].ravel()] = layout.w_index[1:].ravel()
+        self._full_measured, self._full_active = np.ones(layout.N + 1), np.ones(layout.N)
 
     def reset(self, y0) -> np.ndarray:
         """A new run from the first measurement ``y0``."""
@@ -198,8 +203,11 @@ class MHEObserver:
         U = np.zeros((L.N, L.nu))
         if self._u:
             U[pad:] = self._u
-        measured = np.r_[np.zeros(pad), np.ones(n)]
-        active = np.r_[np.zeros(pad), np.ones(n - 1)]
+        if pad:
+            measured = np.r_[np.zeros(pad), np.ones(n)]
+            active = np.r_[np.zeros(pad), np.ones(n - 1)]
+        else:  # a full window (every update after the first N)
+            measured, active = self._full_measured, self._full_active
         guess = self._guess(pad)
         sol = self.solver.solve(z_init=guess, x_bar=self._x_bar, y=Y.ravel(), u=U.ravel(), active=active,
                                 measured=measured)
@@ -215,18 +223,16 @@ class MHEObserver:
 
     def _guess(self, pad: int) -> np.ndarray:
         L = self.layout
-        z = np.zeros(L.declaration.n_z)
         if self._z is None:
+            z = np.zeros(L.declaration.n_z)
             for idx in L.x_index:
                 z[idx] = self._x_bar
             return z
-        z[:] = self._z
-        if pad == 0:  # the window slid one interval: every node one on, the last predicted
-            for k in range(L.N):
-                z[L.x_index[k]] = self._z[L.x_index[k + 1]]
-            for k in range(L.N - 1):
-                z[L.w_index[k]] = self._z[L.w_index[k + 1]]
-            z[L.x_index[-1]] = self._predict(self._z[L.x_index[-1]], self._u[-1])
+        if pad:
+            return self._z.copy()
+        # the window slid one interval: every node one on (one gather), the last predicted
+        z = self._z[self._shift]
+        z[L.x_index[-1]] = self._predict(self._z[L.x_index[-1]], self._u[-1])
         return z
 
     def _predict(self, x, u) -> np.ndarray:

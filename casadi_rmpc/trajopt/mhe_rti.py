@@ -8,6 +8,14 @@ x_0: its arrival cost holds it), the QP solved by DAQP, z⁺ = z̄ + T q + t (or
 HPIPM, interpreted). Its C compiles into one library with the KKT residual function
 (``compile_mhe_rti``) and runs with no Python in between.
 
+``qp_solver="riccati"`` keeps the QP sparse and solves it with this library's stage kernel
+(``stage_qp``: one Riccati recursion over the N stages and a dual active set on the bounds, in C),
+fed by one CasADi function of the stages' data (``StageLayout``). The condensed QP is dense in
+N n_x + n_x variables (84 on the cart-pole's N = 20); the stages cost O(N (2 n_x)^3). On the
+cart-pole it gives the condensed DAQP's estimates to 5e-11 at a fifth of its time per sample
+(``scenarios/mhe_cartpole``). The kernel is built for the estimator's shape, beside the compiled
+library (or in the user's cache when the data function runs interpreted).
+
 A sample's status is earned like the NLP's: the iteration repeats (at most ``max_iterations``,
 default 3) until the NLP's primal residual, the dynamics gaps and the w, v bounds included, is at
 most ``primal_tol``. Then the estimate is consistent with the model and the noise bounds, which
@@ -32,6 +40,8 @@ from ..solvers.solution import Solution, Status
 from .condensing import condense, flatten, kkt_function, unflatten
 from .mhe import MHELayout
 from .rti import _QP_OPTIONS
+from .stage_qp import STAGE_QP_STATUS, StageLayout, StageQPKernel, build_stage_qp_kernel
+from .stage_qp import TOLERANCE as STAGE_QP_TOLERANCE
 
 __all__ = ["MHERTIScheme", "MHERTISolver", "compile_mhe_rti", "MHE_QP_SOLVERS"]
 
@@ -42,9 +52,10 @@ PRIMAL_TOL = 1e-6
 KKT_TOL = 1e-6
 
 
-#: the QP solvers of the step: DAQP / qrqp on the QP condensed onto (w, x_0), or HPIPM on the sparse
-#: QP (the stages' Riccati recursion, no condensing)
-MHE_QP_SOLVERS = ("daqp", "qrqp", "hpipm")
+#: the QP solvers of the step: DAQP / qrqp on the QP condensed onto (w, x_0), HPIPM on the sparse
+#: QP (the stages' Riccati recursion, no condensing, interior point), or "riccati": the sparse QP
+#: by this library's C kernel (``stage_qp``: Riccati recursion and a dual active set)
+MHE_QP_SOLVERS = ("daqp", "qrqp", "hpipm", "riccati")
 #: what HPIPM reads for an infinite bound of a step (CasADi's default, 1e8, left its interior point
 #: at its iteration limit on the cart-pole's QPs, whose answers were right; 1e5 converges in 4
 #: iterations). A step that reaches half of it is refused (``MHERTISolver``): the bound was active
@@ -77,6 +88,8 @@ class MHERTIScheme:
         self._dynamics = np.arange(layout.N * layout.nx)
         if qp_solver == "hpipm":
             self._build_sparse()
+        elif qp_solver == "riccati":
+            self._build_staged()
         else:
             self._build_condensed()
 
@@ -144,6 +157,15 @@ class MHERTIScheme:
         # the NLP's own KKT residual: T = I, every row of g (the QP's multipliers are the NLP's)
         self.kkt_fn = kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": J}, d.n_g, d.n_z, "mhe_rti_kkt")
 
+    def _build_staged(self) -> None:
+        d, L = self.declaration, self.layout
+        self.stages = StageLayout.of(d, L.x_index, L.w_index, self._dynamics.reshape(L.N, L.nx),
+                                     regularization=self.regularization)
+        self.m, self.nq = d.n_g, d.n_z
+        self.step_fn = self.stages.data_function
+        self.kkt_fn = kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": ca.jacobian(d.g, d.z)}, d.n_g, d.n_z,
+                                   "mhe_rti_kkt")
+
     def functions(self) -> list:
         """The functions a compiled library holds: the step and the KKT residual."""
         return [self.step_fn, self.kkt_fn]
@@ -155,7 +177,8 @@ class MHERTIScheme:
 
 
 def _library_hash(scheme: MHERTIScheme) -> str:
-    qp_options = _HPIPM_OPTIONS if scheme.qp_solver == "hpipm" else _QP_OPTIONS[scheme.qp_solver]
+    qp_options = {"hpipm": _HPIPM_OPTIONS, "riccati": {"tolerance": STAGE_QP_TOLERANCE}}.get(
+        scheme.qp_solver) or _QP_OPTIONS[scheme.qp_solver]
     return library_hash(scheme.declaration, f"mhe-rti-{scheme.qp_solver}",
                         {"regularization": scheme.regularization, "layout": "mhe-rti-v1", "qp": qp_options})
 
@@ -173,7 +196,11 @@ def compile_mhe_rti(scheme: MHERTIScheme, out_dir, compiler: str = "gcc") -> Pat
     digest = _library_hash(scheme)
     name = f"{scheme.declaration.name}_mhe_rti_{scheme.qp_solver}_{digest}"
     c_file = write_generated(scheme.functions(), Path(out_dir), name, digest)
-    # -O1 as the NMPC's RTI: the condensing is long straight-line C
+    # -O1 as the NMPC's RTI: the condensing (or the stages' data) is long straight-line C, and -O3
+    # only doubles its build (the stages' data evaluates in the same 7 µs at -O1 and -O3)
+    if scheme.qp_solver == "riccati":  # the stages' data; the QP is the kernel beside it
+        build_stage_qp_kernel(scheme.stages.nx, scheme.stages.nu, Path(out_dir))
+        return build(GeneratedSources(name, digest, c_file, "stage-qp"), compiler, extra_flags=("-O1",))
     return build(GeneratedSources(name, digest, c_file, f"rti-{scheme.qp_solver}"), compiler, extra_flags=("-O1",))
 
 
@@ -205,8 +232,14 @@ class MHERTISolver:
         self._lam_a, self._lam_q = np.zeros(scheme.m), np.zeros(scheme.nq)
         self._primal, self._dual = np.zeros(1), np.zeros(1)
         quiet = not self.compiled
-        self._step = BufferedFunction(fns["mhe_rti_step"], [self._z, self._p], [self._znew, self._lam_a, self._lam_q],
-                                quiet)
+        if scheme.qp_solver == "riccati":
+            kernel = build_stage_qp_kernel(scheme.stages.nx, scheme.stages.nu,
+                                           None if library is None else Path(library).parent)
+            self._step = _StagedStep(fns[scheme.step_fn.name()], scheme.stages, kernel, self._z, self._p,
+                                     (self._znew, self._lam_a, self._lam_q), quiet)
+        else:
+            self._step = BufferedFunction(fns["mhe_rti_step"], [self._z, self._p],
+                                          [self._znew, self._lam_a, self._lam_q], quiet)
         self._kkt = BufferedFunction(fns["mhe_rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
                                [self._primal, self._dual], quiet)
         #: the seconds of the last sample's iterations alone (the KKT checks between them excluded)
@@ -241,3 +274,23 @@ class MHERTISolver:
         return Solution._of(status, np.zeros(0), self._z.copy(), float("nan"), float(self._primal[0]), elapsed,
                             message, f"mhe-rti-{self.scheme.qp_solver}" + ("-compiled" if self.compiled else ""), it,
                             lam_g=self._lam_a.copy(), lam_z=self._lam_q.copy(), dual_residual=float(self._dual[0]))
+
+
+class _StagedStep:
+    """The step of ``qp_solver="riccati"`` with BufferedFunction's contract (``()`` -> ok,
+    ``message``): the stages' data at z̄ (CasADi, buffered), then the C kernel on them."""
+
+    def __init__(self, data_fn, stages, kernel_library, z_bar, p, outputs, quiet):
+        self.data = np.zeros(data_fn.size1_out(0))
+        self._data = BufferedFunction(data_fn, [z_bar, p], [self.data], quiet)
+        self.kernel = StageQPKernel(stages, kernel_library)
+        self.kernel.bind(self.data)
+        self.z_bar, self.outputs, self.message = z_bar, outputs, ""
+
+    def __call__(self) -> bool:
+        if not self._data():
+            self.message = self._data.message
+            return False
+        status = self.kernel.solve(self.z_bar, *self.outputs)
+        self.message = "" if status == 0 else f"stage QP: {STAGE_QP_STATUS.get(status, status)}"
+        return status == 0
