@@ -439,3 +439,40 @@ done:
     (void)it;
     return status;
 }
+
+/* The NLP's residuals at the point whose data these are, with a step's multipliers as estimates
+ * (those of the QP solved at the previous point): primal, the largest violation of the dynamics
+ * (|c_k|), the bounds and the rows; dual, the largest entry of grad f + J' lam_g + lam_z, where
+ * J's blocks are the data's (+I on x_{k+1}, -A_k, -B_k on a dynamics row; D_k, E_k on the others). */
+void stage_qp_residuals(int N, int nx, int nu, int ng, const double* A, const double* B, const double* c,
+                        const double* q, const double* r, const double* lbx, const double* ubx, const double* lbu,
+                        const double* ubu, const double* D, const double* E, const double* lg, const double* ug,
+                        const double* lam_x, const double* lam_u, const double* lam_g, const double* lam_dyn,
+                        double* primal, double* dual) {
+    double pr = 0, du = 0;
+#define SQP_MAX(acc, v) do { double v_ = (v); if (!(v_ <= (acc))) (acc) = v_; } while (0) /* NaN wins */
+    for (long i = 0; i < (long)N * nx; ++i) SQP_MAX(pr, fabs(c[i]));
+    for (long i = 0; i < (long)(N + 1) * nx; ++i) { SQP_MAX(pr, lbx[i]); SQP_MAX(pr, -ubx[i]); }
+    for (long i = 0; i < (long)N * nu; ++i) { SQP_MAX(pr, lbu[i]); SQP_MAX(pr, -ubu[i]); }
+    for (long i = 0; i < (long)(N + 1) * ng; ++i) { SQP_MAX(pr, lg[i]); SQP_MAX(pr, -ug[i]); }
+    for (int k = 0; k <= N; ++k) {
+        for (int i = 0; i < nx; ++i) {
+            double v = q[k * nx + i] + lam_x[k * nx + i];
+            if (k >= 1) v += lam_dyn[(k - 1) * nx + i];
+            if (k < N)
+                for (int l = 0; l < nx; ++l) v -= A[(size_t)k * nx * nx + l + i * nx] * lam_dyn[k * nx + l];
+            for (int l = 0; l < ng; ++l) v += D[(size_t)k * ng * nx + l + i * ng] * lam_g[k * ng + l];
+            SQP_MAX(du, fabs(v));
+        }
+        if (k == N) break;
+        for (int i = 0; i < nu; ++i) {
+            double v = r[k * nu + i] + lam_u[k * nu + i];
+            for (int l = 0; l < nx; ++l) v -= B[(size_t)k * nx * nu + l + i * nx] * lam_dyn[k * nx + l];
+            for (int l = 0; l < ng; ++l) v += E[(size_t)k * ng * nu + l + i * ng] * lam_g[k * ng + l];
+            SQP_MAX(du, fabs(v));
+        }
+    }
+#undef SQP_MAX
+    *primal = pr;
+    *dual = du;
+}

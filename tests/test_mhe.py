@@ -133,6 +133,25 @@ def test_the_compiled_stage_kernel_gives_the_condensed_daqps_estimates(tmp_path)
     assert "mhe-rti-riccati-compiled" == obs.last.solver
 
 
+def test_the_compiled_sample_in_c_equals_the_python_loop_and_its_kkt_check(tmp_path):
+    """The compiled riccati sample (one C call: QPs, steps, the residuals from the stages' data)
+    against the same kernel driven from Python with the KKT function: the same estimates, and its
+    residuals are the KKT function's at its answer."""
+    interpreted = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="riccati"))  # noqa: E731
+    _, E_py, *_ = _run(0.05, seed=6, steps=30, solver=interpreted)
+
+    def compiled(lay):
+        scheme = MHERTIScheme(lay, qp_solver="riccati")
+        return MHERTISolver(scheme, compile_mhe_rti(scheme, tmp_path))
+
+    _, E_c, _, _, _, obs = _run(0.05, seed=6, steps=30, solver=compiled)
+    assert not obs.faults and np.max(np.abs(E_c - E_py)) < 1e-9
+    s, sol = obs.solver, obs.last
+    primal, dual = (float(v) for v in s.scheme.kkt_fn(sol.z, s._p, sol.lam_g, sol.lam_z))
+    assert abs(primal - sol.primal_residual) <= 1e-12 + 1e-9 * primal
+    assert abs(dual - sol.dual_residual) <= 1e-12 + 1e-9 * dual
+
+
 def test_mhe_rti_bad_input_is_typed(tmp_path):
     lay = moving_horizon_estimator(_pendulum(), N=5, dt=DT, measurement=[[1.0, 0.0]], Q_w=np.eye(2), R_v=np.eye(1),
                                    P_arrival=np.eye(2))

@@ -160,10 +160,11 @@ def output_folder(out_dir, c_name: str) -> Path:
     return writable_folder(out_dir, "out_dir")
 
 
-def write_generated(functions, out_dir, name: str, digest: str) -> Path:
+def write_generated(functions, out_dir, name: str, digest: str, suffix: str = "") -> Path:
     """CasADi's C of ``functions`` as ``out_dir/<name>.c`` (and its header), with the hash
     ``digest`` compiled in (``casadi_rmpc_library_hash``); kept when it exists. Written under a
-    private temporary name and renamed, so a reader never sees a half-written file."""
+    private temporary name and renamed, so a reader never sees a half-written file. ``suffix``:
+    C of our own appended, which calls the generated functions (part of ``digest``'s promise)."""
     out_dir = output_folder(out_dir, f"{name}.c")
     c_file = out_dir / f"{name}.c"
     if c_file.exists():
@@ -180,6 +181,7 @@ def write_generated(functions, out_dir, name: str, digest: str) -> Path:
             os.chdir(cwd)
         tmp_c = Path(tmp) / f"{name}.c"
         with open(tmp_c, "a") as fh:  # the library's own record of what it solves (F10)
+            fh.write(suffix)
             fh.write(f'\nCASADI_SYMBOL_EXPORT const char* casadi_rmpc_library_hash(void) '
                      f'{{ return "{digest}"; }}\n')
         os.replace(Path(tmp) / f"{name}.h", c_file.with_suffix(".h"))

@@ -4,6 +4,8 @@ Luenberger observer of an LTI model, the extended Kalman filter and moving-horiz
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 
 from .._validate import as_matrix, as_vector
@@ -150,7 +152,15 @@ class MHEObserver:
         self.x0_hat = as_vector(x0_hat, "x0_hat", layout.nx)
         self.faults: list[str] = []
         self.last = None
-        self._y = None  # the window's measurements, from reset on
+        self._Y = None  # the window's measurements, from reset on
+        # a solver whose solve_packed takes the guess (trajopt.MHERTISolver) gets the parameter
+        # vector packed here: the five parameters on their slices, without Declaration.pack's
+        # checks at every update
+        d = layout.declaration
+        packs = "z_init" in inspect.signature(solver.solve_packed).parameters if hasattr(solver, "solve_packed") \
+            else False
+        self._packed = d.pack() if packs else None
+        self._slices = {name: d.parameters[name][0] for name in ("x_bar", "y", "u", "active", "measured")}
         # the model's step x⁺ = F(x, u) on fixed arrays (a Python call of a CasADi Function costs
         # about 70 µs in conversions, a buffered one under 1 µs; it runs at every update)
         self._step_x, self._step_u, self._step_out = np.zeros(layout.nx), np.zeros(layout.nu), np.zeros(layout.nx)
@@ -164,8 +174,10 @@ class MHEObserver:
     def reset(self, y0) -> np.ndarray:
         """A new run from the first measurement ``y0``."""
         L = self.layout
-        self._y = [as_vector(y0, "y0", L.ny)]
-        self._u: list[np.ndarray] = []
+        # the window as fixed arrays, the real samples at their end (n of them)
+        self._Y, self._U = np.zeros((L.N + 1, L.ny)), np.zeros((L.N, L.nu))
+        self._Y[-1] = as_vector(y0, "y0", L.ny)
+        self._n = 1
         self._x_bar = self.x0_hat.copy()
         self._z = None
         self.faults, self.x_hat = [], self.x0_hat.copy()
@@ -174,7 +186,7 @@ class MHEObserver:
     def update(self, y, u_prev) -> np.ndarray:
         """The estimate after input ``u_prev`` and measurement ``y``."""
         L = self.layout
-        if self._y is None:
+        if self._Y is None:
             raise InvalidArgumentError("MHEObserver.update before reset(y0): the window has no first measurement")
         y = np.asarray(y, float).ravel()
         u = np.atleast_1d(np.asarray(u_prev, float)).ravel()
@@ -182,43 +194,44 @@ class MHEObserver:
             raise DimensionError(f"u_prev has shape {u.shape}; the model has nu = {L.nu}")
         if y.shape != (L.ny,):
             raise DimensionError(f"y has shape {y.shape}; the estimator measures ny = {L.ny}")
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u))):
+        if not (np.isfinite(y).all() and np.isfinite(u).all()):
             self.faults.append("nan_measurement: the estimate is the model's prediction")
             self.x_hat = self._predict(self.x_hat, np.nan_to_num(u))
             return self.x_hat.copy()
-        self._y.append(y)
-        self._u.append(u)
-        if len(self._y) > L.N + 1:  # the window slides: the prior moves to the new first state
-            if self._z is not None:
-                self._x_bar = self._z[L.x_index[1]].copy()
-            self._y, self._u = self._y[1:], self._u[1:]
+        if self._n == L.N + 1 and self._z is not None:  # the window slides: the prior moves to the new first state
+            self._x_bar = self._z[L.x_index[1]].copy()
+        self._Y[:-1] = self._Y[1:]
+        self._Y[-1] = y
+        self._U[:-1] = self._U[1:]
+        self._U[-1] = u
+        self._n = min(self._n + 1, L.N + 1)
         return self._solve()
 
     def _solve(self) -> np.ndarray:
         L = self.layout
-        n = len(self._y)  # real samples, at the window's end
-        pad = L.N + 1 - n
-        Y = np.zeros((L.N + 1, L.ny))
-        Y[pad:] = self._y
-        U = np.zeros((L.N, L.nu))
-        if self._u:
-            U[pad:] = self._u
+        pad = L.N + 1 - self._n
         if pad:
-            measured = np.r_[np.zeros(pad), np.ones(n)]
-            active = np.r_[np.zeros(pad), np.ones(n - 1)]
+            measured = np.r_[np.zeros(pad), np.ones(self._n)]
+            active = np.r_[np.zeros(pad), np.ones(self._n - 1)]
         else:  # a full window (every update after the first N)
             measured, active = self._full_measured, self._full_active
         guess = self._guess(pad)
-        sol = self.solver.solve(z_init=guess, x_bar=self._x_bar, y=Y.ravel(), u=U.ravel(), active=active,
-                                measured=measured)
+        params = {"x_bar": self._x_bar, "y": self._Y.ravel(), "u": self._U.ravel(), "active": active,
+                  "measured": measured}
+        if self._packed is not None:  # the solver takes the vector: packed here, on fixed slices
+            p = self._packed
+            for name, sl in self._slices.items():
+                p[sl] = params[name]
+            sol = self.solver.solve_packed(p, z_init=guess)
+        else:
+            sol = self.solver.solve(z_init=guess, **params)
         self.last = sol
         if sol.status in self.accepted:
             self._z = sol.z.copy()
             self.x_hat = sol.z[L.x_index[-1]].copy()
         else:
             self.faults.append(f"{sol.status}: {sol.solver_status}")
-            u = self._u[-1] if self._u else np.zeros(L.nu)
-            self.x_hat = self._predict(self.x_hat, u) if self._u else self.x_hat
+            self.x_hat = self._predict(self.x_hat, self._U[-1]) if self._n > 1 else self.x_hat
         return self.x_hat.copy()
 
     def _guess(self, pad: int) -> np.ndarray:
@@ -232,7 +245,7 @@ class MHEObserver:
             return self._z.copy()
         # the window slid one interval: every node one on (one gather), the last predicted
         z = self._z[self._shift]
-        z[L.x_index[-1]] = self._predict(self._z[L.x_index[-1]], self._u[-1])
+        z[L.x_index[-1]] = self._predict(self._z[L.x_index[-1]], self._U[-1])
         return z
 
     def _predict(self, x, u) -> np.ndarray:

@@ -26,6 +26,7 @@ is the bounded MHE's promise; the status is optimal when the stationarity residu
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 
@@ -34,13 +35,21 @@ import numpy as np
 
 from .._validate import as_positive_int, as_vector
 from ..codegen.compile import GeneratedSources, build, check_library_hash, library_hash, write_generated
-from ..errors import CodegenUnsupportedError, InvalidArgumentError
+from ..errors import CodegenUnsupportedError, InvalidArgumentError, SolverError
 from ..solvers.buffered import BufferedFunction
 from ..solvers.solution import Solution, Status
 from .condensing import condense, flatten, kkt_function, unflatten
 from .mhe import MHELayout
 from .rti import _QP_OPTIONS
-from .stage_qp import STAGE_QP_STATUS, StageLayout, StageQPKernel, build_stage_qp_kernel
+from .stage_qp import (
+    STAGE_QP_STATUS,
+    STAGE_RTI_STATUS,
+    StageLayout,
+    StageQPKernel,
+    StageRTI,
+    build_stage_qp_kernel,
+    rti_source,
+)
 from .stage_qp import TOLERANCE as STAGE_QP_TOLERANCE
 
 __all__ = ["MHERTIScheme", "MHERTISolver", "compile_mhe_rti", "MHE_QP_SOLVERS"]
@@ -177,8 +186,11 @@ class MHERTIScheme:
 
 
 def _library_hash(scheme: MHERTIScheme) -> str:
-    qp_options = {"hpipm": _HPIPM_OPTIONS, "riccati": {"tolerance": STAGE_QP_TOLERANCE}}.get(
-        scheme.qp_solver) or _QP_OPTIONS[scheme.qp_solver]
+    if scheme.qp_solver == "riccati":  # the kernel's and the driver's C are part of the library
+        source = hashlib.sha256(rti_source(scheme.stages).encode()).hexdigest()[:16]
+        qp_options = {"tolerance": STAGE_QP_TOLERANCE, "source": source}
+    else:
+        qp_options = _HPIPM_OPTIONS if scheme.qp_solver == "hpipm" else _QP_OPTIONS[scheme.qp_solver]
     return library_hash(scheme.declaration, f"mhe-rti-{scheme.qp_solver}",
                         {"regularization": scheme.regularization, "layout": "mhe-rti-v1", "qp": qp_options})
 
@@ -195,12 +207,12 @@ def compile_mhe_rti(scheme: MHERTIScheme, out_dir, compiler: str = "gcc") -> Pat
             "qp_solver='daqp' for C, or run HPIPM interpreted")
     digest = _library_hash(scheme)
     name = f"{scheme.declaration.name}_mhe_rti_{scheme.qp_solver}_{digest}"
-    c_file = write_generated(scheme.functions(), Path(out_dir), name, digest)
     # -O1 as the NMPC's RTI: the condensing (or the stages' data) is long straight-line C, and -O3
     # only doubles its build (the stages' data evaluates in the same 7 µs at -O1 and -O3)
-    if scheme.qp_solver == "riccati":  # the stages' data; the QP is the kernel beside it
-        build_stage_qp_kernel(scheme.stages.nx, scheme.stages.nu, Path(out_dir))
+    if scheme.qp_solver == "riccati":  # the stages' data, the kernel and the sample's driver in one library
+        c_file = write_generated([scheme.step_fn], Path(out_dir), name, digest, suffix=rti_source(scheme.stages))
         return build(GeneratedSources(name, digest, c_file, "stage-qp"), compiler, extra_flags=("-O1",))
+    c_file = write_generated(scheme.functions(), Path(out_dir), name, digest)
     return build(GeneratedSources(name, digest, c_file, f"rti-{scheme.qp_solver}"), compiler, extra_flags=("-O1",))
 
 
@@ -224,17 +236,26 @@ class MHERTISolver:
         self.primal_tol, self.kkt_tol = float(primal_tol), float(kkt_tol)
         fns = {f.name(): f for f in scheme.functions()}
         self.compiled = library is not None
-        if library is not None:
-            check_library_hash(Path(library), _library_hash(scheme))
-            fns = {name: ca.external(name, str(library)) for name in fns}
         d = self.declaration
         self._z, self._p, self._znew = d.z_init.copy(), d.pack(), np.zeros(d.n_z)
         self._lam_a, self._lam_q = np.zeros(scheme.m), np.zeros(scheme.nq)
         self._primal, self._dual = np.zeros(1), np.zeros(1)
+        #: the compiled sample of qp_solver="riccati": the whole iteration in one C call
+        self._sample = None
+        #: when a list, every QP's linearization point and parameters are appended to it, (z̄, p)
+        self.record = None
+        #: the seconds of the last sample's iterations (from Python: the KKT checks between them
+        #: excluded; the compiled riccati sample: its one call)
+        self.step_s = np.nan
+        if library is not None:
+            check_library_hash(Path(library), _library_hash(scheme))
+            if scheme.qp_solver == "riccati":
+                self._sample = StageRTI(scheme.stages, library, self._z, self._p, self._lam_a, self._lam_q)
+                return
+            fns = {name: ca.external(name, str(library)) for name in fns}
         quiet = not self.compiled
         if scheme.qp_solver == "riccati":
-            kernel = build_stage_qp_kernel(scheme.stages.nx, scheme.stages.nu,
-                                           None if library is None else Path(library).parent)
+            kernel = build_stage_qp_kernel(scheme.stages.nx, scheme.stages.nu)  # in the user's cache
             self._step = _StagedStep(fns[scheme.step_fn.name()], scheme.stages, kernel, self._z, self._p,
                                      (self._znew, self._lam_a, self._lam_q), quiet)
         else:
@@ -242,18 +263,13 @@ class MHERTISolver:
                                           [self._znew, self._lam_a, self._lam_q], quiet)
         self._kkt = BufferedFunction(fns["mhe_rti_kkt"], [self._znew, self._p, self._lam_a, self._lam_q],
                                [self._primal, self._dual], quiet)
-        #: the seconds of the last sample's iterations alone (the KKT checks between them excluded)
-        self.step_s = np.nan
 
-    def solve(self, z_init=None, **params) -> Solution:
-        """Iterate from ``z_init`` (default: the last iterate) with the estimator's parameters
-        (``y``, ``u``, ``x_bar``, ``measured``, ``active``)."""
-        d = self.declaration
-        if z_init is not None:
-            self._z[:] = as_vector(z_init, "z_init", d.n_z)
-        self._p[:] = d.pack(**params)
+    def _iterate(self):
+        """The sample's QPs from Python: step, KKT check, until the primal residual is small."""
         elapsed, status, message, it = 0.0, Status.FAILED, "", 0
         for it in range(1, self.max_iterations + 1):
+            if self.record is not None:
+                self.record.append((self._z.copy(), self._p.copy()))
             t = time.perf_counter()
             ok = self._step() and bool(np.isfinite(self._znew).all())
             elapsed += time.perf_counter() - t
@@ -270,6 +286,53 @@ class MHERTISolver:
                 message = f"primal {primal:.2g}, dual {dual:.2g} after {it} iteration(s)"
                 break
             message = f"primal residual {primal:.3g} > {self.primal_tol:g} after {it} iteration(s)"
+        return status, message, it, elapsed
+
+    def _iterate_in_c(self):
+        """The sample in one call of the compiled driver (``stage_qp.StageRTI``)."""
+        t = time.perf_counter()
+        code = self._sample(self.max_iterations, self.primal_tol)
+        elapsed = time.perf_counter() - t
+        it = self._sample.iterations.value
+        self._primal[0], self._dual[0] = primal, dual = self._sample.residuals
+        if code == 0:
+            status = Status.OPTIMAL if dual <= self.kkt_tol else Status.INACCURATE
+            return status, f"primal {primal:.2g}, dual {dual:.2g} after {it} iteration(s)", it, elapsed
+        if code >= 10:
+            return Status.FAILED, f"qp failed (riccati: {STAGE_QP_STATUS.get(code - 10, code - 10)})", it, elapsed
+        return Status.FAILED, f"{STAGE_RTI_STATUS.get(code, code)}: primal {primal:.3g} after {it} iteration(s)", \
+            it, elapsed
+
+    def step_at(self, z_bar, p) -> np.ndarray:
+        """z̄ + one QP's step at the linearization point ``z_bar`` with the packed parameters ``p``
+        (a new array; the solver's own iterate is kept): to compare two QP solvers on the same QPs
+        (``record``). Not the compiled riccati sample, which runs whole in C."""
+        if self._sample is not None:
+            raise CodegenUnsupportedError("step_at: the compiled riccati sample runs whole in C; use the "
+                                          "interpreted MHERTISolver of the same scheme")
+        d = self.declaration
+        kept = self._z.copy(), self._p.copy()
+        self._z[:], self._p[:] = as_vector(z_bar, "z_bar", d.n_z), as_vector(p, "p", d.n_p)
+        try:
+            if not self._step():
+                raise SolverError(f"step_at: the QP failed ({self.scheme.qp_solver}: {self._step.message})")
+            return self._znew.copy()
+        finally:
+            self._z[:], self._p[:] = kept
+
+    def solve(self, z_init=None, **params) -> Solution:
+        """Iterate from ``z_init`` (default: the last iterate) with the estimator's parameters
+        (``y``, ``u``, ``x_bar``, ``measured``, ``active``)."""
+        d = self.declaration
+        return self.solve_packed(d.pack(**params), z_init=None if z_init is None else as_vector(z_init, "z_init", d.n_z))
+
+    def solve_packed(self, p: np.ndarray, z_init=None) -> Solution:
+        """``solve`` for the packed parameter vector ``p`` (``Declaration.pack``'s layout; the
+        observer's path, which packs on fixed slices)."""
+        if z_init is not None:
+            self._z[:] = z_init
+        self._p[:] = p
+        status, message, it, elapsed = self._iterate_in_c() if self._sample is not None else self._iterate()
         self.step_s = elapsed
         return Solution._of(status, np.zeros(0), self._z.copy(), float("nan"), float(self._primal[0]), elapsed,
                             message, f"mhe-rti-{self.scheme.qp_solver}" + ("-compiled" if self.compiled else ""), it,

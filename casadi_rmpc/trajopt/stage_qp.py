@@ -15,6 +15,11 @@ blocks of the cost plus ``regularization`` I, the gradient, the bounds' distance
 other rows padded to one count). ``StageQPKernel`` runs the C on it and scatters the step and
 the multipliers back to the declaration's z and g. Only a free x_0 is served (its weight is the
 cost's Hessian block, an arrival cost): the MHE's QP.
+
+Compiled, a sample's whole real-time iteration runs in C (``rti_source``: the kernel and the
+driver ``codegen/stage_rti.in.c`` appended to the generated data function; ``StageRTI`` calls it):
+QP, step, the data at the new point and the NLP's residuals from it, until the primal residual
+is small, in one call.
 """
 
 from __future__ import annotations
@@ -27,10 +32,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..codegen._templates import render
 from ..codegen.compile import build_harness_library
+from ..codegen.harness import harness_dir
 from ..errors import InvalidArgumentError
 
-__all__ = ["StageLayout", "StageQPKernel", "build_stage_qp_kernel", "STAGE_QP_STATUS"]
+__all__ = ["StageLayout", "StageQPKernel", "StageRTI", "build_stage_qp_kernel", "rti_source", "STAGE_QP_STATUS"]
 
 KERNEL_SOURCE = "stage_qp.c"
 #: the kernel's return codes
@@ -183,12 +190,16 @@ class StageQPKernel:
         p = lambda a: a.ctypes.data_as(dp)  # noqa: E731
         self._out = (p(self.step), p(self.lam_x), p(self.lam_u), p(self.lam_rows), p(self.lam_dyn),
                      ctypes.byref(self.iterations), p(self.work))
-        # where the kernel's vectors go in the declaration's z and g
-        self.z_of_step = np.r_[L.x_index.ravel(), L.u_index.ravel()]
-        real = L.rows.ravel() >= 0
-        self.g_rows, self.rows_real = L.rows.ravel()[real], np.flatnonzero(real)
-        self.dyn_rows = L.dynamics.ravel()
+        self.z_of_step, self.dyn_rows, self.g_rows, self.rows_real = self.index_maps(L)
         self._bound_data = None
+
+    @staticmethod
+    def index_maps(layout: StageLayout):
+        """Where the kernel's vectors go in the declaration: (the step's entries -> z, lam_dyn ->
+        the dynamics rows of g, the real rows of lam_rows -> g, their places in lam_rows)."""
+        real = layout.rows.ravel() >= 0
+        return (np.r_[layout.x_index.ravel(), layout.u_index.ravel()], layout.dynamics.ravel(),
+                layout.rows.ravel()[real], np.flatnonzero(real))
 
     def bind(self, data: np.ndarray) -> None:
         """Point the kernel at ``data`` (the data function's output array, filled before each solve)."""
@@ -206,3 +217,46 @@ class StageQPKernel:
         lam_g[self.dyn_rows] = self.lam_dyn
         lam_g[self.g_rows] = self.lam_rows[self.rows_real]
         return int(status)
+
+
+def rti_source(layout: StageLayout) -> str:
+    """The C appended to the generated data function for a compiled sample (module docstring): the
+    kernel built for the layout's shape and the driver ``stage_rti_sample``."""
+    fn = layout.data_function
+    defines = f"\n#define STAGE_QP_NX {layout.nx}\n#define STAGE_QP_NU {layout.nu}\n"
+    offsets = ", ".join(str(start) for start, _ in layout.pieces.values())
+    driver = render("stage_rti.in.c", data_fn=fn.name(), N=layout.N, nx=layout.nx, nu=layout.nu, ng=layout.ng,
+                    offsets=offsets, sz_w=fn.sz_w(), sz_iw=fn.sz_iw(), sz_arg=fn.sz_arg(), sz_res=fn.sz_res())
+    return defines + (harness_dir() / KERNEL_SOURCE).read_text() + driver
+
+
+#: ``StageRTI``'s return codes below the kernel's (10 + a kernel status: that QP failed)
+STAGE_RTI_STATUS = {0: "converged", 1: "primal residual above the tolerance after the last QP",
+                    2: "the stages' data could not be evaluated"}
+
+
+class StageRTI:
+    """One compiled sample (``stage_rti_sample`` of a library holding ``rti_source``) on fixed
+    arrays: ``(max_iterations, primal_tol) -> code`` moves ``z`` in place and fills ``lam_g``,
+    ``lam_z`` and ``residuals`` (primal, dual); ``iterations`` is the QPs it took."""
+
+    def __init__(self, layout: StageLayout, library, z, p, lam_g, lam_z):
+        self.lib = lib = ctypes.CDLL(str(library))
+        lib.stage_rti_work_size.restype = ctypes.c_long
+        lib.stage_rti_sample.restype = ctypes.c_int
+        self.work = np.zeros(lib.stage_rti_work_size())
+        self.data = np.zeros(layout.data_function.size1_out(0))
+        self.residuals, self.iterations = np.zeros(2), ctypes.c_int(0)
+        kernel = StageQPKernel.index_maps(layout)
+        self._maps = [np.ascontiguousarray(v, np.int32) for v in kernel]
+        self.z, self.p, self.lam_g, self.lam_z = z, p, lam_g, lam_z
+        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)  # noqa: E731
+        z_of_step, dyn_rows, g_rows, rows_real = map(ptr, self._maps)
+        self._tail = (ptr(z), ptr(p), z_of_step, dyn_rows, g_rows, rows_real, ctypes.c_int(len(self._maps[3])),
+                      ptr(lam_g), ptr(lam_z), ptr(self.residuals), ctypes.byref(self.iterations), ptr(self.data),
+                      ptr(self.work))
+        self._qp_tol = ctypes.c_double(TOLERANCE)
+
+    def __call__(self, max_iterations: int, primal_tol: float) -> int:
+        return self.lib.stage_rti_sample(ctypes.c_int(max_iterations), ctypes.c_double(primal_tol), self._qp_tol,
+                                         *self._tail)
