@@ -26,6 +26,7 @@ def run_all(fast: bool = False, only=None) -> dict:
         bench_loop_stalls,
         bench_lpv,
         bench_lti,
+        bench_mhe,
         bench_nmpc,
         bench_scale,
         bench_sets,
@@ -38,7 +39,7 @@ def run_all(fast: bool = False, only=None) -> dict:
              ("adaptive_ch6", bench_adaptive), ("icl_ch8", bench_icl), ("lipschitz_ch5", bench_lipschitz),
              ("catch_ch9", bench_catch), ("leader_follower_ch10", bench_leader_follower), ("nmpc", bench_nmpc),
              ("ampyc_families", bench_families), ("embedded_export", bench_export), ("sets_at_scale", bench_scale),
-             ("df_at_scale", bench_df),
+             ("df_at_scale", bench_df), ("mhe_rti", bench_mhe),
              ("loop_stalls", bench_loop_stalls))
     if only:
         unknown = sorted(set(only) - {name for name, _ in parts})
