@@ -46,6 +46,7 @@ REGISTRY: dict[str, str] = {
     "nmpc_segway_vs_ampyc": "casadi_rmpc.scenarios.nmpc_segway_vs_ampyc",
     "nmpc_multistage_vs_dompc": "casadi_rmpc.scenarios.nmpc_multistage_vs_dompc",
     "mhe_cartpole": "casadi_rmpc.scenarios.mhe_cartpole",
+    "mhe_ch9_camera": "casadi_rmpc.scenarios.mhe_ch9_camera",
     # beyond the text: the method families of the best peer (ampyc), each with its guarantee tested
     "safety_filter": "casadi_rmpc.scenarios.safety_filter",
     "smpc_prs": "casadi_rmpc.scenarios.smpc_prs",

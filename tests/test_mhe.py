@@ -94,6 +94,38 @@ def test_faults_and_bad_input_are_typed():
         obs.update([0.1, 0.2], [0.0])
 
 
+def test_a_sample_without_a_new_measurement_is_never_read():
+    """update(y, u, fresh=False) (a camera's repeated frame): the sample enters the window
+    unmeasured, so its y may be anything, NaN included (no fault), and the estimates are those of
+    the same run with the true value there; with the value read, they differ."""
+    sys_ = _pendulum()
+    lay = moving_horizon_estimator(sys_, N=6, dt=DT, measurement=[[1.0, 0.0]], Q_w=1e4 * np.eye(2), R_v=np.eye(1) / 0.05 ** 2,
+                                   P_arrival=np.eye(2), v_bounds=(-np.array([0.05]), np.array([0.05])))
+    rng = np.random.default_rng(8)
+    F = sys_.discretize(DT, "rk4")
+    x, ys, us = np.array([0.4, 0.0]), [], []
+    for k in range(15):
+        u = np.array([np.sin(0.3 * k)])
+        x = np.asarray(F(x, u, []), float).ravel()
+        ys.append(x[:1] + rng.uniform(-0.05, 0.05, 1))
+        us.append(u)
+
+    def estimates(value_at_9, fresh_at_9):
+        obs = MHEObserver(MHERTISolver(MHERTIScheme(lay, qp_solver="riccati")), lay, [0.3, 0.1],
+                          accept_inaccurate=True)
+        out = [obs.reset([0.4])]
+        for k, (y, u) in enumerate(zip(ys, us)):
+            out.append(obs.update(value_at_9 if k == 9 else y, u, fresh=fresh_at_9 or k != 9))
+        return np.array(out), obs.faults
+
+    reference, _ = estimates(ys[9], False)
+    for value in ([1e3], [np.nan]):
+        E, faults = estimates(value, False)
+        assert not faults and np.array_equal(E, reference)
+    measured, _ = estimates(ys[9], True)
+    assert np.abs(measured[10:] - reference[10:]).max() > 1e-9
+
+
 @pytest.mark.parametrize("qp_solver", ["daqp", "hpipm", "riccati"])
 def test_mhe_by_rti_gives_ipopts_estimates_and_keeps_the_noise_bounds(qp_solver):
     """The real-time iteration (condensed DAQP, HPIPM or the stage kernel on the sparse QP) against IPOPT on the

@@ -140,7 +140,9 @@ class MHEObserver:
     end and the masks (``measured``, ``active``) hold the prior through the empty part. The
     arrival prior x̄ is ``x0_hat`` at first; once the window slides, the previous solution's
     estimate of the state now at its start (its second node), the usual choice with a fixed
-    arrival weight. Each solve starts from the previous solution shifted one interval. A solve
+    arrival weight. A sample without a new measurement (``update(y, u, fresh=False)``, e.g. a
+    camera's repeated frame) enters the window unmeasured. Each solve starts from the previous
+    solution shifted one interval. A solve
     that fails keeps the model's prediction from the last estimate, and is counted in ``faults``;
     a measurement with NaN is skipped the same way (the estimator keeps its last estimate)."""
 
@@ -169,7 +171,7 @@ class MHEObserver:
         self._shift = np.arange(layout.declaration.n_z)
         self._shift[layout.x_index[:-1].ravel()] = layout.x_index[1:].ravel()
         self._shift[layout.w_index[:-1].ravel()] = layout.w_index[1:].ravel()
-        self._full_measured, self._full_active = np.ones(layout.N + 1), np.ones(layout.N)
+        self._full_active = np.ones(layout.N)
 
     def reset(self, y0) -> np.ndarray:
         """A new run from the first measurement ``y0``."""
@@ -177,14 +179,17 @@ class MHEObserver:
         # the window as fixed arrays, the real samples at their end (n of them)
         self._Y, self._U = np.zeros((L.N + 1, L.ny)), np.zeros((L.N, L.nu))
         self._Y[-1] = as_vector(y0, "y0", L.ny)
+        self._fresh = np.ones(L.N + 1)  # 0 where a sample brought no new measurement (update(fresh=False))
         self._n = 1
         self._x_bar = self.x0_hat.copy()
         self._z = None
         self.faults, self.x_hat = [], self.x0_hat.copy()
         return self._solve()
 
-    def update(self, y, u_prev) -> np.ndarray:
-        """The estimate after input ``u_prev`` and measurement ``y``."""
+    def update(self, y, u_prev, fresh: bool = True) -> np.ndarray:
+        """The estimate after input ``u_prev`` and measurement ``y``. ``fresh=False``: ``y`` is no
+        new measurement (a camera's repeated frame): the sample enters the window unmeasured, and
+        its y is only stored."""
         L = self.layout
         if self._Y is None:
             raise InvalidArgumentError("MHEObserver.update before reset(y0): the window has no first measurement")
@@ -194,6 +199,8 @@ class MHEObserver:
             raise DimensionError(f"u_prev has shape {u.shape}; the model has nu = {L.nu}")
         if y.shape != (L.ny,):
             raise DimensionError(f"y has shape {y.shape}; the estimator measures ny = {L.ny}")
+        if not fresh:  # no measurement: its value is never read
+            y = np.nan_to_num(y)
         if not (np.isfinite(y).all() and np.isfinite(u).all()):
             self.faults.append("nan_measurement: the estimate is the model's prediction")
             self.x_hat = self._predict(self.x_hat, np.nan_to_num(u))
@@ -204,6 +211,8 @@ class MHEObserver:
         self._Y[-1] = y
         self._U[:-1] = self._U[1:]
         self._U[-1] = u
+        self._fresh[:-1] = self._fresh[1:]
+        self._fresh[-1] = 1.0 if fresh else 0.0
         self._n = min(self._n + 1, L.N + 1)
         return self._solve()
 
@@ -211,10 +220,10 @@ class MHEObserver:
         L = self.layout
         pad = L.N + 1 - self._n
         if pad:
-            measured = np.r_[np.zeros(pad), np.ones(self._n)]
+            measured = np.r_[np.zeros(pad), self._fresh[pad:]]
             active = np.r_[np.zeros(pad), np.ones(self._n - 1)]
         else:  # a full window (every update after the first N)
-            measured, active = self._full_measured, self._full_active
+            measured, active = self._fresh, self._full_active
         guess = self._guess(pad)
         params = {"x_bar": self._x_bar, "y": self._Y.ravel(), "u": self._U.ravel(), "active": active,
                   "measured": measured}
