@@ -174,9 +174,19 @@ def _mhe_estimators(r):
     assert {"median", "p99"} <= set(r["latency_us"]) and r["consistency"]["mhe"] == 1.0
 
 
+def _camera_estimators(r):
+    names = {"luenberger", "kalman", "mhe", "mhe_fresh"}
+    for key in ("inside_R_est", "always_inside_R_est"):
+        assert set(r[key]) == {"per_step", "fps60"} and all(set(v) == names for v in r[key].values())
+        assert all(0 <= e["value"] <= 1 and len(e["wilson95"]) == 2 for v in r[key].values() for e in v.values())
+    # the MHE told which frames are new never sees a repeated frame as a measurement: no fault
+    assert r["mhe_faults"]["per_step"] == {"mhe": 0, "mhe_fresh": 0} and r["mhe_faults"]["fps60"]["mhe_fresh"] == 0
+
+
 CONTRACTS = {
     "nmpc_multistage_vs_dompc": (_multistage_tree_and_peer,),
     "mhe_cartpole": (_mhe_estimators,),
+    "mhe_ch9_camera": (_camera_estimators,),
     "scale_chain_of_masses": (_ladder_cases,),
     "quadrotor_hover_robust": (_quadrotor_closed_loops,),
     "s3_4_3_rollout_vs_clqr84": (_rollout_ran,),
