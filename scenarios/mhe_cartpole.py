@@ -13,7 +13,7 @@ noise. Three estimators replay the same measurements and inputs:
   sparse and solved by the stage kernel, ``qp_solver="riccati"``: a Riccati recursion and a dual
   active set in C, repeated until the NLP's residual is 1e-6), its stages' data interpreted in the
   trials and compiled in full mode for its latency; beside it the same iteration on the QPs
-  condensed onto (w, x_0) and solved by DAQP (the library's default), which must give the same
+  condensed onto (w, x_0) and solved by DAQP, which must give the same
   estimates, and whose compiled latency is the baseline of the kernel's;
 * ``runtime.ExtendedKalmanFilter`` with the same model and the noises' variances;
 * ``runtime.LuenbergerObserver`` on the model linearized at the upright state (the observer the

@@ -141,9 +141,10 @@ def test_mhe_by_rti_gives_ipopts_estimates_and_keeps_the_noise_bounds(qp_solver)
 
 
 def test_compiled_mhe_rti_matches_the_interpreted_one(tmp_path):
-    solver = lambda lay: MHERTISolver(MHERTIScheme(lay))  # noqa: E731
+    solver = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="daqp"))  # noqa: E731
     _, E_interp, *_ = _run(0.05, seed=4, steps=30, solver=solver)
-    compiled = lambda lay: MHERTISolver(MHERTIScheme(lay), compile_mhe_rti(MHERTIScheme(lay), tmp_path))  # noqa: E731
+    compiled = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="daqp"),  # noqa: E731
+                                        compile_mhe_rti(MHERTIScheme(lay, qp_solver="daqp"), tmp_path))
     _, E_c, _, _, _, obs = _run(0.05, seed=4, steps=30, solver=compiled)
     assert obs.solver.compiled and not obs.faults
     assert np.max(np.abs(E_c - E_interp)) < 1e-9
@@ -152,7 +153,7 @@ def test_compiled_mhe_rti_matches_the_interpreted_one(tmp_path):
 def test_the_compiled_stage_kernel_gives_the_condensed_daqps_estimates(tmp_path):
     """qp_solver="riccati" compiled (the stages' data in C, the kernel beside it) against the
     condensed DAQP interpreted: the same QPs, so the same estimates to the QPs' rounding."""
-    daqp = lambda lay: MHERTISolver(MHERTIScheme(lay))  # noqa: E731
+    daqp = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="daqp"))  # noqa: E731
     _, E_daqp, *_ = _run(0.05, seed=5, steps=40, solver=daqp)
 
     def staged(lay):
@@ -189,6 +190,8 @@ def test_mhe_rti_bad_input_is_typed(tmp_path):
                                    P_arrival=np.eye(2))
     with pytest.raises(InvalidArgumentError, match="qp_solver"):
         MHERTIScheme(lay, qp_solver="osqp")
+    auto = MHERTIScheme(lay).size()["choice"]  # the default: the stage kernel where a compiler is found
+    assert auto["requested"] == "auto" and auto["qp_solver"] == "riccati"
     with pytest.raises(InvalidArgumentError, match="MHELayout"):
         MHERTIScheme(lay.declaration)
     with pytest.raises(InvalidArgumentError, match="primal_tol"):

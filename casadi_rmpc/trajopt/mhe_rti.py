@@ -1,20 +1,21 @@
-"""Moving-horizon estimation by real-time iteration: one condensed Gauss-Newton QP per sample.
+"""Moving-horizon estimation by real-time iteration: Gauss-Newton QPs per sample until the NLP's
+primal residual is small.
 
 ``MHERTISolver(layout)`` takes the estimator of ``mhe.moving_horizon_estimator`` and builds, once,
-one CasADi function ``mhe_rti_step(z̄, p) -> z⁺, λ_A, λ_q``: the NLP linearized at the guess z̄
-(the previous window's solution shifted one interval, which ``runtime.MHEObserver`` passes as
-``z_init``) and condensed onto q = (Δw_0..Δw_{N-1}, Δx_0) (``condensing.condense`` with a free
-x_0: its arrival cost holds it), the QP solved by DAQP, z⁺ = z̄ + T q + t (or the sparse QP by
-HPIPM, interpreted). Its C compiles into one library with the KKT residual function
-(``compile_mhe_rti``) and runs with no Python in between.
+the NLP linearized at a guess z̄ (the previous window's solution shifted one interval, which
+``runtime.MHEObserver`` passes as ``z_init``) as a QP, in one of two forms:
 
-``qp_solver="riccati"`` keeps the QP sparse and solves it with this library's stage kernel
-(``stage_qp``: one Riccati recursion over the N stages and a dual active set on the bounds, in C),
-fed by one CasADi function of the stages' data (``StageLayout``). The condensed QP is dense in
-N n_x + n_x variables (84 on the cart-pole's N = 20); the stages cost O(N (2 n_x)^3). On the
-cart-pole it gives the condensed DAQP's estimates to 5e-11 at a fifth of its time per sample
-(``scenarios/mhe_cartpole``). The kernel is built for the estimator's shape, beside the compiled
-library (or in the user's cache when the data function runs interpreted).
+* sparse, for this library's stage kernel (``qp_solver="riccati"``, what the default "auto" picks
+  where a C compiler is found): one CasADi function of the stages' data (``stage_qp.StageLayout``)
+  and, in C, one Riccati recursion over the N stages and a dual active set on the bounds
+  (``stage_qp``), O(N (2 n_x)^3) a QP. Compiled (``compile_mhe_rti``), the data function, the
+  kernel and a driver form one library, and a whole sample, QPs and residuals, is one C call.
+  On the cart-pole (N = 20) it gives the condensed DAQP's estimates at 1/7.5 of its time per
+  update (``scenarios/mhe_cartpole``);
+* condensed onto q = (Δw_0..Δw_{N-1}, Δx_0) (``condensing.condense`` with a free x_0: its arrival
+  cost holds it), dense in N n_x + n_x variables, solved by DAQP or qrqp: one CasADi function
+  ``mhe_rti_step(z̄, p) -> z⁺, λ_A, λ_q``, z⁺ = z̄ + T q + t, whose C compiles into one library with
+  the KKT residual function; or the sparse QP by HPIPM (interpreted).
 
 A sample's status is earned like the NLP's: the iteration repeats (at most ``max_iterations``,
 default 3) until the NLP's primal residual, the dynamics gaps and the w, v bounds included, is at
@@ -27,6 +28,7 @@ is the bounded MHE's promise; the status is optimal when the stationarity residu
 from __future__ import annotations
 
 import hashlib
+import shutil
 import time
 from pathlib import Path
 
@@ -77,18 +79,28 @@ _HPIPM_OPTIONS = {"hpipm": {"mode": "robust"}, "inf": HPIPM_INF, "error_on_fail"
 class MHERTIScheme:
     """The step and KKT functions of one estimator's real-time iteration (module docstring).
 
-    ``qp_solver``: "daqp" (default) and "qrqp" solve the Gauss-Newton QP condensed onto
-    q = (Δw_0..Δw_{N-1}, Δx_0) (``condensing.condense``, x_0 free), a dense QP of N n_x + n_x
-    variables; "hpipm" solves it sparse, by the stages' Riccati recursion, in the order HPIPM reads
-    ([x_0 w_0 x_1 w_1 .. x_N], each stage's dynamics gap before its own rows), interpreted only
-    (``compile_mhe_rti`` says why)."""
+    ``qp_solver``: "riccati" keeps the QP sparse for the stage kernel (module docstring); "daqp"
+    and "qrqp" solve the Gauss-Newton QP condensed onto q = (Δw_0..Δw_{N-1}, Δx_0)
+    (``condensing.condense``, x_0 free), a dense QP of N n_x + n_x variables; "hpipm" solves it
+    sparse, by the stages' Riccati recursion, in the order HPIPM reads ([x_0 w_0 x_1 w_1 .. x_N],
+    each stage's dynamics gap before its own rows), interpreted only (``compile_mhe_rti`` says
+    why). "auto" (default): "riccati" when a C compiler is found (the kernel is C even when the
+    rest runs interpreted), else "daqp"; ``choice`` records which and why."""
 
-    def __init__(self, layout: MHELayout, *, qp_solver: str = "daqp", regularization: float = 1e-8):
+    def __init__(self, layout: MHELayout, *, qp_solver: str = "auto", regularization: float = 1e-8):
         if not isinstance(layout, MHELayout):
             raise InvalidArgumentError(f"MHERTIScheme needs the MHELayout of moving_horizon_estimator; got "
                                        f"{type(layout).__name__}")
-        if qp_solver not in MHE_QP_SOLVERS:
-            raise InvalidArgumentError(f"qp_solver {qp_solver!r} unknown; valid: {list(MHE_QP_SOLVERS)}")
+        if qp_solver not in MHE_QP_SOLVERS + ("auto",):
+            raise InvalidArgumentError(f"qp_solver {qp_solver!r} unknown; valid: {list(MHE_QP_SOLVERS + ('auto',))}")
+        if qp_solver == "auto":
+            compiler = shutil.which("gcc") is not None
+            qp_solver = "riccati" if compiler else "daqp"
+            self.choice = {"requested": "auto", "qp_solver": qp_solver,
+                           "why": "the stage kernel (a C compiler is found)" if compiler else
+                           "no C compiler for the stage kernel: the condensed QP by DAQP"}
+        else:
+            self.choice = {"requested": qp_solver, "qp_solver": qp_solver, "why": "given"}
         if not (np.isfinite(regularization) and regularization >= 0):
             raise InvalidArgumentError(f"regularization must be >= 0; got {regularization!r}")
         self.layout, self.declaration = layout, layout.declaration
@@ -182,7 +194,7 @@ class MHERTIScheme:
     def size(self) -> dict:
         """Sizes of the step's QP (condensed, or the sparse one HPIPM solves)."""
         return {"variables": self.nq, "constraints": self.m, "nlp_variables": self.declaration.n_z,
-                "qp_solver": self.qp_solver}
+                "qp_solver": self.qp_solver, "choice": self.choice}
 
 
 def _library_hash(scheme: MHERTIScheme) -> str:
