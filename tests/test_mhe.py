@@ -140,27 +140,31 @@ def test_mhe_by_rti_gives_ipopts_estimates_and_keeps_the_noise_bounds(qp_solver)
     assert obs.last.status.value in ("optimal", "inaccurate") and obs.last.primal_residual <= 1e-6
 
 
+def _interpreted(qp_solver):
+    return lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver=qp_solver))
+
+
+def _compiled(qp_solver, folder):
+    """A builder of the estimator's RTI compiled into ``folder``."""
+    def build(lay):
+        scheme = MHERTIScheme(lay, qp_solver=qp_solver)
+        return MHERTISolver(scheme, compile_mhe_rti(scheme, folder))
+    return build
+
+
 def test_compiled_mhe_rti_matches_the_interpreted_one(tmp_path):
-    solver = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="daqp"))  # noqa: E731
-    _, E_interp, *_ = _run(0.05, seed=4, steps=30, solver=solver)
-    compiled = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="daqp"),  # noqa: E731
-                                        compile_mhe_rti(MHERTIScheme(lay, qp_solver="daqp"), tmp_path))
-    _, E_c, _, _, _, obs = _run(0.05, seed=4, steps=30, solver=compiled)
+    _, E_interp, *_ = _run(0.05, seed=4, steps=30, solver=_interpreted("daqp"))
+    _, E_c, _, _, _, obs = _run(0.05, seed=4, steps=30, solver=_compiled("daqp", tmp_path))
     assert obs.solver.compiled and not obs.faults
     assert np.max(np.abs(E_c - E_interp)) < 1e-9
 
 
 def test_the_compiled_stage_kernel_gives_the_condensed_daqps_estimates(tmp_path):
-    """qp_solver="riccati" compiled (the stages' data in C, the kernel beside it) against the
-    condensed DAQP interpreted: the same QPs, so the same estimates to the QPs' rounding."""
-    daqp = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="daqp"))  # noqa: E731
-    _, E_daqp, *_ = _run(0.05, seed=5, steps=40, solver=daqp)
-
-    def staged(lay):
-        scheme = MHERTIScheme(lay, qp_solver="riccati")
-        return MHERTISolver(scheme, compile_mhe_rti(scheme, tmp_path))
-
-    _, E, _, _, _, obs = _run(0.05, seed=5, steps=40, solver=staged)
+    """qp_solver="riccati" compiled (the stages' data, the kernel and the sample's driver in one
+    library) against the condensed DAQP interpreted: the same QPs, so the same estimates to the
+    QPs' rounding."""
+    _, E_daqp, *_ = _run(0.05, seed=5, steps=40, solver=_interpreted("daqp"))
+    _, E, _, _, _, obs = _run(0.05, seed=5, steps=40, solver=_compiled("riccati", tmp_path))
     assert obs.solver.compiled and not obs.faults
     assert np.max(np.abs(E - E_daqp)) < 1e-8
     assert "mhe-rti-riccati-compiled" == obs.last.solver
@@ -170,14 +174,8 @@ def test_the_compiled_sample_in_c_equals_the_python_loop_and_its_kkt_check(tmp_p
     """The compiled riccati sample (one C call: QPs, steps, the residuals from the stages' data)
     against the same kernel driven from Python with the KKT function: the same estimates, and its
     residuals are the KKT function's at its answer."""
-    interpreted = lambda lay: MHERTISolver(MHERTIScheme(lay, qp_solver="riccati"))  # noqa: E731
-    _, E_py, *_ = _run(0.05, seed=6, steps=30, solver=interpreted)
-
-    def compiled(lay):
-        scheme = MHERTIScheme(lay, qp_solver="riccati")
-        return MHERTISolver(scheme, compile_mhe_rti(scheme, tmp_path))
-
-    _, E_c, _, _, _, obs = _run(0.05, seed=6, steps=30, solver=compiled)
+    _, E_py, *_ = _run(0.05, seed=6, steps=30, solver=_interpreted("riccati"))
+    _, E_c, _, _, _, obs = _run(0.05, seed=6, steps=30, solver=_compiled("riccati", tmp_path))
     assert not obs.faults and np.max(np.abs(E_c - E_py)) < 1e-9
     s, sol = obs.solver, obs.last
     primal, dual = (float(v) for v in s.scheme.kkt_fn(sol.z, s._p, sol.lam_g, sol.lam_z))
