@@ -25,6 +25,13 @@
 #include <string.h>
 
 #define SQP_INF 1e300
+/* The active set's room: at most n_z constraints can be independent, and the Schur complement and
+ * the responses take room^2 + room n_z doubles, so it is capped for long horizons (a QP that needs
+ * more returns status 4; raise it with -DSTAGE_QP_MAX_ACTIVE=...). */
+#ifndef STAGE_QP_MAX_ACTIVE
+#define STAGE_QP_MAX_ACTIVE 512
+#endif
+static long sqp_max_active(long nz) { return nz < STAGE_QP_MAX_ACTIVE ? nz : STAGE_QP_MAX_ACTIVE; }
 
 /* A build for one shape fixes n_x and n_u at compile time (-DSTAGE_QP_NX=4 -DSTAGE_QP_NU=4, as
  * trajopt.stage_qp builds it): the small loops unroll, which halves a solve at n_x = n_u = 4.
@@ -58,8 +65,8 @@ static void sqp_unpack(const sqp_t* s, int id, int* kind, int* k, int* i, int* s
 }
 
 long stage_qp_work_size(int N, int nx, int nu, int ng) {
-    /* stage_qp_solve's carving, in its order; the active set has room for nz constraints */
-    long nz = (long)(N + 1) * nx + (long)N * nu, ld = nz;
+    /* stage_qp_solve's carving, in its order; the active set has room for sqp_max_active */
+    long nz = (long)(N + 1) * nx + (long)N * nu, ld = sqp_max_active(nz);
     (void)ng;
     return (long)(N + 1) * nx * nx + (long)N * nu * nx + (long)N * nu * nu + (long)nx * nx + (long)N * nu
            + (long)(N + 1) * nx + nx + nu + (long)(N + 1) * nx + (long)N * nu
@@ -324,7 +331,7 @@ int stage_qp_solve(int N, int nx_in, int nu_in, int ng, const double* A, const d
     const int nx = nx_in, nu = nu_in;
 #endif
     sqp_t s = {N, nx, nu, ng, (N + 1) * nx + N * nu, 0, A, B, c, Q, S, R, q, r, lbx, ubx, lbu, ubu, D, E, lg, ug};
-    s.maxact = s.nz;
+    s.maxact = (int)sqp_max_active(s.nz);
     int nz = s.nz, ld = s.maxact;
     double* w = work;
     s.P = w; w += (size_t)(N + 1) * nx * nx;
