@@ -27,7 +27,7 @@ from pathlib import Path
 
 from ..errors import BackendError
 
-__all__ = ["DAQP_VERSION", "DAQP_SDIST_SHA256", "daqp_sources", "DaqpSources"]
+__all__ = ["DAQP_VERSION", "DAQP_SDIST_SHA256", "daqp_sources", "DaqpSources", "user_cache_dir"]
 
 DAQP_VERSION = "0.5.1.post1"
 DAQP_SDIST = f"daqp-{DAQP_VERSION}.tar.gz"
@@ -58,7 +58,8 @@ class DaqpSources:
         return [self.src / f for f in DAQP_C_FILES]
 
 
-def _cache_dir() -> Path:
+def user_cache_dir() -> Path:
+    """The user's cache of this library: ``$XDG_CACHE_HOME/casadi_rmpc`` (default ``~/.cache``)."""
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "casadi_rmpc"
 
@@ -113,7 +114,7 @@ def _extract(data: bytes, into: Path) -> None:
 
 def daqp_sources(cache: Path | None = None) -> DaqpSources:
     """DAQP's verified sources (see the module docstring); fetched and extracted at most once."""
-    root = Path(cache) if cache is not None else _cache_dir()
+    root = Path(cache) if cache is not None else user_cache_dir()
     folder = root / f"daqp-{DAQP_VERSION}"
     local = os.environ.get("CASADI_RMPC_DAQP_SDIST")
     data = _local_sdist(local) if local else None  # the variable wins: checked even when the cache exists

@@ -25,7 +25,6 @@ is small, in one call.
 from __future__ import annotations
 
 import ctypes
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import numpy as np
 
 from ..codegen._templates import render
 from ..codegen.compile import build_harness_library
+from ..codegen.daqp_sources import user_cache_dir
 from ..codegen.harness import harness_dir
 from ..errors import InvalidArgumentError
 
@@ -51,8 +51,7 @@ def build_stage_qp_kernel(nx: int, nu: int, out_dir=None) -> Path:
     """The kernel's library for stages of n_x states and n_u inputs (its loops unrolled for them)
     in ``out_dir`` (default: the user's cache, ``$XDG_CACHE_HOME/casadi_rmpc/kernels``)."""
     if out_dir is None:
-        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-        out_dir = Path(base) / "casadi_rmpc" / "kernels"
+        out_dir = user_cache_dir() / "kernels"
     return build_harness_library(KERNEL_SOURCE, out_dir, "stage-qp",
                                  {"STAGE_QP_NX": int(nx), "STAGE_QP_NU": int(nu)})
 
@@ -169,8 +168,9 @@ class StageLayout:
 
 
 class StageQPKernel:
-    """The C kernel on one layout's data: ``solve(data, z_bar, z_new, lam_g, lam_z) -> status``
-    writes z̄ + the step and the multipliers in the declaration's order (CasADi's signs)."""
+    """The C kernel on one layout's data: ``bind(data)`` once (the data function's output array,
+    refilled before each solve), then ``solve(z_bar, z_new, lam_g, lam_z) -> status`` writes
+    z̄ + the step and the multipliers in the declaration's order (CasADi's signs)."""
 
     def __init__(self, layout: StageLayout, library, *, max_iterations: int | None = None):
         self.layout, self.lib = layout, ctypes.CDLL(str(library))
@@ -247,8 +247,7 @@ class StageRTI:
         self.work = np.zeros(lib.stage_rti_work_size())
         self.data = np.zeros(layout.data_function.size1_out(0))
         self.residuals, self.iterations = np.zeros(2), ctypes.c_int(0)
-        kernel = StageQPKernel.index_maps(layout)
-        self._maps = [np.ascontiguousarray(v, np.int32) for v in kernel]
+        self._maps = [np.ascontiguousarray(v, np.int32) for v in StageQPKernel.index_maps(layout)]
         self.z, self.p, self.lam_g, self.lam_z = z, p, lam_g, lam_z
         ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)  # noqa: E731
         z_of_step, dyn_rows, g_rows, rows_real = map(ptr, self._maps)
