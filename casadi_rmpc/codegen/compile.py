@@ -239,27 +239,6 @@ def build(sources: GeneratedSources, compiler: str = "gcc", extra_flags=()) -> P
     return lib
 
 
-def build_harness_library(source: str, out_dir, plugin: str, defines: dict | None = None) -> Path:
-    """One of the harness folder's invariant C files (``source``: a kernel that serves every size)
-    as a shared library in ``out_dir``, named and hash-stamped by its text; reused when intact.
-    ``defines``: macros written above the text (a build for one shape), part of the name and hash."""
-    from .harness import harness_dir
-
-    defines = defines or {}
-    text = "".join(f"#define {k} {v}\n" for k, v in defines.items()) + (harness_dir() / source).read_text()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    name = f"{Path(source).stem}_{digest}"
-    out = output_folder(out_dir, f"{name}.c")
-    c_file = out / f"{name}.c"
-    if not c_file.exists():
-        tmp = c_file.with_suffix(".c.tmp")
-        tmp.write_text(text + f'\nconst char* casadi_rmpc_library_hash(void) {{ return "{digest}"; }}\n')
-        tmp.replace(c_file)
-    lib = build(GeneratedSources(name, digest, c_file, plugin))
-    check_library_hash(lib, digest)
-    return lib
-
-
 def check_library_hash(library, expected: str) -> ctypes.CDLL:
     """Open ``library`` and check the hash compiled into it (ArtifactMismatchError if it differs)."""
     library = Path(library)

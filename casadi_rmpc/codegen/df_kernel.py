@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BackendError
-from .compile import build_harness_library
+from .harness import build_harness_library
 
 __all__ = ["compile_df_riccati", "RiccatiKernel", "build_kernel"]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import importlib.resources
 import json
 import os
@@ -13,9 +14,9 @@ import numpy as np
 from .._process import run as run_process
 from ..errors import BackendError, InvalidArgumentError
 from ..solvers import QPSolver
-from .compile import CODEGEN_PLUGINS
+from .compile import CODEGEN_PLUGINS, GeneratedSources, build, check_library_hash, output_folder
 
-__all__ = ["harness_dir", "RecordingSolver", "export_vectors", "build_harness", "run_harness"]
+__all__ = ["harness_dir", "build_harness_library", "RecordingSolver", "export_vectors", "build_harness", "run_harness"]
 
 
 def harness_dir() -> Path:
@@ -25,6 +26,25 @@ def harness_dir() -> Path:
     if not (d / "main.c").exists():
         raise BackendError(f"the C harness is not at {d}: the installation is incomplete")
     return d
+
+
+def build_harness_library(source: str, out_dir, plugin: str, defines: dict | None = None) -> Path:
+    """One of the harness folder's invariant C files (``source``: a kernel that serves every size)
+    as a shared library in ``out_dir``, named and hash-stamped by its text; reused when intact.
+    ``defines``: macros written above the text (a build for one shape), part of the name and hash."""
+    defines = defines or {}
+    text = "".join(f"#define {k} {v}\n" for k, v in defines.items()) + (harness_dir() / source).read_text()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    name = f"{Path(source).stem}_{digest}"
+    out = output_folder(out_dir, f"{name}.c")
+    c_file = out / f"{name}.c"
+    if not c_file.exists():
+        tmp = c_file.with_suffix(".c.tmp")
+        tmp.write_text(text + f'\nconst char* casadi_rmpc_library_hash(void) {{ return "{digest}"; }}\n')
+        tmp.replace(c_file)
+    lib = build(GeneratedSources(name, digest, c_file, plugin))
+    check_library_hash(lib, digest)
+    return lib
 
 
 class RecordingSolver:
@@ -83,8 +103,6 @@ def export_vectors(declaration, solver: QPSolver, states, path, params=None) -> 
 
 def _harness_sources_hash() -> str:
     """Of the harness's own C sources: a binary built from older ones is never reused."""
-    import hashlib
-
     h = hashlib.sha256()
     for name in ("main.c", "main_warm.c", "harness_common.h"):
         h.update((harness_dir() / name).read_bytes())

@@ -32,9 +32,8 @@ import casadi as ca
 import numpy as np
 
 from ..codegen._templates import render
-from ..codegen.compile import build_harness_library
 from ..codegen.daqp_sources import user_cache_dir
-from ..codegen.harness import harness_dir
+from ..codegen.harness import build_harness_library, harness_dir
 from ..errors import InvalidArgumentError
 
 __all__ = ["StageLayout", "StageQPKernel", "StageRTI", "build_stage_qp_kernel", "rti_source", "STAGE_QP_STATUS"]
@@ -209,6 +208,8 @@ class StageQPKernel:
         self._bound_data = data
 
     def solve(self, z_bar, z_new, lam_g, lam_z) -> int:
+        """One QP on the bound data: z_new = z̄ + its step, lam_g and lam_z its multipliers (the
+        rows and variables it does not touch keep their values); the kernel's status."""
         status = self.lib.stage_qp_solve(*self._args, TOLERANCE, self.max_iterations, *self._out)
         z_new[:] = z_bar
         z_new[self.z_of_step] += self.step
