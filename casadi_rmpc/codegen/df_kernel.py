@@ -23,7 +23,7 @@ KERNEL_SOURCE = "df_riccati_kernel.c"
 
 
 def build_kernel(out_dir) -> Path:
-    """The kernel's shared library in ``out_dir`` (``compile.build_harness_library``)."""
+    """The kernel's shared library in ``out_dir`` (``harness.build_harness_library``)."""
     return build_harness_library(KERNEL_SOURCE, out_dir, "df-kernel")
 
 
