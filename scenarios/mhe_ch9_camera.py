@@ -21,7 +21,9 @@ Estimators on the same frames and inputs:
   iteration on the stage kernel (``MHERTISolver(..., qp_solver="riccati")``: the model is linear,
   so one QP is the MHE's exact answer), cross-checked against IPOPT on the first roll-outs; and
   the same MHE told which frames are new (``MHEObserver.update(..., fresh=False)`` for a
-  repeated frame, which then enters its window unmeasured: the camera's frame stamp says so).
+  repeated frame, which then enters its window unmeasured: the camera's frame stamp says so);
+  and that one with its arrival prior set by an EKF on the samples leaving the window
+  (``MHEObserver(..., arrival="ekf")``), where the others keep the fixed weight.
 
 Reported per estimator and frame rate: the share of steps with e - ê ∈ R^est and the share of
 roll-outs inside at every step (Wilson intervals), the RMSE per axis, and the share of new
@@ -75,6 +77,8 @@ CHOICES = {
     "mhe": f"N = {HORIZON}, w within ±1e-6 with Q_w = 1e8 I, v within V with R_v = the inverse variance, arrival "
            "prior ê_0 with E_tr's inverse variance; by RTI on the stage kernel (one QP: the model is linear)",
     "mhe_fresh": "the same MHE, a repeated frame passed as no measurement (fresh=False)",
+    "mhe_fresh_ekf_arrival": "mhe_fresh with its arrival weight moved by an EKF's covariance recursion along its "
+                             "estimates (MHEObserver(arrival='ekf'))",
     "consistency": "the share of new frames y_t (taken at t) with |y_t - ê_t| <= v̄ + 1e-6 per axis",
 }
 
@@ -115,7 +119,9 @@ def _estimators(e0_hat, E_tr, qp="riccati"):
             "mhe": MHEObserver(MHERTISolver(MHERTIScheme(layout, qp_solver=qp)), layout, e0_hat,
                                accept_inaccurate=True),
             "mhe_fresh": MHEObserver(MHERTISolver(MHERTIScheme(layout, qp_solver=qp)), layout, e0_hat,
-                                     accept_inaccurate=True)}, layout
+                                     accept_inaccurate=True),
+            "mhe_fresh_ekf_arrival": MHEObserver(MHERTISolver(MHERTIScheme(layout, qp_solver=qp)), layout, e0_hat,
+                                                 accept_inaccurate=True, arrival="ekf")}, layout
 
 
 def _rollout(seed: int, E_tr, rate_hz: float):
@@ -147,7 +153,7 @@ def run(fast: bool, seed: int, out: Path) -> dict:
     rollouts = 20 if fast else 500
     checked = 2 if fast else 10  # roll-outs whose MHE is also solved by IPOPT
     E_tr, R_est, e0_hat = _design()
-    names = ("luenberger", "kalman", "mhe", "mhe_fresh")
+    names = ("luenberger", "kalman", "mhe", "mhe_fresh", "mhe_fresh_ekf_arrival")
     results = {"rollouts": rollouts, "steps_per_rollout": ROLLOUT_STEPS + 1, "choices": CHOICES,
                "R_est_half_width": ((R_est.bounds()[1] - R_est.bounds()[0]) / 2).tolist(),
                "e0_hat": e0_hat.tolist(), "inside_R_est": {}, "always_inside_R_est": {}, "rmse": {},
@@ -160,20 +166,20 @@ def run(fast: bool, seed: int, out: Path) -> dict:
         always = {n: 0 for n in names}
         consistent = {n: 0 for n in names}
         sq = {n: [] for n in names}
-        steps, frames, faults = 0, 0, {"mhe": 0, "mhe_fresh": 0}
+        steps, frames, faults = 0, 0, {n: 0 for n in names if n.startswith("mhe")}
         for r in range(rollouts):
             X, U, Y, F = _rollout(seed * 100_000 + r, E_tr, rate_hz)
             steps += len(X)
             frames += int(F.sum())
             for name, obs in estimators.items():
-                E = _replay(obs, U, Y, F if name == "mhe_fresh" else None)
+                E = _replay(obs, U, Y, F if name.startswith("mhe_fresh") else None)
                 err = X - E
                 ok = np.array([R_est.contains(d, tol=1e-9) for d in err])
                 inside[name] += int(ok.sum())
                 always[name] += int(ok.all())
                 consistent[name] += int(np.all(np.abs(Y - E) <= V_bar + 1e-6, axis=1)[F].sum())
                 sq[name].append(err ** 2)
-                if name in ("mhe", "mhe_fresh"):
+                if name.startswith("mhe"):
                     faults[name] += len(obs.faults)  # reset() clears them: counted per roll-out
                 if name == "mhe" and label == "per_step" and r < checked:
                     ipopt = MHEObserver(NLPSolver(layout.declaration, options={"ipopt.print_level": 0,

@@ -201,3 +201,36 @@ def test_mhe_rti_bad_input_is_typed(tmp_path):
     library = compile_mhe_rti(MHERTIScheme(other), tmp_path)
     with pytest.raises(ArtifactMismatchError, match="another declaration"):
         MHERTISolver(MHERTIScheme(lay), library)  # another estimator's library
+
+
+def test_with_the_ekf_arrival_a_linear_mhe_without_bounds_is_the_kalman_filter():
+    """arrival="ekf": the arrival cost summarizes the data before the window by an EKF step per
+    sample leaving it, so on a linear model without bounds the MHE is the full-information
+    estimate, which is the Kalman filter (same Q = Q_w⁻¹, R = R_v⁻¹, P_0 = P_arrival⁻¹); with the
+    fixed weight it is not. Checked along 40 samples, long after the window (N = 4) slides."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    sys_ = NonlinearSystem(x, u, ca.vertcat(x[1], -0.5 * x[0] - 0.1 * x[1] + u), name="oscillator")
+    F = sys_.discretize(DT, "rk4")
+    Qw, Rv, P0 = np.diag([400.0, 100.0]), np.array([[25.0]]), np.diag([4.0, 2.0])
+    lay = moving_horizon_estimator(sys_, N=4, dt=DT, measurement=[[1.0, 0.0]], Q_w=Qw, R_v=Rv, P_arrival=P0)
+    rng = np.random.default_rng(11)
+    xt, ys, us = np.array([0.5, -0.2]), [], []
+    for k in range(40):
+        uk = np.array([np.cos(0.2 * k)])
+        xt = np.asarray(F(xt, uk, []), float).ravel() + rng.normal(0, 0.05, 2)
+        ys.append(xt[:1] + rng.normal(0, 0.2, 1))
+        us.append(uk)
+    y0 = np.array([0.45])
+    kf = ExtendedKalmanFilter(sys_, DT, [[1.0, 0.0]], np.linalg.inv(Qw), np.linalg.inv(Rv), np.linalg.inv(P0),
+                              [0.3, 0.0])
+    E_kf = [kf.reset(y0)] + [kf.update(y, uk) for y, uk in zip(ys, us)]
+    estimates = {}
+    for arrival in ("ekf", "fixed"):
+        obs = MHEObserver(MHERTISolver(MHERTIScheme(lay, qp_solver="riccati")), lay, [0.3, 0.0],
+                          accept_inaccurate=True, arrival=arrival)
+        estimates[arrival] = np.array([obs.reset(y0)] + [obs.update(y, uk) for y, uk in zip(ys, us)])
+        assert not obs.faults
+    assert np.abs(estimates["ekf"] - np.array(E_kf)).max() < 1e-8
+    assert np.abs(estimates["fixed"] - np.array(E_kf)).max() > 1e-4
+    with pytest.raises(InvalidArgumentError, match="arrival"):
+        MHEObserver(MHERTISolver(MHERTIScheme(lay)), lay, [0.0, 0.0], arrival="smoothed")

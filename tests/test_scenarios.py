@@ -175,12 +175,12 @@ def _mhe_estimators(r):
 
 
 def _camera_estimators(r):
-    names = {"luenberger", "kalman", "mhe", "mhe_fresh"}
+    names = {"luenberger", "kalman", "mhe", "mhe_fresh", "mhe_fresh_ekf_arrival"}
     for key in ("inside_R_est", "always_inside_R_est"):
         assert set(r[key]) == {"per_step", "fps60"} and all(set(v) == names for v in r[key].values())
         assert all(0 <= e["value"] <= 1 and len(e["wilson95"]) == 2 for v in r[key].values() for e in v.values())
     # the MHE told which frames are new never sees a repeated frame as a measurement: no fault
-    assert r["mhe_faults"]["per_step"] == {"mhe": 0, "mhe_fresh": 0} and r["mhe_faults"]["fps60"]["mhe_fresh"] == 0
+    assert not any(r["mhe_faults"]["per_step"].values()) and r["mhe_faults"]["fps60"]["mhe_fresh"] == 0
 
 
 CONTRACTS = {

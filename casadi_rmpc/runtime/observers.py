@@ -141,13 +141,29 @@ class MHEObserver:
     arrival prior x̄ is ``x0_hat`` at first; once the window slides, the previous solution's
     estimate of the state now at its start (its second node), the usual choice with a fixed
     arrival weight. A sample without a new measurement (``update(y, u, fresh=False)``, e.g. a
-    camera's repeated frame) enters the window unmeasured. Each solve starts from the previous
-    solution shifted one interval. A solve
-    that fails keeps the model's prediction from the last estimate, and is counted in ``faults``;
+    camera's repeated frame) enters the window unmeasured. ``arrival="ekf"`` sets the arrival
+    prior instead by an EKF that takes each sample as it leaves the window (``_arrival_update``:
+    mean and weight), so that the arrival cost summarizes the data before the window (for a
+    linear model without bounds the MHE is then the Kalman filter); "fixed" keeps P_arrival.
+    Each solve starts from the previous solution shifted one interval. A solve that fails keeps
+    the model's prediction from the last estimate, and is counted in ``faults``;
     a measurement with NaN is skipped the same way (the estimator keeps its last estimate)."""
 
-    def __init__(self, solver, layout, x0_hat, *, accept_inaccurate: bool = False):
+    #: how the arrival weight moves with the window
+    ARRIVAL = ("fixed", "ekf")
+
+    def __init__(self, solver, layout, x0_hat, *, accept_inaccurate: bool = False, arrival: str = "fixed"):
         self.solver, self.layout = solver, layout
+        if arrival not in self.ARRIVAL:
+            raise InvalidArgumentError(f"arrival {arrival!r} unknown; valid: {', '.join(self.ARRIVAL)}")
+        if arrival == "ekf":
+            if layout.jacobians is None or "arrival_weight" not in layout.declaration.parameters:
+                raise InvalidArgumentError("arrival='ekf' needs the layout of moving_horizon_estimator (its arrival "
+                                           "weight a parameter, its Jacobians)")
+            if np.linalg.eigvalsh(layout.Q_w).min() <= 0:
+                raise InvalidArgumentError("arrival='ekf' needs a positive definite Q_w (its inverse is the process "
+                                           "noise covariance the weight propagates)")
+        self.arrival = arrival
         #: take an inaccurate answer as an estimate: a real-time iteration's (``trajopt.MHERTISolver``)
         #: is consistent with the model and the bounds, only not yet the NLP's minimizer
         self.accepted = (Status.OPTIMAL, Status.INACCURATE) if accept_inaccurate else (Status.OPTIMAL,)
@@ -162,11 +178,17 @@ class MHEObserver:
         packs = "z_init" in inspect.signature(solver.solve_packed).parameters if hasattr(solver, "solve_packed") \
             else False
         self._packed = d.pack() if packs else None
-        self._slices = {name: d.parameters[name][0] for name in ("x_bar", "y", "u", "active", "measured")}
+        names = ("x_bar", "y", "u", "active", "measured") + (("arrival_weight",) if arrival == "ekf" else ())
+        self._slices = {name: d.parameters[name][0] for name in names}
         # the model's step x⁺ = F(x, u) on fixed arrays (a Python call of a CasADi Function costs
         # about 70 µs in conversions, a buffered one under 1 µs; it runs at every update)
         self._step_x, self._step_u, self._step_out = np.zeros(layout.nx), np.zeros(layout.nu), np.zeros(layout.nx)
         self._step = BufferedFunction(layout.step, [self._step_x, self._step_u], [self._step_out])
+        if arrival == "ekf":  # ∂F/∂x, ∂h/∂x and h at the dropped node, buffered
+            nx, ny = layout.nx, layout.ny
+            self._jac_out = (np.zeros(nx * nx), np.zeros(ny * nx), np.zeros(ny))
+            self._jac = BufferedFunction(layout.jacobians, [self._step_x, self._step_u], list(self._jac_out))
+            self._Q_cov = np.linalg.inv(layout.Q_w)
         # the shifted guess as one gather: x_k <- x_{k+1}, w_k <- w_{k+1}; the rest stays
         self._shift = np.arange(layout.declaration.n_z)
         self._shift[layout.x_index[:-1].ravel()] = layout.x_index[1:].ravel()
@@ -182,6 +204,7 @@ class MHEObserver:
         self._fresh = np.ones(L.N + 1)  # 0 where a sample brought no new measurement (update(fresh=False))
         self._n = 1
         self._x_bar = self.x0_hat.copy()
+        self._W = None if self.layout.P_arrival is None else self.layout.P_arrival.copy()  # the arrival weight
         self._z = None
         self.faults, self.x_hat = [], self.x0_hat.copy()
         return self._solve()
@@ -206,7 +229,10 @@ class MHEObserver:
             self.x_hat = self._predict(self.x_hat, np.nan_to_num(u))
             return self.x_hat.copy()
         if self._n == L.N + 1 and self._z is not None:  # the window slides: the prior moves to the new first state
-            self._x_bar = self._z[L.x_index[1]].copy()
+            if self.arrival == "ekf":
+                self._x_bar, self._W = self._arrival_update()
+            else:
+                self._x_bar = self._z[L.x_index[1]].copy()
         self._Y[:-1] = self._Y[1:]
         self._Y[-1] = y
         self._U[:-1] = self._U[1:]
@@ -227,6 +253,8 @@ class MHEObserver:
         guess = self._guess(pad)
         params = {"x_bar": self._x_bar, "y": self._Y.ravel(), "u": self._U.ravel(), "active": active,
                   "measured": measured}
+        if self.arrival == "ekf":
+            params["arrival_weight"] = self._W.ravel(order="F")
         if self._packed is not None:  # the solver takes the vector: packed here, on fixed slices
             p = self._packed
             for name, sl in self._slices.items():
@@ -242,6 +270,32 @@ class MHEObserver:
             self.faults.append(f"{sol.status}: {sol.solver_status}")
             self.x_hat = self._predict(self.x_hat, self._U[-1]) if self._n > 1 else self.x_hat
         return self.x_hat.copy()
+
+    def _arrival_update(self) -> tuple[np.ndarray, np.ndarray]:
+        """The arrival prior of the new first node (mean, weight): one EKF step on the node that
+        leaves the window, from its own prior (x̄, W): the correction by its measurement (if it
+        had one), x̂ = x̄ + (W + C'R C)⁻¹ C'R (y - h(x̄)), Σ = (W + C'R C)⁻¹, then the prediction
+        x̄⁺ = F(x̂, u), Σ⁺ = A Σ A' + Q_w⁻¹, W⁺ = Σ⁺⁻¹. The arrival cost then summarizes exactly the
+        data before the window: for a linear model without bounds the MHE is the Kalman filter."""
+        L = self.layout
+        x_bar, W = self._x_bar, self._W
+        self._step_x[:], self._step_u[:] = x_bar, self._U[0]
+        if not self._jac():
+            return self._z[L.x_index[1]].copy(), W
+        C = self._jac_out[1].reshape(L.nx, L.ny).T  # CasADi's column-major storage
+        info = W.copy()
+        x_hat = x_bar.copy()
+        if self._fresh[0]:
+            info += C.T @ L.R_v @ C
+            innovation = self._Y[0] - self._jac_out[2]
+            x_hat = x_bar + np.linalg.solve(info, C.T @ L.R_v @ innovation)
+        self._step_x[:] = x_hat
+        if not self._jac():
+            return self._z[L.x_index[1]].copy(), W
+        A = self._jac_out[0].reshape(L.nx, L.nx).T
+        cov = A @ np.linalg.solve(info, A.T) + self._Q_cov
+        W_next = np.linalg.inv(0.5 * (cov + cov.T))
+        return self._predict(x_hat, self._U[0]), 0.5 * (W_next + W_next.T)
 
     def _guess(self, pad: int) -> np.ndarray:
         L = self.layout

@@ -9,7 +9,8 @@ the estimate over the last N intervals:
 
 F the RK4 (or Euler) step of ``system`` over ``dt``, h the measurement (a matrix C or a function of
 x). Everything that changes per sample is a parameter: the measurements ``y`` (N+1 rows), the
-inputs ``u`` (N rows), the prior ``x_bar`` of the arrival cost, and two masks that let one NLP
+inputs ``u`` (N rows), the prior ``x_bar`` of the arrival cost and its weight ``arrival_weight``
+(P in (x_0 - x̄)' P (x_0 - x̄), default ``P_arrival``), and two masks that let one NLP
 serve the first samples too, before the window is full: ``measured`` m_k (1 where y_k is a real
 measurement) and ``active`` a_k (1 where interval k is a real transition; 0 holds x_k, so the
 prior reaches the first real sample unchanged). The estimate is x_N (output ``"x_hat"``).
@@ -49,6 +50,12 @@ class MHELayout:
     measure: ca.Function
     #: the model's step x⁺ = F(x, u) (the parameters at their defaults)
     step: ca.Function
+    #: the weights the estimator was declared with (inverse covariances of w, v and the prior)
+    Q_w: np.ndarray | None = None
+    R_v: np.ndarray | None = None
+    P_arrival: np.ndarray | None = None
+    #: (x, u) -> (∂F/∂x, ∂h/∂x, h) at the point: the arrival prior's update (``MHEObserver(arrival="ekf")``)
+    jacobians: ca.Function | None = None
 
 
 def _bounds(value, n, name):
@@ -97,8 +104,11 @@ def moving_horizon_estimator(system: NonlinearSystem, *, N: int, dt: float, meas
     p_model = ca.DM(system.p_default)
     x = [b.variable(f"x_{k}", nx, xlo, xhi) for k in range(N + 1)]
     w = [b.variable(f"w_{k}", nx, wlo, whi) for k in range(N)]
+    # the arrival weight is a parameter (default P_arrival), so that an observer may move it
+    # with the window (``MHEObserver(arrival="ekf")``); column-major, as CasADi reshapes
+    P_par = ca.reshape(b.parameter("arrival_weight", P0.ravel(order="F")), nx, nx)
     e0 = x[0] - x_bar
-    b.cost += ca.mtimes([e0.T, ca.DM(P0), e0])
+    b.cost += ca.mtimes([e0.T, P_par, e0])
     for k in range(N):
         uk = U[k * nu:(k + 1) * nu]
         b.equal(x[k + 1] - x[k] - active[k] * (F(x[k], uk, p_model) - x[k] + w[k]))
@@ -115,6 +125,9 @@ def moving_horizon_estimator(system: NonlinearSystem, *, N: int, dt: float, meas
     decl = b.build({"formulation": "moving-horizon estimation", "N": N, "dt": float(dt), "method": method,
                     "bounded": bool(np.isfinite(np.r_[wlo, whi, vlo, vhi]).any())})
     us = ca.SX.sym("u", nu)
-    step = ca.Function(f"{name}_step", [xs, us], [F(xs, us, p_model)], ["x", "u"], ["x_next"])
+    xn = F(xs, us, p_model)
+    step = ca.Function(f"{name}_step", [xs, us], [xn], ["x", "u"], ["x_next"])
+    jac = ca.Function(f"{name}_jacobians", [xs, us], [ca.densify(ca.jacobian(xn, xs)), ca.densify(ca.jacobian(y_expr, xs)),
+                                                        ca.densify(y_expr)], ["x", "u"], ["F_x", "h_x", "h"])
     return MHELayout(decl, N, nx, nu, ny, np.array([at(f"x_{k}") for k in range(N + 1)]),
-                     np.array([at(f"w_{k}") for k in range(N)]), h, step)
+                     np.array([at(f"w_{k}") for k in range(N)]), h, step, Qw, Rv, P0, jac)
