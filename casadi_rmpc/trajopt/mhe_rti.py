@@ -10,8 +10,8 @@ the NLP linearized at a guess z̄ (the previous window's solution shifted one in
   and, in C, one Riccati recursion over the N stages and a dual active set on the bounds
   (``stage_qp``), O(N (2 n_x)^3) a QP. Compiled (``compile_mhe_rti``), the data function, the
   kernel and a driver form one library, and a whole sample, QPs and residuals, is one C call.
-  On the cart-pole (N = 20) it gives the condensed DAQP's estimates at 1/7.5 of its time per
-  update (``scenarios/mhe_cartpole``);
+  On the cart-pole (N = 20) it gives the condensed DAQP's estimates at a seventh to a ninth of
+  its time per update (``scenarios/mhe_cartpole``);
 * condensed onto q = (Δw_0..Δw_{N-1}, Δx_0) (``condensing.condense`` with a free x_0: its arrival
   cost holds it), dense in N n_x + n_x variables, solved by DAQP or qrqp: one CasADi function
   ``mhe_rti_step(z̄, p) -> z⁺, λ_A, λ_q``, z⁺ = z̄ + T q + t, whose C compiles into one library with
