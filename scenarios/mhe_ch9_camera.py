@@ -104,7 +104,8 @@ def _design():
     return E_tr, sets.R_est, initial_estimate(sets.R_est, E_tr)
 
 
-def _estimators(e0_hat, E_tr, qp="riccati"):
+def _estimators(e0_hat, E_tr):
+    """The estimators (each ``reset`` per roll-out), the MHE's layout, and the same MHE by IPOPT."""
     lo, hi = E_tr.bounds()
     var_tr = ((hi - lo) / 2) ** 2 / 3  # a uniform e_0 in E_tr
     var_v = SIGMA ** 2 * _truncated_variance(K_TRUNC)
@@ -113,15 +114,15 @@ def _estimators(e0_hat, E_tr, qp="riccati"):
                                       R_v=np.diag(1 / var_v), P_arrival=np.diag(1 / var_tr), method="euler",
                                       w_bounds=(-1e-6 * np.ones(2), 1e-6 * np.ones(2)),
                                       v_bounds=(-K_TRUNC * SIGMA, K_TRUNC * SIGMA), name="mhe_catch")
+    scheme = MHERTIScheme(layout, qp_solver="riccati")  # one scheme: each solver keeps its own iterate
+    mhe = lambda arrival: MHEObserver(MHERTISolver(scheme), layout, e0_hat, accept_inaccurate=True,  # noqa: E731
+                                      arrival=arrival)
+    ipopt = MHEObserver(NLPSolver(layout.declaration, options={"ipopt.print_level": 0, "print_time": False}), layout,
+                        e0_hat)
     return {"luenberger": LuenbergerObserver(kd.system(), kd.L_GAIN, x0_hat=e0_hat, form="prediction"),
             "kalman": ExtendedKalmanFilter(system, kd.DT, np.eye(2), 1e-10 * np.eye(2), np.diag(var_v),
                                            np.diag(var_tr), e0_hat, method="euler"),
-            "mhe": MHEObserver(MHERTISolver(MHERTIScheme(layout, qp_solver=qp)), layout, e0_hat,
-                               accept_inaccurate=True),
-            "mhe_fresh": MHEObserver(MHERTISolver(MHERTIScheme(layout, qp_solver=qp)), layout, e0_hat,
-                                     accept_inaccurate=True),
-            "mhe_fresh_ekf_arrival": MHEObserver(MHERTISolver(MHERTIScheme(layout, qp_solver=qp)), layout, e0_hat,
-                                                 accept_inaccurate=True, arrival="ekf")}, layout
+            "mhe": mhe("fixed"), "mhe_fresh": mhe("fixed"), "mhe_fresh_ekf_arrival": mhe("ekf")}, layout, ipopt
 
 
 def _rollout(seed: int, E_tr, rate_hz: float):
@@ -160,8 +161,8 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                "consistency": {}, "mhe_faults": {}}
     ipopt_diff, example = 0.0, None
     V_bar = K_TRUNC * SIGMA
+    estimators, layout, ipopt = _estimators(e0_hat, E_tr)  # built once: reset per roll-out
     for label, rate_hz in RATES.items():
-        estimators, layout = _estimators(e0_hat, E_tr)
         inside = {n: 0 for n in names}
         always = {n: 0 for n in names}
         consistent = {n: 0 for n in names}
@@ -182,8 +183,6 @@ def run(fast: bool, seed: int, out: Path) -> dict:
                 if name.startswith("mhe"):
                     faults[name] += len(obs.faults)  # reset() clears them: counted per roll-out
                 if name == "mhe" and label == "per_step" and r < checked:
-                    ipopt = MHEObserver(NLPSolver(layout.declaration, options={"ipopt.print_level": 0,
-                                                                               "print_time": False}), layout, e0_hat)
                     ipopt_diff = max(ipopt_diff, float(np.abs(_replay(ipopt, U, Y) - E).max()))
                 if label == "per_step" and r == 0:
                     example = example or {"X": X}

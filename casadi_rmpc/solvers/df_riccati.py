@@ -58,6 +58,7 @@ import numpy as np
 
 from .._validate import as_positive_int, as_vector
 from ..errors import InvalidArgumentError
+from ..sets._symmetry import rows_up_to_sign
 from .solution import Solution, Status
 
 __all__ = ["RiccatiDFSolver"]
@@ -419,7 +420,5 @@ def _as_blocks(cols, n: int, nx: int):
 
 def _family(H):
     """(U, idx, sign) of a family of rows up to sign: H_i = sign_i U_{idx_i} (``sets._symmetry``)."""
-    from ..sets._symmetry import rows_up_to_sign
-
     reps, idx, sign = rows_up_to_sign(H)
     return np.asarray(H, float)[reps].reshape(-1, np.shape(H)[1]), idx, sign

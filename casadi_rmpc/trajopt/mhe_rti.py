@@ -50,7 +50,9 @@ from .stage_qp import (
     StageQPKernel,
     StageRTI,
     build_stage_qp_kernel,
+    rows_by_stage,
     rti_source,
+    stage_of,
 )
 from .stage_qp import TOLERANCE as STAGE_QP_TOLERANCE
 
@@ -138,20 +140,10 @@ class MHERTIScheme:
         """(z in HPIPM's stage order, g in it): every row that is not a dynamics gap goes to the one
         stage whose variables it reads (a row reading two stages is refused: HPIPM's rows are per stage)."""
         d, L = self.declaration, self.layout
-        stage = np.full(d.n_z, -1)
-        for k in range(L.N + 1):
-            stage[L.x_index[k]] = k
-        for k in range(L.N):
-            stage[L.w_index[k]] = k
         z_order = np.concatenate([np.r_[L.x_index[k], L.w_index[k]] for k in range(L.N)] + [L.x_index[L.N]])
         rows, cols = (np.asarray(v, int) for v in ca.jacobian(d.g, d.z).sparsity().get_triplet())
-        by_stage = [[] for _ in range(L.N + 1)]
-        for r in range(self._dynamics.size, d.n_g):
-            stages = set(stage[cols[rows == r]].tolist())
-            if len(stages) != 1:
-                raise InvalidArgumentError(f"MHE row {r} reads the variables of stages {sorted(stages)}: HPIPM needs "
-                                           "each row within one stage; use qp_solver='daqp'")
-            by_stage[stages.pop()].append(r)
+        by_stage = rows_by_stage(stage_of(d.n_z, L.x_index, L.w_index), rows, cols,
+                                 range(self._dynamics.size, d.n_g), L.N)
         nx = L.nx
         g_order = np.concatenate([np.r_[np.arange(k * nx, (k + 1) * nx), by_stage[k]] for k in range(L.N)]
                                  + [np.asarray(by_stage[L.N], int)]).astype(int)
@@ -175,8 +167,7 @@ class MHERTIScheme:
         self.m, self.nq = d.n_g, d.n_z
         self.step_fn = ca.Function("mhe_rti_step", [zb, pp], [zb + r["x"][z_inv], r["lam_a"][g_inv], r["lam_x"][z_inv]],
                                    ["z_bar", "p"], ["z_new", "lam_a", "lam_q"])
-        # the NLP's own KKT residual: T = I, every row of g (the QP's multipliers are the NLP's)
-        self.kkt_fn = kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": J}, d.n_g, d.n_z, "mhe_rti_kkt")
+        self.kkt_fn = self._sparse_kkt(J)
 
     def _build_staged(self) -> None:
         d, L = self.declaration, self.layout
@@ -184,8 +175,13 @@ class MHERTIScheme:
                                      regularization=self.regularization)
         self.m, self.nq = d.n_g, d.n_z
         self.step_fn = self.stages.data_function
-        self.kkt_fn = kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": ca.jacobian(d.g, d.z)}, d.n_g, d.n_z,
-                                   "mhe_rti_kkt")
+        self.kkt_fn = self._sparse_kkt(ca.jacobian(d.g, d.z))
+
+    def _sparse_kkt(self, J) -> ca.Function:
+        """The NLP's own KKT residual for a QP kept sparse: T = I, every row of g (the QP's
+        multipliers are the NLP's)."""
+        d = self.declaration
+        return kkt_function(d, {"T": ca.SX.eye(d.n_z), "A": J}, d.n_g, d.n_z, "mhe_rti_kkt")
 
     def functions(self) -> list:
         """The functions a compiled library holds: the step and the KKT residual."""

@@ -36,7 +36,8 @@ from ..codegen.daqp_sources import user_cache_dir
 from ..codegen.harness import build_harness_library, harness_dir
 from ..errors import InvalidArgumentError
 
-__all__ = ["StageLayout", "StageQPKernel", "StageRTI", "build_stage_qp_kernel", "rti_source", "STAGE_QP_STATUS"]
+__all__ = ["StageLayout", "StageQPKernel", "StageRTI", "build_stage_qp_kernel", "rti_source", "rows_by_stage",
+           "stage_of", "STAGE_QP_STATUS"]
 
 KERNEL_SOURCE = "stage_qp.c"
 #: the kernel's return codes
@@ -55,13 +56,29 @@ def build_stage_qp_kernel(nx: int, nu: int, out_dir=None) -> Path:
                                  {"STAGE_QP_NX": int(nx), "STAGE_QP_NU": int(nu)})
 
 
-def _stage_of(n_z: int, x_index, u_index) -> np.ndarray:
+def stage_of(n_z: int, x_index, u_index) -> np.ndarray:
+    """The stage of every variable of z (-1 where none): x_index[k] and u_index[k] are stage k's."""
     stage = np.full(n_z, -1)
     for k, idx in enumerate(x_index):
         stage[idx] = k
     for k, idx in enumerate(u_index):
         stage[idx] = k
     return stage
+
+
+def rows_by_stage(stage: np.ndarray, rows: np.ndarray, cols: np.ndarray, others, N: int) -> list[list[int]]:
+    """The rows ``others`` of g grouped by the one stage whose variables each reads (``stage``: the
+    stage of every variable; ``rows``, ``cols``: g's Jacobian pattern); a row without variables
+    goes to stage 0, a row reading two stages is refused with its index."""
+    by_stage = [[] for _ in range(N + 1)]
+    for r in others:
+        stages = set(stage[cols[rows == r]].tolist())
+        if len(stages) > 1:
+            raise InvalidArgumentError(f"row {r} reads the variables of stages {sorted(stages)}: a staged QP "
+                                       "needs every row but the dynamics within one stage (a condensed QP, "
+                                       "qp_solver='daqp', takes it)")
+        by_stage[stages.pop() if stages else 0].append(int(r))
+    return by_stage
 
 
 @dataclass(frozen=True)
@@ -89,7 +106,7 @@ class StageLayout:
         if x_index.shape[0] != N + 1 or dynamics.shape != (N, nx):
             raise InvalidArgumentError(f"a staged QP needs N + 1 = {N + 1} state blocks and N dynamics blocks of "
                                        f"{nx} rows; got {x_index.shape[0]} and {dynamics.shape}")
-        stage = _stage_of(d.n_z, x_index, u_index)
+        stage = stage_of(d.n_z, x_index, u_index)
         if np.any(stage < 0):
             raise InvalidArgumentError(f"z[{int(np.argmax(stage < 0))}] belongs to no stage")
         J = ca.jacobian(d.g, d.z)
@@ -103,14 +120,7 @@ class StageLayout:
             if not (ident.is_constant() and np.array_equal(np.asarray(ca.DM(ident)), np.eye(nx))):
                 raise InvalidArgumentError(f"dynamics rows of stage {k} must read x_{k + 1} with the identity "
                                            "(x_{k+1} - F(x_k, u_k) = 0)")
-        others = np.setdiff1d(np.arange(d.n_g), dynamics.ravel())
-        by_stage = [[] for _ in range(N + 1)]
-        for r in others:
-            stages = set(stage[cols[rows == r]].tolist())
-            if len(stages) > 1:
-                raise InvalidArgumentError(f"row {r} reads the variables of stages {sorted(stages)}: a staged QP "
-                                           "needs every row but the dynamics within one stage")
-            by_stage[stages.pop() if stages else 0].append(r)
+        by_stage = rows_by_stage(stage, rows, cols, np.setdiff1d(np.arange(d.n_g), dynamics.ravel()), N)
         ng = max(len(b) for b in by_stage)
         row_table = -np.ones((N + 1, ng), int)
         for k, b in enumerate(by_stage):
